@@ -5,7 +5,7 @@ import pytest
 from scipy_reference import Plain, launch
 
 from tpk_opt.check import check_table
-from tpk_opt.validate import read_table
+from tpk_opt.tablefile import read_table
 from tpk_opt.cli import main
 from tpk_opt.table import build_table
 from tpk_opt.valve import motor_of, valve_of

@@ -43,7 +43,7 @@ def test_series1_json_has_seed_values(capsys):
     assert code == 0 and len(rows) == 10
     assert rows[0]["seed_exit_speed_mps"] == 32.47 and rows[-1]["seed_peak_overload_g"] == 68.2
     assert {"pressure_bar", "exit_speed_mps", "peak_overload_g", "peak_pressure_bar"} <= set(rows[0])
-    assert "series1: 10/10" in err  # progress on stderr, not stdout
+    assert "series1" not in out  # progress (if any) on stderr, not stdout
 
 
 def test_calibrate_json(capsys):
@@ -100,7 +100,7 @@ def test_optimize_json(capsys):
 def test_table_files_csv_and_json(capsys, tmp_path):
     csv_path, json_path = tmp_path / "t.csv", tmp_path / "t.json"
     code, out, err = run(capsys, "table", "--pressures", "4:6:1", "-o", str(csv_path))
-    assert code == 0 and "table: 3/3" in err and "wrote 3 rows" in err
+    assert code == 0 and "table: 3 rows (0 inserted): 3 ok" in err and "wrote 3 rows" in err
     lines = [ln for ln in csv_path.read_text().splitlines() if not ln.startswith("#")]
     assert lines[0].split(",")[:5] == ["depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps"]
     assert len(lines) == 4
@@ -113,8 +113,10 @@ def test_table_files_csv_and_json(capsys, tmp_path):
 @pytest.mark.parametrize("argv, fragment", [
     (["table", "--pressures", "2:11"], "--pressures '2:11': expected LO:HI:STEP"),
     (["table", "--pressures", "5:2:1"], "need finite LO <= HI and STEP > 0"),
-    (["table", "--depths=-10:10:5"], "--depths: depths must be >= 0"),
-    (["table", "--pressures", "2:300:250"], "--pressures: outboard pressure 252 bar is outside (0, "),
+    (["table", "--depths=-10:10:5"], "argument --depths: depths must be finite and >= 0, got -10"),
+    (["table", "--pressures", "2:300:250"], "argument --pressures: outboard pressure 252 bar is not below the "
+                                            "cylinder charge launcher.cylinder_pressure_bar = 220"),
+    (["table", "--pressures", "0.5:2:0.5"], "argument --pressures: 0.5 bar is below the surface pressure"),
     (["table", "--pressures", "2:3:1", "--depths", "1:2:1"], "not allowed with argument"),
     (["table", "-o", "/nonexistent-dir/t.csv"], "directory '/nonexistent-dir' does not exist"),
     (["table", "--format", "xml"], "invalid choice: 'xml'"),

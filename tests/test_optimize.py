@@ -16,7 +16,7 @@ from tpk_opt.table import build_table
 
 @pytest.fixture(scope="module")
 def table(launcher):
-    return build_table(launcher)
+    return build_table(launcher, refine=False)  # exactly the requested 2:11:1 bar
 
 
 def test_ok_rows_meet_target_under_limit_by_independent_resimulation(launcher, table):
@@ -105,12 +105,49 @@ def test_depth_grid_gives_hydrostatic_pressures(launcher):
         assert r["pressure_bar"] == pytest.approx(1.01325 + 1025 * 9.80665 * r["depth_m"] / 1e5, rel=1e-12)
 
 
-def test_ipopt_failure_is_an_error_with_its_status(launcher, monkeypatch):
+def test_ipopt_failure_is_an_error_with_its_status_without_fallback(launcher, monkeypatch):
     def failing(self, par, w0, bounds, duals=None):
         return np.array(w0), "Maximum_Iterations_Exceeded", 200
     monkeypatch.setattr(SettingSolver, "solve", failing)
     with pytest.raises(SolverError, match="Maximum_Iterations_Exceeded"):
-        optimize(launcher, 5.0)
+        optimize(launcher, 5.0, fallback=False)
+
+
+def test_ipopt_failure_falls_back_to_the_scan_and_says_so(launcher, monkeypatch):
+    reference = optimize(launcher, 5.0)
+
+    def failing(self, par, w0, bounds, duals=None):
+        return np.array(w0), "Maximum_Iterations_Exceeded", 200
+    monkeypatch.setattr(SettingSolver, "solve", failing)
+    setting = optimize(launcher, 5.0)
+    assert setting.method == "scan" and setting.success and setting.status == "ok"
+    assert "Maximum_Iterations_Exceeded" in setting.message and "scan" in setting.message
+    # the scan finds the same optimum to the status tolerance (a bisection on the same discretisation)
+    assert abs(setting.launch.exit_speed_mps - launcher.target_speed_mps) <= 0.01
+    assert setting.optimal_area_mm2 == pytest.approx(reference.optimal_area_mm2, rel=2e-3)
+
+
+def test_a_scan_that_fails_too_is_a_solver_failed_row_and_the_table_is_written(launcher, monkeypatch, tmp_path):
+    import sys
+
+    from tpk_opt.cli import main
+    optimize_module = sys.modules["tpk_opt.optimize"]  # the package exports the function of the same name
+
+    def failing(self, par, w0, bounds, duals=None):
+        return np.array(w0), "Maximum_Iterations_Exceeded", 200
+
+    def broken_scan(*args, **kwargs):
+        raise RuntimeError("simulated failure")
+    monkeypatch.setattr(SettingSolver, "solve", failing)
+    monkeypatch.setattr(optimize_module, "best_safe_opening", broken_scan)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[mission]\nmax_overload_g = 45\n")  # rows 2-4 bar are fine, deeper ones need IPOPT
+    out = tmp_path / "t.csv"
+    assert main(["table", "--config", str(cfg), "--pressures", "2:7:1", "-o", str(out), "-q"]) == 3
+    rows = [ln.split(",") for ln in out.read_text().splitlines() if ln and not ln.startswith("#")]
+    statuses = [r[rows[0].index("status")] for r in rows[1:]]
+    assert len(statuses) >= 6 and "solver-failed" in statuses and statuses[0] == "ok"
+    assert main(["check", str(out), "--config", str(cfg), "-q"]) == 1
 
 
 def test_meta_reproduces_the_table(launcher, table):

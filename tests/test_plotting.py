@@ -17,7 +17,7 @@ def launches(launcher):
 
 @pytest.fixture(scope="module")
 def small_table(launcher):
-    return build_table(launcher, pressures_bar=[2.0, 6.0, 11.0])
+    return build_table(launcher, pressures_bar=[2.0, 6.0, 11.0], refine=False)
 
 
 def test_histories(launches, launcher):
@@ -64,8 +64,8 @@ def test_valve_and_table(launcher, small_table):
 def test_only_plotting_and_cli_know_matplotlib():
     from pathlib import Path
     package = Path(plotting.__file__).parent
-    users = sorted(p.name for p in package.glob("*.py") if "import matplotlib" in p.read_text())
-    assert users == ["cli.py", "plotting.py"]
+    users = sorted(str(p.relative_to(package)) for p in package.rglob("*.py") if "import matplotlib" in p.read_text())
+    assert users == ["cli/_common.py", "plotting.py"]
 
 
 def test_cli_plot_dirs(tmp_path, capsys):

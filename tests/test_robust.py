@@ -6,7 +6,7 @@ import pytest
 
 from tpk_opt import ConfigError, Launcher, build_table, check_table, montecarlo, simulate
 from tpk_opt.cli import main
-from tpk_opt.robust import corners
+from tpk_opt.tolerances import corners
 
 
 @pytest.fixture(scope="module")
@@ -40,14 +40,16 @@ def test_robust_table_safe_at_every_corner_by_independent_resimulation(launcher,
 
 
 def test_robustness_costs_speed_where_the_margin_is_small(launcher, robust_table):
-    nominal = {r["pressure_bar"]: r for r in build_table(launcher).rows}
-    statuses = [r["status"] for r in robust_table.rows]
+    nominal = {r["pressure_bar"]: r for r in build_table(launcher, refine=False).rows}
+    requested = robust_table.meta["grid"]["requested_depths_m"]
+    rows = [r for r in robust_table.rows if r["depth_m"] in requested]  # 2:11:1 bar, without inserted rows
+    statuses = [r["status"] for r in rows]
     assert statuses[:8] == ["ok"] * 8  # shallow rows have margin: unchanged
     assert statuses[8:] == ["robust-limited", "robust-limited"]
-    for r in robust_table.rows:
+    for r in rows:
         assert r["speed_min_mps"] <= r["exit_speed_mps"] <= r["speed_max_mps"]
         assert r["motor_steps"] >= nominal[r["pressure_bar"]]["motor_steps"]
-    deep = robust_table.rows[8]
+    deep = rows[8]
     assert deep["exit_speed_mps"] < launcher.target_speed_mps - 0.01
     # the smallest safe step count: one step more open breaks a corner
     assert deep["worst_overload_g"] > launcher.max_overload_g - 0.2
@@ -152,7 +154,7 @@ def test_montecarlo_cli(capsys):
     data = json.loads(out)
     assert code == 0 and data["samples"] == 16 and data["fraction_over_limit"] == 0.0
     code, _, err = run(capsys, "montecarlo", "--pressure", "6", "--samples", "0")
-    assert code == 2 and "--samples: must be >= 1" in err
+    assert code == 2 and "--samples: must be in [1, 10000000], got 0" in err
 
 
 @pytest.mark.parametrize("text, fragment", [

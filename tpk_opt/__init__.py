@@ -10,7 +10,9 @@ calibrate           fit A_max and L to series-1 data -> CalibrationResult
 series1             the unregulated series beside the seed's Table 1
 optimize            series 2 at one depth: the NLP -> ValveSetting
 build_table         the valve-angle lookup table -> Table
-read_table, check_table   read a table file; re-simulate it -> CheckReport
+read_table, check_table   read a table file; verify it by re-simulation -> CheckReport
+table_launcher      the configuration a table says it was built with (opt-in trust)
+Status              the status vocabulary of settings and table rows
 valve_of, motor_of  the configured ball valve and stepper motor
 montecarlo          launches drawn from the [tolerances] box -> MonteCarloResult
 depth_to_pressure_bar, pressure_to_depth_m   hydrostatics
@@ -26,9 +28,11 @@ from .sensitivity import figure_sensitivities
 from .series import series1, series1_launches
 from .simulate import LaunchResult, simulate
 from .optimize import ValveSetting, optimize
-from .table import Table, build_table
-from .check import CheckReport, check_table, table_launcher
-from .validate import read_table
+from .status import Status
+from .tablefile import Table, read_table
+from .table import build_table
+from .check import CheckReport, check_table
+from .check_config import table_launcher
 from .montecarlo import MonteCarloResult, montecarlo
 from .valve import motor_of, valve_of
 
@@ -38,5 +42,5 @@ __all__ = [
     "optimize", "ValveSetting", "build_table", "Table", "read_table", "check_table", "table_launcher",
     "CheckReport", "valve_of", "motor_of", "montecarlo", "MonteCarloResult",
     "depth_to_pressure_bar", "pressure_to_depth_m",
-    "TpkError", "ConfigError", "InputError", "SolverError", "TableError",
+    "Status", "TpkError", "ConfigError", "InputError", "SolverError", "TableError",
 ]

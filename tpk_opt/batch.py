@@ -9,7 +9,8 @@ grid and Hermite point, ``0 < a <= 1``), gives the NLP's global optimum
 (a feasible point with the least possible objective). Rows that fail the check,
 or whose Newton iteration does not converge, are solved by IPOPT, warm-started
 from the nearest solved row. All evaluations are one mapped CasADi call for
-all rows (compiled when cached, see :mod:`tpk_opt.cache`).
+all rows (compiled C when :func:`compile_batch_functions` has put them in the
+on-disk cache, see :mod:`tpk_opt.cache`).
 """
 import functools
 
@@ -17,7 +18,8 @@ import casadi as ca
 import numpy as np
 
 from . import cache
-from .discretisation import T_REF_S, TAU, FastFigures, hermite_midpoints, hermite_peak, shooting_graph
+from .discretisation import (STRUCTURAL, T_REF_S, TAU, FastFigures, hermite_midpoints, hermite_peak, shooting_graph,
+                             structural_launcher)
 from .environment import PA_PER_BAR, STANDARD_GRAVITY
 
 NEWTON_TOL = 1e-11
@@ -27,18 +29,24 @@ NEWTON_MAX_ITER = 25
 class BatchShooter:
     """Mapped evaluations of the RK4 shooting for many rows (one per geometry)."""
 
-    def __init__(self, structural, compiled=None):
+    def __init__(self, structural, use_cache=True):
         self.structural = structural
+        w, par, states, n, ndot = shooting_graph(structural)
+        end = ca.vertcat(states[4, -1], states[5, -1])
+        self.shoot = ca.Function("tpk_shoot", [w, par], [states, n, ndot])
+        self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
+        # the exit alone, with dx(T)/dT: cheaper than the full Jacobian
+        self.exit = ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[4, -1], w, ca.DM([0.0, 1.0]))])
+        compiled = cache.load(self.functions) if use_cache else None
+        #: True when the functions run as compiled C from the on-disk cache.
+        self.compiled = compiled is not None
         if compiled is not None:
-            self.shoot, self.newton, self.exit = (ca.external(name, compiled["shoot"])
-                                                  for name in ("tpk_shoot", "tpk_newton", "tpk_exit"))
-        else:
-            w, par, states, n, ndot = shooting_graph(structural)
-            end = ca.vertcat(states[4, -1], states[5, -1])
-            self.shoot = ca.Function("tpk_shoot", [w, par], [states, n, ndot])
-            self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
-            # the exit alone, with dx(T)/dT: cheaper than the full Jacobian
-            self.exit = ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[4, -1], w, ca.DM([0.0, 1.0]))])
+            self.shoot, self.newton, self.exit = compiled
+
+    @property
+    def functions(self):
+        """The batch functions (what the compiled cache stores), in a fixed order."""
+        return [self.shoot, self.newton, self.exit]
 
     @functools.lru_cache(maxsize=32)
     def _mapped(self, which, count):
@@ -124,9 +132,39 @@ class BatchShooter:
 
 @functools.lru_cache(maxsize=8)
 def batch_shooter(structural):
-    """The (cached) BatchShooter of a geometry: compiled if the on-disk cache has it,
-    else CasADi's virtual machine (and the cache is compiled in the background)."""
-    compiled = cache.load(structural)
-    if compiled is None and cache.enabled():
-        cache.compile_in_background(structural)
-    return BatchShooter(structural, compiled)
+    """The (memoised) BatchShooter of a geometry: compiled C if the on-disk cache
+    holds a verified entry for its functions, else CasADi's virtual machine."""
+    return BatchShooter(structural)
+
+
+def compile_batch_functions(launcher, progress=None):
+    """Compile a launcher geometry's batch functions into the on-disk cache (synchronously).
+
+    Parameters
+    ----------
+    launcher : Launcher
+        Only its geometry matters (:func:`~tpk_opt.discretisation.structural_launcher`).
+    progress : callable, optional
+        Called with a line of text per stage.
+
+    Returns
+    -------
+    pathlib.Path
+        The cache entry.
+
+    Raises
+    ------
+    tpk_opt.cache.CacheError
+        No compiler, cache disabled or unwritable, compile failure.
+    """
+    structural = structural_launcher(launcher)
+    shooter = BatchShooter(structural, use_cache=False)
+    geometry = {k: getattr(structural, k) for k in STRUCTURAL}
+    entry = cache.build(shooter.functions, geometry=geometry, progress=progress)
+    batch_shooter.cache_clear()
+    return entry
+
+
+def runs_compiled(launcher):
+    """True when the launcher geometry's batch functions run as compiled C."""
+    return batch_shooter(structural_launcher(launcher)).compiled

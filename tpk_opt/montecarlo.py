@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .robust import TOLERANCED
+from .tolerances import TOLERANCED
 from .simulate import simulate
 from .valve import motor_of, valve_of
 

@@ -32,15 +32,17 @@ from .batch import batch_shooter
 from .discretisation import (N_INTERVALS, T_REF_S, TAU, hermite_midpoints, nlp_parameters, shooting_graph,
                              structural_launcher)
 from .errors import SolverError
+from .scan import best_safe_opening
+from .status import SPEED_TOLERANCE_MPS, Status
 from .simulate import simulate, validate_operating_point
 
 #: Smallest opening the NLP may choose, as a fraction of A_max [-].
 MIN_OPENING = 1e-4
-#: A row meets the target when the exit speed is within this [m/s].
-SPEED_TOLERANCE_MPS = 0.01
 #: The launch time may move within this factor of its guess per solve.
 TIME_WINDOW = 2.0
 _IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: Methods whose settings are solutions (not failures).
+_SOLVED_BY = ("newton", "scan")
 #: Extra options of the warm-started solver (primal and dual start from a neighbouring row).
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
                 "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.mu_init": 1e-7, "ipopt.mu_strategy": "monotone"}
@@ -91,7 +93,7 @@ class ValveSetting:
 
     @property
     def success(self):
-        return self.method == "newton" or self.ipopt_status in _IPOPT_OK
+        return self.method in _SOLVED_BY or (self.method == "ipopt" and self.ipopt_status in _IPOPT_OK)
 
 
 class SettingSolver:
@@ -176,27 +178,27 @@ def _classify(opening, v_end, n_peak, v_t, n_max):
     """``(status, message)`` of a converged NLP; ``(None, None)`` if no constraint explains a miss."""
     miss = v_end - v_t
     if abs(miss) <= SPEED_TOLERANCE_MPS:
-        return "ok", f"target {v_t} m/s met ({miss:+.4f} m/s), overload {n_peak:.3f} g <= {n_max} g"
+        return Status.OK, f"target {v_t} m/s met ({miss:+.4f} m/s), overload {n_peak:.3f} g <= {n_max} g"
     if n_peak >= n_max * (1 - 1e-6):
-        return "overload-limited", (f"the overload limit {n_max} g binds: {miss:+.3f} m/s from the target "
+        return Status.OVERLOAD_LIMITED, (f"the overload limit {n_max} g binds: {miss:+.3f} m/s from the target "
                                     f"at the largest safe area")
     if opening >= 1 - 1e-7:
-        return "valve-limited", f"fully open the valve gives {v_end:.3f} m/s ({miss:+.3f} m/s from the target)"
+        return Status.VALVE_LIMITED, f"fully open the valve gives {v_end:.3f} m/s ({miss:+.3f} m/s from the target)"
     if opening <= MIN_OPENING * (1 + 1e-6):
-        return "closure-limited", f"even the smallest opening gives {v_end:.3f} m/s ({miss:+.3f} m/s)"
+        return Status.CLOSURE_LIMITED, f"even the smallest opening gives {v_end:.3f} m/s ({miss:+.3f} m/s)"
     return None, None
 
 
 def _no_exit(launcher, pressure_bar, v_t, n_max, full_open):
     return ValveSetting(
-        pressure_bar=float(pressure_bar), status="no-exit", ipopt_status="not-run", iterations=0,
+        pressure_bar=float(pressure_bar), status=Status.NO_EXIT, ipopt_status="not-run", iterations=0,
         message=f"even fully open {full_open.message}: no setting exists",
         optimal_area_mm2=launcher.valve_area_max_mm2, nlp_exit_speed_mps=None, nlp_peak_overload_g=None,
         nlp_exit_time_s=None, target_speed_mps=v_t, max_overload_g=n_max, launch=full_open)
 
 
 def optimize(launcher, pressure_bar, target_speed_mps=None, max_overload_g=None, warm_start=None,
-             resimulate=True, **physics):
+             resimulate=True, fallback=True, **physics):
     """The valve area that gives the target exit speed under the overload limit.
 
     Parameters
@@ -210,6 +212,11 @@ def optimize(launcher, pressure_bar, target_speed_mps=None, max_overload_g=None,
         ``ValveSetting.warm_start`` of a neighbouring depth (primal and dual start).
     resimulate : bool
         Re-simulate the optimum adaptively (``ValveSetting.launch``).
+    fallback : bool
+        Where IPOPT fails or ends at a point no constraint explains, find the
+        best safe opening by a scan (:mod:`tpk_opt.scan`, ``method == "scan"``,
+        IPOPT's failure in ``ipopt_status`` and ``message``); a scan that fails
+        too gives status ``solver-failed``. With ``False`` raise instead.
     **physics
         Overrides of ``discharge_coefficient``, ``vehicle_mass_kg``,
         ``air_temperature_k``, ``cylinder_pressure_pa``, ``stroke_m`` (SI).
@@ -221,7 +228,7 @@ def optimize(launcher, pressure_bar, target_speed_mps=None, max_overload_g=None,
     Raises
     ------
     SolverError
-        IPOPT did not converge (its status in the message).
+        With ``fallback=False``: IPOPT did not converge (its status in the message).
     """
     validate_operating_point(launcher, pressure_bar, launcher.valve_area_max_mm2)
     solver = setting_solver(launcher)
@@ -232,13 +239,17 @@ def optimize(launcher, pressure_bar, target_speed_mps=None, max_overload_g=None,
     # minima at local maxima of v below the target. A solution no constraint
     # explains is one of those: solve again from the fully open valve.
     starts = ([warm_start] if warm_start is not None else []) + [{"w": (1.0, None)}]
-    status = None
+    status, failure = None, None
     for start in starts:
         opening, tau = start["w"]
         tau = _time_guess(solver, par, opening, tau)
         if tau is None:
             continue
-        w, ipopt_status, iters = _solve_windowed(solver, par, [opening, tau], pressure_bar, start.get("duals"))
+        try:
+            w, ipopt_status, iters = _solve_windowed(solver, par, [opening, tau], pressure_bar, start.get("duals"))
+        except SolverError as exc:
+            failure = str(exc)
+            continue
         w[0] = min(w[0], 1.0)  # IPOPT relaxes bounds by 1e-8
         states, overload = solver.trajectory(w, par)
         v_end, n_peak = float(states[5, -1]), float(np.max(overload))
@@ -246,11 +257,10 @@ def optimize(launcher, pressure_bar, target_speed_mps=None, max_overload_g=None,
         if status is not None:
             break
     if status is None:
-        full_open = simulate(launcher, pressure_bar)
-        if not full_open.success:
-            return _no_exit(launcher, pressure_bar, v_t, n_max, full_open)
-        raise SolverError(f"IPOPT found no setting at P_out = {pressure_bar} bar that a constraint explains "
-                          "(a local maximum of the exit speed), from every start")
+        failure = failure or "IPOPT ended at a local maximum of the exit speed that no constraint explains"
+        if not fallback:
+            raise SolverError(f"{failure} (P_out = {pressure_bar} bar)")
+        return _scanned(launcher, solver, par, pressure_bar, failure, resimulate)
     area = float(w[0] * launcher.valve_area_max_mm2)
     return ValveSetting(
         pressure_bar=float(pressure_bar), status=status, message=message, ipopt_status=ipopt_status,
@@ -258,6 +268,38 @@ def optimize(launcher, pressure_bar, target_speed_mps=None, max_overload_g=None,
         nlp_exit_time_s=float(w[1] * T_REF_S), target_speed_mps=v_t, max_overload_g=n_max,
         launch=simulate(launcher, pressure_bar, area) if resimulate else None,
         warm_start={"w": (float(w[0]), float(w[1])), "duals": solver.last_duals})
+
+
+def _scanned(launcher, solver, par, pressure_bar, failure, resimulate):
+    """The setting by :func:`tpk_opt.scan.best_safe_opening` after IPOPT could not settle it."""
+    v_t, n_max = par[1], par[2]
+    try:
+        status, opening, fig = best_safe_opening(solver.shooter, par, MIN_OPENING)
+    except RuntimeError as exc:
+        return _failed(launcher, pressure_bar, v_t, n_max, f"{failure}; the scan failed too ({exc})")
+    if status is None:
+        full_open = simulate(launcher, pressure_bar)
+        if not full_open.success:
+            return _no_exit(launcher, pressure_bar, v_t, n_max, full_open)
+        return _failed(launcher, pressure_bar, v_t, n_max, f"{failure}; no scanned opening exits on the "
+                       "discretisation, though the adaptive simulation of the open valve does")
+    area = float(opening * launcher.valve_area_max_mm2)
+    message = (f"{status.value}: {fig.exit_speed_mps:.3f} m/s ({fig.exit_speed_mps - v_t:+.3f} m/s from the "
+               f"target), {fig.peak_overload_g:.3f} g, found by a scan of the openings ({failure})")
+    return ValveSetting(
+        pressure_bar=float(pressure_bar), status=status, message=message, ipopt_status=failure.split(":")[0],
+        iterations=0, optimal_area_mm2=area, nlp_exit_speed_mps=fig.exit_speed_mps,
+        nlp_peak_overload_g=fig.peak_overload_g, nlp_exit_time_s=fig.exit_time_s, target_speed_mps=v_t,
+        max_overload_g=n_max, launch=simulate(launcher, pressure_bar, area) if resimulate else None,
+        warm_start=None, method="scan")
+
+
+def _failed(launcher, pressure_bar, v_t, n_max, message):
+    return ValveSetting(
+        pressure_bar=float(pressure_bar), status=Status.SOLVER_FAILED, ipopt_status="failed", iterations=0,
+        message=message, optimal_area_mm2=launcher.valve_area_max_mm2, nlp_exit_speed_mps=None,
+        nlp_peak_overload_g=None, nlp_exit_time_s=None, target_speed_mps=v_t, max_overload_g=n_max,
+        launch=None, method="failed")
 
 
 __all__ = ["optimize", "ValveSetting", "SettingSolver", "setting_solver", "N_INTERVALS", "SPEED_TOLERANCE_MPS"]

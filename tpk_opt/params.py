@@ -219,6 +219,11 @@ class Launcher:
 
     # ------------------------------------------------------------------ derived SI
     @property
+    def sea(self):
+        """``(water_density_kg_m3, surface_pressure_bar)``: the arguments of the hydrostatics."""
+        return (self.water_density_kg_m3, self.surface_pressure_bar)
+
+    @property
     def piston_area_m2(self):
         """Piston (caliber) area F_p = pi d^2 / 4 [m^2]."""
         return math.pi * self.caliber_m ** 2 / 4.0

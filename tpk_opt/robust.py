@@ -16,34 +16,13 @@ steps + tol), which gives ``worst_overload_g``, ``speed_min_mps``,
 ``speed_max_mps``. ``tpk-opt check --robust`` re-simulates the same points
 adaptively.
 """
-import itertools
-
-from .optimize import SPEED_TOLERANCE_MPS
 from .rows import evaluate, setting_row
-from .sensitivity import USER_PARAMETERS
+from .status import SPEED_TOLERANCE_MPS, Status
+from .tolerances import corners, step_range
 from .valve import motor_of, valve_of
 
-#: Toleranced parameters: (config field, SI physics name, factor to SI).
-TOLERANCED = tuple((name, *USER_PARAMETERS[name]) for name in
-                   ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient"))
-#: Extra columns of a robust table.
-ROBUST_COLUMNS = ("worst_overload_g", "speed_min_mps", "speed_max_mps")
-
-
-def corners(launcher, air_temperature_k=None):
-    """The 16 corners of the tolerance box as physics overrides (SI names).
-
-    ``air_temperature_k`` sets the nominal temperature (2-D tables).
-    """
-    nominal = {"air_temperature_k": launcher.air_temperature_k if air_temperature_k is None else air_temperature_k}
-    out = []
-    for signs in itertools.product((-1.0, 1.0), repeat=len(TOLERANCED)):
-        corner = {}
-        for sign, (field, si, factor) in zip(signs, TOLERANCED):
-            centre = nominal.get(field, getattr(launcher, field))
-            corner[si] = (centre + sign * getattr(launcher, "tolerance_" + field)) * factor
-        out.append(corner)
-    return out
+#: Rows a robust table leaves as they are (nothing to make robust).
+_NOT_ROBUST = (Status.NO_EXIT, Status.SOLVER_FAILED)
 
 
 def _worst(launcher, settings, steps, temperatures):
@@ -68,7 +47,7 @@ def robust_rows(launcher, settings, rows, temperatures=None):
     tol = launcher.tolerance_motor_steps
     top = motor.max_steps(valve.closing_angle_deg) - 1 - tol
     temperatures = temperatures or [launcher.air_temperature_k] * len(rows)
-    live = [i for i, r in enumerate(rows) if r["status"] != "no-exit"]
+    live = [i for i, r in enumerate(rows) if r["status"] not in _NOT_ROBUST]
     n_max = {i: settings[i].max_overload_g for i in live}
     steps = {i: min(rows[i]["motor_steps"], top) for i in live}
     value = dict(zip(live, _worst(launcher, [settings[i] for i in live], [max(steps[i] - tol, 0) for i in live],
@@ -103,26 +82,45 @@ def robust_rows(launcher, settings, rows, temperatures=None):
     return [_verified(launcher, settings[i], rows[i], steps.get(i), tol, temperatures[i]) for i in range(len(rows))]
 
 
+def robust_figures(launcher, setting, steps, temperature=None):
+    """A setting's figures at whole ``steps`` over the tolerance box, in one batch.
+
+    Returns
+    -------
+    nominal : FastFigures or None
+        At the nominal launcher (``temperature`` for a 2-D table's row).
+    worst_overload_g : float
+        Largest peak overload over the 16 corners x the step counts the motor
+        may end up at (``inf`` where a corner does not exit).
+    speed_min_mps, speed_max_mps : float or None
+        Range of the exit speed over those points.
+    """
+    tol = launcher.tolerance_motor_steps
+    top = motor_of(launcher).max_steps(valve_of(launcher).closing_angle_deg)
+    box = corners(launcher, temperature)
+    combos = [(k, c) for k in step_range(steps, tol, top) for c in box]
+    nominal_physics = {} if temperature is None else {"air_temperature_k": temperature}
+    figs = evaluate(launcher, [setting] * (len(combos) + 1), [k for k, _ in combos] + [steps],
+                    [c for _, c in combos] + [nominal_physics])
+    speeds = [f.exit_speed_mps for f in figs[:-1] if f is not None]
+    worst = max(float("inf") if f is None else f.peak_overload_g for f in figs[:-1])
+    return (figs[-1], worst, min(speeds) if len(speeds) == len(combos) else None,
+            max(speeds) if speeds else None)
+
+
 def _verified(launcher, setting, row, steps, tol, temperature):
     out = dict(row)
-    if row["status"] == "no-exit" or steps is None:
+    if row["status"] in _NOT_ROBUST or steps is None:
         out.update(worst_overload_g=None, speed_min_mps=None, speed_max_mps=None)
-        if steps is None and row["status"] != "no-exit":
-            out["status"] = "robust-infeasible"
+        if steps is None and row["status"] not in _NOT_ROBUST:
+            out["status"] = Status.ROBUST_INFEASIBLE
         return out
     valve, motor = valve_of(launcher), motor_of(launcher)
-    box = corners(launcher, temperature)
-    combos = [(k, c) for k in sorted({max(steps - tol, 0), steps, steps + tol}) for c in box]
-    figs = evaluate(launcher, [setting] * (len(combos) + 1), [k for k, _ in combos] + [steps],
-                    [c for _, c in combos] + [{"air_temperature_k": temperature}])
-    nominal = figs[-1]
-    speeds = [f.exit_speed_mps for f in figs[:-1] if f is not None]
+    nominal, worst, v_min, v_max = robust_figures(launcher, setting, steps, temperature)
     angle = float(motor.angle_deg(steps))
     out.update(setting_row(setting, steps, float(valve.area_mm2(angle)), angle, nominal, row["status"]))
-    out.update(worst_overload_g=max(float("inf") if f is None else f.peak_overload_g for f in figs[:-1]),
-               speed_min_mps=min(speeds) if len(speeds) == len(combos) else None,
-               speed_max_mps=max(speeds) if speeds else None)
+    out.update(worst_overload_g=worst, speed_min_mps=v_min, speed_max_mps=v_max)
     if steps != row["motor_steps"] and (
-            row["status"] != "ok" or abs(nominal.exit_speed_mps - setting.target_speed_mps) > SPEED_TOLERANCE_MPS):
-        out["status"] = "robust-limited"  # closing for the corners cost speed
+            row["status"] != Status.OK or abs(nominal.exit_speed_mps - setting.target_speed_mps) > SPEED_TOLERANCE_MPS):
+        out["status"] = Status.ROBUST_LIMITED  # closing for the corners cost speed
     return out

@@ -11,18 +11,23 @@ import numpy as np
 
 from .batch import batch_shooter
 from .discretisation import T_REF_S, nlp_parameters, structural_launcher
-from .errors import SolverError
-from .optimize import SPEED_TOLERANCE_MPS, ValveSetting, optimize
+from .optimize import ValveSetting, optimize
+from .status import SPEED_TOLERANCE_MPS, Status
 from .valve import motor_of, valve_of
 
 
 def setting_row(setting, steps, area, angle, fig, status):
-    """A table row (COLUMNS without ``depth_m``) of a setting at ``steps`` with figures ``fig``."""
+    """A table row (COLUMNS without ``depth_m``) of a setting at ``steps`` with figures ``fig``.
+
+    Without figures (no exit on the discretisation) the peaks are those of the
+    setting's adaptive launch if it has one, else ``None``.
+    """
     none = fig is None
+    launch = setting.launch
     return {"pressure_bar": setting.pressure_bar, "area_mm2": area, "angle_deg": angle, "motor_steps": int(steps),
             "exit_speed_mps": None if none else fig.exit_speed_mps,
-            "peak_overload_g": setting.launch.peak_overload_g if none else fig.peak_overload_g,
-            "peak_pressure_bar": setting.launch.peak_pressure_bar if none else fig.peak_pressure_bar,
+            "peak_overload_g": (launch.peak_overload_g if launch else None) if none else fig.peak_overload_g,
+            "peak_pressure_bar": (launch.peak_pressure_bar if launch else None) if none else fig.peak_pressure_bar,
             "exit_time_s": None if none else fig.exit_time_s, "status": status,
             "optimal_area_mm2": setting.optimal_area_mm2}
 
@@ -33,8 +38,12 @@ def quantise(launcher, settings):
     For each setting the two neighbouring step counts are evaluated (all rows in
     one batch, :class:`tpk_opt.batch.BatchShooter`: exact exit, Hermite peak);
     the one that keeps the overload under the limit with the exit speed closest
-    to the target wins; if neither does, the valve is closed step by step until
-    it does. Returns one row dict (COLUMNS without ``depth_m``) per setting.
+    to the target wins; if neither does, the first more closed step count that
+    does (all of them evaluated in one batch), else the most closed step that
+    still opens (``closure-limited``). A ``closure-limited`` setting is at that
+    most closed step; a ``no-exit`` one fully open; a ``solver-failed`` one at
+    the most closed step with no figures. Returns one row dict (COLUMNS
+    without ``depth_m``) per setting.
     """
     single = not isinstance(settings, (list, tuple))
     settings = [settings] if single else list(settings)
@@ -43,9 +52,11 @@ def quantise(launcher, settings):
     cand, owner = [], []
     s_stars = np.atleast_1d(motor.steps(valve.angle_deg(np.array([s.optimal_area_mm2 for s in settings]))))
     for i, (s, s_star) in enumerate(zip(settings, s_stars)):
-        if s.status == "no-exit":
+        if s.status in (Status.NO_EXIT, Status.SOLVER_FAILED):
             continue
-        for steps in sorted({min(max(int(math.floor(s_star)), 0), top), min(max(int(math.ceil(s_star)), 0), top)}):
+        options = {top} if s.status == Status.CLOSURE_LIMITED else {
+            min(max(int(math.floor(s_star)), 0), top), min(max(int(math.ceil(s_star)), 0), top)}
+        for steps in sorted(options):
             cand.append(steps)
             owner.append(i)
     figs = evaluate(launcher, [settings[i] for i in owner], cand)
@@ -58,13 +69,21 @@ def quantise(launcher, settings):
                 best[i] = (miss, steps, fig)
     rows = []
     for i, s in enumerate(settings):
-        if s.status == "no-exit":
-            rows.append(setting_row(s, 0, launcher.valve_area_max_mm2, 0.0, None, "no-exit"))
+        if s.status == Status.NO_EXIT:
+            rows.append(setting_row(s, 0, launcher.valve_area_max_mm2, 0.0, None, Status.NO_EXIT))
             continue
+        if s.status == Status.SOLVER_FAILED:
+            angle = float(motor.angle_deg(top))
+            rows.append(setting_row(s, top, float(valve.area_mm2(angle)), angle, None, Status.SOLVER_FAILED))
+            continue
+        status = s.status
         if i not in best:
             best[i] = _close_until_safe(launcher, s, max(c for o, c in zip(owner, cand) if o == i), top)
+            if best[i][1] == top and best[i][2] is not None and best[i][2].peak_overload_g > s.max_overload_g:
+                status = Status.CLOSURE_LIMITED
         miss, steps, fig = best[i]
-        status = "quantisation-limited" if s.status == "ok" and miss > SPEED_TOLERANCE_MPS else s.status
+        if status == Status.OK and miss > SPEED_TOLERANCE_MPS:
+            status = Status.QUANTISATION_LIMITED
         angle = float(motor.angle_deg(steps))
         rows.append(setting_row(s, steps, float(valve.area_mm2(angle)), angle, fig, status))
     return rows[0] if single else rows
@@ -96,12 +115,14 @@ def evaluate(launcher, settings, steps, physics=None):
 
 
 def _close_until_safe(launcher, setting, steps, top):
-    for k in range(steps + 1, top + 1):
-        fig = evaluate(launcher, [setting], [k])[0]
+    """``(miss, steps, figures)`` of the first safe step count above ``steps``, else of ``top``."""
+    more = list(range(steps + 1, top + 1)) or [top]
+    figs = evaluate(launcher, [setting] * len(more), more)
+    for k, fig in zip(more, figs):
         if fig is not None and fig.peak_overload_g <= setting.max_overload_g:
             return abs(fig.exit_speed_mps - setting.target_speed_mps), k, fig
-    raise SolverError(f"at {setting.pressure_bar} bar no whole-step setting keeps the overload "
-                      f"under {setting.max_overload_g} g")
+    fig = figs[-1]
+    return (math.inf if fig is None else abs(fig.exit_speed_mps - setting.target_speed_mps)), more[-1], fig
 
 
 def solve_rows(launcher, pressures_bar, progress=None):
@@ -172,7 +193,7 @@ class _RowBatch:
         # dv/da along x(T) = L: dv/da - (dv/dT)(dx/da)/(dx/dT)
         dv_da = jac[1, 0] - jac[1, 1] * jac[0, 0] / jac[0, 1]
         for j in np.nonzero(safe1 & (end[1] < par[1]) & (dv_da > 0))[0]:
-            settings[rows[j]] = self._setting(rows[j], 1.0, tau1[j], n1[:, j].max(), "valve-limited", end[1, j])
+            settings[rows[j]] = self._setting(rows[j], 1.0, tau1[j], n1[:, j].max(), Status.VALVE_LIMITED, end[1, j])
         todo = [j for j in range(len(rows)) if settings[rows[j]] is None and exits[j]]
         self.from_guess([rows[j] for j in todo], ones[todo], tau1[todo], settings)
 
@@ -186,7 +207,7 @@ class _RowBatch:
         feasible = (conv & (a > 0) & (a <= 1.0) & (n_all.max(axis=0) <= par[2])
                     & (states[5, 1:, :].min(axis=0) >= 0))
         for j in np.nonzero(feasible)[0]:
-            settings[rows[j]] = self._setting(rows[j], a[j], tau[j], n_all[:, j].max(), "ok", par[1, j])
+            settings[rows[j]] = self._setting(rows[j], a[j], tau[j], n_all[:, j].max(), Status.OK, par[1, j])
 
     def _setting(self, i, opening, tau, n_peak, status, speed):
         return _newton_setting(self.launcher, float(self.pressures[i]), opening, tau, n_peak, self.par[:, i],
@@ -194,7 +215,7 @@ class _RowBatch:
 
 
 def _newton_setting(launcher, pressure, opening, tau, n_peak, par, status, speed):
-    if status == "ok":
+    if status == Status.OK:
         message = f"target {par[1]} m/s met, overload {n_peak:.3f} g <= {par[2]} g"
     else:
         message = f"fully open the valve gives {speed:.3f} m/s ({speed - par[1]:+.3f} m/s from the target)"

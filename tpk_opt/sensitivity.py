@@ -16,20 +16,10 @@ import functools
 import casadi as ca
 import numpy as np
 
-from .dynamics import PARAMETERS, launch_model, parameter_vector
+from .dynamics import PARAMETERS, USER_PARAMETERS, launch_model, parameter_vector
 from .environment import PA_PER_BAR
 from .simulate import _integrators, simulate
 
-#: User-facing parameters and their factor to the SI entry of ``PARAMETERS``.
-USER_PARAMETERS = {
-    "pressure_bar": ("pressure_out_pa", PA_PER_BAR),
-    "area_mm2": ("area_m2", 1e-6),
-    "discharge_coefficient": ("discharge_coefficient", 1.0),
-    "vehicle_mass_kg": ("vehicle_mass_kg", 1.0),
-    "air_temperature_k": ("air_temperature_k", 1.0),
-    "cylinder_pressure_bar": ("cylinder_pressure_pa", PA_PER_BAR),
-    "stroke_m": (None, 1.0),
-}
 
 
 @functools.lru_cache(maxsize=16)

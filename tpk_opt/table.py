@@ -1,167 +1,108 @@
 """The valve-angle lookup table: depth -> area -> ball-valve angle -> motor steps.
 
 Every row is the series-2 NLP's solution (:mod:`tpk_opt.optimize`; all rows
-together, :func:`solve_rows`), then quantised to whole motor steps and
-evaluated again at the rounded setting (exact exit and Hermite peak of the
-discretisation, within 1e-4 m/s and 1e-3 g of the adaptive simulation near
-the target, see tests): the row's ``area_mm2``, ``exit_speed_mps``,
+together, :func:`~tpk_opt.rows.solve_rows`), then quantised to whole motor
+steps and evaluated again at the rounded setting (exact exit and Hermite peak
+of the discretisation, within 1e-4 m/s and 1e-3 g of the adaptive simulation
+near the target, see tests): the row's ``area_mm2``, ``exit_speed_mps``,
 ``peak_overload_g``, ``peak_pressure_bar`` and ``exit_time_s`` are those of
-the setting the motor can really apply. ``tpk-opt check`` re-simulates them
-adaptively. Rounding goes to whichever neighbouring step meets the overload
-limit with the exit speed closest to the target (more steps close the valve,
-so the safe side is up); ``optimal_area_mm2`` keeps the continuous optimum.
-"""
-import io
-import json
-import math
-import os
-from dataclasses import dataclass
-from pathlib import Path
+the setting the motor can really apply. Rounding goes to whichever
+neighbouring step meets the overload limit with the exit speed closest to the
+target (more steps close the valve, so the safe side is up);
+``optimal_area_mm2`` keeps the continuous optimum.
 
-import casadi
+Unless ``refine=False``, rows are inserted where the carrier's interpolation
+between two rows would miss (:mod:`tpk_opt.refine`); ``meta.grid`` records
+the requested and the inserted depths. A row the optimiser cannot settle is
+written with an honest status, never dropped, and never aborts the table.
+"""
+import math
+
 import numpy as np
 
-from . import __version__
+from .discretisation import N_INTERVALS
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
-from .errors import InputError
-from .optimize import N_INTERVALS, SPEED_TOLERANCE_MPS
-from .robust import ROBUST_COLUMNS, robust_rows
-from .rows import quantise, solve_rows
-from .valve import motor_of, valve_of
+from .errors import ConfigError, InputError
+from .refine import refine as refine_columns
+from .refine import solve_columns
+from .status import Status
+from .tablefile import ALL_COLUMNS, Table, table_meta
 
-#: Columns of a table, in order (units in the names).
-COLUMNS = ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps", "exit_speed_mps",
-           "peak_overload_g", "peak_pressure_bar", "exit_time_s", "status", "optimal_area_mm2")
-#: Every column a table may have, in the order written (2-D and robust tables add some).
-ALL_COLUMNS = COLUMNS[:2] + ("air_temperature_k",) + COLUMNS[2:] + ROBUST_COLUMNS
-#: How the carrier is assumed to set the valve between two rows.
-INTERPOLATION = "motor_steps interpolated linearly in depth between neighbouring rows, rounded to whole steps"
-
-
-@dataclass
-class Table:
-    """A lookup table: ``meta`` (everything to reproduce it) and ``rows`` (dicts of COLUMNS)."""
-
-    meta: dict
-    rows: list
-
-    @property
-    def columns(self):
-        """The columns present, in the standard order."""
-        present = set(self.rows[0]) if self.rows else set(COLUMNS)
-        return [c for c in ALL_COLUMNS if c in present]
-
-    def to_json(self):
-        return json.dumps({"meta": self.meta, "rows": self.rows}, indent=2, allow_nan=False) + "\n"
-
-    def to_csv(self):
-        out = io.StringIO()
-        lim = self.meta["limits"]
-        mot = self.meta["motor"]
-        out.write(f"# tpk_opt valve-angle lookup table (tpk_opt {self.meta['tool_version']}, "
-                  f"CasADi {self.meta['casadi_version']})\n")
-        out.write(f"# target {lim['target_speed_mps']} m/s within {lim['speed_tolerance_mps']} m/s, "
-                  f"overload limit {lim['max_overload_g']} g; motor {mot['deg_per_step']} deg/step, "
-                  f"steps 0 (open) ... {mot['max_steps']} (closed)\n")
-        out.write(f"# between rows: {self.meta['interpolation']}\n")
-        out.write("# meta: " + json.dumps(self.meta, separators=(",", ":")) + "\n")
-        out.write(",".join(self.columns) + "\n")
-        for row in self.rows:
-            out.write(",".join(_cell(row[c]) for c in self.columns) + "\n")
-        return out.getvalue()
-
-    def write(self, path, fmt=None):
-        """Write atomically (a temporary file renamed into place) as csv or json."""
-        import tempfile
-
-        path = Path(path)
-        fmt = fmt or ("json" if path.suffix.lower() == ".json" else "csv")
-        text = self.to_json() if fmt == "json" else self.to_csv()
-        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+#: How the rows were found (recorded in ``meta.method``).
+METHOD = (f"NLP on RK4 single shooting ({N_INTERVALS} intervals): IPOPT, or Newton at its zero-residual optimum, "
+          "or a scan of the openings where IPOPT cannot settle a row; rows evaluated at the rounded motor steps "
+          "(exact exit, Hermite peak)")
+#: Rows at most in one table.
+MAX_ROWS = 100000
 
 
-def _cell(value):
-    if isinstance(value, str):
-        return value
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    return "" if value is None else f"{value:.10g}"
-
-
-def parse_range(text, flag):
-    """``"LO:HI:STEP"`` -> inclusive array; :class:`InputError` naming ``flag``."""
+def parse_range(text, name):
+    """``"LO:HI:STEP"`` -> inclusive array; :class:`InputError` naming ``name``."""
     try:
-        lo, hi, step = (float(v) for v in text.split(":"))
+        lo, hi, step = (float(v) for v in str(text).split(":"))
     except ValueError:
-        raise InputError(f"{flag} {text!r}: expected LO:HI:STEP, three numbers") from None
+        raise InputError(f"{name} {text!r}: expected LO:HI:STEP, three numbers") from None
     if not all(math.isfinite(v) for v in (lo, hi, step)) or step <= 0 or hi < lo:
-        raise InputError(f"{flag} {text!r}: need finite LO <= HI and STEP > 0")
+        raise InputError(f"{name} {text!r}: need finite LO <= HI and STEP > 0")
     count = (hi - lo) / step
     n = int(round(count)) + 1 if abs(count - round(count)) < 1e-9 else int(math.floor(count)) + 1
-    if n > 100000:
-        raise InputError(f"{flag} {text!r}: {n} rows is too many (at most 100000)")
+    if n > MAX_ROWS:
+        raise InputError(f"{name} {text!r}: {n} rows is too many (at most {MAX_ROWS})")
     return np.round(lo + step * np.arange(n), 12)
 
 
 def operating_points(launcher, pressures_bar=None, depths_m=None):
-    """``(depths_m, pressures_bar)`` arrays in depth order from either grid."""
-    sea = (launcher.water_density_kg_m3, launcher.surface_pressure_bar)
+    """``(depths_m, pressures_bar)`` arrays in depth order from either grid.
+
+    Raises
+    ------
+    InputError
+        A negative depth, a pressure below the surface pressure or at/above
+        the cylinder charge, a repeated point (names ``depths_m`` or ``pressures_bar``).
+    """
     if depths_m is not None:
-        depths = np.asarray(depths_m, float)
-        if np.any(depths < 0):
-            raise InputError(f"--depths: depths must be >= 0, got {depths.min()}")
-        pressures = depth_to_pressure_bar(depths, *sea)
+        name = "depths_m"
+        depths = np.atleast_1d(np.asarray(depths_m, float))
+        if np.any(~np.isfinite(depths)) or np.any(depths < 0):
+            raise InputError(f"depths_m: depths must be finite and >= 0, got {depths.min()}")
+        pressures = np.atleast_1d(depth_to_pressure_bar(depths, *launcher.sea))
     else:
-        pressures = np.asarray([2.0 + i for i in range(10)] if pressures_bar is None else pressures_bar, float)
-        depths = pressure_to_depth_m(pressures, *sea)
-    depths, pressures = np.atleast_1d(depths), np.atleast_1d(pressures)
-    flag = "--depths" if depths_m is not None else "--pressures"
-    if np.any(pressures <= 0) or np.any(pressures >= launcher.cylinder_pressure_bar):
-        bad = pressures[(pressures <= 0) | (pressures >= launcher.cylinder_pressure_bar)][0]
-        raise InputError(f"{flag}: outboard pressure {bad:.6g} bar is outside (0, "
-                         f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar})")
+        name = "pressures_bar"
+        pressures = np.atleast_1d(np.asarray([2.0 + i for i in range(10)] if pressures_bar is None else pressures_bar,
+                                             float))
+        if np.any(~np.isfinite(pressures)) or np.any(pressures < launcher.surface_pressure_bar):
+            bad = pressures[~np.isfinite(pressures) | (pressures < launcher.surface_pressure_bar)][0]
+            raise InputError(f"pressures_bar: {bad:.6g} bar is below the surface pressure "
+                             f"sea.surface_pressure_bar = {launcher.surface_pressure_bar} (a depth above the sea)")
+        depths = np.atleast_1d(pressure_to_depth_m(pressures, *launcher.sea))
+    if not len(depths):
+        raise InputError(f"{name}: no operating points")
+    if np.any(pressures >= launcher.cylinder_pressure_bar):
+        bad = pressures[pressures >= launcher.cylinder_pressure_bar][0]
+        raise InputError(f"{name}: outboard pressure {bad:.6g} bar is not below the cylinder charge "
+                         f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar}")
     order = np.argsort(depths, kind="stable")
-    return depths[order], pressures[order]
-
-
-def table_meta(launcher, grid=None):
-    """The metadata block of a table built with ``launcher``."""
-    valve, motor = valve_of(launcher), motor_of(launcher)
-    return {
-        "tool": "tpk_opt", "tool_version": __version__, "casadi_version": casadi.__version__,
-        "config": launcher.to_dict(),
-        "limits": {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,
-                   "speed_tolerance_mps": SPEED_TOLERANCE_MPS},
-        "motor": {"deg_per_step": motor.deg_per_step, "max_steps": motor.max_steps(valve.closing_angle_deg)},
-        "grid": grid or {},
-        "interpolation": INTERPOLATION,
-        "method": f"NLP on RK4 single shooting ({N_INTERVALS} intervals): IPOPT, or Newton at its "
-                  "zero-residual optimum; rows evaluated at the rounded motor steps (exact exit, Hermite peak)",
-    }
+    depths, pressures = depths[order], pressures[order]
+    if np.any(np.diff(depths) <= 0):
+        raise InputError(f"{name}: repeated operating point at depth {depths[np.argmax(np.diff(depths) <= 0)]:.6g} m")
+    return depths, pressures
 
 
 def build_table(launcher, pressures_bar=None, depths_m=None, progress=None, grid=None, robust=False,
-                temperatures_k=None):
+                temperatures_k=None, refine=True):
     """Build the lookup table.
 
     Parameters
     ----------
     launcher : Launcher
     pressures_bar : sequence of float, optional
-        Outboard pressures [bar] (default 2, 3, ..., 11: the seed's series 2).
+        Outboard pressures [bar] (default 2, 3, ..., 11: the thesis's series 2).
     depths_m : sequence of float, optional
-        Depths [m] instead of pressures (DESIGN section 4 hydrostatics).
+        Depths [m] instead of pressures (hydrostatics of the ``[sea]`` settings).
     progress : callable, optional
-        Called with one line per row.
+        Called with a line of text per stage.
     grid : dict, optional
-        Description of the grid for the metadata.
+        Description of the requested grid for the metadata (e.g. ``{"depths_m": "10:98:1"}``).
     robust : bool
         Keep every corner of the ``[tolerances]`` box under the overload limit
         (:mod:`tpk_opt.robust`); adds ``worst_overload_g``, ``speed_min_mps``,
@@ -169,6 +110,8 @@ def build_table(launcher, pressures_bar=None, depths_m=None, progress=None, grid
     temperatures_k : sequence of float, optional
         Cylinder air temperatures [K]: a 2-D table with a row per depth and
         temperature (``air_temperature_k`` column), depth-major.
+    refine : bool
+        Insert rows where the carrier's interpolation would miss (:mod:`tpk_opt.refine`).
 
     Returns
     -------
@@ -176,40 +119,41 @@ def build_table(launcher, pressures_bar=None, depths_m=None, progress=None, grid
         Rows in depth order; rows the launcher cannot serve are flagged by
         their ``status``, never dropped.
     """
-    depths, pressures = operating_points(launcher, pressures_bar, depths_m)
-    temps = [None] if temperatures_k is None else [float(t) for t in temperatures_k]
-    by_temp = {}
-    for temp in temps:
-        variant = launcher if temp is None else _at_temperature(launcher, temp)
-        settings = solve_rows(variant, pressures, progress)
-        rows = quantise(variant, settings)
-        if robust:
-            rows = robust_rows(variant, settings, rows)
-        by_temp[temp] = rows
+    depths, _ = operating_points(launcher, pressures_bar, depths_m)
+    temps = None if temperatures_k is None else [float(t) for t in temperatures_k]
+    variants = [launcher] if temps is None else [_at_temperature(launcher, t) for t in temps]
+    columns = solve_columns(variants, depths, robust)
+    if progress:
+        progress(f"table: {len(depths)} depths x {len(variants)} air temperature(s) solved")
+    inserted = refine_columns(variants, columns, robust, progress) if refine else []
     rows = []
-    for i, h in enumerate(depths):
-        for temp in temps:
-            row = {"depth_m": float(h), **by_temp[temp][i]}
-            if temp is not None:
-                row["air_temperature_k"] = temp
+    for d in sorted(columns):
+        for j, (_, row) in enumerate(columns[d]):
+            if temps is not None:
+                row["air_temperature_k"] = temps[j]
             rows.append({c: row[c] for c in ALL_COLUMNS if c in row})
-            if progress:
-                speed = "no exit" if row["exit_speed_mps"] is None else f"{row['exit_speed_mps']:.3f} m/s"
-                at = "" if temp is None else f", {temp:g} K"
-                progress(f"table: {len(rows)}/{len(depths) * len(temps)} depth {h:.2f} m{at}, "
-                         f"{row['pressure_bar']:.4g} bar: {row['status']}, {row['motor_steps']} steps, {speed}, "
-                         f"{row['peak_overload_g']:.2f} g")
-    meta = table_meta(launcher, grid)
+    meta = table_meta(launcher, {**(grid or {}), "requested_depths_m": [float(d) for d in depths],
+                                 "inserted_depths_m": inserted, "refined": bool(refine),
+                                 **({"temperatures_k": temps} if temps is not None else {})}, METHOD)
     meta["robust"] = bool(robust)
     if robust:
         meta["tolerances"] = launcher.to_dict()["tolerances"]
+    if progress:
+        counts = {}
+        for r in rows:
+            counts[r["status"]] = counts.get(r["status"], 0) + 1
+        progress(f"table: {len(rows)} rows ({len(inserted)} inserted): "
+                 + ", ".join(f"{n} {s}" for s, n in counts.items()))
     return Table(meta, rows)
 
 
-def _at_temperature(launcher, temp):
-    from .errors import ConfigError
+def failed_rows(table):
+    """The rows of a table whose status is ``solver-failed``."""
+    return [r for r in table.rows if r["status"] == Status.SOLVER_FAILED]
 
+
+def _at_temperature(launcher, temp):
     try:
         return launcher.replace(air_temperature_k=temp)
     except ConfigError as exc:
-        raise InputError(f"--temperatures: {temp:g} K: {exc}") from None
+        raise InputError(f"temperatures_k: {temp:g} K: {exc}") from None

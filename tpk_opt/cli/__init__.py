@@ -1,0 +1,142 @@
+"""The ``tpk-opt`` command line (thin: parse, call the public API, format).
+
+Exit codes: 0 ok, 1 ``check`` found violations, 2 bad input (one line that
+names the bad key or flag), 3 a solver failed (its message is printed; a
+table is still written complete, its failed rows flagged).
+"""
+import argparse
+import sys
+import warnings
+
+from .. import __version__
+from ..errors import SolverError, TpkError
+from . import launch, tables
+from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit code 2."""
+
+    def error(self, message):
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def build_parser():
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--config", metavar="FILE.toml",
+                        help="launcher configuration (overrides the embedded defaults)")
+    common.add_argument("--json", action="store_true", help="machine-readable result on stdout")
+    common.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
+
+    parser = Parser(prog="tpk-opt", description="Ball-valve settings for a compressed-air launcher, per depth.")
+    parser.add_argument("--version", action="version", version=f"tpk-opt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+
+    plot = argparse.ArgumentParser(add_help=False)
+    plot.add_argument("--plot", metavar="DIR", help="also write the matching figures as PNGs into DIR")
+
+    p = sub.add_parser("simulate", parents=[common, plot], help="one launch")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--pressure", type=finite, metavar="BAR", help="outboard absolute pressure [bar]")
+    where.add_argument("--depth", type=finite, metavar="M", help="carrier depth [m]")
+    setting = p.add_mutually_exclusive_group()
+    setting.add_argument("--area-mm2", type=finite, metavar="A", help="valve flow area [mm2] (default fully open)")
+    setting.add_argument("--angle-deg", type=finite, metavar="D", help="ball rotation from fully open [deg]")
+    p.set_defaults(func=launch.cmd_simulate)
+
+    p = sub.add_parser("optimize", parents=[common], help="one series-2 solve: the valve setting at one depth")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--pressure", type=finite, metavar="BAR", help="outboard absolute pressure [bar]")
+    where.add_argument("--depth", type=finite, metavar="M", help="carrier depth [m]")
+    p.set_defaults(func=launch.cmd_optimize)
+
+    p = sub.add_parser("table", parents=[common, plot], help="the valve-angle lookup table (default 2:11:1 bar)")
+    grid = p.add_mutually_exclusive_group()
+    grid.add_argument("--pressures", metavar="LO:HI:STEP", help="outboard pressures [bar]")
+    grid.add_argument("--depths", metavar="LO:HI:STEP", help="depths [m]")
+    p.add_argument("-o", "--output", metavar="FILE", help="write the table to FILE (atomically)")
+    p.add_argument("--format", choices=("csv", "json"), help="file/stdout format (default: from -o's suffix, "
+                   "csv; a text table on the terminal)")
+    p.add_argument("--robust", action="store_true",
+                   help="keep every corner of the [tolerances] box under the overload limit")
+    p.add_argument("--temperatures", metavar="LO:HI:STEP", help="2-D table: cylinder air temperatures [K]")
+    p.add_argument("--sensitivities", action="store_true",
+                   help="add exact d(exit speed)/d(p) and d(peak overload)/d(p) to each row (JSON only)")
+    p.add_argument("--no-refine", action="store_true",
+                   help="write exactly the requested grid (no rows inserted where interpolation would miss)")
+    p.set_defaults(func=tables.cmd_table)
+
+    p = sub.add_parser("check", parents=[common], help="verify a table by re-simulation; exit 1 on any violation")
+    p.add_argument("file", metavar="FILE", help="a table written by tpk-opt table (csv or json)")
+    p.add_argument("--max-overload", type=finite, metavar="G", help="limit [g] (default: the configuration's)")
+    p.add_argument("--speed-tol", type=finite, metavar="V", default=0.1,
+                   help="allowed exit-speed miss of points judged against the target or the best reachable "
+                        "speed [m/s] (default 0.1)")
+    p.add_argument("--robust", action="store_true",
+                   help="also check every point at all corners of the [tolerances] box (automatic for robust "
+                        "tables)")
+    p.add_argument("--every-step", action="store_true",
+                   help="also certify every depth between the rows: each step count the carrier applies, at "
+                        "both ends of its depth range")
+    p.add_argument("--trust-table-config", action="store_true",
+                   help="take the configuration from the table's own metadata instead of --config (said in "
+                        "the output)")
+    p.set_defaults(func=tables.cmd_check)
+
+    p = sub.add_parser("cache", parents=[common], help="the compiled cache: build, info, clear")
+    p.add_argument("action", choices=("build", "info", "clear"),
+                   help="build: compile the configured launcher's functions; info: location and entries; "
+                        "clear: remove every entry")
+    p.set_defaults(func=tables.cmd_cache)
+
+    p = sub.add_parser("montecarlo", parents=[common], help="launches drawn from the tolerance box at one setting")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--pressure", type=finite, metavar="BAR", help="outboard absolute pressure [bar]")
+    where.add_argument("--depth", type=finite, metavar="M", help="carrier depth [m]")
+    p.add_argument("--samples", type=int, required=True, metavar="N", help="number of launches")
+    p.add_argument("--seed", type=int, default=0, help="random-number seed of the draws, >= 0 (default 0)")
+    p.add_argument("--workers", type=int, metavar="W", help="worker processes (default: all cores)")
+    setting = p.add_mutually_exclusive_group()
+    setting.add_argument("--motor-steps", type=int, metavar="K", help="the setting (default: the optimum)")
+    setting.add_argument("--robust", action="store_true", help="use the robust setting")
+    p.set_defaults(func=launch.cmd_montecarlo)
+
+    p = sub.add_parser("series1", parents=[common, plot], help="series 1 (valve fully open) beside the thesis's Table 1")
+    p.set_defaults(func=launch.cmd_series1)
+
+    p = sub.add_parser("calibrate", parents=[common], help="fit A_max and L to series-1 data")
+    p.add_argument("--data", metavar="CSV", help="pressure_bar,exit_speed_mps,peak_overload_g (default: Table 1)")
+    p.set_defaults(func=launch.cmd_calibrate)
+    return parser
+
+
+
+def _warning_printer(args):
+    def show(message, category, filename, lineno, file=None, line=None):
+        args.warned = True
+        print(f"tpk-opt: warning: {message}", file=sys.stderr, flush=True)
+    return show
+
+
+def main(argv=None):
+    """Run ``tpk-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        args.prog = f"tpk-opt {args.command}"
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            warnings.showwarning = _warning_printer(args)
+            return args.func(args)
+    except UsageError as exc:
+        print(f"{exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except SolverError as exc:
+        print(f"tpk-opt: solver failed: {exc}", file=sys.stderr)
+        return EXIT_SOLVER
+    except TpkError as exc:
+        print(f"tpk-opt: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("tpk-opt: interrupted", file=sys.stderr)
+        return 130

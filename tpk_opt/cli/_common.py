@@ -1,0 +1,165 @@
+"""What every ``tpk-opt`` command shares: usage errors, output, the launcher, the operating point."""
+import argparse
+import json
+import math
+import re
+import sys
+import time
+from pathlib import Path
+
+from ..environment import depth_to_pressure_bar, pressure_to_depth_m
+from ..params import Launcher
+
+EXIT_OK, EXIT_VIOLATION, EXIT_BAD_INPUT, EXIT_SOLVER = 0, 1, 2, 3
+
+
+class UsageError(Exception):
+    """A bad flag or flag value: one line on stderr, exit 2."""
+
+
+def finite(text):
+    """argparse type: a finite float."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+def log(args, line):
+    """A progress line on stderr (silent with ``--quiet``)."""
+    if not getattr(args, "quiet", False):
+        print(line, file=sys.stderr, flush=True)
+
+
+class Progress:
+    """Progress lines on stderr: a bar redrawn in place on a terminal, sparse lines elsewhere.
+
+    Lines that carry a count ``k/N`` are the steps of one long job: on a
+    terminal they redraw one line with a bar; off a terminal only about every
+    tenth of the job is printed, and nothing at all for a job that is over
+    within :data:`QUIET_S` seconds. Other lines are printed as they come.
+    """
+
+    QUIET_S = 1.0
+    _COUNT = re.compile(r"(\d+)/(\d+)")
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.start = time.monotonic()
+        self.drawn = False
+        self.shown = False
+
+    def __call__(self, line):
+        m = self._COUNT.search(line)
+        if m is None:
+            self._end_bar()
+            print(line, file=self.stream, flush=True)
+            return
+        done, total = int(m.group(1)), max(int(m.group(2)), 1)
+        if time.monotonic() - self.start < self.QUIET_S and not self.shown:
+            return
+        self.shown = True
+        if self.tty:
+            width = 24
+            bar = "#" * (width * done // total)
+            self.stream.write(f"\r[{bar:<{width}}] {line[:100]:<100}")
+            self.stream.flush()
+            self.drawn = True
+            if done == total:
+                self._end_bar()
+        elif done == total or done % max(1, total // 10) == 0:
+            print(line, file=self.stream, flush=True)
+
+    def _end_bar(self):
+        if self.drawn:
+            self.stream.write("\n")
+            self.drawn = False
+
+
+def progress(args):
+    """The progress callback of a command (``None`` with ``--quiet``)."""
+    return None if getattr(args, "quiet", False) else Progress()
+
+
+def emit(args, payload, text):
+    """The result: JSON on stdout with ``--json``, else the text."""
+    if args.json:
+        print(json.dumps(payload, indent=2, allow_nan=False))
+    else:
+        print(text)
+
+
+def output_path(args, flag, value):
+    """Check that ``value`` (a file to write) is not a directory and its directory exists."""
+    if value is None:
+        return None
+    path = Path(value)
+    if path.is_dir():
+        raise UsageError(f"{args.prog}: argument {flag}: {value!r} is a directory, not a file")
+    parent = path.parent
+    if str(parent) and not parent.is_dir():
+        raise UsageError(f"{args.prog}: argument {flag}: directory {str(parent)!r} does not exist")
+    return path
+
+
+def plot_directory(args):
+    """``--plot DIR`` checked before any work: a directory or a path that can become one."""
+    value = getattr(args, "plot", None)
+    if not value:
+        return None
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{args.prog}: argument --plot: {value!r} is a file, not a directory")
+    return path
+
+
+def save_plots(args, figures):
+    """Write ``{name: matplotlib figure}`` as PNGs into ``--plot DIR`` (created if missing)."""
+    out = plot_directory(args)
+    if out is None:
+        return
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{args.prog}: argument --plot: cannot create {str(out)!r} ({exc.strerror})") from None
+    for name, fig in figures().items():
+        fig.savefig(out / f"{name}.png", dpi=110)
+        log(args, f"plot: wrote {out / (name + '.png')}")
+
+
+def plotting():
+    """The plotting module, headless (only ``--plot`` needs matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .. import plotting as module
+    return module
+
+
+def launcher(args):
+    """The configured launcher (``--config`` over the embedded defaults)."""
+    return Launcher.from_toml(args.config) if args.config else Launcher.default()
+
+
+def operating_pressure(args, la):
+    """``(pressure_bar, depth_m)`` from ``--pressure`` or ``--depth``, both checked."""
+    sea = la.sea
+    if args.depth is not None:
+        if args.depth < 0:
+            raise UsageError(f"{args.prog}: argument --depth: must be >= 0, got {args.depth!r}")
+        return float(depth_to_pressure_bar(args.depth, *sea)), args.depth
+    if args.pressure < la.surface_pressure_bar:
+        raise UsageError(f"{args.prog}: argument --pressure: {args.pressure!r} bar is below the surface pressure "
+                         f"sea.surface_pressure_bar = {la.surface_pressure_bar!r} (a depth above the sea)")
+    return args.pressure, float(pressure_to_depth_m(args.pressure, *sea))
+
+
+def motor_range(la):
+    """Steps from fully open to closed of the launcher's motor and valve."""
+    from ..valve import motor_of, valve_of
+
+    return motor_of(la).max_steps(valve_of(la).closing_angle_deg)

@@ -1,0 +1,148 @@
+"""Commands about launches at one operating point: simulate, series1, calibrate, optimize, montecarlo."""
+from ..errors import SolverError
+from ._common import (EXIT_OK, UsageError, emit, launcher, log, motor_range, operating_pressure, plot_directory,
+                      plotting, progress, save_plots)
+
+#: Largest Monte Carlo sample count accepted on the command line.
+MAX_SAMPLES = 10_000_000
+
+
+def cmd_simulate(args):
+    from ..simulate import simulate
+    from ..valve import valve_of
+
+    la = launcher(args)
+    plot_directory(args)
+    pressure, depth = operating_pressure(args, la)
+    area = args.area_mm2
+    if args.angle_deg is not None:
+        valve = valve_of(la)
+        if not 0 <= args.angle_deg < valve.closing_angle_deg:
+            raise UsageError(f"{args.prog}: argument --angle-deg: must be in [0, {valve.closing_angle_deg}) "
+                             f"(0 = fully open, {valve.closing_angle_deg} = closed), got {args.angle_deg!r}")
+        area = float(valve.area_mm2(args.angle_deg))
+    result = simulate(la, pressure, area)
+    payload = {"depth_m": depth, **result.summary(), "peak_time_s": result.peak_time_s,
+               "message": result.message}
+    if args.angle_deg is not None:
+        payload["angle_deg"] = args.angle_deg
+    save_plots(args, lambda: plotting().launch_figures(la, [result]))
+    if result.success:
+        text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), valve area {result.area_mm2:.4g} mm2\n"
+                f"  exit speed      {result.exit_speed_mps:10.4f} m/s\n"
+                f"  exit time       {result.exit_time_s:10.6f} s\n"
+                f"  peak overload   {result.peak_overload_g:10.4f} g   (at {result.peak_time_s:.6f} s)\n"
+                f"  peak chamber P  {result.peak_pressure_bar:10.4f} bar")
+    else:
+        text = f"P_out = {pressure:.4g} bar, valve area {result.area_mm2:.4g} mm2: no exit: {result.message}"
+    emit(args, payload, text)
+    return EXIT_OK
+
+
+def cmd_series1(args):
+    from ..series import series1, series1_launches
+
+    la = launcher(args)
+    plot_directory(args)
+    launches = series1_launches(la, progress=progress(args))
+    rows = series1(la, launches=launches)
+    save_plots(args, lambda: plotting().series1_figures(la, launches, rows))
+    lines = [f"{'P_out bar':>9} {'v_exit m/s':>11} {'thesis':>7} {'n_peak g':>9} {'thesis':>6} {'P2max bar':>9}"]
+    for r in rows:
+        v = "no exit" if r["exit_speed_mps"] is None else f"{r['exit_speed_mps']:.3f}"
+        ref_v = "" if r["seed_exit_speed_mps"] is None else f"{r['seed_exit_speed_mps']:.2f}"
+        ref_n = "" if r["seed_peak_overload_g"] is None else f"{r['seed_peak_overload_g']:.1f}"
+        lines.append(f"{r['pressure_bar']:9.3g} {v:>11} {ref_v:>7} {r['peak_overload_g']:9.2f} "
+                     f"{ref_n:>6} {r['peak_pressure_bar']:9.2f}")
+    emit(args, {"rows": rows}, "\n".join(lines))
+    return EXIT_OK
+
+
+def cmd_calibrate(args):
+    from ..calibrate import calibrate, read_series1_csv
+
+    la = launcher(args)
+    data = read_series1_csv(args.data) if args.data else None
+    result = calibrate(la, data, progress=progress(args))
+    if not result.success:
+        raise SolverError(f"calibration: {result.message}")
+    text = (f"valve_area_max_mm2 = {result.valve_area_max_mm2:.6g}\n"
+            f"stroke_m           = {result.stroke_m:.6g}\n"
+            f"air_temperature_k  = {result.air_temperature_k:.6g} (fixed: only mu*A*sqrt(T0) is identifiable)\n"
+            f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
+    emit(args, result.summary(), text)
+    return EXIT_OK
+
+
+def cmd_optimize(args):
+    from ..optimize import optimize
+    from ..rows import quantise
+
+    la = launcher(args)
+    pressure, depth = operating_pressure(args, la)
+    setting = optimize(la, pressure)
+    row = quantise(la, setting)
+    if row["exit_speed_mps"] is None:
+        emit(args, {"depth_m": depth, **row, "message": setting.message}, f"P_out = {pressure:.4g} bar "
+             f"(depth {depth:.4g} m): {row['status']}: {setting.message}")
+        return EXIT_OK
+    payload = {"depth_m": depth, **row, "message": setting.message, "ipopt_status": setting.ipopt_status,
+               "ipopt_iterations": setting.iterations, "target_speed_mps": setting.target_speed_mps,
+               "max_overload_g": setting.max_overload_g}
+    if args.json:
+        from ..sensitivity import row_sensitivities
+        payload["sensitivities"] = row_sensitivities(la, row)
+    text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m): {row['status']} ({setting.message})\n"
+            f"  optimal area    {row['optimal_area_mm2']:10.4f} mm2 (IPOPT: {setting.ipopt_status}, "
+            f"{setting.iterations} iterations)\n"
+            f"  motor steps     {row['motor_steps']:10d}     -> angle {row['angle_deg']:.5f} deg, "
+            f"area {row['area_mm2']:.4f} mm2\n"
+            f"  exit speed      {row['exit_speed_mps']:10.4f} m/s (target {setting.target_speed_mps})\n"
+            f"  peak overload   {row['peak_overload_g']:10.4f} g   (limit {setting.max_overload_g})\n"
+            f"  peak chamber P  {row['peak_pressure_bar']:10.4f} bar")
+    emit(args, payload, text)
+    return EXIT_OK
+
+
+def _fmt(value, spec):
+    return "n/a" if value is None else format(value, spec)
+
+
+def cmd_montecarlo(args):
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ..montecarlo import montecarlo
+    from ..optimize import optimize
+    from ..robust import robust_rows
+    from ..rows import quantise
+
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        raise UsageError(f"{args.prog}: argument --samples: must be in [1, {MAX_SAMPLES}], got {args.samples}")
+    if args.seed < 0:
+        raise UsageError(f"{args.prog}: argument --seed: must be >= 0, got {args.seed}")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise UsageError(f"{args.prog}: argument --workers: must be in [1, 1024], got {args.workers}")
+    la = launcher(args)
+    pressure, depth = operating_pressure(args, la)
+    steps = args.motor_steps
+    top = motor_range(la)
+    if steps is not None and not 0 <= steps < top:
+        raise UsageError(f"{args.prog}: argument --motor-steps: must be in [0, {top}), got {steps}")
+    if steps is None:
+        setting = optimize(la, pressure, resimulate=False)
+        row = quantise(la, setting)
+        if args.robust:
+            row = robust_rows(la, [setting], [row])[0]
+        steps = row["motor_steps"]
+    log(args, f"montecarlo: {args.samples} launches at {steps} steps")
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        res = montecarlo(la, pressure, steps, args.samples, args.seed, executor=pool)
+    text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps, {res.samples} launches "
+            f"(random seed {res.seed})\n"
+            f"  exit speed      {_fmt(res.speed_mean_mps, '.3f')} +- {_fmt(res.speed_std_mps, '.3f')} m/s "
+            f"(min {_fmt(res.speed_min_mps, '.3f')}, max {_fmt(res.speed_max_mps, '.3f')})\n"
+            f"  peak overload   mean {res.overload_mean_g:.3f} g, max {res.overload_max_g:.3f} g\n"
+            f"  over the limit  {res.fraction_over_limit:.2%} of launches (limit {res.max_overload_g:g} g), "
+            f"no exit {res.fraction_no_exit:.2%}")
+    emit(args, {"depth_m": depth, **res.summary()}, text)
+    return EXIT_OK

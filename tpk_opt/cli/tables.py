@@ -1,0 +1,145 @@
+"""Commands about lookup tables and the compiled cache: table, check, cache."""
+import sys
+
+from ..errors import InputError
+from ._common import (EXIT_OK, EXIT_SOLVER, EXIT_VIOLATION, UsageError, emit, launcher, log, output_path,
+                      plot_directory, plotting, progress, save_plots)
+
+#: Library parameter names -> the flags that set them.
+_FLAGS = {"depths_m": "--depths", "pressures_bar": "--pressures", "temperatures_k": "--temperatures"}
+
+
+def _flag_error(args, exc):
+    """An InputError naming a library parameter, as a usage error naming its flag."""
+    text = str(exc)
+    for name, flag in _FLAGS.items():
+        if text.startswith(name + ":") or text.startswith(name + " "):
+            return UsageError(f"{args.prog}: argument {flag}{text[len(name):]}")
+    return UsageError(f"{args.prog}: {text}")
+
+
+def table_text(table):
+    """The table as aligned text for the terminal."""
+    head = (f"{'depth m':>8} {'P_out bar':>9} {'area mm2':>9} {'angle deg':>10} {'steps':>6} "
+            f"{'v_exit m/s':>10} {'n_peak g':>9} {'P2max bar':>9}  status")
+    lines = [head]
+    for r in table.rows:
+        speed = "no exit" if r["exit_speed_mps"] is None else f"{r['exit_speed_mps']:.4f}"
+        peak = "n/a" if r["peak_overload_g"] is None else f"{r['peak_overload_g']:.3f}"
+        p2 = "n/a" if r["peak_pressure_bar"] is None else f"{r['peak_pressure_bar']:.3f}"
+        lines.append(f"{r['depth_m']:8.2f} {r['pressure_bar']:9.4g} {r['area_mm2']:9.4f} {r['angle_deg']:10.5f} "
+                     f"{r['motor_steps']:6d} {speed:>10} {peak:>9} {p2:>9}  {r['status']}")
+    return "\n".join(lines)
+
+
+def cmd_table(args):
+    from ..batch import runs_compiled
+    from ..table import build_table, failed_rows, parse_range
+
+    la = launcher(args)
+    out = output_path(args, "-o", args.output)
+    plot_directory(args)
+    try:
+        if args.depths is not None:
+            grid = {"depths_m": args.depths}
+            kwargs = {"depths_m": parse_range(args.depths, "depths_m")}
+        else:
+            text = args.pressures or "2:11:1"
+            grid = {"pressures_bar": text}
+            kwargs = {"pressures_bar": parse_range(text, "pressures_bar")}
+        if args.temperatures is not None:
+            grid["temperatures_k"] = args.temperatures
+            kwargs["temperatures_k"] = parse_range(args.temperatures, "temperatures_k")
+        table = build_table(la, progress=progress(args), grid=grid, robust=args.robust, refine=not args.no_refine,
+                            **kwargs)
+    except InputError as exc:
+        raise _flag_error(args, exc) from None
+    if args.sensitivities:
+        from ..sensitivity import row_sensitivities
+        for i, row in enumerate(table.rows, 1):
+            row["sensitivities"] = row_sensitivities(la, row)
+            log(args, f"table: sensitivities {i}/{len(table.rows)}")
+    fmt = "json" if args.json else args.format
+    save_plots(args, lambda: plotting().table_figures(la, table))
+    if out is not None:
+        table.write(out, fmt)
+        log(args, f"table: wrote {len(table.rows)} rows to {out}")
+        if not args.json:
+            print(table_text(table))
+    elif fmt == "json":
+        print(table.to_json(), end="")
+    elif fmt == "csv":
+        print(table.to_csv(), end="")
+    else:
+        print(table_text(table))
+    if not runs_compiled(la) and not getattr(args, "warned", False):
+        from .. import cache
+
+        if cache.directory() is not None and cache.compiler() is not None:
+            log(args, "tpk-opt: hint: ran in CasADi's virtual machine; `tpk-opt cache build` compiles this "
+                      "launcher's functions (tables 2-3x faster)")
+    failed = failed_rows(table)
+    if failed:
+        print(f"tpk-opt table: {len(failed)} row(s) solver-failed (written, flagged): "
+              + ", ".join(f"{r['depth_m']:.2f} m" for r in failed), file=sys.stderr)
+        return EXIT_SOLVER
+    return EXIT_OK
+
+
+def cmd_check(args):
+    from ..check import check_table
+    from ..check_config import table_launcher
+    from ..tablefile import read_table
+
+    for flag, value in (("--max-overload", args.max_overload), ("--speed-tol", args.speed_tol)):
+        if value is not None and value <= 0:
+            raise UsageError(f"{args.prog}: argument {flag}: must be > 0, got {value!r}")
+    if args.trust_table_config and args.config:
+        raise UsageError(f"{args.prog}: argument --trust-table-config: not allowed with argument --config")
+    table = read_table(args.file)
+    la = table_launcher(table) if args.trust_table_config else launcher(args)
+    source = "the table's own meta.config (--trust-table-config)" if args.trust_table_config else (
+        args.config or "the embedded defaults")
+    try:
+        report = check_table(table, la, args.max_overload, args.speed_tol, progress=progress(args),
+                             robust=args.robust, every_step=args.every_step,
+                             trusted_table_config=args.trust_table_config)
+    except InputError as exc:
+        raise UsageError(f"{args.prog}: argument --every-step: {str(exc).split(': ', 1)[-1]}") from None
+    lines = [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, {p.motor_steps} steps): " if p else
+              "table: ") + v for p, v in report.violations()]
+    notes = [f"note: {p.kind} at depth {p.depth_m:.2f} m ({p.motor_steps} steps): {n}"
+             for p in report.points for n in p.notes]
+    verdict = "PASS" if report.passed else f"FAIL: {len(lines)} violation(s)"
+    kinds = "rows, midpoints and every step" if report.every_step else "rows and midpoints"
+    robust = ", every tolerance corner" if report.robust else ""
+    text = "\n".join(notes + lines + [
+        f"check {args.file} against {source}: {len(report.points)} points ({kinds}{robust}), "
+        f"limit {report.max_overload_g:g} g, target {report.target_speed_mps:g} +- {report.speed_tol_mps:g} m/s: "
+        f"{verdict}"])
+    emit(args, {"file": str(args.file), "configuration": source, **report.to_dict()}, text)
+    return EXIT_OK if report.passed else EXIT_VIOLATION
+
+
+def cmd_cache(args):
+    from .. import cache
+
+    if args.action == "build":
+        from ..batch import compile_batch_functions
+
+        entry = compile_batch_functions(launcher(args), progress=progress(args))
+        emit(args, {"entry": str(entry)}, f"compiled into {entry}")
+    elif args.action == "info":
+        info = cache.info()
+        lines = [f"directory: {info['directory'] or 'none (disabled, or no HOME)'}",
+                 f"compiler:  {info['compiler'] or 'not found'}",
+                 f"entries:   {len(info['entries'])}"]
+        for e in info["entries"]:
+            geo = ", ".join(f"{k} = {v:g}" for k, v in (e["geometry"] or {}).items())
+            size = "?" if e["size_bytes"] is None else f"{e['size_bytes'] / 1e6:.1f} MB"
+            lines.append(f"  {e['key']}  {size}  {'valid' if e['valid'] else 'CORRUPT'}  {geo}")
+        emit(args, info, "\n".join(lines))
+    else:
+        removed = cache.clear()
+        emit(args, {"removed": removed}, f"removed {removed} cache item(s) from {cache.directory()}")
+    return EXIT_OK

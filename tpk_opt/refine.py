@@ -1,0 +1,154 @@
+"""Rows inserted where the carrier's interpolation between two rows would miss.
+
+The carrier interpolates the motor steps linearly in depth between two rows
+(:func:`tpk_opt.tablefile.carrier_steps`). Between two rows far apart, or on
+both sides of a change of regime (the depth where the open valve just reaches
+the target, the "saturation" depth), that can miss the target or exceed the
+overload limit. :func:`refine` makes a table that passes ``tpk-opt check``:
+
+1. at every interval between a ``valve-limited`` row and a shallower row that
+   meets the target, the saturation depth (open valve exactly at the target
+   speed, by bisection in pressure on the discretisation) becomes a row;
+2. adaptive bisection: every interval's midpoint is solved as a row of its own
+   (the best setting there) and evaluated at the steps the carrier would apply;
+   where that point exceeds the limit, or misses the best speed by more than
+   :data:`REFINE_SPEED_TOL_MPS` (the target where the midpoint's own row meets
+   it), the midpoint becomes a row and both halves are examined again, down to
+   :data:`MIN_INTERVAL_M`.
+
+All midpoints of one level are solved and evaluated together (one batch per
+air temperature of a 2-D table; a 2-D table inserts a depth at every
+temperature). Robust tables judge the midpoints at every tolerance corner.
+"""
+import numpy as np
+
+from .discretisation import nlp_parameters, structural_launcher
+from .batch import batch_shooter
+from .environment import depth_to_pressure_bar, pressure_to_depth_m
+from .robust import robust_figures, robust_rows
+from .rows import evaluate, quantise, solve_rows
+from .status import Status
+from .tablefile import carrier_steps
+
+#: Speed miss of an interpolated midpoint that makes it a row [m/s] (the gate allows 0.1).
+REFINE_SPEED_TOL_MPS = 0.05
+#: Bisection levels at most.
+MAX_LEVELS = 12
+#: Intervals narrower than this are not split further [m].
+MIN_INTERVAL_M = 0.01
+#: Bisection steps of the saturation pressure.
+SATURATION_BISECTIONS = 40
+_MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
+
+
+def solve_columns(variants, depths, robust):
+    """Rows at ``depths`` for every variant: ``{depth: [(setting, row) per variant]}``."""
+    out = {float(d): [] for d in depths}
+    if not len(depths):
+        return out
+    for la in variants:
+        pressures = depth_to_pressure_bar(np.asarray(depths, float), *la.sea)
+        settings = solve_rows(la, np.atleast_1d(pressures))
+        rows = quantise(la, settings)
+        if robust:
+            rows = robust_rows(la, settings, rows)
+        for d, s, r in zip(depths, settings, rows):
+            out[float(d)].append((s, {"depth_m": float(d), **r}))
+    return out
+
+
+def saturation_depths(variants, columns):
+    """Depths where the open valve just reaches the target, between a row that meets it and a
+    deeper ``valve-limited`` row (one per such interval and variant)."""
+    depths = sorted(columns)
+    found = []
+    for j, la in enumerate(variants):
+        pairs = [(a, b) for a, b in zip(depths, depths[1:])
+                 if columns[a][j][1]["status"] in _MEETS_TARGET and columns[b][j][1]["status"] == Status.VALVE_LIMITED]
+        if not pairs:
+            continue
+        shooter = batch_shooter(structural_launcher(la))
+        lo = depth_to_pressure_bar(np.array([a for a, _ in pairs]), *la.sea)
+        hi = depth_to_pressure_bar(np.array([b for _, b in pairs]), *la.sea)
+        taus = np.ones(len(pairs))
+        for _ in range(SATURATION_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            par = np.column_stack([nlp_parameters(la, float(p)) for p in mid])
+            figs = shooter.figures(np.ones(len(pairs)), taus, par)
+            fast = np.array([f is not None and f.exit_speed_mps >= la.target_speed_mps for f in figs])
+            lo, hi = np.where(fast, mid, lo), np.where(fast, hi, mid)
+        # the shallow end of the bracket: the open valve still reaches the target there
+        found += [float(d) for d in pressure_to_depth_m(lo, *la.sea)]
+    return sorted(set(found) - set(depths))
+
+
+def _judge(variants, columns, pairs, candidates, robust, tol):
+    """The midpoints (of ``pairs``) whose interpolated setting fails at some variant."""
+    bad = set()
+    for j, la in enumerate(variants):
+        jobs = []
+        for a, b in pairs:
+            m = 0.5 * (a + b)
+            setting, row = candidates[m][j]
+            if row["status"] == Status.SOLVER_FAILED:
+                continue
+            steps = carrier_steps(m, a, columns[a][j][1]["motor_steps"], b, columns[b][j][1]["motor_steps"])
+            jobs.append((a, b, m, setting, row, steps))
+        figs = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs])
+        for (a, b, m, setting, row, steps), fig in zip(jobs, figs):
+            worst = fig.peak_overload_g if fig is not None else None
+            if robust and fig is not None:
+                fig, worst, _, _ = robust_figures(la, setting, steps, row.get("air_temperature_k"))
+            if fig is None:
+                if row["status"] != Status.NO_EXIT:
+                    bad.add(m)
+                continue
+            both_ok = all(columns[d][j][1]["status"] == Status.OK for d in (a, b))
+            v, v_t = fig.exit_speed_mps, setting.target_speed_mps
+            if worst > setting.max_overload_g:
+                bad.add(m)
+            elif both_ok or row["status"] in _MEETS_TARGET:
+                if abs(v - v_t) > tol:
+                    bad.add(m)
+            elif row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol:
+                bad.add(m)
+    return bad
+
+
+def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_MPS):
+    """Insert rows until every interval's interpolated midpoint passes (see module docstring).
+
+    Parameters
+    ----------
+    variants : list of Launcher
+        One per air temperature of the table (one for a 1-D table).
+    columns : dict
+        ``{depth: [(setting, row) per variant]}`` of the requested grid (updated in place).
+    robust : bool
+        Judge midpoints at every corner of the tolerance box.
+    progress : callable, optional
+    tol : float
+        Allowed speed miss of an interpolated midpoint [m/s].
+
+    Returns
+    -------
+    list of float
+        The inserted depths [m], sorted.
+    """
+    inserted = saturation_depths(variants, columns)
+    columns.update(solve_columns(variants, inserted, robust))
+    depths = sorted(columns)
+    pending = list(zip(depths, depths[1:]))
+    for level in range(MAX_LEVELS):
+        pending = [(a, b) for a, b in pending if b - a > MIN_INTERVAL_M]
+        if not pending:
+            break
+        candidates = solve_columns(variants, [0.5 * (a + b) for a, b in pending], robust)
+        bad = _judge(variants, columns, pending, candidates, robust, tol)
+        if progress:
+            progress(f"table: refinement level {level + 1}: {len(pending)} intervals, {len(bad)} rows inserted")
+        for m in bad:
+            columns[m] = candidates[m]
+        inserted += sorted(bad)
+        pending = [p for a, b in pending if 0.5 * (a + b) in bad for p in ((a, 0.5 * (a + b)), (0.5 * (a + b), b))]
+    return sorted(inserted)

@@ -1,0 +1,108 @@
+"""The best safe opening by a scan: the method behind every row IPOPT cannot settle.
+
+When IPOPT fails (infeasible from a warm start, iteration limit) or ends at a
+point no constraint explains (a local maximum of the exit speed below the
+target, see :func:`tpk_opt.optimize.optimize`), the setting is found directly
+on the same RK4 discretisation: :data:`SCAN_POINTS` openings spaced
+geometrically from :data:`~tpk_opt.optimize.MIN_OPENING` to the open valve,
+all evaluated in one mapped call (exact exit, Hermite peak); among the safe
+ones (exit, peak overload under the limit) the one closest to the target
+wins, and a boundary with an unsafe neighbour is located by bisection. The
+status says which case holds (see :class:`tpk_opt.status.Status`):
+
+* ``ok`` -- a scanned or bisected opening meets the target;
+* ``valve-limited`` -- the open valve is the fastest safe opening, short of the target;
+* ``overload-limited`` -- the fastest safe opening is at the overload limit;
+* ``closure-limited`` -- even the smallest opening is over the limit, or too fast;
+* ``speed-limited`` -- the fastest safe opening is an interior maximum of the speed;
+* ``None`` when no opening gets the vehicle out (the caller decides: no-exit).
+"""
+import numpy as np
+
+from .discretisation import T_REF_S
+from .status import SPEED_TOLERANCE_MPS, Status
+
+#: Openings scanned, geometrically spaced from the smallest opening to 1.
+SCAN_POINTS = 97
+#: Bisection steps on a safe/unsafe boundary (relative width 2**-40).
+BISECTIONS = 40
+
+
+def _figures(shooter, openings, par, tau=1.0):
+    cols = np.repeat(np.asarray(par, float)[:, None], len(openings), axis=1)
+    return shooter.figures(np.asarray(openings, float), np.full(len(openings), tau), cols)
+
+
+def _safe(fig, n_max):
+    return fig is not None and fig.peak_overload_g <= n_max
+
+
+def _boundary(shooter, par, safe_a, unsafe_a, n_max):
+    """The largest safe opening between a safe and an unsafe one, and its figures."""
+    lo, hi = safe_a, unsafe_a
+    best = _figures(shooter, [lo], par)[0]
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        fig = _figures(shooter, [mid], par, best.exit_time_s / T_REF_S)[0]
+        if _safe(fig, n_max):
+            lo, best = mid, fig
+        else:
+            hi = mid
+    return lo, best
+
+
+def _target_crossing(shooter, par, a_lo, a_hi, v_t):
+    """An opening between two safe ones whose speeds bracket the target (bisection)."""
+    f_lo = _figures(shooter, [a_lo], par)[0]
+    best = (a_lo, f_lo)
+    below = f_lo.exit_speed_mps < v_t
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (a_lo + a_hi)
+        fig = _figures(shooter, [mid], par, best[1].exit_time_s / T_REF_S)[0]
+        if fig is None:
+            break
+        best = (mid, fig)
+        if abs(fig.exit_speed_mps - v_t) <= 0.1 * SPEED_TOLERANCE_MPS:
+            break
+        if (fig.exit_speed_mps < v_t) == below:
+            a_lo = mid
+        else:
+            a_hi = mid
+    return best
+
+
+def best_safe_opening(shooter, par, min_opening):
+    """``(status, opening, figures)`` of the best safe opening, or ``(None, None, None)``.
+
+    Parameters
+    ----------
+    shooter : tpk_opt.batch.BatchShooter
+    par : sequence of float
+        The row's NLP parameters (:data:`tpk_opt.discretisation.NLP_PARAMETERS`).
+    min_opening : float
+        Smallest opening considered [-].
+    """
+    v_t, n_max = float(par[1]), float(par[2])
+    openings = np.geomspace(min_opening, 1.0, SCAN_POINTS)
+    figs = _figures(shooter, openings, par)
+    safe = [i for i, f in enumerate(figs) if _safe(f, n_max)]
+    if not any(f is not None for f in figs):
+        return None, None, None
+    if not safe:
+        return Status.CLOSURE_LIMITED, float(openings[0]), figs[0]
+    # a pair of neighbouring safe openings on both sides of the target: the target is reachable
+    for i in safe:
+        j = i + 1
+        if j in safe and (figs[i].exit_speed_mps - v_t) * (figs[j].exit_speed_mps - v_t) <= 0:
+            a, fig = _target_crossing(shooter, par, openings[i], openings[j], v_t)
+            if abs(fig.exit_speed_mps - v_t) <= SPEED_TOLERANCE_MPS:
+                return Status.OK, float(a), fig
+    k = min(safe, key=lambda i: abs(figs[i].exit_speed_mps - v_t))
+    if figs[k].exit_speed_mps > v_t:
+        return Status.CLOSURE_LIMITED, float(openings[k]), figs[k]
+    if k == len(openings) - 1:
+        return Status.VALVE_LIMITED, 1.0, figs[k]
+    if not _safe(figs[k + 1], n_max):
+        a, fig = _boundary(shooter, par, openings[k], openings[k + 1], n_max)
+        return Status.OVERLOAD_LIMITED, float(a), fig
+    return Status.SPEED_LIMITED, float(openings[k]), figs[k]

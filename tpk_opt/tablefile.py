@@ -1,0 +1,340 @@
+"""The lookup-table file format: columns, metadata, reading, writing, schema validation.
+
+Nothing here imports the optimiser: the gate (:mod:`tpk_opt.check`) reads
+tables through this module alone.
+
+A table is ``meta`` (a dict) and ``rows`` (dicts of :data:`ALL_COLUMNS`). CSV:
+``#`` comment lines on top, one of them ``# meta: {...}`` (the full JSON
+metadata), then a header and the rows. JSON: ``{"meta": ..., "rows": [...]}``.
+The metadata holds the complete configuration (``config``, the TOML keys), the
+limits, the motor, the valve characteristic (a measured one embedded with its
+points and SHA-256), the grid (requested and inserted depths), the
+interpolation rule, the tool and CasADi versions and :data:`FORMAT_VERSION`.
+"""
+import hashlib
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .environment import depth_to_pressure_bar
+from .errors import TableError
+from .status import SPEED_TOLERANCE_MPS, Status, parse_status
+from .valve import motor_of, valve_of
+
+#: Version of the metadata layout; the gate refuses other versions.
+FORMAT_VERSION = 2
+#: Columns of a table, in order (units in the names).
+COLUMNS = ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps", "exit_speed_mps",
+           "peak_overload_g", "peak_pressure_bar", "exit_time_s", "status", "optimal_area_mm2")
+#: Extra columns of a robust table.
+ROBUST_COLUMNS = ("worst_overload_g", "speed_min_mps", "speed_max_mps")
+#: Every column a table may have, in the order written (2-D and robust tables add some).
+ALL_COLUMNS = COLUMNS[:2] + ("air_temperature_k",) + COLUMNS[2:] + ROBUST_COLUMNS
+#: Columns every table must have (optimal_area_mm2 is informative only).
+REQUIRED = COLUMNS[:-1]
+#: Numeric columns a row may leave empty where the vehicle does not exit.
+EXIT_FIGURES = ("exit_speed_mps", "exit_time_s")
+#: Numeric columns only a ``solver-failed`` row may leave empty.
+PEAK_FIGURES = ("peak_overload_g", "peak_pressure_bar")
+#: How the carrier is assumed to set the valve between two rows.
+INTERPOLATION = "motor_steps interpolated linearly in depth between neighbouring rows, rounded to whole steps"
+#: Tolerance of the consistency of steps <-> angle <-> area and depth <-> pressure [-].
+CONSISTENCY_RTOL = 1e-8
+
+
+def carrier_steps(depth_m, depth_a_m, steps_a, depth_b_m, steps_b):
+    """The motor steps the carrier applies at ``depth_m`` between two rows (:data:`INTERPOLATION`).
+
+    Linear in depth between ``(depth_a_m, steps_a)`` and ``(depth_b_m, steps_b)``,
+    rounded half up to a whole step.
+    """
+    t = (depth_m - depth_a_m) / (depth_b_m - depth_a_m)
+    return int(math.floor(steps_a + (steps_b - steps_a) * t + 0.5))
+
+
+@dataclass
+class Table:
+    """A lookup table: ``meta`` (everything to reproduce it) and ``rows`` (dicts of columns)."""
+
+    meta: dict
+    rows: list
+
+    @property
+    def columns(self):
+        """The columns present, in the standard order."""
+        present = set(self.rows[0]) if self.rows else set(COLUMNS)
+        return [c for c in ALL_COLUMNS if c in present]
+
+    def to_json(self):
+        """The JSON form ``{"meta": ..., "rows": [...]}`` (text)."""
+        return json.dumps({"meta": self.meta, "rows": self.rows}, indent=2, allow_nan=False) + "\n"
+
+    def to_csv(self):
+        """The CSV form with its comment lines (text)."""
+        out = io.StringIO()
+        lim, mot = self.meta["limits"], self.meta["motor"]
+        out.write(f"# tpk_opt valve-angle lookup table (tpk_opt {self.meta['tool_version']}, "
+                  f"CasADi {self.meta['casadi_version']})\n")
+        out.write(f"# target {lim['target_speed_mps']} m/s within {lim['speed_tolerance_mps']} m/s, "
+                  f"overload limit {lim['max_overload_g']} g; motor {mot['deg_per_step']} deg/step, "
+                  f"steps 0 (open) ... {mot['max_steps']} (closed)\n")
+        out.write(f"# between rows: {self.meta['interpolation']}\n")
+        out.write("# meta: " + json.dumps(self.meta, separators=(",", ":"), allow_nan=False) + "\n")
+        out.write(",".join(self.columns) + "\n")
+        for row in self.rows:
+            out.write(",".join(_cell(row.get(c)) for c in self.columns) + "\n")
+        return out.getvalue()
+
+    def write(self, path, fmt=None):
+        """Write atomically (a temporary file renamed into place) as ``csv`` or ``json``.
+
+        The file gets the permissions of a plain ``open`` (``0o666`` less the umask).
+        """
+        path = Path(path)
+        fmt = fmt or ("json" if path.suffix.lower() == ".json" else "csv")
+        text = self.to_json() if fmt == "json" else self.to_csv()
+        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.")
+        try:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.fchmod(fd, 0o666 & ~umask)
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+
+
+def _cell(value):
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int):
+        return str(value)
+    return "" if value is None else f"{value:.10g}"
+
+
+def valve_meta(launcher):
+    """The valve characteristic as the metadata records it (a measured one with its points)."""
+    valve = valve_of(launcher)
+    if launcher.characteristic == "geometric":
+        return {"characteristic": "geometric", "area_max_mm2": valve.area_max_mm2,
+                "closing_angle_deg": valve.closing_angle_deg}
+    points = {"angles_deg": list(valve.angles_deg), "areas_mm2": list(valve.areas_mm2)}
+    digest = hashlib.sha256(json.dumps(points, separators=(",", ":")).encode()).hexdigest()
+    return {"characteristic": "measured", **points, "sha256": digest}
+
+
+def table_meta(launcher, grid=None, method=None):
+    """The metadata block of a table built with ``launcher`` (JSON-ready dict)."""
+    import casadi
+
+    from . import __version__
+
+    valve, motor = valve_of(launcher), motor_of(launcher)
+    meta = {
+        "tool": "tpk_opt", "tool_version": __version__, "casadi_version": casadi.__version__,
+        "format_version": FORMAT_VERSION,
+        "config": launcher.to_dict(),
+        "limits": {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,
+                   "speed_tolerance_mps": SPEED_TOLERANCE_MPS},
+        "motor": {"deg_per_step": motor.deg_per_step, "max_steps": motor.max_steps(valve.closing_angle_deg)},
+        "valve": valve_meta(launcher),
+        "grid": grid or {},
+        "interpolation": INTERPOLATION,
+    }
+    if method:
+        meta["method"] = method
+    return meta
+
+
+# ----------------------------------------------------------------------------- reading
+def read_table(path):
+    """Read a table in CSV or JSON (as written by ``tpk-opt table``).
+
+    Raises
+    ------
+    TableError
+        Unreadable, binary or non-UTF-8 file, invalid JSON, malformed metadata,
+        ragged CSV rows (the message names the file and the row).
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise TableError(f"{path}: cannot read ({exc.strerror})") from None
+    if b"\0" in raw:
+        raise TableError(f"{path}: a binary file, not a table")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise TableError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    if not text.strip():
+        raise TableError(f"{path}: empty file")
+    if text.lstrip().startswith("{"):
+        try:
+            data = json.loads(text)
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise TableError(f"{path}: not valid JSON ({exc})") from None
+        if not isinstance(data, dict) or not isinstance(data.get("rows"), list):
+            raise TableError(f"{path}: JSON must be an object with a 'rows' list")
+        for i, row in enumerate(data["rows"], 1):
+            if not isinstance(row, dict):
+                raise TableError(f"{path}: row {i} is not an object")
+        return Table(_meta_dict(data.get("meta"), path), data["rows"])
+    return _read_csv(text, path)
+
+
+def _meta_dict(meta, path):
+    if meta is None:
+        return {}
+    if not isinstance(meta, dict):
+        raise TableError(f"{path}: the table's meta must be a JSON object, got {type(meta).__name__}")
+    return meta
+
+
+def _read_csv(text, path):
+    meta, lines = None, []
+    for ln in text.splitlines():
+        if ln.startswith("# meta:"):
+            if meta is not None:
+                raise TableError(f"{path}: more than one '# meta:' line")
+            try:
+                meta = _meta_dict(json.loads(ln[len("# meta:"):]), path)
+            except (json.JSONDecodeError, RecursionError) as exc:
+                raise TableError(f"{path}: the '# meta:' line is not valid JSON ({exc})") from None
+        elif ln.strip() and not ln.startswith("#"):
+            lines.append(ln)
+    if not lines:
+        raise TableError(f"{path}: no header row and no data")
+    header = [h.strip() for h in lines[0].split(",")]
+    if len(set(header)) != len(header):
+        raise TableError(f"{path}: the header repeats a column")
+    rows = []
+    for i, ln in enumerate(lines[1:], 1):
+        cells = [c.strip() for c in ln.split(",")]
+        if len(cells) != len(header):
+            raise TableError(f"{path}: row {i} has {len(cells)} cells, the header {len(header)}")
+        rows.append(dict(zip(header, cells)))
+    return Table(meta or {}, rows)
+
+
+# ----------------------------------------------------------------------------- validation
+def _number(row, key, i, optional=False):
+    value = row.get(key)
+    if optional and value in (None, ""):
+        return None
+    if isinstance(value, bool):
+        raise TableError(f"row {i}: {key} = {value!r} is not a number")
+    try:
+        x = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise TableError(f"row {i}: {key} = {value!r} is not a number") from None
+    if not math.isfinite(x):
+        raise TableError(f"row {i}: {key} = {value!r} is not finite")
+    return x
+
+
+def validate(table, launcher):
+    """Check columns, numbers, statuses, order, step range and consistency.
+
+    Parameters
+    ----------
+    table : Table
+    launcher : Launcher
+        The configuration whose valve, motor and sea the rows must agree with.
+
+    Returns
+    -------
+    list of dict
+        The rows as numbers (``motor_steps`` int, ``status`` a :class:`Status`).
+
+    Raises
+    ------
+    TableError
+        The first problem found, naming the row and the column.
+    """
+    if not table.rows:
+        raise TableError("the table has no rows")
+    present = set(table.rows[0])
+    for col in REQUIRED:
+        if col not in present:
+            unit_less = col.rsplit("_", 1)[0]
+            hint = f" (found {unit_less!r}: a column name must carry its unit)" if unit_less in present else ""
+            raise TableError(f"missing column {col!r}{hint}")
+    valve, motor = valve_of(launcher), motor_of(launcher)
+    top = motor.max_steps(valve.closing_angle_deg)
+    out = []
+    for i, row in enumerate(table.rows, 1):
+        missing = [c for c in REQUIRED if c not in row]
+        if missing:
+            raise TableError(f"row {i}: no {missing[0]!r}")
+        status = parse_status(row["status"]) if isinstance(row["status"], str) else None
+        if status is None:
+            raise TableError(f"row {i}: status {row['status']!r} is not one of {', '.join(s.value for s in Status)}")
+        r = {k: _number(row, k, i) for k in ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps")}
+        r["status"] = status
+        for key in PEAK_FIGURES:
+            r[key] = _number(row, key, i, optional=status == Status.SOLVER_FAILED)
+        exits = status not in (Status.NO_EXIT, Status.SOLVER_FAILED)
+        for key in EXIT_FIGURES:
+            r[key] = _number(row, key, i, optional=not exits)
+        for key in ("air_temperature_k",) + ROBUST_COLUMNS:
+            if key in row:
+                r[key] = _number(row, key, i, optional=key != "air_temperature_k")
+        _check_setting(r, i, valve, motor, top)
+        p = float(depth_to_pressure_bar(r["depth_m"], *launcher.sea))
+        if not math.isclose(r["pressure_bar"], p, rel_tol=CONSISTENCY_RTOL):
+            raise TableError(f"row {i}: pressure_bar = {r['pressure_bar']:.10g} does not match depth_m = "
+                             f"{r['depth_m']:.10g} ({p:.10g} bar)")
+        _check_order(out, r, i)
+        out.append(r)
+    if "air_temperature_k" in out[0]:
+        _check_full_grid(out)
+    return out
+
+
+def _check_setting(r, i, valve, motor, top):
+    steps = r["motor_steps"]
+    if steps != int(steps):
+        raise TableError(f"row {i}: motor_steps = {steps:.10g} is not a whole number")
+    if not 0 <= steps <= top:
+        raise TableError(f"row {i}: motor_steps = {int(steps)} outside the motor's range 0...{top}")
+    r["motor_steps"] = int(steps)
+    angle = float(motor.angle_deg(r["motor_steps"]))
+    if not math.isclose(r["angle_deg"], angle, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
+        raise TableError(f"row {i}: angle_deg = {r['angle_deg']:.10g} does not match motor_steps = "
+                         f"{r['motor_steps']} ({angle:.10g} deg at {motor.deg_per_step:.10g} deg/step)")
+    area = float(valve.area_mm2(angle))
+    if not math.isclose(r["area_mm2"], area, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
+        raise TableError(f"row {i}: area_mm2 = {r['area_mm2']:.10g} does not match angle_deg = "
+                         f"{r['angle_deg']:.10g} ({area:.10g} mm2 by the valve characteristic)")
+
+
+def _check_order(previous, r, i):
+    if not previous:
+        return
+    last = previous[-1]
+    if ("air_temperature_k" in r) != ("air_temperature_k" in last):
+        raise TableError(f"row {i}: air_temperature_k is given in some rows only")
+    if "air_temperature_k" in r and r["depth_m"] == last["depth_m"]:
+        if r["air_temperature_k"] <= last["air_temperature_k"]:
+            raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g} is not greater than "
+                             f"the previous row's {last['air_temperature_k']:.10g} at the same depth")
+    elif r["depth_m"] <= last["depth_m"]:
+        raise TableError(f"row {i}: depth_m = {r['depth_m']:.10g} is not greater than the previous row's "
+                         f"{last['depth_m']:.10g} (depths must increase strictly)")
+
+
+def _check_full_grid(rows):
+    temps = [r["air_temperature_k"] for r in rows if r["depth_m"] == rows[0]["depth_m"]]
+    depths = sorted({r["depth_m"] for r in rows})
+    if len(rows) != len(depths) * len(temps) or any(
+            [r["air_temperature_k"] for r in rows if r["depth_m"] == d] != temps for d in depths):
+        raise TableError(f"a 2-D table needs every depth at the same air temperatures {temps}")

@@ -1,0 +1,43 @@
+"""The tolerance box of a launcher: which parameters are uncertain, by how much, and its corners.
+
+``[tolerances]`` holds symmetric deltas of the cylinder air temperature, the
+cylinder charge, the vehicle mass and the discharge coefficient (16 corners),
+and of the motor steps. Pure functions of a :class:`~tpk_opt.params.Launcher`.
+"""
+import itertools
+
+from .dynamics import USER_PARAMETERS
+
+#: Toleranced parameters: (config field, SI name in the model's parameter vector, factor to SI).
+TOLERANCED = tuple((name, *USER_PARAMETERS[name]) for name in
+                   ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient"))
+
+
+def corners(launcher, air_temperature_k=None):
+    """The 16 corners of the tolerance box as physics overrides (SI names).
+
+    Parameters
+    ----------
+    launcher : Launcher
+    air_temperature_k : float, optional
+        Nominal air temperature [K] (a 2-D table's row); default the launcher's.
+
+    Returns
+    -------
+    list of dict
+        ``{SI name: value}`` per corner, e.g. ``{"air_temperature_k": 278.15, ...}``.
+    """
+    nominal = {"air_temperature_k": launcher.air_temperature_k if air_temperature_k is None else air_temperature_k}
+    out = []
+    for signs in itertools.product((-1.0, 1.0), repeat=len(TOLERANCED)):
+        corner = {}
+        for sign, (field, si, factor) in zip(signs, TOLERANCED):
+            centre = nominal.get(field, getattr(launcher, field))
+            corner[si] = (centre + sign * getattr(launcher, "tolerance_" + field)) * factor
+        out.append(corner)
+    return out
+
+
+def step_range(steps, tolerance, top):
+    """The step counts the motor may end up at: ``steps`` +- ``tolerance`` within ``0 ... top``."""
+    return sorted({min(max(steps + d, 0), top) for d in (-tolerance, 0, tolerance)})
