@@ -48,15 +48,15 @@ def set_setting(launcher, header, row, steps):
 def test_fresh_table_passes(capsys, fresh, which):
     code, out, err = run(capsys, "check", fresh[which])
     assert code == 0, out + err
-    assert "PASS" in out and "19 points" in out
+    assert "PASS" in out and "21 points" in out and "against the embedded defaults" in out
 
 
 def test_json_report(capsys, fresh):
     code, out, _ = run(capsys, "check", fresh[1], "--json")
     rep = json.loads(out)
-    assert code == 0 and rep["passed"] and rep["n_points"] == 19 and rep["max_overload_g"] == 70.0
+    assert code == 0 and rep["passed"] and rep["n_points"] == 21 and rep["max_overload_g"] == 70.0
     kinds = [p["kind"] for p in rep["points"]]
-    assert kinds == ["row", "midpoint"] * 9 + ["row"]
+    assert kinds == ["row", "midpoint"] * 10 + ["row"] and rep["problems"] == []
 
 
 def test_resimulation_is_independent_and_exact(launcher, fresh):
@@ -143,6 +143,7 @@ def _swap(header, rows):
 def test_invalid_table_exit_2(capsys, fresh, tmp_path, change, fragment):
     code, out, err = run(capsys, "check", edit_csv(fresh[1], tmp_path / "bad.csv", change))
     assert code == 2 and out == ""
+    assert "Traceback" not in err
     assert fragment in err and len(err.strip().splitlines()) == 1, err
 
 
@@ -165,22 +166,23 @@ def test_missing_file_and_missing_meta(capsys, fresh, tmp_path):
     assert code == 2 and "cannot read" in err
     bare = tmp_path / "bare.csv"
     bare.write_text("\n".join(ln for ln in fresh[1].read_text().splitlines() if not ln.startswith("#")))
-    code, _, err = run(capsys, "check", bare)
-    assert code == 2 and "carries no meta.config; pass --config" in err
-    code, out, _ = run(capsys, "check", bare, "--config", _toml(tmp_path, ""))
-    assert code == 0 and "PASS" in out
+    for extra in ([], ["--config", _toml(tmp_path, "")]):
+        code, out, err = run(capsys, "check", bare, *extra)
+        assert code == 2 and "carries no metadata" in err and out == ""
 
 
-def _toml(tmp_path, text):
-    path = tmp_path / "c.toml"
+def _toml(tmp_path, text, name="c.toml"):
+    path = tmp_path / name
     path.write_text(text)
     return path
 
 
 def test_config_and_limit_overrides(capsys, fresh, tmp_path):
-    # a lighter vehicle than the table was built for sees more overload at the same setting
+    # a lighter vehicle than the table was built for: the configuration differs, and the
+    # re-simulation with it sees more overload at the same setting
     code, out, _ = run(capsys, "check", fresh[1], "--config", _toml(tmp_path, "[launcher]\nvehicle_mass_kg = 15\n"))
     assert code == 1 and "exceeds the limit" in out
+    assert "table: meta.config.launcher.vehicle_mass_kg: table 20.0, configuration 15.0" in out
     code, out, _ = run(capsys, "check", fresh[1], "--max-overload", "60")
     assert code == 1 and "exceeds the limit 60 g" in out
     code, _, err = run(capsys, "check", fresh[1], "--speed-tol", "-1")
@@ -192,13 +194,182 @@ def test_two_row_table_fails_on_its_midpoint(capsys, tmp_path):
     # so the coarse 2 + 11 bar table is built for 18 m/s, which both rows meet.
     cfg = _toml(tmp_path, "[mission]\ntarget_speed_mps = 18.0\n")
     path = tmp_path / "two.csv"
-    assert run(capsys, "table", "--pressures", "2:11:9", "--config", cfg, "-o", path)[0] == 0
-    code, out, _ = run(capsys, "check", path)
+    assert run(capsys, "table", "--pressures", "2:11:9", "--config", cfg, "-o", path, "--no-refine")[0] == 0
+    code, out, _ = run(capsys, "check", path, "--config", cfg)
     assert code == 1
     assert "midpoint at depth 54.58 m (6.5 bar, 1490 steps): exit speed 18.118 m/s misses the target 18 m/s" in out
+    # refined, the same request passes its own gate
+    assert run(capsys, "table", "--pressures", "2:11:9", "--config", cfg, "-o", path)[0] == 0
+    code, out, _ = run(capsys, "check", path, "--config", cfg)
+    assert code == 0 and "PASS" in out, out
 
 
-def test_flagged_neighbour_midpoint_is_reported_not_judged(capsys, fresh):
-    code, out, _ = run(capsys, "check", fresh[1])
-    assert code == 0
-    assert "note: midpoint at depth 94.38 m" in out and "not judged" in out
+# ----------------------------------------------------------------------------- the holes of a trusting gate
+def edit_meta(src, dst, change):
+    lines = src.read_text().splitlines()
+    for i, ln in enumerate(lines):
+        if ln.startswith("# meta: "):
+            meta = json.loads(ln[len("# meta: "):])
+            change(meta)
+            lines[i] = "# meta: " + json.dumps(meta)
+    dst.write_text("\n".join(lines) + "\n")
+    return dst
+
+
+def test_a_table_built_for_other_limits_fails_against_the_pinned_config(capsys, tmp_path):
+    loose = _toml(tmp_path, "[mission]\nmax_overload_g = 200\ntarget_speed_mps = 30\n", "loose.toml")
+    path = tmp_path / "loose.csv"
+    assert run(capsys, "table", "--config", loose, "-o", path, "--pressures", "2:4:1")[0] == 0
+    code, out, _ = run(capsys, "check", path, "--config", _toml(tmp_path, "", "launcher.toml"))
+    assert code == 1 and "limit 70 g, target 18.9" in out and "FAIL" in out
+    assert "meta.config.mission.max_overload_g: table 200.0, configuration 70.0" in out
+    assert "meta.config.mission.target_speed_mps: table 30.0, configuration 18.9" in out
+    # opting in to the table's own configuration says so, and then the table is judged by it
+    code, out, _ = run(capsys, "check", path, "--trust-table-config")
+    assert code == 0 and "the table's own meta.config (--trust-table-config)" in out and "limit 200 g" in out
+
+
+def test_editing_only_the_meta_line_does_not_loosen_the_gate(capsys, fresh, tmp_path):
+    def loosen(meta):
+        meta["config"]["mission"]["max_overload_g"] = 200.0
+        meta["limits"]["max_overload_g"] = 200.0
+    code, out, _ = run(capsys, "check", edit_meta(fresh[1], tmp_path / "m.csv", loosen))
+    assert code == 1 and "limit 70 g" in out
+    assert "meta.config.mission.max_overload_g: table 200.0, configuration 70.0" in out
+    assert "meta.limits.max_overload_g: table 200.0, configuration 70.0" in out
+
+
+def test_zeroed_tolerances_do_not_pass_the_robust_check(capsys, fresh, tmp_path):
+    def zero(meta):
+        meta["config"]["tolerances"] = {k: 0 for k in meta["config"]["tolerances"]}
+    code, out, _ = run(capsys, "check", "--robust", edit_meta(fresh[1], tmp_path / "z.csv", zero))
+    assert code == 1 and "meta.config.tolerances.air_temperature_k: table 0, configuration 15.0" in out
+    assert "robust: peak overload" in out  # the pinned box, not the table's
+
+
+@pytest.mark.parametrize("column, value, fragment", [
+    ("exit_speed_mps", "25", "stated exit_speed_mps 25 m/s differs from the re-simulated 18.9025 m/s"),
+    ("peak_overload_g", "30", "stated peak_overload_g 30 g differs from the re-simulated 37.157"),
+    ("peak_pressure_bar", "5", "stated peak_pressure_bar 5 bar differs"),
+    ("exit_time_s", "0.5", "stated exit_time_s 0.5 s differs"),
+])
+def test_stated_figures_are_verified(capsys, fresh, tmp_path, column, value, fragment):
+    code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "s.csv", _col(column, value)))
+    assert code == 1 and "row at depth 19.77 m" in out and fragment in out, out
+
+
+def _resimulated(launcher, header, row, steps):
+    """Set a row to ``steps`` with every stated figure equal to the re-simulation (a consistent lie)."""
+    from tpk_opt import simulate
+    set_setting(launcher, header, row, steps)
+    res = simulate(launcher, float(row[header.index("pressure_bar")]), float(row[header.index("area_mm2")]))
+    for col, attr in (("exit_speed_mps", "exit_speed_mps"), ("peak_overload_g", "peak_overload_g"),
+                      ("peak_pressure_bar", "peak_pressure_bar"), ("exit_time_s", "exit_time_s")):
+        row[header.index(col)] = f"{getattr(res, attr):.10g}"
+
+
+def test_an_opened_row_relabelled_valve_limited_fails(capsys, launcher, fresh, tmp_path):
+    def relabel(header, rows):
+        # 9 bar opened from 603 to 500 steps: about 19.6 m/s, still under 70 g, called valve-limited
+        _resimulated(launcher, header, rows[7], 500)
+        rows[7][header.index("status")] = "valve-limited"
+        return header, rows
+    code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "v.csv", relabel))
+    assert code == 1
+    assert "status valve-limited claims the open valve, but the row is at 500 steps" in out
+    assert "claims the target is out of reach, but the exit speed" in out
+
+
+def test_an_ok_row_relabelled_no_exit_fails(capsys, fresh, tmp_path):
+    def relabel(header, rows):
+        rows[2][header.index("status")] = "no-exit"
+        rows[2][header.index("exit_speed_mps")] = ""
+        rows[2][header.index("exit_time_s")] = ""
+        return header, rows
+    code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "n.csv", relabel))
+    assert code == 1 and "status no-exit claims the open valve, but the row is at 2127 steps" in out
+    assert "status no-exit, but the re-simulated vehicle leaves the tube" in out
+
+
+def test_an_overload_limited_claim_must_be_at_the_limit(capsys, fresh, tmp_path):
+    code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "o.csv", _col("status", "overload-limited")))
+    assert code == 1 and "status overload-limited, but one step more open (2432 steps) is still under" in out
+
+
+def test_a_truncated_table_fails(capsys, fresh, tmp_path):
+    def cut(header, rows):
+        return header, rows[:5]
+    code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "cut.csv", cut))
+    assert code == 1
+    assert "table: meta.grid declares a row at depth 59.55888818 m that the table does not have" in out
+
+
+def test_an_extra_row_fails(capsys, fresh, tmp_path):
+    data = json.loads(fresh[2].read_text())
+    data["meta"]["grid"]["requested_depths_m"].remove(data["rows"][3]["depth_m"])
+    path = tmp_path / "extra.json"
+    path.write_text(json.dumps(data))
+    code, out, _ = run(capsys, "check", path)
+    assert code == 1 and "the row at depth 39.66198646 m is not in meta.grid" in out, out
+
+
+def test_unrefined_default_table_fails_between_10_and_11_bar(capsys, tmp_path):
+    path = tmp_path / "raw.csv"
+    assert run(capsys, "table", "--no-refine", "-o", path)[0] == 0
+    code, out, _ = run(capsys, "check", path)
+    assert code == 1 and "FAIL: 1 violation(s)" in out
+    assert "midpoint at depth 94.38 m (10.5 bar, 139 steps): exit speed 18.738 m/s misses the target" in out
+
+
+def test_shipped_table_passes_with_no_excused_point(capsys):
+    from pathlib import Path
+    shipped = Path(__file__).resolve().parent.parent / "tables" / "default.csv"
+    code, out, _ = run(capsys, "check", shipped, "--json")
+    rep = json.loads(out)
+    assert code == 0 and rep["passed"]
+    # every midpoint is judged: against the target, or where it is out of reach the best safe speed
+    assert all(p["expected_speed_mps"] is not None for p in rep["points"] if p["kind"] == "midpoint")
+    meta = json.loads([ln for ln in shipped.read_text().splitlines() if ln.startswith("# meta: ")][0][8:])
+    inserted = meta["grid"]["inserted_depths_m"]
+    assert len(inserted) == 1 and 97.0 < inserted[0] < 98.0  # the saturation depth
+
+
+@pytest.mark.parametrize("config, grid", [("[mission]\nmax_overload_g = 30\n", ["--pressures", "7:11:2"]),
+                                          ("", ["--depths", "150:200:25"])])
+def test_hard_tables_are_written_complete_and_pass(capsys, tmp_path, config, grid):
+    cfg = _toml(tmp_path, config)
+    path = tmp_path / "hard.csv"
+    code, _, err = run(capsys, "table", "--config", cfg, *grid, "-o", path)
+    assert code == 0, err
+    code, out, _ = run(capsys, "check", path, "--config", cfg)
+    assert code == 0 and "PASS" in out, out
+
+
+def test_every_step_certifies_the_intervals(capsys, launcher, tmp_path):
+    from tpk_opt.check_steps import step_depths
+    from tpk_opt.tablefile import carrier_steps
+    a, b = {"depth_m": 10.0, "motor_steps": 100}, {"depth_m": 12.0, "motor_steps": 96}
+    spans = step_depths(a, b)
+    assert [k for k, _, _ in spans] == [96, 97, 98, 99, 100]
+    assert spans[0][1] == 11.75 and spans[-1][2] == 10.25 and spans[-1][1] == 10.0 and spans[0][2] == 12.0
+    for k, lo, hi in spans:  # the spans tile the interval; inside each the carrier applies its count
+        assert carrier_steps(0.5 * (lo + hi), 10.0, 100, 12.0, 96) == k
+    path = tmp_path / "t.csv"
+    assert run(capsys, "table", "--pressures", "9:10:1", "-o", path)[0] == 0
+    code, out, _ = run(capsys, "check", path, "--every-step")
+    assert code == 0 and "rows, midpoints and every step" in out
+    # 603 -> 278 steps: 326 step counts, both ends each (the rows' own ends shared)
+    assert int(out.split(" points")[0].rsplit(" ", 1)[1]) >= 2 * 326
+
+
+def test_fixed_setting_figures_fall_with_depth(launcher):
+    """The property --every-step rests on: at a fixed area the peak overload falls as depth grows
+    (everywhere), and so does the exit speed on the fast branch (above 8 m/s; slower launches
+    stall and re-accelerate, and their exit speed oscillates with depth)."""
+    import numpy as np
+    from tpk_opt import simulate
+    for area in (5.0, 10.0, 12.7, 15.0, 25.0, 46.9351):
+        runs = [simulate(launcher, p, area) for p in np.linspace(2.0, 11.0, 10)]
+        assert all(a.peak_overload_g > b.peak_overload_g for a, b in zip(runs, runs[1:]))
+        fast = [r for r in runs if r.success and r.exit_speed_mps > 8.0]
+        assert all(a.exit_speed_mps > b.exit_speed_mps for a, b in zip(fast, fast[1:]))

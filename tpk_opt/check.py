@@ -18,8 +18,11 @@ neighbouring rows at the steps the carrier applies there
 (:func:`tpk_opt.tablefile.carrier_steps`; in a 2-D table also along the
 temperature axis and at every cell centre, bilinear). Every point must keep
 the peak overload under the limit. A midpoint between two ``ok`` rows must
-meet the target within ``speed_tol_mps``; any other midpoint must come within
-``speed_tol_mps`` of the best speed reachable there (:func:`best_speed`). With
+meet the target within ``speed_tol_mps``; so must any other midpoint where
+the target is reachable under the limit, and where it is not, the midpoint may
+be no more than ``speed_tol_mps`` slower than the best safe speed the gate
+finds there (:meth:`Resimulator.best_speed`: the most open safe step; where
+the exit speed is not monotone in the opening a faster safe point passes). With
 ``robust`` (automatic for a table that claims robustness) every point is also
 simulated at the 16 corners of the tolerance box and at the steps +- the step
 tolerance. ``every_step`` adds :mod:`tpk_opt.check_steps`.
@@ -282,9 +285,10 @@ def _check_point(sim, spec, speed_tol):
     else:
         pt.expected_speed_mps, reachable = sim.best_speed(spec["pressure"], spec["temp"])
         if pt.expected_speed_mps is not None and not reachable:
-            pt.notes.append(f"the target is out of reach here: best safe speed {pt.expected_speed_mps:.4f} m/s")
+            pt.notes.append(f"judged against the best safe speed {pt.expected_speed_mps:.4f} m/s (the target is "
+                            "out of reach here)")
     if row is None:
-        _judge_speed(pt, exits, speed_tol)
+        _judge_speed(pt, exits, speed_tol, v_t)
     elif pt.expected_speed_mps is not None and exits and abs(pt.exit_speed_mps - v_t) > speed_tol:
         pt.violations.append(f"exit speed {pt.exit_speed_mps:.3f} m/s misses the target {v_t:g} m/s by "
                              f"{pt.exit_speed_mps - v_t:+.3f} m/s (tolerance {speed_tol:g})")
@@ -293,17 +297,23 @@ def _check_point(sim, spec, speed_tol):
     return pt
 
 
-def _judge_speed(pt, exits, speed_tol):
+def _judge_speed(pt, exits, speed_tol, v_t):
+    """A point between rows against the target, or (out of reach) against the best safe speed."""
     expected = pt.expected_speed_mps
     if expected is None:
         return
     if not exits:
         pt.violations.append(f"no exit: the vehicle does not leave the tube, though {expected:.3f} m/s is "
                              "reachable here")
-    elif abs(pt.exit_speed_mps - expected) > speed_tol:
-        what = "the target" if "out of reach" not in " ".join(pt.notes) else "the best safe speed"
-        pt.violations.append(f"exit speed {pt.exit_speed_mps:.3f} m/s misses {what} {expected:g} m/s by "
-                             f"{pt.exit_speed_mps - expected:+.3f} m/s (tolerance {speed_tol:g})")
+        return
+    v = pt.exit_speed_mps
+    if expected == v_t or v > v_t + speed_tol:
+        if abs(v - v_t) > speed_tol:
+            pt.violations.append(f"exit speed {v:.3f} m/s misses the target {v_t:g} m/s by {v - v_t:+.3f} m/s "
+                                 f"(tolerance {speed_tol:g})")
+    elif v < expected - speed_tol:  # out of reach: at least the best safe speed the gate finds
+        pt.violations.append(f"exit speed {v:.3f} m/s is {expected - v:.3f} m/s below the best safe speed "
+                             f"{expected:.4f} m/s here (tolerance {speed_tol:g})")
 
 
 def _check_corners(sim, pt, row, spec):

@@ -11,7 +11,8 @@ A status is verified by what it claims (:class:`tpk_opt.status.Status`):
 ``ok``                 exit speed within the status tolerance of the target (plus the
                        stated-figure tolerance)
 ``valve-limited``      fully open (0 steps) and short of the target
-``overload-limited``   short of the target, and one step more open exceeds the limit
+``overload-limited``   short of the target, and one step more open exceeds the limit less
+                       the builder's margin (:data:`~tpk_opt.status.OVERLOAD_MARGIN_G`)
 ``closure-limited``    the most closed step that opens, and still too fast or over the limit
 ``quantisation-limited`` no neighbouring safe step is closer to the target
 ``speed-limited``      short of the target, and no neighbouring safe step is faster
@@ -22,7 +23,7 @@ A status is verified by what it claims (:class:`tpk_opt.status.Status`):
 ``solver-failed``      always a violation
 =====================  ==================================================================
 """
-from .status import SPEED_TOLERANCE_MPS, Status
+from .status import OVERLOAD_MARGIN_G, SPEED_TOLERANCE_MPS, Status
 
 #: Stated exit speed vs re-simulation [m/s].
 STATED_SPEED_TOL_MPS = 0.01
@@ -97,7 +98,7 @@ def status_violations(row, launch, ctx):
                                                f"{steps} steps"])
     if status == Status.OVERLOAD_LIMITED:
         more_open = ctx.launch_at(steps - 1) if steps > 0 else None
-        if steps == 0 or _safe(more_open, ctx.n_max):
+        if steps == 0 or _safe(more_open, ctx.n_max - OVERLOAD_MARGIN_G):
             return short + [f"status overload-limited, but one step more open ({max(steps - 1, 0)} steps) is still "
                             f"under the {ctx.n_max:g} g limit"]
         return short
@@ -113,7 +114,7 @@ def status_violations(row, launch, ctx):
         if ctx.robust_worst is None or steps == 0:
             return short
         worst = ctx.robust_worst(steps - 1)
-        if worst <= ctx.n_max:
+        if worst <= ctx.n_max - OVERLOAD_MARGIN_G:
             return short + [f"status robust-limited, but one step more open ({steps - 1} steps) is safe at every "
                             f"tolerance corner ({worst:.3f} g)"]
         return short

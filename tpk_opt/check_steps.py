@@ -3,13 +3,17 @@
 Between two rows the carrier applies whole step counts; each count ``k``
 between the rows' counts applies on a sub-interval of depths
 ``[d_lo(k), d_hi(k)]`` (where the interpolated steps round to ``k``). At a
-fixed valve setting the peak overload and the exit speed both fall as the
-depth grows (more outboard pressure opposes the same charge), so simulating
-``k`` at the shallowest depth of its sub-interval bounds the overload (and the
-speed from above) over the whole sub-interval, and at the deepest depth bounds
-the speed from below. The two ends of every step count therefore certify the
-interval; the monotonicity is a property of the model, checked by the tests
-over the launcher's range of areas and pressures.
+fixed valve setting the peak overload falls as the depth grows (more outboard
+pressure opposes the same charge), so simulating ``k`` at the shallowest depth
+of its sub-interval bounds the overload over the whole sub-interval. The exit
+speed falls with depth too on the fast branch (the vehicle still accelerating
+towards the exit: above about 8 m/s for the default launcher), so there the
+shallow end bounds it from above and the deep end from below, and the two ends
+of every step count certify the interval. Both properties are checked by the
+tests over the launcher's range of areas and pressures. Slower launches stall
+and re-accelerate, and their exit speed oscillates with depth: between rows
+that slow (deep, flagged rows far from the target) the speed is judged at the
+two ends only.
 """
 import math
 

@@ -27,7 +27,7 @@ from .batch import batch_shooter
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
 from .robust import robust_figures, robust_rows
 from .rows import evaluate, quantise, solve_rows
-from .status import Status
+from .status import Status, safe_limit_g
 from .tablefile import carrier_steps
 
 #: Speed miss of an interpolated midpoint that makes it a row [m/s] (the gate allows 0.1).
@@ -35,7 +35,7 @@ REFINE_SPEED_TOL_MPS = 0.05
 #: Bisection levels at most.
 MAX_LEVELS = 12
 #: Intervals narrower than this are not split further [m].
-MIN_INTERVAL_M = 0.01
+MIN_INTERVAL_M = 0.1
 #: Bisection steps of the saturation pressure.
 SATURATION_BISECTIONS = 40
 _MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
@@ -105,7 +105,7 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
                 continue
             both_ok = all(columns[d][j][1]["status"] == Status.OK for d in (a, b))
             v, v_t = fig.exit_speed_mps, setting.target_speed_mps
-            if worst > setting.max_overload_g:
+            if worst > safe_limit_g(setting.max_overload_g):
                 bad.add(m)
             elif both_ok or row["status"] in _MEETS_TARGET:
                 if abs(v - v_t) > tol:

@@ -17,7 +17,7 @@ steps + tol), which gives ``worst_overload_g``, ``speed_min_mps``,
 adaptively.
 """
 from .rows import evaluate, setting_row
-from .status import SPEED_TOLERANCE_MPS, Status
+from .status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 from .tolerances import corners, step_range
 from .valve import motor_of, valve_of
 
@@ -48,7 +48,7 @@ def robust_rows(launcher, settings, rows, temperatures=None):
     top = motor.max_steps(valve.closing_angle_deg) - 1 - tol
     temperatures = temperatures or [launcher.air_temperature_k] * len(rows)
     live = [i for i, r in enumerate(rows) if r["status"] not in _NOT_ROBUST]
-    n_max = {i: settings[i].max_overload_g for i in live}
+    n_max = {i: safe_limit_g(settings[i].max_overload_g) for i in live}
     steps = {i: min(rows[i]["motor_steps"], top) for i in live}
     value = dict(zip(live, _worst(launcher, [settings[i] for i in live], [max(steps[i] - tol, 0) for i in live],
                                   [temperatures[i] for i in live])))

@@ -12,7 +12,7 @@ import numpy as np
 from .batch import batch_shooter
 from .discretisation import T_REF_S, nlp_parameters, structural_launcher
 from .optimize import ValveSetting, optimize
-from .status import SPEED_TOLERANCE_MPS, Status
+from .status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 from .valve import motor_of, valve_of
 
 
@@ -63,7 +63,7 @@ def quantise(launcher, settings):
     best = {}
     for i, steps, fig in zip(owner, cand, figs):
         s = settings[i]
-        if fig is not None and fig.peak_overload_g <= s.max_overload_g:
+        if fig is not None and fig.peak_overload_g <= safe_limit_g(s.max_overload_g):
             miss = abs(fig.exit_speed_mps - s.target_speed_mps)
             if i not in best or miss < best[i][0]:
                 best[i] = (miss, steps, fig)
@@ -79,7 +79,7 @@ def quantise(launcher, settings):
         status = s.status
         if i not in best:
             best[i] = _close_until_safe(launcher, s, max(c for o, c in zip(owner, cand) if o == i), top)
-            if best[i][1] == top and best[i][2] is not None and best[i][2].peak_overload_g > s.max_overload_g:
+            if best[i][1] == top and best[i][2] is not None and best[i][2].peak_overload_g > safe_limit_g(s.max_overload_g):
                 status = Status.CLOSURE_LIMITED
         miss, steps, fig = best[i]
         if status == Status.OK and miss > SPEED_TOLERANCE_MPS:
@@ -115,14 +115,20 @@ def evaluate(launcher, settings, steps, physics=None):
 
 
 def _close_until_safe(launcher, setting, steps, top):
-    """``(miss, steps, figures)`` of the first safe step count above ``steps``, else of ``top``."""
-    more = list(range(steps + 1, top + 1)) or [top]
-    figs = evaluate(launcher, [setting] * len(more), more)
-    for k, fig in zip(more, figs):
-        if fig is not None and fig.peak_overload_g <= setting.max_overload_g:
-            return abs(fig.exit_speed_mps - setting.target_speed_mps), k, fig
-    fig = figs[-1]
-    return (math.inf if fig is None else abs(fig.exit_speed_mps - setting.target_speed_mps)), more[-1], fig
+    """``(miss, steps, figures)`` of the first safe step count above ``steps``, else of ``top``.
+
+    The counts are evaluated in batches of doubling size (8, 16, 32, ...) until one is safe.
+    """
+    start, size, fig, k = steps + 1, 8, None, top
+    while start <= top:
+        more = list(range(start, min(start + size, top + 1)))
+        for k, fig in zip(more, evaluate(launcher, [setting] * len(more), more)):
+            if fig is not None and fig.peak_overload_g <= safe_limit_g(setting.max_overload_g):
+                return abs(fig.exit_speed_mps - setting.target_speed_mps), k, fig
+        start, size = start + size, 2 * size
+    if fig is None and k == top:
+        fig = evaluate(launcher, [setting], [top])[0]
+    return (math.inf if fig is None else abs(fig.exit_speed_mps - setting.target_speed_mps)), top, fig
 
 
 def solve_rows(launcher, pressures_bar, progress=None):

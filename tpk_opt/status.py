@@ -32,9 +32,21 @@ class Status(enum.StrEnum):
     #: The optimiser failed on this row (its message says how); never safe to use.
     SOLVER_FAILED = "solver-failed"
 
+    def __repr__(self):
+        return repr(self.value)
+
 
 #: A setting meets the target when its exit speed is within this of it [m/s].
 SPEED_TOLERANCE_MPS = 0.01
+#: The table builder keeps every peak overload of its design path at least this far under the
+#: limit [g], so that the discretisation's error (measured below 2e-3 g) cannot carry a row over
+#: the limit in the gate's adaptive re-simulation.
+OVERLOAD_MARGIN_G = 0.01
+
+
+def safe_limit_g(max_overload_g):
+    """The largest design-path peak overload the builder accepts under a limit [g]."""
+    return max_overload_g - OVERLOAD_MARGIN_G
 
 
 def parse_status(text):
