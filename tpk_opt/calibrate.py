@@ -14,6 +14,7 @@ import numpy as np
 
 from .errors import InputError, SolverError
 from .params import DATA_DIR
+from .textfile import read_text
 from .sensitivity import figure_sensitivities
 
 #: Columns of a series-1 data file.
@@ -73,12 +74,8 @@ def read_series1_csv(path):
     ``#`` lines are comments. Raises :class:`InputError` naming the file, the
     line and the column of any problem.
     """
-    path = Path(path)
-    try:
-        with path.open(newline="") as fh:
-            return _parse_data(fh, str(path))
-    except OSError as exc:
-        raise InputError(f"--data {path}: cannot read ({exc.strerror})") from None
+    text = read_text(path, "--data", InputError)
+    return _parse_data(text.splitlines(keepends=True), str(path))
 
 
 def _parse_data(fh, source):

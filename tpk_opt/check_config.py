@@ -8,6 +8,8 @@ by its file path), and its rows must be exactly the grid ``meta.grid``
 declares: the requested depths plus the inserted ones.
 """
 import atexit
+import hashlib
+import json
 import math
 import shutil
 import tempfile
@@ -34,6 +36,14 @@ def require_meta(meta):
     for key in ("config", "limits", "motor", "valve", "grid"):
         if not isinstance(meta.get(key), dict):
             raise TableError(f"meta.{key} is missing or not an object")
+    for key in ("requested_depths_m", "inserted_depths_m"):
+        values = meta["grid"].get(key)
+        if not isinstance(values, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+            raise TableError(f"meta.grid.{key} is missing or not a list of finite numbers")
+    for sec, body in meta["config"].items():
+        if not isinstance(body, dict):
+            raise TableError(f"meta.config.{sec} is not an object")
 
 
 def _same(a, b):
@@ -97,14 +107,7 @@ def meta_differences(meta, launcher, robust=False):
 def grid_differences(meta, rows):
     """Rows missing from, or not declared by, ``meta.grid`` (requested plus inserted depths)."""
     grid = meta["grid"]
-    declared = []
-    for key in ("requested_depths_m", "inserted_depths_m"):
-        values = grid.get(key)
-        if not isinstance(values, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                   for v in values):
-            return [f"meta.grid.{key} is missing or not a list of numbers"]
-        declared += [float(v) for v in values]
-    declared = sorted(set(declared))
+    declared = sorted({float(v) for key in ("requested_depths_m", "inserted_depths_m") for v in grid[key]})
     present = sorted({r["depth_m"] for r in rows})
     out = []
     i = j = 0
@@ -149,8 +152,6 @@ def table_launcher(table):
         if not isinstance(angles, list) or not isinstance(areas, list) or len(angles) != len(areas):
             raise TableError("meta.valve: a measured characteristic needs angles_deg and areas_mm2 lists")
         points = {"angles_deg": angles, "areas_mm2": areas}
-        import hashlib
-        import json
         if hashlib.sha256(json.dumps(points, separators=(",", ":")).encode()).hexdigest() != valve.get("sha256"):
             raise TableError("meta.valve: the embedded characteristic does not match its SHA-256")
         if not _EMBEDDED:

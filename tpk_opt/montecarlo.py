@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import InputError
 from .tolerances import TOLERANCED
 from .simulate import simulate
 from .valve import motor_of, valve_of
@@ -21,7 +22,10 @@ from .valve import motor_of, valve_of
 
 @dataclass
 class MonteCarloResult:
-    """Statistics of a Monte Carlo run (speeds in m/s, overloads in g)."""
+    """Statistics of a Monte Carlo run (speeds in m/s, overloads in g).
+
+    The speed statistics are over the launches that exit (``None`` when none does).
+    """
 
     pressure_bar: float
     motor_steps: int
@@ -30,10 +34,10 @@ class MonteCarloResult:
     max_overload_g: float
     fraction_over_limit: float
     fraction_no_exit: float
-    speed_mean_mps: float
-    speed_std_mps: float
-    speed_min_mps: float
-    speed_max_mps: float
+    speed_mean_mps: float | None
+    speed_std_mps: float | None
+    speed_min_mps: float | None
+    speed_max_mps: float | None
     overload_max_g: float
     overload_mean_g: float
     exit_speeds_mps: np.ndarray = field(repr=False)
@@ -92,8 +96,10 @@ def montecarlo(launcher, pressure_bar, motor_steps, samples, seed=0, executor=No
     -------
     MonteCarloResult
     """
-    if samples < 1:
-        raise ValueError(f"samples = {samples!r}: must be >= 1")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise InputError(f"samples = {samples!r}: must be a whole number >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed = {seed!r}: must be a whole number >= 0")
     params = draw(launcher, int(motor_steps), int(samples), seed)
     workers = os.cpu_count() or 1
     count = max(1, min(samples, chunks or 4 * workers))
@@ -118,9 +124,9 @@ def montecarlo(launcher, pressure_bar, motor_steps, samples, seed=0, executor=No
         pressure_bar=float(pressure_bar), motor_steps=int(motor_steps), samples=int(samples), seed=int(seed),
         max_overload_g=n_max, fraction_over_limit=float(np.mean(peaks > n_max)),
         fraction_no_exit=float(np.mean(~np.isfinite(speeds))),
-        speed_mean_mps=float(exited.mean()) if exited.size else math.nan,
-        speed_std_mps=float(exited.std(ddof=1)) if exited.size > 1 else 0.0,
-        speed_min_mps=float(exited.min()) if exited.size else math.nan,
-        speed_max_mps=float(exited.max()) if exited.size else math.nan,
+        speed_mean_mps=float(exited.mean()) if exited.size else None,
+        speed_std_mps=float(exited.std(ddof=1)) if exited.size > 1 else (0.0 if exited.size else None),
+        speed_min_mps=float(exited.min()) if exited.size else None,
+        speed_max_mps=float(exited.max()) if exited.size else None,
         overload_max_g=float(peaks.max()), overload_mean_g=float(peaks.mean()),
         exit_speeds_mps=speeds, peak_overloads_g=peaks)

@@ -42,6 +42,16 @@ _POSITIVE = {
     "microsteps", "gear_ratio",
 }
 _STRINGS = {"characteristic"}
+#: Plausible ranges ``(low, high)`` of the physical keys, wide enough for any launcher of
+#: the field; a value outside is a typo or a unit error, refused with the key named.
+_RANGES = {
+    "caliber_m": (0.0, 5.0), "vehicle_mass_kg": (0.0, 1e5), "cylinder_volume_m3": (0.0, 100.0),
+    "cylinder_pressure_bar": (0.0, 2000.0), "chamber_volume_m3": (0.0, 100.0), "stroke_m": (0.0, 100.0),
+    "valve_area_max_mm2": (0.0, 1e6), "air_temperature_k": (100.0, 1000.0), "gas_constant_j_kg_k": (0.0, 1e4),
+    "gamma": (1.0, 2.0), "target_speed_mps": (0.0, 1000.0), "max_overload_g": (0.0, 1e4),
+    "water_density_kg_m3": (500.0, 2000.0), "surface_pressure_bar": (0.0, 10.0), "step_angle_deg": (0.0, 90.0),
+    "microsteps": (0.0, 1024.0), "gear_ratio": (0.0, 1e4), "tolerance_motor_steps": (-1.0, 1000.0),
+}
 _NON_NEGATIVE = {_PREFIX["tolerances"] + k for k in SECTIONS["tolerances"]}
 _WHOLE = {"microsteps", "tolerance_motor_steps"}
 
@@ -142,6 +152,9 @@ class Launcher:
                 raise ConfigError(f"{key} = {value!r}: must be > 0")
             if name in _NON_NEGATIVE and value < 0:
                 raise ConfigError(f"{key} = {value!r}: must be >= 0")
+            low, high = _RANGES.get(name, (-math.inf, math.inf))
+            if not low < value <= high:
+                raise ConfigError(f"{key} = {value!r}: outside the plausible range ({low:g}, {high:g}]")
             if name in _WHOLE:
                 if value != int(value):
                     raise ConfigError(f"{key} = {value!r}: must be a whole number")
@@ -192,15 +205,15 @@ class Launcher:
         ConfigError
             Unreadable file, TOML syntax error, unknown section or key, bad value.
         """
+        from .textfile import read_text
+
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text())
-        except OSError as exc:
-            raise ConfigError(f"--config {path}: cannot read ({exc.strerror})") from None
+            data = tomllib.loads(read_text(path, "--config", ConfigError))
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"--config {path}: invalid TOML ({exc})") from None
         char = data.get("valve", {}).get("characteristic") if isinstance(data.get("valve"), dict) else None
-        if isinstance(char, str) and char != "geometric" and not Path(char).is_absolute():
+        if isinstance(char, str) and char not in ("geometric", "") and not Path(char).is_absolute():
             data["valve"]["characteristic"] = str((path.parent / char).resolve())
         return cls.from_dict(data, source=str(path))
 

@@ -48,6 +48,8 @@ def parse_range(text, name):
     n = int(round(count)) + 1 if abs(count - round(count)) < 1e-9 else int(math.floor(count)) + 1
     if n > MAX_ROWS:
         raise InputError(f"{name} {text!r}: {n} rows is too many (at most {MAX_ROWS})")
+    if max(abs(lo), abs(hi)) > 1e15:
+        raise InputError(f"{name} {text!r}: values beyond 1e15 are no operating points")
     return np.round(lo + step * np.arange(n), 12)
 
 
@@ -63,8 +65,9 @@ def operating_points(launcher, pressures_bar=None, depths_m=None):
     if depths_m is not None:
         name = "depths_m"
         depths = np.atleast_1d(np.asarray(depths_m, float))
-        if np.any(~np.isfinite(depths)) or np.any(depths < 0):
-            raise InputError(f"depths_m: depths must be finite and >= 0, got {depths.min()}")
+        bad = depths[~np.isfinite(depths) | (depths < 0)]
+        if bad.size:
+            raise InputError(f"depths_m: depths must be finite and >= 0, got {bad[0]}")
         pressures = np.atleast_1d(depth_to_pressure_bar(depths, *launcher.sea))
     else:
         name = "pressures_bar"

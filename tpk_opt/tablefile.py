@@ -23,6 +23,7 @@ from pathlib import Path
 from .environment import depth_to_pressure_bar
 from .errors import TableError
 from .status import SPEED_TOLERANCE_MPS, Status, parse_status
+from .textfile import read_text
 from .valve import motor_of, valve_of
 
 #: Version of the metadata layout; the gate refuses other versions.
@@ -165,16 +166,7 @@ def read_table(path):
         ragged CSV rows (the message names the file and the row).
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise TableError(f"{path}: cannot read ({exc.strerror})") from None
-    if b"\0" in raw:
-        raise TableError(f"{path}: a binary file, not a table")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise TableError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    text = read_text(path, "table", TableError)
     if not text.strip():
         raise TableError(f"{path}: empty file")
     if text.lstrip().startswith("{"):

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ConfigError
+from .textfile import read_text
 
 
 def ball_valve_area_mm2(angle_deg, area_max_mm2, closing_angle_deg):
@@ -115,11 +116,8 @@ def read_characteristic_csv(path, area_max_mm2=None):
     """
     path = Path(path)
     key = f"valve.characteristic = {str(path)!r}"
-    try:
-        with path.open(newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except OSError as exc:
-        raise ConfigError(f"{key}: cannot read ({exc.strerror})") from None
+    text = read_text(path, "valve.characteristic =", ConfigError)
+    rows = [r for r in csv.reader(text.splitlines()) if r and not r[0].lstrip().startswith("#")]
     if not rows or [c.strip() for c in rows[0]][:2] != ["angle_deg", "area_mm2"]:
         raise ConfigError(f"{key}: the header must be angle_deg,area_mm2")
     try:
