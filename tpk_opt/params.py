@@ -48,7 +48,7 @@ _RANGES = {
     "caliber_m": (0.0, 5.0), "vehicle_mass_kg": (0.0, 1e5), "cylinder_volume_m3": (0.0, 100.0),
     "cylinder_pressure_bar": (0.0, 2000.0), "chamber_volume_m3": (0.0, 100.0), "stroke_m": (0.0, 100.0),
     "valve_area_max_mm2": (0.0, 1e6), "air_temperature_k": (100.0, 1000.0), "gas_constant_j_kg_k": (0.0, 1e4),
-    "gamma": (1.0, 2.0), "target_speed_mps": (0.0, 1000.0), "max_overload_g": (0.0, 1e4),
+    "gamma": (0.0, 2.0), "target_speed_mps": (0.0, 1000.0), "max_overload_g": (0.0, 1e4),
     "water_density_kg_m3": (500.0, 2000.0), "surface_pressure_bar": (0.0, 10.0), "step_angle_deg": (0.0, 90.0),
     "microsteps": (0.0, 1024.0), "gear_ratio": (0.0, 1e4), "tolerance_motor_steps": (-1.0, 1000.0),
 }
