@@ -373,3 +373,41 @@ def test_fixed_setting_figures_fall_with_depth(launcher):
         assert all(a.peak_overload_g > b.peak_overload_g for a, b in zip(runs, runs[1:]))
         fast = [r for r in runs if r.success and r.exit_speed_mps > 8.0]
         assert all(a.exit_speed_mps > b.exit_speed_mps for a, b in zip(fast, fast[1:]))
+
+
+def _measured_valve_csv(path, launcher, bend=0.0):
+    """A measured characteristic: the geometric one sampled every 2 deg (``bend`` perturbs it)."""
+    from tpk_opt.valve import valve_of
+    valve = valve_of(launcher)
+    angles = list(range(0, 61, 2))
+    areas = [float(valve.area_mm2(a)) * (1 - bend * a * (60 - a) / 900) for a in angles]
+    areas[-1] = 0.0
+    path.write_text("angle_deg,area_mm2\n" + "".join(f"{a},{v!r}\n" for a, v in zip(angles, areas)))
+    return path
+
+
+def test_a_measured_valve_travels_inside_the_table(capsys, launcher, tmp_path):
+    work = tmp_path / "work"
+    work.mkdir()
+    _measured_valve_csv(work / "valve.csv", launcher)
+    cfg = _toml(work, '[valve]\ncharacteristic = "valve.csv"\n', "launcher.toml")
+    table = tmp_path / "t.csv"
+    assert run(capsys, "table", "--config", cfg, "--pressures", "4:6:1", "-o", table)[0] == 0
+    meta = json.loads([ln for ln in table.read_text().splitlines() if ln.startswith("# meta: ")][0][8:])
+    assert meta["valve"]["characteristic"] == "measured" and len(meta["valve"]["sha256"]) == 64
+    assert len(meta["valve"]["angles_deg"]) == 31
+    # the same points at another path pass; the file of the machine that made the table is not needed
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / "valve.csv").write_text((work / "valve.csv").read_text())
+    cfg2 = _toml(other, '[valve]\ncharacteristic = "valve.csv"\n', "launcher.toml")
+    (work / "valve.csv").unlink()
+    code, out, _ = run(capsys, "check", table, "--config", cfg2)
+    assert code == 0 and "PASS" in out, out
+    code, out, _ = run(capsys, "check", table, "--trust-table-config")
+    assert code == 0 and "PASS" in out, out
+    # a different measured curve is a difference of the configuration
+    _measured_valve_csv(other / "valve.csv", launcher, bend=0.05)
+    code, out, err = run(capsys, "check", table, "--config", cfg2)
+    assert code == 2 and "does not match angle_deg" in err  # the rows' areas are not this valve's
+    assert "built for another configuration (meta.valve.areas_mm2: the table's differs" in err

@@ -33,6 +33,7 @@ from dataclasses import asdict, dataclass, field
 from .check_claims import STATED_OVERLOAD_TOL_G, stated_figure_violations, status_violations
 from .check_config import grid_differences, meta_differences, require_meta
 from .check_steps import point_spec, step_points
+from .errors import TableError
 from .simulate import simulate
 from .status import Status
 from .tablefile import ROBUST_COLUMNS, carrier_steps, validate
@@ -201,7 +202,14 @@ def check_table(table, launcher, max_overload_g=None, speed_tol_mps=0.1, progres
         The table fails validation or carries no usable metadata (before anything is simulated).
     """
     require_meta(table.meta)
-    rows = validate(table, launcher)
+    differences = meta_differences(table.meta, launcher, robust=True)
+    try:
+        rows = validate(table, launcher)
+    except TableError as exc:
+        if not differences:
+            raise
+        more = f" and {len(differences) - 1} more" if len(differences) > 1 else ""
+        raise TableError(f"{exc}: the table was built for another configuration ({differences[0]}{more})") from None
     robust = robust or claims_robustness(table, rows)
     problems = meta_differences(table.meta, launcher, robust) + grid_differences(table.meta, rows)
     n_max = float(launcher.max_overload_g if max_overload_g is None else max_overload_g)

@@ -177,12 +177,22 @@ class StepperMotor:
         return int(math.ceil(closing_angle_deg / self.deg_per_step - 1e-9))
 
 
-@functools.lru_cache(maxsize=16)
 def valve_of(launcher):
-    """The valve characteristic configured in a launcher."""
+    """The valve characteristic configured in a launcher (a measured one read once per file version)."""
     if launcher.characteristic == "geometric":
         return GeometricValve(launcher.valve_area_max_mm2, launcher.closing_angle_deg)
-    return read_characteristic_csv(launcher.characteristic, launcher.valve_area_max_mm2)
+    path = Path(launcher.characteristic)
+    try:
+        st = path.stat()
+        version = (st.st_mtime_ns, st.st_size)
+    except OSError:
+        version = None
+    return _measured(str(path), version, launcher.valve_area_max_mm2)
+
+
+@functools.lru_cache(maxsize=16)
+def _measured(path, version, area_max_mm2):
+    return read_characteristic_csv(path, area_max_mm2)
 
 
 def motor_of(launcher):
