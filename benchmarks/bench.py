@@ -1,21 +1,30 @@
 """tpk_opt against a plain scipy baseline, side by side, in one run.
 
-usage: python benchmarks/bench.py [--repeats N] [--out FILE.json] [--quick]
+usage: python benchmarks/bench.py [--repeats N] [--quick] [--write-results [FILE.json]]
 
 1. one launch: simulate vs solve_ivp (DOP853, terminal event)
-2. the default 10-row table: build_table vs solve_ivp + brentq per depth
-3. a fine table, depths 10...98 m every metre (89 rows), both ways
-4. `tpk-opt table --depths 10:98:1` as a fresh process, cold (no compiled cache:
-   CasADi's virtual machine) and warm (compiled cache), vs the baseline script
-   as a fresh process (both with Python's bytecode cache, as installed).
-Every figure is a median of several runs, printed with its ratio to the
-baseline; accuracy of both against a high-accuracy reference (solve_ivp,
-rtol 1e-12) at each row's own area: exit speed and peak overload.
+2. the default 10-row table: build_table vs solve_ivp + brentq per depth, both
+   with the compiled functions (warm) and in CasADi's virtual machine (cold)
+3. a fine table, depths 10...98 m every metre (89 rows), the same ways
+4. `tpk-opt table --depths 10:98:1` as a fresh process, cold (virtual machine)
+   and warm (compiled cache), vs the baseline script as a fresh process (both
+   with Python's bytecode cache, as installed).
+The tables are built for exactly the requested grid (``refine=False``, as the
+baseline does); the refinement's extra cost is reported beside them. Every
+figure is a median of several runs, printed with its ratio to the baseline;
+accuracy of both against a high-accuracy reference (solve_ivp, rtol 1e-12) at
+each row's own area: exit speed and peak overload.
+
+Works on a fresh clone: the compiled cache is built into a temporary
+directory of its own (removed at the end), never the user's. Results are
+printed; ``--write-results`` also writes them (default benchmarks/results.json).
 """
 import argparse
+import atexit
 import json
 import os
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -28,14 +37,15 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 sys.path.insert(0, str(HERE))
-CACHE_DIR = Path(os.environ.get("TPK_OPT_BENCH_CACHE", Path(tempfile.gettempdir()) / "tpk_opt_bench_cache"))
-os.environ["TPK_OPT_CACHE"] = str(CACHE_DIR)  # before tpk_opt is imported
+CACHE_DIR = Path(tempfile.mkdtemp(prefix="tpk_opt_bench_cache_"))  # this run's own compiled cache
+atexit.register(shutil.rmtree, CACHE_DIR, True)
+os.environ["TPK_OPT_CACHE"] = str(CACHE_DIR)
 
 import scipy_baseline  # noqa: E402
 from scipy_reference import Plain, launch  # noqa: E402
 
-from tpk_opt import Launcher, build_table, cache, simulate  # noqa: E402
-from tpk_opt.discretisation import structural_launcher  # noqa: E402
+from tpk_opt import Launcher, build_table, simulate  # noqa: E402
+from tpk_opt.batch import batch_shooter, compile_batch_functions, runs_compiled  # noqa: E402
 from tpk_opt.environment import depth_to_pressure_bar  # noqa: E402
 
 
@@ -81,23 +91,22 @@ def fresh_process(cmd, env):
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", default=str(HERE / "results.json"))
+    ap.add_argument("--write-results", nargs="?", const=str(HERE / "results.json"), metavar="FILE.json",
+                    help="also write the results as JSON (default benchmarks/results.json)")
     ap.add_argument("--quick", action="store_true", help="fewer repeats, skip the fresh-process section")
     args = ap.parse_args(argv)
     rep = 1 if args.quick else args.repeats
     la = Launcher.default()
-    structural = structural_launcher(la)
-    results = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}",
-               "casadi_cache": str(CACHE_DIR)}
+    results = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}"}
 
-    if cache.load(structural) is None:
-        t = time.perf_counter()
-        print("compiling the cache once (generated C, cc -O1) ...", flush=True)
-        cache.build(CACHE_DIR / cache.key(structural), json.dumps(structural.to_dict()))
-        results["one_time_compile_s"] = time.perf_counter() - t
     t = time.perf_counter()
-    build_table(la, pressures_bar=[5.0])  # one-time load/build of the solver and shooter
+    print("compiling the batch functions once (generated C, cc -O1) ...", flush=True)
+    compile_batch_functions(la)
+    results["one_time_compile_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    build_table(la, pressures_bar=[5.0], refine=False)  # one-time load of the solver and shooter
     results["one_time_load_s"] = time.perf_counter() - t
+    assert runs_compiled(la), "the compiled functions did not load"
 
     # 1. one launch
     p, a = 6.0, 26.39
@@ -108,21 +117,30 @@ def main(argv=None):
                          "tpk_err": [abs(r.exit_speed_mps - v_ref), abs(r.peak_overload_g - n_ref)],
                          "scipy_err": [abs(b["exit_speed"] - v_ref), abs(b["peak_overload"] - n_ref)]}
 
-    # 2. and 3. tables in one process
+    # 2. and 3. tables in one process, compiled (warm) and in the virtual machine (cold)
     grids = {"table_10": [2.0 + i for i in range(10)],
              "table_89": [float(depth_to_pressure_bar(h)) for h in np.arange(10.0, 98.5, 1.0)]}
     for name, pressures in grids.items():
-        t_ours, table = median_time(lambda: build_table(la, pressures_bar=pressures), max(rep, 3))
-        t_base, base = median_time(lambda: baseline_rows(pressures), rep)
         n = len(pressures)
-        results[name] = {"rows": n, "tpk_s": t_ours, "scipy_s": t_base, "speedup": t_base / t_ours,
-                         "tpk_ms_per_row": 1e3 * t_ours / n, "scipy_ms_per_row": 1e3 * t_base / n,
+        t_warm, table = median_time(lambda: build_table(la, pressures_bar=pressures, refine=False), max(rep, 3))
+        t_refined, _ = median_time(lambda: build_table(la, pressures_bar=pressures), max(rep, 3))
+        os.environ["TPK_OPT_CACHE"] = "off"
+        batch_shooter.cache_clear()
+        t_cold, _ = median_time(lambda: build_table(la, pressures_bar=pressures, refine=False), max(rep, 3))
+        os.environ["TPK_OPT_CACHE"] = str(CACHE_DIR)
+        batch_shooter.cache_clear()
+        build_table(la, pressures_bar=[5.0], refine=False)
+        t_base, base = median_time(lambda: baseline_rows(pressures), rep)
+        results[name] = {"rows": n, "tpk_s": t_warm, "tpk_cold_s": t_cold, "tpk_refined_s": t_refined,
+                         "scipy_s": t_base, "speedup": t_base / t_warm, "speedup_cold": t_base / t_cold,
+                         "tpk_ms_per_row": 1e3 * t_warm / n, "tpk_cold_ms_per_row": 1e3 * t_cold / n,
+                         "scipy_ms_per_row": 1e3 * t_base / n,
                          "tpk_err": errors(tpk_rows(table)), "scipy_err": errors(base)}
 
     # 4. end to end, fresh processes
     if not args.quick:
-        exe = [sys.executable, "-m", "tpk_opt.cli", "table", "--depths", "10:98:1", "-o",
-               str(Path(tempfile.gettempdir()) / "bench_table.csv")]
+        exe = [sys.executable, "-m", "tpk_opt.cli", "table", "--depths", "10:98:1", "--no-refine", "-q", "-o",
+               str(CACHE_DIR / "bench_table.csv")]
         base_cmd = [sys.executable, str(HERE / "scipy_baseline.py"), "--depths", "10:98:1"]
         # as after a normal install: Python's bytecode cache on (this machine sets
         # PYTHONDONTWRITEBYTECODE, which would recompile every module of both at each start)
@@ -142,8 +160,9 @@ def main(argv=None):
                                     "speedup_cold": base / cold, "speedup_warm": base / warm}
 
     report(results)
-    Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
-    print(f"\nwrote {args.out}")
+    if args.write_results:
+        Path(args.write_results).write_text(json.dumps(results, indent=2) + "\n")
+        print(f"\nwrote {args.write_results}")
 
 
 def report(res):
@@ -151,19 +170,21 @@ def report(res):
     for key in ("one_time_compile_s", "one_time_load_s"):
         if key in res:
             print(f"{key}: {res[key]:.2f} s")
-    print(f"\n{'benchmark':<28}{'tpk_opt':>12}{'scipy':>12}{'ratio':>9}   accuracy vs reference (|dv| m/s, |dn| g)")
+    print(f"\n{'benchmark':<34}{'tpk_opt':>12}{'scipy':>12}{'ratio':>9}   accuracy vs reference (|dv| m/s, |dn| g)")
     la = res["launch"]
-    print(f"{'1. one launch':<28}{la['tpk_s']*1e3:10.2f}ms{la['scipy_s']*1e3:10.2f}ms{la['speedup']:8.1f}x   "
+    print(f"{'1. one launch':<34}{la['tpk_s']*1e3:10.2f}ms{la['scipy_s']*1e3:10.2f}ms{la['speedup']:8.1f}x   "
           f"tpk {la['tpk_err'][0]:.1e}, {la['tpk_err'][1]:.1e}; scipy {la['scipy_err'][0]:.1e}, {la['scipy_err'][1]:.1e}")
     for key, label in (("table_10", "2. default table, 10 rows"), ("table_89", "3. fine table, 89 rows")):
         t = res[key]
-        print(f"{label:<28}{t['tpk_s']:11.3f}s{t['scipy_s']:11.3f}s{t['speedup']:8.1f}x   "
+        print(f"{label + ', warm':<34}{t['tpk_s']:11.3f}s{t['scipy_s']:11.3f}s{t['speedup']:8.1f}x   "
               f"tpk {t['tpk_err'][0]:.1e}, {t['tpk_err'][1]:.1e}; scipy {t['scipy_err'][0]:.1e}, {t['scipy_err'][1]:.1e}")
-        print(f"{'   per row':<28}{t['tpk_ms_per_row']:10.2f}ms{t['scipy_ms_per_row']:10.2f}ms")
+        print(f"{'   cold (virtual machine)':<34}{t['tpk_cold_s']:11.3f}s{t['scipy_s']:11.3f}s{t['speedup_cold']:8.1f}x")
+        print(f"{'   warm, per row':<34}{t['tpk_ms_per_row']:10.2f}ms{t['scipy_ms_per_row']:10.2f}ms")
+        print(f"{'   warm, refined table':<34}{t['tpk_refined_s']:11.3f}s")
     if "end_to_end_89" in res:
         e = res["end_to_end_89"]
-        print(f"{'4. CLI 89 rows, cold':<28}{e['tpk_cold_s']:11.3f}s{e['scipy_s']:11.3f}s{e['speedup_cold']:8.1f}x")
-        print(f"{'4. CLI 89 rows, warm cache':<28}{e['tpk_warm_s']:11.3f}s{e['scipy_s']:11.3f}s{e['speedup_warm']:8.1f}x")
+        print(f"{'4. CLI 89 rows, cold':<34}{e['tpk_cold_s']:11.3f}s{e['scipy_s']:11.3f}s{e['speedup_cold']:8.1f}x")
+        print(f"{'4. CLI 89 rows, warm cache':<34}{e['tpk_warm_s']:11.3f}s{e['scipy_s']:11.3f}s{e['speedup_warm']:8.1f}x")
 
 
 if __name__ == "__main__":
