@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tpk_opt import cache
-from tpk_opt.batch import BatchShooter, batch_shooter, compile_batch_functions
+from tpk_opt.batch import BatchShooter, batch_shooter, compile_batch_functions, geometry_of
 from tpk_opt.cli import main
 from tpk_opt.discretisation import nlp_parameters, shooting_graph, structural_launcher
 from tpk_opt.dynamics import launch_model
@@ -54,7 +54,8 @@ def fake_entry(root, launcher, content=b"\x7fELF not really a library", **meta_c
     entry.mkdir(parents=True)
     (entry / cache.LIBRARY).write_bytes(content)
     import hashlib
-    meta = {"inputs": inputs, "size": len(content), "sha256": hashlib.sha256(content).hexdigest()}
+    meta = {"inputs": inputs, "size": len(content), "sha256": hashlib.sha256(content).hexdigest(),
+            "geometry": geometry_of(structural_launcher(launcher))}
     meta.update(meta_changes)
     (entry / cache.METADATA).write_text(json.dumps(meta))
     return entry
@@ -189,6 +190,13 @@ def test_build_refuses_when_disabled(monkeypatch, launcher):
     monkeypatch.setenv("TPK_OPT_CACHE", "off")
     with pytest.raises(cache.CacheError, match="disabled"):
         compile_batch_functions(launcher)
+
+
+def test_entries_of_other_geometries_cost_nothing(capsys, monkeypatch, tmp_path, launcher, reference_output):
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    fake_entry(tmp_path, launcher.replace(caliber_m=0.1), b"garbage")  # another launcher's entry
+    code, out, err = run_table(capsys)
+    assert code == 0 and out == reference_output and err == []
 
 
 def test_cache_info_and_clear(capsys, monkeypatch, tmp_path, launcher):

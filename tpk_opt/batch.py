@@ -37,7 +37,7 @@ class BatchShooter:
         self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
         # the exit alone, with dx(T)/dT: cheaper than the full Jacobian
         self.exit = ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[4, -1], w, ca.DM([0.0, 1.0]))])
-        compiled = cache.load(self.functions) if use_cache else None
+        compiled = cache.load(self.functions, geometry_of(structural)) if use_cache else None
         #: True when the functions run as compiled C from the on-disk cache.
         self.compiled = compiled is not None
         if compiled is not None:
@@ -130,6 +130,11 @@ class BatchShooter:
         return out
 
 
+def geometry_of(structural):
+    """The geometry a compiled entry is built for (JSON-ready dict of the structural fields)."""
+    return {k: getattr(structural, k) for k in STRUCTURAL}
+
+
 @functools.lru_cache(maxsize=8)
 def batch_shooter(structural):
     """The (memoised) BatchShooter of a geometry: compiled C if the on-disk cache
@@ -159,8 +164,7 @@ def compile_batch_functions(launcher, progress=None):
     """
     structural = structural_launcher(launcher)
     shooter = BatchShooter(structural, use_cache=False)
-    geometry = {k: getattr(structural, k) for k in STRUCTURAL}
-    entry = cache.build(shooter.functions, geometry=geometry, progress=progress)
+    entry = cache.build(shooter.functions, geometry=geometry_of(structural), progress=progress)
     batch_shooter.cache_clear()
     return entry
 

@@ -132,11 +132,26 @@ def _usable_directory(root):
     return root
 
 
-def load(functions):
+def _has_geometry(root, geometry):
+    """True if some entry was built for ``geometry`` (cheap: reads the small metadata files)."""
+    for entry in root.iterdir():
+        if not entry.is_dir() or entry.name.startswith("."):
+            continue
+        try:
+            if json.loads((entry / METADATA).read_text()).get("geometry") == geometry:
+                return True
+        except (OSError, ValueError, AttributeError):
+            return True  # missing or unreadable metadata: let the full lookup report it
+    return False
+
+
+def load(functions, geometry=None):
     """The compiled versions of ``functions`` if a verified entry exists, else ``None``.
 
     Never raises for a cache problem: a corrupt, foreign or unloadable entry, or
-    an unusable location, gives one :class:`CacheWarning` and ``None``.
+    an unusable location, gives one :class:`CacheWarning` and ``None``. With
+    ``geometry`` (as recorded by :func:`build`), the functions are serialised
+    for the key only when some entry was built for that geometry.
 
     Returns
     -------
@@ -148,6 +163,8 @@ def load(functions):
         return None
     try:
         if not root.is_dir() or not any(root.iterdir()):
+            return None
+        if geometry is not None and not _has_geometry(root, geometry):
             return None
     except OSError as exc:
         _warn(f"compiled cache {root} is unreadable ({exc.strerror})")
