@@ -45,7 +45,7 @@ import scipy_baseline  # noqa: E402
 from scipy_reference import Plain, launch  # noqa: E402
 
 from tpk_opt import Launcher, build_table, simulate  # noqa: E402
-from tpk_opt.batch import batch_shooter, compile_batch_functions, runs_compiled  # noqa: E402
+from tpk_opt.shooting import compile_batch_functions, runs_compiled, shooter_of  # noqa: E402
 from tpk_opt.environment import depth_to_pressure_bar  # noqa: E402
 
 
@@ -125,10 +125,10 @@ def main(argv=None):
         t_warm, table = median_time(lambda: build_table(la, pressures_bar=pressures, refine=False), max(rep, 3))
         t_refined, _ = median_time(lambda: build_table(la, pressures_bar=pressures), max(rep, 3))
         os.environ["TPK_OPT_CACHE"] = "off"
-        batch_shooter.cache_clear()
+        shooter_of.cache_clear()
         t_cold, _ = median_time(lambda: build_table(la, pressures_bar=pressures, refine=False), max(rep, 3))
         os.environ["TPK_OPT_CACHE"] = str(CACHE_DIR)
-        batch_shooter.cache_clear()
+        shooter_of.cache_clear()
         build_table(la, pressures_bar=[5.0], refine=False)
         t_base, base = median_time(lambda: baseline_rows(pressures), rep)
         results[name] = {"rows": n, "tpk_s": t_warm, "tpk_cold_s": t_cold, "tpk_refined_s": t_refined,

@@ -7,30 +7,29 @@ import numpy as np
 import pytest
 
 from tpk_opt import cache
-from tpk_opt.batch import BatchShooter, batch_shooter, compile_batch_functions, geometry_of
+from tpk_opt.shooting import RowParameters, Shooter, columns, compile_batch_functions, shooter_of, shooting_graph
 from tpk_opt.cli import main
-from tpk_opt.discretisation import nlp_parameters, shooting_graph, structural_launcher
-from tpk_opt.dynamics import launch_model
+from tpk_opt.dynamics import model_of
 
 TABLE = ["table", "--pressures", "4:6:1", "--no-refine", "-q"]
 
 
 def functions(launcher):
-    return BatchShooter(structural_launcher(launcher), use_cache=False).functions
+    return Shooter(launcher.geometry, use_cache=False).functions
 
 
 @pytest.fixture(autouse=True)
 def fresh_shooters():
-    batch_shooter.cache_clear()
+    shooter_of.cache_clear()
     yield
-    batch_shooter.cache_clear()
+    shooter_of.cache_clear()
 
 
 @pytest.fixture(scope="module")
 def reference_output():
     """What `table` prints with the cache off (the output every cache state must reproduce)."""
     os.environ["TPK_OPT_CACHE"] = "off"
-    batch_shooter.cache_clear()
+    shooter_of.cache_clear()
     from io import StringIO
     from contextlib import redirect_stdout
     buf = StringIO()
@@ -40,7 +39,7 @@ def reference_output():
 
 
 def run_table(capsys):
-    batch_shooter.cache_clear()
+    shooter_of.cache_clear()
     code = main(TABLE)
     out, err = capsys.readouterr()
     return code, out, [ln for ln in err.splitlines() if ln.strip()]
@@ -55,7 +54,7 @@ def fake_entry(root, launcher, content=b"\x7fELF not really a library", **meta_c
     (entry / cache.LIBRARY).write_bytes(content)
     import hashlib
     meta = {"inputs": inputs, "size": len(content), "sha256": hashlib.sha256(content).hexdigest(),
-            "geometry": geometry_of(structural_launcher(launcher))}
+            "geometry": launcher.geometry.to_dict()}
     meta.update(meta_changes)
     (entry / cache.METADATA).write_text(json.dumps(meta))
     return entry
@@ -76,13 +75,13 @@ def test_a_constant_baked_into_the_graph_changes_the_key(launcher, monkeypatch):
     import tpk_opt.dynamics as dynamics
     base = cache.key(functions(launcher))
     monkeypatch.setattr(dynamics, "STANDARD_GRAVITY", 9.81)
-    launch_model.cache_clear()
+    model_of.cache_clear()
     shooting_graph.cache_clear()
     try:
         assert cache.key(functions(launcher)) != base
     finally:
         monkeypatch.undo()
-        launch_model.cache_clear()
+        model_of.cache_clear()
         shooting_graph.cache_clear()
     assert cache.key(functions(launcher)) == base
 
@@ -156,7 +155,7 @@ def test_missing_library_gives_one_hint_unless_quiet(capsys, monkeypatch, tmp_pa
     monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
     code, out, err = run_table(capsys)
     assert code == 0 and out == reference_output and err == []  # --quiet
-    batch_shooter.cache_clear()
+    shooter_of.cache_clear()
     assert main([a for a in TABLE if a != "-q"]) == 0
     captured = capsys.readouterr()
     hints = [ln for ln in captured.err.splitlines() if ln.startswith("tpk-opt:")]
@@ -242,10 +241,9 @@ def test_compiled_library_gives_the_same_numbers(capsys, monkeypatch, tmp_path, 
     entry = compile_batch_functions(launcher, progress=lines.append)
     assert (entry / cache.LIBRARY).is_file() and not list(tmp_path.glob("*.lock"))
     assert any("compiling" in ln for ln in lines)
-    structural = structural_launcher(launcher)
-    vm, compiled = BatchShooter(structural, use_cache=False), BatchShooter(structural)
+    vm, compiled = Shooter(launcher.geometry, use_cache=False), Shooter(launcher.geometry)
     assert compiled.compiled and not vm.compiled
-    par = np.column_stack([nlp_parameters(launcher, p) for p in (2.0, 6.0, 11.0)])
+    par = columns([RowParameters.of(launcher, p) for p in (2.0, 6.0, 11.0)])
     a, tau = np.array([0.3, 0.6, 1.0]), np.array([1.0, 0.8, 0.75])
     for x, y in zip(vm.trajectories(a, tau, par), compiled.trajectories(a, tau, par)):
         assert np.allclose(x, y, rtol=1e-12, atol=1e-12)

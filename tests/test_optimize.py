@@ -10,7 +10,7 @@ from scipy_reference import Plain, launch
 
 from tpk_opt import SolverError, simulate
 from tpk_opt.environment import depth_to_pressure_bar
-from tpk_opt.optimize import SettingSolver, optimize
+from tpk_opt.optimize import SettingProblem, optimize
 from tpk_opt.table import build_table
 
 
@@ -107,8 +107,8 @@ def test_depth_grid_gives_hydrostatic_pressures(launcher):
 
 def test_ipopt_failure_is_an_error_with_its_status_without_fallback(launcher, monkeypatch):
     def failing(self, par, w0, bounds, duals=None):
-        return np.array(w0), "Maximum_Iterations_Exceeded", 200
-    monkeypatch.setattr(SettingSolver, "solve", failing)
+        return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
+    monkeypatch.setattr(SettingProblem, "solve_nlp", failing)
     with pytest.raises(SolverError, match="Maximum_Iterations_Exceeded"):
         optimize(launcher, 5.0, fallback=False)
 
@@ -117,8 +117,8 @@ def test_ipopt_failure_falls_back_to_the_scan_and_says_so(launcher, monkeypatch)
     reference = optimize(launcher, 5.0)
 
     def failing(self, par, w0, bounds, duals=None):
-        return np.array(w0), "Maximum_Iterations_Exceeded", 200
-    monkeypatch.setattr(SettingSolver, "solve", failing)
+        return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
+    monkeypatch.setattr(SettingProblem, "solve_nlp", failing)
     setting = optimize(launcher, 5.0)
     assert setting.method == "scan" and setting.success and setting.status == "ok"
     assert "Maximum_Iterations_Exceeded" in setting.message and "scan" in setting.message
@@ -131,15 +131,15 @@ def test_a_scan_that_fails_too_is_a_solver_failed_row_and_the_table_is_written(l
     import sys
 
     from tpk_opt.cli import main
-    optimize_module = sys.modules["tpk_opt.optimize"]  # the package exports the function of the same name
+    methods_module = sys.modules["tpk_opt.methods"]
 
     def failing(self, par, w0, bounds, duals=None):
-        return np.array(w0), "Maximum_Iterations_Exceeded", 200
+        return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
 
     def broken_scan(*args, **kwargs):
         raise RuntimeError("simulated failure")
-    monkeypatch.setattr(SettingSolver, "solve", failing)
-    monkeypatch.setattr(optimize_module, "best_safe_opening", broken_scan)
+    monkeypatch.setattr(SettingProblem, "solve_nlp", failing)
+    monkeypatch.setattr(methods_module, "best_safe_opening", broken_scan)
     cfg = tmp_path / "c.toml"
     cfg.write_text("[mission]\nmax_overload_g = 45\n")  # rows 2-4 bar are fine, deeper ones need IPOPT
     out = tmp_path / "t.csv"

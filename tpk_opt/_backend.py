@@ -7,6 +7,24 @@ and CasADi graphs (``SX`` / ``MX`` / ``DM`` in, CasADi out).
 import casadi as ca
 import numpy as np
 
+
+class NamedIndex:
+    """Positions of named entries of a vector: ``STATE.x_m == 4`` (no bare numbers in the code).
+
+    ``NamedIndex(("a", "b")).b == 1``; ``len()`` and iteration give the names in order.
+    """
+
+    def __init__(self, names):
+        self.names = tuple(names)
+        for i, name in enumerate(self.names):
+            setattr(self, name, i)
+
+    def __len__(self):
+        return len(self.names)
+
+    def __iter__(self):
+        return iter(self.names)
+
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM)
 
 

@@ -1,11 +1,13 @@
-"""The zero-dimensional launch model (DESIGN section 2) and its CasADi functions.
+"""The zero-dimensional launch model and its CasADi functions (equations: ``docs/model.md``).
 
-States ``s = [m1, T1, m2, T2, x, v]``: gas mass [kg] and temperature [K] in the
-cylinder (1) and the expansion chamber (2), travel [m] and speed [m/s] of the
-vehicle. The operating and uncertain parameters form the vector
-``p = [P_out, A, mu, m, T0, P10]`` (see :data:`PARAMETERS`), so one set of CasADi
-functions, built once per :class:`~tpk_opt.params.Launcher`, serves every depth,
-valve setting and tolerance corner. The geometry and the gas are constants.
+States ``s = [m1, T1, m2, T2, x, v]`` (:data:`STATE`): gas mass [kg] and
+temperature [K] in the cylinder (1) and the expansion chamber (2), travel [m]
+and speed [m/s] of the vehicle. The operating and uncertain parameters form
+the vector ``p = [P_out, A, mu, m, T0, P10]`` (:data:`PARAM`), so one set of
+CasADi functions, built once per :class:`~tpk_opt.params.Geometry` (and state
+scaling), serves every depth, valve setting and tolerance corner. The
+geometry and the gas are constants. Every function takes the geometry (a
+:class:`~tpk_opt.params.Launcher` serves as well).
 """
 import functools
 
@@ -14,12 +16,15 @@ import casadi as ca
 from . import _backend as bk
 from . import gas
 from .environment import PA_PER_BAR, STANDARD_GRAVITY
+from .errors import InputError
 
 #: Names of the state components, in order.
 STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps")
 #: Names of the parameter vector components, in order (SI units).
 PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_mass_kg",
               "air_temperature_k", "cylinder_pressure_pa")
+#: Named positions of the state and parameter vectors (``STATE.x_m``, ``PARAM.area_m2``).
+STATE, PARAM = bk.NamedIndex(STATES), bk.NamedIndex(PARAMETERS)
 
 #: User-facing parameters (configuration units) -> (their SI entry of ``PARAMETERS``, factor to SI);
 #: the stroke is no entry of the vector (``None``).
@@ -57,108 +62,122 @@ def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):
     }
     unknown = set(overrides) - set(values)
     if unknown:
-        raise KeyError(f"unknown parameter(s) {sorted(unknown)}; known: {PARAMETERS}")
+        raise InputError(f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(PARAMETERS)}")
     values.update(overrides)
     return [float(values[k]) for k in PARAMETERS]
 
 
-def initial_state(launcher, p):
+def initial_state(geometry, p):
     """State at ignition: charged cylinder, chamber at outboard pressure, at rest."""
-    p_out, _, _, _, t0, p10 = (p[i] for i in range(6))
-    r = launcher.gas_constant_j_kg_k
-    m1 = gas.ideal_gas_mass(p10, t0, launcher.cylinder_volume_m3, r)
-    m2 = gas.ideal_gas_mass(p_out, t0, launcher.chamber_volume_m3, r)
+    p_out, t0, p10 = p[PARAM.pressure_out_pa], p[PARAM.air_temperature_k], p[PARAM.cylinder_pressure_pa]
+    r = geometry.gas_constant_j_kg_k
+    m1 = gas.ideal_gas_mass(p10, t0, geometry.cylinder_volume_m3, r)
+    m2 = gas.ideal_gas_mass(p_out, t0, geometry.chamber_volume_m3, r)
     return [m1, t0, m2, t0, 0.0 * t0, 0.0 * t0]
 
 
-def chamber_volume(launcher, x):
-    """Chamber volume ``V2 = V20 + F_p x`` [m^3] (seed eq. 13)."""
-    return launcher.chamber_volume_m3 + launcher.piston_area_m2 * x
+def chamber_volume(geometry, x):
+    """Chamber volume ``V2 = V20 + F_p x`` [m^3]."""
+    return geometry.chamber_volume_m3 + geometry.piston_area_m2 * x
 
 
-def pressures(launcher, s):
+def pressures(geometry, s):
     """Cylinder and chamber pressures ``(P1, P2)`` [Pa] of a state."""
-    m1, t1, m2, t2, x, _ = (s[i] for i in range(6))
-    r = launcher.gas_constant_j_kg_k
-    return (gas.ideal_gas_pressure(m1, t1, launcher.cylinder_volume_m3, r),
-            gas.ideal_gas_pressure(m2, t2, chamber_volume(launcher, x), r))
+    m1, t1, m2, t2, x, _ = (s[i] for i in range(len(STATES)))
+    r = geometry.gas_constant_j_kg_k
+    return (gas.ideal_gas_pressure(m1, t1, geometry.cylinder_volume_m3, r),
+            gas.ideal_gas_pressure(m2, t2, chamber_volume(geometry, x), r))
 
 
-def mass_flow(launcher, s, p):
+def mass_flow(geometry, s, p):
     """Valve mass flow cylinder -> chamber [kg/s]."""
-    p1, p2 = pressures(launcher, s)
-    return gas.orifice_mass_flow(p1, s[1], p2, p[1], p[2], launcher.gamma,
-                                 launcher.gas_constant_j_kg_k)
+    p1, p2 = pressures(geometry, s)
+    return gas.orifice_mass_flow(p1, s[STATE.t1_k], p2, p[PARAM.area_m2], p[PARAM.discharge_coefficient],
+                                 geometry.gamma, geometry.gas_constant_j_kg_k)
 
 
-def acceleration(launcher, s, p):
-    """Vehicle acceleration [m/s^2] (DESIGN eq. of motion, with the stops).
+def acceleration(geometry, s, p):
+    """Vehicle acceleration [m/s^2]: ``(P2 - P_out) F_p / m``.
 
-    ``(P2 - P_out) F_p / m``; while the vehicle rests on its stops (``x <= 0``,
-    ``v <= 0``) it cannot be pushed backwards, so the acceleration is not negative.
+    While the vehicle rests on its stops (``x <= 0``, ``v <= 0``) it cannot be
+    pushed backwards, so the acceleration is not negative.
     """
-    _, p2 = pressures(launcher, s)
-    acc = (p2 - p[0]) * launcher.piston_area_m2 / p[3]
-    on_stops = bk.logical_and(s[4] <= 0.0, s[5] <= 0.0)
+    _, p2 = pressures(geometry, s)
+    acc = (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2 / p[PARAM.vehicle_mass_kg]
+    on_stops = bk.logical_and(s[STATE.x_m] <= 0.0, s[STATE.v_mps] <= 0.0)
     return bk.where(on_stops, bk.fmax(acc, 0.0), acc)
 
 
-def rhs(launcher, s, p):
+def rhs(geometry, s, p):
     """Time derivative of the state ``ds/dt`` (list of 6 expressions)."""
-    m1, t1, m2, t2, _, v = (s[i] for i in range(6))
-    g, cv, cp = launcher.gamma, launcher.cv, launcher.cp
-    _, p2 = pressures(launcher, s)
-    mdot = mass_flow(launcher, s, p)
+    m1, t1, m2, t2, _, v = (s[i] for i in range(len(STATES)))
+    g, cv, cp = geometry.gamma, geometry.cv, geometry.cp
+    _, p2 = pressures(geometry, s)
+    mdot = mass_flow(geometry, s, p)
     dt1 = -(g - 1.0) * t1 * mdot / m1
-    dt2 = (mdot * (cp * t1 - cv * t2) - p2 * launcher.piston_area_m2 * v) / (cv * m2)
-    return [-mdot, dt1, mdot, dt2, v, acceleration(launcher, s, p)]
+    dt2 = (mdot * (cp * t1 - cv * t2) - p2 * geometry.piston_area_m2 * v) / (cv * m2)
+    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p)]
 
 
-def energy(launcher, s, p):
+def energy(geometry, s, p):
     """Conserved energy ``c_v (m1 T1 + m2 T2) + m v^2/2 + P_out F_p x`` [J]."""
-    m1, t1, m2, t2, x, v = (s[i] for i in range(6))
-    return (launcher.cv * (m1 * t1 + m2 * t2) + 0.5 * p[3] * v * v
-            + p[0] * launcher.piston_area_m2 * x)
+    m1, t1, m2, t2, x, v = (s[i] for i in range(len(STATES)))
+    return (geometry.cv * (m1 * t1 + m2 * t2) + 0.5 * p[PARAM.vehicle_mass_kg] * v * v
+            + p[PARAM.pressure_out_pa] * geometry.piston_area_m2 * x)
+
+
+def state_scale(geometry, cylinder_pressure_pa, air_temperature_k, stroke_m):
+    """Scales that make the states of order one inside the integrators (tuple, SI).
+
+    The cylinder's charge mass, the chamber's share of it, the temperature, the
+    stroke and 10 m/s.
+    """
+    m_ref = gas.ideal_gas_mass(cylinder_pressure_pa, air_temperature_k, geometry.cylinder_volume_m3,
+                               geometry.gas_constant_j_kg_k)
+    m2_ref = m_ref * geometry.chamber_volume_m3 / geometry.cylinder_volume_m3
+    return (m_ref, air_temperature_k, m2_ref, air_temperature_k, stroke_m, 10.0)
 
 
 class LaunchModel:
-    """CasADi functions of one launcher, built once (use :func:`launch_model`).
+    """CasADi functions of one geometry and state scaling, built once (use :func:`model_of`).
 
     Attributes
     ----------
+    geometry : Geometry
     ode : casadi.Function
         ``(s, p) -> ds/dt``.
     outputs : casadi.Function
-        ``(s, p) -> [P1, P2, mdot, acc, n, dn/dt, d2n/dt2, E]`` (SI, n in g).
-    scale : list of float
+        ``(s, p) -> [P1, P2, mdot, acc, n, dn/dt, d2n/dt2, E]`` (SI, n in g; :data:`OUTPUTS`).
+    initial : casadi.Function
+        ``p -> s(0)``.
+    scale : tuple of float
         State scaling used inside the integrators (states of order one).
     """
 
     OUTPUTS = ("p1_pa", "p2_pa", "mass_flow_kg_s", "acceleration_mps2", "overload_g",
                "overload_rate_g_s", "overload_curvature_g_s2", "energy_j")
 
-    def __init__(self, launcher):
-        self.launcher = launcher
-        s = ca.SX.sym("s", 6)
-        p = ca.SX.sym("p", 6)
-        f = ca.vertcat(*rhs(launcher, s, p))
-        acc = acceleration(launcher, s, p)
+    def __init__(self, geometry, scale):
+        self.geometry, self.scale = geometry, tuple(scale)
+        s = ca.SX.sym("s", len(STATES))
+        p = ca.SX.sym("p", len(PARAMETERS))
+        f = ca.vertcat(*rhs(geometry, s, p))
+        acc = acceleration(geometry, s, p)
         n = acc / STANDARD_GRAVITY
         ndot = ca.jtimes(n, s, f)
         nddot = ca.jtimes(ndot, s, f)
-        p1, p2 = pressures(launcher, s)
+        p1, p2 = pressures(geometry, s)
         self.ode = ca.Function("ode", [s, p], [f], ["s", "p"], ["sdot"])
         self.outputs = ca.Function(
             "outputs", [s, p],
-            [p1, p2, mass_flow(launcher, s, p), acc, n, ndot, nddot, energy(launcher, s, p)],
+            [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot, energy(geometry, s, p)],
             ["s", "p"], list(self.OUTPUTS))
-        self.initial = ca.Function("initial", [p], [ca.vertcat(*initial_state(launcher, p))])
-        m_ref = gas.ideal_gas_mass(launcher.cylinder_pressure_pa, launcher.air_temperature_k,
-                                   launcher.cylinder_volume_m3, launcher.gas_constant_j_kg_k)
-        m2_ref = m_ref * launcher.chamber_volume_m3 / launcher.cylinder_volume_m3
-        t_ref = launcher.air_temperature_k
-        self.scale = [m_ref, t_ref, m2_ref, t_ref, launcher.stroke_m, 10.0]
+        self.initial = ca.Function("initial", [p], [ca.vertcat(*initial_state(geometry, p))])
         self._scaled = (s, p, f)
+
+    def output_index(self, name):
+        """Position of an output of :attr:`outputs` by name."""
+        return self.OUTPUTS.index(name)
 
     def scaled_dae(self):
         """Time-scaled, state-scaled ODE ``dy/dtau = H f(S y) / S`` for integrators.
@@ -167,7 +186,7 @@ class LaunchModel:
         [0, 1] advances the physical time by ``H``.
         """
         s, p, f = self._scaled
-        y = ca.SX.sym("y", 6)
+        y = ca.SX.sym("y", len(STATES))
         h = ca.SX.sym("h")
         scale = ca.DM(self.scale)
         f_y = ca.substitute(f, s, y * scale)
@@ -175,6 +194,13 @@ class LaunchModel:
 
 
 @functools.lru_cache(maxsize=16)
+def model_of(geometry, scale):
+    """The (memoised) :class:`LaunchModel` of a geometry and state scaling."""
+    return LaunchModel(geometry, scale)
+
+
 def launch_model(launcher):
-    """The (cached) :class:`LaunchModel` of a launcher."""
-    return LaunchModel(launcher)
+    """The :class:`LaunchModel` of a launcher, scaled by its own charge, temperature and stroke."""
+    geometry = launcher.geometry
+    return model_of(geometry, state_scale(geometry, launcher.cylinder_pressure_pa, launcher.air_temperature_k,
+                                          launcher.stroke_m))

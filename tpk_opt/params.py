@@ -56,6 +56,53 @@ _NON_NEGATIVE = {_PREFIX["tolerances"] + k for k in SECTIONS["tolerances"]}
 _WHOLE = {"microsteps", "tolerance_motor_steps"}
 
 
+#: Launcher fields that fix the model's equations: the key of its CasADi functions and compiled cache.
+GEOMETRY_FIELDS = ("caliber_m", "cylinder_volume_m3", "chamber_volume_m3", "valve_area_max_mm2", "gamma",
+                   "gas_constant_j_kg_k")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the launch model's equations are built from (the rest are parameters of its functions).
+
+    Attributes
+    ----------
+    caliber_m, cylinder_volume_m3, chamber_volume_m3, valve_area_max_mm2, gamma, gas_constant_j_kg_k
+        As in :class:`Launcher` ([m], [m^3], [m^3], [mm^2], [-], [J/(kg K)]).
+    """
+
+    caliber_m: float
+    cylinder_volume_m3: float
+    chamber_volume_m3: float
+    valve_area_max_mm2: float
+    gamma: float
+    gas_constant_j_kg_k: float
+
+    @property
+    def piston_area_m2(self):
+        """Piston (caliber) area F_p = pi d^2 / 4 [m^2]."""
+        return math.pi * self.caliber_m ** 2 / 4.0
+
+    @property
+    def valve_area_max_m2(self):
+        """Full-open valve area A_max [m^2]."""
+        return self.valve_area_max_mm2 * 1e-6
+
+    @property
+    def cv(self):
+        """Specific heat at constant volume c_v = R/(g-1) [J/(kg K)]."""
+        return self.gas_constant_j_kg_k / (self.gamma - 1.0)
+
+    @property
+    def cp(self):
+        """Specific heat at constant pressure c_p = g c_v [J/(kg K)]."""
+        return self.gamma * self.cv
+
+    def to_dict(self):
+        """The fields as a JSON-ready dict."""
+        return dataclasses.asdict(self)
+
+
 @dataclass(frozen=True)
 class Launcher:
     """Every parameter of the launcher model (validated on construction).
@@ -230,36 +277,27 @@ class Launcher:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    # ------------------------------------------------------------------ derived SI
+    # ------------------------------------------------------------------ derived
+    @property
+    def geometry(self):
+        """The :class:`Geometry`: what the model's equations are built from."""
+        return Geometry(**{k: getattr(self, k) for k in GEOMETRY_FIELDS})
+
     @property
     def sea(self):
         """``(water_density_kg_m3, surface_pressure_bar)``: the arguments of the hydrostatics."""
         return (self.water_density_kg_m3, self.surface_pressure_bar)
 
     @property
-    def piston_area_m2(self):
-        """Piston (caliber) area F_p = pi d^2 / 4 [m^2]."""
-        return math.pi * self.caliber_m ** 2 / 4.0
-
-    @property
     def cylinder_pressure_pa(self):
         """Cylinder charge pressure P10 [Pa]."""
         return self.cylinder_pressure_bar * PA_PER_BAR
 
-    @property
-    def valve_area_max_m2(self):
-        """Full-open valve area A_max [m^2]."""
-        return self.valve_area_max_mm2 * 1e-6
-
-    @property
-    def cv(self):
-        """Specific heat at constant volume c_v = R/(g-1) [J/(kg K)]."""
-        return self.gas_constant_j_kg_k / (self.gamma - 1.0)
-
-    @property
-    def cp(self):
-        """Specific heat at constant pressure c_p = g c_v [J/(kg K)]."""
-        return self.gamma * self.cv
+    piston_area_m2 = property(lambda self: self.geometry.piston_area_m2, doc=Geometry.piston_area_m2.__doc__)
+    valve_area_max_m2 = property(lambda self: self.geometry.valve_area_max_m2,
+                                 doc=Geometry.valve_area_max_m2.__doc__)
+    cv = property(lambda self: self.geometry.cv, doc=Geometry.cv.__doc__)
+    cp = property(lambda self: self.geometry.cp, doc=Geometry.cp.__doc__)
 
 
 def _field_names():

@@ -8,7 +8,7 @@ overload limit. :func:`refine` makes a table that passes ``tpk-opt check``:
 
 1. at every interval between a ``valve-limited`` row and a shallower row that
    meets the target, the saturation depth (open valve exactly at the target
-   speed, by bisection in pressure on the discretisation) becomes a row;
+   speed, by bisection in pressure on the design path) becomes a row;
 2. adaptive bisection: every interval's midpoint is solved as a row of its own
    (the best setting there) and evaluated at the steps the carrier would apply;
    where that point exceeds the limit, or misses the best speed by more than
@@ -22,11 +22,12 @@ temperature). Robust tables judge the midpoints at every tolerance corner.
 """
 import numpy as np
 
-from .discretisation import nlp_parameters, structural_launcher
-from .batch import batch_shooter
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
+from .methods import solve_settings
 from .robust import robust_figures, robust_rows
-from .rows import evaluate, quantise, solve_rows
+from .rows import evaluate, quantise
+from .shooting import RowParameters, shooter_of
+from .shooting import columns as parameter_columns
 from .status import Status, safe_limit_g
 from .tablefile import carrier_steps
 
@@ -48,7 +49,7 @@ def solve_columns(variants, depths, robust):
         return out
     for la in variants:
         pressures = depth_to_pressure_bar(np.asarray(depths, float), *la.sea)
-        settings = solve_rows(la, np.atleast_1d(pressures))
+        settings = solve_settings(la, np.atleast_1d(pressures))
         rows = quantise(la, settings)
         if robust:
             rows = robust_rows(la, settings, rows)
@@ -67,13 +68,13 @@ def saturation_depths(variants, columns):
                  if columns[a][j][1]["status"] in _MEETS_TARGET and columns[b][j][1]["status"] == Status.VALVE_LIMITED]
         if not pairs:
             continue
-        shooter = batch_shooter(structural_launcher(la))
+        shooter = shooter_of(la.geometry)
         lo = depth_to_pressure_bar(np.array([a for a, _ in pairs]), *la.sea)
         hi = depth_to_pressure_bar(np.array([b for _, b in pairs]), *la.sea)
         taus = np.ones(len(pairs))
         for _ in range(SATURATION_BISECTIONS):
             mid = 0.5 * (lo + hi)
-            par = np.column_stack([nlp_parameters(la, float(p)) for p in mid])
+            par = parameter_columns([RowParameters.of(la, float(p)) for p in mid])
             figs = shooter.figures(np.ones(len(pairs)), taus, par)
             fast = np.array([f is not None and f.exit_speed_mps >= la.target_speed_mps for f in figs])
             lo, hi = np.where(fast, mid, lo), np.where(fast, hi, mid)

@@ -2,9 +2,9 @@
 
 When IPOPT fails (infeasible from a warm start, iteration limit) or ends at a
 point no constraint explains (a local maximum of the exit speed below the
-target, see :func:`tpk_opt.optimize.optimize`), the setting is found directly
+target, see :mod:`tpk_opt.methods`), the setting is found directly
 on the same RK4 discretisation: :data:`SCAN_POINTS` openings spaced
-geometrically from :data:`~tpk_opt.optimize.MIN_OPENING` to the open valve,
+geometrically from :data:`~tpk_opt.setting.MIN_OPENING` to the open valve,
 all evaluated in one mapped call (exact exit, Hermite peak); among the safe
 ones (exit, peak overload under the limit) the one closest to the target
 wins, and a boundary with an unsafe neighbour is located by bisection. The
@@ -16,10 +16,12 @@ status says which case holds (see :class:`tpk_opt.status.Status`):
 * ``closure-limited`` -- even the smallest opening is over the limit, or too fast;
 * ``speed-limited`` -- the fastest safe opening is an interior maximum of the speed;
 * ``None`` when no opening gets the vehicle out (the caller decides: no-exit).
+
+(:func:`tpk_opt.setting.classify` words the message of every status.)
 """
 import numpy as np
 
-from .discretisation import T_REF_S
+from .shooting import ROW, T_REF_S
 from .status import SPEED_TOLERANCE_MPS, Status
 
 #: Openings scanned, geometrically spaced from the smallest opening to 1.
@@ -76,13 +78,13 @@ def best_safe_opening(shooter, par, min_opening):
 
     Parameters
     ----------
-    shooter : tpk_opt.batch.BatchShooter
+    shooter : tpk_opt.shooting.Shooter
     par : sequence of float
-        The row's NLP parameters (:data:`tpk_opt.discretisation.NLP_PARAMETERS`).
+        The row's NLP parameters (in the order of :class:`tpk_opt.shooting.RowParameters`).
     min_opening : float
         Smallest opening considered [-].
     """
-    v_t, n_max = float(par[1]), float(par[2])
+    v_t, n_max = float(par[ROW.target_speed_mps]), float(par[ROW.max_overload_g])
     openings = np.geomspace(min_opening, 1.0, SCAN_POINTS)
     figs = _figures(shooter, openings, par)
     safe = [i for i, f in enumerate(figs) if _safe(f, n_max)]

@@ -39,7 +39,7 @@ class Status(enum.StrEnum):
 #: A setting meets the target when its exit speed is within this of it [m/s].
 SPEED_TOLERANCE_MPS = 0.01
 #: The table builder keeps every peak overload of its design path at least this far under the
-#: limit [g], so that the discretisation's error (measured below 2e-3 g) cannot carry a row over
+#: limit [g], so that the design path's error (measured below 2e-3 g) cannot carry a row over
 #: the limit in the gate's adaptive re-simulation.
 OVERLOAD_MARGIN_G = 0.01
 

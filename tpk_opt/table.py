@@ -1,9 +1,9 @@
 """The valve-angle lookup table: depth -> area -> ball-valve angle -> motor steps.
 
 Every row is the series-2 NLP's solution (:mod:`tpk_opt.optimize`; all rows
-together, :func:`~tpk_opt.rows.solve_rows`), then quantised to whole motor
+together, :func:`~tpk_opt.methods.solve_settings`), then quantised to whole motor
 steps and evaluated again at the rounded setting (exact exit and Hermite peak
-of the discretisation, within 1e-4 m/s and 1e-3 g of the adaptive simulation
+of the design path, within 1e-4 m/s and 1e-3 g of the adaptive simulation
 near the target, see tests): the row's ``area_mm2``, ``exit_speed_mps``,
 ``peak_overload_g``, ``peak_pressure_bar`` and ``exit_time_s`` are those of
 the setting the motor can really apply. Rounding goes to whichever
@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .discretisation import N_INTERVALS
+from .shooting import N_INTERVALS
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
 from .errors import ConfigError, InputError
 from .refine import refine as refine_columns

@@ -33,7 +33,7 @@ def table_text(table):
 
 
 def cmd_table(args):
-    from ..batch import runs_compiled
+    from ..shooting import runs_compiled
     from ..table import build_table, failed_rows, parse_range
 
     la = launcher(args)
@@ -125,7 +125,7 @@ def cmd_cache(args):
     from .. import cache
 
     if args.action == "build":
-        from ..batch import compile_batch_functions
+        from ..shooting import compile_batch_functions
 
         entry = compile_batch_functions(launcher(args), progress=progress(args))
         emit(args, {"entry": str(entry)}, f"compiled into {entry}")

@@ -1,0 +1,305 @@
+"""The RK4 design path: one shooting graph per geometry, mapped evaluations, batch Newton, Hermite peak.
+
+``N_INTERVALS`` classical Runge-Kutta (RK4) steps of the time- and state-scaled
+model on the grid ``t_k = T (k/N)^GRID_EXPONENT`` (denser early, where the
+overload peaks), written as one CasADi SX graph with the valve opening
+``a = A/A_max`` and the launch time ``T`` as inputs and the operating and
+uncertain quantities as the row's parameters (:class:`RowParameters`)::
+
+    w   = [a, T / T_REF_S]
+    par = [P_out, v_target, n_max, mu, m, T0, P10, L]      (SI units, :data:`ROW`)
+
+Figures between the grid points are recovered exactly enough for a table:
+the exit by Newton's method on ``x(T) = L`` (``dx/dT = v``), the peak overload
+as the maximum of the cubic Hermite interpolant of ``n`` and ``dn/dt`` (both
+exact functions of the state) around the largest node, whose error is
+``O(h^4)``. Measured against the adaptive simulation on tables of the default
+launcher: exit speed within 3e-5 m/s, peak overload within 4e-4 g (tests
+assert 1e-4 m/s and 1e-3 g).
+
+:class:`Shooter` evaluates the graph for many rows in one mapped call and
+solves ``x(T) = L`` (and ``v(T) = v_target``) by a vectorised Newton; its
+functions run as compiled C when :func:`compile_batch_functions` has put them
+in the on-disk cache (:mod:`tpk_opt.cache`), else in CasADi's virtual machine.
+"""
+import dataclasses
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import cache
+from ._backend import NamedIndex
+from .dynamics import PARAM, STATE, model_of, parameter_vector, state_scale
+from .environment import PA_PER_BAR, STANDARD_GRAVITY
+
+N_INTERVALS = 32
+GRID_EXPONENT = 1.5
+#: Unit of the launch time inside the graph [s].
+T_REF_S = 0.1
+#: Grid points as fractions of the launch time.
+TAU = np.linspace(0.0, 1.0, N_INTERVALS + 1) ** GRID_EXPONENT
+#: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
+#: (RK4 is invariant under the scaling: it moves results only at round-off).
+SCALE_REFERENCE = (220e5, 293.15, 1.0)
+NEWTON_TOL = 1e-11
+NEWTON_MAX_ITER = 25
+
+
+@dataclass(frozen=True)
+class RowParameters:
+    """The parameters of one row of the design path (SI units), in the graph's order."""
+
+    pressure_out_pa: float
+    target_speed_mps: float
+    max_overload_g: float
+    discharge_coefficient: float
+    vehicle_mass_kg: float
+    air_temperature_k: float
+    cylinder_pressure_pa: float
+    stroke_m: float
+
+    @classmethod
+    def of(cls, launcher, pressure_bar, target_speed_mps=None, max_overload_g=None, stroke_m=None, **physics):
+        """A launcher's row at an outboard pressure [bar].
+
+        ``physics`` overrides the model parameters by their names in
+        :data:`tpk_opt.dynamics.PARAMETERS` (SI), e.g. a tolerance corner.
+        """
+        p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, 0.0, **physics)
+        return cls(p[PARAM.pressure_out_pa],
+                   float(launcher.target_speed_mps if target_speed_mps is None else target_speed_mps),
+                   float(launcher.max_overload_g if max_overload_g is None else max_overload_g),
+                   p[PARAM.discharge_coefficient], p[PARAM.vehicle_mass_kg], p[PARAM.air_temperature_k],
+                   p[PARAM.cylinder_pressure_pa], float(launcher.stroke_m if stroke_m is None else stroke_m))
+
+    def vector(self):
+        """The values in the graph's order (list)."""
+        return [float(v) for v in dataclasses.astuple(self)]
+
+
+#: Named positions of a row's parameter vector (``ROW.stroke_m``).
+ROW = NamedIndex(f.name for f in dataclasses.fields(RowParameters))
+
+
+def columns(rows):
+    """Parameters of many rows as an array (len(ROW), R), one column per row."""
+    return np.column_stack([r.vector() for r in rows])
+
+
+@functools.lru_cache(maxsize=8)
+def shooting_graph(geometry):
+    """``(w, par, states, n, ndot)`` SX graph of the RK4 shooting (built once per geometry)."""
+    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE))
+    y, q, f = model.scaled_dae()
+    ode = ca.Function("ode_scaled", [y, q], [f])
+    scale = ca.DM(model.scale)
+    w = ca.SX.sym("w", 2)
+    par = ca.SX.sym("par", len(ROW))
+    p = ca.vertcat(par[ROW.pressure_out_pa], w[0] * geometry.valve_area_max_m2, par[ROW.discharge_coefficient],
+                   par[ROW.vehicle_mass_kg], par[ROW.air_temperature_k], par[ROW.cylinder_pressure_pa])
+    q_val = ca.vertcat(p, w[1] * T_REF_S)
+    yk = model.initial(p) / scale
+    nodes = [yk]
+    for k in range(N_INTERVALS):
+        h = float(TAU[k + 1] - TAU[k])
+        k1 = ode(yk, q_val)
+        k2 = ode(yk + h / 2 * k1, q_val)
+        k3 = ode(yk + h / 2 * k2, q_val)
+        k4 = ode(yk + h * k3, q_val)
+        yk = yk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        nodes.append(yk)
+    states = ca.horzcat(*nodes) * ca.repmat(scale, 1, N_INTERVALS + 1)
+    out = model.outputs.map(N_INTERVALS + 1)(states, ca.repmat(p, 1, N_INTERVALS + 1))
+    return w, par, states, out[model.output_index("overload_g")], out[model.output_index("overload_rate_g_s")]
+
+
+def hermite_midpoints(n, ndot, times):
+    """Cubic Hermite values of ``n`` halfway between grid points (O(h^4) exact)."""
+    h = times[1:] - times[:-1]
+    return 0.5 * (n[:-1] + n[1:]) + h * (ndot[:-1] - ndot[1:]) / 8.0
+
+
+def _quadratic_roots(a, b, c):
+    """Real roots of ``a s^2 + b s + c`` (numerically stable form)."""
+    if a == 0.0:
+        return [] if b == 0.0 else [-c / b]
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return []
+    q = -0.5 * (b + np.copysign(np.sqrt(disc), b))
+    return [q / a] + ([c / q] if q != 0.0 else [])
+
+
+def hermite_peak(times, n, ndot):
+    """``(t*, n*)``: maximum of the cubic Hermite interpolant near the largest node."""
+    k = int(np.argmax(n))
+    best = (times[k], n[k])
+    for i in (k - 1, k):
+        if i < 0 or i + 1 >= len(n):
+            continue
+        h = times[i + 1] - times[i]
+        p0, p1, m0, m1 = n[i], n[i + 1], ndot[i] * h, ndot[i + 1] * h
+        # p(s) = a s^3 + b s^2 + c s + p0 on s in [0, 1]; p'(s) = 3a s^2 + 2b s + c
+        a, b, c = 2 * p0 + m0 - 2 * p1 + m1, -3 * p0 - 2 * m0 + 3 * p1 - m1, m0
+        for s in _quadratic_roots(3 * a, 2 * b, c):
+            if 0.0 < s < 1.0:
+                val = ((a * s + b) * s + c) * s + p0
+                if val > best[1]:
+                    best = (times[i] + s * h, val)
+    return best
+
+
+@dataclass
+class FastFigures:
+    """A launch's figures from the design path (exact exit, Hermite peak)."""
+
+    exit_speed_mps: float
+    exit_time_s: float
+    peak_overload_g: float
+    peak_time_s: float
+    peak_pressure_bar: float
+
+
+class Shooter:
+    """Mapped evaluations of the RK4 shooting for many rows (one per geometry; use :func:`shooter_of`)."""
+
+    def __init__(self, geometry, use_cache=True):
+        self.geometry = geometry
+        w, par, states, n, ndot = shooting_graph(geometry)
+        end = ca.vertcat(states[STATE.x_m, -1], states[STATE.v_mps, -1])
+        self.shoot = ca.Function("tpk_shoot", [w, par], [states, n, ndot])
+        self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
+        # the exit alone, with dx(T)/dT: cheaper than the full Jacobian
+        self.exit = ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[STATE.x_m, -1], w, ca.DM([0.0, 1.0]))])
+        compiled = cache.load(self.functions, geometry.to_dict()) if use_cache else None
+        #: True when the functions run as compiled C from the on-disk cache.
+        self.compiled = compiled is not None
+        if compiled is not None:
+            self.shoot, self.newton, self.exit = compiled
+
+    @property
+    def functions(self):
+        """The batch functions (what the compiled cache stores), in a fixed order."""
+        return [self.shoot, self.newton, self.exit]
+
+    @functools.lru_cache(maxsize=32)
+    def _mapped(self, which, count):
+        return getattr(self, which).map(count)
+
+    def end_and_jacobian(self, w, par):
+        """``(x(T), v(T))`` (2, R) and their Jacobian in ``(a, tau)`` (2, 2, R) for R rows."""
+        end, jac = self._mapped("newton", w.shape[1])(w, par)
+        end, jac = np.asarray(end), np.asarray(jac)
+        return end.reshape(2, -1, order="F"), jac.reshape(2, 2, -1, order="F")
+
+    def solve(self, openings, taus, par, target_speed=True):
+        """Newton for all rows: ``x(T) = L`` and (if ``target_speed``) ``v(T) = v_t``.
+
+        Returns ``(openings, taus, converged)``; with ``target_speed=False`` the
+        openings are fixed and only the launch times move.
+        """
+        w = np.vstack([openings, taus]).astype(float)
+        par = np.asarray(par, float)
+        stroke, v_t = par[ROW.stroke_m], par[ROW.target_speed_mps]
+        converged = np.zeros(w.shape[1], bool)
+        for _ in range(NEWTON_MAX_ITER):
+            if target_speed:
+                end, jac = self.end_and_jacobian(w, par)
+            else:
+                end, dx_dt = self._mapped("exit", w.shape[1])(w, par)
+                end, dx_dt = np.asarray(end).reshape(2, -1, order="F"), np.asarray(dx_dt).ravel()
+            r_x = end[0] / stroke - 1.0
+            if target_speed:
+                r_v = end[1] / v_t - 1.0
+                a11, a12 = jac[0, 0] / stroke, jac[0, 1] / stroke
+                a21, a22 = jac[1, 0] / v_t, jac[1, 1] / v_t
+                det = a11 * a22 - a12 * a21
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    d_a = (a22 * r_x - a12 * r_v) / det
+                    d_t = (a11 * r_v - a21 * r_x) / det
+                res = np.maximum(abs(r_x), abs(r_v))
+            else:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    d_t = r_x / (dx_dt / stroke)
+                d_a = np.zeros_like(d_t)
+                res = abs(r_x)
+            converged = np.isfinite(res) & (res < NEWTON_TOL)
+            if converged.all():
+                break
+            ok = np.isfinite(d_a) & np.isfinite(d_t)
+            # damped, bounded steps keep single shooting on the resolved branch
+            d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)
+            d_t = np.where(ok, np.clip(d_t, -0.5 * w[1], 0.5 * w[1]), 0.0)
+            w[0] = np.clip(w[0] - d_a, 1e-4, 1.5)
+            w[1] = np.maximum(w[1] - d_t, 1e-3)
+        return w[0], w[1], converged
+
+    def trajectories(self, openings, taus, par):
+        """States (6, N+1, R), overload at nodes and Hermite midpoints (2N+1, R), overload and its rate."""
+        w = np.vstack([openings, taus])
+        states, n, ndot = self._mapped("shoot", w.shape[1])(w, np.asarray(par, float))
+        count, nodes = w.shape[1], len(TAU)
+        states = np.asarray(states).reshape(len(STATE), count, nodes).transpose(0, 2, 1)
+        n = np.asarray(n).reshape(count, nodes).T
+        ndot = np.asarray(ndot).reshape(count, nodes).T
+        times = TAU[:, None] * taus[None, :] * T_REF_S
+        mids = hermite_midpoints(n, ndot, times)
+        return states, np.vstack([n, mids]), n, ndot
+
+    def figures(self, openings, taus, par):
+        """FastFigures per row (``None`` where the vehicle does not exit), times solved first."""
+        par = np.asarray(par, float)
+        openings = np.asarray(openings, float)
+        _, taus, ok = self.solve(openings, taus, par, target_speed=False)
+        states, _, n, ndot = self.trajectories(openings, taus, par)
+        out = []
+        for i in range(len(openings)):
+            if not ok[i] or np.any(states[STATE.v_mps, 1:, i] < 0):
+                out.append(None)
+                continue
+            times = TAU * taus[i] * T_REF_S
+            t_pk, n_pk = hermite_peak(times, n[:, i], ndot[:, i])
+            force = n_pk * par[ROW.vehicle_mass_kg, i] * STANDARD_GRAVITY / self.geometry.piston_area_m2
+            out.append(FastFigures(float(states[STATE.v_mps, -1, i]), float(taus[i] * T_REF_S), float(n_pk),
+                                   float(t_pk), float((par[ROW.pressure_out_pa, i] + force) / PA_PER_BAR)))
+        return out
+
+
+@functools.lru_cache(maxsize=8)
+def shooter_of(geometry):
+    """The (memoised) :class:`Shooter` of a geometry: compiled C if the on-disk cache holds a
+    verified entry for its functions, else CasADi's virtual machine."""
+    return Shooter(geometry)
+
+
+def compile_batch_functions(launcher, progress=None):
+    """Compile a launcher geometry's batch functions into the on-disk cache (synchronously).
+
+    Parameters
+    ----------
+    launcher : Launcher
+        Only its :attr:`~tpk_opt.params.Launcher.geometry` matters.
+    progress : callable, optional
+        Called with a line of text per stage.
+
+    Returns
+    -------
+    pathlib.Path
+        The cache entry.
+
+    Raises
+    ------
+    tpk_opt.cache.CacheError
+        No compiler, cache disabled or unwritable, compile failure.
+    """
+    geometry = launcher.geometry
+    entry = cache.build(Shooter(geometry, use_cache=False).functions, geometry=geometry.to_dict(), progress=progress)
+    shooter_of.cache_clear()
+    return entry
+
+
+def runs_compiled(launcher):
+    """True when the launcher geometry's batch functions run as compiled C."""
+    return shooter_of(launcher.geometry).compiled
