@@ -66,7 +66,7 @@ def test_calibrate_json(capsys):
     (["series1"], "[launcher]\nstrok_m = 1\n", "unknown key launcher.strok_m"),
     (["series1"], "[gas]\ngamma = 0.9\n", "gas.gamma = 0.9"),
     (["series1"], "[launcher]\nvehicle_mass_kg = 'x'\n", "launcher.vehicle_mass_kg = 'x'"),
-    (["calibrate", "--data", "/nonexistent.csv"], None, "--data /nonexistent.csv: cannot read"),
+    (["calibrate", "--data", "/nonexistent.csv"], None, "argument --data: '/nonexistent.csv': cannot read"),
     (["frobnicate"], None, "invalid choice: 'frobnicate'"),
 ])
 def test_bad_input_exit_2_one_line(capsys, tmp_path, argv, toml, fragment):
@@ -111,7 +111,7 @@ def test_table_files_csv_and_json(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("argv, fragment", [
-    (["table", "--pressures", "2:11"], "--pressures '2:11': expected LO:HI:STEP"),
+    (["table", "--pressures", "2:11"], "argument --pressures: '2:11': expected LO:HI:STEP"),
     (["table", "--pressures", "5:2:1"], "need finite LO <= HI and STEP > 0"),
     (["table", "--depths=-10:10:5"], "argument --depths: depths must be finite and >= 0, got -10"),
     (["table", "--pressures", "2:300:250"], "argument --pressures: outboard pressure 252 bar is not below the "

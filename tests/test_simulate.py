@@ -73,7 +73,7 @@ def test_no_exit_has_no_exit_speed(launcher):
     r = simulate(weak, 11.0)
     assert r.status == "no-exit" and not r.success
     assert r.exit_speed_mps is None and r.exit_time_s is None
-    assert r.summary()["exit_speed_mps"] is None
+    assert r.to_dict()["exit_speed_mps"] is None
     assert "stops before the stroke" in r.message
 
 

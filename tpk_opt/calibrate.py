@@ -55,7 +55,7 @@ class CalibrationResult:
     message: str
     launcher: object
 
-    def summary(self):
+    def to_dict(self):
         return {"valve_area_max_mm2": self.valve_area_max_mm2, "stroke_m": self.stroke_m,
                 "air_temperature_k": self.air_temperature_k, "rms_rel_err": self.rms_rel_err,
                 "max_rel_err": self.max_rel_err, "iterations": self.iterations,
@@ -74,19 +74,19 @@ def read_series1_csv(path):
     ``#`` lines are comments. Raises :class:`InputError` naming the file, the
     line and the column of any problem.
     """
-    text = read_text(path, "--data", InputError)
+    text = read_text(path, "path", InputError)
     return _parse_data(text.splitlines(keepends=True), str(path))
 
 
 def _parse_data(fh, source):
     lines = [(i, ln) for i, ln in enumerate(fh, 1) if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
-        raise InputError(f"--data {source}: no data (empty file)")
+        raise InputError(f"path = {source!r}: no data (empty file)")
     reader = csv.reader([ln for _, ln in lines])
     header = [h.strip() for h in next(reader)]
     missing = [c for c in DATA_COLUMNS if c not in header]
     if missing:
-        raise InputError(f"--data {source}: missing column(s) {', '.join(missing)} "
+        raise InputError(f"path = {source!r}: missing column(s) {', '.join(missing)} "
                          f"(need {','.join(DATA_COLUMNS)})")
     idx = [header.index(c) for c in DATA_COLUMNS]
     rows = []
@@ -94,14 +94,14 @@ def _parse_data(fh, source):
         try:
             vals = [float(rec[i]) for i in idx]
         except (ValueError, IndexError):
-            raise InputError(f"--data {source}: line {lineno}: not {len(DATA_COLUMNS)} numbers: "
+            raise InputError(f"path = {source!r}: line {lineno}: not {len(DATA_COLUMNS)} numbers: "
                              f"{','.join(rec)!r}") from None
         for col, v in zip(DATA_COLUMNS, vals):
             if not math.isfinite(v) or v <= 0:
-                raise InputError(f"--data {source}: line {lineno}: {col} = {v!r} must be finite and > 0")
+                raise InputError(f"path = {source!r}: line {lineno}: {col} = {v!r} must be finite and > 0")
         rows.append(vals)
     if len(rows) < 1:
-        raise InputError(f"--data {source}: needs at least 1 data row for 2 unknowns x 2 figures")
+        raise InputError(f"path = {source!r}: needs at least 1 data row for 2 unknowns x 2 figures")
     return np.array(rows)
 
 

@@ -43,7 +43,7 @@ class MonteCarloResult:
     exit_speeds_mps: np.ndarray = field(repr=False)
     peak_overloads_g: np.ndarray = field(repr=False)
 
-    def summary(self):
+    def to_dict(self):
         return {k: v for k, v in self.__dict__.items() if not isinstance(v, np.ndarray)}
 
 

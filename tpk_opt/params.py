@@ -256,9 +256,9 @@ class Launcher:
 
         path = Path(path)
         try:
-            data = tomllib.loads(read_text(path, "--config", ConfigError))
+            data = tomllib.loads(read_text(path, "path", ConfigError))
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"--config {path}: invalid TOML ({exc})") from None
+            raise ConfigError(f"path = {str(path)!r}: invalid TOML ({exc})") from None
         char = data.get("valve", {}).get("characteristic") if isinstance(data.get("valve"), dict) else None
         if isinstance(char, str) and char not in ("geometric", "") and not Path(char).is_absolute():
             data["valve"]["characteristic"] = str((path.parent / char).resolve())

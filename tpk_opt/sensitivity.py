@@ -16,8 +16,9 @@ import functools
 import casadi as ca
 import numpy as np
 
-from .dynamics import PARAMETERS, USER_PARAMETERS, launch_model, parameter_vector
+from .dynamics import PARAMETERS, STATE, STATES, USER_PARAMETERS, launch_model, parameter_vector
 from .environment import PA_PER_BAR
+from .errors import InputError
 from .simulate import _integrators, simulate
 
 
@@ -39,10 +40,10 @@ def _flow_jacobian(launcher):
 def _overload_jacobian(launcher):
     """``(s, p) -> (n, dn/ds, dn/dp, dn/dt)``."""
     model = launch_model(launcher)
-    s = ca.SX.sym("s", 6)
+    s = ca.SX.sym("s", len(STATES))
     p = ca.SX.sym("p", len(PARAMETERS))
     out = model.outputs(s, p)
-    n, ndot = out[model.OUTPUTS.index("overload_g")], out[model.OUTPUTS.index("overload_rate_g_s")]
+    n, ndot = out[model.output_index("overload_g")], out[model.output_index("overload_rate_g_s")]
     return ca.Function("overload_jacobian", [s, p], [n, ca.jacobian(n, s), ca.jacobian(n, p), ndot])
 
 
@@ -72,13 +73,13 @@ def figure_sensitivities(launcher, pressure_bar, area_mm2=None, parameters=("are
     """
     unknown = [k for k in parameters if k not in USER_PARAMETERS]
     if unknown:
-        raise KeyError(f"unknown sensitivity parameter(s) {unknown}; known: {list(USER_PARAMETERS)}")
+        raise InputError(f"parameters: unknown {unknown}; known: {', '.join(USER_PARAMETERS)}")
     if area_mm2 is None:
         area_mm2 = launcher.valve_area_max_mm2
     if result is None:
         result = simulate(launcher, pressure_bar, area_mm2)
     if not result.success:
-        raise ValueError(f"no sensitivities of a launch with status {result.status!r}")
+        raise InputError(f"no sensitivities of a launch with status {result.status!r} (it does not exit)")
     model = launch_model(launcher)
     p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6)
     flow, over = _flow_jacobian(launcher), _overload_jacobian(launcher)
@@ -86,9 +87,9 @@ def figure_sensitivities(launcher, pressure_bar, area_mm2=None, parameters=("are
     s_t, j_t = (np.asarray(a) for a in flow(p, result.exit_time_s))
     s_t = s_t.ravel()
     f_t = np.asarray(model.ode(s_t, p)).ravel()
-    v, a = s_t[5], f_t[5]
-    dtdp = -j_t[4] / v
-    dvdp = j_t[5] + a * dtdp
+    v, a = s_t[STATE.v_mps], f_t[STATE.v_mps]
+    dtdp = -j_t[STATE.x_m] / v
+    dvdp = j_t[STATE.v_mps] + a * dtdp
 
     at_exit = result.peak_time_s >= result.exit_time_s * (1 - 1e-12)
     s_k, j_k = (np.asarray(x) for x in flow(p, result.peak_time_s))

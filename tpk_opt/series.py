@@ -43,7 +43,7 @@ def series1(launcher, pressures_bar=None, progress=None, launches=None):
         launches = series1_launches(launcher, pressures_bar, progress)
     rows = []
     for res in launches:
-        row = res.summary()
+        row = res.to_dict()
         seed = table.get(res.pressure_bar)
         row["seed_exit_speed_mps"] = None if seed is None else float(seed[1])
         row["seed_peak_overload_g"] = None if seed is None else float(seed[2])

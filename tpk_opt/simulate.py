@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .dynamics import launch_model, parameter_vector
+from .dynamics import PARAM, STATE, STATES, launch_model, parameter_vector
 from .environment import PA_PER_BAR
 from .errors import InputError, SolverError
 
@@ -36,6 +36,11 @@ CVODES_OPTIONS = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 200000,
 MAX_LAUNCH_TIME_S = 60.0
 
 
+#: The time histories of a launch, in the order :class:`LaunchResult` holds them.
+HISTORIES = ("time_s", "p1_bar", "p2_bar", "t1_k", "t2_k", "m1_kg", "m2_kg", "mass_flow_kg_s", "x_m", "v_mps",
+             "acceleration_mps2", "overload_g", "energy_j")
+
+
 @dataclass
 class LaunchResult:
     """One simulated launch.
@@ -45,8 +50,6 @@ class LaunchResult:
     status : str
         ``"ok"`` (the vehicle left the tube) or ``"no-exit"`` (it stopped or fell
         back before the stroke; then the exit figures are ``None``).
-    success : bool
-        ``status == "ok"``.
     message : str
         One line explaining the status.
     pressure_bar, area_mm2 : float
@@ -56,12 +59,12 @@ class LaunchResult:
     peak_overload_g, peak_time_s : float
         True maximum of the overload n(t) [g] over the launch, and its time [s].
     peak_pressure_bar : float
-        Maximum chamber pressure [bar] (at the peak overload time).
+        Chamber pressure at the peak overload [bar].
     time_s, p1_bar, p2_bar, t1_k, t2_k, m1_kg, m2_kg, mass_flow_kg_s, x_m, v_mps,
     acceleration_mps2, overload_g, energy_j : ndarray
-        Time histories from 0 to the exit (or the stop): at least N_SAMPLES/2
-        points, uniform in time on each search segment (the last interval ends
-        at the exit).
+        Time histories from 0 to the exit (or the stop) [s, bar, bar, K, K, kg,
+        kg, kg/s, m, m/s, m/s^2, g, J]: at least N_SAMPLES/2 points, uniform in
+        time on each search segment (the last interval ends at the exit).
     """
 
     status: str
@@ -73,20 +76,32 @@ class LaunchResult:
     peak_overload_g: float
     peak_time_s: float
     peak_pressure_bar: float
-    histories: dict = field(repr=False)
+    time_s: np.ndarray = field(repr=False)
+    p1_bar: np.ndarray = field(repr=False)
+    p2_bar: np.ndarray = field(repr=False)
+    t1_k: np.ndarray = field(repr=False)
+    t2_k: np.ndarray = field(repr=False)
+    m1_kg: np.ndarray = field(repr=False)
+    m2_kg: np.ndarray = field(repr=False)
+    mass_flow_kg_s: np.ndarray = field(repr=False)
+    x_m: np.ndarray = field(repr=False)
+    v_mps: np.ndarray = field(repr=False)
+    acceleration_mps2: np.ndarray = field(repr=False)
+    overload_g: np.ndarray = field(repr=False)
+    energy_j: np.ndarray = field(repr=False)
 
     @property
     def success(self):
+        """True when the vehicle left the tube."""
         return self.status == "ok"
 
-    def __getattr__(self, name):
-        hist = self.__dict__.get("histories", {})
-        if name in hist:
-            return hist[name]
-        raise AttributeError(name)
+    @property
+    def histories(self):
+        """The time histories as ``{name: array}`` (:data:`HISTORIES`)."""
+        return {name: getattr(self, name) for name in HISTORIES}
 
-    def summary(self):
-        """The scalar figures as a JSON-ready dict (DESIGN section 5 names)."""
+    def to_dict(self):
+        """The scalar figures as a JSON-ready dict (the interface's names)."""
         return {"pressure_bar": self.pressure_bar, "area_mm2": self.area_mm2,
                 "exit_speed_mps": self.exit_speed_mps, "peak_overload_g": self.peak_overload_g,
                 "peak_pressure_bar": self.peak_pressure_bar, "exit_time_s": self.exit_time_s,
@@ -167,14 +182,14 @@ class _Launch:
         return np.asarray(out)
 
     def out(self, y, name):
-        return float(self.model.outputs(y * self.scale, self.p)[self.model.OUTPUTS.index(name)])
+        return float(self.model.outputs(y * self.scale, self.p)[self.model.output_index(name)])
 
     def horizon_guess(self):
         """Time to the stroke under the full initial pressure difference, x5 [s]."""
         la = self.launcher
         dp = la.cylinder_pressure_pa * la.cylinder_volume_m3 / (
-            la.cylinder_volume_m3 + la.chamber_volume_m3) - self.p[0]
-        acc = max(dp, 1e3) * la.piston_area_m2 / self.p[3]
+            la.cylinder_volume_m3 + la.chamber_volume_m3) - self.p[PARAM.pressure_out_pa]
+        acc = max(dp, 1e3) * la.piston_area_m2 / self.p[PARAM.vehicle_mass_kg]
         return 5.0 * math.sqrt(2.0 * la.stroke_m / acc)
 
     def find_exit(self):
@@ -183,14 +198,15 @@ class _Launch:
         Keeps the samples before the exit (``self.before``: times and scaled
         states) for the histories.
         """
-        x_l = self.launcher.stroke_m / self.scale[4]
+        x, v = STATE.x_m, STATE.v_mps
+        x_l = self.launcher.stroke_m / self.scale[x]
         t0, y, horizon = 0.0, self.y0, self.horizon_guess()
         times, states = [], []
         while t0 < MAX_LAUNCH_TIME_S:
             ys = self.samples(y, horizon)
             dt = horizon / N_SAMPLES
-            crossed = np.nonzero(ys[4] >= x_l)[0]
-            back = np.nonzero((ys[5] < 0.0) & (ys[4] > 0.0))[0]
+            crossed = np.nonzero(ys[x] >= x_l)[0]
+            back = np.nonzero((ys[v] < 0.0) & (ys[x] > 0.0))[0]
             if back.size and (not crossed.size or back[0] < crossed[0]):
                 k = back[0]
                 return None, (t0 + (k + 1) * dt, ys[:, k])
@@ -207,13 +223,12 @@ class _Launch:
         return None, (t0, y)
 
     def _newton_exit(self, y_prev, t_prev, dt):
-        x_l = self.launcher.stroke_m
-        s = self.scale
-        x0, v0 = y_prev[4] * s[4], y_prev[5] * s[5]
+        x_l, s, x, v = self.launcher.stroke_m, self.scale, STATE.x_m, STATE.v_mps
+        x0, v0 = y_prev[x] * s[x], y_prev[v] * s[v]
         delta = min(max((x_l - x0) / max(v0, 1e-12), 0.0), dt)
         for _ in range(50):
             y = self.advance(y_prev, delta)
-            step = (y[4] * s[4] - x_l) / (y[5] * s[5])
+            step = (y[x] * s[x] - x_l) / (y[v] * s[v])
             delta = min(max(delta - step, 0.0), 2.0 * dt)
             if abs(step) <= 1e-14 * (t_prev + delta) + 1e-300:
                 y = self.advance(y_prev, delta)
@@ -228,11 +243,12 @@ class _Launch:
         lo, hi = 0.0, ts[k + 1] - ts[k - 1]
         y_lo = ys[:, k - 1]
         delta = ts[k] - ts[k - 1]
-        i_rate = self.model.OUTPUTS.index("overload_rate_g_s")
+        i_rate = self.model.output_index("overload_rate_g_s")
+        i_curv = self.model.output_index("overload_curvature_g_s2")
         for _ in range(60):
             y = self.advance(y_lo, delta)
             out = self.model.outputs(y * self.scale, self.p)
-            rate, curv = float(out[i_rate]), float(out[i_rate + 1])
+            rate, curv = float(out[i_rate]), float(out[i_curv])
             if rate > 0:
                 lo = delta
             else:
@@ -287,7 +303,8 @@ def simulate(launcher, pressure_bar, area_mm2=None, **parameters):
     if t_end is None:
         t_end, y_end = y_end
         status, message = "no-exit", (f"the vehicle stops before the stroke "
-                                      f"({y_end[4] * run.scale[4]:.4g} m of {launcher.stroke_m:.4g} m)")
+                                      f"({y_end[STATE.x_m] * run.scale[STATE.x_m]:.4g} m of "
+                                      f"{launcher.stroke_m:.4g} m)")
     else:
         status, message = "ok", "the vehicle left the tube"
     if status == "ok" and run.before[0].size >= N_SAMPLES // 2:
@@ -301,12 +318,12 @@ def simulate(launcher, pressure_bar, area_mm2=None, **parameters):
         ts = np.linspace(0.0, t_end, N_SAMPLES + 1)
     hist = _histories(run, ts, ys)
     t_pk, y_pk, n_pk = run.refine_peak(ts, ys, hist["overload_g"])
-    exit_speed = float(y_end[5] * run.scale[5]) if status == "ok" else None
+    exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if status == "ok" else None
     return LaunchResult(
         status=status, message=message, pressure_bar=float(pressure_bar), area_mm2=float(area_mm2),
         exit_speed_mps=exit_speed, exit_time_s=float(t_end) if status == "ok" else None,
         peak_overload_g=n_pk, peak_time_s=float(t_pk),
-        peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, histories=hist)
+        peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, **hist)
 
 
 def _histories(run, ts, ys):
@@ -314,8 +331,8 @@ def _histories(run, ts, ys):
     out = _mapped_outputs(run.model, s.shape[1])(s, run.p)
     vals = {name: np.asarray(o).ravel() for name, o in zip(run.model.OUTPUTS, out)}
     return {
-        "time_s": ts, "m1_kg": s[0], "t1_k": s[1], "m2_kg": s[2], "t2_k": s[3], "x_m": s[4],
-        "v_mps": s[5], "p1_bar": vals["p1_pa"] / PA_PER_BAR, "p2_bar": vals["p2_pa"] / PA_PER_BAR,
+        "time_s": ts, **{name: s[i] for i, name in enumerate(STATES) if name in HISTORIES},
+        "p1_bar": vals["p1_pa"] / PA_PER_BAR, "p2_bar": vals["p2_pa"] / PA_PER_BAR,
         "mass_flow_kg_s": vals["mass_flow_kg_s"], "acceleration_mps2": vals["acceleration_mps2"],
         "overload_g": vals["overload_g"], "energy_j": vals["energy_j"],
     }

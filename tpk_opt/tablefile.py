@@ -166,7 +166,7 @@ def read_table(path):
         ragged CSV rows (the message names the file and the row).
     """
     path = Path(path)
-    text = read_text(path, "table", TableError)
+    text = read_text(path, "path", TableError)
     if not text.strip():
         raise TableError(f"{path}: empty file")
     if text.lstrip().startswith("{"):

@@ -9,7 +9,7 @@ def read_text(path, name, error):
     ----------
     path : str or Path
     name : str
-        How the message names the file (the parameter or key it came from).
+        The parameter or key the file came from (the message says ``name = 'path': ...``).
     error : type
         The :class:`~tpk_opt.errors.TpkError` subclass raised.
 
@@ -22,10 +22,10 @@ def read_text(path, name, error):
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise error(f"{name} {path}: cannot read ({exc.strerror or exc})") from None
+        raise error(f"{name} = {str(path)!r}: cannot read ({exc.strerror or exc})") from None
     if b"\0" in raw:
-        raise error(f"{name} {path}: a binary file, not text")
+        raise error(f"{name} = {str(path)!r}: a binary file, not text")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise error(f"{name} {path}: not UTF-8 text (byte {exc.start})") from None
+        raise error(f"{name} = {str(path)!r}: not UTF-8 text (byte {exc.start})") from None

@@ -116,7 +116,7 @@ def read_characteristic_csv(path, area_max_mm2=None):
     """
     path = Path(path)
     key = f"valve.characteristic = {str(path)!r}"
-    text = read_text(path, "valve.characteristic =", ConfigError)
+    text = read_text(path, "valve.characteristic", ConfigError)
     rows = [r for r in csv.reader(text.splitlines()) if r and not r[0].lstrip().startswith("#")]
     if not rows or [c.strip() for c in rows[0]][:2] != ["angle_deg", "area_mm2"]:
         raise ConfigError(f"{key}: the header must be angle_deg,area_mm2")

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from ..environment import depth_to_pressure_bar, pressure_to_depth_m
+from ..errors import ConfigError
 from ..params import Launcher
 
 EXIT_OK, EXIT_VIOLATION, EXIT_BAD_INPUT, EXIT_SOLVER = 0, 1, 2, 3
@@ -140,9 +141,27 @@ def plotting():
     return module
 
 
+def flag_error(args, exc, flags):
+    """A library error that names a Python parameter (``name = ...`` or ``name:``), as a usage
+    error naming the command-line flag that set it (``flags``: parameter -> flag)."""
+    text = str(exc)
+    for name, flag in flags.items():
+        for lead in (f"{name} = ", f"{name}: ", f"{name} "):
+            if text.startswith(lead):
+                return UsageError(f"{args.prog}: argument {flag}: {text[len(lead):]}")
+    return UsageError(f"{args.prog}: {text}")
+
+
 def launcher(args):
     """The configured launcher (``--config`` over the embedded defaults)."""
-    return Launcher.from_toml(args.config) if args.config else Launcher.default()
+    if not args.config:
+        return Launcher.default()
+    try:
+        return Launcher.from_toml(args.config)
+    except ConfigError as exc:
+        if str(exc).startswith("path = "):
+            raise flag_error(args, exc, {"path": "--config"}) from None
+        raise
 
 
 def operating_pressure(args, la):

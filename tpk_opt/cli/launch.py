@@ -1,6 +1,6 @@
 """Commands about launches at one operating point: simulate, series1, calibrate, optimize, montecarlo."""
-from ..errors import SolverError
-from ._common import (EXIT_OK, UsageError, emit, launcher, log, motor_range, operating_pressure, plot_directory,
+from ..errors import InputError, SolverError
+from ._common import (EXIT_OK, UsageError, emit, flag_error, launcher, log, motor_range, operating_pressure, plot_directory,
                       plotting, progress, save_plots)
 
 #: Largest Monte Carlo sample count accepted on the command line.
@@ -22,7 +22,7 @@ def cmd_simulate(args):
                              f"(0 = fully open, {valve.closing_angle_deg} = closed), got {args.angle_deg!r}")
         area = float(valve.area_mm2(args.angle_deg))
     result = simulate(la, pressure, area)
-    payload = {"depth_m": depth, **result.summary(), "peak_time_s": result.peak_time_s,
+    payload = {"depth_m": depth, **result.to_dict(), "peak_time_s": result.peak_time_s,
                "message": result.message}
     if args.angle_deg is not None:
         payload["angle_deg"] = args.angle_deg
@@ -62,7 +62,10 @@ def cmd_calibrate(args):
     from ..calibrate import calibrate, read_series1_csv
 
     la = launcher(args)
-    data = read_series1_csv(args.data) if args.data else None
+    try:
+        data = read_series1_csv(args.data) if args.data else None
+    except InputError as exc:
+        raise flag_error(args, exc, {"path": "--data"}) from None
     result = calibrate(la, data, progress=progress(args))
     if not result.success:
         raise SolverError(f"calibration: {result.message}")
@@ -70,7 +73,7 @@ def cmd_calibrate(args):
             f"stroke_m           = {result.stroke_m:.6g}\n"
             f"air_temperature_k  = {result.air_temperature_k:.6g} (fixed: only mu*A*sqrt(T0) is identifiable)\n"
             f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
-    emit(args, result.summary(), text)
+    emit(args, result.to_dict(), text)
     return EXIT_OK
 
 
@@ -144,5 +147,5 @@ def cmd_montecarlo(args):
             f"  peak overload   mean {res.overload_mean_g:.3f} g, max {res.overload_max_g:.3f} g\n"
             f"  over the limit  {res.fraction_over_limit:.2%} of launches (limit {res.max_overload_g:g} g), "
             f"no exit {res.fraction_no_exit:.2%}")
-    emit(args, {"depth_m": depth, **res.summary()}, text)
+    emit(args, {"depth_m": depth, **res.to_dict()}, text)
     return EXIT_OK

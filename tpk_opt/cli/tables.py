@@ -2,20 +2,11 @@
 import sys
 
 from ..errors import InputError
-from ._common import (EXIT_OK, EXIT_SOLVER, EXIT_VIOLATION, UsageError, emit, launcher, log, output_path,
+from ._common import (EXIT_OK, EXIT_SOLVER, EXIT_VIOLATION, UsageError, emit, flag_error, launcher, log, output_path,
                       plot_directory, plotting, progress, save_plots)
 
 #: Library parameter names -> the flags that set them.
 _FLAGS = {"depths_m": "--depths", "pressures_bar": "--pressures", "temperatures_k": "--temperatures"}
-
-
-def _flag_error(args, exc):
-    """An InputError naming a library parameter, as a usage error naming its flag."""
-    text = str(exc)
-    for name, flag in _FLAGS.items():
-        if text.startswith(name + ":") or text.startswith(name + " "):
-            return UsageError(f"{args.prog}: argument {flag}{text[len(name):]}")
-    return UsageError(f"{args.prog}: {text}")
 
 
 def table_text(table):
@@ -53,7 +44,7 @@ def cmd_table(args):
         table = build_table(la, progress=progress(args), grid=grid, robust=args.robust, refine=not args.no_refine,
                             **kwargs)
     except InputError as exc:
-        raise _flag_error(args, exc) from None
+        raise flag_error(args, exc, _FLAGS) from None
     if args.sensitivities:
         from ..sensitivity import row_sensitivities
         for i, row in enumerate(table.rows, 1):
