@@ -45,8 +45,8 @@ import scipy_baseline  # noqa: E402
 from scipy_reference import Plain, launch  # noqa: E402
 
 from tpk_opt import Launcher, build_table, simulate  # noqa: E402
-from tpk_opt.shooting import compile_batch_functions, runs_compiled, shooter_of  # noqa: E402
 from tpk_opt.environment import depth_to_pressure_bar  # noqa: E402
+from tpk_opt.shooting import compile_batch_functions, runs_compiled, shooter_of  # noqa: E402
 
 
 def median_time(fn, repeats):
@@ -122,15 +122,18 @@ def main(argv=None):
              "table_89": [float(depth_to_pressure_bar(h)) for h in np.arange(10.0, 98.5, 1.0)]}
     for name, pressures in grids.items():
         n = len(pressures)
-        t_warm, table = median_time(lambda: build_table(la, pressures_bar=pressures, refine=False), max(rep, 3))
-        t_refined, _ = median_time(lambda: build_table(la, pressures_bar=pressures), max(rep, 3))
+        def tpk(refine=False, pressures=pressures):
+            return build_table(la, pressures_bar=pressures, refine=refine)
+
+        t_warm, table = median_time(tpk, max(rep, 3))
+        t_refined, _ = median_time(lambda: tpk(refine=True), max(rep, 3))
         os.environ["TPK_OPT_CACHE"] = "off"
         shooter_of.cache_clear()
-        t_cold, _ = median_time(lambda: build_table(la, pressures_bar=pressures, refine=False), max(rep, 3))
+        t_cold, _ = median_time(tpk, max(rep, 3))
         os.environ["TPK_OPT_CACHE"] = str(CACHE_DIR)
         shooter_of.cache_clear()
         build_table(la, pressures_bar=[5.0], refine=False)
-        t_base, base = median_time(lambda: baseline_rows(pressures), rep)
+        t_base, base = median_time(lambda pressures=pressures: baseline_rows(pressures), rep)
         results[name] = {"rows": n, "tpk_s": t_warm, "tpk_cold_s": t_cold, "tpk_refined_s": t_refined,
                          "scipy_s": t_base, "speedup": t_base / t_warm, "speedup_cold": t_base / t_cold,
                          "tpk_ms_per_row": 1e3 * t_warm / n, "tpk_cold_ms_per_row": 1e3 * t_cold / n,
@@ -173,18 +176,22 @@ def report(res):
     print(f"\n{'benchmark':<34}{'tpk_opt':>12}{'scipy':>12}{'ratio':>9}   accuracy vs reference (|dv| m/s, |dn| g)")
     la = res["launch"]
     print(f"{'1. one launch':<34}{la['tpk_s']*1e3:10.2f}ms{la['scipy_s']*1e3:10.2f}ms{la['speedup']:8.1f}x   "
-          f"tpk {la['tpk_err'][0]:.1e}, {la['tpk_err'][1]:.1e}; scipy {la['scipy_err'][0]:.1e}, {la['scipy_err'][1]:.1e}")
+          f"tpk {la['tpk_err'][0]:.1e}, {la['tpk_err'][1]:.1e}; "
+          f"scipy {la['scipy_err'][0]:.1e}, {la['scipy_err'][1]:.1e}")
     for key, label in (("table_10", "2. default table, 10 rows"), ("table_89", "3. fine table, 89 rows")):
         t = res[key]
         print(f"{label + ', warm':<34}{t['tpk_s']:11.3f}s{t['scipy_s']:11.3f}s{t['speedup']:8.1f}x   "
-              f"tpk {t['tpk_err'][0]:.1e}, {t['tpk_err'][1]:.1e}; scipy {t['scipy_err'][0]:.1e}, {t['scipy_err'][1]:.1e}")
-        print(f"{'   cold (virtual machine)':<34}{t['tpk_cold_s']:11.3f}s{t['scipy_s']:11.3f}s{t['speedup_cold']:8.1f}x")
+              f"tpk {t['tpk_err'][0]:.1e}, {t['tpk_err'][1]:.1e}; "
+              f"scipy {t['scipy_err'][0]:.1e}, {t['scipy_err'][1]:.1e}")
+        print(f"{'   cold (virtual machine)':<34}{t['tpk_cold_s']:11.3f}s{t['scipy_s']:11.3f}s"
+              f"{t['speedup_cold']:8.1f}x")
         print(f"{'   warm, per row':<34}{t['tpk_ms_per_row']:10.2f}ms{t['scipy_ms_per_row']:10.2f}ms")
         print(f"{'   warm, refined table':<34}{t['tpk_refined_s']:11.3f}s")
     if "end_to_end_89" in res:
         e = res["end_to_end_89"]
         print(f"{'4. CLI 89 rows, cold':<34}{e['tpk_cold_s']:11.3f}s{e['scipy_s']:11.3f}s{e['speedup_cold']:8.1f}x")
-        print(f"{'4. CLI 89 rows, warm cache':<34}{e['tpk_warm_s']:11.3f}s{e['scipy_s']:11.3f}s{e['speedup_warm']:8.1f}x")
+        print(f"{'4. CLI 89 rows, warm cache':<34}{e['tpk_warm_s']:11.3f}s{e['scipy_s']:11.3f}s"
+              f"{e['speedup_warm']:8.1f}x")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
 usage: python benchmarks/scipy_baseline.py --depths LO:HI:STEP [--rtol R]
 
 Prints one CSV line per depth: depth_m,pressure_bar,area_mm2,exit_speed_mps,peak_overload_g,status.
-The model is tests/scipy_reference.py (the plain model of DESIGN section 2).
+The model is tests/scipy_reference.py (the plain model of docs/model.md).
 """
 import argparse
 import sys

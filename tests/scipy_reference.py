@@ -1,4 +1,4 @@
-"""An independent, plain scipy version of the launch model (DESIGN section 2).
+"""An independent, plain scipy version of the launch model (docs/model.md).
 
 Written from the brief without importing tpk_opt's physics, so that the tests
 (and the benchmarks) can cross-check tpk_opt's CasADi model against it. Uses

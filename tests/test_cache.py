@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from tpk_opt import cache
-from tpk_opt.shooting import RowParameters, Shooter, columns, compile_batch_functions, shooter_of, shooting_graph
 from tpk_opt.cli import main
 from tpk_opt.dynamics import model_of
+from tpk_opt.shooting import RowParameters, Shooter, columns, compile_batch_functions, shooter_of, shooting_graph
 
 TABLE = ["table", "--pressures", "4:6:1", "--no-refine", "-q"]
 
@@ -30,8 +30,8 @@ def reference_output():
     """What `table` prints with the cache off (the output every cache state must reproduce)."""
     os.environ["TPK_OPT_CACHE"] = "off"
     shooter_of.cache_clear()
-    from io import StringIO
     from contextlib import redirect_stdout
+    from io import StringIO
     buf = StringIO()
     with redirect_stdout(buf):
         assert main(TABLE) == 0

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from tpk_opt import InputError, calibrate, read_series1_csv, seed_table1, series1
+from tpk_opt import InputError, calibrate, read_series1_csv, series1, thesis_table1
 
 
 @pytest.fixture(scope="module")
@@ -28,10 +28,10 @@ def test_series1_with_defaults_matches_table1(launcher):
     rows = series1(launcher)
     err = []
     for r in rows:
-        err += [r["exit_speed_mps"] / r["seed_exit_speed_mps"] - 1,
-                r["peak_overload_g"] / r["seed_peak_overload_g"] - 1]
+        err += [r["exit_speed_mps"] / r["thesis_exit_speed_mps"] - 1,
+                r["peak_overload_g"] / r["thesis_peak_overload_g"] - 1]
     assert np.sqrt(np.mean(np.square(err))) <= 0.01
-    # the seed's own findings in series 1: speed falls with depth, overload above 70 g shallow
+    # the thesis's own findings in series 1: speed falls with depth, overload above 70 g shallow
     speeds = [r["exit_speed_mps"] for r in rows]
     assert all(a > b for a, b in zip(speeds, speeds[1:]))
     assert rows[0]["peak_overload_g"] > 70
@@ -50,7 +50,7 @@ def test_fit_own_synthetic_data_recovers_truth(launcher, tmp_path):
 
 
 def test_seed_table1_values():
-    t = seed_table1()
+    t = thesis_table1()
     assert t.shape == (10, 3) and t[0].tolist() == [2.0, 32.47, 83.1] and t[-1].tolist() == [11.0, 18.88, 68.2]
 
 

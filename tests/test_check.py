@@ -5,9 +5,9 @@ import pytest
 from scipy_reference import Plain, launch
 
 from tpk_opt.check import check_table
-from tpk_opt.tablefile import read_table
 from tpk_opt.cli import main
 from tpk_opt.table import build_table
+from tpk_opt.tablefile import read_table
 from tpk_opt.valve import motor_of, valve_of
 
 
@@ -367,6 +367,7 @@ def test_fixed_setting_figures_fall_with_depth(launcher):
     (everywhere), and so does the exit speed on the fast branch (above 8 m/s; slower launches
     stall and re-accelerate, and their exit speed oscillates with depth)."""
     import numpy as np
+
     from tpk_opt import simulate
     for area in (5.0, 10.0, 12.7, 15.0, 25.0, 46.9351):
         runs = [simulate(launcher, p, area) for p in np.linspace(2.0, 11.0, 10)]

@@ -41,7 +41,7 @@ def test_series1_json_has_seed_values(capsys):
     code, out, err = run(capsys, "series1", "--json")
     rows = json.loads(out)["rows"]
     assert code == 0 and len(rows) == 10
-    assert rows[0]["seed_exit_speed_mps"] == 32.47 and rows[-1]["seed_peak_overload_g"] == 68.2
+    assert rows[0]["thesis_exit_speed_mps"] == 32.47 and rows[-1]["thesis_peak_overload_g"] == 68.2
     assert {"pressure_bar", "exit_speed_mps", "peak_overload_g", "peak_pressure_bar"} <= set(rows[0])
     assert "series1" not in out  # progress (if any) on stderr, not stdout
 

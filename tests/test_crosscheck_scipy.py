@@ -6,7 +6,7 @@ DOP853 rtol 1e-12), so a disagreement is a modelling difference, not noise.
 """
 import numpy as np
 import pytest
-from scipy_reference import Plain, launch, _parts
+from scipy_reference import Plain, _parts, launch
 
 from tpk_opt import Launcher, simulate
 from tpk_opt.gas import critical_pressure_ratio

@@ -6,7 +6,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from tpk_opt import build_table, plotting, seed_table1, series1, series1_launches, valve_of  # noqa: E402
+from tpk_opt import build_table, plotting, series1, series1_launches, thesis_table1, valve_of  # noqa: E402
 from tpk_opt.cli import main  # noqa: E402
 
 
@@ -43,11 +43,11 @@ def test_histories_into_given_axes(launches):
 
 def test_summary_with_seed(launcher):
     rows = series1(launcher, launches=series1_launches(launcher))
-    fig, (ax, ax2) = plotting.plot_summary(rows, seed_rows=seed_table1(), max_overload_g=70.0)
+    fig, (ax, ax2) = plotting.plot_summary(rows, thesis_rows=thesis_table1(), max_overload_g=70.0)
     assert ax.get_xlabel() == "outboard pressure [bar]"
     assert ax.get_ylabel() == "exit speed [m/s]" and ax2.get_ylabel() == "peak overload [g]"
     labels = [ln.get_label() for ln in ax.get_lines() + ax2.get_lines()]
-    assert "exit speed (seed Table 1)" in labels and "peak overload (model)" in labels
+    assert "exit speed (thesis Table 1)" in labels and "peak overload (model)" in labels
 
 
 def test_valve_and_table(launcher, small_table):

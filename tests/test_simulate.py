@@ -13,7 +13,7 @@ def launches(launcher):
 
 
 def test_mass_and_energy_are_conserved(launches):
-    # invariants of DESIGN section 2, measured as the largest relative deviation
+    # invariants of the model (docs/model.md), measured as the largest relative deviation
     # from the initial value over all output samples (exit state included)
     for r in launches:
         mass = r.m1_kg + r.m2_kg

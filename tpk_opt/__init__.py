@@ -7,7 +7,7 @@ Launcher            the configuration (``Launcher.default()``, ``Launcher.from_t
 simulate            one launch -> LaunchResult
 figure_sensitivities exact derivatives of exit speed and peak overload
 calibrate           fit A_max and L to series-1 data -> CalibrationResult
-series1             the unregulated series beside the seed's Table 1
+series1             the unregulated series beside the thesis's Table 1
 optimize            series 2 at one depth: the NLP -> ValveSetting
 build_table         the valve-angle lookup table -> Table
 read_table, check_table   read a table file; verify it by re-simulation -> CheckReport
@@ -18,27 +18,27 @@ montecarlo          launches drawn from the [tolerances] box -> MonteCarloResult
 depth_to_pressure_bar, pressure_to_depth_m   hydrostatics
 tpk_opt.plotting    figures (matplotlib; imported on demand)
 """
-__version__ = "0.1.0"
-
-from .calibrate import CalibrationResult, calibrate, read_series1_csv, seed_table1
+from ._version import __version__
+from .calibrate import CalibrationResult, calibrate, read_series1_csv, seed_table1, thesis_table1
+from .check import CheckReport, check_table
+from .check_config import table_launcher
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
 from .errors import ConfigError, InputError, SolverError, TableError, TpkError
+from .montecarlo import MonteCarloResult, montecarlo
+from .optimize import ValveSetting, optimize
 from .params import Launcher
 from .sensitivity import figure_sensitivities
 from .series import series1, series1_launches
 from .simulate import LaunchResult, simulate
-from .optimize import ValveSetting, optimize
 from .status import Status
-from .tablefile import Table, read_table
 from .table import build_table
-from .check import CheckReport, check_table
-from .check_config import table_launcher
-from .montecarlo import MonteCarloResult, montecarlo
+from .tablefile import Table, read_table
 from .valve import motor_of, valve_of
 
 __all__ = [
+    "__version__",
     "Launcher", "simulate", "LaunchResult", "figure_sensitivities", "calibrate",
-    "CalibrationResult", "read_series1_csv", "seed_table1", "series1", "series1_launches",
+    "CalibrationResult", "read_series1_csv", "thesis_table1", "seed_table1", "series1", "series1_launches",
     "optimize", "ValveSetting", "build_table", "Table", "read_table", "check_table", "table_launcher",
     "CheckReport", "valve_of", "motor_of", "montecarlo", "MonteCarloResult",
     "depth_to_pressure_bar", "pressure_to_depth_m",

@@ -3,19 +3,20 @@
 Least squares on the relative errors of exit speed and peak overload,
 solved by Levenberg-Marquardt-damped Gauss-Newton whose Jacobian is exact:
 CasADi forward sensitivities through the CVODES integrator
-(:mod:`tpk_opt.sensitivity`). The default data are the seed's Table 1.
+(:mod:`tpk_opt.sensitivity`). The default data are the thesis's Table 1.
 """
 import csv
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .errors import InputError, SolverError
-from .params import DATA_DIR
-from .textfile import read_text
+from .params import DATA_DIR, Launcher
 from .sensitivity import figure_sensitivities
+from .textfile import read_text
 
 #: Columns of a series-1 data file.
 DATA_COLUMNS = ("pressure_bar", "exit_speed_mps", "peak_overload_g")
@@ -62,13 +63,13 @@ class CalibrationResult:
                 "success": self.success, "message": self.message, "rows": self.rows}
 
 
-def seed_table1():
-    """The seed's Table 1 as an ``(n, 3)`` array (pressure [bar], speed [m/s], overload [g])."""
+def thesis_table1() -> np.ndarray:
+    """The thesis's Table 1 as an ``(n, 3)`` array (pressure [bar], speed [m/s], overload [g])."""
     with (DATA_DIR / "table1.csv").open() as fh:
         return _parse_data(fh, "Table 1")
 
 
-def read_series1_csv(path):
+def read_series1_csv(path: "str | Path") -> np.ndarray:
     """Read a series-1 data set ``pressure_bar,exit_speed_mps,peak_overload_g``.
 
     ``#`` lines are comments. Raises :class:`InputError` naming the file, the
@@ -128,7 +129,8 @@ def _residuals(launcher, data, with_jacobian):
     return np.array(res), (np.array(jac) if with_jacobian else None), rows
 
 
-def calibrate(launcher, data=None, max_iterations=50, tol=1e-8, progress=None):
+def calibrate(launcher: Launcher, data=None, max_iterations: int = 50, tol: float = 1e-8,
+              progress: Callable[[str], None] | None = None) -> "CalibrationResult":
     """Fit ``valve_area_max_mm2`` and ``stroke_m`` to series-1 data.
 
     Parameters
@@ -152,7 +154,7 @@ def calibrate(launcher, data=None, max_iterations=50, tol=1e-8, progress=None):
     SolverError
         The iteration did not converge or the start point gives no exit.
     """
-    data = seed_table1() if data is None else np.asarray(data, float)
+    data = thesis_table1() if data is None else np.asarray(data, float)
     theta = np.array([launcher.valve_area_max_mm2, launcher.stroke_m])
     current = launcher
     r, jac, rows = _residuals(current, data, True)
@@ -187,3 +189,7 @@ def calibrate(launcher, data=None, max_iterations=50, tol=1e-8, progress=None):
         air_temperature_k=launcher.air_temperature_k, rms_rel_err=float(math.sqrt(np.mean(r ** 2))),
         max_rel_err=float(np.max(np.abs(r))), rows=rows, iterations=it, success=bool(ok),
         message="converged" if ok else f"stopped with gradient norm {grad:.3g}", launcher=current)
+
+
+#: Former name of :func:`thesis_table1` (kept for existing scripts).
+seed_table1 = thesis_table1

@@ -28,15 +28,17 @@ simulated at the 16 corners of the tolerance box and at the steps +- the step
 tolerance. ``every_step`` adds :mod:`tpk_opt.check_steps`.
 """
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 from .check_claims import STATED_OVERLOAD_TOL_G, stated_figure_violations, status_violations
 from .check_config import grid_differences, meta_differences, require_meta
 from .check_steps import point_spec, step_points
 from .errors import TableError
+from .params import Launcher
 from .simulate import simulate
 from .status import Status
-from .tablefile import ROBUST_COLUMNS, carrier_steps, validate
+from .tablefile import ROBUST_COLUMNS, Table, carrier_steps, validate
 from .tolerances import corners, step_range
 from .valve import motor_of, valve_of
 
@@ -170,8 +172,9 @@ def claims_robustness(table, rows):
         r["status"] in ROBUST_STATUSES for r in rows)
 
 
-def check_table(table, launcher, max_overload_g=None, speed_tol_mps=0.1, progress=None, robust=False,
-                every_step=False, trusted_table_config=False):
+def check_table(table: Table, launcher: Launcher, max_overload_g: float | None = None, speed_tol_mps: float = 0.1,
+                progress: Callable[[str], None] | None = None, robust: bool = False, every_step: bool = False,
+                trusted_table_config: bool = False) -> CheckReport:
     """Validate and verify a table (rows, interpolation midpoints, optionally every step).
 
     Parameters
@@ -242,7 +245,8 @@ def _between(kind, rows, sea):
 
 def check_points(rows, sea):
     """The points to simulate: every row and every midpoint between neighbouring rows (dicts)."""
-    row_specs = [point_spec("row", r["depth_m"], r.get("air_temperature_k"), r["motor_steps"], [r], sea, r) for r in rows]
+    row_specs = [point_spec("row", r["depth_m"], r.get("air_temperature_k"), r["motor_steps"], [r], sea, r)
+                 for r in rows]
     if "air_temperature_k" not in rows[0]:
         todo = []
         for i, spec in enumerate(row_specs):

@@ -133,7 +133,7 @@ def grid_differences(meta, rows):
 _EMBEDDED = []
 
 
-def table_launcher(table):
+def table_launcher(table) -> Launcher:
     """The launcher a table says it was built with (``meta.config``; opt-in, ``--trust-table-config``).
 
     A measured valve characteristic is rebuilt from the points embedded in

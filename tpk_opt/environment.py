@@ -10,7 +10,8 @@ STANDARD_GRAVITY = 9.80665
 PA_PER_BAR = 1.0e5
 
 
-def depth_to_pressure_bar(depth_m, water_density_kg_m3=1025.0, surface_pressure_bar=1.01325):
+def depth_to_pressure_bar(depth_m: "float | np.ndarray", water_density_kg_m3: float = 1025.0,
+                          surface_pressure_bar: float = 1.01325) -> "float | np.ndarray":
     """Outboard absolute pressure at a depth [bar].
 
     Parameters
@@ -30,7 +31,8 @@ def depth_to_pressure_bar(depth_m, water_density_kg_m3=1025.0, surface_pressure_
     return surface_pressure_bar + water_density_kg_m3 * STANDARD_GRAVITY * np.asarray(depth_m, float)[()] / PA_PER_BAR
 
 
-def pressure_to_depth_m(pressure_bar, water_density_kg_m3=1025.0, surface_pressure_bar=1.01325):
+def pressure_to_depth_m(pressure_bar: "float | np.ndarray", water_density_kg_m3: float = 1025.0,
+                        surface_pressure_bar: float = 1.01325) -> "float | np.ndarray":
     """Depth at which the outboard absolute pressure is ``pressure_bar`` [m].
 
     The inverse of :func:`depth_to_pressure_bar`; negative for pressures below

@@ -1,4 +1,4 @@
-"""Ideal gas and isentropic orifice flow (the seed's eqs. 5, 6, 9, 10).
+"""Ideal gas and isentropic orifice flow (the thesis's eqs. 5, 6, 9, 10).
 
 Pure functions on floats, numpy arrays and CasADi symbols (see ``_backend``).
 """
@@ -61,7 +61,7 @@ def flow_function(pressure_ratio, gamma):
 
 
 def orifice_mass_flow(p_up, t_up, p_down, area, discharge_coefficient, gamma, gas_constant):
-    """Mass flow of an ideal gas through an orifice [kg/s] (seed eqs. 5 and 6).
+    """Mass flow of an ideal gas through an orifice [kg/s] (thesis eqs. 5 and 6).
 
     ``mdot = mu A P1 psi(P2/P1) / sqrt(R T1)``.
 
@@ -87,7 +87,7 @@ def orifice_mass_flow(p_up, t_up, p_down, area, discharge_coefficient, gamma, ga
 
 
 def ideal_gas_pressure(mass, temperature, volume, gas_constant):
-    """Pressure of an ideal gas ``P = m R T / V`` [Pa] (seed eq. 9).
+    """Pressure of an ideal gas ``P = m R T / V`` [Pa] (thesis eq. 9).
 
     Parameters
     ----------
@@ -104,5 +104,5 @@ def ideal_gas_pressure(mass, temperature, volume, gas_constant):
 
 
 def ideal_gas_mass(pressure, temperature, volume, gas_constant):
-    """Mass of an ideal gas ``m = P V / (R T)`` [kg] (seed eq. 11)."""
+    """Mass of an ideal gas ``m = P V / (R T)`` [kg] (thesis eq. 11)."""
     return pressure * volume / (gas_constant * temperature)

@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
-from .tolerances import TOLERANCED
+from .params import Launcher
 from .simulate import simulate
+from .tolerances import TOLERANCED
 from .valve import motor_of, valve_of
 
 
@@ -73,7 +74,8 @@ def _simulate_chunk(args):
     return np.array(speeds), np.array(peaks)
 
 
-def montecarlo(launcher, pressure_bar, motor_steps, samples, seed=0, executor=None, chunks=None):
+def montecarlo(launcher: Launcher, pressure_bar: float, motor_steps: int, samples: int, seed: int = 0,
+               executor=None, chunks: int | None = None) -> MonteCarloResult:
     """Simulate ``samples`` launches drawn from the tolerance box at one setting.
 
     Parameters

@@ -7,14 +7,16 @@ neighbouring depth) with the scan as its fallback; a table solves all its
 rows together (``method="auto"``).
 """
 from .methods import solve_settings
+from .params import Launcher
 from .setting import MIN_OPENING, SettingProblem, ValveSetting, setting_problem
-from .simulate import validate_operating_point
 from .shooting import N_INTERVALS
+from .simulate import validate_operating_point
 from .status import SPEED_TOLERANCE_MPS
 
 
-def optimize(launcher, pressure_bar, target_speed_mps=None, max_overload_g=None, warm_start=None,
-             resimulate=True, fallback=True, method="ipopt", **physics):
+def optimize(launcher: Launcher, pressure_bar: float, target_speed_mps: float | None = None,
+             max_overload_g: float | None = None, warm_start: dict | None = None, resimulate: bool = True,
+             fallback: bool = True, method: str = "ipopt", **physics) -> ValveSetting:
     """The valve area that gives the target exit speed under the overload limit.
 
     Parameters

@@ -14,7 +14,7 @@ from pathlib import Path
 from .environment import PA_PER_BAR
 from .errors import ConfigError
 
-#: The package's data files (embedded defaults, the seed's Table 1).
+#: The package's data files (embedded defaults, the thesis's Table 1).
 DATA_DIR = Path(__file__).parent / "data"
 #: TOML section -> keys, in the order they are written.
 SECTIONS = {
@@ -98,7 +98,7 @@ class Geometry:
         """Specific heat at constant pressure c_p = g c_v [J/(kg K)]."""
         return self.gamma * self.cv
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         """The fields as a JSON-ready dict."""
         return dataclasses.asdict(self)
 
@@ -238,13 +238,13 @@ class Launcher:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def default(cls):
-        """The embedded defaults: the seed's launcher with the calibrated A_max and L."""
+    def default(cls) -> "Launcher":
+        """The embedded defaults: the thesis's launcher with the calibrated A_max and L."""
         text = (DATA_DIR / "defaults.toml").read_text()
         return cls(**_flatten(tomllib.loads(text), source="embedded defaults"))
 
     @classmethod
-    def from_toml(cls, path):
+    def from_toml(cls, path: "str | Path") -> "Launcher":
         """Load a TOML file; any subset of keys overrides the embedded defaults.
 
         Raises
@@ -265,15 +265,15 @@ class Launcher:
         return cls.from_dict(data, source=str(path))
 
     @classmethod
-    def from_dict(cls, data, source="configuration"):
+    def from_dict(cls, data: dict, source: str = "configuration") -> "Launcher":
         """Build from a nested ``{section: {key: value}}`` mapping over the defaults."""
         return dataclasses.replace(cls.default(), **_flatten(data, source))
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         """The configuration as ``{section: {key: value}}`` (the TOML layout)."""
         return {sec: {k: getattr(self, _PREFIX.get(sec, "") + k) for k in keys} for sec, keys in SECTIONS.items()}
 
-    def replace(self, **changes):
+    def replace(self, **changes) -> "Launcher":
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 

@@ -2,7 +2,7 @@
 
 Every function takes an optional ``ax`` (or ``axes``) to draw into and returns
 ``(fig, ax)``. Axis labels carry units; legends name the depth / pressure.
-The seed's figures: 9-14 and 16-21 are :func:`plot_histories` of series 1 and
+The thesis's figures: 9-14 and 16-21 are :func:`plot_histories` of series 1 and
 series 2, 15 and 22 are :func:`plot_summary`.
 """
 import matplotlib.pyplot as plt
@@ -33,7 +33,7 @@ def _label(result):
 
 
 def plot_histories(results, axes=None, max_overload_g=None, title=None, labels=None):
-    """Time histories of one or several launches (the seed's Figs. 9-14 / 16-21).
+    """Time histories of one or several launches (the thesis's Figs. 9-14 / 16-21).
 
     Parameters
     ----------
@@ -76,7 +76,7 @@ def plot_histories(results, axes=None, max_overload_g=None, title=None, labels=N
     return fig, axes
 
 
-def plot_summary(rows, ax=None, seed_rows=None, max_overload_g=None, target_speed_mps=None, x="pressure_bar",
+def plot_summary(rows, ax=None, thesis_rows=None, max_overload_g=None, target_speed_mps=None, x="pressure_bar",
                  title=None):
     """Exit speed and peak overload against outboard pressure or depth (Figs. 15 and 22).
 
@@ -86,8 +86,8 @@ def plot_summary(rows, ax=None, seed_rows=None, max_overload_g=None, target_spee
         With ``exit_speed_mps``, ``peak_overload_g`` and the ``x`` key (series1 or table rows).
     ax : Axes, optional
         Axes for the speed; the overload gets a twin axis.
-    seed_rows : array (n, 3), optional
-        The seed's Table 1 (pressure, speed, overload) drawn as markers.
+    thesis_rows : array (n, 3), optional
+        The thesis's Table 1 (pressure, speed, overload) drawn as markers.
     max_overload_g, target_speed_mps : float, optional
         Reference lines.
     x : {"pressure_bar", "depth_m"}
@@ -102,10 +102,10 @@ def plot_summary(rows, ax=None, seed_rows=None, max_overload_g=None, target_spee
     ax.plot(xs, speeds, "o-", color="tab:blue", label="exit speed (model)")
     ax2 = ax.twinx()
     ax2.plot(xs, [r["peak_overload_g"] for r in rows], "s-", color="tab:orange", label="peak overload (model)")
-    if seed_rows is not None:
-        seed = np.asarray(seed_rows)
-        ax.plot(seed[:, 0], seed[:, 1], "x", color="tab:blue", ms=9, label="exit speed (seed Table 1)")
-        ax2.plot(seed[:, 0], seed[:, 2], "+", color="tab:orange", ms=11, label="peak overload (seed Table 1)")
+    if thesis_rows is not None:
+        seed = np.asarray(thesis_rows)
+        ax.plot(seed[:, 0], seed[:, 1], "x", color="tab:blue", ms=9, label="exit speed (thesis Table 1)")
+        ax2.plot(seed[:, 0], seed[:, 2], "+", color="tab:orange", ms=11, label="peak overload (thesis Table 1)")
     if target_speed_mps is not None:
         ax.axhline(target_speed_mps, color="tab:blue", ls=":", lw=1, label=f"target {target_speed_mps:g} m/s")
     if max_overload_g is not None:
@@ -192,27 +192,27 @@ def launch_figures(launcher, launches):
 
 
 def series1_figures(launcher, launches, rows):
-    """The seed's Figs. 9-15: series-1 histories and the summary beside Table 1."""
-    from .calibrate import seed_table1
+    """The thesis's Figs. 9-15: series-1 histories and the summary beside Table 1."""
+    from .calibrate import thesis_table1
 
     return {"series1_histories": plot_histories(launches, max_overload_g=launcher.max_overload_g,
                                                 labels=depth_labels(launcher, launches),
-                                                title="Series 1: valve fully open (seed Figs. 9-14)")[0],
-            "series1_summary": plot_summary(rows, seed_rows=seed_table1(), max_overload_g=launcher.max_overload_g,
-                                            title="Series 1 (seed Fig. 15)")[0]}
+                                                title="Series 1: valve fully open (thesis Figs. 9-14)")[0],
+            "series1_summary": plot_summary(rows, thesis_rows=thesis_table1(), max_overload_g=launcher.max_overload_g,
+                                            title="Series 1 (thesis Fig. 15)")[0]}
 
 
 def table_figures(launcher, table):
-    """The seed's Figs. 16-22 for a table's rows, the valve characteristic and the table."""
+    """The thesis's Figs. 16-22 for a table's rows, the valve characteristic and the table."""
     from .simulate import simulate
     from .valve import valve_of
 
     launches = [simulate(launcher, r["pressure_bar"], r["area_mm2"]) for r in table.rows]
     return {"series2_histories": plot_histories(launches, max_overload_g=launcher.max_overload_g,
                                                 labels=depth_labels(launcher, launches),
-                                                title="Series 2: regulated valve (seed Figs. 16-21)")[0],
+                                                title="Series 2: regulated valve (thesis Figs. 16-21)")[0],
             "series2_summary": plot_summary(table.rows, max_overload_g=launcher.max_overload_g,
                                             target_speed_mps=launcher.target_speed_mps,
-                                            title="Series 2 (seed Fig. 22)")[0],
+                                            title="Series 2 (thesis Fig. 22)")[0],
             "valve_characteristic": plot_valve_characteristic(valve_of(launcher), table)[0],
             "lookup_table": plot_table(table)[0]}

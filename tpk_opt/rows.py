@@ -75,7 +75,8 @@ def quantise(launcher, settings):
         status = s.status
         if i not in best:
             best[i] = _close_until_safe(launcher, s, max(c for o, c in zip(owner, cand) if o == i), top)
-            if best[i][1] == top and best[i][2] is not None and best[i][2].peak_overload_g > safe_limit_g(s.max_overload_g):
+            closed, fig = best[i][1:]
+            if closed == top and fig is not None and fig.peak_overload_g > safe_limit_g(s.max_overload_g):
                 status = Status.CLOSURE_LIMITED
         miss, steps, fig = best[i]
         if status == Status.OK and miss > SPEED_TOLERANCE_MPS:

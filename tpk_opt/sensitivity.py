@@ -19,8 +19,8 @@ import numpy as np
 from .dynamics import PARAMETERS, STATE, STATES, USER_PARAMETERS, launch_model, parameter_vector
 from .environment import PA_PER_BAR
 from .errors import InputError
-from .simulate import _integrators, simulate
-
+from .params import Launcher
+from .simulate import LaunchResult, _integrators, simulate
 
 
 @functools.lru_cache(maxsize=16)
@@ -47,8 +47,8 @@ def _overload_jacobian(launcher):
     return ca.Function("overload_jacobian", [s, p], [n, ca.jacobian(n, s), ca.jacobian(n, p), ndot])
 
 
-def figure_sensitivities(launcher, pressure_bar, area_mm2=None, parameters=("area_mm2", "stroke_m"),
-                         result=None):
+def figure_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
+                         parameters=("area_mm2", "stroke_m"), result: LaunchResult | None = None):
     """Derivatives of exit speed and peak overload with respect to parameters.
 
     Parameters

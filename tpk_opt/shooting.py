@@ -173,6 +173,7 @@ class Shooter:
         self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
         # the exit alone, with dx(T)/dT: cheaper than the full Jacobian
         self.exit = ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[STATE.x_m, -1], w, ca.DM([0.0, 1.0]))])
+        self._maps = {}
         compiled = cache.load(self.functions, geometry.to_dict()) if use_cache else None
         #: True when the functions run as compiled C from the on-disk cache.
         self.compiled = compiled is not None
@@ -184,9 +185,14 @@ class Shooter:
         """The batch functions (what the compiled cache stores), in a fixed order."""
         return [self.shoot, self.newton, self.exit]
 
-    @functools.lru_cache(maxsize=32)
     def _mapped(self, which, count):
-        return getattr(self, which).map(count)
+        """The function ``which`` mapped over ``count`` rows (built once per count)."""
+        key = (which, count)
+        if key not in self._maps:
+            if len(self._maps) >= 64:
+                self._maps.pop(next(iter(self._maps)))
+            self._maps[key] = getattr(self, which).map(count)
+        return self._maps[key]
 
     def end_and_jacobian(self, w, par):
         """``(x(T), v(T))`` (2, R) and their Jacobian in ``(a, tau)`` (2, 2, R) for R rows."""

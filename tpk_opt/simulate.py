@@ -26,6 +26,7 @@ import numpy as np
 from .dynamics import PARAM, STATE, STATES, launch_model, parameter_vector
 from .environment import PA_PER_BAR
 from .errors import InputError, SolverError
+from .params import Launcher
 
 #: Number of output samples of a launch's time histories.
 N_SAMPLES = 400
@@ -268,7 +269,7 @@ class _Launch:
         return ts[k - 1] + delta, y, n_star
 
 
-def simulate(launcher, pressure_bar, area_mm2=None, **parameters):
+def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None, **parameters) -> LaunchResult:
     """Simulate one launch.
 
     Parameters

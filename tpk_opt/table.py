@@ -17,14 +17,16 @@ the requested and the inserted depths. A row the optimiser cannot settle is
 written with an honest status, never dropped, and never aborts the table.
 """
 import math
+from collections.abc import Callable
 
 import numpy as np
 
-from .shooting import N_INTERVALS
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
 from .errors import ConfigError, InputError
+from .params import Launcher
 from .refine import refine as refine_columns
 from .refine import solve_columns
+from .shooting import N_INTERVALS
 from .status import Status
 from .tablefile import ALL_COLUMNS, Table, table_meta
 
@@ -91,8 +93,8 @@ def operating_points(launcher, pressures_bar=None, depths_m=None):
     return depths, pressures
 
 
-def build_table(launcher, pressures_bar=None, depths_m=None, progress=None, grid=None, robust=False,
-                temperatures_k=None, refine=True):
+def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress: Callable[[str], None] | None = None,
+                grid: dict | None = None, robust: bool = False, temperatures_k=None, refine: bool = True) -> Table:
     """Build the lookup table.
 
     Parameters

@@ -136,7 +136,7 @@ def table_meta(launcher, grid=None, method=None):
     """The metadata block of a table built with ``launcher`` (JSON-ready dict)."""
     import casadi
 
-    from . import __version__
+    from ._version import __version__
 
     valve, motor = valve_of(launcher), motor_of(launcher)
     meta = {
@@ -156,7 +156,7 @@ def table_meta(launcher, grid=None, method=None):
 
 
 # ----------------------------------------------------------------------------- reading
-def read_table(path):
+def read_table(path: "str | Path") -> Table:
     """Read a table in CSV or JSON (as written by ``tpk-opt table``).
 
     Raises

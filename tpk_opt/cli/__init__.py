@@ -8,7 +8,7 @@ import argparse
 import sys
 import warnings
 
-from .. import __version__
+from .._version import __version__
 from ..errors import SolverError, TpkError
 from . import launch, tables
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
@@ -101,7 +101,8 @@ def build_parser():
     setting.add_argument("--robust", action="store_true", help="use the robust setting")
     p.set_defaults(func=launch.cmd_montecarlo)
 
-    p = sub.add_parser("series1", parents=[common, plot], help="series 1 (valve fully open) beside the thesis's Table 1")
+    p = sub.add_parser("series1", parents=[common, plot],
+                       help="series 1 (valve fully open) beside the thesis's Table 1")
     p.set_defaults(func=launch.cmd_series1)
 
     p = sub.add_parser("calibrate", parents=[common], help="fit A_max and L to series-1 data")

@@ -1,7 +1,19 @@
 """Commands about launches at one operating point: simulate, series1, calibrate, optimize, montecarlo."""
 from ..errors import InputError, SolverError
-from ._common import (EXIT_OK, UsageError, emit, flag_error, launcher, log, motor_range, operating_pressure, plot_directory,
-                      plotting, progress, save_plots)
+from ._common import (
+    EXIT_OK,
+    UsageError,
+    emit,
+    flag_error,
+    launcher,
+    log,
+    motor_range,
+    operating_pressure,
+    plot_directory,
+    plotting,
+    progress,
+    save_plots,
+)
 
 #: Largest Monte Carlo sample count accepted on the command line.
 MAX_SAMPLES = 10_000_000
@@ -50,8 +62,8 @@ def cmd_series1(args):
     lines = [f"{'P_out bar':>9} {'v_exit m/s':>11} {'thesis':>7} {'n_peak g':>9} {'thesis':>6} {'P2max bar':>9}"]
     for r in rows:
         v = "no exit" if r["exit_speed_mps"] is None else f"{r['exit_speed_mps']:.3f}"
-        ref_v = "" if r["seed_exit_speed_mps"] is None else f"{r['seed_exit_speed_mps']:.2f}"
-        ref_n = "" if r["seed_peak_overload_g"] is None else f"{r['seed_peak_overload_g']:.1f}"
+        ref_v = "" if r["thesis_exit_speed_mps"] is None else f"{r['thesis_exit_speed_mps']:.2f}"
+        ref_n = "" if r["thesis_peak_overload_g"] is None else f"{r['thesis_peak_overload_g']:.1f}"
         lines.append(f"{r['pressure_bar']:9.3g} {v:>11} {ref_v:>7} {r['peak_overload_g']:9.2f} "
                      f"{ref_n:>6} {r['peak_pressure_bar']:9.2f}")
     emit(args, {"rows": rows}, "\n".join(lines))

@@ -2,8 +2,21 @@
 import sys
 
 from ..errors import InputError
-from ._common import (EXIT_OK, EXIT_SOLVER, EXIT_VIOLATION, UsageError, emit, flag_error, launcher, log, output_path,
-                      plot_directory, plotting, progress, save_plots)
+from ._common import (
+    EXIT_OK,
+    EXIT_SOLVER,
+    EXIT_VIOLATION,
+    UsageError,
+    emit,
+    flag_error,
+    launcher,
+    log,
+    output_path,
+    plot_directory,
+    plotting,
+    progress,
+    save_plots,
+)
 
 #: Library parameter names -> the flags that set them.
 _FLAGS = {"depths_m": "--depths", "pressures_bar": "--pressures", "temperatures_k": "--temperatures"}
