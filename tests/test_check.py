@@ -2,10 +2,10 @@
 import json
 
 import pytest
+from conftest import run_cli as run
 from scipy_reference import Plain, launch
 
 from tpk_opt.check import check_table
-from tpk_opt.cli import main
 from tpk_opt.table import build_table
 from tpk_opt.tablefile import read_table
 from tpk_opt.valve import motor_of, valve_of
@@ -20,10 +20,6 @@ def fresh(launcher, tmp_path_factory):
     return table, d / "t.csv", d / "t.json"
 
 
-def run(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def edit_csv(src, dst, change):
@@ -322,8 +318,7 @@ def test_unrefined_default_table_fails_between_10_and_11_bar(capsys, tmp_path):
 
 
 def test_shipped_table_passes_with_no_excused_point(capsys):
-    from pathlib import Path
-    shipped = Path(__file__).resolve().parent.parent / "tables" / "default.csv"
+    from conftest import SHIPPED_TABLE as shipped
     code, out, _ = run(capsys, "check", shipped, "--json")
     rep = json.loads(out)
     assert code == 0 and rep["passed"]

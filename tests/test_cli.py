@@ -3,14 +3,7 @@ import subprocess
 import sys
 
 import pytest
-
-from tpk_opt.cli import main
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
+from conftest import run_cli as run
 
 
 def test_simulate_json(capsys, launcher):

@@ -1,4 +1,7 @@
+import json
+
 import pytest
+from conftest import run_cli as run
 
 from tpk_opt import figure_sensitivities, simulate
 
@@ -36,3 +39,28 @@ def test_signs_are_physical(launcher):
     assert ds["area_mm2"] > 0 and dn["area_mm2"] > 0
     assert ds["vehicle_mass_kg"] < 0 and ds["pressure_bar"] < 0
     assert ds["air_temperature_k"] > 0  # hotter air flows faster (mass flow ~ sqrt(T) in energy)
+
+
+def test_optimize_json_sensitivities_match_finite_differences(capsys, launcher):
+    code, out, _ = run(capsys, "optimize", "--pressure", "6", "--json")
+    data = json.loads(out)
+    sens = data["sensitivities"]
+    area = data["area_mm2"]
+    steps = {"air_temperature_k": 1e-3, "vehicle_mass_kg": 1e-4, "cylinder_pressure_bar": 1e-3,
+             "discharge_coefficient": 1e-6}
+    for name, h in steps.items():
+        plus = simulate(launcher.replace(**{name: getattr(launcher, name) + h}), 6.0, area)
+        minus = simulate(launcher.replace(**{name: getattr(launcher, name) - h}), 6.0, area)
+        assert sens["exit_speed_mps"][name] == pytest.approx(
+            (plus.exit_speed_mps - minus.exit_speed_mps) / (2 * h), rel=1e-4)
+        assert sens["peak_overload_g"][name] == pytest.approx(
+            (plus.peak_overload_g - minus.peak_overload_g) / (2 * h), rel=1e-4)
+    assert sens["exit_speed_mps"]["motor_steps"] < 0  # one more step closes the valve
+
+
+def test_table_json_rows_carry_sensitivities(capsys, tmp_path):
+    path = tmp_path / "t.json"
+    assert run(capsys, "table", "--pressures", "5:6:1", "--sensitivities", "-o", path)[0] == 0
+    rows = json.loads(path.read_text())["rows"]
+    assert set(rows[0]["sensitivities"]) == {"exit_speed_mps", "peak_overload_g"}
+    assert rows[0]["sensitivities"]["peak_overload_g"]["vehicle_mass_kg"] < 0

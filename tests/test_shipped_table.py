@@ -1,12 +1,11 @@
 """The shipped tables/default.csv is what `tpk-opt table` makes today (a stale table fails)."""
 import math
-from pathlib import Path
 
 import pytest
+from conftest import SHIPPED_TABLE as SHIPPED
 
 from tpk_opt import build_table, read_table
 
-SHIPPED = Path(__file__).resolve().parent.parent / "tables" / "default.csv"
 NUMERIC = ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "exit_speed_mps", "peak_overload_g",
            "peak_pressure_bar", "exit_time_s", "optimal_area_mm2")
 

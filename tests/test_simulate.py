@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from scipy_reference import Plain, launch
 
 from tpk_opt import InputError, simulate
 from tpk_opt.environment import STANDARD_GRAVITY
@@ -29,12 +30,13 @@ def test_launch_ends_exactly_at_the_stroke(launcher, launches):
         assert np.all(np.diff(r.x_m) >= 0) and np.all(r.x_m[:-1] < launcher.stroke_m)
 
 
-def test_peak_is_the_true_maximum(launches):
-    for r in launches:
-        n = r.overload_g
-        assert r.peak_overload_g >= n.max()
-        # a sampled maximum is off by at most O(dt^2); the refined one is above it by little
-        assert r.peak_overload_g - n.max() < 1e-3 * n.max()
+def test_peak_is_the_true_maximum(launcher, launches):
+    # against the independent scipy model, whose peak is an event on dP2/dt = 0 (exact to its
+    # rtol 1e-12): the refined peak agrees to 1e-8, the largest sample does not have to
+    for (p, a), r in zip(LAUNCHES, launches):
+        ref = launch(Plain.from_launcher(launcher, p, a if a is not None else launcher.valve_area_max_mm2), rtol=1e-12)
+        assert r.peak_overload_g == pytest.approx(ref["peak_overload"], rel=1e-8)
+        assert r.overload_g.max() <= ref["peak_overload"] * (1 + 1e-9)
         assert r.time_s[0] < r.peak_time_s < r.exit_time_s
 
 

@@ -1,0 +1,36 @@
+"""2-D tables (depth x air temperature): each row at its own temperature, checked bilinearly."""
+
+import pytest
+from conftest import run_cli as run
+
+from tpk_opt import build_table, check_table, simulate
+
+
+@pytest.fixture(scope="module")
+def table_2d(launcher):
+    return build_table(launcher, pressures_bar=[3.0, 6.0, 9.0], temperatures_k=[278.15, 293.15, 308.15])
+
+
+def test_2d_table_meets_target_at_each_temperature(launcher, table_2d):
+    assert len(table_2d.rows) == 9
+    for r in table_2d.rows:
+        assert r["status"] == "ok"
+        res = simulate(launcher, r["pressure_bar"], r["area_mm2"], air_temperature_k=r["air_temperature_k"])
+        assert abs(res.exit_speed_mps - launcher.target_speed_mps) < 0.01
+    for p in (3.0, 6.0, 9.0):
+        areas = [r["area_mm2"] for r in table_2d.rows if r["pressure_bar"] == p]
+        assert areas[0] > areas[1] > areas[2]  # hotter air needs a smaller area
+
+
+def test_2d_table_check_and_bad_grid(capsys, launcher, table_2d, tmp_path):
+    report = check_table(table_2d, launcher)
+    kinds = [p.kind for p in report.points]
+    assert report.passed and kinds.count("row") == 9 and kinds.count("cell-centre") == 4
+    assert kinds.count("midpoint") == 6 + 6
+    path = tmp_path / "t2.csv"
+    table_2d.write(path)
+    assert run(capsys, "check", path)[0] == 0
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(lines[:-1]) + "\n")  # drop one grid point
+    code, _, err = run(capsys, "check", path)
+    assert code == 2 and "needs every depth at the same air temperatures" in err
