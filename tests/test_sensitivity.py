@@ -3,7 +3,7 @@ import json
 import pytest
 from conftest import run_cli as run
 
-from tpk_opt import figure_sensitivities, simulate
+from tpk_opt import launch_sensitivities, simulate
 
 NAMES = ["area_mm2", "stroke_m", "air_temperature_k", "vehicle_mass_kg", "cylinder_pressure_bar",
          "discharge_coefficient", "pressure_bar"]
@@ -24,7 +24,7 @@ def _figures(launcher, name, delta, pressure=6.0, area=30.0):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_sensitivities_match_central_differences(launcher, name):
-    _, ds, dn = figure_sensitivities(launcher, 6.0, 30.0, NAMES)
+    _, ds, dn = launch_sensitivities(launcher, 6.0, 30.0, NAMES)
     h = STEPS[name]
     (vp, np_), (vm, nm) = _figures(launcher, name, h), _figures(launcher, name, -h)
     assert ds[name] == pytest.approx((vp - vm) / (2 * h), rel=1e-4)
@@ -35,7 +35,7 @@ def test_sensitivities_match_central_differences(launcher, name):
 
 
 def test_signs_are_physical(launcher):
-    _, ds, dn = figure_sensitivities(launcher, 6.0, 30.0, NAMES)
+    _, ds, dn = launch_sensitivities(launcher, 6.0, 30.0, NAMES)
     assert ds["area_mm2"] > 0 and dn["area_mm2"] > 0
     assert ds["vehicle_mass_kg"] < 0 and ds["pressure_bar"] < 0
     assert ds["air_temperature_k"] > 0  # hotter air flows faster (mass flow ~ sqrt(T) in energy)

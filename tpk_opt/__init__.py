@@ -5,7 +5,7 @@ Public API
 ----------
 Launcher            the configuration (``Launcher.default()``, ``Launcher.from_toml``)
 simulate            one launch -> LaunchResult
-figure_sensitivities exact derivatives of exit speed and peak overload
+launch_sensitivities exact derivatives of exit speed and peak overload
 calibrate           fit A_max and L to series-1 data -> CalibrationResult
 series1             the unregulated series beside the thesis's Table 1
 optimize            series 2 at one depth: the NLP -> ValveSetting
@@ -27,7 +27,7 @@ from .errors import ConfigError, InputError, SolverError, TableError, TpkError
 from .montecarlo import MonteCarloResult, montecarlo
 from .optimize import ValveSetting, optimize
 from .params import Launcher
-from .sensitivity import figure_sensitivities
+from .sensitivity import launch_sensitivities
 from .series import series1, series1_launches
 from .simulate import LaunchResult, simulate
 from .status import Status
@@ -35,9 +35,12 @@ from .table import build_table
 from .tablefile import Table, read_table
 from .valve import motor_of, valve_of
 
+#: Former name of :func:`launch_sensitivities` (kept for existing scripts).
+figure_sensitivities = launch_sensitivities
+
 __all__ = [
     "__version__",
-    "Launcher", "simulate", "LaunchResult", "figure_sensitivities", "calibrate",
+    "Launcher", "simulate", "LaunchResult", "launch_sensitivities", "figure_sensitivities", "calibrate",
     "CalibrationResult", "read_series1_csv", "thesis_table1", "seed_table1", "series1", "series1_launches",
     "optimize", "ValveSetting", "build_table", "Table", "read_table", "check_table", "table_launcher",
     "CheckReport", "valve_of", "motor_of", "montecarlo", "MonteCarloResult",

@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import InputError, SolverError
 from .params import DATA_DIR, Launcher
-from .sensitivity import figure_sensitivities
+from .sensitivity import launch_sensitivities
 from .textfile import read_text
 
 #: Columns of a series-1 data file.
@@ -110,7 +110,7 @@ def _residuals(launcher, data, with_jacobian):
     res, jac, rows = [], [], []
     for p_bar, v_meas, n_meas in data:
         if with_jacobian:
-            r, dv, dn = figure_sensitivities(launcher, float(p_bar), None, ("area_mm2", "stroke_m"))
+            r, dv, dn = launch_sensitivities(launcher, float(p_bar), None, ("area_mm2", "stroke_m"))
         else:
             from .simulate import simulate
             r = simulate(launcher, float(p_bar))

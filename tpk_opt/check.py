@@ -40,7 +40,6 @@ from .simulate import simulate
 from .status import Status
 from .tablefile import ROBUST_COLUMNS, Table, carrier_steps, validate
 from .tolerances import corners, step_range
-from .valve import motor_of, valve_of
 
 #: Statuses that only a robust table writes.
 ROBUST_STATUSES = (Status.ROBUST_LIMITED, Status.ROBUST_INFEASIBLE)
@@ -109,8 +108,8 @@ class Resimulator:
 
     def __init__(self, launcher, n_max, robust):
         self.launcher, self.n_max, self.robust = launcher, n_max, robust
-        self.valve, self.motor = valve_of(launcher), motor_of(launcher)
-        self.max_steps = self.motor.max_steps(self.valve.closing_angle_deg)
+        self.valve, self.motor = launcher.valve, launcher.motor
+        self.max_steps = launcher.max_motor_steps
         self.top = self.max_steps - 1  # the most closed step that still opens
         self._memo = {}
 

@@ -18,7 +18,6 @@ from pathlib import Path
 from .errors import ConfigError, TableError
 from .params import Launcher
 from .tablefile import FORMAT_VERSION, INTERPOLATION, valve_meta
-from .valve import motor_of, valve_of
 
 #: Relative tolerance of a numeric key of the table's metadata against the configuration [-].
 META_RTOL = 1e-12
@@ -90,12 +89,11 @@ def meta_differences(meta, launcher, robust=False):
         table_config["valve"].pop("characteristic", None)
     out = _compare("meta.config.", table_config, config)
     out += _compare("meta.valve.", meta["valve"], valve_meta(launcher))
-    valve, motor = valve_of(launcher), motor_of(launcher)
     out += _compare("meta.limits.", {k: meta["limits"].get(k, "<missing>") for k in
                                      ("target_speed_mps", "max_overload_g")},
                     {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g})
-    out += _compare("meta.motor.", meta["motor"], {"deg_per_step": motor.deg_per_step,
-                                                   "max_steps": motor.max_steps(valve.closing_angle_deg)})
+    out += _compare("meta.motor.", meta["motor"], {"deg_per_step": launcher.motor.deg_per_step,
+                                                   "max_steps": launcher.max_motor_steps})
     if meta.get("interpolation") != INTERPOLATION:
         out.append(f"meta.interpolation: the table assumes {meta.get('interpolation')!r}; the gate checks "
                    f"{INTERPOLATION!r}")

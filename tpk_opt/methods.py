@@ -116,8 +116,8 @@ def _from_guess(launcher, problem, pressures, rows, par, which, openings, taus, 
 # ----------------------------------------------------------------------------- ipopt
 def _time_guess(problem, par, opening, previous=None):
     """Launch time (in T_REF_S) at an opening: Newton on the design path's exit."""
-    fig = problem.shooter.figures([opening], [previous or 1.0], np.asarray(par, float)[:, None])[0]
-    return None if fig is None else fig.exit_time_s / T_REF_S
+    shot = problem.shooter.shots([opening], [previous or 1.0], np.asarray(par, float)[:, None])[0]
+    return None if shot is None else shot.exit_time_s / T_REF_S
 
 
 def _solve_windowed(problem, par, w, pressure_bar, duals=None):
@@ -183,7 +183,7 @@ def scan(launcher, pressures, rows, settings, progress=None, warm_start=None, fa
             continue
         why = (failures or {}).get(i, "")
         try:
-            status, opening, fig = best_safe_opening(problem.shooter, rows[i].vector(), MIN_OPENING)
+            status, opening, shot = best_safe_opening(problem.shooter, rows[i].vector(), MIN_OPENING)
         except RuntimeError as exc:
             if failures is not None:
                 failures[i] = f"{why}; the scan failed too ({exc})" if why else f"the scan failed ({exc})"
@@ -191,10 +191,10 @@ def scan(launcher, pressures, rows, settings, progress=None, warm_start=None, fa
         if status is None:
             continue
         v_t, n_max = rows[i].target_speed_mps, rows[i].max_overload_g
-        _, message = classify(opening, fig.exit_speed_mps, fig.peak_overload_g, v_t, n_max, unexplained=status)
+        _, message = classify(opening, shot.exit_speed_mps, shot.peak_overload_g, v_t, n_max, unexplained=status)
         message = f"{message}; found by a scan of the openings" + (f" ({why})" if why else "")
-        settings[i] = _setting(launcher, pressures[i], rows[i], opening, status, message, fig.exit_speed_mps,
-                               fig.peak_overload_g, fig.exit_time_s, "scan", why.split(":")[0] if why else "not-run")
+        settings[i] = _setting(launcher, pressures[i], rows[i], opening, status, message, shot.exit_speed_mps,
+                               shot.peak_overload_g, shot.exit_time_s, "scan", why.split(":")[0] if why else "not-run")
 
 
 def auto(launcher, pressures, rows, settings, progress=None, warm_start=None, failures=None):

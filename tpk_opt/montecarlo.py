@@ -18,7 +18,6 @@ from .errors import InputError
 from .params import Launcher
 from .simulate import simulate
 from .tolerances import TOLERANCED
-from .valve import motor_of, valve_of
 
 
 @dataclass
@@ -63,7 +62,7 @@ def draw(launcher, motor_steps, samples, seed):
 def _simulate_chunk(args):
     """Worker: simulate a chunk of draws; returns (exit speeds with NaN for no-exit, peaks)."""
     launcher, pressure_bar, chunk = args
-    valve, motor = valve_of(launcher), motor_of(launcher)
+    valve, motor = launcher.valve, launcher.motor
     speeds, peaks = [], []
     for i in range(len(chunk["motor_steps"])):
         physics = {si: float(chunk[f][i]) * factor for f, si, factor in TOLERANCED}

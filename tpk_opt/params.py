@@ -13,6 +13,7 @@ from pathlib import Path
 
 from .environment import PA_PER_BAR
 from .errors import ConfigError
+from .valve import motor_of, read_characteristic_csv, valve_of
 
 #: The package's data files (embedded defaults, the thesis's Table 1).
 DATA_DIR = Path(__file__).parent / "data"
@@ -220,8 +221,6 @@ class Launcher:
         if self.closing_angle_deg >= 90.0:
             raise ConfigError(f"valve.closing_angle_deg = {self.closing_angle_deg!r}: must be < 90")
         if self.characteristic != "geometric":
-            from .valve import read_characteristic_csv
-
             read_characteristic_csv(self.characteristic, self.valve_area_max_mm2)
 
     def _validate_tolerances(self):
@@ -292,6 +291,21 @@ class Launcher:
     def cylinder_pressure_pa(self):
         """Cylinder charge pressure P10 [Pa]."""
         return self.cylinder_pressure_bar * PA_PER_BAR
+
+    @property
+    def valve(self):
+        """The configured ball-valve characteristic (:func:`tpk_opt.valve.valve_of`)."""
+        return valve_of(self)
+
+    @property
+    def motor(self):
+        """The configured stepper motor (:func:`tpk_opt.valve.motor_of`)."""
+        return motor_of(self)
+
+    @property
+    def max_motor_steps(self):
+        """Steps from fully open to closed: the motor's range is ``0 ... max_motor_steps`` [-]."""
+        return self.motor.max_steps(self.valve.closing_angle_deg)
 
     piston_area_m2 = property(lambda self: self.geometry.piston_area_m2, doc=Geometry.piston_area_m2.__doc__)
     valve_area_max_m2 = property(lambda self: self.geometry.valve_area_max_m2,

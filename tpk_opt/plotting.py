@@ -205,7 +205,6 @@ def series1_figures(launcher, launches, rows):
 def table_figures(launcher, table):
     """The thesis's Figs. 16-22 for a table's rows, the valve characteristic and the table."""
     from .simulate import simulate
-    from .valve import valve_of
 
     launches = [simulate(launcher, r["pressure_bar"], r["area_mm2"]) for r in table.rows]
     return {"series2_histories": plot_histories(launches, max_overload_g=launcher.max_overload_g,
@@ -214,5 +213,5 @@ def table_figures(launcher, table):
             "series2_summary": plot_summary(table.rows, max_overload_g=launcher.max_overload_g,
                                             target_speed_mps=launcher.target_speed_mps,
                                             title="Series 2 (thesis Fig. 22)")[0],
-            "valve_characteristic": plot_valve_characteristic(valve_of(launcher), table)[0],
+            "valve_characteristic": plot_valve_characteristic(launcher.valve, table)[0],
             "lookup_table": plot_table(table)[0]}

@@ -24,7 +24,7 @@ import numpy as np
 
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
 from .methods import solve_settings
-from .robust import robust_figures, robust_rows
+from .robust import robust_results, robust_rows
 from .rows import evaluate, quantise
 from .shooting import RowParameters, shooter_of
 from .shooting import columns as parameter_columns
@@ -75,8 +75,8 @@ def saturation_depths(variants, columns):
         for _ in range(SATURATION_BISECTIONS):
             mid = 0.5 * (lo + hi)
             par = parameter_columns([RowParameters.of(la, float(p)) for p in mid])
-            figs = shooter.figures(np.ones(len(pairs)), taus, par)
-            fast = np.array([f is not None and f.exit_speed_mps >= la.target_speed_mps for f in figs])
+            shots = shooter.shots(np.ones(len(pairs)), taus, par)
+            fast = np.array([f is not None and f.exit_speed_mps >= la.target_speed_mps for f in shots])
             lo, hi = np.where(fast, mid, lo), np.where(fast, hi, mid)
         # the shallow end of the bracket: the open valve still reaches the target there
         found += [float(d) for d in pressure_to_depth_m(lo, *la.sea)]
@@ -95,17 +95,17 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
                 continue
             steps = carrier_steps(m, a, columns[a][j][1]["motor_steps"], b, columns[b][j][1]["motor_steps"])
             jobs.append((a, b, m, setting, row, steps))
-        figs = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs])
-        for (a, b, m, setting, row, steps), fig in zip(jobs, figs):
-            worst = fig.peak_overload_g if fig is not None else None
-            if robust and fig is not None:
-                fig, worst, _, _ = robust_figures(la, setting, steps, row.get("air_temperature_k"))
-            if fig is None:
+        shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs])
+        for (a, b, m, setting, row, steps), shot in zip(jobs, shots):
+            worst = shot.peak_overload_g if shot is not None else None
+            if robust and shot is not None:
+                shot, worst, _, _ = robust_results(la, setting, steps, row.get("air_temperature_k"))
+            if shot is None:
                 if row["status"] != Status.NO_EXIT:
                     bad.add(m)
                 continue
             both_ok = all(columns[d][j][1]["status"] == Status.OK for d in (a, b))
-            v, v_t = fig.exit_speed_mps, setting.target_speed_mps
+            v, v_t = shot.exit_speed_mps, setting.target_speed_mps
             if worst > safe_limit_g(setting.max_overload_g):
                 bad.add(m)
             elif both_ok or row["status"] in _MEETS_TARGET:

@@ -19,7 +19,6 @@ adaptively.
 from .rows import evaluate, setting_row
 from .status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 from .tolerances import corners, step_range
-from .valve import motor_of, valve_of
 
 #: Rows a robust table leaves as they are (nothing to make robust).
 _NOT_ROBUST = (Status.NO_EXIT, Status.SOLVER_FAILED)
@@ -29,11 +28,11 @@ def _worst(launcher, settings, steps, temperatures):
     """Worst-case peak overload of each setting over the corners at ``steps`` (one batch)."""
     boxes = [corners(launcher, t) for t in temperatures]
     combos = [(i, c) for i in range(len(settings)) for c in boxes[i]]
-    figs = evaluate(launcher, [settings[i] for i, _ in combos], [steps[i] for i, _ in combos],
+    shots = evaluate(launcher, [settings[i] for i, _ in combos], [steps[i] for i, _ in combos],
                     [c for _, c in combos])
     worst = [0.0] * len(settings)
-    for (i, _), fig in zip(combos, figs):
-        worst[i] = max(worst[i], float("inf") if fig is None else fig.peak_overload_g)
+    for (i, _), shot in zip(combos, shots):
+        worst[i] = max(worst[i], float("inf") if shot is None else shot.peak_overload_g)
     return worst
 
 
@@ -43,9 +42,8 @@ def robust_rows(launcher, settings, rows, temperatures=None):
     Returns new row dicts with ``ROBUST_COLUMNS`` added; rows needing a more
     closed valve than nominal, at a cost in speed, get status ``robust-limited``.
     """
-    valve, motor = valve_of(launcher), motor_of(launcher)
     tol = launcher.tolerance_motor_steps
-    top = motor.max_steps(valve.closing_angle_deg) - 1 - tol
+    top = launcher.max_motor_steps - 1 - tol
     temperatures = temperatures or [launcher.air_temperature_k] * len(rows)
     live = [i for i, r in enumerate(rows) if r["status"] not in _NOT_ROBUST]
     n_max = {i: safe_limit_g(settings[i].max_overload_g) for i in live}
@@ -82,12 +80,12 @@ def robust_rows(launcher, settings, rows, temperatures=None):
     return [_verified(launcher, settings[i], rows[i], steps.get(i), tol, temperatures[i]) for i in range(len(rows))]
 
 
-def robust_figures(launcher, setting, steps, temperature=None):
+def robust_results(launcher, setting, steps, temperature=None):
     """A setting's figures at whole ``steps`` over the tolerance box, in one batch.
 
     Returns
     -------
-    nominal : FastFigures or None
+    nominal : ShotResult or None
         At the nominal launcher (``temperature`` for a 2-D table's row).
     worst_overload_g : float
         Largest peak overload over the 16 corners x the step counts the motor
@@ -96,15 +94,15 @@ def robust_figures(launcher, setting, steps, temperature=None):
         Range of the exit speed over those points.
     """
     tol = launcher.tolerance_motor_steps
-    top = motor_of(launcher).max_steps(valve_of(launcher).closing_angle_deg)
+    top = launcher.max_motor_steps
     box = corners(launcher, temperature)
     combos = [(k, c) for k in step_range(steps, tol, top) for c in box]
     nominal_physics = {} if temperature is None else {"air_temperature_k": temperature}
-    figs = evaluate(launcher, [setting] * (len(combos) + 1), [k for k, _ in combos] + [steps],
+    shots = evaluate(launcher, [setting] * (len(combos) + 1), [k for k, _ in combos] + [steps],
                     [c for _, c in combos] + [nominal_physics])
-    speeds = [f.exit_speed_mps for f in figs[:-1] if f is not None]
-    worst = max(float("inf") if f is None else f.peak_overload_g for f in figs[:-1])
-    return (figs[-1], worst, min(speeds) if len(speeds) == len(combos) else None,
+    speeds = [f.exit_speed_mps for f in shots[:-1] if f is not None]
+    worst = max(float("inf") if f is None else f.peak_overload_g for f in shots[:-1])
+    return (shots[-1], worst, min(speeds) if len(speeds) == len(combos) else None,
             max(speeds) if speeds else None)
 
 
@@ -115,8 +113,8 @@ def _verified(launcher, setting, row, steps, tol, temperature):
         if steps is None and row["status"] not in _NOT_ROBUST:
             out["status"] = Status.ROBUST_INFEASIBLE
         return out
-    valve, motor = valve_of(launcher), motor_of(launcher)
-    nominal, worst, v_min, v_max = robust_figures(launcher, setting, steps, temperature)
+    valve, motor = launcher.valve, launcher.motor
+    nominal, worst, v_min, v_max = robust_results(launcher, setting, steps, temperature)
     angle = float(motor.angle_deg(steps))
     out.update(setting_row(setting, steps, float(valve.area_mm2(angle)), angle, nominal, row["status"]))
     out.update(worst_overload_g=worst, speed_min_mps=v_min, speed_max_mps=v_max)

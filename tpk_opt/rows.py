@@ -9,22 +9,21 @@ import numpy as np
 
 from .shooting import T_REF_S, RowParameters, columns, shooter_of
 from .status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
-from .valve import motor_of, valve_of
 
 
-def setting_row(setting, steps, area, angle, fig, status):
-    """A table row (COLUMNS without ``depth_m``) of a setting at ``steps`` with figures ``fig``.
+def setting_row(setting, steps, area, angle, shot, status):
+    """A table row (COLUMNS without ``depth_m``) of a setting at ``steps`` with figures ``shot``.
 
     Without figures (no exit on the discretisation) the peaks are those of the
     setting's adaptive launch if it has one, else ``None``.
     """
-    none = fig is None
+    none = shot is None
     launch = setting.launch
     return {"pressure_bar": setting.pressure_bar, "area_mm2": area, "angle_deg": angle, "motor_steps": int(steps),
-            "exit_speed_mps": None if none else fig.exit_speed_mps,
-            "peak_overload_g": (launch.peak_overload_g if launch else None) if none else fig.peak_overload_g,
-            "peak_pressure_bar": (launch.peak_pressure_bar if launch else None) if none else fig.peak_pressure_bar,
-            "exit_time_s": None if none else fig.exit_time_s, "status": status,
+            "exit_speed_mps": None if none else shot.exit_speed_mps,
+            "peak_overload_g": (launch.peak_overload_g if launch else None) if none else shot.peak_overload_g,
+            "peak_pressure_bar": (launch.peak_pressure_bar if launch else None) if none else shot.peak_pressure_bar,
+            "exit_time_s": None if none else shot.exit_time_s, "status": status,
             "optimal_area_mm2": setting.optimal_area_mm2}
 
 
@@ -43,8 +42,8 @@ def quantise(launcher, settings):
     """
     single = not isinstance(settings, (list, tuple))
     settings = [settings] if single else list(settings)
-    valve, motor = valve_of(launcher), motor_of(launcher)
-    top = motor.max_steps(valve.closing_angle_deg) - 1  # the last step that still opens
+    valve, motor = launcher.valve, launcher.motor
+    top = launcher.max_motor_steps - 1  # the last step that still opens
     cand, owner = [], []
     s_stars = np.atleast_1d(motor.steps(valve.angle_deg(np.array([s.optimal_area_mm2 for s in settings]))))
     for i, (s, s_star) in enumerate(zip(settings, s_stars)):
@@ -55,14 +54,14 @@ def quantise(launcher, settings):
         for steps in sorted(options):
             cand.append(steps)
             owner.append(i)
-    figs = evaluate(launcher, [settings[i] for i in owner], cand)
+    shots = evaluate(launcher, [settings[i] for i in owner], cand)
     best = {}
-    for i, steps, fig in zip(owner, cand, figs):
+    for i, steps, shot in zip(owner, cand, shots):
         s = settings[i]
-        if fig is not None and fig.peak_overload_g <= safe_limit_g(s.max_overload_g):
-            miss = abs(fig.exit_speed_mps - s.target_speed_mps)
+        if shot is not None and shot.peak_overload_g <= safe_limit_g(s.max_overload_g):
+            miss = abs(shot.exit_speed_mps - s.target_speed_mps)
             if i not in best or miss < best[i][0]:
-                best[i] = (miss, steps, fig)
+                best[i] = (miss, steps, shot)
     rows = []
     for i, s in enumerate(settings):
         if s.status == Status.NO_EXIT:
@@ -75,19 +74,19 @@ def quantise(launcher, settings):
         status = s.status
         if i not in best:
             best[i] = _close_until_safe(launcher, s, max(c for o, c in zip(owner, cand) if o == i), top)
-            closed, fig = best[i][1:]
-            if closed == top and fig is not None and fig.peak_overload_g > safe_limit_g(s.max_overload_g):
+            closed, shot = best[i][1:]
+            if closed == top and shot is not None and shot.peak_overload_g > safe_limit_g(s.max_overload_g):
                 status = Status.CLOSURE_LIMITED
-        miss, steps, fig = best[i]
+        miss, steps, shot = best[i]
         if status == Status.OK and miss > SPEED_TOLERANCE_MPS:
             status = Status.QUANTISATION_LIMITED
         angle = float(motor.angle_deg(steps))
-        rows.append(setting_row(s, steps, float(valve.area_mm2(angle)), angle, fig, status))
+        rows.append(setting_row(s, steps, float(valve.area_mm2(angle)), angle, shot, status))
     return rows[0] if single else rows
 
 
 def evaluate(launcher, settings, steps, physics=None):
-    """FastFigures of settings at whole step counts, all in one batch.
+    """ShotResult of settings at whole step counts, all in one batch.
 
     Parameters
     ----------
@@ -101,14 +100,14 @@ def evaluate(launcher, settings, steps, physics=None):
     """
     if not steps:
         return []
-    valve, motor = valve_of(launcher), motor_of(launcher)
+    valve, motor = launcher.valve, launcher.motor
     shooter = shooter_of(launcher.geometry)
     openings = np.atleast_1d(valve.area_mm2(motor.angle_deg(np.array(steps)))) / launcher.valve_area_max_mm2
     physics = physics or [{}] * len(steps)
     par = columns([RowParameters.of(launcher, s.pressure_bar, s.target_speed_mps, s.max_overload_g, **ph)
                    for s, ph in zip(settings, physics)])
     taus = np.array([s.nlp_exit_time_s / T_REF_S for s in settings])
-    return shooter.figures(openings, taus, par)
+    return shooter.shots(openings, taus, par)
 
 
 def _close_until_safe(launcher, setting, steps, top):
@@ -116,13 +115,13 @@ def _close_until_safe(launcher, setting, steps, top):
 
     The counts are evaluated in batches of doubling size (8, 16, 32, ...) until one is safe.
     """
-    start, size, fig, k = steps + 1, 8, None, top
+    start, size, shot, k = steps + 1, 8, None, top
     while start <= top:
         more = list(range(start, min(start + size, top + 1)))
-        for k, fig in zip(more, evaluate(launcher, [setting] * len(more), more)):
-            if fig is not None and fig.peak_overload_g <= safe_limit_g(setting.max_overload_g):
-                return abs(fig.exit_speed_mps - setting.target_speed_mps), k, fig
+        for k, shot in zip(more, evaluate(launcher, [setting] * len(more), more)):
+            if shot is not None and shot.peak_overload_g <= safe_limit_g(setting.max_overload_g):
+                return abs(shot.exit_speed_mps - setting.target_speed_mps), k, shot
         start, size = start + size, 2 * size
-    if fig is None and k == top:
-        fig = evaluate(launcher, [setting], [top])[0]
-    return (math.inf if fig is None else abs(fig.exit_speed_mps - setting.target_speed_mps)), top, fig
+    if shot is None and k == top:
+        shot = evaluate(launcher, [setting], [top])[0]
+    return (math.inf if shot is None else abs(shot.exit_speed_mps - setting.target_speed_mps)), top, shot

@@ -30,24 +30,24 @@ SCAN_POINTS = 97
 BISECTIONS = 40
 
 
-def _figures(shooter, openings, par, tau=1.0):
+def _shots(shooter, openings, par, tau=1.0):
     cols = np.repeat(np.asarray(par, float)[:, None], len(openings), axis=1)
-    return shooter.figures(np.asarray(openings, float), np.full(len(openings), tau), cols)
+    return shooter.shots(np.asarray(openings, float), np.full(len(openings), tau), cols)
 
 
-def _safe(fig, n_max):
-    return fig is not None and fig.peak_overload_g <= n_max
+def _safe(shot, n_max):
+    return shot is not None and shot.peak_overload_g <= n_max
 
 
 def _boundary(shooter, par, safe_a, unsafe_a, n_max):
     """The largest safe opening between a safe and an unsafe one, and its figures."""
     lo, hi = safe_a, unsafe_a
-    best = _figures(shooter, [lo], par)[0]
+    best = _shots(shooter, [lo], par)[0]
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
-        fig = _figures(shooter, [mid], par, best.exit_time_s / T_REF_S)[0]
-        if _safe(fig, n_max):
-            lo, best = mid, fig
+        shot = _shots(shooter, [mid], par, best.exit_time_s / T_REF_S)[0]
+        if _safe(shot, n_max):
+            lo, best = mid, shot
         else:
             hi = mid
     return lo, best
@@ -55,18 +55,18 @@ def _boundary(shooter, par, safe_a, unsafe_a, n_max):
 
 def _target_crossing(shooter, par, a_lo, a_hi, v_t):
     """An opening between two safe ones whose speeds bracket the target (bisection)."""
-    f_lo = _figures(shooter, [a_lo], par)[0]
+    f_lo = _shots(shooter, [a_lo], par)[0]
     best = (a_lo, f_lo)
     below = f_lo.exit_speed_mps < v_t
     for _ in range(BISECTIONS):
         mid = 0.5 * (a_lo + a_hi)
-        fig = _figures(shooter, [mid], par, best[1].exit_time_s / T_REF_S)[0]
-        if fig is None:
+        shot = _shots(shooter, [mid], par, best[1].exit_time_s / T_REF_S)[0]
+        if shot is None:
             break
-        best = (mid, fig)
-        if abs(fig.exit_speed_mps - v_t) <= 0.1 * SPEED_TOLERANCE_MPS:
+        best = (mid, shot)
+        if abs(shot.exit_speed_mps - v_t) <= 0.1 * SPEED_TOLERANCE_MPS:
             break
-        if (fig.exit_speed_mps < v_t) == below:
+        if (shot.exit_speed_mps < v_t) == below:
             a_lo = mid
         else:
             a_hi = mid
@@ -86,25 +86,25 @@ def best_safe_opening(shooter, par, min_opening):
     """
     v_t, n_max = float(par[ROW.target_speed_mps]), float(par[ROW.max_overload_g])
     openings = np.geomspace(min_opening, 1.0, SCAN_POINTS)
-    figs = _figures(shooter, openings, par)
-    safe = [i for i, f in enumerate(figs) if _safe(f, n_max)]
-    if not any(f is not None for f in figs):
+    shots = _shots(shooter, openings, par)
+    safe = [i for i, f in enumerate(shots) if _safe(f, n_max)]
+    if not any(f is not None for f in shots):
         return None, None, None
     if not safe:
-        return Status.CLOSURE_LIMITED, float(openings[0]), figs[0]
+        return Status.CLOSURE_LIMITED, float(openings[0]), shots[0]
     # a pair of neighbouring safe openings on both sides of the target: the target is reachable
     for i in safe:
         j = i + 1
-        if j in safe and (figs[i].exit_speed_mps - v_t) * (figs[j].exit_speed_mps - v_t) <= 0:
-            a, fig = _target_crossing(shooter, par, openings[i], openings[j], v_t)
-            if abs(fig.exit_speed_mps - v_t) <= SPEED_TOLERANCE_MPS:
-                return Status.OK, float(a), fig
-    k = min(safe, key=lambda i: abs(figs[i].exit_speed_mps - v_t))
-    if figs[k].exit_speed_mps > v_t:
-        return Status.CLOSURE_LIMITED, float(openings[k]), figs[k]
+        if j in safe and (shots[i].exit_speed_mps - v_t) * (shots[j].exit_speed_mps - v_t) <= 0:
+            a, shot = _target_crossing(shooter, par, openings[i], openings[j], v_t)
+            if abs(shot.exit_speed_mps - v_t) <= SPEED_TOLERANCE_MPS:
+                return Status.OK, float(a), shot
+    k = min(safe, key=lambda i: abs(shots[i].exit_speed_mps - v_t))
+    if shots[k].exit_speed_mps > v_t:
+        return Status.CLOSURE_LIMITED, float(openings[k]), shots[k]
     if k == len(openings) - 1:
-        return Status.VALVE_LIMITED, 1.0, figs[k]
-    if not _safe(figs[k + 1], n_max):
-        a, fig = _boundary(shooter, par, openings[k], openings[k + 1], n_max)
-        return Status.OVERLOAD_LIMITED, float(a), fig
-    return Status.SPEED_LIMITED, float(openings[k]), figs[k]
+        return Status.VALVE_LIMITED, 1.0, shots[k]
+    if not _safe(shots[k + 1], n_max):
+        a, shot = _boundary(shooter, par, openings[k], openings[k + 1], n_max)
+        return Status.OVERLOAD_LIMITED, float(a), shot
+    return Status.SPEED_LIMITED, float(openings[k]), shots[k]

@@ -47,7 +47,7 @@ def _overload_jacobian(launcher):
     return ca.Function("overload_jacobian", [s, p], [n, ca.jacobian(n, s), ca.jacobian(n, p), ndot])
 
 
-def figure_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
+def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
                          parameters=("area_mm2", "stroke_m"), result: LaunchResult | None = None):
     """Derivatives of exit speed and peak overload with respect to parameters.
 
@@ -120,14 +120,13 @@ def row_sensitivities(launcher, row):
     toleranced parameters, the area [per mm^2] and the motor [per step: the
     area derivative times the area change of one step of the valve].
     """
-    from .valve import motor_of, valve_of
 
     if row.get("exit_speed_mps") is None:
         return None
     if row.get("air_temperature_k") is not None:
         launcher = launcher.replace(air_temperature_k=row["air_temperature_k"])
-    _, d_speed, d_over = figure_sensitivities(launcher, row["pressure_bar"], row["area_mm2"], REPORTED)
-    valve, motor = valve_of(launcher), motor_of(launcher)
+    _, d_speed, d_over = launch_sensitivities(launcher, row["pressure_bar"], row["area_mm2"], REPORTED)
+    valve, motor = launcher.valve, launcher.motor
     s = row["motor_steps"]
     per_step = float(valve.area_mm2(motor.angle_deg(s + 1)) - valve.area_mm2(motor.angle_deg(max(s - 1, 0))))
     per_step /= (s + 1) - max(s - 1, 0)

@@ -152,8 +152,8 @@ def hermite_peak(times, n, ndot):
 
 
 @dataclass
-class FastFigures:
-    """A launch's figures from the design path (exact exit, Hermite peak)."""
+class ShotResult:
+    """A launch's results on the design path (exact exit, Hermite peak)."""
 
     exit_speed_mps: float
     exit_time_s: float
@@ -254,8 +254,8 @@ class Shooter:
         mids = hermite_midpoints(n, ndot, times)
         return states, np.vstack([n, mids]), n, ndot
 
-    def figures(self, openings, taus, par):
-        """FastFigures per row (``None`` where the vehicle does not exit), times solved first."""
+    def shots(self, openings, taus, par):
+        """:class:`ShotResult` per row (``None`` where the vehicle does not exit), times solved first."""
         par = np.asarray(par, float)
         openings = np.asarray(openings, float)
         _, taus, ok = self.solve(openings, taus, par, target_speed=False)
@@ -268,7 +268,7 @@ class Shooter:
             times = TAU * taus[i] * T_REF_S
             t_pk, n_pk = hermite_peak(times, n[:, i], ndot[:, i])
             force = n_pk * par[ROW.vehicle_mass_kg, i] * STANDARD_GRAVITY / self.geometry.piston_area_m2
-            out.append(FastFigures(float(states[STATE.v_mps, -1, i]), float(taus[i] * T_REF_S), float(n_pk),
+            out.append(ShotResult(float(states[STATE.v_mps, -1, i]), float(taus[i] * T_REF_S), float(n_pk),
                                    float(t_pk), float((par[ROW.pressure_out_pa, i] + force) / PA_PER_BAR)))
         return out
 

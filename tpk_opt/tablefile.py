@@ -24,7 +24,6 @@ from .environment import depth_to_pressure_bar
 from .errors import TableError
 from .status import SPEED_TOLERANCE_MPS, Status, parse_status
 from .textfile import read_text
-from .valve import motor_of, valve_of
 
 #: Version of the metadata layout; the gate refuses other versions.
 FORMAT_VERSION = 2
@@ -123,7 +122,7 @@ def _cell(value):
 
 def valve_meta(launcher):
     """The valve characteristic as the metadata records it (a measured one with its points)."""
-    valve = valve_of(launcher)
+    valve = launcher.valve
     if launcher.characteristic == "geometric":
         return {"characteristic": "geometric", "area_max_mm2": valve.area_max_mm2,
                 "closing_angle_deg": valve.closing_angle_deg}
@@ -138,14 +137,14 @@ def table_meta(launcher, grid=None, method=None):
 
     from ._version import __version__
 
-    valve, motor = valve_of(launcher), motor_of(launcher)
+    motor = launcher.motor
     meta = {
         "tool": "tpk_opt", "tool_version": __version__, "casadi_version": casadi.__version__,
         "format_version": FORMAT_VERSION,
         "config": launcher.to_dict(),
         "limits": {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,
                    "speed_tolerance_mps": SPEED_TOLERANCE_MPS},
-        "motor": {"deg_per_step": motor.deg_per_step, "max_steps": motor.max_steps(valve.closing_angle_deg)},
+        "motor": {"deg_per_step": motor.deg_per_step, "max_steps": launcher.max_motor_steps},
         "valve": valve_meta(launcher),
         "grid": grid or {},
         "interpolation": INTERPOLATION,
@@ -260,8 +259,7 @@ def validate(table, launcher):
             unit_less = col.rsplit("_", 1)[0]
             hint = f" (found {unit_less!r}: a column name must carry its unit)" if unit_less in present else ""
             raise TableError(f"missing column {col!r}{hint}")
-    valve, motor = valve_of(launcher), motor_of(launcher)
-    top = motor.max_steps(valve.closing_angle_deg)
+    valve, motor, top = launcher.valve, launcher.motor, launcher.max_motor_steps
     out = []
     for i, row in enumerate(table.rows, 1):
         missing = [c for c in REQUIRED if c not in row]

@@ -177,8 +177,3 @@ def operating_pressure(args, la):
     return args.pressure, float(pressure_to_depth_m(args.pressure, *sea))
 
 
-def motor_range(la):
-    """Steps from fully open to closed of the launcher's motor and valve."""
-    from ..valve import motor_of, valve_of
-
-    return motor_of(la).max_steps(valve_of(la).closing_angle_deg)

@@ -7,7 +7,6 @@ from ._common import (
     flag_error,
     launcher,
     log,
-    motor_range,
     operating_pressure,
     plot_directory,
     plotting,
@@ -21,14 +20,13 @@ MAX_SAMPLES = 10_000_000
 
 def cmd_simulate(args):
     from ..simulate import simulate
-    from ..valve import valve_of
 
     la = launcher(args)
     plot_directory(args)
     pressure, depth = operating_pressure(args, la)
     area = args.area_mm2
     if args.angle_deg is not None:
-        valve = valve_of(la)
+        valve = la.valve
         if not 0 <= args.angle_deg < valve.closing_angle_deg:
             raise UsageError(f"{args.prog}: argument --angle-deg: must be in [0, {valve.closing_angle_deg}) "
                              f"(0 = fully open, {valve.closing_angle_deg} = closed), got {args.angle_deg!r}")
@@ -140,7 +138,7 @@ def cmd_montecarlo(args):
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
     steps = args.motor_steps
-    top = motor_range(la)
+    top = la.max_motor_steps
     if steps is not None and not 0 <= steps < top:
         raise UsageError(f"{args.prog}: argument --motor-steps: must be in [0, {top}), got {steps}")
     if steps is None:
