@@ -130,6 +130,16 @@ def test_damaged_entries_warn_once_and_change_nothing(capsys, monkeypatch, tmp_p
     assert code == 0 and out == reference_output
     assert len(err) == 1 and err[0].startswith("tpk-opt: warning: compiled cache entry"), err
     assert "Traceback" not in "\n".join(err)
+    # other commands that use the batch functions behave alike
+    shooter_of.cache_clear()
+    monkeypatch.setenv("TPK_OPT_CACHE", "off")
+    assert main(["optimize", "--pressure", "5", "--json"]) == 0
+    expected = json.loads(capsys.readouterr().out)
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    shooter_of.cache_clear()
+    assert main(["optimize", "--pressure", "5", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == expected and captured.err.count("tpk-opt: warning:") == 1
 
 
 @pytest.mark.parametrize("where", ["file", "read-only", "under-a-file"])
