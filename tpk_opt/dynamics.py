@@ -15,7 +15,7 @@ import casadi as ca
 
 from . import _backend as bk
 from . import gas
-from .environment import PA_PER_BAR, STANDARD_GRAVITY
+from .environment import STANDARD_GRAVITY
 from .errors import InputError
 
 #: Names of the state components, in order.
@@ -26,17 +26,6 @@ PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_ma
 #: Named positions of the state and parameter vectors (``STATE.x_m``, ``PARAM.area_m2``).
 STATE, PARAM = bk.NamedIndex(STATES), bk.NamedIndex(PARAMETERS)
 
-#: User-facing parameters (configuration units) -> (their SI entry of ``PARAMETERS``, factor to SI);
-#: the stroke is no entry of the vector (``None``).
-USER_PARAMETERS = {
-    "pressure_bar": ("pressure_out_pa", PA_PER_BAR),
-    "area_mm2": ("area_m2", 1e-6),
-    "discharge_coefficient": ("discharge_coefficient", 1.0),
-    "vehicle_mass_kg": ("vehicle_mass_kg", 1.0),
-    "air_temperature_k": ("air_temperature_k", 1.0),
-    "cylinder_pressure_bar": ("cylinder_pressure_pa", PA_PER_BAR),
-    "stroke_m": (None, 1.0),
-}
 
 
 def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):

@@ -57,6 +57,19 @@ _NON_NEGATIVE = {_PREFIX["tolerances"] + k for k in SECTIONS["tolerances"]}
 _WHOLE = {"microsteps", "tolerance_motor_steps"}
 
 
+#: User-facing parameters (configuration units) -> (their SI entry of the model's parameter vector,
+#: :data:`tpk_opt.dynamics.PARAMETERS`, and the factor to SI); the stroke is no entry of it (``None``).
+USER_PARAMETERS = {
+    "pressure_bar": ("pressure_out_pa", PA_PER_BAR),
+    "area_mm2": ("area_m2", 1e-6),
+    "discharge_coefficient": ("discharge_coefficient", 1.0),
+    "vehicle_mass_kg": ("vehicle_mass_kg", 1.0),
+    "air_temperature_k": ("air_temperature_k", 1.0),
+    "cylinder_pressure_bar": ("cylinder_pressure_pa", PA_PER_BAR),
+    "stroke_m": (None, 1.0),
+}
+
+
 #: Launcher fields that fix the model's equations: the key of its CasADi functions and compiled cache.
 GEOMETRY_FIELDS = ("caliber_m", "cylinder_volume_m3", "chamber_volume_m3", "valve_area_max_mm2", "gamma",
                    "gas_constant_j_kg_k")

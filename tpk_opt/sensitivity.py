@@ -16,10 +16,10 @@ import functools
 import casadi as ca
 import numpy as np
 
-from .dynamics import PARAMETERS, STATE, STATES, USER_PARAMETERS, launch_model, parameter_vector
+from .dynamics import PARAMETERS, STATE, STATES, launch_model, parameter_vector
 from .environment import PA_PER_BAR
 from .errors import InputError
-from .params import Launcher
+from .params import USER_PARAMETERS, Launcher
 from .simulate import LaunchResult, _integrators, simulate
 
 

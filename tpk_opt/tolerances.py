@@ -6,7 +6,7 @@ and of the motor steps. Pure functions of a :class:`~tpk_opt.params.Launcher`.
 """
 import itertools
 
-from .dynamics import USER_PARAMETERS
+from .params import USER_PARAMETERS
 
 #: Toleranced parameters: (config field, SI name in the model's parameter vector, factor to SI).
 TOLERANCED = tuple((name, *USER_PARAMETERS[name]) for name in

@@ -81,7 +81,7 @@ def cmd_table(args):
 
         if cache.directory() is not None and cache.compiler() is not None:
             log(args, "tpk-opt: hint: ran in CasADi's virtual machine; `tpk-opt cache build` compiles this "
-                      "launcher's functions (tables 2-3x faster)")
+                      "launcher's functions (long and robust tables about 2x faster)")
     failed = failed_rows(table)
     if failed:
         print(f"tpk-opt table: {len(failed)} row(s) solver-failed (written, flagged): "
