@@ -177,12 +177,65 @@ def plot_table(table, ax=None):
     return fig, (ax, ax2)
 
 
+def plot_check(report, axes=None):
+    """What the gate re-simulated: peak overload and exit speed against depth.
+
+    Rows are dots, points between rows (midpoints, cell centres, ``--every-step``
+    ends) small marks, violations red crosses; the limit and the target as lines,
+    the worst case over the tolerance box where the check was robust.
+
+    Parameters
+    ----------
+    report : CheckReport
+    axes : pair of Axes, optional
+
+    Returns
+    -------
+    fig, (ax_overload, ax_speed)
+    """
+    if axes is None:
+        fig, axes = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True, constrained_layout=True)
+    else:
+        fig = axes[0].figure
+    ax_n, ax_v = axes
+    groups = {"rows": [p for p in report.points if p.kind == "row"],
+              "between rows": [p for p in report.points if p.kind != "row"]}
+    styles = {"rows": dict(marker="o", ms=5, ls="none"), "between rows": dict(marker=".", ms=3, ls="none")}
+    for name, pts in groups.items():
+        if not pts:
+            continue
+        ax_n.plot([p.depth_m for p in pts], [p.peak_overload_g for p in pts], color="tab:orange", label=name,
+                  **styles[name])
+        exits = [p for p in pts if p.exit_speed_mps is not None]
+        ax_v.plot([p.depth_m for p in exits], [p.exit_speed_mps for p in exits], color="tab:blue", label=name,
+                  **styles[name])
+    worst = [p for p in report.points if p.worst_overload_g is not None and np.isfinite(p.worst_overload_g)]
+    if worst:
+        ax_n.plot([p.depth_m for p in worst], [p.worst_overload_g for p in worst], "v", color="tab:red", ms=4,
+                  label="worst tolerance corner")
+    bad = [p for p in report.points if not p.passed]
+    if bad:
+        ax_n.plot([p.depth_m for p in bad], [p.peak_overload_g or 0.0 for p in bad], "rx", ms=10, label="violation")
+        ax_v.plot([p.depth_m for p in bad if p.exit_speed_mps is not None],
+                  [p.exit_speed_mps for p in bad if p.exit_speed_mps is not None], "rx", ms=10, label="violation")
+    ax_n.axhline(report.max_overload_g, color="r", ls="--", lw=1, label=f"limit {report.max_overload_g:g} g")
+    ax_v.axhline(report.target_speed_mps, color="k", ls="--", lw=1, label=f"target {report.target_speed_mps:g} m/s")
+    for lim in (-report.speed_tol_mps, report.speed_tol_mps):
+        ax_v.axhline(report.target_speed_mps + lim, color="k", ls=":", lw=0.8)
+    ax_n.set_ylabel("peak overload [g]")
+    ax_v.set_ylabel("exit speed [m/s]")
+    ax_v.set_xlabel("depth [m]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    return fig, (ax_n, ax_v)
+
+
 # ----------------------------------------------------------------------------- figure sets
 def depth_labels(launcher, launches):
     """Legend entries ``"50 m (6.04 bar), 26.4 mm²"`` for launches of a launcher."""
-    sea = (launcher.water_density_kg_m3, launcher.surface_pressure_bar)
-    return [f"{pressure_to_depth_m(r.pressure_bar, *sea):.0f} m ({r.pressure_bar:.4g} bar), {r.area_mm2:.3g} mm²"
-            for r in launches]
+    return [f"{pressure_to_depth_m(r.pressure_bar, *launcher.sea):.0f} m ({r.pressure_bar:.4g} bar), "
+            f"{r.area_mm2:.3g} mm²" for r in launches]
 
 
 def launch_figures(launcher, launches):

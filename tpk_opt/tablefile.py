@@ -275,7 +275,7 @@ def validate(table, launcher):
         exits = status not in (Status.NO_EXIT, Status.SOLVER_FAILED)
         for key in EXIT_FIGURES:
             r[key] = _number(row, key, i, optional=not exits)
-        for key in ("air_temperature_k",) + ROBUST_COLUMNS:
+        for key in ("air_temperature_k", "optimal_area_mm2") + ROBUST_COLUMNS:
             if key in row:
                 r[key] = _number(row, key, i, optional=key != "air_temperature_k")
         _check_setting(r, i, valve, motor, top)

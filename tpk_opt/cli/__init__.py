@@ -10,7 +10,7 @@ import warnings
 
 from .._version import __version__
 from ..errors import SolverError, TpkError
-from . import launch, tables
+from . import deliver, launch, tables
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
 
 
@@ -82,6 +82,22 @@ def build_parser():
                    help="take the configuration from the table's own metadata instead of --config (said in "
                         "the output)")
     p.set_defaults(func=tables.cmd_check)
+
+    p = sub.add_parser("export", parents=[common], help="the table for the carrier's firmware: a C99 header or JSON")
+    p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
+    p.add_argument("--format", choices=("c", "json"), default="c", help="c (a C99 header, default) or json")
+    p.add_argument("-o", "--output", metavar="FILE", help="write to FILE (default: stdout)")
+    p.add_argument("--self-test", action="store_true",
+                   help="compile the header and compare tpk_motor_steps with tpk_opt's rule at every millimetre")
+    p.set_defaults(func=deliver.cmd_export)
+
+    p = sub.add_parser("report", parents=[common], help="one self-contained HTML file for the design review")
+    p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
+    p.add_argument("-o", "--output", metavar="FILE", required=True, help="the report to write (report.html)")
+    p.add_argument("--robust", action="store_true", help="check every point at the tolerance corners too")
+    p.add_argument("--trust-table-config", action="store_true",
+                   help="take the configuration from the table's own metadata instead of --config")
+    p.set_defaults(func=deliver.cmd_report)
 
     p = sub.add_parser("cache", parents=[common], help="the compiled cache: build, info, clear")
     p.add_argument("action", choices=("build", "info", "clear"),

@@ -1,0 +1,57 @@
+"""Commands that hand a table on: export (for the carrier's firmware) and report (for the design review)."""
+import sys
+
+from ._common import EXIT_OK, EXIT_VIOLATION, UsageError, emit, launcher, log, output_path, progress
+
+
+def _write(args, path, text, what):
+    try:
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as exc:
+        raise UsageError(f"{args.prog}: argument -o: cannot write {str(path)!r} ({exc.strerror})") from None
+    log(args, f"{args.command}: wrote {what} to {path}")
+
+
+def cmd_export(args):
+    from .. import firmware
+    from ..tablefile import read_table, validate
+
+    out = output_path(args, "-o", args.output)
+    table = read_table(args.file)
+    rows = validate(table, launcher(args))
+    depths, steps = firmware.integer_rows(rows)
+    text = (firmware.c_header if args.format == "c" else firmware.json_export)(table.meta, depths, steps)
+    if out is not None:
+        _write(args, out, text, f"{len(depths)} rows ({args.format})")
+    elif not args.self_test:
+        sys.stdout.write(text)
+    if args.self_test:
+        header = text if args.format == "c" else firmware.c_header(table.meta, depths, steps)
+        ok, message = firmware.self_test(header, depths, steps)
+        print(message)
+        if ok is False:
+            return EXIT_VIOLATION
+    return EXIT_OK
+
+
+def cmd_report(args):
+    from ..check import check_table
+    from ..check_config import table_launcher
+    from ..report import report_html
+    from ..tablefile import read_table
+
+    out = output_path(args, "-o", args.output)
+    if args.trust_table_config and args.config:
+        raise UsageError(f"{args.prog}: argument --trust-table-config: not allowed with argument --config")
+    table = read_table(args.file)
+    la = table_launcher(table) if args.trust_table_config else launcher(args)
+    source = "the table's own meta.config (--trust-table-config)" if args.trust_table_config else (
+        args.config or "the embedded defaults")
+    check = check_table(table, la, progress=progress(args), robust=args.robust)
+    text = report_html(table, la, check, source, str(args.file))
+    _write(args, out, text, "the report")
+    emit(args, {"report": str(out), "passed": check.passed, "n_violations": len(check.violations())},
+         f"report {out}: check {'PASS' if check.passed else 'FAIL'}")
+    return EXIT_OK if check.passed else EXIT_VIOLATION
