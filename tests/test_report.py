@@ -39,8 +39,9 @@ def test_report_of_the_shipped_table(capsys, tmp_path):
     assert len(parsed.images) >= 4 and all(src.startswith("data:image/png;base64,") for src in parsed.images)
     assert parsed.links == []  # nothing fetched from the network or another file
     assert "check: PASS" in text and "the embedded defaults" in text
-    for depth in ("9.81663", "49.6104", "97.5688", "99.3527"):  # every row is listed (four of them here)
-        assert depth in text
+    from tpk_opt import read_table
+    for row in read_table(SHIPPED_TABLE).rows:  # every row is listed
+        assert f"{float(row['depth_m']):.6g}" in text and f"{int(row['motor_steps'])}" in text
     assert "valve-limited" in text and "caliber_m" in text and "tpk_opt" in text
 
 
