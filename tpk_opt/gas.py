@@ -4,12 +4,15 @@ Pure functions on floats, numpy arrays and CasADi symbols (see ``_backend``).
 """
 from . import _backend as bk
 
-#: Smoothing of ``sqrt`` at zero pressure drop [-]. The subcritical flow function
-#: behaves like ``sqrt(1 - beta)`` at ``beta -> 1``, whose derivative is infinite;
-#: ``w / sqrt(w + eps**2)`` (``w = psi**2``) is exactly 0 at ``w = 0``, has a
-#: derivative <= 1/eps in ``w``, and differs from ``sqrt(w)`` by
-#: ``eps**2 / (2 sqrt(w))``: 7e-13 relative at beta_cr, so the regimes still meet.
-FLOW_SMOOTHING = 1e-6
+#: Regularisation of ``sqrt`` at zero pressure drop [-]. The subcritical flow function
+#: behaves like ``sqrt(1 - beta)`` at ``beta -> 1``, whose slope is infinite, which no
+#: integrator can follow where a large valve equalises the two volumes (the flow
+#: becomes non-Lipschitz below the tolerance). For ``w = psi**2 < w0 = FLOW_SMOOTHING**2``
+#: the root is replaced by the quadratic ``sqrt(w0) (w/w0) (3 - w/w0) / 2``, which
+#: meets it with value and slope at ``w0`` and has slope ``1.5/sqrt(w0)`` at 0; above
+#: ``w0`` the flow is the exact formula (at ``beta_cr`` ``w`` is 0.47 for air, so the
+#: regimes meet exactly). ``w0 = 1e-8`` is a pressure difference of about 1e-8 relative.
+FLOW_SMOOTHING = 1e-4
 
 
 def critical_pressure_ratio(gamma):
@@ -56,7 +59,9 @@ def flow_function(pressure_ratio, gamma):
     beta = bk.fmin(bk.fmax(pressure_ratio, 0.0), 1.0)
     term = 2.0 * gamma / (gamma - 1.0) * (beta ** (2.0 / gamma) - beta ** ((gamma + 1.0) / gamma))
     term = bk.fmax(term, 0.0)
-    subcritical = term / bk.sqrt(term + FLOW_SMOOTHING ** 2)
+    w0 = FLOW_SMOOTHING ** 2
+    small = FLOW_SMOOTHING * (term / w0) * (3.0 - term / w0) / 2.0
+    subcritical = bk.where(term >= w0, bk.sqrt(bk.fmax(term, w0)), small)
     return bk.where(beta <= critical_pressure_ratio(gamma), choked_flow_function(gamma), subcritical)
 
 

@@ -38,8 +38,15 @@ N_INTERVALS = 32
 GRID_EXPONENT = 1.5
 #: Unit of the launch time inside the graph [s].
 T_REF_S = 0.1
-#: Grid points as fractions of the launch time.
-TAU = np.linspace(0.0, 1.0, N_INTERVALS + 1) ** GRID_EXPONENT
+
+
+def time_grid(n_intervals=N_INTERVALS):
+    """Grid points as fractions of the launch time, ``(k/N)^GRID_EXPONENT`` (array of N+1)."""
+    return np.linspace(0.0, 1.0, n_intervals + 1) ** GRID_EXPONENT
+
+
+#: Grid points of the design path as fractions of the launch time.
+TAU = time_grid()
 #: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
 #: (RK4 is invariant under the scaling: it moves results only at round-off).
 SCALE_REFERENCE = (220e5, 293.15, 1.0)
@@ -89,8 +96,9 @@ def columns(rows):
 
 
 @functools.lru_cache(maxsize=8)
-def shooting_graph(geometry):
-    """``(w, par, states, n, ndot)`` SX graph of the RK4 shooting (built once per geometry)."""
+def shooting_graph(geometry, n_intervals=N_INTERVALS):
+    """``(w, par, states, n, ndot)`` SX graph of the RK4 shooting (built once per geometry and grid)."""
+    grid = time_grid(n_intervals)
     model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE))
     y, q, f = model.scaled_dae()
     ode = ca.Function("ode_scaled", [y, q], [f])
@@ -102,16 +110,16 @@ def shooting_graph(geometry):
     q_val = ca.vertcat(p, w[1] * T_REF_S)
     yk = model.initial(p) / scale
     nodes = [yk]
-    for k in range(N_INTERVALS):
-        h = float(TAU[k + 1] - TAU[k])
+    for k in range(n_intervals):
+        h = float(grid[k + 1] - grid[k])
         k1 = ode(yk, q_val)
         k2 = ode(yk + h / 2 * k1, q_val)
         k3 = ode(yk + h / 2 * k2, q_val)
         k4 = ode(yk + h * k3, q_val)
         yk = yk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         nodes.append(yk)
-    states = ca.horzcat(*nodes) * ca.repmat(scale, 1, N_INTERVALS + 1)
-    out = model.outputs.map(N_INTERVALS + 1)(states, ca.repmat(p, 1, N_INTERVALS + 1))
+    states = ca.horzcat(*nodes) * ca.repmat(scale, 1, n_intervals + 1)
+    out = model.outputs.map(n_intervals + 1)(states, ca.repmat(p, 1, n_intervals + 1))
     return w, par, states, out[model.output_index("overload_g")], out[model.output_index("overload_rate_g_s")]
 
 
@@ -165,9 +173,11 @@ class ShotResult:
 class Shooter:
     """Mapped evaluations of the RK4 shooting for many rows (one per geometry; use :func:`shooter_of`)."""
 
-    def __init__(self, geometry, use_cache=True):
+    def __init__(self, geometry, use_cache=True, n_intervals=N_INTERVALS):
         self.geometry = geometry
-        w, par, states, n, ndot = shooting_graph(geometry)
+        #: Grid points as fractions of the launch time.
+        self.tau = time_grid(n_intervals)
+        w, par, states, n, ndot = shooting_graph(geometry, n_intervals)
         end = ca.vertcat(states[STATE.x_m, -1], states[STATE.v_mps, -1])
         self.shoot = ca.Function("tpk_shoot", [w, par], [states, n, ndot])
         self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
@@ -246,11 +256,11 @@ class Shooter:
         """States (6, N+1, R), overload at nodes and Hermite midpoints (2N+1, R), overload and its rate."""
         w = np.vstack([openings, taus])
         states, n, ndot = self._mapped("shoot", w.shape[1])(w, np.asarray(par, float))
-        count, nodes = w.shape[1], len(TAU)
+        count, nodes = w.shape[1], len(self.tau)
         states = np.asarray(states).reshape(len(STATE), count, nodes).transpose(0, 2, 1)
         n = np.asarray(n).reshape(count, nodes).T
         ndot = np.asarray(ndot).reshape(count, nodes).T
-        times = TAU[:, None] * taus[None, :] * T_REF_S
+        times = self.tau[:, None] * taus[None, :] * T_REF_S
         mids = hermite_midpoints(n, ndot, times)
         return states, np.vstack([n, mids]), n, ndot
 
@@ -265,7 +275,7 @@ class Shooter:
             if not ok[i] or np.any(states[STATE.v_mps, 1:, i] < 0):
                 out.append(None)
                 continue
-            times = TAU * taus[i] * T_REF_S
+            times = self.tau * taus[i] * T_REF_S
             t_pk, n_pk = hermite_peak(times, n[:, i], ndot[:, i])
             force = n_pk * par[ROW.vehicle_mass_kg, i] * STANDARD_GRAVITY / self.geometry.piston_area_m2
             out.append(ShotResult(float(states[STATE.v_mps, -1, i]), float(taus[i] * T_REF_S), float(n_pk),

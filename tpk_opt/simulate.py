@@ -17,6 +17,7 @@ CVODES runs Adams-Moulton with functional iteration at ``rtol = 1e-10`` and
 """
 import functools
 import math
+import re
 import threading
 from dataclasses import dataclass, field
 
@@ -31,8 +32,16 @@ from .params import Launcher
 #: Number of output samples of a launch's time histories.
 N_SAMPLES = 400
 #: Integrator settings of every simulation (adaptive, tight).
-CVODES_OPTIONS = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 200000,
-                  "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"}
+_TOLERANCES = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 200000, "disable_internal_warnings": True}
+#: CVODES settings by method: Adams-Moulton with functional iteration (non-stiff, tried first) and
+#: BDF with Newton iteration (stiff launches: a valve far larger than the chamber it fills).
+CVODES_METHODS = {
+    "adams": {**_TOLERANCES, "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"},
+    "bdf": {**_TOLERANCES, "linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton"},
+}
+CVODES_OPTIONS = CVODES_METHODS["adams"]
+#: Largest relative drift of the total gas mass or the energy a launch may show.
+MAX_RESIDUAL = 1e-6
 #: Longest launch searched before a launch is declared ``no-exit`` [s].
 MAX_LAUNCH_TIME_S = 60.0
 
@@ -61,6 +70,13 @@ class LaunchResult:
         True maximum of the overload n(t) [g] over the launch, and its time [s].
     peak_pressure_bar : float
         Chamber pressure at the peak overload [bar].
+    mass_residual, energy_residual : float
+        Largest relative drift of the total gas mass and of the energy over the
+        launch [-] (both conserved exactly by the model; a launch drifting by
+        more than :data:`MAX_RESIDUAL` is an error, never a result).
+    integrator : str
+        The CVODES method that integrated it: ``"adams"``, or ``"bdf"`` for a
+        stiff launch the Adams method could not integrate.
     time_s, p1_bar, p2_bar, t1_k, t2_k, m1_kg, m2_kg, mass_flow_kg_s, x_m, v_mps,
     acceleration_mps2, overload_g, energy_j : ndarray
         Time histories from 0 to the exit (or the stop) [s, bar, bar, K, K, kg,
@@ -77,6 +93,9 @@ class LaunchResult:
     peak_overload_g: float
     peak_time_s: float
     peak_pressure_bar: float
+    mass_residual: float
+    energy_residual: float
+    integrator: str
     time_s: np.ndarray = field(repr=False)
     p1_bar: np.ndarray = field(repr=False)
     p2_bar: np.ndarray = field(repr=False)
@@ -106,7 +125,8 @@ class LaunchResult:
         return {"pressure_bar": self.pressure_bar, "area_mm2": self.area_mm2,
                 "exit_speed_mps": self.exit_speed_mps, "peak_overload_g": self.peak_overload_g,
                 "peak_pressure_bar": self.peak_pressure_bar, "exit_time_s": self.exit_time_s,
-                "status": self.status}
+                "status": self.status, "mass_residual": self.mass_residual,
+                "energy_residual": self.energy_residual, "integrator": self.integrator}
 
 
 _THREAD = threading.local()
@@ -117,26 +137,27 @@ def _mapped_outputs(model, count):
     return model.outputs.map(count)
 
 
-def _integrators(launcher):
-    """The launch's CVODES integrators, built once per launcher and per thread
+def _integrators(launcher, method="adams"):
+    """The launch's CVODES integrators, built once per launcher, method and thread
     (a CasADi integrator's memory must not be shared by concurrent calls)."""
     cache = getattr(_THREAD, "integrators", None)
     if cache is None:
         cache = _THREAD.integrators = {}
-    if launcher not in cache:
+    key = (launcher, method)
+    if key not in cache:
         if len(cache) >= 16:
             cache.pop(next(iter(cache)))
-        cache[launcher] = _build_integrators(launcher)
-    return cache[launcher]
+        cache[key] = _build_integrators(launcher, CVODES_METHODS[method])
+    return cache[key]
 
 
-def _build_integrators(launcher):
+def _build_integrators(launcher, options):
     model = launch_model(launcher)
     y, q, f = model.scaled_dae()
     dae = {"x": y, "p": q, "ode": f}
     grid = list(np.linspace(0.0, 1.0, N_SAMPLES + 1)[1:])
-    return (ca.integrator("launch_grid", "cvodes", dae, 0.0, grid, CVODES_OPTIONS),
-            ca.integrator("launch_step", "cvodes", dae, 0.0, 1.0, CVODES_OPTIONS))
+    return (ca.integrator("launch_grid", "cvodes", dae, 0.0, grid, options),
+            ca.integrator("launch_step", "cvodes", dae, 0.0, 1.0, options))
 
 
 def validate_operating_point(launcher, pressure_bar, area_mm2):
@@ -156,11 +177,11 @@ def validate_operating_point(launcher, pressure_bar, area_mm2):
 class _Launch:
     """Numerics of one launch (internal): scaled states, integrator calls."""
 
-    def __init__(self, launcher, p):
-        self.launcher, self.p = launcher, list(p)
+    def __init__(self, launcher, p, method="adams"):
+        self.launcher, self.p, self.method = launcher, list(p), method
         self.model = launch_model(launcher)
         self.scale = np.array(self.model.scale)
-        self.grid, self.step = _integrators(launcher)
+        self.grid, self.step = _integrators(launcher, method)
         self.y0 = np.asarray(self.model.initial(self.p)).ravel() / self.scale
         self.before = None
 
@@ -171,7 +192,7 @@ class _Launch:
         try:
             out = self.step(x0=y, p=self.p + [dt])["xf"]
         except RuntimeError as exc:
-            raise SolverError(f"CVODES failed: {exc}") from None
+            raise SolverError(_cvodes_failure(exc)) from None
         return np.asarray(out).ravel()
 
     def samples(self, y, horizon):
@@ -179,7 +200,7 @@ class _Launch:
         try:
             out = self.grid(x0=y, p=self.p + [horizon])["xf"]
         except RuntimeError as exc:
-            raise SolverError(f"CVODES failed: {exc}") from None
+            raise SolverError(_cvodes_failure(exc)) from None
         return np.asarray(out)
 
     def out(self, y, name):
@@ -299,7 +320,32 @@ def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = N
         area_mm2 = launcher.valve_area_max_mm2
     validate_operating_point(launcher, pressure_bar, area_mm2)
     p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6, **parameters)
-    run = _Launch(launcher, p)
+    failures = []
+    for method in CVODES_METHODS:
+        try:
+            return _simulate(_Launch(launcher, p, method), float(pressure_bar), float(area_mm2))
+        except SolverError as exc:
+            failures.append(f"{method}: {exc}")
+    raise SolverError(f"CVODES could not integrate the launch at {pressure_bar:g} bar, {area_mm2:g} mm2 "
+                      f"({'; '.join(failures)}); a valve of {area_mm2:g} mm2 filling a chamber of "
+                      f"{launcher.chamber_volume_m3 * 1e3:g} L is what makes a launch stiff")
+
+
+def _cvodes_failure(exc):
+    """One line from a CasADi integrator error: CVODES's return code where it has one."""
+    code = re.search(r'CVode returned "(\w+)"', str(exc))
+    return code.group(1) if code else (str(exc).strip().splitlines() or ["failed"])[-1][:200]
+
+
+def _residuals(hist):
+    mass = hist["m1_kg"] + hist["m2_kg"]
+    energy = hist["energy_j"]
+    return (float(np.max(np.abs(mass - mass[0])) / mass[0]),
+            float(np.max(np.abs(energy - energy[0])) / abs(energy[0])))
+
+
+def _simulate(run, pressure_bar, area_mm2):
+    launcher = run.launcher
     t_end, y_end = run.find_exit()
     if t_end is None:
         t_end, y_end = y_end
@@ -320,11 +366,16 @@ def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = N
     hist = _histories(run, ts, ys)
     t_pk, y_pk, n_pk = run.refine_peak(ts, ys, hist["overload_g"])
     exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if status == "ok" else None
+    mass_residual, energy_residual = _residuals(hist)
+    if max(mass_residual, energy_residual) > MAX_RESIDUAL:
+        raise SolverError(f"the launch drifts: gas mass by {mass_residual:.2e}, energy by {energy_residual:.2e} "
+                          f"(relative; at most {MAX_RESIDUAL:g} is accepted)")
     return LaunchResult(
-        status=status, message=message, pressure_bar=float(pressure_bar), area_mm2=float(area_mm2),
+        status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
         exit_speed_mps=exit_speed, exit_time_s=float(t_end) if status == "ok" else None,
         peak_overload_g=n_pk, peak_time_s=float(t_pk),
-        peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, **hist)
+        peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, mass_residual=mass_residual,
+        energy_residual=energy_residual, integrator=run.method, **hist)
 
 
 def _histories(run, ts, ys):
