@@ -14,7 +14,8 @@ overload limit. :func:`refine` makes a table that passes ``tpk-opt check``:
    where that point exceeds the limit, or misses the best speed by more than
    :data:`REFINE_SPEED_TOL_MPS` (the target where the midpoint's own row meets
    it), the midpoint becomes a row and both halves are examined again, down to
-   :data:`MIN_INTERVAL_M`.
+   :data:`MIN_INTERVAL_M`, and at most :data:`INSERTED_PER_ROW` rows per requested row
+   (where the best setting jumps between branches, no number of rows resolves the jump).
 
 All midpoints of one level are solved and evaluated together (one batch per
 air temperature of a 2-D table; a 2-D table inserts a depth at every
@@ -35,6 +36,11 @@ from .tablefile import carrier_steps
 REFINE_SPEED_TOL_MPS = 0.05
 #: Bisection levels at most.
 MAX_LEVELS = 12
+#: Rows inserted at most: this many per requested row, and at least :data:`MIN_INSERTED`
+#: (where the best setting jumps between branches no number of rows resolves it; the gate
+#: then reports the interval).
+INSERTED_PER_ROW = 4
+MIN_INSERTED = 20
 #: Intervals narrower than this are not split further [m].
 MIN_INTERVAL_M = 0.1
 #: Bisection steps of the saturation pressure.
@@ -91,8 +97,8 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
         for a, b in pairs:
             m = 0.5 * (a + b)
             setting, row = candidates[m][j]
-            if row["status"] == Status.SOLVER_FAILED:
-                continue
+            if row["status"] in (Status.SOLVER_FAILED, Status.NO_EXIT):
+                continue  # nothing settles there, or nothing exits even fully open: nothing to judge
             steps = carrier_steps(m, a, columns[a][j][1]["motor_steps"], b, columns[b][j][1]["motor_steps"])
             jobs.append((a, b, m, setting, row, steps))
         shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs])
@@ -136,12 +142,13 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
     list of float
         The inserted depths [m], sorted.
     """
+    budget = max(MIN_INSERTED, INSERTED_PER_ROW * len(columns))
     inserted = saturation_depths(variants, columns)
     columns.update(solve_columns(variants, inserted, robust))
     depths = sorted(columns)
     pending = list(zip(depths, depths[1:]))
     for level in range(MAX_LEVELS):
-        pending = [(a, b) for a, b in pending if b - a > MIN_INTERVAL_M]
+        pending = [(a, b) for a, b in pending if b - a > MIN_INTERVAL_M][:max(budget - len(inserted), 0)]
         if not pending:
             break
         candidates = solve_columns(variants, [0.5 * (a + b) for a, b in pending], robust)

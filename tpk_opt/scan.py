@@ -26,8 +26,9 @@ from .status import SPEED_TOLERANCE_MPS, Status
 
 #: Openings scanned, geometrically spaced from the smallest opening to 1.
 SCAN_POINTS = 97
-#: Bisection steps on a safe/unsafe boundary (relative width 2**-40).
-BISECTIONS = 40
+#: Bisection steps on a safe/unsafe boundary or the target (width 2**-24 of the bracket: far below
+#: one motor step, about 2e-4 of the opening).
+BISECTIONS = 24
 
 
 def _shots(shooter, openings, par, tau=1.0):
@@ -39,10 +40,9 @@ def _safe(shot, n_max):
     return shot is not None and shot.peak_overload_g <= n_max
 
 
-def _boundary(shooter, par, safe_a, unsafe_a, n_max):
-    """The largest safe opening between a safe and an unsafe one, and its figures."""
-    lo, hi = safe_a, unsafe_a
-    best = _shots(shooter, [lo], par)[0]
+def _boundary(shooter, par, safe_a, safe_shot, unsafe_a, n_max):
+    """The largest safe opening between a safe and an unsafe one, and its results."""
+    lo, hi, best = safe_a, unsafe_a, safe_shot
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
         shot = _shots(shooter, [mid], par, best.exit_time_s / T_REF_S)[0]
@@ -53,9 +53,8 @@ def _boundary(shooter, par, safe_a, unsafe_a, n_max):
     return lo, best
 
 
-def _target_crossing(shooter, par, a_lo, a_hi, v_t):
+def _target_crossing(shooter, par, a_lo, f_lo, a_hi, v_t):
     """An opening between two safe ones whose speeds bracket the target (bisection)."""
-    f_lo = _shots(shooter, [a_lo], par)[0]
     best = (a_lo, f_lo)
     below = f_lo.exit_speed_mps < v_t
     for _ in range(BISECTIONS):
@@ -90,13 +89,14 @@ def best_safe_opening(shooter, par, min_opening):
     safe = [i for i, f in enumerate(shots) if _safe(f, n_max)]
     if not any(f is not None for f in shots):
         return None, None, None
-    if not safe:
-        return Status.CLOSURE_LIMITED, float(openings[0]), shots[0]
+    if not safe:  # even the most closed opening that exits is over the limit
+        first = next(i for i, f in enumerate(shots) if f is not None)
+        return Status.CLOSURE_LIMITED, float(openings[first]), shots[first]
     # a pair of neighbouring safe openings on both sides of the target: the target is reachable
     for i in safe:
         j = i + 1
         if j in safe and (shots[i].exit_speed_mps - v_t) * (shots[j].exit_speed_mps - v_t) <= 0:
-            a, shot = _target_crossing(shooter, par, openings[i], openings[j], v_t)
+            a, shot = _target_crossing(shooter, par, openings[i], shots[i], openings[j], v_t)
             if abs(shot.exit_speed_mps - v_t) <= SPEED_TOLERANCE_MPS:
                 return Status.OK, float(a), shot
     k = min(safe, key=lambda i: abs(shots[i].exit_speed_mps - v_t))
@@ -105,6 +105,6 @@ def best_safe_opening(shooter, par, min_opening):
     if k == len(openings) - 1:
         return Status.VALVE_LIMITED, 1.0, shots[k]
     if not _safe(shots[k + 1], n_max):
-        a, shot = _boundary(shooter, par, openings[k], openings[k + 1], n_max)
+        a, shot = _boundary(shooter, par, openings[k], shots[k], openings[k + 1], n_max)
         return Status.OVERLOAD_LIMITED, float(a), shot
     return Status.SPEED_LIMITED, float(openings[k]), shots[k]

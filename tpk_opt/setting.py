@@ -33,7 +33,8 @@ from .status import SPEED_TOLERANCE_MPS, Status
 #: Smallest opening any method may choose, as a fraction of A_max [-].
 MIN_OPENING = 1e-4
 IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "show_eval_warnings": False, "ipopt.sb": "yes",
+                 "ipopt.tol": 1e-12,
                  "ipopt.acceptable_tol": 1e-9, "ipopt.max_iter": 200, "ipopt.mu_strategy": "adaptive"}
 #: Extra options of the warm-started solver (primal and dual start from a neighbouring row).
 WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,

@@ -1,0 +1,94 @@
+"""Fuzzing: valid but unusual launchers through simulate, optimize and a 3-row table.
+
+Every case must end in a result with an honest status or a one-line tpk_opt error (never a
+traceback of another kind), with mass and energy conserved. Four seeded cases (each a few
+seconds: a table of such a launcher needs scans and refinement) run by default, 200 more in the
+slow job; every case that once failed is kept in ``fuzz_regressions.json`` and runs always.
+"""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tpk_opt import Launcher, TpkError, build_table, optimize, simulate
+from tpk_opt.status import Status
+
+REGRESSIONS = Path(__file__).parent / "fuzz_regressions.json"
+
+
+def random_launcher(seed):
+    """A valid launcher drawn log-uniformly over wide ranges (calibers, masses, volumes, gases...)."""
+    rng = np.random.default_rng(seed)
+
+    def log_uniform(lo, hi):
+        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+    gas = [(1.4, 287.0), (1.667, 2077.0), (1.3, 189.0), (1.4, 297.0)][int(rng.integers(4))]  # air, He, CO2, N2
+    return {
+        "launcher": {"caliber_m": log_uniform(0.03, 0.6), "vehicle_mass_kg": log_uniform(0.5, 2000.0),
+                     "cylinder_volume_m3": log_uniform(2e-4, 0.2), "cylinder_pressure_bar": log_uniform(15.0, 400.0),
+                     "chamber_volume_m3": log_uniform(1e-5, 0.05), "stroke_m": log_uniform(0.2, 8.0),
+                     "valve_area_max_mm2": log_uniform(1.0, 2e4), "air_temperature_k": rng.uniform(250.0, 330.0),
+                     "discharge_coefficient": rng.uniform(0.6, 1.0)},
+        "gas": {"gamma": gas[0], "gas_constant_j_kg_k": gas[1]},
+        "mission": {"target_speed_mps": log_uniform(2.0, 60.0), "max_overload_g": log_uniform(5.0, 500.0)},
+        "tolerances": {"cylinder_pressure_bar": 1.0, "air_temperature_k": 5.0, "vehicle_mass_kg": 0.0,
+                       "discharge_coefficient": 0.0},
+    }
+
+
+def _one_line(exc):
+    return isinstance(exc, TpkError) and "\n" not in str(exc) and str(exc)
+
+
+def run_case(config):
+    """simulate at two depths, optimize at one, a 3-row table; returns what happened (for messages)."""
+    la = Launcher.from_dict(config, source="fuzz case")
+    top = la.cylinder_pressure_bar
+    pressures = [p for p in (1.5, 0.3 * top, 0.7 * top) if 1.05 < p < top]
+    done = []
+    for p in pressures[:2]:
+        try:
+            r = simulate(la, p)
+        except TpkError as exc:
+            assert _one_line(exc), exc
+            done.append(f"simulate {p:.3g} bar: error {exc}")
+            continue
+        assert r.status in ("ok", "no-exit") and r.mass_residual < 1e-6 and r.energy_residual < 1e-6
+        assert r.peak_overload_g >= 0 and (r.exit_speed_mps is None or r.exit_speed_mps > 0)
+        done.append(f"simulate {p:.3g} bar: {r.status}")
+    try:
+        s = optimize(la, pressures[0], resimulate=False)
+        assert isinstance(s.status, Status)
+        done.append(f"optimize: {s.status}")
+    except TpkError as exc:
+        assert _one_line(exc), exc
+    try:
+        t = build_table(la, pressures_bar=pressures)
+        assert len(t.rows) >= len(pressures) and all(isinstance(r["status"], Status) for r in t.rows)
+        done.append("table: " + ", ".join(str(r["status"]) for r in t.rows))
+    except TpkError as exc:
+        assert _one_line(exc), exc
+    return done
+
+
+def _regressions():
+    return json.loads(REGRESSIONS.read_text()) if REGRESSIONS.exists() else []
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fuzzed_launchers(seed):
+    run_case(random_launcher(seed))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(4, 204))
+def test_fuzzed_launchers_many(seed):
+    run_case(random_launcher(seed))
+
+
+@pytest.mark.parametrize("case", _regressions(), ids=lambda c: c["why"][:40])
+def test_cases_that_once_failed(case):
+    run_case(case["config"])
