@@ -164,6 +164,20 @@ def launcher(args):
         raise
 
 
+def table_and_configuration(args):
+    """``(table, launcher, source)`` of a command that reads a table and pins a configuration:
+    ``--config`` (or the embedded defaults), or with ``--trust-table-config`` the table's own."""
+    from ..check_config import table_launcher
+    from ..tablefile import read_table
+
+    if args.trust_table_config and args.config:
+        raise UsageError(f"{args.prog}: argument --trust-table-config: not allowed with argument --config")
+    table = read_table(args.file)
+    if args.trust_table_config:
+        return table, table_launcher(table), "the table's own meta.config (--trust-table-config)"
+    return table, launcher(args), args.config or "the embedded defaults"
+
+
 def operating_pressure(args, la):
     """``(pressure_bar, depth_m)`` from ``--pressure`` or ``--depth``, both checked."""
     sea = la.sea

@@ -1,7 +1,17 @@
 """Commands that hand a table on: export (for the carrier's firmware) and report (for the design review)."""
 import sys
 
-from ._common import EXIT_OK, EXIT_VIOLATION, UsageError, emit, launcher, log, output_path, progress
+from ._common import (
+    EXIT_OK,
+    EXIT_VIOLATION,
+    UsageError,
+    emit,
+    launcher,
+    log,
+    output_path,
+    progress,
+    table_and_configuration,
+)
 
 
 def _write(args, path, text, what):
@@ -38,17 +48,10 @@ def cmd_export(args):
 
 def cmd_report(args):
     from ..check import check_table
-    from ..check_config import table_launcher
     from ..report import report_html
-    from ..tablefile import read_table
 
     out = output_path(args, "-o", args.output)
-    if args.trust_table_config and args.config:
-        raise UsageError(f"{args.prog}: argument --trust-table-config: not allowed with argument --config")
-    table = read_table(args.file)
-    la = table_launcher(table) if args.trust_table_config else launcher(args)
-    source = "the table's own meta.config (--trust-table-config)" if args.trust_table_config else (
-        args.config or "the embedded defaults")
+    table, la, source = table_and_configuration(args)
     check = check_table(table, la, progress=progress(args), robust=args.robust)
     text = report_html(table, la, check, source, str(args.file))
     _write(args, out, text, "the report")

@@ -16,6 +16,7 @@ from ._common import (
     plotting,
     progress,
     save_plots,
+    table_and_configuration,
 )
 
 #: Library parameter names -> the flags that set them.
@@ -92,18 +93,10 @@ def cmd_table(args):
 
 def cmd_check(args):
     from ..check import check_table
-    from ..check_config import table_launcher
-    from ..tablefile import read_table
-
     for flag, value in (("--max-overload", args.max_overload), ("--speed-tol", args.speed_tol)):
         if value is not None and value <= 0:
             raise UsageError(f"{args.prog}: argument {flag}: must be > 0, got {value!r}")
-    if args.trust_table_config and args.config:
-        raise UsageError(f"{args.prog}: argument --trust-table-config: not allowed with argument --config")
-    table = read_table(args.file)
-    la = table_launcher(table) if args.trust_table_config else launcher(args)
-    source = "the table's own meta.config (--trust-table-config)" if args.trust_table_config else (
-        args.config or "the embedded defaults")
+    table, la, source = table_and_configuration(args)
     try:
         report = check_table(table, la, args.max_overload, args.speed_tol, progress=progress(args),
                              robust=args.robust, every_step=args.every_step,
