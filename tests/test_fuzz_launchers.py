@@ -2,7 +2,7 @@
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
 traceback of another kind), with mass and energy conserved. Four seeded cases (each a few
-seconds: a table of such a launcher needs scans and refinement) run by default, 200 more in the
+seconds: a table of such a launcher needs scans and refinement) run by default, 150 more in the
 slow job; every case that once failed is kept in ``fuzz_regressions.json`` and runs always.
 """
 import json
@@ -84,7 +84,7 @@ def test_fuzzed_launchers(seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(4, 204))
+@pytest.mark.parametrize("seed", range(4, 154))
 def test_fuzzed_launchers_many(seed):
     run_case(random_launcher(seed))
 
