@@ -155,3 +155,22 @@ def test_meta_reproduces_the_table(launcher, table):
     assert Launcher.from_dict(table.meta["config"]) == launcher
     assert table.meta["limits"] == {"target_speed_mps": 18.9, "max_overload_g": 70.0, "speed_tolerance_mps": 0.01}
     assert table.meta["casadi_version"] and table.meta["tool_version"]
+
+
+def test_a_row_whose_open_valve_cannot_be_integrated_is_failed_not_an_abort(launcher, monkeypatch):
+    import sys
+
+    from tpk_opt import SolverError, build_table
+    methods_module = sys.modules["tpk_opt.methods"]
+
+    def failing(self, par, w0, bounds, duals=None):
+        return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
+
+    def stiff(*args, **kwargs):
+        raise SolverError("CVODES could not integrate the launch (simulated)")
+    monkeypatch.setattr(SettingProblem, "solve_nlp", failing)
+    monkeypatch.setattr(methods_module, "best_safe_opening", lambda *a, **k: (None, None, None))
+    monkeypatch.setattr(methods_module, "simulate", stiff)
+    table = build_table(launcher.replace(max_overload_g=45.0), pressures_bar=[2.0, 7.0], refine=False)
+    statuses = [r["status"] for r in table.rows]
+    assert statuses[0] == "ok" and statuses[1] == "solver-failed"  # 2 bar by Newton, 7 bar failed

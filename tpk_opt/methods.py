@@ -266,8 +266,11 @@ def _physics(row):
 
 
 def _unsettled(launcher, pressure, row, failure, fallback, method):
-    full_open = simulate(launcher, float(pressure), **_physics(row))
-    if not full_open.success:
+    try:
+        full_open = simulate(launcher, float(pressure), **_physics(row))
+    except SolverError as exc:  # not even the open valve can be integrated: a failed row, not an abort
+        full_open, failure = None, f"{failure or 'no method settled the row'}; the open valve: {exc}"
+    if full_open is not None and not full_open.success:
         s = _setting(launcher, pressure, row, 1.0, Status.NO_EXIT, f"even fully open {full_open.message}: no "
                      "setting exists", None, None, None, "none")
         s.launch = full_open
