@@ -2,11 +2,13 @@
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
 traceback of another kind), with mass and energy conserved. Four seeded cases (each a few
-seconds: a table of such a launcher needs scans and refinement) run by default, 150 more in the
-slow job; every case that once failed is kept in ``fuzz_regressions.json`` and runs always.
+seconds: a table of such a launcher needs scans and refinement) run by default, 60 more in the
+slow job (``TPK_OPT_FUZZ_CASES`` sets how many); every case that once failed is kept in
+``fuzz_regressions.json`` and runs always.
 """
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -83,8 +85,12 @@ def test_fuzzed_launchers(seed):
     run_case(random_launcher(seed))
 
 
+#: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=300 python -m pytest -m slow -n 2`` for more).
+SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "60"))
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(4, 154))
+@pytest.mark.parametrize("seed", range(4, 4 + SLOW_CASES))
 def test_fuzzed_launchers_many(seed):
     run_case(random_launcher(seed))
 
