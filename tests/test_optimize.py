@@ -105,10 +105,13 @@ def test_depth_grid_gives_hydrostatic_pressures(launcher):
         assert r["pressure_bar"] == pytest.approx(1.01325 + 1025 * 9.80665 * r["depth_m"] / 1e5, rel=1e-12)
 
 
+def _ipopt_gives_up(self, par, w0, bounds, duals=None):
+    """A stand-in for SettingProblem.solve_nlp: IPOPT stops at its iteration limit."""
+    return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
+
+
 def test_ipopt_failure_is_an_error_with_its_status_without_fallback(launcher, monkeypatch):
-    def failing(self, par, w0, bounds, duals=None):
-        return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
-    monkeypatch.setattr(SettingProblem, "solve_nlp", failing)
+    monkeypatch.setattr(SettingProblem, "solve_nlp", _ipopt_gives_up)
     with pytest.raises(SolverError, match="Maximum_Iterations_Exceeded"):
         optimize(launcher, 5.0, fallback=False)
 
@@ -116,9 +119,7 @@ def test_ipopt_failure_is_an_error_with_its_status_without_fallback(launcher, mo
 def test_ipopt_failure_falls_back_to_the_scan_and_says_so(launcher, monkeypatch):
     reference = optimize(launcher, 5.0)
 
-    def failing(self, par, w0, bounds, duals=None):
-        return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
-    monkeypatch.setattr(SettingProblem, "solve_nlp", failing)
+    monkeypatch.setattr(SettingProblem, "solve_nlp", _ipopt_gives_up)
     setting = optimize(launcher, 5.0)
     assert setting.method == "scan" and setting.success and setting.status == "ok"
     assert "Maximum_Iterations_Exceeded" in setting.message and "scan" in setting.message
@@ -133,12 +134,9 @@ def test_a_scan_that_fails_too_is_a_solver_failed_row_and_the_table_is_written(l
     from tpk_opt.cli import main
     methods_module = sys.modules["tpk_opt.methods"]
 
-    def failing(self, par, w0, bounds, duals=None):
-        return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
-
     def broken_scan(*args, **kwargs):
         raise RuntimeError("simulated failure")
-    monkeypatch.setattr(SettingProblem, "solve_nlp", failing)
+    monkeypatch.setattr(SettingProblem, "solve_nlp", _ipopt_gives_up)
     monkeypatch.setattr(methods_module, "best_safe_opening", broken_scan)
     cfg = tmp_path / "c.toml"
     cfg.write_text("[mission]\nmax_overload_g = 45\n")  # rows 2-4 bar are fine, deeper ones need IPOPT
@@ -163,12 +161,9 @@ def test_a_row_whose_open_valve_cannot_be_integrated_is_failed_not_an_abort(laun
     from tpk_opt import SolverError, build_table
     methods_module = sys.modules["tpk_opt.methods"]
 
-    def failing(self, par, w0, bounds, duals=None):
-        return np.array(w0), "Maximum_Iterations_Exceeded", 200, None
-
     def stiff(*args, **kwargs):
         raise SolverError("CVODES could not integrate the launch (simulated)")
-    monkeypatch.setattr(SettingProblem, "solve_nlp", failing)
+    monkeypatch.setattr(SettingProblem, "solve_nlp", _ipopt_gives_up)
     monkeypatch.setattr(methods_module, "best_safe_opening", lambda *a, **k: (None, None, None))
     monkeypatch.setattr(methods_module, "simulate", stiff)
     table = build_table(launcher.replace(max_overload_g=45.0), pressures_bar=[2.0, 7.0], refine=False)
