@@ -78,21 +78,42 @@ def _design_path_speeds(launcher, pressure_bar, area_mm2, grids):
     return ref, shots
 
 
-@pytest.mark.parametrize("pressure_bar, area_mm2", [(2.0, 12.7166), (6.0, 26.3934), (10.0, 43.1407),
-                                                    (11.0, 46.9351)])
+DEFAULT_ROWS = [(2.0, 12.7166), (6.0, 26.3934), (10.0, 43.1407), (11.0, 46.9351)]
+
+
+def _observed_orders(values):
+    """Observed orders of accuracy ``log2(|f_N - f_2N| / |f_2N - f_4N|)`` from successive doublings."""
+    return [math.log2(abs(a - b) / abs(b - c)) for a, b, c in zip(values, values[1:], values[2:])]
+
+
+@pytest.mark.parametrize("pressure_bar, area_mm2", DEFAULT_ROWS)
 def test_order_of_accuracy_of_the_design_path(launcher, pressure_bar, area_mm2):
     """RK4 is fourth order: the exit speed's differences between N = 32, 64, 128 intervals fall by
     2^4 (self-convergence, free of the reference's own error), and its error against the adaptive
-    reference falls by about 16 from 32 to 64 intervals. The peak overload, a cubic-Hermite maximum
-    between nodes, is O(h^4)-bounded but its ratios jump with where the peak falls between nodes; it
-    is asserted against its error budget instead."""
+    reference falls by about 16 from 32 to 64 intervals. At the chosen N = 32 both figures are far
+    inside what the gate allows (0.01 m/s, 0.05 g)."""
     ref, shots = _design_path_speeds(launcher, pressure_bar, area_mm2, (32, 64, 128))
     v = [s.exit_speed_mps for s in shots]
-    order_self = math.log2(abs(v[0] - v[1]) / abs(v[1] - v[2]))
     order_ref = math.log2(abs(v[0] - ref.exit_speed_mps) / abs(v[1] - ref.exit_speed_mps))
     # measured: self 3.79 ... 3.90, against the reference 3.78 ... 3.92
-    assert abs(order_self - 4.0) <= 0.3 and abs(order_ref - 4.0) <= 0.3
-    # the chosen N = 32: within 3e-5 m/s of the reference, and the peak within 4e-4 g
+    assert abs(_observed_orders(v)[0] - 4.0) <= 0.3 and abs(order_ref - 4.0) <= 0.3
+    # the chosen N = 32: within 3e-5 m/s and (peak on the RK4 solution itself) 4e-5 g of the reference
     assert abs(v[0] - ref.exit_speed_mps) < 3e-5
     peaks = np.array([abs(s.peak_overload_g - ref.peak_overload_g) for s in shots])
-    assert peaks[0] < 4e-4 and peaks[2] < peaks[0] / 16
+    assert peaks[0] < 4e-5 and peaks[1] < peaks[0] / 8
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pressure_bar, area_mm2", DEFAULT_ROWS)
+def test_order_of_accuracy_of_the_peak_overload(launcher, pressure_bar, area_mm2):
+    """The peak overload is found on the RK4 solution (Newton along a partial step), so it carries
+    RK4's order: from N = 128, 256, 512 (its differences, 1e-8 ... 1e-10 g, are far above round-off
+    and free of the reference's 1e-8 g) both figures show fourth order. Coarser grids are
+    pre-asymptotic for the peak (the h^5 term still competes, 6-11 bar); at 2 bar the h^4 term nearly
+    cancels and the peak converges faster than fourth order, which the test allows from above."""
+    _, shots = _design_path_speeds(launcher, pressure_bar, area_mm2, (128, 256, 512))
+    speed = _observed_orders([s.exit_speed_mps for s in shots])[0]
+    peak = _observed_orders([s.peak_overload_g for s in shots])[0]
+    # measured: speed 3.95 ... 3.98; peak 3.83 ... 3.91 (6-11 bar), 6.5 at 2 bar
+    assert abs(speed - 4.0) <= 0.3
+    assert peak >= 3.7 and (pressure_bar == 2.0 or peak <= 4.3)

@@ -1,4 +1,4 @@
-"""The RK4 design path: one shooting graph per geometry, mapped evaluations, batch Newton, Hermite peak.
+"""The RK4 design path: one shooting graph per geometry, mapped evaluations, batch Newton, exact peak.
 
 ``N_INTERVALS`` classical Runge-Kutta (RK4) steps of the time- and state-scaled
 model on the grid ``t_k = T (k/N)^GRID_EXPONENT`` (denser early, where the
@@ -11,11 +11,11 @@ uncertain quantities as the row's parameters (:class:`RowParameters`)::
 
 Figures between the grid points are recovered exactly enough for a table:
 the exit by Newton's method on ``x(T) = L`` (``dx/dT = v``), the peak overload
-as the maximum of the cubic Hermite interpolant of ``n`` and ``dn/dt`` (both
-exact functions of the state) around the largest node, whose error is
-``O(h^4)``. Measured against the adaptive simulation on tables of the default
-launcher: exit speed within 3e-5 m/s, peak overload within 4e-4 g (tests
-assert 1e-4 m/s and 1e-3 g).
+by Newton's method on ``dn/dt = 0`` along a partial RK4 step, started where the
+cubic Hermite interpolant of ``n`` and ``dn/dt`` peaks: both are figures of the
+RK4 solution itself, fourth order in the step. Measured against the adaptive
+simulation on the default table's rows: exit speed within 3e-5 m/s, peak
+overload within 3.5e-5 g.
 
 :class:`Shooter` evaluates the graph for many rows in one mapped call and
 solves ``x(T) = L`` (and ``v(T) = v_target``) by a vectorised Newton; its
@@ -52,6 +52,8 @@ TAU = time_grid()
 SCALE_REFERENCE = (220e5, 293.15, 1.0)
 NEWTON_TOL = 1e-11
 NEWTON_MAX_ITER = 25
+#: Newton steps that place the peak overload between grid points (from the Hermite estimate).
+PEAK_NEWTON_ITER = 3
 
 
 @dataclass(frozen=True)
@@ -95,28 +97,41 @@ def columns(rows):
     return np.column_stack([r.vector() for r in rows])
 
 
-@functools.lru_cache(maxsize=8)
-def shooting_graph(geometry, n_intervals=N_INTERVALS):
-    """``(w, par, states, n, ndot)`` SX graph of the RK4 shooting (built once per geometry and grid)."""
-    grid = time_grid(n_intervals)
-    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE))
-    y, q, f = model.scaled_dae()
-    ode = ca.Function("ode_scaled", [y, q], [f])
-    scale = ca.DM(model.scale)
+def rk4_step(ode, y, h, q):
+    """One classical Runge-Kutta step of ``dy/dtau = ode(y, q)`` of size ``h``."""
+    k1 = ode(y, q)
+    k2 = ode(y + h / 2 * k1, q)
+    k3 = ode(y + h / 2 * k2, q)
+    k4 = ode(y + h * k3, q)
+    return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _row_inputs(geometry):
+    """``(w, par, p, q)``: the graph's inputs and the model parameters and ``(p, T)`` built from them."""
     w = ca.SX.sym("w", 2)
     par = ca.SX.sym("par", len(ROW))
     p = ca.vertcat(par[ROW.pressure_out_pa], w[0] * geometry.valve_area_max_m2, par[ROW.discharge_coefficient],
                    par[ROW.vehicle_mass_kg], par[ROW.air_temperature_k], par[ROW.cylinder_pressure_pa])
-    q_val = ca.vertcat(p, w[1] * T_REF_S)
+    return w, par, p, ca.vertcat(p, w[1] * T_REF_S)
+
+
+def _scaled_model(geometry):
+    """``(model, ode, scale)``: the scaled model of a geometry, its right-hand side and state scale."""
+    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE))
+    y, q, f = model.scaled_dae()
+    return model, ca.Function("ode_scaled", [y, q], [f]), ca.DM(model.scale)
+
+
+@functools.lru_cache(maxsize=8)
+def shooting_graph(geometry, n_intervals=N_INTERVALS):
+    """``(w, par, states, n, ndot)`` SX graph of the RK4 shooting (built once per geometry and grid)."""
+    grid = time_grid(n_intervals)
+    model, ode, scale = _scaled_model(geometry)
+    w, par, p, q_val = _row_inputs(geometry)
     yk = model.initial(p) / scale
     nodes = [yk]
     for k in range(n_intervals):
-        h = float(grid[k + 1] - grid[k])
-        k1 = ode(yk, q_val)
-        k2 = ode(yk + h / 2 * k1, q_val)
-        k3 = ode(yk + h / 2 * k2, q_val)
-        k4 = ode(yk + h * k3, q_val)
-        yk = yk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        yk = rk4_step(ode, yk, float(grid[k + 1] - grid[k]), q_val)
         nodes.append(yk)
     states = ca.horzcat(*nodes) * ca.repmat(scale, 1, n_intervals + 1)
     out = model.outputs.map(n_intervals + 1)(states, ca.repmat(p, 1, n_intervals + 1))
@@ -140,28 +155,39 @@ def _quadratic_roots(a, b, c):
     return [q / a] + ([c / q] if q != 0.0 else [])
 
 
-def hermite_peak(times, n, ndot):
-    """``(t*, n*)``: maximum of the cubic Hermite interpolant near the largest node."""
+@functools.lru_cache(maxsize=8)
+def partial_step_function(geometry):
+    """``(y, h, w, par) -> (n, dn/dt, d(dn/dt)/dh)``: the overload after one RK4 step of size ``h``
+    (a fraction of the launch time) from the unscaled state ``y``: the design path's own solution
+    between its grid points, on which the peak overload is found."""
+    model, ode, scale = _scaled_model(geometry)
+    w, par, p, q_val = _row_inputs(geometry)
+    y = ca.SX.sym("y", len(STATE))
+    h = ca.SX.sym("h")
+    out = model.outputs(rk4_step(ode, y / scale, h, q_val) * scale, p)
+    n, ndot = out[model.output_index("overload_g")], out[model.output_index("overload_rate_g_s")]
+    return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
+
+
+def peak_interval(times, n, ndot):
+    """``(i, s)``: the grid interval holding the largest overload and the fraction ``s`` of it where
+    the cubic Hermite interpolant peaks; ``s`` is ``None`` when the peak is at a grid point (the
+    start, or the exit while the overload still rises)."""
     k = int(np.argmax(n))
-    best = (times[k], n[k])
-    for i in (k - 1, k):
-        if i < 0 or i + 1 >= len(n):
-            continue
-        h = times[i + 1] - times[i]
-        p0, p1, m0, m1 = n[i], n[i + 1], ndot[i] * h, ndot[i + 1] * h
-        # p(s) = a s^3 + b s^2 + c s + p0 on s in [0, 1]; p'(s) = 3a s^2 + 2b s + c
-        a, b, c = 2 * p0 + m0 - 2 * p1 + m1, -3 * p0 - 2 * m0 + 3 * p1 - m1, m0
-        for s in _quadratic_roots(3 * a, 2 * b, c):
-            if 0.0 < s < 1.0:
-                val = ((a * s + b) * s + c) * s + p0
-                if val > best[1]:
-                    best = (times[i] + s * h, val)
-    return best
+    i = k - 1 if ndot[k] < 0.0 else k
+    if i < 0 or i + 1 >= len(n) or not (ndot[i] > 0.0 > ndot[i + 1]):
+        return k, None
+    h = times[i + 1] - times[i]
+    p0, p1, m0, m1 = n[i], n[i + 1], ndot[i] * h, ndot[i + 1] * h
+    # p(s) = a s^3 + b s^2 + c s + p0 on s in [0, 1]; p'(s) = 3a s^2 + 2b s + c: its root in (0, 1)
+    roots = [s for s in _quadratic_roots(3 * (2 * p0 + m0 - 2 * p1 + m1), 2 * (-3 * p0 - 2 * m0 + 3 * p1 - m1), m0)
+             if 0.0 < s < 1.0]
+    return i, (roots[0] if roots else 0.5)
 
 
 @dataclass
 class ShotResult:
-    """A launch's results on the design path (exact exit, Hermite peak)."""
+    """A launch's results on the design path (exact exit, peak on the RK4 solution)."""
 
     exit_speed_mps: float
     exit_time_s: float
@@ -183,6 +209,8 @@ class Shooter:
         self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
         # the exit alone, with dx(T)/dT: cheaper than the full Jacobian
         self.exit = ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[STATE.x_m, -1], w, ca.DM([0.0, 1.0]))])
+        #: The overload along a partial step (the peak between grid points); small, never cached.
+        self.partial_step = partial_step_function(geometry)
         self._maps = {}
         compiled = cache.load(self.functions, geometry.to_dict()) if use_cache else None
         #: True when the functions run as compiled C from the on-disk cache.
@@ -270,17 +298,47 @@ class Shooter:
         openings = np.asarray(openings, float)
         _, taus, ok = self.solve(openings, taus, par, target_speed=False)
         states, _, n, ndot = self.trajectories(openings, taus, par)
+        peaks = self.peaks(states, n, ndot, openings, taus, par)
         out = []
         for i in range(len(openings)):
             if not ok[i] or np.any(states[STATE.v_mps, 1:, i] < 0):
                 out.append(None)
                 continue
-            times = self.tau * taus[i] * T_REF_S
-            t_pk, n_pk = hermite_peak(times, n[:, i], ndot[:, i])
+            t_pk, n_pk = peaks[i]
             force = n_pk * par[ROW.vehicle_mass_kg, i] * STANDARD_GRAVITY / self.geometry.piston_area_m2
             out.append(ShotResult(float(states[STATE.v_mps, -1, i]), float(taus[i] * T_REF_S), float(n_pk),
                                    float(t_pk), float((par[ROW.pressure_out_pa, i] + force) / PA_PER_BAR)))
         return out
+
+    def peaks(self, states, n, ndot, openings, taus, par):
+        """``(t*, n*)`` per row: the largest overload of the RK4 solution itself, found between grid
+        points by Newton's method on ``dn/dt = 0`` along a partial RK4 step (started at the cubic
+        Hermite estimate), so the peak carries RK4's fourth-order error and no interpolation error."""
+        count = len(openings)
+        peaks = [(self.tau[int(np.argmax(n[:, r]))] * taus[r] * T_REF_S, float(np.max(n[:, r]))) for r in range(count)]
+        found = [(r, *peak_interval(self.tau, n[:, r], ndot[:, r])) for r in range(count)]
+        found = [(r, i, s) for r, i, s in found if s is not None and np.all(np.isfinite(states[:, i, r]))]
+        if not found:
+            return peaks
+        rows, starts, fractions = (np.array(v) for v in zip(*found))
+        widths = self.tau[starts + 1] - self.tau[starts]
+        mapped = self._mapped("partial_step", len(rows))
+        y, w = states[:, starts, rows], np.vstack([openings[rows], taus[rows]])
+
+        def step(h):
+            return [np.asarray(v).ravel() for v in mapped(y, h, w, par[:, rows])]
+
+        h = fractions * widths
+        for _ in range(PEAK_NEWTON_ITER):
+            _, ndot_h, slope = step(h)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                move = np.where(slope < 0.0, ndot_h / slope, 0.0)
+            h = np.clip(h - np.nan_to_num(move), 0.0, widths)
+        n_h = step(h)[0]
+        for j, r in enumerate(rows):
+            if np.isfinite(n_h[j]) and n_h[j] >= peaks[r][1]:
+                peaks[r] = ((self.tau[starts[j]] + h[j]) * taus[r] * T_REF_S, float(n_h[j]))
+        return peaks
 
 
 @functools.lru_cache(maxsize=8)
