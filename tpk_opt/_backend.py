@@ -37,6 +37,14 @@ def sqrt(x):
     return ca.sqrt(x) if is_symbolic(x) else np.sqrt(x)
 
 
+def log(x):
+    return ca.log(x) if is_symbolic(x) else np.log(x)
+
+
+def fabs(x):
+    return ca.fabs(x) if is_symbolic(x) else np.abs(x)
+
+
 def fmax(a, b):
     return ca.fmax(a, b) if is_symbolic(a, b) else np.fmax(a, b)
 

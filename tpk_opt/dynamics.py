@@ -1,31 +1,44 @@
 """The zero-dimensional launch model and its CasADi functions (equations: ``docs/model.md``).
 
-States ``s = [m1, T1, m2, T2, x, v]`` (:data:`STATE`): gas mass [kg] and
+States ``s = [m1, T1, m2, T2, x, v, Q]`` (:data:`STATE`): gas mass [kg] and
 temperature [K] in the cylinder (1) and the expansion chamber (2), travel [m]
-and speed [m/s] of the vehicle. The operating and uncertain parameters form
-the vector ``p = [P_out, A, mu, m, T0, P10]`` (:data:`PARAM`), so one set of
-CasADi functions, built once per :class:`~tpk_opt.params.Geometry` (and state
+and speed [m/s] of the vehicle, and the energy the system has exchanged so far
+[J] (heat from the walls minus friction work; 0 in the seed's adiabatic,
+frictionless model). The operating and uncertain parameters form the vector
+``p = [P_out, A, mu, m, T0, P10, F_f]`` (:data:`PARAM`), so one set of CasADi
+functions, built once per :class:`~tpk_opt.params.Geometry` (and state
 scaling), serves every depth, valve setting and tolerance corner. The
-geometry and the gas are constants. Every function takes the geometry (a
+geometry, the gas (:mod:`tpk_opt.thermo`: ideal or real-gas air) and the wall
+heat transfer are constants. Every function takes the geometry (a
 :class:`~tpk_opt.params.Launcher` serves as well).
+
+The balances hold for any equation of state ``p(rho, T)``, ``u(rho, T)``:
+
+* cylinder: ``m1 du1/dt = -mdot p1/rho1 + Q1`` (outflow at its own enthalpy);
+* chamber: ``m2 du2/dt = mdot (h1 - u2) - p2 F_p v + Q2`` (inflow at the
+  cylinder's stagnation enthalpy ``h1``);
+* ``du = c_v dT + (du/drho)_T drho``, with ``drho1/dt = -mdot/V1`` and
+  ``drho2/dt = (mdot - rho2 F_p v)/V2``;
+* walls at the initial air temperature: ``Q_i = h_w A_i (T0 - T_i)``, the
+  chamber's wall ``A2 = A20 + pi d x``.
 """
 import functools
+import math
 
 import casadi as ca
 
 from . import _backend as bk
-from . import gas
 from .environment import STANDARD_GRAVITY
 from .errors import InputError
+from .thermo import gas_model
 
 #: Names of the state components, in order.
-STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps")
+STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps", "exchanged_j")
 #: Names of the parameter vector components, in order (SI units).
 PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_mass_kg",
-              "air_temperature_k", "cylinder_pressure_pa")
+              "air_temperature_k", "cylinder_pressure_pa", "friction_force_n")
 #: Named positions of the state and parameter vectors (``STATE.x_m``, ``PARAM.area_m2``).
 STATE, PARAM = bk.NamedIndex(STATES), bk.NamedIndex(PARAMETERS)
-
 
 
 def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):
@@ -48,6 +61,7 @@ def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):
         "vehicle_mass_kg": launcher.vehicle_mass_kg,
         "air_temperature_k": launcher.air_temperature_k,
         "cylinder_pressure_pa": launcher.cylinder_pressure_pa,
+        "friction_force_n": launcher.friction_force_n,
     }
     unknown = set(overrides) - set(values)
     if unknown:
@@ -59,10 +73,10 @@ def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):
 def initial_state(geometry, p):
     """State at ignition: charged cylinder, chamber at outboard pressure, at rest."""
     p_out, t0, p10 = p[PARAM.pressure_out_pa], p[PARAM.air_temperature_k], p[PARAM.cylinder_pressure_pa]
-    r = geometry.gas_constant_j_kg_k
-    m1 = gas.ideal_gas_mass(p10, t0, geometry.cylinder_volume_m3, r)
-    m2 = gas.ideal_gas_mass(p_out, t0, geometry.chamber_volume_m3, r)
-    return [m1, t0, m2, t0, 0.0 * t0, 0.0 * t0]
+    eos = gas_model(geometry)
+    m1 = eos.density(p10, t0) * geometry.cylinder_volume_m3
+    m2 = eos.density(p_out, t0) * geometry.chamber_volume_m3
+    return [m1, t0, m2, t0, 0.0 * t0, 0.0 * t0, 0.0 * t0]
 
 
 def chamber_volume(geometry, x):
@@ -70,61 +84,99 @@ def chamber_volume(geometry, x):
     return geometry.chamber_volume_m3 + geometry.piston_area_m2 * x
 
 
+def densities(geometry, s):
+    """Cylinder and chamber gas densities ``(rho1, rho2)`` [kg/m^3] of a state."""
+    return (s[STATE.m1_kg] / geometry.cylinder_volume_m3,
+            s[STATE.m2_kg] / chamber_volume(geometry, s[STATE.x_m]))
+
+
 def pressures(geometry, s):
     """Cylinder and chamber pressures ``(P1, P2)`` [Pa] of a state."""
-    m1, t1, m2, t2, x, _ = (s[i] for i in range(len(STATES)))
-    r = geometry.gas_constant_j_kg_k
-    return (gas.ideal_gas_pressure(m1, t1, geometry.cylinder_volume_m3, r),
-            gas.ideal_gas_pressure(m2, t2, chamber_volume(geometry, x), r))
+    eos = gas_model(geometry)
+    rho1, rho2 = densities(geometry, s)
+    return eos.pressure(rho1, s[STATE.t1_k]), eos.pressure(rho2, s[STATE.t2_k])
 
 
 def mass_flow(geometry, s, p):
-    """Valve mass flow cylinder -> chamber [kg/s]."""
-    p1, p2 = pressures(geometry, s)
-    return gas.orifice_mass_flow(p1, s[STATE.t1_k], p2, p[PARAM.area_m2], p[PARAM.discharge_coefficient],
-                                 geometry.gamma, geometry.gas_constant_j_kg_k)
+    """Valve mass flow cylinder -> chamber [kg/s]: ``mu A`` times the gas's mass flux."""
+    rho1, _ = densities(geometry, s)
+    _, p2 = pressures(geometry, s)
+    return (p[PARAM.discharge_coefficient] * p[PARAM.area_m2]
+            * gas_model(geometry).mass_flux(rho1, s[STATE.t1_k], p2))
 
 
 def acceleration(geometry, s, p):
-    """Vehicle acceleration [m/s^2]: ``(P2 - P_out) F_p / m``.
+    """Vehicle acceleration [m/s^2]: ``((P2 - P_out) F_p - F_f) / m`` while it moves forward.
 
-    While the vehicle rests on its stops (``x <= 0``, ``v <= 0``) it cannot be
-    pushed backwards, so the acceleration is not negative.
+    Coulomb friction ``F_f`` opposes the motion: at rest the vehicle stays put until the net
+    pressure force exceeds it, and on its stops (``x <= 0``, ``v <= 0``) it cannot be pushed
+    backwards, so there the acceleration is not negative.
     """
     _, p2 = pressures(geometry, s)
-    acc = (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2 / p[PARAM.vehicle_mass_kg]
-    on_stops = bk.logical_and(s[STATE.x_m] <= 0.0, s[STATE.v_mps] <= 0.0)
-    return bk.where(on_stops, bk.fmax(acc, 0.0), acc)
+    m, friction = p[PARAM.vehicle_mass_kg], p[PARAM.friction_force_n]
+    drive = (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2
+    forward, backward = (drive - friction) / m, (drive + friction) / m
+    v = s[STATE.v_mps]
+    at_rest = bk.where(drive > friction, forward, bk.where(drive < -friction, backward, 0.0 * drive))
+    acc = bk.where(v > 0.0, forward, bk.where(v < 0.0, backward, at_rest))
+    on_stops = bk.logical_and(s[STATE.x_m] <= 0.0, v <= 0.0)
+    return bk.where(on_stops, bk.fmax(forward, 0.0), acc)
+
+
+def wall_heat(geometry, s, p):
+    """Heat flows from the walls into the cylinder and chamber gas ``(Q1, Q2)`` [W]."""
+    h_w, t_wall = geometry.wall_heat_transfer_w_m2_k, p[PARAM.air_temperature_k]
+    area2 = geometry.chamber_wall_area_m2 + math.pi * geometry.caliber_m * s[STATE.x_m]
+    return (h_w * geometry.cylinder_wall_area_m2 * (t_wall - s[STATE.t1_k]),
+            h_w * area2 * (t_wall - s[STATE.t2_k]))
 
 
 def rhs(geometry, s, p):
-    """Time derivative of the state ``ds/dt`` (list of 6 expressions)."""
-    m1, t1, m2, t2, _, v = (s[i] for i in range(len(STATES)))
-    g, cv, cp = geometry.gamma, geometry.cv, geometry.cp
-    _, p2 = pressures(geometry, s)
+    """Time derivative of the state ``ds/dt`` (list of 7 expressions)."""
+    eos = gas_model(geometry)
+    m1, t1, m2, t2, v = s[STATE.m1_kg], s[STATE.t1_k], s[STATE.m2_kg], s[STATE.t2_k], s[STATE.v_mps]
+    rho1, rho2 = densities(geometry, s)
+    p1, _, h1, cv1, du_drho1 = eos.properties(rho1, t1)
+    p2, u2, _, cv2, du_drho2 = eos.properties(rho2, t2)
     mdot = mass_flow(geometry, s, p)
-    dt1 = -(g - 1.0) * t1 * mdot / m1
-    dt2 = (mdot * (cp * t1 - cv * t2) - p2 * geometry.piston_area_m2 * v) / (cv * m2)
-    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p)]
+    q1, q2 = wall_heat(geometry, s, p)
+    area = geometry.piston_area_m2
+    drho1 = -mdot / geometry.cylinder_volume_m3
+    drho2 = (mdot - rho2 * area * v) / chamber_volume(geometry, s[STATE.x_m])
+    dt1 = ((-mdot * p1 / rho1 + q1) / m1 - du_drho1 * drho1) / cv1
+    dt2 = ((mdot * (h1 - u2) - p2 * area * v + q2) / m2 - du_drho2 * drho2) / cv2
+    exchanged = q1 + q2 - p[PARAM.friction_force_n] * bk.fabs(v)
+    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p), exchanged]
 
 
 def energy(geometry, s, p):
-    """Conserved energy ``c_v (m1 T1 + m2 T2) + m v^2/2 + P_out F_p x`` [J]."""
-    m1, t1, m2, t2, x, v = (s[i] for i in range(len(STATES)))
-    return (geometry.cv * (m1 * t1 + m2 * t2) + 0.5 * p[PARAM.vehicle_mass_kg] * v * v
-            + p[PARAM.pressure_out_pa] * geometry.piston_area_m2 * x)
+    """Conserved energy ``m1 u1 + m2 u2 + m v^2/2 + P_out F_p x - Q`` [J] (``Q``: heat from the
+    walls minus friction work so far)."""
+    eos = gas_model(geometry)
+    rho1, rho2 = densities(geometry, s)
+    u1 = eos.properties(rho1, s[STATE.t1_k])[1]
+    u2 = eos.properties(rho2, s[STATE.t2_k])[1]
+    v = s[STATE.v_mps]
+    return (s[STATE.m1_kg] * u1 + s[STATE.m2_kg] * u2 + 0.5 * p[PARAM.vehicle_mass_kg] * v * v
+            + p[PARAM.pressure_out_pa] * geometry.piston_area_m2 * s[STATE.x_m] - s[STATE.exchanged_j])
+
+
+def cylinder_entropy(geometry, s):
+    """Specific entropy of the cylinder gas [J/(kg K)] (constant in an adiabatic launch)."""
+    rho1, _ = densities(geometry, s)
+    return gas_model(geometry).entropy(rho1, s[STATE.t1_k])
 
 
 def state_scale(geometry, cylinder_pressure_pa, air_temperature_k, stroke_m):
     """Scales that make the states of order one inside the integrators (tuple, SI).
 
     The cylinder's charge mass, the chamber's share of it, the temperature, the
-    stroke and 10 m/s.
+    stroke, 10 m/s and the charge's ``P10 V1`` [J].
     """
-    m_ref = gas.ideal_gas_mass(cylinder_pressure_pa, air_temperature_k, geometry.cylinder_volume_m3,
-                               geometry.gas_constant_j_kg_k)
+    m_ref = gas_model(geometry).density(cylinder_pressure_pa, air_temperature_k) * geometry.cylinder_volume_m3
     m2_ref = m_ref * geometry.chamber_volume_m3 / geometry.cylinder_volume_m3
-    return (m_ref, air_temperature_k, m2_ref, air_temperature_k, stroke_m, 10.0)
+    return (m_ref, air_temperature_k, m2_ref, air_temperature_k, stroke_m, 10.0,
+            cylinder_pressure_pa * geometry.cylinder_volume_m3)
 
 
 class LaunchModel:

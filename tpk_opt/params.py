@@ -22,15 +22,16 @@ SECTIONS = {
     "launcher": (
         "caliber_m", "vehicle_mass_kg", "cylinder_volume_m3", "cylinder_pressure_bar",
         "chamber_volume_m3", "stroke_m", "valve_area_max_mm2", "air_temperature_k",
-        "discharge_coefficient",
+        "discharge_coefficient", "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2",
+        "chamber_wall_area_m2",
     ),
-    "gas": ("gamma", "gas_constant_j_kg_k"),
+    "gas": ("equation_of_state", "gamma", "gas_constant_j_kg_k"),
     "mission": ("target_speed_mps", "max_overload_g"),
     "sea": ("water_density_kg_m3", "surface_pressure_bar"),
     "valve": ("characteristic", "closing_angle_deg"),
     "motor": ("step_angle_deg", "microsteps", "gear_ratio"),
     "tolerances": ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
-                   "motor_steps"),
+                   "friction_force_n", "motor_steps"),
 }
 #: Sections whose keys repeat other sections' names: field = prefix + key.
 _PREFIX = {"tolerances": "tolerance_"}
@@ -42,7 +43,10 @@ _POSITIVE = {
     "water_density_kg_m3", "surface_pressure_bar", "closing_angle_deg", "step_angle_deg",
     "microsteps", "gear_ratio",
 }
-_STRINGS = {"characteristic"}
+_STRINGS = {"characteristic", "equation_of_state"}
+#: The equations of state of ``[gas] equation_of_state``: the seed's ideal gas (``gamma`` and
+#: ``gas_constant_j_kg_k``) or real-gas air (Lemmon et al. 2000, :mod:`tpk_opt.real_air`).
+EQUATIONS_OF_STATE = ("ideal", "real-air")
 #: Plausible ranges ``(low, high)`` of the physical keys, wide enough for any launcher of
 #: the field; a value outside is a typo or a unit error, refused with the key named.
 _RANGES = {
@@ -52,8 +56,11 @@ _RANGES = {
     "gamma": (0.0, 2.0), "target_speed_mps": (0.0, 1000.0), "max_overload_g": (0.0, 1e4),
     "water_density_kg_m3": (500.0, 2000.0), "surface_pressure_bar": (0.0, 10.0), "step_angle_deg": (0.0, 90.0),
     "microsteps": (0.0, 1024.0), "gear_ratio": (0.0, 1e4), "tolerance_motor_steps": (-1.0, 1000.0),
+    "friction_force_n": (-1.0, 1e8), "wall_heat_transfer_w_m2_k": (-1.0, 1e5), "cylinder_wall_area_m2": (-1.0, 1e4),
+    "chamber_wall_area_m2": (-1.0, 1e4),
 }
-_NON_NEGATIVE = {_PREFIX["tolerances"] + k for k in SECTIONS["tolerances"]}
+_NON_NEGATIVE = {_PREFIX["tolerances"] + k for k in SECTIONS["tolerances"]} | {
+    "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2"}
 _WHOLE = {"microsteps", "tolerance_motor_steps"}
 
 
@@ -66,13 +73,15 @@ USER_PARAMETERS = {
     "vehicle_mass_kg": ("vehicle_mass_kg", 1.0),
     "air_temperature_k": ("air_temperature_k", 1.0),
     "cylinder_pressure_bar": ("cylinder_pressure_pa", PA_PER_BAR),
+    "friction_force_n": ("friction_force_n", 1.0),
     "stroke_m": (None, 1.0),
 }
 
 
 #: Launcher fields that fix the model's equations: the key of its CasADi functions and compiled cache.
 GEOMETRY_FIELDS = ("caliber_m", "cylinder_volume_m3", "chamber_volume_m3", "valve_area_max_mm2", "gamma",
-                   "gas_constant_j_kg_k")
+                   "gas_constant_j_kg_k", "equation_of_state", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2",
+                   "chamber_wall_area_m2")
 
 
 @dataclass(frozen=True)
@@ -83,6 +92,8 @@ class Geometry:
     ----------
     caliber_m, cylinder_volume_m3, chamber_volume_m3, valve_area_max_mm2, gamma, gas_constant_j_kg_k
         As in :class:`Launcher` ([m], [m^3], [m^3], [mm^2], [-], [J/(kg K)]).
+    equation_of_state, wall_heat_transfer_w_m2_k, cylinder_wall_area_m2, chamber_wall_area_m2
+        As in :class:`Launcher` ([-], [W/(m^2 K)], [m^2], [m^2]).
     """
 
     caliber_m: float
@@ -91,6 +102,15 @@ class Geometry:
     valve_area_max_mm2: float
     gamma: float
     gas_constant_j_kg_k: float
+    equation_of_state: str = "ideal"
+    wall_heat_transfer_w_m2_k: float = 0.0
+    cylinder_wall_area_m2: float = 0.0
+    chamber_wall_area_m2: float = 0.0
+
+    @property
+    def real_gas(self):
+        """True for real-gas air (``equation_of_state = "real-air"``)."""
+        return self.equation_of_state == "real-air"
 
     @property
     def piston_area_m2(self):
@@ -141,10 +161,24 @@ class Launcher:
         Initial air temperature T0 in cylinder and chamber [K].
     discharge_coefficient : float
         Valve flow coefficient mu [-], in (0, 1].
+    friction_force_n : float
+        Coulomb friction of piston and obturator F_f [N], >= 0: it opposes the motion, and the
+        vehicle leaves its stops only once the net pressure force exceeds it.
+    wall_heat_transfer_w_m2_k : float
+        Heat transfer coefficient between the air and the walls h [W/(m^2 K)], >= 0 (0: adiabatic,
+        the seed's model); the walls stay at the initial air temperature T0.
+    cylinder_wall_area_m2 : float
+        Wetted wall area of the cylinder [m^2].
+    chamber_wall_area_m2 : float
+        Wetted wall area of the chamber at rest [m^2]; it grows by ``pi d`` per metre of travel.
+    equation_of_state : str
+        ``"ideal"`` (the seed's ideal gas of ``gamma`` and ``gas_constant_j_kg_k``) or
+        ``"real-air"`` (Lemmon et al. 2000 air; then ``gamma`` and ``gas_constant_j_kg_k`` are not
+        used, and a configuration that sets them is refused).
     gamma : float
-        Ratio of specific heats of the gas [-], > 1.
+        Ratio of specific heats of the gas [-], > 1 (ideal gas only).
     gas_constant_j_kg_k : float
-        Specific gas constant R [J/(kg K)].
+        Specific gas constant R [J/(kg K)] (ideal gas only).
     target_speed_mps : float
         Required exit speed [m/s].
     max_overload_g : float
@@ -166,8 +200,8 @@ class Launcher:
     gear_ratio : float
         Motor turns per ball turn [-].
     tolerance_air_temperature_k, tolerance_cylinder_pressure_bar, tolerance_vehicle_mass_kg,
-    tolerance_discharge_coefficient, tolerance_motor_steps : float
-        Symmetric deltas of the ``[tolerances]`` section (K, bar, kg, -, steps)
+    tolerance_discharge_coefficient, tolerance_friction_force_n, tolerance_motor_steps : float
+        Symmetric deltas of the ``[tolerances]`` section (K, bar, kg, -, N, steps)
         spanning the box of launchers a robust setting must keep safe.
     """
 
@@ -180,6 +214,11 @@ class Launcher:
     valve_area_max_mm2: float
     air_temperature_k: float
     discharge_coefficient: float
+    friction_force_n: float
+    wall_heat_transfer_w_m2_k: float
+    cylinder_wall_area_m2: float
+    chamber_wall_area_m2: float
+    equation_of_state: str
     gamma: float
     gas_constant_j_kg_k: float
     target_speed_mps: float
@@ -195,6 +234,7 @@ class Launcher:
     tolerance_cylinder_pressure_bar: float
     tolerance_vehicle_mass_kg: float
     tolerance_discharge_coefficient: float
+    tolerance_friction_force_n: float
     tolerance_motor_steps: int
 
     def __post_init__(self):
@@ -231,6 +271,9 @@ class Launcher:
                 f"launcher.cylinder_pressure_bar = {self.cylinder_pressure_bar!r}: must be above "
                 f"sea.surface_pressure_bar = {self.surface_pressure_bar!r}")
         self._validate_tolerances()
+        if self.equation_of_state not in EQUATIONS_OF_STATE:
+            raise ConfigError(f"gas.equation_of_state = {self.equation_of_state!r}: must be one of "
+                              + ", ".join(repr(e) for e in EQUATIONS_OF_STATE))
         if self.closing_angle_deg >= 90.0:
             raise ConfigError(f"valve.closing_angle_deg = {self.closing_angle_deg!r}: must be < 90")
         if self.characteristic != "geometric":
@@ -240,10 +283,13 @@ class Launcher:
         checks = (("air_temperature_k", self.air_temperature_k, 0.0, None),
                   ("cylinder_pressure_bar", self.cylinder_pressure_bar, self.surface_pressure_bar, None),
                   ("vehicle_mass_kg", self.vehicle_mass_kg, 0.0, None),
-                  ("discharge_coefficient", self.discharge_coefficient, 0.0, 1.0))
+                  ("discharge_coefficient", self.discharge_coefficient, 0.0, 1.0),
+                  ("friction_force_n", self.friction_force_n, 0.0, None))
         for key, nominal, low, high in checks:
             delta = getattr(self, "tolerance_" + key)
-            if nominal - delta <= low or (high is not None and nominal + delta > high):
+            # friction may be 0 at the box's edge; the others must stay strictly inside
+            below = nominal - delta < low if key == "friction_force_n" else nominal - delta <= low
+            if below or (high is not None and nominal + delta > high):
                 bounds = f"({low}, {high}]" if high is not None else f"> {low}"
                 raise ConfigError(f"tolerances.{key} = {delta!r}: the box {nominal - delta:g} ... "
                                   f"{nominal + delta:g} leaves the valid range {bounds}")
@@ -278,8 +324,18 @@ class Launcher:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "configuration") -> "Launcher":
-        """Build from a nested ``{section: {key: value}}`` mapping over the defaults."""
-        return dataclasses.replace(cls.default(), **_flatten(data, source))
+        """Build from a nested ``{section: {key: value}}`` mapping over the defaults.
+
+        With ``[gas] equation_of_state = "real-air"`` the ideal gas's ``gamma`` and
+        ``gas_constant_j_kg_k`` are not used: a mapping that sets them is refused.
+        """
+        flat = _flatten(data, source)
+        if flat.get("equation_of_state") == "real-air":
+            unused = [k for k in ("gamma", "gas_constant_j_kg_k") if k in flat]
+            if unused:
+                raise ConfigError(f"{source}: gas.{unused[0]} is not used with gas.equation_of_state = "
+                                  "\"real-air\" (real-gas air has its own equation); remove it")
+        return dataclasses.replace(cls.default(), **flat)
 
     def to_dict(self) -> dict:
         """The configuration as ``{section: {key: value}}`` (the TOML layout)."""

@@ -68,6 +68,7 @@ class RowParameters:
     air_temperature_k: float
     cylinder_pressure_pa: float
     stroke_m: float
+    friction_force_n: float = 0.0
 
     @classmethod
     def of(cls, launcher, pressure_bar, target_speed_mps=None, max_overload_g=None, stroke_m=None, **physics):
@@ -81,7 +82,8 @@ class RowParameters:
                    float(launcher.target_speed_mps if target_speed_mps is None else target_speed_mps),
                    float(launcher.max_overload_g if max_overload_g is None else max_overload_g),
                    p[PARAM.discharge_coefficient], p[PARAM.vehicle_mass_kg], p[PARAM.air_temperature_k],
-                   p[PARAM.cylinder_pressure_pa], float(launcher.stroke_m if stroke_m is None else stroke_m))
+                   p[PARAM.cylinder_pressure_pa], float(launcher.stroke_m if stroke_m is None else stroke_m),
+                   p[PARAM.friction_force_n])
 
     def vector(self):
         """The values in the graph's order (list)."""
@@ -106,12 +108,21 @@ def rk4_step(ode, y, h, q):
     return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def symbol_type(geometry):
+    """``casadi.SX`` for the ideal gas (one flat graph); ``casadi.MX`` for real-gas air, whose
+    right-hand side (an equation of state and an isentropic nozzle, thousands of operations) is
+    called as one function per RK4 stage instead of being copied into the graph 128 times."""
+    return ca.MX if getattr(geometry, "real_gas", False) else ca.SX
+
+
 def _row_inputs(geometry):
     """``(w, par, p, q)``: the graph's inputs and the model parameters and ``(p, T)`` built from them."""
-    w = ca.SX.sym("w", 2)
-    par = ca.SX.sym("par", len(ROW))
+    sym = symbol_type(geometry)
+    w = sym.sym("w", 2)
+    par = sym.sym("par", len(ROW))
     p = ca.vertcat(par[ROW.pressure_out_pa], w[0] * geometry.valve_area_max_m2, par[ROW.discharge_coefficient],
-                   par[ROW.vehicle_mass_kg], par[ROW.air_temperature_k], par[ROW.cylinder_pressure_pa])
+                   par[ROW.vehicle_mass_kg], par[ROW.air_temperature_k], par[ROW.cylinder_pressure_pa],
+                   par[ROW.friction_force_n])
     return w, par, p, ca.vertcat(p, w[1] * T_REF_S)
 
 
@@ -162,8 +173,8 @@ def partial_step_function(geometry):
     between its grid points, on which the peak overload is found."""
     model, ode, scale = _scaled_model(geometry)
     w, par, p, q_val = _row_inputs(geometry)
-    y = ca.SX.sym("y", len(STATE))
-    h = ca.SX.sym("h")
+    y = symbol_type(geometry).sym("y", len(STATE))
+    h = symbol_type(geometry).sym("h")
     out = model.outputs(rk4_step(ode, y / scale, h, q_val) * scale, p)
     n, ndot = out[model.output_index("overload_g")], out[model.output_index("overload_rate_g_s")]
     return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])

@@ -26,7 +26,7 @@ from .status import SPEED_TOLERANCE_MPS, Status, parse_status
 from .textfile import read_text
 
 #: Version of the metadata layout; the gate refuses other versions.
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 #: Columns of a table, in order (units in the names).
 COLUMNS = ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps", "exit_speed_mps",
            "peak_overload_g", "peak_pressure_bar", "exit_time_s", "status", "optimal_area_mm2")

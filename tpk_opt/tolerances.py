@@ -1,8 +1,9 @@
 """The tolerance box of a launcher: which parameters are uncertain, by how much, and its corners.
 
 ``[tolerances]`` holds symmetric deltas of the cylinder air temperature, the
-cylinder charge, the vehicle mass and the discharge coefficient (16 corners),
-and of the motor steps. Pure functions of a :class:`~tpk_opt.params.Launcher`.
+cylinder charge, the vehicle mass, the discharge coefficient and the friction
+force (a corner per sign of each non-zero delta: 16 for the defaults, whose
+friction is known exactly), and of the motor steps. Pure functions of a :class:`~tpk_opt.params.Launcher`.
 """
 import itertools
 
@@ -10,11 +11,13 @@ from .params import USER_PARAMETERS
 
 #: Toleranced parameters: (config field, SI name in the model's parameter vector, factor to SI).
 TOLERANCED = tuple((name, *USER_PARAMETERS[name]) for name in
-                   ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient"))
+                   ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
+                    "friction_force_n"))
 
 
 def corners(launcher, air_temperature_k=None):
-    """The 16 corners of the tolerance box as physics overrides (SI names).
+    """The corners of the tolerance box as physics overrides (SI names); a parameter whose delta is
+    0 takes its nominal value in every corner (no repeated corners).
 
     Parameters
     ----------
@@ -34,7 +37,8 @@ def corners(launcher, air_temperature_k=None):
         for sign, (field, si, factor) in zip(signs, TOLERANCED):
             centre = nominal.get(field, getattr(launcher, field))
             corner[si] = (centre + sign * getattr(launcher, "tolerance_" + field)) * factor
-        out.append(corner)
+        if corner not in out:
+            out.append(corner)
     return out
 
 

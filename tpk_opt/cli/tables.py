@@ -132,7 +132,8 @@ def cmd_cache(args):
                  f"compiler:  {info['compiler'] or 'not found'}",
                  f"entries:   {len(info['entries'])}"]
         for e in info["entries"]:
-            geo = ", ".join(f"{k} = {v:g}" for k, v in (e["geometry"] or {}).items())
+            geo = ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}"
+                            for k, v in (e["geometry"] or {}).items())
             size = "?" if e["size_bytes"] is None else f"{e['size_bytes'] / 1e6:.1f} MB"
             lines.append(f"  {e['key']}  {size}  {'valid' if e['valid'] else 'CORRUPT'}  {geo}")
         emit(args, info, "\n".join(lines))
