@@ -31,12 +31,18 @@ class Plain:
     gamma: float = 1.4
     r: float = 287.0
     p_out: float = 11e5
+    friction: float = 0.0
+    h_wall: float = 0.0
+    a1_wall: float = 0.0
+    a2_wall: float = 0.0
 
     @classmethod
     def from_launcher(cls, la, pressure_bar, area_mm2):
         return cls(la.caliber_m, la.vehicle_mass_kg, la.cylinder_volume_m3, la.cylinder_pressure_bar * 1e5,
                    la.chamber_volume_m3, la.stroke_m, area_mm2 * 1e-6, la.air_temperature_k,
-                   la.discharge_coefficient, la.gamma, la.gas_constant_j_kg_k, pressure_bar * 1e5)
+                   la.discharge_coefficient, la.gamma, la.gas_constant_j_kg_k, pressure_bar * 1e5,
+                   la.friction_force_n, la.wall_heat_transfer_w_m2_k, la.cylinder_wall_area_m2,
+                   la.chamber_wall_area_m2)
 
 
 def _parts(q, y):
@@ -54,11 +60,16 @@ def _parts(q, y):
     else:
         psi = math.sqrt(max(2 * g / (g - 1) * (beta ** (2 / g) - beta ** ((g + 1) / g)), 0.0))
     mdot = q.mu * q.area * p1 * psi / math.sqrt(r * t1)
-    acc = (p2 - q.p_out) * fp / q.m
-    if x <= 0 and v <= 0:
+    # Coulomb friction: the vehicle moves only once the pressure force exceeds it (it never moves
+    # back in these launches: it stops, and the stop event ends the run)
+    acc = ((p2 - q.p_out) * fp - q.friction) / q.m
+    if v <= 0:
         acc = max(acc, 0.0)
-    dt1 = -(g - 1) * t1 * mdot / m1
-    dt2 = (mdot * (g * cv * t1 - cv * t2) - p2 * fp * v) / (cv * m2)
+    # walls at the initial temperature: heat into each volume h A (T0 - T)
+    q1 = q.h_wall * q.a1_wall * (q.t0 - t1)
+    q2 = q.h_wall * (q.a2_wall + math.pi * q.d * x) * (q.t0 - t2)
+    dt1 = -(g - 1) * t1 * mdot / m1 + q1 / (cv * m1)
+    dt2 = (mdot * (g * cv * t1 - cv * t2) - p2 * fp * v + q2) / (cv * m2)
     return np.array([-mdot, dt1, mdot, dt2, v, acc]), p1, p2, v2, fp
 
 

@@ -22,6 +22,10 @@ CASES = {
     "helium": (dict(gamma=5.0 / 3.0, gas_constant_j_kg_k=2077.0, air_temperature_k=280.0), 4.0, 20.0),
     "subcritical": (dict(cylinder_pressure_bar=30.0, cylinder_volume_m3=0.03, chamber_volume_m3=0.001,
                          valve_area_max_mm2=3000.0, discharge_coefficient=0.8), 2.0, 3000.0),
+    # the model variants of the ideal gas: Coulomb friction, wall heat transfer, both
+    "friction": (dict(friction_force_n=2000.0), 6.0, 26.3934),
+    "wall-heat": (dict(wall_heat_transfer_w_m2_k=500.0), 6.0, 26.3934),
+    "friction-and-strong-wall-heat": (dict(friction_force_n=1000.0, wall_heat_transfer_w_m2_k=2000.0), 6.0, 26.3934),
 }
 
 

@@ -51,17 +51,28 @@ _IDEAL_OFFSET = (10.3753039487406, 3.31112445645577)
 
 
 def reduced_helmholtz(delta, tau):
-    """``(alpha0, alphar)``: the ideal and residual reduced Helmholtz energies (expressions)."""
-    alpha0 = (ca.log(delta) + _IDEAL_OFFSET[0] + _IDEAL_OFFSET[1] * tau + _IDEAL_LOG_TAU * ca.log(tau)
-              + sum(n * tau ** t for n, t in zip(_IDEAL_POWER_N, _IDEAL_POWER_T))
+    """``(alpha0, alphar)``: the ideal and residual reduced Helmholtz energies (expressions).
+
+    Written for cheap derivatives: ``tau^t = exp(t ln tau)`` and ``exp(-delta^l)`` are computed once
+    each, so algorithmic differentiation reuses them instead of adding new powers.
+    """
+    log_tau = ca.log(tau)
+    powers = {t: ca.exp(t * log_tau) for t in set(_RESIDUAL_T + _IDEAL_POWER_T) if t not in (0, 1)}
+    powers[0], powers[1] = 1.0, tau
+    delta_powers = [1.0, delta]
+    for _ in range(max(_RESIDUAL_D) + max(_RESIDUAL_L) - 1):
+        delta_powers.append(delta_powers[-1] * delta)
+    damping = {l: ca.exp(-delta_powers[l]) for l in set(_RESIDUAL_L) if l}
+    alpha0 = (ca.log(delta) + _IDEAL_OFFSET[0] + _IDEAL_OFFSET[1] * tau + _IDEAL_LOG_TAU * log_tau
+              + sum(n * powers[t] for n, t in zip(_IDEAL_POWER_N, _IDEAL_POWER_T))
               + sum(n * ca.log(1.0 - ca.exp(-t * tau)) for n, t in zip(_IDEAL_PLANCK_N, _IDEAL_PLANCK_T))
               # n ln(c + exp(t tau)), written without overflow
               + _IDEAL_GENERAL_N * (_IDEAL_GENERAL_T * tau
                                     + ca.log(1.0 + _IDEAL_GENERAL_C * ca.exp(-_IDEAL_GENERAL_T * tau))))
     alphar = 0.0
     for n, d, t, l in zip(_RESIDUAL_N, _RESIDUAL_D, _RESIDUAL_T, _RESIDUAL_L):
-        term = n * delta ** d * (tau ** t if t else 1.0)
-        alphar = alphar + (term * ca.exp(-delta ** l) if l else term)
+        term = n * delta_powers[d] * powers[t]
+        alphar = alphar + (term * damping[l] if l else term)
     return alpha0, alphar
 
 
