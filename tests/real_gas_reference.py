@@ -8,12 +8,11 @@ flashes, or ``p_down`` above it). Integrated with ``solve_ivp`` (DOP853) to the 
 """
 import math
 
+import CoolProp
+import CoolProp.CoolProp as CP
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
-
-import CoolProp
-import CoolProp.CoolProp as CP
 
 G0 = 9.80665
 

@@ -1,4 +1,4 @@
-"""Fuzzing: valid but unusual launchers through simulate, optimize and a 3-row table.
+"""Fuzzing: valid but unusual launchers (and model variants) through simulate, optimize and a 3-row table.
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
 traceback of another kind), with mass and energy conserved. Four seeded cases (each a few
@@ -20,15 +20,17 @@ from tpk_opt.status import Status
 REGRESSIONS = Path(__file__).parent / "fuzz_regressions.json"
 
 
-def random_launcher(seed):
-    """A valid launcher drawn log-uniformly over wide ranges (calibers, masses, volumes, gases...)."""
+def random_launcher(seed, variants=True):
+    """A valid launcher drawn log-uniformly over wide ranges (calibers, masses, volumes, gases...),
+    with the model variants (friction, wall heat, real-gas air) drawn too unless ``variants`` is
+    False."""
     rng = np.random.default_rng(seed)
 
     def log_uniform(lo, hi):
         return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
 
     gas = [(1.4, 287.0), (1.667, 2077.0), (1.3, 189.0), (1.4, 297.0)][int(rng.integers(4))]  # air, He, CO2, N2
-    return {
+    config = {
         "launcher": {"caliber_m": log_uniform(0.03, 0.6), "vehicle_mass_kg": log_uniform(0.5, 2000.0),
                      "cylinder_volume_m3": log_uniform(2e-4, 0.2), "cylinder_pressure_bar": log_uniform(15.0, 400.0),
                      "chamber_volume_m3": log_uniform(1e-5, 0.05), "stroke_m": log_uniform(0.2, 8.0),
@@ -39,6 +41,26 @@ def random_launcher(seed):
         "tolerances": {"cylinder_pressure_bar": 1.0, "air_temperature_k": 5.0, "vehicle_mass_kg": 0.0,
                        "discharge_coefficient": 0.0},
     }
+    # the model variants, drawn after the rest so that the older cases keep their launchers: friction
+    # up to about the force of 2 bar on the piston, wall heat, and real-gas air in one case of eight
+    # (slow: its equation of state costs about 30x the ideal gas's)
+    caliber = config["launcher"]["caliber_m"]
+    if not variants:
+        return config
+    if rng.uniform() < 0.3:
+        config["launcher"]["friction_force_n"] = log_uniform(1.0, 2e5 * math.pi * caliber ** 2 / 4)
+    if rng.uniform() < 0.3:
+        body = config["launcher"]
+        body["wall_heat_transfer_w_m2_k"] = log_uniform(1.0, 3000.0)
+        # the wetted areas of the drawn volumes: a cylinder three diameters long, the chamber a tube
+        # of the caliber
+        diameter = (4.0 * body["cylinder_volume_m3"] / (3.0 * math.pi)) ** (1.0 / 3.0)
+        piston = math.pi * caliber ** 2 / 4
+        body["cylinder_wall_area_m2"] = 3.5 * math.pi * diameter ** 2
+        body["chamber_wall_area_m2"] = 2.0 * piston + math.pi * caliber * body["chamber_volume_m3"] / piston
+    if rng.uniform() < 0.125:
+        config["gas"] = {"equation_of_state": "real-air"}
+    return config
 
 
 def _one_line(exc):
@@ -82,7 +104,9 @@ def _regressions():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_fuzzed_launchers(seed):
-    run_case(random_launcher(seed))
+    """The default run's few cases: the seed model (a variant can make one case cost a minute:
+    a no-exit launch with wall heat runs to its time limit); the slow job draws the variants."""
+    run_case(random_launcher(seed, variants=False))
 
 
 #: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=300 python -m pytest -m slow -n 2`` for more).

@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from tpk_opt import ConfigError, Launcher, simulate
-from tpk_opt import real_air, real_nozzle
+from tpk_opt import ConfigError, Launcher, real_air, real_nozzle, simulate
 from tpk_opt.dynamics import STATE, cylinder_entropy
 
 CoolProp = pytest.importorskip("CoolProp.CoolProp")

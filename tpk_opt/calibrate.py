@@ -129,6 +129,10 @@ def _residuals(launcher, data, with_jacobian):
     return np.array(res), (np.array(jac) if with_jacobian else None), rows
 
 
+#: Largest cosine between the residual and a column of the Jacobian that counts as converged [-].
+ORTHOGONALITY_TOL = 1e-4
+
+
 def calibrate(launcher: Launcher, data=None, max_iterations: int = 50, tol: float = 1e-8,
               progress: Callable[[str], None] | None = None) -> "CalibrationResult":
     """Fit ``valve_area_max_mm2`` and ``stroke_m`` to series-1 data.
@@ -183,12 +187,18 @@ def calibrate(launcher: Launcher, data=None, max_iterations: int = 50, tol: floa
     else:
         raise SolverError(f"calibration did not converge in {max_iterations} iterations")
     grad = np.linalg.norm(jac.T @ r)
-    ok = grad < 1e-8 or rel < tol
+    # where no step decreases the misfit any more, the optimum is reached to the precision of the
+    # launch sensitivities (1e-7, about 5e-5 with friction, whose start of motion is a kink the
+    # sensitivities cross without an event) if the residual is orthogonal to the Jacobian's
+    # columns (MINPACK's gtol test)
+    cosine = float(np.max(np.abs(jac.T @ r) / (np.linalg.norm(jac, axis=0) * np.linalg.norm(r) + 1e-300)))
+    ok = grad < 1e-8 or rel < tol or cosine < ORTHOGONALITY_TOL
     return CalibrationResult(
         valve_area_max_mm2=float(theta[0]), stroke_m=float(theta[1]),
         air_temperature_k=launcher.air_temperature_k, rms_rel_err=float(math.sqrt(np.mean(r ** 2))),
         max_rel_err=float(np.max(np.abs(r))), rows=rows, iterations=it, success=bool(ok),
-        message="converged" if ok else f"stopped with gradient norm {grad:.3g}", launcher=current)
+        message="converged" if ok else f"stopped with gradient norm {grad:.3g} (residual-Jacobian cosine "
+                                       f"{cosine:.2g})", launcher=current)
 
 
 #: Former name of :func:`thesis_table1` (kept for existing scripts).

@@ -5,65 +5,29 @@ file (``[launcher]``, ``[gas]``, ``[mission]``, ``[sea]``, ...) lists its keys i
 :data:`SECTIONS`. Derived SI quantities are properties (``cylinder_pressure_pa``).
 """
 import dataclasses
-import difflib
 import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from .config_keys import (
+    EQUATIONS_OF_STATE,
+    NON_NEGATIVE_KEYS,
+    PLAUSIBLE_RANGES,
+    POSITIVE_KEYS,
+    SECTION_PREFIX,
+    SECTIONS,
+    STRING_KEYS,
+    WHOLE_KEYS,
+    flatten_sections,
+    qualified_key,
+)
 from .environment import PA_PER_BAR
 from .errors import ConfigError
 from .valve import motor_of, read_characteristic_csv, valve_of
 
 #: The package's data files (embedded defaults, the thesis's Table 1).
 DATA_DIR = Path(__file__).parent / "data"
-#: TOML section -> keys, in the order they are written.
-SECTIONS = {
-    "launcher": (
-        "caliber_m", "vehicle_mass_kg", "cylinder_volume_m3", "cylinder_pressure_bar",
-        "chamber_volume_m3", "stroke_m", "valve_area_max_mm2", "air_temperature_k",
-        "discharge_coefficient", "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2",
-        "chamber_wall_area_m2",
-    ),
-    "gas": ("equation_of_state", "gamma", "gas_constant_j_kg_k"),
-    "mission": ("target_speed_mps", "max_overload_g"),
-    "sea": ("water_density_kg_m3", "surface_pressure_bar"),
-    "valve": ("characteristic", "closing_angle_deg"),
-    "motor": ("step_angle_deg", "microsteps", "gear_ratio"),
-    "tolerances": ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
-                   "friction_force_n", "motor_steps"),
-}
-#: Sections whose keys repeat other sections' names: field = prefix + key.
-_PREFIX = {"tolerances": "tolerance_"}
-
-_POSITIVE = {
-    "caliber_m", "vehicle_mass_kg", "cylinder_volume_m3", "cylinder_pressure_bar",
-    "chamber_volume_m3", "stroke_m", "valve_area_max_mm2", "air_temperature_k",
-    "discharge_coefficient", "gas_constant_j_kg_k", "target_speed_mps", "max_overload_g",
-    "water_density_kg_m3", "surface_pressure_bar", "closing_angle_deg", "step_angle_deg",
-    "microsteps", "gear_ratio",
-}
-_STRINGS = {"characteristic", "equation_of_state"}
-#: The equations of state of ``[gas] equation_of_state``: the seed's ideal gas (``gamma`` and
-#: ``gas_constant_j_kg_k``) or real-gas air (Lemmon et al. 2000, :mod:`tpk_opt.real_air`).
-EQUATIONS_OF_STATE = ("ideal", "real-air")
-#: Plausible ranges ``(low, high)`` of the physical keys, wide enough for any launcher of
-#: the field; a value outside is a typo or a unit error, refused with the key named.
-_RANGES = {
-    "caliber_m": (0.0, 5.0), "vehicle_mass_kg": (0.0, 1e5), "cylinder_volume_m3": (0.0, 100.0),
-    "cylinder_pressure_bar": (0.0, 2000.0), "chamber_volume_m3": (0.0, 100.0), "stroke_m": (0.0, 100.0),
-    "valve_area_max_mm2": (0.0, 1e6), "air_temperature_k": (100.0, 1000.0), "gas_constant_j_kg_k": (0.0, 1e4),
-    "gamma": (0.0, 2.0), "target_speed_mps": (0.0, 1000.0), "max_overload_g": (0.0, 1e4),
-    "water_density_kg_m3": (500.0, 2000.0), "surface_pressure_bar": (0.0, 10.0), "step_angle_deg": (0.0, 90.0),
-    "microsteps": (0.0, 1024.0), "gear_ratio": (0.0, 1e4), "tolerance_motor_steps": (-1.0, 1000.0),
-    "friction_force_n": (-1.0, 1e8), "wall_heat_transfer_w_m2_k": (-1.0, 1e5), "cylinder_wall_area_m2": (-1.0, 1e4),
-    "chamber_wall_area_m2": (-1.0, 1e4),
-}
-_NON_NEGATIVE = {_PREFIX["tolerances"] + k for k in SECTIONS["tolerances"]} | {
-    "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2"}
-_WHOLE = {"microsteps", "tolerance_motor_steps"}
-
-
 #: User-facing parameters (configuration units) -> (their SI entry of the model's parameter vector,
 #: :data:`tpk_opt.dynamics.PARAMETERS`, and the factor to SI); the stroke is no entry of it (``None``).
 USER_PARAMETERS = {
@@ -240,8 +204,8 @@ class Launcher:
     def __post_init__(self):
         for name in _field_names():
             value = getattr(self, name)
-            key = _qualified(name)
-            if name in _STRINGS:
+            key = qualified_key(name)
+            if name in STRING_KEYS:
                 if not isinstance(value, str) or not value:
                     raise ConfigError(f"{key} = {value!r}: must be a non-empty string")
                 continue
@@ -249,14 +213,14 @@ class Launcher:
                 raise ConfigError(f"{key} = {value!r}: must be a number, got {type(value).__name__}")
             if not math.isfinite(value):
                 raise ConfigError(f"{key} = {value!r}: must be finite")
-            if name in _POSITIVE and value <= 0:
+            if name in POSITIVE_KEYS and value <= 0:
                 raise ConfigError(f"{key} = {value!r}: must be > 0")
-            if name in _NON_NEGATIVE and value < 0:
+            if name in NON_NEGATIVE_KEYS and value < 0:
                 raise ConfigError(f"{key} = {value!r}: must be >= 0")
-            low, high = _RANGES.get(name, (-math.inf, math.inf))
+            low, high = PLAUSIBLE_RANGES.get(name, (-math.inf, math.inf))
             if not low < value <= high:
                 raise ConfigError(f"{key} = {value!r}: outside the plausible range ({low:g}, {high:g}]")
-            if name in _WHOLE:
+            if name in WHOLE_KEYS:
                 if value != int(value):
                     raise ConfigError(f"{key} = {value!r}: must be a whole number")
                 object.__setattr__(self, name, int(value))
@@ -299,7 +263,7 @@ class Launcher:
     def default(cls) -> "Launcher":
         """The embedded defaults: the thesis's launcher with the calibrated A_max and L."""
         text = (DATA_DIR / "defaults.toml").read_text()
-        return cls(**_flatten(tomllib.loads(text), source="embedded defaults"))
+        return cls(**flatten_sections(tomllib.loads(text), source="embedded defaults"))
 
     @classmethod
     def from_toml(cls, path: "str | Path") -> "Launcher":
@@ -329,7 +293,7 @@ class Launcher:
         With ``[gas] equation_of_state = "real-air"`` the ideal gas's ``gamma`` and
         ``gas_constant_j_kg_k`` are not used: a mapping that sets them is refused.
         """
-        flat = _flatten(data, source)
+        flat = flatten_sections(data, source)
         if flat.get("equation_of_state") == "real-air":
             unused = [k for k in ("gamma", "gas_constant_j_kg_k") if k in flat]
             if unused:
@@ -339,7 +303,8 @@ class Launcher:
 
     def to_dict(self) -> dict:
         """The configuration as ``{section: {key: value}}`` (the TOML layout)."""
-        return {sec: {k: getattr(self, _PREFIX.get(sec, "") + k) for k in keys} for sec, keys in SECTIONS.items()}
+        return {sec: {k: getattr(self, SECTION_PREFIX.get(sec, "") + k) for k in keys}
+                for sec, keys in SECTIONS.items()}
 
     def replace(self, **changes) -> "Launcher":
         """A copy with some fields changed (validated again)."""
@@ -385,29 +350,3 @@ class Launcher:
 
 def _field_names():
     return [f.name for f in dataclasses.fields(Launcher)]
-
-
-def _qualified(name):
-    for sec, keys in SECTIONS.items():
-        prefix = _PREFIX.get(sec, "")
-        if name.startswith(prefix) and name[len(prefix):] in keys:
-            return f"{sec}.{name[len(prefix):]}"
-    return name
-
-
-def _flatten(data, source):
-    flat = {}
-    for sec, body in data.items():
-        if sec not in SECTIONS:
-            hint = difflib.get_close_matches(sec, SECTIONS, n=1)
-            raise ConfigError(f"{source}: unknown section [{sec}]"
-                              + (f" (did you mean [{hint[0]}]?)" if hint else ""))
-        if not isinstance(body, dict):
-            raise ConfigError(f"{source}: [{sec}] must be a table of keys, got {body!r}")
-        for key, value in body.items():
-            if key not in SECTIONS[sec]:
-                hint = difflib.get_close_matches(key, SECTIONS[sec], n=1)
-                raise ConfigError(f"{source}: unknown key {sec}.{key}"
-                                  + (f" (did you mean {sec}.{hint[0]}?)" if hint else ""))
-            flat[_PREFIX.get(sec, "") + key] = value
-    return flat

@@ -62,7 +62,7 @@ def reduced_helmholtz(delta, tau):
     delta_powers = [1.0, delta]
     for _ in range(max(_RESIDUAL_D) + max(_RESIDUAL_L) - 1):
         delta_powers.append(delta_powers[-1] * delta)
-    damping = {l: ca.exp(-delta_powers[l]) for l in set(_RESIDUAL_L) if l}
+    damping = {k: ca.exp(-delta_powers[k]) for k in set(_RESIDUAL_L) if k}
     alpha0 = (ca.log(delta) + _IDEAL_OFFSET[0] + _IDEAL_OFFSET[1] * tau + _IDEAL_LOG_TAU * log_tau
               + sum(n * powers[t] for n, t in zip(_IDEAL_POWER_N, _IDEAL_POWER_T))
               + sum(n * ca.log(1.0 - ca.exp(-t * tau)) for n, t in zip(_IDEAL_PLANCK_N, _IDEAL_PLANCK_T))
@@ -70,9 +70,9 @@ def reduced_helmholtz(delta, tau):
               + _IDEAL_GENERAL_N * (_IDEAL_GENERAL_T * tau
                                     + ca.log(1.0 + _IDEAL_GENERAL_C * ca.exp(-_IDEAL_GENERAL_T * tau))))
     alphar = 0.0
-    for n, d, t, l in zip(_RESIDUAL_N, _RESIDUAL_D, _RESIDUAL_T, _RESIDUAL_L):
+    for n, d, t, e in zip(_RESIDUAL_N, _RESIDUAL_D, _RESIDUAL_T, _RESIDUAL_L):
         term = n * delta_powers[d] * powers[t]
-        alphar = alphar + (term * damping[l] if l else term)
+        alphar = alphar + (term * damping[e] if e else term)
     return alpha0, alphar
 
 

@@ -27,7 +27,8 @@ from .environment import depth_to_pressure_bar, pressure_to_depth_m
 from .methods import solve_settings
 from .robust import robust_results, robust_rows
 from .rows import evaluate, quantise
-from .shooting import RowParameters, shooter_of
+from .scan import regula_falsi
+from .shooting import T_REF_S, RowParameters, shooter_of
 from .shooting import columns as parameter_columns
 from .status import Status, safe_limit_g
 from .tablefile import carrier_steps
@@ -43,8 +44,9 @@ INSERTED_PER_ROW = 4
 MIN_INSERTED = 20
 #: Intervals narrower than this are not split further [m].
 MIN_INTERVAL_M = 0.1
-#: Bisection steps of the saturation pressure.
-SATURATION_BISECTIONS = 40
+#: How close to the target the open valve's speed is at an inserted saturation depth [m/s] (from
+#: above: the row still reaches the target).
+SATURATION_TOL_MPS = 1e-7
 _MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
 
 
@@ -64,6 +66,22 @@ def solve_columns(variants, depths, robust):
     return out
 
 
+class _OpenValveShortfall:
+    """``p -> (v_t - v, shot)`` of the open valve at outboard pressure ``p`` [bar] (<= 0: it reaches
+    the target), warm-starting each launch time from the last."""
+
+    def __init__(self, launcher, shooter):
+        self.launcher, self.shooter, self.tau = launcher, shooter, 1.0
+
+    def __call__(self, pressure_bar):
+        par = parameter_columns([RowParameters.of(self.launcher, pressure_bar)])
+        shot = self.shooter.shots([1.0], [self.tau], par)[0]
+        if shot is None:
+            return None, None
+        self.tau = shot.exit_time_s / T_REF_S
+        return self.launcher.target_speed_mps - shot.exit_speed_mps, shot
+
+
 def saturation_depths(variants, columns):
     """Depths where the open valve just reaches the target, between a row that meets it and a
     deeper ``valve-limited`` row (one per such interval and variant)."""
@@ -75,17 +93,12 @@ def saturation_depths(variants, columns):
         if not pairs:
             continue
         shooter = shooter_of(la.geometry)
-        lo = depth_to_pressure_bar(np.array([a for a, _ in pairs]), *la.sea)
-        hi = depth_to_pressure_bar(np.array([b for _, b in pairs]), *la.sea)
-        taus = np.ones(len(pairs))
-        for _ in range(SATURATION_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            par = parameter_columns([RowParameters.of(la, float(p)) for p in mid])
-            shots = shooter.shots(np.ones(len(pairs)), taus, par)
-            fast = np.array([f is not None and f.exit_speed_mps >= la.target_speed_mps for f in shots])
-            lo, hi = np.where(fast, mid, lo), np.where(fast, hi, mid)
-        # the shallow end of the bracket: the open valve still reaches the target there
-        found += [float(d) for d in pressure_to_depth_m(lo, *la.sea)]
+        for a, b in pairs:
+            lo, hi = (float(depth_to_pressure_bar(d, *la.sea)) for d in (a, b))
+            # the shallow end of the bracket: the open valve still reaches the target there
+            p_sat, _ = regula_falsi(_OpenValveShortfall(la, shooter), lo, -1.0, hi, 1.0,
+                                    lambda g: -SATURATION_TOL_MPS <= g <= 0.0)
+            found.append(float(pressure_to_depth_m(p_sat, *la.sea)))
     return sorted(set(found) - set(depths))
 
 

@@ -42,7 +42,7 @@ def _safe(shot, n_max):
     return shot is not None and shot.peak_overload_g <= n_max
 
 
-def _illinois(evaluate, a_neg, g_neg, a_pos, g_pos, done):
+def regula_falsi(evaluate, a_neg, g_neg, a_pos, g_pos, done):
     """Regula falsi (Illinois variant) on a bracket with ``g(a_neg) <= 0 < g(a_pos)`` (either order).
 
     ``evaluate(a)`` returns ``(g, result)``, ``g`` None where the function is undefined (the point
@@ -87,7 +87,7 @@ def _boundary(shooter, par, safe_a, safe_shot, unsafe_a, unsafe_shot, n_max):
         tau[0] = shot.exit_time_s / T_REF_S
         return shot.peak_overload_g - n_max, shot
 
-    lo, shot = _illinois(evaluate, safe_a, safe_shot.peak_overload_g - n_max, unsafe_a,
+    lo, shot = regula_falsi(evaluate, safe_a, safe_shot.peak_overload_g - n_max, unsafe_a,
                          None if unsafe_shot is None else unsafe_shot.peak_overload_g - n_max,
                          lambda g: -BOUNDARY_TOL_G <= g <= 0.0)
     return lo, safe_shot if shot is None else shot
@@ -106,7 +106,7 @@ def _target_crossing(shooter, par, a_lo, f_lo, a_hi, f_hi, v_t):
         return shot.exit_speed_mps - v_t, shot
 
     (a_neg, f_neg), (a_pos, f_pos) = sorted(found, key=lambda item: item[1].exit_speed_mps)
-    _illinois(evaluate, a_neg, f_neg.exit_speed_mps - v_t, a_pos, f_pos.exit_speed_mps - v_t,
+    regula_falsi(evaluate, a_neg, f_neg.exit_speed_mps - v_t, a_pos, f_pos.exit_speed_mps - v_t,
               lambda g: abs(g) <= 0.1 * SPEED_TOLERANCE_MPS)
     return min(found, key=lambda item: abs(item[1].exit_speed_mps - v_t))
 

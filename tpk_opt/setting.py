@@ -157,9 +157,13 @@ class SettingProblem:
         objective = ((states[STATE.v_mps, -1] - v_t) / v_t) ** 2
         g = ca.vertcat(states[STATE.x_m, -1] / par[ROW.stroke_m] - 1.0, n_all / par[ROW.max_overload_g] - 1.0)
         self._source = {"x": w, "p": par, "f": objective, "g": g}
-        self.shooter = shooter_of(geometry)
         self.lbg = [0.0] + [-ca.inf] * (g.numel() - 1)
         self.ubg = [0.0] * g.numel()
+
+    @property
+    def shooter(self):
+        """The geometry's current :class:`~tpk_opt.shooting.Shooter` (compiled once the cache holds it)."""
+        return shooter_of(self.geometry)
 
     @functools.cached_property
     def cold(self):

@@ -152,6 +152,9 @@ def shooting_graph(geometry, n_intervals=N_INTERVALS):
 def hermite_midpoints(n, ndot, times):
     """Cubic Hermite values of ``n`` halfway between grid points (O(h^4) exact)."""
     h = times[1:] - times[:-1]
+    if isinstance(n, np.ndarray):
+        with np.errstate(invalid="ignore", over="ignore"):  # rows that did not integrate stay non-finite
+            return 0.5 * (n[:-1] + n[1:]) + h * (ndot[:-1] - ndot[1:]) / 8.0
     return 0.5 * (n[:-1] + n[1:]) + h * (ndot[:-1] - ndot[1:]) / 8.0
 
 
@@ -184,6 +187,8 @@ def peak_interval(times, n, ndot):
     """``(i, s)``: the grid interval holding the largest overload and the fraction ``s`` of it where
     the cubic Hermite interpolant peaks; ``s`` is ``None`` when the peak is at a grid point (the
     start, or the exit while the overload still rises)."""
+    if not (np.all(np.isfinite(n)) and np.all(np.isfinite(ndot))):
+        return int(np.argmax(np.nan_to_num(n, nan=-np.inf))), None
     k = int(np.argmax(n))
     i = k - 1 if ndot[k] < 0.0 else k
     if i < 0 or i + 1 >= len(n) or not (ndot[i] > 0.0 > ndot[i + 1]):
