@@ -1,10 +1,11 @@
 """Fuzzing: valid but unusual launchers (and model variants) through simulate, optimize and a 3-row table.
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
-traceback of another kind), with mass and energy conserved. Four seeded cases (each a few
-seconds: a table of such a launcher needs scans and refinement) run by default, 60 more in the
-slow job (``TPK_OPT_FUZZ_CASES`` sets how many); every case that once failed is kept in
-``fuzz_regressions.json`` and runs always.
+traceback of another kind), with mass and energy conserved. 24 seeded cases of the seed model
+run by default; the slow job runs 160 more with the model variants (friction, wall heat),
+half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many; 200 passed), and 2 of
+real-gas air (6 passed);
+every case that once failed is kept in ``fuzz_regressions.json`` and runs always.
 """
 import json
 import math
@@ -42,8 +43,7 @@ def random_launcher(seed, variants=True):
                        "discharge_coefficient": 0.0},
     }
     # the model variants, drawn after the rest so that the older cases keep their launchers: friction
-    # up to about the force of 2 bar on the piston, wall heat, and real-gas air in one case of eight
-    # (slow: its equation of state costs about 30x the ideal gas's)
+    # up to about the force of 2 bar on the piston, and wall heat (real-gas air: real_air_launcher)
     caliber = config["launcher"]["caliber_m"]
     if not variants:
         return config
@@ -58,8 +58,13 @@ def random_launcher(seed, variants=True):
         piston = math.pi * caliber ** 2 / 4
         body["cylinder_wall_area_m2"] = 3.5 * math.pi * diameter ** 2
         body["chamber_wall_area_m2"] = 2.0 * piston + math.pi * caliber * body["chamber_volume_m3"] / piston
-    if rng.uniform() < 0.125:
-        config["gas"] = {"equation_of_state": "real-air"}
+    return config
+
+
+def real_air_launcher(seed):
+    """A fuzzed launcher of real-gas air (its gas keys replaced by the equation of state)."""
+    config = random_launcher(seed)
+    config["gas"] = {"equation_of_state": "real-air"}
     return config
 
 
@@ -67,8 +72,9 @@ def _one_line(exc):
     return isinstance(exc, TpkError) and "\n" not in str(exc) and str(exc)
 
 
-def run_case(config):
-    """simulate at two depths, optimize at one, a 3-row table; returns what happened (for messages)."""
+def run_case(config, refine=True):
+    """simulate at two depths, optimize at one, a 3-row table (refined unless ``refine`` is False);
+    returns what happened (for messages)."""
     la = Launcher.from_dict(config, source="fuzz case")
     top = la.cylinder_pressure_bar
     pressures = [p for p in (1.5, 0.3 * top, 0.7 * top) if 1.05 < p < top]
@@ -90,7 +96,7 @@ def run_case(config):
     except TpkError as exc:
         assert _one_line(exc), exc
     try:
-        t = build_table(la, pressures_bar=pressures)
+        t = build_table(la, pressures_bar=pressures, refine=refine)
         assert len(t.rows) >= len(pressures) and all(isinstance(r["status"], Status) for r in t.rows)
         done.append("table: " + ", ".join(str(r["status"]) for r in t.rows))
     except TpkError as exc:
@@ -102,21 +108,35 @@ def _regressions():
     return json.loads(REGRESSIONS.read_text()) if REGRESSIONS.exists() else []
 
 
-@pytest.mark.parametrize("seed", range(4))
+#: Fuzzed launchers of the default run (the seed model, tables exactly as requested: about 1 s each).
+DEFAULT_CASES = 24
+
+
+@pytest.mark.parametrize("seed", range(DEFAULT_CASES))
 def test_fuzzed_launchers(seed):
-    """The default run's few cases: the seed model (a variant can make one case cost a minute:
-    a no-exit launch with wall heat runs to its time limit); the slow job draws the variants."""
-    run_case(random_launcher(seed, variants=False))
+    """The default run's cases: the seed model, unrefined tables (a variant can make one case cost
+    a minute: a wall-heated launch that never exits runs to its time limit); the slow job draws the
+    variants and refines."""
+    run_case(random_launcher(seed, variants=False), refine=False)
 
 
-#: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=300 python -m pytest -m slow -n 2`` for more).
-SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "60"))
+#: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=400 python -m pytest -m slow -n 2`` for more);
+#: every second one refines its table.
+SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "160"))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(4, 4 + SLOW_CASES))
+@pytest.mark.parametrize("seed", range(DEFAULT_CASES, DEFAULT_CASES + SLOW_CASES))
 def test_fuzzed_launchers_many(seed):
-    run_case(random_launcher(seed))
+    run_case(random_launcher(seed), refine=seed % 2 == 0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(int(os.environ.get("TPK_OPT_FUZZ_REAL_AIR_CASES", "2"))))
+def test_fuzzed_real_air_launchers(seed):
+    """Real-gas air over the same wide ranges (few cases: one costs 1-3 minutes, its equation of
+    state ~30x the ideal gas's; ``TPK_OPT_FUZZ_REAL_AIR_CASES`` for more)."""
+    run_case(real_air_launcher(1000 + seed), refine=False)
 
 
 @pytest.mark.parametrize("case", _regressions(), ids=lambda c: c["why"][:40])

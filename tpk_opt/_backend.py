@@ -41,10 +41,6 @@ def log(x):
     return ca.log(x) if is_symbolic(x) else np.log(x)
 
 
-def fabs(x):
-    return ca.fabs(x) if is_symbolic(x) else np.abs(x)
-
-
 def fmax(a, b):
     return ca.fmax(a, b) if is_symbolic(a, b) else np.fmax(a, b)
 

@@ -106,21 +106,20 @@ def mass_flow(geometry, s, p):
 
 
 def acceleration(geometry, s, p):
-    """Vehicle acceleration [m/s^2]: ``((P2 - P_out) F_p - F_f) / m`` while it moves forward.
+    """Vehicle acceleration [m/s^2]: ``((P2 - P_out) F_p - F_f) / m``.
 
-    Coulomb friction ``F_f`` opposes the motion: at rest the vehicle stays put until the net
-    pressure force exceeds it, and on its stops (``x <= 0``, ``v <= 0``) it cannot be pushed
-    backwards, so there the acceleration is not negative.
+    Coulomb friction ``F_f`` opposes the forward motion. On its stops (``x <= 0``, ``v <= 0``) the
+    vehicle stays put until the net pressure force exceeds it (and it cannot be pushed
+    backwards), so there the acceleration is not negative. Off the stops the same expression
+    holds on both sides of ``v = 0`` (smooth, so no integrator chatters at a stall): a vehicle
+    that comes to rest in the tube ends the launch (``no-exit``), so its sliding back, where the
+    friction would turn round, is never needed.
     """
     _, p2 = pressures(geometry, s)
-    m, friction = p[PARAM.vehicle_mass_kg], p[PARAM.friction_force_n]
     drive = (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2
-    forward, backward = (drive - friction) / m, (drive + friction) / m
-    v = s[STATE.v_mps]
-    at_rest = bk.where(drive > friction, forward, bk.where(drive < -friction, backward, 0.0 * drive))
-    acc = bk.where(v > 0.0, forward, bk.where(v < 0.0, backward, at_rest))
-    on_stops = bk.logical_and(s[STATE.x_m] <= 0.0, v <= 0.0)
-    return bk.where(on_stops, bk.fmax(forward, 0.0), acc)
+    forward = (drive - p[PARAM.friction_force_n]) / p[PARAM.vehicle_mass_kg]
+    on_stops = bk.logical_and(s[STATE.x_m] <= 0.0, s[STATE.v_mps] <= 0.0)
+    return bk.where(on_stops, bk.fmax(forward, 0.0), forward)
 
 
 def wall_heat(geometry, s, p):
@@ -145,7 +144,7 @@ def rhs(geometry, s, p):
     drho2 = (mdot - rho2 * area * v) / chamber_volume(geometry, s[STATE.x_m])
     dt1 = ((-mdot * p1 / rho1 + q1) / m1 - du_drho1 * drho1) / cv1
     dt2 = ((mdot * (h1 - u2) - p2 * area * v + q2) / m2 - du_drho2 * drho2) / cv2
-    exchanged = q1 + q2 - p[PARAM.friction_force_n] * bk.fabs(v)
+    exchanged = q1 + q2 - p[PARAM.friction_force_n] * v  # the friction force of acceleration()
     return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p), exchanged]
 
 

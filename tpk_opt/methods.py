@@ -90,7 +90,8 @@ def _from_open_valve(launcher, problem, pressures, rows, par, which, settings):
     states1, n1, _, _ = shooter.trajectories(ones, tau1, p)
     safe1 = exits & (n1.max(axis=0) <= p[ROW.max_overload_g]) & (states1[STATE.v_mps, 1:, :].min(axis=0) >= 0)
     # dv/da along x(T) = L: dv/da - (dv/dT)(dx/da)/(dx/dT)
-    dv_da = jac[1, 0] - jac[1, 1] * jac[0, 0] / jac[0, 1]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # rows that did not exit: NaN, skipped
+        dv_da = jac[1, 0] - jac[1, 1] * jac[0, 0] / jac[0, 1]
     for j in np.nonzero(safe1 & (end[1] < p[ROW.target_speed_mps]) & (dv_da > 0))[0]:
         i = which[j]
         settings[i] = _newton_setting(launcher, pressures[i], rows[i], 1.0, tau1[j], n1[:, j].max(), end[1, j])

@@ -162,8 +162,9 @@ def _quadratic_roots(a, b, c):
     """Real roots of ``a s^2 + b s + c`` (numerically stable form)."""
     if a == 0.0:
         return [] if b == 0.0 else [-c / b]
-    disc = b * b - 4.0 * a * c
-    if disc < 0.0:
+    with np.errstate(over="ignore", invalid="ignore"):
+        disc = b * b - 4.0 * a * c
+    if not disc >= 0.0:  # negative, or not finite (a launch too violent for its grid): no interior root
         return []
     q = -0.5 * (b + np.copysign(np.sqrt(disc), b))
     return [q / a] + ([c / q] if q != 0.0 else [])
