@@ -212,6 +212,9 @@ class LaunchModel:
             "outputs", [s, p],
             [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot, energy(geometry, s, p)],
             ["s", "p"], list(self.OUTPUTS))
+        #: ``(s, p) -> (n, dn/dt)`` alone: what the design path needs at its grid points (for the real
+        #: gas far cheaper than :attr:`outputs`, whose second derivative it would otherwise evaluate).
+        self.overload = ca.Function("overload", [s, p], [n, ndot], ["s", "p"], ["overload_g", "overload_rate_g_s"])
         self.initial = ca.Function("initial", [p], [ca.vertcat(*initial_state(geometry, p))])
         self._scaled = (s, p, f)
 

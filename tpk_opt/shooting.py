@@ -145,8 +145,8 @@ def shooting_graph(geometry, n_intervals=N_INTERVALS):
         yk = rk4_step(ode, yk, float(grid[k + 1] - grid[k]), q_val)
         nodes.append(yk)
     states = ca.horzcat(*nodes) * ca.repmat(scale, 1, n_intervals + 1)
-    out = model.outputs.map(n_intervals + 1)(states, ca.repmat(p, 1, n_intervals + 1))
-    return w, par, states, out[model.output_index("overload_g")], out[model.output_index("overload_rate_g_s")]
+    n, ndot = model.overload.map(n_intervals + 1)(states, ca.repmat(p, 1, n_intervals + 1))
+    return w, par, states, n, ndot
 
 
 def hermite_midpoints(n, ndot, times):
@@ -179,8 +179,7 @@ def partial_step_function(geometry):
     w, par, p, q_val = _row_inputs(geometry)
     y = symbol_type(geometry).sym("y", len(STATE))
     h = symbol_type(geometry).sym("h")
-    out = model.outputs(rk4_step(ode, y / scale, h, q_val) * scale, p)
-    n, ndot = out[model.output_index("overload_g")], out[model.output_index("overload_rate_g_s")]
+    n, ndot = model.overload(rk4_step(ode, y / scale, h, q_val) * scale, p)
     return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
 
 
