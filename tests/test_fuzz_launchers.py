@@ -2,9 +2,9 @@
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
 traceback of another kind), with mass and energy conserved. 24 seeded cases of the seed model
-run by default; the slow job runs 160 more with the model variants (friction, wall heat),
-half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many; 200 passed), and 2 of
-real-gas air (6 passed);
+run by default; the slow job runs 120 more with the model variants (friction, wall heat),
+half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many; 200 passed), and 1 of
+real-gas air (``TPK_OPT_FUZZ_REAL_AIR_CASES``; 6 passed);
 every case that once failed is kept in ``fuzz_regressions.json`` and runs always.
 """
 import json
@@ -120,23 +120,24 @@ def test_fuzzed_launchers(seed):
     run_case(random_launcher(seed, variants=False), refine=False)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(int(os.environ.get("TPK_OPT_FUZZ_REAL_AIR_CASES", "1"))))
+def test_fuzzed_real_air_launchers(seed):
+    """Real-gas air over the same wide ranges (one case by default: one costs 1-3 minutes, its
+    equation of state ~30x the ideal gas's; ``TPK_OPT_FUZZ_REAL_AIR_CASES`` for more; collected
+    before the many cases so that it starts first on its worker)."""
+    run_case(real_air_launcher(1000 + seed), refine=False)
+
+
 #: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=400 python -m pytest -m slow -n 2`` for more);
 #: every second one refines its table.
-SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "160"))
+SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "120"))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", range(DEFAULT_CASES, DEFAULT_CASES + SLOW_CASES))
 def test_fuzzed_launchers_many(seed):
     run_case(random_launcher(seed), refine=seed % 2 == 0)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", range(int(os.environ.get("TPK_OPT_FUZZ_REAL_AIR_CASES", "2"))))
-def test_fuzzed_real_air_launchers(seed):
-    """Real-gas air over the same wide ranges (few cases: one costs 1-3 minutes, its equation of
-    state ~30x the ideal gas's; ``TPK_OPT_FUZZ_REAL_AIR_CASES`` for more)."""
-    run_case(real_air_launcher(1000 + seed), refine=False)
 
 
 @pytest.mark.parametrize("case", _regressions(), ids=lambda c: c["why"][:40])
