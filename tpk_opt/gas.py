@@ -58,11 +58,17 @@ def flow_function(pressure_ratio, gamma):
     """
     beta = bk.fmin(bk.fmax(pressure_ratio, 0.0), 1.0)
     term = 2.0 * gamma / (gamma - 1.0) * (beta ** (2.0 / gamma) - beta ** ((gamma + 1.0) / gamma))
+    subcritical = regularised_root(term)
+    return bk.where(beta <= critical_pressure_ratio(gamma), choked_flow_function(gamma), subcritical)
+
+
+def regularised_root(term):
+    """``sqrt(max(term, 0))``, replaced below ``w0 = FLOW_SMOOTHING**2`` by the quadratic that meets
+    it with value and slope at ``w0`` (see :data:`FLOW_SMOOTHING`) [-]."""
     term = bk.fmax(term, 0.0)
     w0 = FLOW_SMOOTHING ** 2
     small = FLOW_SMOOTHING * (term / w0) * (3.0 - term / w0) / 2.0
-    subcritical = bk.where(term >= w0, bk.sqrt(bk.fmax(term, w0)), small)
-    return bk.where(beta <= critical_pressure_ratio(gamma), choked_flow_function(gamma), subcritical)
+    return bk.where(term >= w0, bk.sqrt(bk.fmax(term, w0)), small)
 
 
 def orifice_mass_flow(p_up, t_up, p_down, area, discharge_coefficient, gamma, gas_constant):

@@ -107,58 +107,48 @@ def air_properties():
                        ["rho", "T"], list(PROPERTIES))
 
 
-@functools.lru_cache(maxsize=1)
-def grueneisen_function():
-    """The CasADi function ``(rho, T) -> (dp/dT)_rho / (rho c_v)``, the Grueneisen parameter
-    ``d ln T / d ln rho`` along an isentrope [-] (0.4 for an ideal diatomic gas), built lean:
-    only the four derivatives of ``alpha`` it needs."""
-    rho, t = ca.SX.sym("rho"), ca.SX.sym("T")
-    delta, tau = ca.SX.sym("delta"), ca.SX.sym("tau")
-    alpha0, alphar = reduced_helmholtz(delta, tau)
-    ar_d = ca.gradient(alphar, delta)
-    ar_dt, ar_tt = ca.gradient(ar_d, tau), ca.hessian(alphar, tau)[0]
-    a0_tt = ca.hessian(alpha0, tau)[0]
-    value = (1.0 + delta * ar_d - delta * tau * ar_dt) / (-tau * tau * (a0_tt + ar_tt))
-    value = ca.substitute(value, ca.vertcat(delta, tau), ca.vertcat(rho / RHO_REDUCING_KG_M3, T_REDUCING_K / t))
-    return ca.Function("air_grueneisen", [rho, t], [value], ["rho", "T"], ["grueneisen"])
-
-
-def _call(rho, temperature, names):
-    """Selected properties for floats, arrays or CasADi symbols."""
-    fn = air_properties()
-    symbolic = isinstance(rho, (ca.SX, ca.MX)) or isinstance(temperature, (ca.SX, ca.MX))
-    if symbolic:
-        out = fn(rho, temperature)
-        return [out[PROPERTIES.index(n)] for n in names]
-    rho_a, t_a = np.broadcast_arrays(np.asarray(rho, float), np.asarray(temperature, float))
-    out = fn.map(max(rho_a.size, 1))(rho_a.ravel(), t_a.ravel())
-    values = [np.asarray(out[PROPERTIES.index(n)]).reshape(rho_a.shape) for n in names]
+def evaluate(function, *args):
+    """The outputs of a CasADi ``function`` of scalar inputs for floats, numpy arrays (broadcast,
+    one mapped call) or CasADi symbols; a list, floats for scalar inputs."""
+    if any(isinstance(a, (ca.SX, ca.MX)) for a in args):
+        out = function(*args)
+        return list(out) if isinstance(out, (tuple, list)) else [out]
+    arrays = np.broadcast_arrays(*(np.asarray(a, float) for a in args))
+    out = function.map(max(arrays[0].size, 1))(*(a.ravel() for a in arrays))
+    out = out if isinstance(out, (tuple, list)) else [out]
+    values = [np.asarray(v).reshape(arrays[0].shape) for v in out]
     return [float(v) if v.ndim == 0 else v for v in values]
+
+
+def properties(rho, temperature, names):
+    """The named :data:`PROPERTIES` at ``(rho, T)`` for floats, arrays or CasADi symbols (list)."""
+    out = evaluate(air_properties(), rho, temperature)
+    return [out[PROPERTIES.index(n)] for n in names]
 
 
 def pressure(rho, temperature):
     """Pressure [Pa] of air at density ``rho`` [kg/m^3] and temperature [K]."""
-    return _call(rho, temperature, ("p_pa",))[0]
+    return properties(rho, temperature, ("p_pa",))[0]
 
 
 def internal_energy(rho, temperature):
     """Specific internal energy [J/kg] (CoolProp's reference state)."""
-    return _call(rho, temperature, ("u_j_kg",))[0]
+    return properties(rho, temperature, ("u_j_kg",))[0]
 
 
 def enthalpy(rho, temperature):
     """Specific enthalpy [J/kg] (CoolProp's reference state)."""
-    return _call(rho, temperature, ("h_j_kg",))[0]
+    return properties(rho, temperature, ("h_j_kg",))[0]
 
 
 def entropy(rho, temperature):
     """Specific entropy [J/(kg K)] (CoolProp's reference state)."""
-    return _call(rho, temperature, ("s_j_kg_k",))[0]
+    return properties(rho, temperature, ("s_j_kg_k",))[0]
 
 
 def sound_speed(rho, temperature):
     """Speed of sound [m/s]."""
-    return _call(rho, temperature, ("sound_speed2_m2_s2",))[0] ** 0.5
+    return properties(rho, temperature, ("sound_speed2_m2_s2",))[0] ** 0.5
 
 
 def density(pressure_pa, temperature, iterations=6):
@@ -167,6 +157,6 @@ def density(pressure_pa, temperature, iterations=6):
     CasADi symbols too (quadratic convergence: 6 reach round-off over 1-400 bar, 150-400 K)."""
     rho = pressure_pa / (GAS_CONSTANT_J_KG_K * temperature)
     for _ in range(iterations):
-        p, dp_drho = _call(rho, temperature, ("p_pa", "dp_drho"))
+        p, dp_drho = properties(rho, temperature, ("p_pa", "dp_drho"))
         rho = rho - (p - pressure_pa) / dp_drho
     return rho

@@ -26,10 +26,9 @@ practice 1e-5) of an isentropic expansion computed with CoolProp over
 import functools
 
 import casadi as ca
-import numpy as np
 
-from .gas import FLOW_SMOOTHING
-from .real_air import PROPERTIES, air_properties
+from .gas import regularised_root
+from .real_air import evaluate, properties
 
 #: RK4 steps from the stagnation state to the ideal-gas throat estimate (their ends are the
 #: interpolation's knots), and Newton steps that place the choked throat on the isentrope.
@@ -39,8 +38,7 @@ _NAMES = ("p_pa", "h_j_kg", "sound_speed2_m2_s2", "grueneisen")
 
 def _state(log_rho, log_t):
     """``(p, h, c^2, d ln T / d ln rho)`` at ``(ln rho, ln T)``."""
-    out = air_properties()(ca.exp(log_rho), ca.exp(log_t))
-    return [out[PROPERTIES.index(n)] for n in _NAMES]
+    return properties(ca.exp(log_rho), ca.exp(log_t), _NAMES)
 
 
 def _isentrope_step(log_rho, log_t, slope, step, stages):
@@ -113,10 +111,7 @@ def mass_flux_expression(rho0, t0, p_down):
         log_rho, q = ca.if_else(inside, lr_s, log_rho), ca.if_else(inside, q_s, q)
     rho, p0 = ca.exp(log_rho), knots[0][2]
     # as the ideal gas: term = flux^2 / (p0 rho0), regularised below FLOW_SMOOTHING^2
-    term = ca.fmax(2.0 * q * rho * rho / (p0 * rho0), 0.0)
-    w0 = FLOW_SMOOTHING ** 2
-    root = ca.if_else(term >= w0, ca.sqrt(ca.fmax(term, w0)), FLOW_SMOOTHING * (term / w0) * (3.0 - term / w0) / 2.0)
-    return ca.sqrt(p0 * rho0) * root
+    return ca.sqrt(p0 * rho0) * regularised_root(2.0 * q * rho * rho / (p0 * rho0))
 
 
 @functools.lru_cache(maxsize=1)
@@ -130,9 +125,4 @@ def mass_flux_function():
 def mass_flux(rho0, t0, p_down):
     """Mass flux [kg/(m^2 s)] of real-gas air from stagnation ``(rho0, T0)`` to ``p_down`` [Pa]
     (floats, arrays or CasADi symbols); multiply by ``mu A`` for the mass flow."""
-    fn = mass_flux_function()
-    if any(isinstance(v, (ca.SX, ca.MX)) for v in (rho0, t0, p_down)):
-        return fn(rho0, t0, p_down)
-    args = np.broadcast_arrays(*(np.asarray(v, float) for v in (rho0, t0, p_down)))
-    out = np.asarray(fn.map(max(args[0].size, 1))(*(a.ravel() for a in args))).reshape(args[0].shape)
-    return float(out) if out.ndim == 0 else out
+    return evaluate(mass_flux_function(), rho0, t0, p_down)[0]

@@ -13,8 +13,6 @@ Every method takes floats, numpy arrays or CasADi symbols, with states
 """
 import functools
 
-import casadi as ca
-
 from . import _backend as bk
 from . import gas, real_air, real_nozzle
 
@@ -29,12 +27,12 @@ class IdealGas:
         self.cv = self.r / (self.gamma - 1.0)
 
     def pressure(self, rho, temperature):
-        """Pressure [Pa]."""
-        return rho * self.r * temperature
+        """Pressure [Pa] (thesis eq. 9 per unit volume)."""
+        return gas.ideal_gas_pressure(rho, temperature, 1.0, self.r)
 
     def density(self, pressure, temperature):
         """Density [kg/m^3] at a pressure [Pa] and temperature [K]."""
-        return pressure / (self.r * temperature)
+        return gas.ideal_gas_mass(pressure, temperature, 1.0, self.r)
 
     def properties(self, rho, temperature):
         """``(p, u, h, c_v, (du/drho)_T)`` [Pa, J/kg, J/kg, J/(kg K), J m^3/kg^2]."""
@@ -48,8 +46,7 @@ class IdealGas:
     def mass_flux(self, rho0, t0, p_down):
         """Orifice mass flux per unit flow area [kg/(m^2 s)] from the stagnation state
         ``(rho0, T0)`` to ``p_down`` [Pa] (thesis eqs. 5 and 6)."""
-        p0 = self.pressure(rho0, t0)
-        return p0 * gas.flow_function(p_down / p0, self.gamma) / bk.sqrt(self.r * t0)
+        return gas.orifice_mass_flow(self.pressure(rho0, t0), t0, p_down, 1.0, 1.0, self.gamma, self.r)
 
 
 class RealAir:
@@ -67,11 +64,7 @@ class RealAir:
 
     def properties(self, rho, temperature):
         """``(p, u, h, c_v, (du/drho)_T)`` [Pa, J/kg, J/kg, J/(kg K), J m^3/kg^2]."""
-        names = ("p_pa", "u_j_kg", "h_j_kg", "cv_j_kg_k", "du_drho")
-        if isinstance(rho, (ca.SX, ca.MX)) or isinstance(temperature, (ca.SX, ca.MX)):
-            out = real_air.air_properties()(rho, temperature)
-            return tuple(out[real_air.PROPERTIES.index(n)] for n in names)
-        return tuple(real_air._call(rho, temperature, names))
+        return tuple(real_air.properties(rho, temperature, ("p_pa", "u_j_kg", "h_j_kg", "cv_j_kg_k", "du_drho")))
 
     def entropy(self, rho, temperature):
         """Specific entropy [J/(kg K)] (CoolProp's reference state)."""
