@@ -5,6 +5,7 @@ file (``[launcher]``, ``[gas]``, ``[mission]``, ``[sea]``, ...) lists its keys i
 :data:`SECTIONS`. Derived SI quantities are properties (``cylinder_pressure_pa``).
 """
 import dataclasses
+import json
 import math
 import tomllib
 from dataclasses import dataclass
@@ -305,6 +306,16 @@ class Launcher:
         """The configuration as ``{section: {key: value}}`` (the TOML layout)."""
         return {sec: {k: getattr(self, SECTION_PREFIX.get(sec, "") + k) for k in keys}
                 for sec, keys in SECTIONS.items()}
+
+    def to_toml(self) -> str:
+        """The configuration as TOML text (every key it uses; :meth:`from_toml` reads it back unchanged)."""
+        unused = ("gamma", "gas_constant_j_kg_k") if self.equation_of_state == "real-air" else ()
+        lines = ["# tpk_opt launcher configuration"]
+        for sec, body in self.to_dict().items():
+            lines += ["", f"[{sec}]"]
+            lines += [f"{k} = {json.dumps(v) if isinstance(v, str) else repr(v)}" for k, v in body.items()
+                      if not (sec == "gas" and k in unused)]
+        return "\n".join(lines) + "\n"
 
     def replace(self, **changes) -> "Launcher":
         """A copy with some fields changed (validated again)."""

@@ -27,7 +27,7 @@ import numpy as np
 
 from .dynamics import STATE
 from .errors import SolverError
-from .shooting import ROW, T_REF_S, TAU, hermite_midpoints, shooter_of, shooting_graph
+from .shooting import ROW, overload_points, shooter_of, shooting_graph
 from .status import SPEED_TOLERANCE_MPS, Status
 
 #: Smallest opening any method may choose, as a fraction of A_max [-].
@@ -151,8 +151,7 @@ class SettingProblem:
     def __init__(self, geometry):
         self.geometry = geometry
         w, par, states, n, ndot = shooting_graph(geometry)
-        times = ca.DM(TAU) * w[1] * T_REF_S
-        n_all = ca.vertcat(n[1:].T, hermite_midpoints(n.T, ndot.T, times))
+        n_all = overload_points(n, ndot, w[1])
         v_t = par[ROW.target_speed_mps]
         objective = ((states[STATE.v_mps, -1] - v_t) / v_t) ** 2
         g = ca.vertcat(states[STATE.x_m, -1] / par[ROW.stroke_m] - 1.0, n_all / par[ROW.max_overload_g] - 1.0)

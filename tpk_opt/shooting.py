@@ -31,22 +31,20 @@ import numpy as np
 
 from . import cache
 from ._backend import NamedIndex
+from .discretisation import (  # noqa: F401  (the design path's grid, re-exported)
+    GRID_EXPONENT,
+    N_INTERVALS,
+    T_REF_S,
+    TAU,
+    hermite_midpoints,
+    overload_points,
+    rk4_states,
+    rk4_step,
+    time_grid,
+)
 from .dynamics import PARAM, STATE, model_of, parameter_vector, state_scale
 from .environment import PA_PER_BAR, STANDARD_GRAVITY
 
-N_INTERVALS = 32
-GRID_EXPONENT = 1.5
-#: Unit of the launch time inside the graph [s].
-T_REF_S = 0.1
-
-
-def time_grid(n_intervals=N_INTERVALS):
-    """Grid points as fractions of the launch time, ``(k/N)^GRID_EXPONENT`` (array of N+1)."""
-    return np.linspace(0.0, 1.0, n_intervals + 1) ** GRID_EXPONENT
-
-
-#: Grid points of the design path as fractions of the launch time.
-TAU = time_grid()
 #: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
 #: (RK4 is invariant under the scaling: it moves results only at round-off).
 SCALE_REFERENCE = (220e5, 293.15, 1.0)
@@ -99,15 +97,6 @@ def columns(rows):
     return np.column_stack([r.vector() for r in rows])
 
 
-def rk4_step(ode, y, h, q):
-    """One classical Runge-Kutta step of ``dy/dtau = ode(y, q)`` of size ``h``."""
-    k1 = ode(y, q)
-    k2 = ode(y + h / 2 * k1, q)
-    k3 = ode(y + h / 2 * k2, q)
-    k4 = ode(y + h * k3, q)
-    return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
 def symbol_type(geometry):
     """``casadi.SX`` for the ideal gas (one flat graph); ``casadi.MX`` for real-gas air, whose
     right-hand side (an equation of state and an isentropic nozzle, thousands of operations) is
@@ -115,12 +104,14 @@ def symbol_type(geometry):
     return ca.MX if getattr(geometry, "real_gas", False) else ca.SX
 
 
-def _row_inputs(geometry):
-    """``(w, par, p, q)``: the graph's inputs and the model parameters and ``(p, T)`` built from them."""
+def row_inputs(geometry, valve_area_max_m2=None):
+    """``(w, par, p, q)``: the graph's inputs and the model parameters and ``(p, T)`` built from them
+    (the valve's full-open area [m^2] the geometry's unless given, e.g. as a symbol)."""
     sym = symbol_type(geometry)
     w = sym.sym("w", 2)
     par = sym.sym("par", len(ROW))
-    p = ca.vertcat(par[ROW.pressure_out_pa], w[0] * geometry.valve_area_max_m2, par[ROW.discharge_coefficient],
+    area_max = geometry.valve_area_max_m2 if valve_area_max_m2 is None else valve_area_max_m2
+    p = ca.vertcat(par[ROW.pressure_out_pa], w[0] * area_max, par[ROW.discharge_coefficient],
                    par[ROW.vehicle_mass_kg], par[ROW.air_temperature_k], par[ROW.cylinder_pressure_pa],
                    par[ROW.friction_force_n])
     return w, par, p, ca.vertcat(p, w[1] * T_REF_S)
@@ -138,24 +129,10 @@ def shooting_graph(geometry, n_intervals=N_INTERVALS):
     """``(w, par, states, n, ndot)`` SX graph of the RK4 shooting (built once per geometry and grid)."""
     grid = time_grid(n_intervals)
     model, ode, scale = _scaled_model(geometry)
-    w, par, p, q_val = _row_inputs(geometry)
-    yk = model.initial(p) / scale
-    nodes = [yk]
-    for k in range(n_intervals):
-        yk = rk4_step(ode, yk, float(grid[k + 1] - grid[k]), q_val)
-        nodes.append(yk)
-    states = ca.horzcat(*nodes) * ca.repmat(scale, 1, n_intervals + 1)
+    w, par, p, q_val = row_inputs(geometry)
+    states = rk4_states(ode, model.initial(p), q_val, scale, grid)
     n, ndot = model.overload.map(n_intervals + 1)(states, ca.repmat(p, 1, n_intervals + 1))
     return w, par, states, n, ndot
-
-
-def hermite_midpoints(n, ndot, times):
-    """Cubic Hermite values of ``n`` halfway between grid points (O(h^4) exact)."""
-    h = times[1:] - times[:-1]
-    if isinstance(n, np.ndarray):
-        with np.errstate(invalid="ignore", over="ignore"):  # rows that did not integrate stay non-finite
-            return 0.5 * (n[:-1] + n[1:]) + h * (ndot[:-1] - ndot[1:]) / 8.0
-    return 0.5 * (n[:-1] + n[1:]) + h * (ndot[:-1] - ndot[1:]) / 8.0
 
 
 def _quadratic_roots(a, b, c):
@@ -176,7 +153,7 @@ def partial_step_function(geometry):
     (a fraction of the launch time) from the unscaled state ``y``: the design path's own solution
     between its grid points, on which the peak overload is found."""
     model, ode, scale = _scaled_model(geometry)
-    w, par, p, q_val = _row_inputs(geometry)
+    w, par, p, q_val = row_inputs(geometry)
     y = symbol_type(geometry).sym("y", len(STATE))
     h = symbol_type(geometry).sym("h")
     n, ndot = model.overload(rk4_step(ode, y / scale, h, q_val) * scale, p)

@@ -10,7 +10,7 @@ import warnings
 
 from .._version import __version__
 from ..errors import SolverError, TpkError
-from . import deliver, launch, tables
+from . import deliver, launch, sizing, tables
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
 
 
@@ -124,6 +124,8 @@ def build_parser():
     p = sub.add_parser("calibrate", parents=[common], help="fit A_max and L to series-1 data")
     p.add_argument("--data", metavar="CSV", help="pressure_bar,exit_speed_mps,peak_overload_g (default: Table 1)")
     p.set_defaults(func=launch.cmd_calibrate)
+
+    sizing.add_parser(sub, [common])
     return parser
 
 

@@ -107,6 +107,17 @@ def output_path(args, flag, value):
     return path
 
 
+def write_text(args, path, text, what, flag="-o"):
+    """Write ``text`` to ``path`` atomically (a temporary file renamed into place) and say so."""
+    try:
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as exc:
+        raise UsageError(f"{args.prog}: argument {flag}: cannot write {str(path)!r} ({exc.strerror})") from None
+    log(args, f"{args.command}: wrote {what} to {path}")
+
+
 def plot_directory(args):
     """``--plot DIR`` checked before any work: a directory or a path that can become one."""
     value = getattr(args, "plot", None)

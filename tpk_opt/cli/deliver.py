@@ -4,24 +4,13 @@ import sys
 from ._common import (
     EXIT_OK,
     EXIT_VIOLATION,
-    UsageError,
     emit,
     launcher,
-    log,
     output_path,
     progress,
     table_and_configuration,
+    write_text,
 )
-
-
-def _write(args, path, text, what):
-    try:
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError as exc:
-        raise UsageError(f"{args.prog}: argument -o: cannot write {str(path)!r} ({exc.strerror})") from None
-    log(args, f"{args.command}: wrote {what} to {path}")
 
 
 def cmd_export(args):
@@ -34,7 +23,7 @@ def cmd_export(args):
     depths, steps = firmware.integer_rows(rows)
     text = (firmware.c_header if args.format == "c" else firmware.json_export)(table.meta, depths, steps)
     if out is not None:
-        _write(args, out, text, f"{len(depths)} rows ({args.format})")
+        write_text(args, out, text, f"{len(depths)} rows ({args.format})")
     elif not args.self_test:
         sys.stdout.write(text)
     if args.self_test:
@@ -54,7 +43,7 @@ def cmd_report(args):
     table, la, source = table_and_configuration(args)
     check = check_table(table, la, progress=progress(args), robust=args.robust)
     text = report_html(table, la, check, source, str(args.file))
-    _write(args, out, text, "the report")
+    write_text(args, out, text, "the report")
     emit(args, {"report": str(out), "passed": check.passed, "n_violations": len(check.violations())},
          f"report {out}: check {'PASS' if check.passed else 'FAIL'}")
     return EXIT_OK if check.passed else EXIT_VIOLATION

@@ -1,0 +1,119 @@
+"""The design command: size the launcher so that every depth of a range works."""
+import math
+
+from ..errors import InputError
+from ._common import (
+    EXIT_OK,
+    EXIT_VIOLATION,
+    UsageError,
+    emit,
+    flag_error,
+    launcher,
+    log,
+    output_path,
+    progress,
+    write_text,
+)
+from .tables import table_text
+
+#: Library parameter names -> the flags that set them.
+_FLAGS = {"free": "--free", "objective": "--minimize", "bounds": "--bounds", "depths_m": "--depths",
+          "pressures_bar": "--pressures"}
+
+
+def parse_bounds(args):
+    """``--bounds KEY=LO:HI`` (repeatable) -> ``{key: (lo, hi)}``; a usage error names the flag."""
+    out = {}
+    for text in args.bounds or []:
+        key, sep, span = text.partition("=")
+        parts = span.split(":")
+        try:
+            low, high = (float(v) for v in parts) if sep and len(parts) == 2 else (None, None)
+        except ValueError:
+            low = high = None
+        if low is None or not (math.isfinite(low) and math.isfinite(high)):
+            raise UsageError(f"{args.prog}: argument --bounds: expected KEY=LO:HI with two finite numbers, got "
+                             f"{text!r}")
+        if key in out:
+            raise UsageError(f"{args.prog}: argument --bounds: {key} is bounded twice")
+        out[key.strip()] = (low, high)
+    return out
+
+
+def design_text(result):
+    """The result as text for the terminal."""
+    from ..design import UNITS
+
+    lines = [f"design: {result.status}" + ("" if result.success else f": {result.message}")]
+    if result.status != "infeasible":
+        for key in result.free:
+            lines.append(f"  {key:<22} {result.base[key]:>12.6g} -> {result.design[key]:<12.6g} {UNITS[key]}"
+                         f"   (bounds {result.bounds[key][0]:g} ... {result.bounds[key][1]:g})")
+        obj = result.objective
+        lines.append(f"objective: {obj['name']} = {obj['value']:.6g} {obj['unit']} ({obj['meaning']})")
+        lines.append("binding: " + ("; ".join(b["text"] for b in result.binding) or "none"))
+    for short in result.shortfalls:
+        lines.append(f"  {short['pressure_bar']:g} bar ({short['depth_m']:.1f} m): best "
+                     f"{short['best_speed_mps']:.4f} m/s ({short['miss_mps']:+.4f} m/s), "
+                     f"peak {short['peak_overload_g']:.2f} g")
+    if result.table is not None:
+        lines += ["", table_text(result.table)]
+    return "\n".join(lines)
+
+
+def cmd_design(args):
+    from ..design import design
+    from ..table import parse_range
+
+    la = launcher(args)
+    out = output_path(args, "-o", args.output)
+    config_out = output_path(args, "--config-out", args.config_out)
+    bounds = parse_bounds(args)
+    try:
+        grid = {}
+        if args.depths is not None:
+            grid["depths_m"] = parse_range(args.depths, "depths_m")
+        elif args.pressures is not None:
+            grid["pressures_bar"] = parse_range(args.pressures, "pressures_bar")
+        result = design(la, args.free, args.minimize, bounds=bounds, robust=args.robust, progress=progress(args),
+                        **grid)
+    except InputError as exc:
+        raise flag_error(args, exc, _FLAGS) from None
+    if result.status == "optimal":
+        if out is not None:
+            result.table.write(out)
+            log(args, f"design: wrote the table at the design ({len(result.table.rows)} rows) to {out}")
+        if config_out is not None:
+            write_text(args, config_out, result.launcher.to_toml(), "the design's configuration", "--config-out")
+    elif out is not None or config_out is not None:
+        log(args, "design: nothing written (the design does not serve every depth)")
+    emit(args, result.to_dict(), design_text(result))
+    return EXIT_OK if result.success else EXIT_VIOLATION
+
+
+def add_parser(sub, parents):
+    """The ``design`` subcommand."""
+    from ..design import OBJECTIVES
+    from ..sizing import DESIGN_KEYS
+
+    p = sub.add_parser("design", parents=parents,
+                       help="size the launcher so that every depth of the range reaches the target under the limit")
+    p.add_argument("--free", action="append", required=True, choices=DESIGN_KEYS, metavar="KEY",
+                   help="a launcher value the design may change (repeatable): " + ", ".join(DESIGN_KEYS))
+    p.add_argument("--minimize", required=True, choices=tuple(OBJECTIVES), metavar="OBJECTIVE",
+                   help="a free key (its smallest value that works), air_mass_kg (the stored air) or "
+                        "peak_overload_g (the largest peak over the range)")
+    grid = p.add_mutually_exclusive_group()
+    grid.add_argument("--pressures", metavar="LO:HI:STEP", help="outboard pressures [bar] (default 2:11:1)")
+    grid.add_argument("--depths", metavar="LO:HI:STEP", help="depths [m]")
+    p.add_argument("--bounds", action="append", metavar="KEY=LO:HI",
+                   help="bounds of a free key in its own unit (repeatable; default 0.1 ... 10 times the "
+                        "configured value)")
+    p.add_argument("--robust", action="store_true",
+                   help="keep every corner of the [tolerances] box under the overload limit")
+    p.add_argument("-o", "--output", metavar="FILE", help="write the table at the design to FILE (csv or .json)")
+    p.add_argument("--config-out", metavar="FILE.toml",
+                   help="write the design's configuration (for tpk-opt check --config)")
+    p.set_defaults(func=cmd_design)
+    return p
+
