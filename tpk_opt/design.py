@@ -31,13 +31,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config_keys import PLAUSIBLE_RANGES
-from .discretisation import T_REF_S
+from .design_corners import corner_overloads, start_point
 from .errors import ConfigError, InputError, SolverError
-from .methods import solve_settings
 from .params import Launcher
-from .robust import robust_rows
-from .rows import quantise
-from .shooting import RowParameters, columns, shooter_of
+from .shooting import RowParameters
 from .sizing import DESIGN_KEYS, SizingProblem
 from .status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 from .table import build_table, operating_points
@@ -55,6 +52,8 @@ OBJECTIVES = {
 }
 #: Default bounds of a free value, as multiples of the launcher's own (within the key's plausible range).
 DEFAULT_RANGE = (0.1, 10.0)
+#: Rounds of the robust design's active set of tolerance corners at most.
+MAX_CORNER_ROUNDS = 6
 #: A value or opening within this (relative) of its bound is at the bound.
 ACTIVE_TOL = 1e-6
 
@@ -223,45 +222,78 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
     z_hi = np.array([bounds[k][1] / base[k] for k in free])
     rows = [RowParameters.of(launcher, float(p)) for p in pressures]
     box = corners(launcher) if robust else []
-    corner_rows = [[RowParameters.of(launcher, float(p), **c) for c in box] for p in pressures] if robust else None
-    problem = SizingProblem(launcher, free, objective, rows, corner_rows)
-    x0 = _start(launcher, problem, free, np.clip(1.0, z_lo, z_hi), pressures, box)
+    all_corner_rows = [[RowParameters.of(launcher, float(p), **c) for c in box] for p in pressures]
+    z, openings, taus, corner_taus, corner_peaks = start_point(launcher, free, np.clip(1.0, z_lo, z_hi), pressures,
+                                                                          robust)
+    # robust: the corners enter the NLP as they bind (each depth's worst at the start first; then any
+    # corner the solution takes over the limit), an active set that ends with every corner checked
+    active = [[int(np.argmax(peaks))] for peaks in corner_peaks] if robust else None
     if progress:
         progress(f"design: {len(free)} free value(s), {len(pressures)} depths"
                  + (f" x {len(box)} tolerance corners" if robust else "") + f", minimising {objective}")
-    # first a design near the start that meets every depth (or how close one comes), then the optimum
-    relaxed = problem.solve((z_lo, z_hi), x0, relaxed=True)
-    misses = relaxed.speeds_mps - np.array([r.target_speed_mps for r in rows])
-    if not np.all(np.abs(misses) <= SPEED_TOLERANCE_MPS):
-        return _infeasible(free, objective, bounds, base, depths, pressures, rows, relaxed)
-    sol = problem.solve((z_lo, z_hi), relaxed.x)
-    if not sol.success:
-        raise SolverError(f"IPOPT did not solve the sizing problem ({sol.ipopt_status}) although a design within "
-                          "the bounds meets every depth: " + ", ".join(
-                              f"{k} = {relaxed.values[k]:.6g} {UNITS[k]}" for k in free))
+    for _ in range(MAX_CORNER_ROUNDS):
+        corner_rows = [[all_corner_rows[j][c] for c in cs] for j, cs in enumerate(active)] if robust else None
+        problem = SizingProblem(launcher, free, objective, rows, corner_rows)
+        x0 = problem.start(z, openings, taus, [corner_taus[j][c] for j, cs in enumerate(active or []) for c in cs])
+        # first a design near the start that meets every depth (or how close one comes), then the optimum
+        relaxed = problem.solve((z_lo, z_hi), x0, relaxed=True)
+        misses = relaxed.speeds_mps - np.array([r.target_speed_mps for r in rows])
+        if not np.all(np.abs(misses) <= SPEED_TOLERANCE_MPS):  # fewer corners can only make it easier
+            return _infeasible(free, objective, bounds, base, depths, pressures, rows, relaxed)
+        sol = problem.solve((z_lo, z_hi), relaxed.x)
+        if not sol.success:
+            raise SolverError(f"IPOPT did not solve the sizing problem ({sol.ipopt_status}) although a design "
+                              "within the bounds meets every depth: " + ", ".join(
+                                  f"{k} = {relaxed.values[k]:.6g} {UNITS[k]}" for k in free))
+        if not robust:
+            break
+        z = np.array([sol.values[k] / base[k] for k in free])
+        openings, taus = sol.openings, sol.taus[:len(rows)]
+        sized = launcher.replace(**{k: sol.values[k] for k in free})
+        corner_taus, corner_peaks = corner_overloads(sized, openings, taus, pressures)
+        added = [(j, c) for j, peaks in enumerate(corner_peaks) for c in np.nonzero(
+            peaks > safe_limit_g(rows[j].max_overload_g) * (1 + ACTIVE_TOL))[0] if c not in active[j]]
+        if not added:
+            break
+        for j, c in added:
+            active[j].append(int(c))
+        if progress:
+            progress(f"design: {len(added)} tolerance corner(s) over the limit at the solution, added")
+    else:
+        raise SolverError(f"the robust design did not settle its corners in {MAX_CORNER_ROUNDS} rounds")
     return _solved(launcher, free, objective, bounds, base, depths, pressures, rows, sol, robust, build, progress)
 
 
-def _start(launcher, problem, free, z0, pressures, box):
-    """A start: the launcher at ``z0`` and its settings per depth (with ``box``, the corners: the
-    robust settings, which keep every corner under the limit, and the corners' launch times)."""
-    start = launcher.replace(**{k: getattr(launcher, k) * z for k, z in zip(free, z0)})
-    settings = solve_settings(start, pressures)
-    openings = np.array([s.optimal_area_mm2 / start.valve_area_max_mm2 if s.nlp_exit_time_s else 1.0
-                         for s in settings])
-    taus = np.array([s.nlp_exit_time_s / T_REF_S if s.nlp_exit_time_s else 1.0 for s in settings])
-    corner_taus = np.zeros(0)
-    if box:
-        for j, row in enumerate(robust_rows(start, settings, quantise(start, settings))):
-            if row["status"] not in (Status.ROBUST_INFEASIBLE, Status.NO_EXIT, Status.SOLVER_FAILED):
-                openings[j] = row["area_mm2"] / start.valve_area_max_mm2
-                taus[j] = row["exit_time_s"] / T_REF_S
-        par = columns([RowParameters.of(start, float(p), **c) for p in pressures for c in box])
-        reps = len(box)
-        _, corner_taus, ok = shooter_of(start.geometry).solve(np.repeat(openings, reps), np.repeat(taus, reps), par,
-                                                              target_speed=False)
-        corner_taus = np.where(ok, corner_taus, np.repeat(taus, reps))
-    return problem.start(z0, openings, taus, corner_taus)
+def tradeoff(launcher: Launcher, x_key: str, x_values, y_key: str, progress: Callable[[str], None] | None = None,
+             **kwargs) -> list:
+    """A trade-off curve: for each value of ``x_key`` the smallest ``y_key`` that serves the range.
+
+    Parameters
+    ----------
+    launcher : Launcher
+    x_key, y_key : str
+        Two different keys of :data:`~tpk_opt.sizing.DESIGN_KEYS`: ``x_key`` is set to each of
+        ``x_values`` (its unit), ``y_key`` is minimised.
+    **kwargs
+        Of :func:`design` (``pressures_bar``, ``depths_m``, ``bounds``, ``robust``).
+
+    Returns
+    -------
+    list of DesignResult
+        One per value, without tables (``infeasible`` where no ``y_key`` within its bounds serves).
+    """
+    if x_key not in DESIGN_KEYS or x_key == y_key:
+        raise InputError(f"x_key: {x_key!r} must be a design key other than y_key ({', '.join(DESIGN_KEYS)})")
+    out = []
+    for i, x in enumerate(x_values, 1):
+        try:
+            sized = launcher.replace(**{x_key: float(x)})
+        except ConfigError as exc:
+            raise InputError(f"x_values: {exc}") from None
+        out.append(design(sized, [y_key], y_key, build=False, **kwargs))
+        if progress:
+            progress(f"tradeoff: {i}/{len(x_values)} designs")
+    return out
 
 
 def _point(depth, pressure):
@@ -347,7 +379,7 @@ def _infeasible(free, objective, bounds, base, depths, pressures, rows, relaxed)
     near = ", ".join(f"{k} = {relaxed.values[k]:.6g} {UNITS[k]}" for k in free)
     count = f"{len(shortfalls)} depths fall short, the worst" if len(shortfalls) > 1 else "one depth falls short"
     where = _point(worst["depth_m"], worst["pressure_bar"])
-    message = (f"no design within the bounds serves every depth: {count} at {where}"
+    message = (f"no design within the bounds serves every depth: {count}: {where}"
                f" reaches at best {worst['best_speed_mps']:.4f} m/s ({worst['miss_mps']:+.4f} m/s from {target:g} m/s, "
                f"{worst['peak_overload_g']:.2f} g) (closest design: {near})")
     return DesignResult("infeasible", message, free, _objective(objective, None), dict(relaxed.values), base, bounds,
@@ -356,4 +388,5 @@ def _infeasible(free, objective, bounds, base, depths, pressures, rows, relaxed)
                         relaxed.iterations)
 
 
-__all__ = ["design", "DesignResult", "OBJECTIVES", "UNITS", "DESIGN_KEYS", "validate_design_request", "air_mass_kg"]
+__all__ = ["design", "tradeoff", "DesignResult", "OBJECTIVES", "UNITS", "DESIGN_KEYS", "validate_design_request",
+           "air_mass_kg"]

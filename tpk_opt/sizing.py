@@ -24,6 +24,7 @@ When IPOPT cannot meet every depth, a relaxed problem (the target speed as a
 least-squares objective instead of a constraint, the limit kept) says how
 close the best design of the bounds comes at each depth.
 """
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -69,10 +70,16 @@ class _SizedGeometry:
         return getattr(self._base, name)
 
 
-@functools.lru_cache(maxsize=4)
 def sized_scenario(geometry, n_intervals=N_INTERVALS):
     """``(w, par, size) -> (x(T), v(T), n at the constraint points)``: one launch of the design path
-    with the launcher's size ``size`` (:data:`SIZE`, SI) an input (built once per geometry)."""
+    with the launcher's size ``size`` (:data:`SIZE`, SI) an input (built once for every geometry that
+    differs from this one only in its size)."""
+    unsized = dataclasses.replace(geometry, valve_area_max_mm2=1.0, cylinder_volume_m3=1.0, chamber_volume_m3=1.0)
+    return _sized_scenario(unsized, n_intervals)
+
+
+@functools.lru_cache(maxsize=4)
+def _sized_scenario(geometry, n_intervals):
     s, p, size = ca.SX.sym("s", len(STATES)), ca.SX.sym("p", len(PARAMETERS)), ca.SX.sym("size", len(SIZE))
     sized = _SizedGeometry(geometry, size)
     f = ca.vertcat(*rhs(sized, s, p))
@@ -80,14 +87,16 @@ def sized_scenario(geometry, n_intervals=N_INTERVALS):
     ode = ca.Function("ode_sized", [s, p, size], [f])
     overload = ca.Function("overload_sized", [s, p, size], [n, ca.jtimes(n, s, f)])
     initial = ca.Function("initial_sized", [p, size], [ca.vertcat(*initial_state(sized, p))])
-    scale = ca.DM(state_scale(geometry, *SCALE_REFERENCE))  # RK4 is invariant under the scaling
+    # the states scaled by the sized launcher's own charge (RK4 is invariant under the scaling)
+    scale_of = ca.Function("scale_sized", [size], [ca.vertcat(*state_scale(sized, *SCALE_REFERENCE))])
 
     sym = symbol_type(geometry)
     y, q = sym.sym("y", len(STATES)), sym.sym("q", len(PARAMETERS) + 1 + len(SIZE))
     q_p, q_h, q_size = q[:len(PARAMETERS)], q[len(PARAMETERS)], q[len(PARAMETERS) + 1:]
-    scaled = ca.Function("ode_sized_scaled", [y, q], [q_h * ode(y * scale, q_p, q_size) / scale])
+    scaled = ca.Function("ode_sized_scaled", [y, q], [q_h * ode(y * scale_of(q_size), q_p, q_size) / scale_of(q_size)])
 
     size_in = sym.sym("size", len(SIZE))
+    scale = scale_of(size_in)
     w, par, p_row, q_row = row_inputs(geometry, size_in[SIZE.valve_area_max_m2])
     grid = time_grid(n_intervals)
     states = rk4_states(scaled, initial(p_row, size_in), ca.vertcat(q_row, size_in), scale, grid)
