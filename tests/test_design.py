@@ -8,8 +8,8 @@ import pytest
 from conftest import run_cli as run
 
 from tpk_opt import Launcher, check_table, simulate
-from tpk_opt.design import air_mass_kg, design
 from tpk_opt.errors import InputError
+from tpk_opt.launcher_design import air_mass_kg, design
 from tpk_opt.shooting import RowParameters, Shooter, columns
 from tpk_opt.sizing import sized_scenario
 from tpk_opt.status import safe_limit_g
@@ -55,10 +55,11 @@ def test_sized_scenario_is_the_design_path(launcher, size):
 @pytest.fixture(scope="module")
 def designs(launcher):
     """The smallest charge pressure, chamber volume and stroke for the default 2-11 bar range."""
-    return {key: design(launcher, [key], key) for key in ("cylinder_pressure_bar", "chamber_volume_m3", "stroke_m")}
+    keys = ("cylinder_pressure_bar", "cylinder_volume_m3", "chamber_volume_m3", "stroke_m")
+    return {key: design(launcher, [key], key) for key in keys}
 
 
-@pytest.mark.parametrize("key", ["cylinder_pressure_bar", "chamber_volume_m3", "stroke_m"])
+@pytest.mark.parametrize("key", ["cylinder_pressure_bar", "cylinder_volume_m3", "chamber_volume_m3", "stroke_m"])
 def test_single_key_design_is_minimal(launcher, designs, key):
     """The design serves every depth (its table all ok, passed by the gate), and 1 % less of the value
     leaves the binding depth unreachable: both by the adaptive simulation, not the NLP's grid."""
@@ -75,13 +76,17 @@ def test_single_key_design_is_minimal(launcher, designs, key):
 
 
 def test_what_binds_each_design(designs):
-    """The charge is held by the overload limit at 11 bar (the valve not fully open), the chamber and
+    """The charge is held by the overload limit at 11 bar (the valve not fully open), the volumes and
     the stroke by the open valve there."""
     kinds = {key: {b["kind"] for b in r.binding} for key, r in designs.items()}
     assert kinds["cylinder_pressure_bar"] == {"overload-limit"}
-    assert kinds["chamber_volume_m3"] == {"open-valve"} and kinds["stroke_m"] == {"open-valve"}
+    assert designs["cylinder_pressure_bar"].table.rows[-1]["motor_steps"] > 0
+    for key in ("cylinder_volume_m3", "chamber_volume_m3", "stroke_m"):
+        assert kinds[key] == {"open-valve"}, key
+        assert designs[key].table.rows[-1]["motor_steps"] == 0
     # the default launcher itself does not serve 11 bar, so each design differs from it
     assert designs["cylinder_pressure_bar"].design["cylinder_pressure_bar"] > 220.0
+    assert designs["cylinder_volume_m3"].design["cylinder_volume_m3"] > 0.006
     assert designs["chamber_volume_m3"].design["chamber_volume_m3"] > 0.0025
     assert designs["stroke_m"].design["stroke_m"] < 1.02867  # past ~0.7 m the vehicle slows at 11 bar
 
@@ -204,3 +209,24 @@ def test_robust_design_keeps_every_corner(launcher):
     assert {r["status"] for r in result.table.rows} == {"ok"}
     assert max(r["worst_overload_g"] for r in result.table.rows) <= launcher.max_overload_g
     assert check_table(result.table, result.launcher, robust=True).passed
+
+
+def test_tradeoff_curve_and_its_figure(launcher):
+    """Each point of a trade-off curve is the single-key design at that value; a bigger chamber needs a
+    smaller valve (at 11 bar the open valve binds), and too small a chamber serves with no valve."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from tpk_opt import plotting, tradeoff
+
+    volumes = [0.0022, 0.0032, 0.005]
+    curve = tradeoff(launcher, "chamber_volume_m3", volumes, "valve_area_max_mm2")
+    assert [r.status for r in curve] == ["infeasible", "optimal", "optimal"]
+    assert [r.design["chamber_volume_m3"] for r in curve] == volumes
+    assert curve[1].design["valve_area_max_mm2"] > curve[2].design["valve_area_max_mm2"]
+    fig, ax = plotting.plot_design_tradeoff(curve, "chamber_volume_m3", "valve_area_max_mm2",
+                                            designs={"b": curve[1]})
+    assert ax.get_xlabel() == "chamber_volume_m3 [m3]" and ax.get_ylabel() == "valve_area_max_mm2 [mm2]"
+    assert list(ax.get_lines()[0].get_xdata()) == volumes[1:]
+    with pytest.raises(InputError, match="x_key"):
+        tradeoff(launcher, "stroke_m", [1.0], "stroke_m")

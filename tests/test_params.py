@@ -30,6 +30,17 @@ def test_round_trip_to_dict(launcher):
     assert Launcher.from_dict(launcher.to_dict()) == launcher
 
 
+@pytest.mark.parametrize("changes", [{}, {"equation_of_state": "real-air", "stroke_m": 0.7, "microsteps": 8}])
+def test_round_trip_to_toml(launcher, tmp_path, changes):
+    """``to_toml`` writes every key the configuration uses; reading it back gives the same launcher
+    (for real-gas air without the ideal gas's gamma and R, which such a file may not set)."""
+    la = launcher.replace(**changes)
+    path = tmp_path / "l.toml"
+    path.write_text(la.to_toml())
+    assert Launcher.from_toml(path) == la
+    assert ("gamma =" in path.read_text()) == (la.equation_of_state == "ideal")
+
+
 def test_frozen(launcher):
     with pytest.raises(dataclasses.FrozenInstanceError):
         launcher.caliber_m = 1.0

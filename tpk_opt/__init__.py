@@ -10,6 +10,7 @@ calibrate           fit A_max and L to series-1 data -> CalibrationResult
 series1             the unregulated series beside the thesis's Table 1
 optimize            series 2 at one depth: the NLP -> ValveSetting
 build_table         the valve-angle lookup table -> Table
+design, tradeoff    size the launcher for a whole depth range (one multi-scenario NLP) -> DesignResult
 read_table, check_table   read a table file; verify it by re-simulation -> CheckReport
 table_launcher      the configuration a table says it was built with (opt-in trust)
 Status              the status vocabulary of settings and table rows
@@ -24,6 +25,7 @@ from .check import CheckReport, check_table
 from .check_config import table_launcher
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
 from .errors import ConfigError, InputError, SolverError, TableError, TpkError
+from .launcher_design import DesignResult, design, tradeoff
 from .montecarlo import MonteCarloResult, montecarlo
 from .optimize import ValveSetting, optimize
 from .params import Launcher
@@ -43,6 +45,7 @@ __all__ = [
     "Launcher", "simulate", "LaunchResult", "launch_sensitivities", "figure_sensitivities", "calibrate",
     "CalibrationResult", "read_series1_csv", "thesis_table1", "seed_table1", "series1", "series1_launches",
     "optimize", "ValveSetting", "build_table", "Table", "read_table", "check_table", "table_launcher",
+    "design", "tradeoff", "DesignResult",
     "CheckReport", "valve_of", "motor_of", "montecarlo", "MonteCarloResult",
     "depth_to_pressure_bar", "pressure_to_depth_m",
     "Status", "TpkError", "ConfigError", "InputError", "SolverError", "TableError",

@@ -4,7 +4,7 @@
 launcher at the start values (with a tolerance box, the robust setting, which
 keeps every corner under the limit) and every corner's launch time and peak.
 :func:`corner_overloads` evaluates every corner at a solution, so that the
-robust design (:func:`tpk_opt.design.design`) can add the corners it takes
+robust design (:func:`tpk_opt.launcher_design.design`) can add the corners it takes
 over the limit. Peaks are the NLP's own measure: the largest overload at the
 grid points and Hermite midpoints of the design path.
 """

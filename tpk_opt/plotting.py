@@ -177,6 +177,42 @@ def plot_table(table, ax=None):
     return fig, (ax, ax2)
 
 
+def plot_design_tradeoff(curve, x_key, y_key, designs=None, ax=None):
+    """A sizing trade-off: the smallest ``y_key`` that serves the range against ``x_key``.
+
+    Parameters
+    ----------
+    curve : list of DesignResult
+        Of :func:`tpk_opt.tradeoff` (infeasible points are marked on the x axis).
+    x_key, y_key : str
+        The design keys of the axes (their units in the labels).
+    designs : dict, optional
+        ``{label: DesignResult}`` drawn as marked design points.
+
+    Returns
+    -------
+    fig, ax
+    """
+    from .launcher_design import UNITS
+
+    fig, ax = _figure(ax)
+    served = [r for r in curve if r.success]
+    ax.plot([r.design[x_key] for r in served], [r.design[y_key] for r in served], "o-", color="tab:blue",
+            label=f"smallest {y_key} that serves every depth")
+    short = [r for r in curve if r.status == "infeasible"]
+    if short:
+        ax.plot([r.design[x_key] for r in short], [min(r.design[y_key] for r in served)] * len(short)
+                if served else [0.0] * len(short), "x", color="tab:red", ms=9,
+                label=f"no {y_key} within its bounds serves every depth")
+    for (label, result), marker in zip((designs or {}).items(), "*DPsh^"):
+        ax.plot(result.design[x_key], result.design[y_key], marker, ms=13, label=label)
+    ax.set_xlabel(f"{x_key} [{UNITS[x_key]}]")
+    ax.set_ylabel(f"{y_key} [{UNITS[y_key]}]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig, ax
+
+
 def plot_check(report, axes=None):
     """What the gate re-simulated: peak overload and exit speed against depth.
 

@@ -42,7 +42,7 @@ def parse_bounds(args):
 
 def design_text(result):
     """The result as text for the terminal."""
-    from ..design import UNITS
+    from ..launcher_design import UNITS
 
     lines = [f"design: {result.status}" + ("" if result.success else f": {result.message}")]
     if result.status != "infeasible":
@@ -62,7 +62,7 @@ def design_text(result):
 
 
 def cmd_design(args):
-    from ..design import design
+    from ..launcher_design import design
     from ..table import parse_range
 
     la = launcher(args)
@@ -93,7 +93,7 @@ def cmd_design(args):
 
 def add_parser(sub, parents):
     """The ``design`` subcommand."""
-    from ..design import OBJECTIVES
+    from ..launcher_design import OBJECTIVES
     from ..sizing import DESIGN_KEYS
 
     p = sub.add_parser("design", parents=parents,
