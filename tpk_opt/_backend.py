@@ -59,3 +59,22 @@ def where(condition, if_true, if_false):
 
 def logical_and(a, b):
     return ca.logic_and(a, b) if is_symbolic(a, b) else np.logical_and(a, b)
+
+
+def sin(x):
+    return ca.sin(x) if is_symbolic(x) else np.sin(x)
+
+
+def cos(x):
+    return ca.cos(x) if is_symbolic(x) else np.cos(x)
+
+
+def acos(x):
+    return ca.acos(x) if is_symbolic(x) else np.arccos(x)
+
+
+def interp_linear(x, xp, fp):
+    """Piecewise-linear interpolation of the points ``(xp, fp)`` (``xp`` increasing) at ``x``."""
+    if is_symbolic(x):
+        return ca.interpolant("interp_linear", "linear", [list(map(float, xp))], list(map(float, fp)))(x)
+    return np.interp(x, xp, fp)

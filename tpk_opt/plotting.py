@@ -304,3 +304,62 @@ def table_figures(launcher, table):
                                             title="Series 2 (thesis Fig. 22)")[0],
             "valve_characteristic": plot_valve_characteristic(launcher.valve, table)[0],
             "lookup_table": plot_table(table)[0]}
+
+
+def plot_schedule_tradeoff(results, ax=None):
+    """Peak overload against the actuator's rate: the schedules, the fixed setting, the bound.
+
+    Parameters
+    ----------
+    results : list of ScheduleResult
+        Of :func:`tpk_opt.rate_tradeoff` (one depth).
+
+    Returns
+    -------
+    fig, ax
+    """
+    fig, ax = _figure(ax)
+    good = [r for r in results if r.success]
+    head = results[0]
+    ax.semilogx([r.max_rate_deg_s for r in good], [r.resim_peak_overload_g for r in good], "o-", color="tab:blue",
+                label=f"valve schedule, {head.pressure_bar:g} bar")
+    ax.axhline(head.fixed_peak_overload_g, color="tab:orange", ls="--", label="fixed setting")
+    ax.axhline(head.bound_overload_g, color="tab:green", ls=":", label="constant acceleration (bound)")
+    ax.set_xlabel("actuator rate [deg/s]")
+    ax.set_ylabel("peak overload [g]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig, ax
+
+
+def plot_schedule(result, axes=None):
+    """One schedule: the ball angle and the re-simulated overload against time.
+
+    Returns
+    -------
+    fig, (ax_angle, ax_overload)
+    """
+    if axes is None:
+        fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True, constrained_layout=True)
+    fig = axes[0].figure
+    ax_angle, ax_n = axes
+    ax_angle.plot(np.asarray(result.time_s) * 1e3, result.angle_deg, "o-", ms=3,
+                  label=f"schedule, at most {result.max_rate_deg_s:g} deg/s")
+    ax_angle.axhline(result.fixed_angle_deg, color="tab:orange", ls="--", label="fixed setting")
+    ax_angle.set_ylabel("ball rotation from fully open [deg]")
+    if result.launch is not None:
+        ax_n.plot(np.asarray(result.launch.time_s) * 1e3, result.launch.overload_g, color="tab:blue")
+    ax_n.axhline(result.bound_overload_g, color="tab:green", ls=":", label="constant acceleration (bound)")
+    ax_n.set_xlabel("time [ms]")
+    ax_n.set_ylabel("overload [g]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    return fig, axes
+
+
+def schedule_figures(results):
+    """``{name: figure}`` of ``tpk-opt schedule --plot``: the trade-off (several rates) or the schedule."""
+    if len(results) > 1:
+        return {"schedule_tradeoff": plot_schedule_tradeoff(results)[0]}
+    return {"schedule": plot_schedule(results[0])[0]}

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _backend as bk
 from .errors import ConfigError
 from .textfile import read_text
 
@@ -44,17 +45,23 @@ def ball_valve_area_mm2(angle_deg, area_max_mm2, closing_angle_deg):
 
     Parameters
     ----------
-    angle_deg : float or array
-        Ball rotation from fully open [deg]; clipped to ``[0, closing_angle_deg]``.
+    angle_deg : float, array or CasADi symbol
+        Ball rotation from fully open [deg]; numbers are clipped to ``[0, closing_angle_deg]``
+        (a symbol must stay inside the range).
     area_max_mm2 : float
         Fully open area A_max [mm^2].
     closing_angle_deg : float
         Rotation at which the valve closes [deg], in (0, 90).
     """
-    theta = np.radians(np.clip(np.asarray(angle_deg, float), 0.0, closing_angle_deg))
-    lam = np.clip(np.sin(theta) / math.sin(math.radians(closing_angle_deg)), 0.0, 1.0)
-    lens = np.arccos(lam) - lam * np.sqrt(1.0 - lam * lam)
-    return ((1.0 + np.cos(theta)) * lens * area_max_mm2 / math.pi)[()]
+    if bk.is_symbolic(angle_deg):  # a CasADi symbol: no clipping, the caller keeps it within the range
+        theta = angle_deg * (math.pi / 180.0)
+        lam = bk.sin(theta) / math.sin(math.radians(closing_angle_deg))
+    else:
+        theta = np.radians(np.clip(np.asarray(angle_deg, float), 0.0, closing_angle_deg))
+        lam = np.clip(np.sin(theta) / math.sin(math.radians(closing_angle_deg)), 0.0, 1.0)
+    lens = bk.acos(lam) - lam * bk.sqrt(1.0 - lam * lam)
+    out = (1.0 + bk.cos(theta)) * lens * area_max_mm2 / math.pi
+    return out if bk.is_symbolic(out) else out[()]
 
 
 @dataclass(frozen=True)
@@ -98,7 +105,9 @@ class MeasuredValve:
         return self.angles_deg[-1]
 
     def area_mm2(self, angle_deg):
-        return np.interp(angle_deg, self.angles_deg, self.areas_mm2)[()]
+        """Flow area at a rotation [mm^2] (also of a CasADi symbol)."""
+        out = bk.interp_linear(angle_deg, self.angles_deg, self.areas_mm2)
+        return out if bk.is_symbolic(out) else out[()]
 
     def angle_deg(self, area_mm2):
         return np.interp(area_mm2, self.areas_mm2[::-1], self.angles_deg[::-1])[()]

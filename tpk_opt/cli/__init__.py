@@ -5,12 +5,13 @@ names the bad key or flag), 3 a solver failed (its message is printed; a
 table is still written complete, its failed rows flagged).
 """
 import argparse
+import os
 import sys
 import warnings
 
 from .._version import __version__
 from ..errors import SolverError, TpkError
-from . import deliver, launch, sizing, tables
+from . import deliver, launch, schedule, sizing, tables
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
 
 
@@ -126,6 +127,7 @@ def build_parser():
     p.set_defaults(func=launch.cmd_calibrate)
 
     sizing.add_parser(sub, [common])
+    schedule.add_parser(sub, [common, plot])
     return parser
 
 
@@ -159,3 +161,6 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("tpk-opt: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (``| head``): nothing more to say
+        sys.stdout = open(os.devnull, "w")
+        return 0
