@@ -12,10 +12,10 @@ from conftest import run_cli as run
 
 from tpk_opt import optimize, simulate
 from tpk_opt.errors import InputError
-from tpk_opt.schedule import AGREE_OVERLOAD_G, AGREE_SPEED_MPS, rate_tradeoff, schedule
 from tpk_opt.schedule_model import constant_acceleration_bound_g
 from tpk_opt.schedule_sim import simulate_schedule
 from tpk_opt.valve import MeasuredValve
+from tpk_opt.valve_schedule import AGREE_OVERLOAD_G, AGREE_SPEED_MPS, rate_tradeoff, schedule
 
 
 def test_valve_area_of_a_symbol(launcher):
@@ -149,3 +149,18 @@ def test_cli_rates_tradeoff_with_plot(capsys, tmp_path):
 def test_cli_bad_input_exit_2(capsys, argv, fragment):
     code, out, err = run(capsys, "schedule", *argv)
     assert code == 2 and fragment in err and len(err.strip().splitlines()) == 1 and out == ""
+
+
+def test_schedule_figures(six_bar):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from tpk_opt import plotting
+
+    fig, (ax_angle, ax_n) = plotting.plot_schedule(six_bar[100.0])
+    assert ax_angle.get_ylabel() == "ball rotation from fully open [deg]" and ax_n.get_xlabel() == "time [ms]"
+    assert max(ax_n.get_lines()[0].get_ydata()) == pytest.approx(six_bar[100.0].resim_peak_overload_g, abs=1e-9)
+    fig, ax = plotting.plot_schedule_tradeoff(list(six_bar.values()))
+    plotting.plot_schedule_tradeoff(list(six_bar.values()), ax)  # a second depth on the same axes
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert labels.count("constant acceleration (bound)") == 1 and ax.get_xscale() == "log"

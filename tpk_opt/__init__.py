@@ -11,6 +11,8 @@ series1             the unregulated series beside the thesis's Table 1
 optimize            series 2 at one depth: the NLP -> ValveSetting
 build_table         the valve-angle lookup table -> Table
 design, tradeoff    size the launcher for a whole depth range (one multi-scenario NLP) -> DesignResult
+schedule, rate_tradeoff   the valve moving during the launch (optimal control) -> ScheduleResult
+simulate_schedule   one launch under a valve schedule (adaptive) -> ScheduledLaunch
 read_table, check_table   read a table file; verify it by re-simulation -> CheckReport
 table_launcher      the configuration a table says it was built with (opt-in trust)
 Status              the status vocabulary of settings and table rows
@@ -29,6 +31,7 @@ from .launcher_design import DesignResult, design, tradeoff
 from .montecarlo import MonteCarloResult, montecarlo
 from .optimize import ValveSetting, optimize
 from .params import Launcher
+from .schedule_sim import ScheduledLaunch, simulate_schedule
 from .sensitivity import launch_sensitivities
 from .series import series1, series1_launches
 from .simulate import LaunchResult, simulate
@@ -36,6 +39,7 @@ from .status import Status
 from .table import build_table
 from .tablefile import Table, read_table
 from .valve import motor_of, valve_of
+from .valve_schedule import ScheduleResult, rate_tradeoff, schedule
 
 #: Former name of :func:`launch_sensitivities` (kept for existing scripts).
 figure_sensitivities = launch_sensitivities
@@ -45,7 +49,8 @@ __all__ = [
     "Launcher", "simulate", "LaunchResult", "launch_sensitivities", "figure_sensitivities", "calibrate",
     "CalibrationResult", "read_series1_csv", "thesis_table1", "seed_table1", "series1", "series1_launches",
     "optimize", "ValveSetting", "build_table", "Table", "read_table", "check_table", "table_launcher",
-    "design", "tradeoff", "DesignResult",
+    "design", "tradeoff", "DesignResult", "schedule", "rate_tradeoff", "ScheduleResult", "simulate_schedule",
+    "ScheduledLaunch",
     "CheckReport", "valve_of", "motor_of", "montecarlo", "MonteCarloResult",
     "depth_to_pressure_bar", "pressure_to_depth_m",
     "Status", "TpkError", "ConfigError", "InputError", "SolverError", "TableError",

@@ -309,6 +309,8 @@ def table_figures(launcher, table):
 def plot_schedule_tradeoff(results, ax=None):
     """Peak overload against the actuator's rate: the schedules, the fixed setting, the bound.
 
+    Call it once per depth on the same ``ax`` to compare depths (the bound is drawn once).
+
     Parameters
     ----------
     results : list of ScheduleResult
@@ -321,10 +323,13 @@ def plot_schedule_tradeoff(results, ax=None):
     fig, ax = _figure(ax)
     good = [r for r in results if r.success]
     head = results[0]
-    ax.semilogx([r.max_rate_deg_s for r in good], [r.resim_peak_overload_g for r in good], "o-", color="tab:blue",
-                label=f"valve schedule, {head.pressure_bar:g} bar")
-    ax.axhline(head.fixed_peak_overload_g, color="tab:orange", ls="--", label="fixed setting")
-    ax.axhline(head.bound_overload_g, color="tab:green", ls=":", label="constant acceleration (bound)")
+    line, = ax.semilogx([r.max_rate_deg_s for r in good], [r.resim_peak_overload_g for r in good], "o-",
+                        label=f"valve schedule, {head.pressure_bar:g} bar")
+    ax.axhline(head.fixed_peak_overload_g, color=line.get_color(), ls="--", lw=1,
+               label=f"fixed setting, {head.pressure_bar:g} bar")
+    bound_label = "constant acceleration (bound)"
+    if bound_label not in [artist.get_label() for artist in ax.get_lines()]:
+        ax.axhline(head.bound_overload_g, color="k", ls=":", label=bound_label)
     ax.set_xlabel("actuator rate [deg/s]")
     ax.set_ylabel("peak overload [g]")
     ax.grid(True, which="both", alpha=0.3)

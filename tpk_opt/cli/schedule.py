@@ -52,7 +52,7 @@ def _text(results):
 
 
 def cmd_schedule(args):
-    from ..schedule import rate_tradeoff, schedule
+    from ..valve_schedule import rate_tradeoff, schedule
 
     la = launcher(args)
     out = output_path(args, "-o", args.output)
