@@ -159,7 +159,8 @@ def test_schedule_figures(six_bar):
 
     fig, (ax_angle, ax_n) = plotting.plot_schedule(six_bar[100.0])
     assert ax_angle.get_ylabel() == "ball rotation from fully open [deg]" and ax_n.get_xlabel() == "time [ms]"
-    assert max(ax_n.get_lines()[0].get_ydata()) == pytest.approx(six_bar[100.0].resim_peak_overload_g, abs=1e-9)
+    sampled = max(ax_n.get_lines()[0].get_ydata())  # the samples peak just under the refined peak
+    assert six_bar[100.0].resim_peak_overload_g - 1e-3 < sampled <= six_bar[100.0].resim_peak_overload_g
     fig, ax = plotting.plot_schedule_tradeoff(list(six_bar.values()))
     plotting.plot_schedule_tradeoff(list(six_bar.values()), ax)  # a second depth on the same axes
     labels = [line.get_label() for line in ax.get_lines()]
