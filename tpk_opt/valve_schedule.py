@@ -30,6 +30,8 @@ from .status import SPEED_TOLERANCE_MPS
 
 #: The optimiser and the adaptive re-simulation must agree within these [m/s], [g].
 AGREE_SPEED_MPS, AGREE_OVERLOAD_G = 0.01, 0.1
+#: The largest actuator rate accepted [deg/s] (the ball's whole travel in 0.1 ms).
+MAX_RATE_DEG_S = 1e6
 #: CSV columns of a schedule.
 SCHEDULE_COLUMNS = ("time_s", "angle_deg", "area_mm2", "motor_steps")
 
@@ -43,7 +45,8 @@ class ScheduleResult:
     status : str
         ``"ok"`` (solved, re-simulated within the agreement), ``"speed-limited"`` (with a limit:
         the target is out of reach under it; the schedule comes closest), ``"unverified"`` (the
-        re-simulation disagrees: ``message`` says by how much) or ``"solver-failed"``.
+        re-simulation disagrees: ``message`` says by how much), ``"infeasible"`` (no schedule leaves the
+        tube within the rate and limit) or ``"solver-failed"``.
     message : str
     pressure_bar, depth_m, max_rate_deg_s : float
     max_overload_g : float or None
@@ -174,6 +177,8 @@ def schedule(launcher: Launcher, pressure_bar: float, max_rate_deg_s: float, max
     ScheduleResult
     """
     rate = _positive(max_rate_deg_s, "max_rate_deg_s", "deg/s")
+    if rate > MAX_RATE_DEG_S:
+        raise InputError(f"max_rate_deg_s = {rate!r}: beyond any actuator (at most {MAX_RATE_DEG_S:g} deg/s)")
     return rate_tradeoff(launcher, pressure_bar, [rate], max_overload_g, segments=segments)[0]
 
 
@@ -182,6 +187,8 @@ def rate_tradeoff(launcher: Launcher, pressure_bar: float, rates_deg_s, max_over
     """:func:`schedule` at each of several actuator rates [deg/s] (one problem, warm-started rate by
     rate in increasing order; results in the order given)."""
     rates = [_positive(r, "rates_deg_s", "deg/s") for r in (rates_deg_s or [])]
+    if any(r > MAX_RATE_DEG_S for r in rates):
+        raise InputError(f"rates_deg_s: {max(rates):g} deg/s is beyond any actuator (at most {MAX_RATE_DEG_S:g})")
     if not rates:
         raise InputError("rates_deg_s: no rate given")
     if not isinstance(segments, int) or isinstance(segments, bool) or not 2 <= segments <= 200:
@@ -220,6 +227,11 @@ def _result(solver, rate, x, status, iterations, states, n_pts):
                   fixed_peak_overload_g=solver.fixed_peak, fixed_angle_deg=solver.fixed_angle,
                   bound_overload_g=constant_acceleration_bound_g(la.target_speed_mps, la.stroke_m),
                   ipopt_status=status, iterations=iterations)
+    if status == "Infeasible_Problem_Detected":
+        limit = "" if solver.limit is None else f" under {solver.limit:g} g"
+        return ScheduleResult("infeasible", f"no schedule within {rate:g} deg/s gets the vehicle out of the tube"
+                              f"{limit} (IPOPT: {status})", resim_exit_speed_mps=None, resim_peak_overload_g=None,
+                              **common)
     if status not in IPOPT_OK:
         return ScheduleResult("solver-failed", f"IPOPT: {status}", resim_exit_speed_mps=None,
                               resim_peak_overload_g=None, **common)

@@ -1,8 +1,10 @@
 """The ``tpk-opt`` command line (thin: parse, call the public API, format).
 
-Exit codes: 0 ok, 1 ``check`` found violations, 2 bad input (one line that
+Exit codes: 0 ok, 1 ``check`` found violations (``design``: infeasible,
+``schedule``: not verified or out of reach), 2 bad input (one line that
 names the bad key or flag), 3 a solver failed (its message is printed; a
-table is still written complete, its failed rows flagged).
+table is still written complete, its failed rows flagged), 141 stdout was
+closed before the output was written.
 """
 import argparse
 import os
@@ -13,6 +15,9 @@ from .._version import __version__
 from ..errors import SolverError, TpkError
 from . import deliver, launch, schedule, sizing, tables
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
+
+#: Exit code when stdout is closed early (128 + SIGPIPE, as a shell reports it).
+EXIT_BROKEN_PIPE = 141
 
 
 class Parser(argparse.ArgumentParser):
@@ -161,6 +166,6 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("tpk-opt: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # the reader of stdout went away (``| head``): nothing more to say
-        sys.stdout = open(os.devnull, "w")
-        return 0
+    except BrokenPipeError:  # the reader of stdout went away (``| head``): no traceback, and no success
+        sys.stdout = open(os.devnull, "w")  # claimed either, since the verdict may not have been read
+        return EXIT_BROKEN_PIPE

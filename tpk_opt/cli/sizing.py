@@ -53,9 +53,10 @@ def design_text(result):
         lines.append(f"objective: {obj['name']} = {obj['value']:.6g} {obj['unit']} ({obj['meaning']})")
         lines.append("binding: " + ("; ".join(b["text"] for b in result.binding) or "none"))
     for short in result.shortfalls:
-        lines.append(f"  {short['pressure_bar']:g} bar ({short['depth_m']:.1f} m): best "
-                     f"{short['best_speed_mps']:.4f} m/s ({short['miss_mps']:+.4f} m/s), "
-                     f"peak {short['peak_overload_g']:.2f} g")
+        where = f"  {short['pressure_bar']:g} bar ({short['depth_m']:.1f} m): "
+        lines.append(where + ("does not leave the tube" if short["best_speed_mps"] is None else
+                              f"best {short['best_speed_mps']:.4f} m/s ({short['miss_mps']:+.4f} m/s), "
+                              f"peak {short['peak_overload_g']:.2f} g"))
     if result.table is not None:
         lines += ["", table_text(result.table)]
     return "\n".join(lines)
