@@ -121,7 +121,7 @@ FLAGS = [
      "argument --bounds: stroke_m = 1e-09:1e+09: launcher.stroke_m = 1000000000.0: outside"),
     (["design", "--free", "stroke_m", "--minimize", "stroke_m", "-o", "{dir}"], "argument -o: "),
     (["design", "--free", "stroke_m", "--minimize", "stroke_m", "--config-out", "{dir}"], "argument --config-out: "),
-    (["design", "--free", "stroke_m", "--minimize", "stroke_m", "--pressures", "2:300:150"],
+    (["design", "--free", "stroke_m", "--minimize", "stroke_m", "--pressures", "2:302:150"],
      "argument --pressures: outboard pressure 302 bar is not below the cylinder charge"),
     (["schedule", "--pressure", "6", "--max-rate-deg-s", "inf"], "argument --max-rate-deg-s: not a finite number"),
     (["schedule", "--pressure", "6", "--rates", ""], "argument --rates: expected numbers"),
