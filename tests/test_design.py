@@ -34,9 +34,13 @@ def best_safe_speed(launcher, pressure_bar, limit_g):
     return simulate(launcher, pressure_bar, lo * launcher.valve_area_max_mm2).exit_speed_mps
 
 
-@pytest.mark.parametrize("size", [None, (60e-6, 0.008, 0.003)])
-def test_sized_scenario_is_the_design_path(launcher, size):
-    """The graph with the size as an input reproduces the constant-geometry design path (round-off)."""
+@pytest.mark.parametrize("size, variant", [(None, {}), ((60e-6, 0.008, 0.003), {}),
+                                           ((60e-6, 0.008, 0.003), {"friction_force_n": 500.0,
+                                                                     "wall_heat_transfer_w_m2_k": 300.0})])
+def test_sized_scenario_is_the_design_path(launcher, size, variant):
+    """The graph with the size as an input reproduces the constant-geometry design path (round-off), also
+    with friction and wall heat."""
+    launcher = launcher.replace(**variant)
     sized = launcher if size is None else launcher.replace(valve_area_max_mm2=size[0] * 1e6,
                                                            cylinder_volume_m3=size[1], chamber_volume_m3=size[2])
     shooter = Shooter(sized.geometry, use_cache=False)

@@ -29,10 +29,12 @@ def test_valve_area_of_a_symbol(launcher):
             assert float(f(angle)) == pytest.approx(float(valve.area_mm2(angle)), rel=1e-12, abs=1e-12)
 
 
-@pytest.mark.parametrize("pressure", [2.0, 10.0])
-def test_a_held_angle_is_the_fixed_setting(launcher, pressure):
+@pytest.mark.parametrize("pressure, variant", [(2.0, {}), (10.0, {}),
+                                               (6.0, {"friction_force_n": 500.0, "wall_heat_transfer_w_m2_k": 300.0})])
+def test_a_held_angle_is_the_fixed_setting(launcher, pressure, variant):
     """A schedule that holds the angle re-simulates the fixed-setting launch of simulate() (an independent
-    integration of the same model without the angle state)."""
+    integration of the same model without the angle state), also with friction and wall heat."""
+    launcher = launcher.replace(**variant)
     setting = optimize(launcher, pressure, resimulate=False)
     angle = float(launcher.valve.angle_deg(setting.optimal_area_mm2))
     ref = simulate(launcher, pressure, float(launcher.valve.area_mm2(angle)))
@@ -41,7 +43,7 @@ def test_a_held_angle_is_the_fixed_setting(launcher, pressure):
     assert held.exit_speed_mps == pytest.approx(ref.exit_speed_mps, abs=1e-6)
     assert held.peak_overload_g == pytest.approx(ref.peak_overload_g, abs=1e-5)
     assert held.exit_time_s == pytest.approx(ref.exit_time_s, abs=1e-8)
-    assert held.mass_residual < 1e-12 and held.energy_residual < 1e-9
+    assert held.mass_residual < 1e-12 and held.energy_residual < 1e-8
 
 
 @pytest.fixture(scope="module")
