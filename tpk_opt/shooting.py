@@ -135,18 +135,6 @@ def shooting_graph(geometry, n_intervals=N_INTERVALS):
     return w, par, states, n, ndot
 
 
-def _quadratic_roots(a, b, c):
-    """Real roots of ``a s^2 + b s + c`` (numerically stable form)."""
-    if a == 0.0:
-        return [] if b == 0.0 else [-c / b]
-    with np.errstate(over="ignore", invalid="ignore"):
-        disc = b * b - 4.0 * a * c
-    if not disc >= 0.0:  # negative, or not finite (a launch too violent for its grid): no interior root
-        return []
-    q = -0.5 * (b + np.copysign(np.sqrt(disc), b))
-    return [q / a] + ([c / q] if q != 0.0 else [])
-
-
 @functools.lru_cache(maxsize=8)
 def partial_step_function(geometry):
     """``(y, h, w, par) -> (n, dn/dt, d(dn/dt)/dh)``: the overload after one RK4 step of size ``h``
@@ -160,22 +148,30 @@ def partial_step_function(geometry):
     return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
 
 
-def peak_interval(times, n, ndot):
-    """``(i, s)``: the grid interval holding the largest overload and the fraction ``s`` of it where
-    the cubic Hermite interpolant peaks; ``s`` is ``None`` when the peak is at a grid point (the
-    start, or the exit while the overload still rises)."""
-    if not (np.all(np.isfinite(n)) and np.all(np.isfinite(ndot))):
-        return int(np.argmax(np.nan_to_num(n, nan=-np.inf))), None
-    k = int(np.argmax(n))
-    i = k - 1 if ndot[k] < 0.0 else k
-    if i < 0 or i + 1 >= len(n) or not (ndot[i] > 0.0 > ndot[i + 1]):
-        return k, None
+def peak_intervals(times, n, ndot):
+    """``(i, s)`` per row (column of ``n``, ``ndot`` over the grid ``times``): the grid interval holding
+    the largest overload and the fraction ``s`` of it where the cubic Hermite interpolant peaks;
+    ``s`` is NaN where the peak is at a grid point (the start, the exit while the overload still
+    rises, or a row that did not integrate)."""
+    cols = np.arange(n.shape[1])
+    finite = np.all(np.isfinite(n), axis=0) & np.all(np.isfinite(ndot), axis=0)
+    k = np.argmax(np.where(np.isfinite(n), n, -np.inf), axis=0)
+    i = np.where(ndot[k, cols] < 0.0, k - 1, k)
+    valid = finite & (i >= 0) & (i + 1 < n.shape[0])
+    i = np.clip(i, 0, n.shape[0] - 2)
+    valid &= (ndot[i, cols] > 0.0) & (ndot[i + 1, cols] < 0.0)
     h = times[i + 1] - times[i]
-    p0, p1, m0, m1 = n[i], n[i + 1], ndot[i] * h, ndot[i + 1] * h
-    # p(s) = a s^3 + b s^2 + c s + p0 on s in [0, 1]; p'(s) = 3a s^2 + 2b s + c: its root in (0, 1)
-    roots = [s for s in _quadratic_roots(3 * (2 * p0 + m0 - 2 * p1 + m1), 2 * (-3 * p0 - 2 * m0 + 3 * p1 - m1), m0)
-             if 0.0 < s < 1.0]
-    return i, (roots[0] if roots else 0.5)
+    p0, p1, m0, m1 = n[i, cols], n[i + 1, cols], ndot[i, cols] * h, ndot[i + 1, cols] * h
+    # p(s) = a s^3 + b s^2 + c s + p0 on s in [0, 1]; p'(s) = 3a s^2 + 2b s + c: its first root in (0, 1)
+    a, b, c = 3 * (2 * p0 + m0 - 2 * p1 + m1), 2 * (-3 * p0 - 2 * m0 + 3 * p1 - m1), m0
+    with np.errstate(all="ignore"):
+        disc = b * b - 4.0 * a * c
+        q = -0.5 * (b + np.copysign(np.sqrt(disc), b))
+        first, second, linear = q / a, np.where(q != 0.0, c / q, np.nan), np.where(b != 0.0, -c / b, np.nan)
+    inside = lambda r: np.isfinite(r) & (r > 0.0) & (r < 1.0)  # noqa: E731
+    quadratic = np.where(inside(first), first, np.where(inside(second), second, np.nan))
+    root = np.where(a == 0.0, np.where(inside(linear), linear, np.nan), np.where(disc >= 0.0, quadratic, np.nan))
+    return i, np.where(valid, np.where(np.isnan(root), 0.5, root), np.nan)
 
 
 @dataclass
@@ -235,17 +231,20 @@ class Shooter:
         """Newton for all rows: ``x(T) = L`` and (if ``target_speed``) ``v(T) = v_t``.
 
         Returns ``(openings, taus, converged)``; with ``target_speed=False`` the
-        openings are fixed and only the launch times move.
+        openings are fixed and only the launch times move. Each iteration
+        evaluates only the rows not yet converged.
         """
         w = np.vstack([openings, taus]).astype(float)
         par = np.asarray(par, float)
-        stroke, v_t = par[ROW.stroke_m], par[ROW.target_speed_mps]
         converged = np.zeros(w.shape[1], bool)
+        live = np.arange(w.shape[1])  # rows still iterating: a converged row is left where it is
         for _ in range(NEWTON_MAX_ITER):
+            wl, pl = w[:, live], par[:, live]
+            stroke, v_t = pl[ROW.stroke_m], pl[ROW.target_speed_mps]
             if target_speed:
-                end, jac = self.end_and_jacobian(w, par)
+                end, jac = self.end_and_jacobian(wl, pl)
             else:
-                end, dx_dt = self._mapped("exit", w.shape[1])(w, par)
+                end, dx_dt = self._mapped("exit", live.size)(wl, pl)
                 end, dx_dt = np.asarray(end).reshape(2, -1, order="F"), np.asarray(dx_dt).ravel()
             r_x = end[0] / stroke - 1.0
             if target_speed:
@@ -262,15 +261,17 @@ class Shooter:
                     d_t = r_x / (dx_dt / stroke)
                 d_a = np.zeros_like(d_t)
                 res = abs(r_x)
-            converged = np.isfinite(res) & (res < NEWTON_TOL)
-            if converged.all():
+            done = np.isfinite(res) & (res < NEWTON_TOL)
+            converged[live[done]] = True
+            if done.all():
                 break
             ok = np.isfinite(d_a) & np.isfinite(d_t)
             # damped, bounded steps keep single shooting on the resolved branch
-            d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)
-            d_t = np.where(ok, np.clip(d_t, -0.5 * w[1], 0.5 * w[1]), 0.0)
-            w[0] = np.clip(w[0] - d_a, 1e-4, 1.5)
-            w[1] = np.maximum(w[1] - d_t, 1e-3)
+            d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)[~done]
+            d_t = np.where(ok, np.clip(d_t, -0.5 * wl[1], 0.5 * wl[1]), 0.0)[~done]
+            live = live[~done]
+            w[0, live] = np.clip(w[0, live] - d_a, 1e-4, 1.5)
+            w[1, live] = np.maximum(w[1, live] - d_t, 1e-3)
         return w[0], w[1], converged
 
     def trajectories(self, openings, taus, par):
@@ -285,35 +286,51 @@ class Shooter:
         mids = hermite_midpoints(n, ndot, times)
         return states, np.vstack([n, mids]), n, ndot
 
-    def shots(self, openings, taus, par):
-        """:class:`ShotResult` per row (``None`` where the vehicle does not exit), times solved first."""
+    def figures(self, openings, taus, par):
+        """The launches' figures as arrays (one entry per row), launch times solved first.
+
+        Returns
+        -------
+        dict
+            ``exits`` (bool), ``exit_speed_mps``, ``exit_time_s``, ``peak_overload_g``, ``peak_time_s``,
+            ``peak_pressure_bar`` (NaN where the vehicle does not exit, but the peak overload).
+        """
         par = np.asarray(par, float)
         openings = np.asarray(openings, float)
-        _, taus, ok = self.solve(openings, taus, par, target_speed=False)
+        _, taus, ok = self.solve(openings, np.asarray(taus, float), par, target_speed=False)
         states, _, n, ndot = self.trajectories(openings, taus, par)
-        peaks = self.peaks(states, n, ndot, openings, taus, par)
-        out = []
-        for i in range(len(openings)):
-            if not ok[i] or np.any(states[STATE.v_mps, 1:, i] < 0):
-                out.append(None)
-                continue
-            t_pk, n_pk = peaks[i]
-            force = n_pk * par[ROW.vehicle_mass_kg, i] * STANDARD_GRAVITY / self.geometry.piston_area_m2
-            out.append(ShotResult(float(states[STATE.v_mps, -1, i]), float(taus[i] * T_REF_S), float(n_pk),
-                                   float(t_pk), float((par[ROW.pressure_out_pa, i] + force) / PA_PER_BAR)))
-        return out
+        t_pk, n_pk = self.peaks(states, n, ndot, openings, taus, par)
+        exits = ok & np.all(states[STATE.v_mps, 1:, :] >= 0, axis=0)
+        force = n_pk * par[ROW.vehicle_mass_kg] * STANDARD_GRAVITY / self.geometry.piston_area_m2
+
+        def where_exits(values):
+            return np.where(exits, values, np.nan)
+
+        return {"exits": exits, "exit_speed_mps": where_exits(states[STATE.v_mps, -1, :]),
+                "exit_time_s": where_exits(taus * T_REF_S), "peak_overload_g": n_pk,
+                "peak_time_s": where_exits(t_pk),
+                "peak_pressure_bar": where_exits((par[ROW.pressure_out_pa] + force) / PA_PER_BAR)}
+
+    def shots(self, openings, taus, par):
+        """:class:`ShotResult` per row (``None`` where the vehicle does not exit), times solved first."""
+        fig = self.figures(openings, taus, par)
+        names = ("exit_speed_mps", "exit_time_s", "peak_overload_g", "peak_time_s", "peak_pressure_bar")
+        return [ShotResult(*(float(fig[k][i]) for k in names)) if fig["exits"][i] else None
+                for i in range(len(fig["exits"]))]
 
     def peaks(self, states, n, ndot, openings, taus, par):
-        """``(t*, n*)`` per row: the largest overload of the RK4 solution itself, found between grid
-        points by Newton's method on ``dn/dt = 0`` along a partial RK4 step (started at the cubic
+        """``(t*, n*)`` arrays: the largest overload of each row's RK4 solution itself, found between
+        grid points by Newton's method on ``dn/dt = 0`` along a partial RK4 step (started at the cubic
         Hermite estimate), so the peak carries RK4's fourth-order error and no interpolation error."""
-        count = len(openings)
-        peaks = [(self.tau[int(np.argmax(n[:, r]))] * taus[r] * T_REF_S, float(np.max(n[:, r]))) for r in range(count)]
-        found = [(r, *peak_interval(self.tau, n[:, r], ndot[:, r])) for r in range(count)]
-        found = [(r, i, s) for r, i, s in found if s is not None and np.all(np.isfinite(states[:, i, r]))]
-        if not found:
-            return peaks
-        rows, starts, fractions = (np.array(v) for v in zip(*found))
+        cols = np.arange(len(openings))
+        with np.errstate(invalid="ignore"):
+            n_pk = np.max(n, axis=0)
+        t_pk = self.tau[np.argmax(n, axis=0)] * taus * T_REF_S
+        starts, fractions = peak_intervals(self.tau, n, ndot)
+        rows = np.nonzero(np.isfinite(fractions) & np.all(np.isfinite(states[:, starts, cols]), axis=0))[0]
+        if not rows.size:
+            return t_pk, n_pk
+        starts, fractions = starts[rows], fractions[rows]
         widths = self.tau[starts + 1] - self.tau[starts]
         mapped = self._mapped("partial_step", len(rows))
         y, w = states[:, starts, rows], np.vstack([openings[rows], taus[rows]])
@@ -328,10 +345,10 @@ class Shooter:
                 move = np.where(slope < 0.0, ndot_h / slope, 0.0)
             h = np.clip(h - np.nan_to_num(move), 0.0, widths)
         n_h = step(h)[0]
-        for j, r in enumerate(rows):
-            if np.isfinite(n_h[j]) and n_h[j] >= peaks[r][1]:
-                peaks[r] = ((self.tau[starts[j]] + h[j]) * taus[r] * T_REF_S, float(n_h[j]))
-        return peaks
+        better = np.isfinite(n_h) & (n_h >= n_pk[rows])
+        n_pk[rows[better]] = n_h[better]
+        t_pk[rows[better]] = ((self.tau[starts] + h) * taus[rows] * T_REF_S)[better]
+        return t_pk, n_pk
 
 
 @functools.lru_cache(maxsize=8)

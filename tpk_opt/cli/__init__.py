@@ -121,6 +121,12 @@ def build_parser():
     setting = p.add_mutually_exclusive_group()
     setting.add_argument("--motor-steps", type=int, metavar="K", help="the setting (default: the optimum)")
     setting.add_argument("--robust", action="store_true", help="use the robust setting")
+    p.add_argument("--method", choices=("batch", "adaptive"), default="batch",
+                   help="batch: thousands of launches per call of the design path (default); adaptive: every "
+                        "launch by the adaptive integrator")
+    p.add_argument("--samples-out", metavar="FILE.csv",
+                   help="write every sample's parameters (configuration key names, motor_steps, area_mm2) and "
+                        "figures (exit_speed_mps, peak_overload_g)")
     p.set_defaults(func=launch.cmd_montecarlo)
 
     p = sub.add_parser("series1", parents=[common, plot],

@@ -8,10 +8,12 @@ from ._common import (
     launcher,
     log,
     operating_pressure,
+    output_path,
     plot_directory,
     plotting,
     progress,
     save_plots,
+    write_text,
 )
 
 #: Largest Monte Carlo sample count accepted on the command line.
@@ -124,7 +126,7 @@ def _fmt(value, spec):
 def cmd_montecarlo(args):
     from concurrent.futures import ProcessPoolExecutor
 
-    from ..montecarlo import montecarlo
+    from ..montecarlo import montecarlo, samples_csv
     from ..optimize import optimize
     from ..robust import robust_rows
     from ..rows import quantise
@@ -147,15 +149,23 @@ def cmd_montecarlo(args):
         if args.robust:
             row = robust_rows(la, [setting], [row])[0]
         steps = row["motor_steps"]
-    log(args, f"montecarlo: {args.samples} launches at {steps} steps")
+    samples_out = output_path(args, "--samples-out", args.samples_out)
+    log(args, f"montecarlo: {args.samples} launches at {steps} steps ({args.method})")
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        res = montecarlo(la, pressure, steps, args.samples, args.seed, executor=pool)
+        res = montecarlo(la, pressure, steps, args.samples, args.seed, executor=pool, method=args.method)
+    if samples_out is not None:
+        write_text(args, samples_out, samples_csv(res), f"{res.samples} samples", "--samples-out")
+    low, high = res.fraction_over_limit_ci95
     text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps, {res.samples} launches "
-            f"(random seed {res.seed})\n"
+            f"(random seed {res.seed}, {res.method})\n"
             f"  exit speed      {_fmt(res.speed_mean_mps, '.3f')} +- {_fmt(res.speed_std_mps, '.3f')} m/s "
-            f"(min {_fmt(res.speed_min_mps, '.3f')}, max {_fmt(res.speed_max_mps, '.3f')})\n"
+            f"(mean to +- {_fmt(res.speed_mean_standard_error_mps, '.1e')}; min {_fmt(res.speed_min_mps, '.3f')}, "
+            f"max {_fmt(res.speed_max_mps, '.3f')})\n"
             f"  peak overload   mean {res.overload_mean_g:.3f} g, max {res.overload_max_g:.3f} g\n"
-            f"  over the limit  {res.fraction_over_limit:.2%} of launches (limit {res.max_overload_g:g} g), "
-            f"no exit {res.fraction_no_exit:.2%}")
+            f"  over the limit  {res.fraction_over_limit:.3%} +- {res.fraction_over_limit_standard_error:.3%} of "
+            f"launches (95 % interval {low:.3%} ... {high:.3%}; limit {res.max_overload_g:g} g), "
+            f"no exit {res.fraction_no_exit:.2%}"
+            + (f"\n  {res.adaptive_fallbacks} launch(es) the design path could not settle were simulated "
+               "adaptively" if res.adaptive_fallbacks else ""))
     emit(args, {"depth_m": depth, **res.to_dict()}, text)
     return EXIT_OK
