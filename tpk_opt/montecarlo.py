@@ -129,6 +129,16 @@ def _batch_chunk(args):
     return speeds, peaks, len(unsettled)
 
 
+def batch_figures(launcher, pressure_bar, params):
+    """``(exit speeds, peaks, adaptive fallbacks)`` of draws on the batch path, in this process.
+
+    ``params``: arrays by configuration key of every toleranced parameter, ``motor_steps`` and
+    ``area_mm2`` (as :attr:`MonteCarloResult.parameters`); a NaN speed is a launch that does not exit.
+    """
+    tau0 = _nominal_launch_time(launcher, float(pressure_bar), int(np.median(params["motor_steps"])))
+    return _batch_chunk((launcher, float(pressure_bar), params, tau0))
+
+
 def _nominal_launch_time(launcher, pressure_bar, motor_steps):
     """The nominal launch's time [T_REF_S]: every batch launch's Newton starts there (so a sample's
     figures do not depend on the chunk it falls in)."""

@@ -48,7 +48,7 @@ def _overload_jacobian(launcher):
 
 
 def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
-                         parameters=("area_mm2", "stroke_m"), result: LaunchResult | None = None):
+                         parameters=("area_mm2", "stroke_m"), result: LaunchResult | None = None, **physics):
     """Derivatives of exit speed and peak overload with respect to parameters.
 
     Parameters
@@ -62,6 +62,9 @@ def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: floa
         Names from :data:`USER_PARAMETERS` (user units: bar, mm^2, kg, K, m).
     result : LaunchResult, optional
         The launch at this point if already simulated (saves one simulation).
+    **physics
+        Overrides of the model parameters by their SI names (:data:`tpk_opt.dynamics.PARAMETERS`), e.g. a
+        point of the tolerance box: the derivatives are taken there (the CasADi functions are reused).
 
     Returns
     -------
@@ -77,11 +80,11 @@ def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: floa
     if area_mm2 is None:
         area_mm2 = launcher.valve_area_max_mm2
     if result is None:
-        result = simulate(launcher, pressure_bar, area_mm2)
+        result = simulate(launcher, pressure_bar, area_mm2, **physics)
     if not result.success:
         raise InputError(f"no sensitivities of a launch with status {result.status!r} (it does not exit)")
     model = launch_model(launcher)
-    p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6)
+    p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6, **physics)
     flow, over = _flow_jacobian(launcher), _overload_jacobian(launcher)
 
     s_t, j_t = (np.asarray(a) for a in flow(p, result.exit_time_s))

@@ -129,6 +129,18 @@ def build_parser():
                         "figures (exit_speed_mps, peak_overload_g)")
     p.set_defaults(func=launch.cmd_montecarlo)
 
+    p = sub.add_parser("reliability", parents=[common],
+                       help="probability of a launch over the limit (and below a speed): FORM and importance sampling")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--pressure", type=finite, metavar="BAR", help="outboard absolute pressure [bar]")
+    where.add_argument("--depth", type=finite, metavar="M", help="carrier depth [m]")
+    p.add_argument("--motor-steps", type=int, metavar="K", help="the setting (default: the optimum)")
+    p.add_argument("--min-speed", type=finite, metavar="V", help="also the probability of an exit speed below V [m/s]")
+    p.add_argument("--samples", type=int, default=4000, metavar="N",
+                   help="importance samples per motor step error (default 4000)")
+    p.add_argument("--seed", type=int, default=0, help="random-number seed, >= 0 (default 0)")
+    p.set_defaults(func=launch.cmd_reliability)
+
     p = sub.add_parser("series1", parents=[common, plot],
                        help="series 1 (valve fully open) beside the thesis's Table 1")
     p.set_defaults(func=launch.cmd_series1)

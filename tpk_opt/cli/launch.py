@@ -123,13 +123,28 @@ def _fmt(value, spec):
     return "n/a" if value is None else format(value, spec)
 
 
+def _setting_steps(args, la, pressure):
+    """``--motor-steps``, checked, or the (robust with ``--robust``) optimum's steps at the pressure."""
+    from ..optimize import optimize
+    from ..robust import robust_rows
+    from ..rows import quantise
+
+    steps, top = args.motor_steps, la.max_motor_steps
+    if steps is not None and not 0 <= steps < top:
+        raise UsageError(f"{args.prog}: argument --motor-steps: must be in [0, {top}), got {steps}")
+    if steps is None:
+        setting = optimize(la, pressure, resimulate=False)
+        row = quantise(la, setting)
+        if getattr(args, "robust", False):
+            row = robust_rows(la, [setting], [row])[0]
+        steps = row["motor_steps"]
+    return steps
+
+
 def cmd_montecarlo(args):
     from concurrent.futures import ProcessPoolExecutor
 
     from ..montecarlo import montecarlo, samples_csv
-    from ..optimize import optimize
-    from ..robust import robust_rows
-    from ..rows import quantise
 
     if not 1 <= args.samples <= MAX_SAMPLES:
         raise UsageError(f"{args.prog}: argument --samples: must be in [1, {MAX_SAMPLES}], got {args.samples}")
@@ -139,16 +154,7 @@ def cmd_montecarlo(args):
         raise UsageError(f"{args.prog}: argument --workers: must be in [1, 1024], got {args.workers}")
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
-    steps = args.motor_steps
-    top = la.max_motor_steps
-    if steps is not None and not 0 <= steps < top:
-        raise UsageError(f"{args.prog}: argument --motor-steps: must be in [0, {top}), got {steps}")
-    if steps is None:
-        setting = optimize(la, pressure, resimulate=False)
-        row = quantise(la, setting)
-        if args.robust:
-            row = robust_rows(la, [setting], [row])[0]
-        steps = row["motor_steps"]
+    steps = _setting_steps(args, la, pressure)
     samples_out = output_path(args, "--samples-out", args.samples_out)
     log(args, f"montecarlo: {args.samples} launches at {steps} steps ({args.method})")
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -168,4 +174,33 @@ def cmd_montecarlo(args):
             + (f"\n  {res.adaptive_fallbacks} launch(es) the design path could not settle were simulated "
                "adaptively" if res.adaptive_fallbacks else ""))
     emit(args, {"depth_m": depth, **res.to_dict()}, text)
+    return EXIT_OK
+
+
+def cmd_reliability(args):
+    from ..reliability import reliability
+
+    la = launcher(args)
+    pressure, depth = operating_pressure(args, la)
+    steps = _setting_steps(args, la, pressure)
+    log(args, f"reliability: FORM and importance sampling at {steps} steps")
+    try:
+        res = reliability(la, pressure, steps, samples=args.samples, seed=args.seed, min_speed_mps=args.min_speed)
+    except InputError as exc:
+        raise flag_error(args, exc, {"samples": "--samples", "seed": "--seed", "min_speed_mps": "--min-speed",
+                                     "launcher": "--config"}) from None
+    lines = [f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps; uncertain: "
+             + ", ".join(res.variables) + " (uniform over the tolerance box)"]
+    for e in (res.over_limit, res.below_speed):
+        if e is None:
+            continue
+        what = f"peak over {e.threshold:g} g" if e.event == "over_limit" else f"exit speed below {e.threshold:g} m/s"
+        if e.design_point is None:
+            lines.append(f"  {what}: {e.probability:g} (no design point: the event is "
+                         + ("out of reach within the tolerance box)" if e.probability == 0 else "certain over it)"))
+            continue
+        lines.append(f"  {what}: {e.probability:.4%} +- {e.probability_standard_error:.4%} (importance sampling, "
+                     f"{res.samples} per step error); FORM beta {e.beta:.4f}, {e.probability_form:.4%}")
+        lines.append("    design point: " + ", ".join(f"{k} = {v:.6g}" for k, v in e.design_point.items()))
+    emit(args, {"depth_m": depth, **res.to_dict()}, "\n".join(lines))
     return EXIT_OK
