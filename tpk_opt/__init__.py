@@ -17,7 +17,8 @@ read_table, check_table   read a table file; verify it by re-simulation -> Check
 table_launcher      the configuration a table says it was built with (opt-in trust)
 Status              the status vocabulary of settings and table rows
 valve_of, motor_of  the configured ball valve and stepper motor
-montecarlo          launches drawn from the [tolerances] box -> MonteCarloResult
+montecarlo          launches drawn from the [tolerances] box -> MonteCarloResult (with standard errors)
+reliability         probabilities over the limit / below a speed: FORM + importance sampling -> ReliabilityResult
 depth_to_pressure_bar, pressure_to_depth_m   hydrostatics
 tpk_opt.plotting    figures (matplotlib; imported on demand)
 """
@@ -31,6 +32,7 @@ from .launcher_design import DesignResult, design, tradeoff
 from .montecarlo import MonteCarloResult, montecarlo
 from .optimize import ValveSetting, optimize
 from .params import Launcher
+from .reliability import ReliabilityResult, reliability
 from .schedule_sim import ScheduledLaunch, simulate_schedule
 from .sensitivity import launch_sensitivities
 from .series import series1, series1_launches
@@ -51,7 +53,7 @@ __all__ = [
     "optimize", "ValveSetting", "build_table", "Table", "read_table", "check_table", "table_launcher",
     "design", "tradeoff", "DesignResult", "schedule", "rate_tradeoff", "ScheduleResult", "simulate_schedule",
     "ScheduledLaunch",
-    "CheckReport", "valve_of", "motor_of", "montecarlo", "MonteCarloResult",
+    "CheckReport", "valve_of", "motor_of", "montecarlo", "MonteCarloResult", "reliability", "ReliabilityResult",
     "depth_to_pressure_bar", "pressure_to_depth_m",
     "Status", "TpkError", "ConfigError", "InputError", "SolverError", "TableError",
 ]
