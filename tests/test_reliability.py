@@ -16,9 +16,9 @@ ONE_VARIABLE = {"tolerance_air_temperature_k": 0.0, "tolerance_cylinder_pressure
 STEPS = 120
 
 
-def exact_probability(launcher):
-    """P(peak > limit) when mu alone is uniform: the share of the mu range above the mu where the
-    adaptive peak reaches the limit (bisection; the peak rises with mu)."""
+def critical_mu(launcher):
+    """The discharge coefficient at which the adaptive peak reaches the limit (bisection; the peak rises
+    with mu)."""
     area = float(launcher.valve.area_mm2(launcher.motor.angle_deg(STEPS)))
     lo, hi = 0.91, 0.99
 
@@ -29,7 +29,12 @@ def exact_probability(launcher):
     for _ in range(50):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if peak(mid) < launcher.max_overload_g else (lo, mid)
-    return (0.99 - 0.5 * (lo + hi)) / 0.08
+    return 0.5 * (lo + hi)
+
+
+def exact_probability(launcher):
+    """P(peak > limit) when mu alone is uniform over 0.91 ... 0.99: the share of the range above it."""
+    return (0.99 - critical_mu(launcher)) / 0.08
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +76,7 @@ def test_bad_requests(launcher):
         reliability(launcher, 10.0, 278, min_speed_mps=-1.0)
     flat = launcher.replace(tolerance_air_temperature_k=0.0, tolerance_cylinder_pressure_bar=0.0,
                             tolerance_vehicle_mass_kg=0.0, tolerance_discharge_coefficient=0.0)
-    with pytest.raises(InputError, match="has no width"):
+    with pytest.raises(InputError, match="nothing is uncertain"):
         reliability(flat, 10.0, 278)
 
 
@@ -89,3 +94,20 @@ def test_cli_reliability_json(capsys, tmp_path):
     assert set(data["design_point"]) == {"discharge_coefficient"}
     code, _, err = run(capsys, "reliability", "--pressure", "10", "--samples", "3")
     assert code == 2 and "argument --samples" in err
+
+
+def test_a_normal_law_from_the_uncertainty_section(launcher, one_variable):
+    """[uncertainty] gives mu a normal law (0.95, 0.0075): FORM is again exact in one monotone variable,
+    P = 1 - Phi((mu_c - 0.95) / 0.0075), and Monte Carlo draws that law."""
+    import math
+
+    la = one_variable[0].replace(uncertainty_discharge_coefficient=0.0075)
+    mu_c = critical_mu(one_variable[0])
+    exact = 0.5 * math.erfc((mu_c - 0.95) / (0.0075 * math.sqrt(2)))
+    res = reliability(la, 10.0, STEPS, samples=2000, seed=4)
+    assert res.over_limit.probability_form == pytest.approx(exact, rel=1e-4)
+    assert abs(res.over_limit.probability - exact) <= 4 * res.over_limit.probability_standard_error
+    draws = montecarlo(la, 10.0, STEPS, 4000, seed=4).parameters["discharge_coefficient"]
+    assert abs(draws.mean() - 0.95) < 4 * 0.0075 / 4000 ** 0.5 and abs(draws.std() / 0.0075 - 1) < 0.05
+    with pytest.raises(ValueError, match="uncertainty.discharge_coefficient = 0.01: a normal"):
+        launcher.replace(uncertainty_discharge_coefficient=0.01)

@@ -83,10 +83,13 @@ def meta_differences(meta, launcher, robust=False):
     """
     config = launcher.to_dict()
     table_config = {sec: dict(body) if isinstance(body, dict) else body for sec, body in meta["config"].items()}
-    # the characteristic is compared by content (meta.valve), not by the path it was read from
+    # the characteristic is compared by content (meta.valve), not by the path it was read from; the
+    # [uncertainty] distributions do not enter a table (only Monte Carlo and reliability use them)
     config["valve"].pop("characteristic")
+    config.pop("uncertainty", None)
     if isinstance(table_config.get("valve"), dict):
         table_config["valve"].pop("characteristic", None)
+    table_config.pop("uncertainty", None)
     out = _compare("meta.config.", table_config, config)
     out += _compare("meta.valve.", meta["valve"], valve_meta(launcher))
     out += _compare("meta.limits.", {k: meta["limits"].get(k, "<missing>") for k in

@@ -24,9 +24,11 @@ SECTIONS = {
     "motor": ("step_angle_deg", "microsteps", "gear_ratio"),
     "tolerances": ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
                    "friction_force_n", "motor_steps"),
+    "uncertainty": ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
+                    "friction_force_n"),
 }
 #: Sections whose keys repeat other sections' names: field = prefix + key.
-SECTION_PREFIX = {"tolerances": "tolerance_"}
+SECTION_PREFIX = {"tolerances": "tolerance_", "uncertainty": "uncertainty_"}
 
 POSITIVE_KEYS = {
     "caliber_m", "vehicle_mass_kg", "cylinder_volume_m3", "cylinder_pressure_bar",
@@ -51,7 +53,7 @@ PLAUSIBLE_RANGES = {
     "friction_force_n": (-1.0, 1e8), "wall_heat_transfer_w_m2_k": (-1.0, 1e5), "cylinder_wall_area_m2": (-1.0, 1e4),
     "chamber_wall_area_m2": (-1.0, 1e4),
 }
-NON_NEGATIVE_KEYS = {SECTION_PREFIX["tolerances"] + k for k in SECTIONS["tolerances"]} | {
+NON_NEGATIVE_KEYS = {SECTION_PREFIX[s] + k for s in ("tolerances", "uncertainty") for k in SECTIONS[s]} | {
     "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2"}
 WHOLE_KEYS = {"microsteps", "tolerance_motor_steps"}
 

@@ -1,8 +1,9 @@
 """Monte Carlo over the tolerance box: spread of the exit speed, share over the limit, their errors.
 
 Draws the toleranced parameters (air temperature, cylinder charge, vehicle
-mass, discharge coefficient, friction: uniform within nominal +- delta; motor
-steps: uniform whole numbers within +- the step tolerance) from a seeded
+mass, discharge coefficient, friction: uniform within nominal +- delta, or
+normal where ``[uncertainty]`` gives a standard deviation; motor steps: uniform
+whole numbers within +- the step tolerance) from a seeded
 generator in the calling process, so a seed gives the same draws whatever runs
 them, and evaluates them in chunks on a ``concurrent.futures`` executor (any
 executor with ``map``, e.g. ``dask.distributed.Client(...).get_executor()``):
@@ -28,7 +29,7 @@ from .errors import InputError
 from .params import Launcher
 from .shooting import ROW, T_REF_S, RowParameters, shooter_of
 from .simulate import simulate
-from .tolerances import TOLERANCED
+from .tolerances import TOLERANCED, distributions
 
 #: Evaluation methods of :func:`montecarlo`.
 METHODS = ("batch", "adaptive")
@@ -80,12 +81,13 @@ class MonteCarloResult:
 
 
 def draw(launcher, motor_steps, samples, seed):
-    """The sampled parameters: dict of arrays (config field names) plus ``motor_steps``."""
+    """The sampled parameters: dict of arrays (config field names) plus ``motor_steps``
+    (:func:`tpk_opt.tolerances.distributions` gives each parameter's law)."""
     rng = np.random.default_rng(seed)
     out = {}
-    for fieldname, _, _ in TOLERANCED:
-        nominal, delta = getattr(launcher, fieldname), getattr(launcher, "tolerance_" + fieldname)
-        out[fieldname] = rng.uniform(nominal - delta, nominal + delta, samples)
+    for fieldname, (law, nominal, width) in distributions(launcher).items():
+        out[fieldname] = (rng.normal(nominal, width, samples) if law == "normal" else
+                          rng.uniform(nominal - width, nominal + width, samples))
     tol = launcher.tolerance_motor_steps
     out["motor_steps"] = rng.integers(motor_steps - tol, motor_steps + tol + 1, samples)
     return out

@@ -168,6 +168,11 @@ class Launcher:
     tolerance_discharge_coefficient, tolerance_friction_force_n, tolerance_motor_steps : float
         Symmetric deltas of the ``[tolerances]`` section (K, bar, kg, -, N, steps)
         spanning the box of launchers a robust setting must keep safe.
+    uncertainty_air_temperature_k, uncertainty_cylinder_pressure_bar, uncertainty_vehicle_mass_kg,
+    uncertainty_discharge_coefficient, uncertainty_friction_force_n : float
+        The ``[uncertainty]`` section: what Monte Carlo and reliability draw. 0 (the default): uniform
+        over the tolerance box; a positive value: a normal distribution about the nominal value with
+        this standard deviation (K, bar, kg, -, N), which must keep 6 of them inside the valid range.
     """
 
     caliber_m: float
@@ -201,6 +206,11 @@ class Launcher:
     tolerance_discharge_coefficient: float
     tolerance_friction_force_n: float
     tolerance_motor_steps: int
+    uncertainty_air_temperature_k: float = 0.0
+    uncertainty_cylinder_pressure_bar: float = 0.0
+    uncertainty_vehicle_mass_kg: float = 0.0
+    uncertainty_discharge_coefficient: float = 0.0
+    uncertainty_friction_force_n: float = 0.0
 
     def __post_init__(self):
         for name in _field_names():
@@ -236,6 +246,7 @@ class Launcher:
                 f"launcher.cylinder_pressure_bar = {self.cylinder_pressure_bar!r}: must be above "
                 f"sea.surface_pressure_bar = {self.surface_pressure_bar!r}")
         self._validate_tolerances()
+        self._validate_uncertainty()
         if self.equation_of_state not in EQUATIONS_OF_STATE:
             raise ConfigError(f"gas.equation_of_state = {self.equation_of_state!r}: must be one of "
                               + ", ".join(repr(e) for e in EQUATIONS_OF_STATE))
@@ -258,6 +269,15 @@ class Launcher:
                 bounds = f"({low}, {high}]" if high is not None else f"> {low}"
                 raise ConfigError(f"tolerances.{key} = {delta!r}: the box {nominal - delta:g} ... "
                                   f"{nominal + delta:g} leaves the valid range {bounds}")
+
+    def _validate_uncertainty(self):
+        valid = {"air_temperature_k": (0.0, None), "cylinder_pressure_bar": (self.surface_pressure_bar, None),
+                 "vehicle_mass_kg": (0.0, None), "discharge_coefficient": (0.0, 1.0), "friction_force_n": (0.0, None)}
+        for key, (low, high) in valid.items():
+            std, nominal = getattr(self, "uncertainty_" + key), getattr(self, key)
+            if std > 0 and (nominal - 6 * std <= low or (high is not None and nominal + 6 * std > high)):
+                raise ConfigError(f"uncertainty.{key} = {std!r}: a normal of this standard deviation about "
+                                  f"{nominal:g} reaches outside the valid range within 6 standard deviations")
 
     # ------------------------------------------------------------------ construction
     @classmethod

@@ -1,9 +1,10 @@
 """Rare-event probabilities of one setting: FORM with exact gradients, confirmed by importance sampling.
 
 Random variables: the toleranced parameters whose delta is not zero, each
-uniform over nominal +- delta (the meaning :mod:`tpk_opt.montecarlo` gives
-them), written as independent standard normals ``u`` by
-``x = c + delta (2 Phi(u) - 1)``; the motor's step error is uniform over the
+uniform over nominal +- delta, or normal with the standard deviation
+``[uncertainty]`` gives it (the laws :mod:`tpk_opt.montecarlo` draws from),
+written as independent standard normals ``u`` by ``x = c + delta (2 Phi(u) - 1)``
+(uniform) or ``x = c + s u`` (normal); the motor's step error is uniform over the
 whole numbers ``-t ... t`` and conditioned on (the probability is the mean over
 the step errors).
 
@@ -30,7 +31,7 @@ from .errors import InputError, SolverError
 from .montecarlo import Z95, batch_figures
 from .params import USER_PARAMETERS
 from .sensitivity import launch_sensitivities
-from .tolerances import TOLERANCED
+from .tolerances import TOLERANCED, distributions
 
 #: Iterations at most, and the step in ``u`` below which they have converged (beta then to ~1e-5).
 FORM_MAX_ITER, FORM_TOL = 60, 1e-5
@@ -95,24 +96,31 @@ class ReliabilityResult:
 
 
 class _Space:
-    """The standard-normal space of a launcher's tolerance box."""
+    """The standard-normal space of a launcher's uncertain parameters (uniform over the tolerance box,
+    or normal where ``[uncertainty]`` says so)."""
 
     def __init__(self, launcher):
         self.launcher = launcher
-        self.fields = [(f, si, factor) for f, si, factor in TOLERANCED if getattr(launcher, "tolerance_" + f) > 0]
+        laws = distributions(launcher)
+        self.fields = [(f, si, factor) for f, si, factor in TOLERANCED if laws[f][2] > 0]
         if not self.fields:
-            raise InputError("launcher: the [tolerances] box has no width (every delta is 0): nothing is uncertain")
-        self.centre = np.array([getattr(launcher, f) for f, _, _ in self.fields])
-        self.delta = np.array([getattr(launcher, "tolerance_" + f) for f, _, _ in self.fields])
+            raise InputError("launcher: nothing is uncertain (every [tolerances] delta and [uncertainty] standard "
+                             "deviation is 0)")
+        self.normal = np.array([laws[f][0] == "normal" for f, _, _ in self.fields])
+        self.centre = np.array([laws[f][1] for f, _, _ in self.fields])
+        self.width = np.array([laws[f][2] for f, _, _ in self.fields])
+
+    def _column(self, values, u):
+        return values.reshape((-1,) + (1,) * (np.ndim(u) - 1))
 
     def x(self, u):
         """Parameters [user units] of points ``u`` (rows: variables)."""
         u = np.asarray(u, float)
-        return self.centre.reshape((-1,) + (1,) * (u.ndim - 1)) + self.delta.reshape(
-            (-1,) + (1,) * (u.ndim - 1)) * (2.0 * _phi_cdf(u) - 1.0)
+        unit = np.where(self._column(self.normal, u), u, 2.0 * _phi_cdf(u) - 1.0)
+        return self._column(self.centre, u) + self._column(self.width, u) * unit
 
     def dx_du(self, u):
-        return 2.0 * self.delta * _phi_pdf(u)
+        return self.width * np.where(self.normal, 1.0, 2.0 * _phi_pdf(u))
 
     def physics(self, x):
         return {si: float(v) * factor for (_, si, factor), v in zip(self.fields, x)}

@@ -1,4 +1,4 @@
-"""The tolerance box of a launcher: which parameters are uncertain, by how much, and its corners.
+"""The tolerance box of a launcher: which parameters are uncertain, by how much, its corners, their laws.
 
 ``[tolerances]`` holds symmetric deltas of the cylinder air temperature, the
 cylinder charge, the vehicle mass, the discharge coefficient and the friction
@@ -45,3 +45,22 @@ def corners(launcher, air_temperature_k=None):
 def step_range(steps, tolerance, top):
     """The step counts the motor may end up at: ``steps`` +- ``tolerance`` within ``0 ... top``."""
     return sorted({min(max(steps + d, 0), top) for d in (-tolerance, 0, tolerance)})
+
+
+def distributions(launcher):
+    """What Monte Carlo and reliability draw, per toleranced parameter (config field names).
+
+    Returns
+    -------
+    dict
+        ``field -> ("uniform", nominal, delta)`` (over the tolerance box: the default, and
+        ``delta`` may be 0: the nominal value) or ``("normal", nominal, std)`` where
+        ``[uncertainty]`` gives the parameter a standard deviation.
+    """
+    out = {}
+    for field, _, _ in TOLERANCED:
+        std = getattr(launcher, "uncertainty_" + field)
+        nominal = getattr(launcher, field)
+        delta = getattr(launcher, "tolerance_" + field)
+        out[field] = ("normal", nominal, std) if std > 0 else ("uniform", nominal, delta)
+    return out
