@@ -70,6 +70,9 @@ CONFIGS = [
     ("[tolerances]\nair_temperature_k = -1\n", "tolerances.air_temperature_k = -1: must be >= 0"),
     ("[tolerances]\ndischarge_coefficient = 0.5\n", "tolerances.discharge_coefficient = 0.5: the box"),
     ("[tolerances]\nmotor_steps = 1e300\n", "tolerances.motor_steps = 1e+300: outside"),
+    ("[uncertainty]\nvehicle_mass_kg = -1\n", "uncertainty.vehicle_mass_kg = -1: must be >= 0"),
+    ("[uncertainty]\ndischarge_coefficient = 0.5\n", "uncertainty.discharge_coefficient = 0.5: a normal"),
+    ("[uncertainty]\nmotor_steps = 1\n", "unknown key uncertainty.motor_steps"),
 ]
 
 FLAGS = [
