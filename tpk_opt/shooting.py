@@ -50,6 +50,9 @@ from .environment import PA_PER_BAR, STANDARD_GRAVITY
 SCALE_REFERENCE = (220e5, 293.15, 1.0)
 NEWTON_TOL = 1e-11
 NEWTON_MAX_ITER = 25
+#: Below this residual a Newton step lands under NEWTON_TOL (quadratic convergence): with
+#: ``confirm=False`` it is taken without evaluating the result (the caller's evaluation confirms).
+FINAL_STEP_TOL = 3e-8
 #: Newton steps that place the peak overload between grid points (from the Hermite estimate).
 PEAK_NEWTON_ITER = 3
 
@@ -227,12 +230,14 @@ class Shooter:
         end, jac = np.asarray(end), np.asarray(jac)
         return end.reshape(2, -1, order="F"), jac.reshape(2, 2, -1, order="F")
 
-    def solve(self, openings, taus, par, target_speed=True):
+    def solve(self, openings, taus, par, target_speed=True, confirm=True):
         """Newton for all rows: ``x(T) = L`` and (if ``target_speed``) ``v(T) = v_t``.
 
         Returns ``(openings, taus, converged)``; with ``target_speed=False`` the
         openings are fixed and only the launch times move. Each iteration
-        evaluates only the rows not yet converged.
+        evaluates only the rows not yet converged. With ``confirm=False`` a row
+        whose residual is under :data:`FINAL_STEP_TOL` takes its last (quadratically
+        convergent) step unevaluated and counts as converged: the caller confirms it.
         """
         w = np.vstack([openings, taus]).astype(float)
         par = np.asarray(par, float)
@@ -262,16 +267,21 @@ class Shooter:
                 d_a = np.zeros_like(d_t)
                 res = abs(r_x)
             done = np.isfinite(res) & (res < NEWTON_TOL)
-            converged[live[done]] = True
+            last = np.isfinite(res) & (res < FINAL_STEP_TOL) & ~done if not confirm else np.zeros_like(done)
+            converged[live[done | last]] = True
             if done.all():
                 break
             ok = np.isfinite(d_a) & np.isfinite(d_t)
             # damped, bounded steps keep single shooting on the resolved branch
-            d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)[~done]
-            d_t = np.where(ok, np.clip(d_t, -0.5 * wl[1], 0.5 * wl[1]), 0.0)[~done]
-            live = live[~done]
-            w[0, live] = np.clip(w[0, live] - d_a, 1e-4, 1.5)
-            w[1, live] = np.maximum(w[1, live] - d_t, 1e-3)
+            moving = ~done
+            d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)[moving]
+            d_t = np.where(ok, np.clip(d_t, -0.5 * wl[1], 0.5 * wl[1]), 0.0)[moving]
+            stepped = live[moving]
+            w[0, stepped] = np.clip(w[0, stepped] - d_a, 1e-4, 1.5)
+            w[1, stepped] = np.maximum(w[1, stepped] - d_t, 1e-3)
+            live = live[moving & ~last]
+            if not live.size:
+                break
         return w[0], w[1], converged
 
     def trajectories(self, openings, taus, par):
@@ -297,8 +307,15 @@ class Shooter:
         """
         par = np.asarray(par, float)
         openings = np.asarray(openings, float)
-        _, taus, ok = self.solve(openings, np.asarray(taus, float), par, target_speed=False)
+        _, taus, ok = self.solve(openings, np.asarray(taus, float), par, target_speed=False, confirm=False)
         states, _, n, ndot = self.trajectories(openings, taus, par)
+        with np.errstate(invalid="ignore"):
+            unconfirmed = np.nonzero(ok & ~(abs(states[STATE.x_m, -1, :] / par[ROW.stroke_m] - 1.0) < NEWTON_TOL))[0]
+        if unconfirmed.size:  # the unevaluated last step fell short: finish those rows the usual way
+            _, taus[unconfirmed], ok[unconfirmed] = self.solve(openings[unconfirmed], taus[unconfirmed],
+                                                               par[:, unconfirmed], target_speed=False)
+            redo = self.trajectories(openings[unconfirmed], taus[unconfirmed], par[:, unconfirmed])
+            states[:, :, unconfirmed], n[:, unconfirmed], ndot[:, unconfirmed] = redo[0], redo[2], redo[3]
         t_pk, n_pk = self.peaks(states, n, ndot, openings, taus, par)
         exits = ok & np.all(states[STATE.v_mps, 1:, :] >= 0, axis=0)
         force = n_pk * par[ROW.vehicle_mass_kg] * STANDARD_GRAVITY / self.geometry.piston_area_m2
