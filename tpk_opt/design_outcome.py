@@ -11,7 +11,7 @@ from .params import Launcher
 from .sizing import DESIGN_KEYS
 from .status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 from .table import build_table
-from .thermo import gas_model
+from .thermo import stored_air_kg
 
 #: Unit of every design key and objective.
 UNITS = {"valve_area_max_mm2": "mm2", "cylinder_pressure_bar": "bar", "cylinder_volume_m3": "m3",
@@ -143,8 +143,8 @@ def _objective_value(objective, sol, design_launcher):
 
 def air_mass_kg(launcher):
     """Stored air ``rho(P10, T0) V1`` of a launcher [kg]."""
-    return float(gas_model(launcher.geometry).density(launcher.cylinder_pressure_pa, launcher.air_temperature_k)
-                 * launcher.cylinder_volume_m3)
+    return float(stored_air_kg(launcher.geometry, launcher.cylinder_pressure_pa, launcher.air_temperature_k,
+                               launcher.cylinder_volume_m3))
 
 
 def solved(launcher, free, objective, bounds, base, depths, pressures, rows, sol, robust, build, progress):

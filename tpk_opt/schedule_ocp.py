@@ -25,8 +25,8 @@ import functools
 import casadi as ca
 import numpy as np
 
-from .discretisation import T_REF_S, hermite_midpoints, rk4_step
-from .dynamics import STATES
+from .discretisation import T_REF_S, hermite_midpoints, rk4_states
+from .dynamics import PARAMETERS, STATES
 from .errors import SolverError
 from .schedule_model import SSTATE, scheduled_model
 
@@ -37,7 +37,6 @@ MAX_ANGLE_FRACTION = 1.0 - 1e-3
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
                  "ipopt.constr_viol_tol": 1e-10,
                  "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 500, "show_eval_warnings": False}
-IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: Weight of the squared angle steps (as fractions of the closing angle) beside the objective.
 SMOOTHING = 1e-6
 N_LAUNCH = len(STATES)
@@ -50,25 +49,20 @@ def segment_function(geometry, valve, scale, steps=STEPS_PER_SEGMENT):
     to ``th1`` [deg]."""
     model = scheduled_model(geometry, valve)
     y, th0, th1, dt = ca.SX.sym("y", N_LAUNCH), ca.SX.sym("th0"), ca.SX.sym("th1"), ca.SX.sym("dt")
-    p = ca.SX.sym("p", model.ode.size1_in(1))
+    p = ca.SX.sym("p", len(PARAMETERS))
     scale_all = ca.DM(scale)
     rate = (th1 - th0) / dt
 
-    def ode(zk, _):
-        return model.ode(zk * scale_all, p, rate) / scale_all
+    def ode(z, _):  # in time as a fraction of the segment
+        return dt * model.ode(z * scale_all, p, rate) / scale_all
 
-    zk = ca.vertcat(y, th0 / scale[SSTATE.angle_deg])
-    h = dt / steps
-    nodes = [zk]
-    for _ in range(steps):
-        zk = rk4_step(ode, zk, h, None)
-        nodes.append(zk)
-    states = ca.horzcat(*nodes) * ca.repmat(scale_all, 1, steps + 1)
+    grid = np.linspace(0.0, 1.0, steps + 1)
+    states = rk4_states(ode, ca.vertcat(y * scale_all[:N_LAUNCH], th0), None, scale_all, grid)
     n, ndot = model.overload.map(steps + 1)(states, ca.repmat(p, 1, steps + 1), rate)
-    times = ca.DM(np.linspace(0.0, 1.0, steps + 1)) * dt
-    points = ca.vertcat(n[1:].T, hermite_midpoints(n.T, ndot.T, times))
+    points = ca.vertcat(n[1:].T, hermite_midpoints(n.T, ndot.T, ca.DM(grid) * dt))
     speeds = states[SSTATE.v_mps, 1:].T
-    return ca.Function("tpk_schedule_segment", [y, th0, th1, dt, p], [zk[:N_LAUNCH], points, speeds],
+    y_end = states[:N_LAUNCH, -1] / scale_all[:N_LAUNCH]
+    return ca.Function("tpk_schedule_segment", [y, th0, th1, dt, p], [y_end, points, speeds],
                        ["y", "th0", "th1", "dt", "p"], ["y_end", "overload_g", "v_mps"])
 
 
@@ -88,13 +82,12 @@ class ScheduleProblem:
     """
 
     def __init__(self, launcher, p, target_speed_mps, stroke_m, max_overload_g=None, segments=SEGMENTS):
-        model = scheduled_model(launcher.geometry, launcher.valve)
-        self._geometry_valve = (launcher.geometry, launcher.valve)
+        self.model = model = scheduled_model(launcher.geometry, launcher.valve)
         self.scale = model.scale(launcher.cylinder_pressure_pa, launcher.air_temperature_k, stroke_m)
         self.segments, self.closing = segments, float(launcher.valve.closing_angle_deg)
         self.limited = max_overload_g is not None
         self.p = [float(v) for v in p]
-        seg = segment_function(launcher.geometry, launcher.valve, self.scale)
+        self.segment = seg = segment_function(launcher.geometry, launcher.valve, self.scale)
         scale = ca.DM(self.scale[:N_LAUNCH])
         tau, th = ca.MX.sym("tau"), ca.MX.sym("th", segments + 1)
         ys, e = ca.MX.sym("y", N_LAUNCH, segments), ca.MX.sym("e", 0 if self.limited else 1)
@@ -127,19 +120,14 @@ class ScheduleProblem:
 
     def start(self, angle_deg, tau):
         """A start from a fixed setting: the angle held, the states of that launch at the nodes."""
-        seg = segment_function(*self._key())
         th = np.full(self.segments + 1, angle_deg / self.closing)
         dt = tau * T_REF_S / self.segments
-        model_initial = np.asarray(scheduled_model(*self._geometry_valve).initial(self.p, angle_deg)).ravel()
-        y = model_initial[:N_LAUNCH] / np.asarray(self.scale[:N_LAUNCH])
+        y = np.asarray(self.model.initial(self.p, angle_deg)).ravel()[:N_LAUNCH] / np.asarray(self.scale[:N_LAUNCH])
         ys = []
         for _ in range(self.segments):
-            y = np.asarray(seg(y, angle_deg, angle_deg, dt, self.p)[0]).ravel()
+            y = np.asarray(self.segment(y, angle_deg, angle_deg, dt, self.p)[0]).ravel()
             ys.append(y)
         return np.concatenate([[tau], th, np.concatenate(ys), [] if self.limited else [1.0]])
-
-    def _key(self):
-        return self._geometry_valve + (self.scale,)
 
     def solve(self, rate_deg_s, x0):
         """IPOPT from ``x0`` at a rate limit [deg/s]: ``(x, status, iterations, trajectory, overloads)``."""

@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .dynamics import parameter_vector
+from .dynamics import PARAMETERS, parameter_vector
 from .environment import PA_PER_BAR
 from .errors import InputError, SolverError
-from .schedule_model import SSTATE, scheduled_model
-from .simulate import CVODES_OPTIONS, MAX_LAUNCH_TIME_S, MAX_RESIDUAL
+from .schedule_model import OUTPUTS, SSTATE, scheduled_model
+from .simulate import CVODES_OPTIONS, MAX_LAUNCH_TIME_S, MAX_RESIDUAL, drift_residuals
 
 #: Samples per schedule segment.
 SAMPLES_PER_SEGMENT = 40
@@ -72,8 +72,8 @@ def validate_schedule(launcher, times_s, angles_deg):
 @functools.lru_cache(maxsize=8)
 def _integrators(geometry, valve):
     model = scheduled_model(geometry, valve)
-    y, q = ca.SX.sym("y", len(SSTATE)), ca.SX.sym("q", model.ode.size1_in(1) + 1 + 1 + len(SSTATE))
-    n_p = model.ode.size1_in(1)
+    n_p = len(PARAMETERS)
+    y, q = ca.SX.sym("y", len(SSTATE)), ca.SX.sym("q", n_p + 1 + 1 + len(SSTATE))
     p, rate, h, scale = q[:n_p], q[n_p], q[n_p + 1], q[n_p + 2:]
     dae = {"x": y, "p": q, "ode": h * model.ode(y * scale, p, rate) / scale}
     grid = list(np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT + 1)[1:])
@@ -106,9 +106,7 @@ class _Run:
     def outputs(self, ys, rate):
         s = ys * self.scale[:, None]
         out = self.model.outputs.map(s.shape[1])(s, self.p, rate)
-        return {name: np.asarray(o).ravel() for name, o in zip(("p2_pa", "mass_flow_kg_s", "area_mm2", "overload_g",
-                                                              "overload_rate_g_s", "overload_curvature_g_s2",
-                                                              "energy_j"), out)}
+        return {name: np.asarray(o).ravel() for name, o in zip(OUTPUTS, out)}
 
     def exit_in(self, y_prev, rate, dt):
         """Time after ``y_prev`` at which ``x = L`` (Newton, ``dx/dt = v``) and the state there."""
@@ -217,9 +215,7 @@ def _result(run, launcher, pressure_bar, ts, ys, rates, t_end, y_end):
         if n_star >= n_pk:
             t_pk, n_pk = float(ts[k - 1] + delta), n_star
     s = ys * run.scale[:, None]
-    mass = s[SSTATE.m1_kg] + s[SSTATE.m2_kg]
-    mass_residual = float(np.max(np.abs(mass - mass[0])) / mass[0])
-    energy_residual = float(np.max(np.abs(energy - energy[0])) / abs(energy[0]))
+    mass_residual, energy_residual = drift_residuals(s[SSTATE.m1_kg] + s[SSTATE.m2_kg], energy)
     if max(mass_residual, energy_residual) > MAX_RESIDUAL:
         raise SolverError(f"the scheduled launch drifts: gas mass by {mass_residual:.2e}, energy by "
                           f"{energy_residual:.2e}")

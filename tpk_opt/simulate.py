@@ -337,11 +337,10 @@ def _cvodes_failure(exc):
     return code.group(1) if code else (str(exc).strip().splitlines() or ["failed"])[-1][:200]
 
 
-def _residuals(hist):
-    mass = hist["m1_kg"] + hist["m2_kg"]
-    energy = hist["energy_j"]
-    return (float(np.max(np.abs(mass - mass[0])) / mass[0]),
-            float(np.max(np.abs(energy - energy[0])) / abs(energy[0])))
+def drift_residuals(mass_kg, energy_j):
+    """Largest relative drift of the total gas mass and of the energy along a launch's histories [-]."""
+    return (float(np.max(np.abs(mass_kg - mass_kg[0])) / mass_kg[0]),
+            float(np.max(np.abs(energy_j - energy_j[0])) / abs(energy_j[0])))
 
 
 def _simulate(run, pressure_bar, area_mm2):
@@ -366,7 +365,7 @@ def _simulate(run, pressure_bar, area_mm2):
     hist = _histories(run, ts, ys)
     t_pk, y_pk, n_pk = run.refine_peak(ts, ys, hist["overload_g"])
     exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if status == "ok" else None
-    mass_residual, energy_residual = _residuals(hist)
+    mass_residual, energy_residual = drift_residuals(hist["m1_kg"] + hist["m2_kg"], hist["energy_j"])
     if max(mass_residual, energy_residual) > MAX_RESIDUAL:
         raise SolverError(f"the launch drifts: gas mass by {mass_residual:.2e}, energy by {energy_residual:.2e} "
                           f"(relative; at most {MAX_RESIDUAL:g} is accepted)")

@@ -36,10 +36,10 @@ from .discretisation import N_INTERVALS, overload_points, rk4_states, time_grid
 from .dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs, state_scale
 from .environment import PA_PER_BAR, STANDARD_GRAVITY
 from .errors import SolverError
-from .setting import MIN_OPENING
+from .setting import IPOPT_OK, MIN_OPENING
 from .shooting import ROW, SCALE_REFERENCE, columns, row_inputs, symbol_type
 from .status import safe_limit_g
-from .thermo import gas_model
+from .thermo import stored_air_kg
 
 #: The launcher values a design may change (configuration keys, user units).
 DESIGN_KEYS = ("valve_area_max_mm2", "cylinder_pressure_bar", "cylinder_volume_m3", "chamber_volume_m3", "stroke_m")
@@ -52,7 +52,6 @@ TAU_BOUNDS = (1e-3, 100.0)
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
                  "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 400, "ipopt.mu_strategy": "adaptive",
                  "show_eval_warnings": False}
-IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: Weight of ``|z - z_start|^2`` beside the squared relative speed misses of the relaxed problem: it
 #: picks, of the designs that meet every depth, one near the start (a start for the design solve).
 PROXIMAL_WEIGHT = 1e-8
@@ -116,7 +115,6 @@ class SizingSolution:
     iterations: int
     #: Design values by key (user units), the free ones solved, the others the launcher's.
     values: dict
-    objective_value: float
     openings: np.ndarray
     taus: np.ndarray
     #: Exit speed [m/s] and largest constraint-point overload [g] per depth (nominal).
@@ -124,9 +122,6 @@ class SizingSolution:
     peaks_g: np.ndarray
     #: Largest overload per depth over every launch of the depth (its corners with --robust) [g].
     worst_g: np.ndarray
-    #: Multipliers of the free values' bounds (by key) and of the openings' bounds (per depth).
-    bound_multipliers: dict
-    opening_multipliers: np.ndarray
     #: The decision vector (a start for another solve).
     x: np.ndarray
 
@@ -157,7 +152,6 @@ class SizingProblem:
         self.owner = np.array(list(range(self.depths)) + [j for j, c in enumerate(corners) for _ in c])
         count, n_corner = len(launches), len(launches) - self.depths
         base = {k: float(getattr(launcher, k)) for k in DESIGN_KEYS}
-        self.base = base
 
         z = ca.MX.sym("z", len(self.free))
         a, tau, tau_c = ca.MX.sym("a", self.depths), ca.MX.sym("tau", self.depths), ca.MX.sym("tau_c", n_corner)
@@ -185,10 +179,7 @@ class SizingProblem:
         overload = overload - (e if objective == "peak_overload_g" else 1.0)
         speed = v_end[:self.depths].T / v_t - 1.0
         self.x = ca.vertcat(z, a, tau, tau_c, e)
-        self._g_exit = (x_end / stroke - 1.0).T
-        self._g_speed = speed
-        self._g_overload = ca.vec(overload)
-        self.g = ca.vertcat(self._g_exit, speed, self._g_overload)
+        self.g = ca.vertcat((x_end / stroke - 1.0).T, speed, ca.vec(overload))
         self._figures = ca.Function("figures", [self.x], [v_end, n_pts])
         self.objective_expr = self._objective(objective, values, z, e)
         self.z_ref = ca.MX.sym("z_ref", len(self.free))
@@ -200,11 +191,10 @@ class SizingProblem:
             return e
         if objective == "air_mass_kg":
             la = self.launcher
-            mass = gas_model(la.geometry).density(values["cylinder_pressure_bar"] * PA_PER_BAR,
-                                                  la.air_temperature_k) * values["cylinder_volume_m3"]
-            self.mass_scale = float(gas_model(la.geometry).density(la.cylinder_pressure_pa, la.air_temperature_k)
-                                    * la.cylinder_volume_m3)
-            return mass / self.mass_scale
+            mass = stored_air_kg(la.geometry, values["cylinder_pressure_bar"] * PA_PER_BAR, la.air_temperature_k,
+                                 values["cylinder_volume_m3"])
+            return mass / stored_air_kg(la.geometry, la.cylinder_pressure_pa, la.air_temperature_k,
+                                        la.cylinder_volume_m3)
         return z[self.free.index(objective)]
 
     def solver(self, relaxed):
@@ -242,17 +232,14 @@ class SizingProblem:
             raise SolverError(f"IPOPT failed on the sizing problem: {exc}") from None
         stats = solver.stats()
         x = np.asarray(sol["x"]).ravel()
-        lam_x = np.asarray(sol["lam_x"]).ravel()
         v_end, n_pts = self._figures(x)
         v_end, peaks = np.asarray(v_end).ravel(), np.asarray(n_pts).max(axis=0)
         worst = np.array([peaks[self.owner == j].max() for j in range(nd)])
         values = dict(zip(DESIGN_KEYS, np.asarray(self._values(x[:nz])).ravel().tolist()))
         return SizingSolution(
             success=stats["return_status"] in IPOPT_OK, ipopt_status=stats["return_status"],
-            iterations=int(stats.get("iter_count", -1)), values=values, objective_value=float(sol["f"]),
-            openings=x[nz:nz + nd], taus=x[nz + nd:], speeds_mps=v_end[:nd], peaks_g=peaks[:nd], worst_g=worst,
-            bound_multipliers=dict(zip(self.free, lam_x[:nz].tolist())), opening_multipliers=lam_x[nz:nz + nd],
-            x=x)
+            iterations=int(stats.get("iter_count", -1)), values=values, openings=x[nz:nz + nd], taus=x[nz + nd:],
+            speeds_mps=v_end[:nd], peaks_g=peaks[:nd], worst_g=worst, x=x)
 
     def start(self, z0, openings, taus, corner_taus):
         """The decision vector of a start (``z0`` multiples; per depth opening and launch time [T_REF_S])."""

@@ -85,3 +85,8 @@ def _model(equation_of_state, gamma, gas_constant_j_kg_k):
 def gas_model(geometry):
     """The gas of a geometry (or launcher): an :class:`IdealGas` or :class:`RealAir`."""
     return _model(getattr(geometry, "equation_of_state", "ideal"), geometry.gamma, geometry.gas_constant_j_kg_k)
+
+
+def stored_air_kg(geometry, cylinder_pressure_pa, air_temperature_k, cylinder_volume_m3):
+    """The air a charged cylinder holds, ``rho(P10, T0) V1`` [kg] (numbers or CasADi symbols)."""
+    return gas_model(geometry).density(cylinder_pressure_pa, air_temperature_k) * cylinder_volume_m3

@@ -23,8 +23,9 @@ from .errors import InputError
 from .optimize import optimize
 from .params import Launcher
 from .schedule_model import SSTATE, constant_acceleration_bound_g
-from .schedule_ocp import IPOPT_OK, MAX_ANGLE_FRACTION, SEGMENTS, ScheduleProblem
+from .schedule_ocp import MAX_ANGLE_FRACTION, SEGMENTS, ScheduleProblem
 from .schedule_sim import simulate_schedule
+from .setting import IPOPT_OK
 from .simulate import validate_operating_point
 from .status import SPEED_TOLERANCE_MPS
 

@@ -1,4 +1,6 @@
 """The schedule command: a valve that moves during the launch, and what its actuator's rate buys."""
+import argparse
+
 from ..errors import InputError
 from ._common import (
     EXIT_OK,
@@ -29,7 +31,7 @@ def parse_rates(args):
     """``--rates R1,R2,...`` -> list of float; a usage error names the flag."""
     try:
         return [finite(v) for v in args.rates.split(",")]
-    except Exception:
+    except argparse.ArgumentTypeError:
         raise UsageError(f"{args.prog}: argument --rates: expected numbers separated by commas, got "
                          f"{args.rates!r}") from None
 
