@@ -25,6 +25,30 @@ class NamedIndex:
     def __iter__(self):
         return iter(self.names)
 
+def call_arrays(function, *args):
+    """Evaluate a CasADi ``function`` on numpy arrays without CasADi's argument conversion.
+
+    The inputs are laid out column-major as CasADi stores them and the dense outputs are written
+    straight into numpy arrays (a :class:`casadi.FunctionBuffer`): for a function mapped over
+    thousands of rows this is two to three times faster than calling it and converting the ``DM``
+    results. Returns the outputs as 2-D arrays of the function's output shapes (a sparse output
+    falls back to the ordinary call).
+    """
+    if any(function.nnz_out(i) != function.numel_out(i) for i in range(function.n_out())):
+        return [np.asarray(v) for v in function.call([np.asarray(a, float) for a in args])]
+    flat = [np.ascontiguousarray(np.asarray(a, float).ravel(order="F")) for a in args]
+    buffer, evaluate = function.buffer()
+    for i, a in enumerate(flat):
+        buffer.set_arg(i, memoryview(a))
+    out = [np.empty(function.numel_out(i)) for i in range(function.n_out())]
+    for i, a in enumerate(out):
+        buffer.set_res(i, memoryview(a))
+    evaluate()
+    if buffer.ret():
+        raise RuntimeError(f"evaluating {function.name()} failed (return code {buffer.ret()})")
+    return [a.reshape(function.size_out(i), order="F") for i, a in enumerate(out)]
+
+
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM)
 
 

@@ -10,8 +10,9 @@ executor with ``map``, e.g. ``dask.distributed.Client(...).get_executor()``):
 
 * ``method="batch"`` (default): thousands of launches per call of the design
   path's mapped (and, once ``tpk-opt cache build`` has run, compiled) shooting
-  functions (:meth:`tpk_opt.shooting.Shooter.figures`: exact exit, peak on the
-  RK4 solution, within 3e-5 m/s and 4e-5 g of the adaptive simulation); a
+  functions, each launch's time predicted from the nominal launch's exact
+  sensitivities (:func:`tpk_opt.launch_prediction.figures_near`: exact exit, peak
+  on the RK4 solution, within 3e-5 m/s and 4e-5 g of the adaptive simulation); a
   launch the design path cannot settle (no exit, or its exit-time Newton not
   converged) is simulated adaptively instead, and counted;
 * ``method="adaptive"``: every launch by :func:`tpk_opt.simulate.simulate`.
@@ -26,8 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
+from .launch_prediction import Reference, figures_near
 from .params import Launcher
-from .shooting import ROW, T_REF_S, RowParameters, shooter_of
+from .shooting import ROW, RowParameters, shooter_of
 from .simulate import simulate
 from .tolerances import TOLERANCED, distributions
 
@@ -111,7 +113,7 @@ def _simulate_chunk(args):
 def _batch_chunk(args):
     """Worker: a chunk of draws on the design path, :data:`BATCH_SIZE` launches per call; launches it
     cannot settle are simulated adaptively. Returns (exit speeds, peaks, count of those)."""
-    launcher, pressure_bar, chunk, tau0 = args
+    launcher, pressure_bar, chunk, reference = args
     shooter = shooter_of(launcher.geometry)
     count = len(chunk["motor_steps"])
     par = np.repeat(np.array(RowParameters.of(launcher, pressure_bar).vector())[:, None], count, axis=1)
@@ -121,7 +123,7 @@ def _batch_chunk(args):
     speeds, peaks = np.empty(count), np.empty(count)
     for a in range(0, count, BATCH_SIZE):
         b = min(a + BATCH_SIZE, count)
-        fig = shooter.figures(openings[a:b], np.full(b - a, tau0), par[:, a:b])
+        fig = figures_near(shooter, reference, openings[a:b], par[:, a:b])
         speeds[a:b], peaks[a:b] = fig["exit_speed_mps"], fig["peak_overload_g"]
     unsettled = np.nonzero(~np.isfinite(speeds))[0]
     for i in unsettled:  # the design path's no-exit, or its Newton not converged: the adaptive verdict
@@ -137,17 +139,16 @@ def batch_figures(launcher, pressure_bar, params):
     ``params``: arrays by configuration key of every toleranced parameter, ``motor_steps`` and
     ``area_mm2`` (as :attr:`MonteCarloResult.parameters`); a NaN speed is a launch that does not exit.
     """
-    tau0 = _nominal_launch_time(launcher, float(pressure_bar), int(np.median(params["motor_steps"])))
-    return _batch_chunk((launcher, float(pressure_bar), params, tau0))
+    physics = {si: float(np.mean(params[f])) * factor for f, si, factor in TOLERANCED}
+    reference = _reference(launcher, float(pressure_bar), float(np.mean(params["area_mm2"])), **physics)
+    return _batch_chunk((launcher, float(pressure_bar), params, reference))
 
 
-def _nominal_launch_time(launcher, pressure_bar, motor_steps):
-    """The nominal launch's time [T_REF_S]: every batch launch's Newton starts there (so a sample's
-    figures do not depend on the chunk it falls in)."""
-    area = float(launcher.valve.area_mm2(launcher.motor.angle_deg(motor_steps)))
-    fig = shooter_of(launcher.geometry).figures([area / launcher.valve_area_max_mm2], [1.0],
-                                                 np.array(RowParameters.of(launcher, pressure_bar).vector())[:, None])
-    return float(fig["exit_time_s"][0] / T_REF_S) if fig["exits"][0] else 1.0
+def _reference(launcher, pressure_bar, area_mm2, **physics):
+    """The launch every batch launch's time is predicted from (the same for every chunk, so a
+    sample's figures do not depend on the chunk it falls in)."""
+    par = RowParameters.of(launcher, pressure_bar, **physics).vector()
+    return Reference.of(shooter_of(launcher.geometry), area_mm2 / launcher.valve_area_max_mm2, par)
 
 
 def wilson_interval(fraction, samples, z=Z95):
@@ -207,8 +208,11 @@ def montecarlo(launcher: Launcher, pressure_bar: float, motor_steps: int, sample
     in_process = executor is None and method == "batch" and samples <= 20000
     count = 1 if in_process else max(1, min(samples, chunks or 4 * workers))
     bounds = np.linspace(0, samples, count + 1).astype(int)
-    tau0 = _nominal_launch_time(launcher, float(pressure_bar), int(motor_steps)) if method == "batch" else None
-    jobs = [(launcher, float(pressure_bar), {k: v[a:b] for k, v in params.items()}, tau0)
+    reference = None
+    if method == "batch":
+        nominal_area = float(launcher.valve.area_mm2(launcher.motor.angle_deg(int(motor_steps))))
+        reference = _reference(launcher, float(pressure_bar), nominal_area)
+    jobs = [(launcher, float(pressure_bar), {k: v[a:b] for k, v in params.items()}, reference)
             for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     work = _batch_chunk if method == "batch" else _simulate_chunk
     own = executor is None and not in_process

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from . import cache
-from ._backend import NamedIndex
+from ._backend import NamedIndex, call_arrays
 from .discretisation import (  # noqa: F401  (the design path's grid, re-exported)
     GRID_EXPONENT,
     N_INTERVALS,
@@ -199,10 +199,13 @@ class Shooter:
             self._maps[key] = getattr(self, which).map(count)
         return self._maps[key]
 
+    def _call(self, which, *args):
+        """The function ``which`` on numpy arrays of rows (columns of the last input), mapped over them."""
+        return call_arrays(self._mapped(which, np.shape(args[-1])[1]), *args)
+
     def end_and_jacobian(self, w, par):
         """``(x(T), v(T))`` (2, R) and their Jacobian in ``(a, tau)`` (2, 2, R) for R rows."""
-        end, jac = self._mapped("newton", w.shape[1])(w, par)
-        end, jac = np.asarray(end), np.asarray(jac)
+        end, jac = self._call("newton", w, par)
         return end.reshape(2, -1, order="F"), jac.reshape(2, 2, -1, order="F")
 
     def solve(self, openings, taus, par, target_speed=True, confirm=True):
@@ -224,8 +227,8 @@ class Shooter:
             if target_speed:
                 end, jac = self.end_and_jacobian(wl, pl)
             else:
-                end, dx_dt = self._mapped("exit", live.size)(wl, pl)
-                end, dx_dt = np.asarray(end).reshape(2, -1, order="F"), np.asarray(dx_dt).ravel()
+                end, dx_dt = self._call("exit", wl, pl)
+                end, dx_dt = end.reshape(2, -1, order="F"), dx_dt.ravel()
             r_x = end[0] / stroke - 1.0
             if target_speed:
                 r_v = end[1] / v_t - 1.0
@@ -262,11 +265,11 @@ class Shooter:
     def trajectories(self, openings, taus, par):
         """States (6, N+1, R), overload at nodes and Hermite midpoints (2N+1, R), overload and its rate."""
         w = np.vstack([openings, taus])
-        states, n, ndot = self._mapped("shoot", w.shape[1])(w, np.asarray(par, float))
+        states, n, ndot = self._call("shoot", w, par)
         count, nodes = w.shape[1], len(self.tau)
-        states = np.asarray(states).reshape(len(STATE), count, nodes).transpose(0, 2, 1)
-        n = np.asarray(n).reshape(count, nodes).T
-        ndot = np.asarray(ndot).reshape(count, nodes).T
+        states = states.reshape(len(STATE), count, nodes).transpose(0, 2, 1)
+        n = n.reshape(count, nodes).T
+        ndot = ndot.reshape(count, nodes).T
         times = self.tau[:, None] * taus[None, :] * T_REF_S
         mids = hermite_midpoints(n, ndot, times)
         return states, np.vstack([n, mids]), n, ndot
@@ -324,11 +327,10 @@ class Shooter:
             return t_pk, n_pk
         starts, fractions = starts[rows], fractions[rows]
         widths = self.tau[starts + 1] - self.tau[starts]
-        mapped = self._mapped("partial_step", len(rows))
         y, w = states[:, starts, rows], np.vstack([openings[rows], taus[rows]])
 
         def step(h):
-            return [np.asarray(v).ravel() for v in mapped(y, h, w, par[:, rows])]
+            return [v.ravel() for v in self._call("partial_step", y, h, w, par[:, rows])]
 
         h = fractions * widths
         for _ in range(PEAK_NEWTON_ITER):
