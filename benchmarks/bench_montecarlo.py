@@ -9,7 +9,7 @@ usage: python benchmarks/bench_montecarlo.py [--samples N] [--adaptive-samples M
 * accuracy: the batch and the adaptive path on the same ``M`` draws, sample by sample
   (largest difference of exit speed and peak overload);
 * ``--million``: 1e6 samples through the batch path, its wall time and the peak resident memory
-  of the run (this process and its workers).
+  of this process and of the largest of the workers that ran it (each reports its own).
 
 The compiled functions go into a temporary cache of this run's own (about 20 s to compile),
 never the user's; ``--no-compile`` runs CasADi's virtual machine.
@@ -37,17 +37,19 @@ from tpk_opt import Launcher, montecarlo, shooting  # noqa: E402
 PRESSURE_BAR, STEPS, WORKERS = 10.0, 278, 2
 
 
+def _own_peak_memory_mb(_=None):
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def _run(samples, method, seed):
+    """``(wall time [s], result, largest peak memory of the pool's workers [MB])``."""
     t = time.perf_counter()
     with ProcessPoolExecutor(WORKERS) as pool:
         res = montecarlo(Launcher.default(), PRESSURE_BAR, STEPS, samples, seed=seed, executor=pool, method=method)
-    return time.perf_counter() - t, res
-
-
-def _peak_memory_mb():
-    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    workers = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return {"this_process_mb": own / 1024, "largest_worker_mb": workers / 1024}
+        elapsed = time.perf_counter() - t
+        # each worker reports its own peak (RUSAGE_CHILDREN would count the compiler's too)
+        workers_mb = max(pool.map(_own_peak_memory_mb, range(8 * WORKERS)))
+    return elapsed, res, workers_mb
 
 
 def main(argv=None):
@@ -65,9 +67,9 @@ def main(argv=None):
         t = time.perf_counter()
         shooting.compile_batch_functions(la)
         out.update(compiled=shooting.runs_compiled(la), compile_s=time.perf_counter() - t)
-    t_a, adaptive = _run(args.adaptive_samples, "adaptive", seed=1)
-    t_s, same = _run(args.adaptive_samples, "batch", seed=1)
-    t_b, batch = _run(args.samples, "batch", seed=2)
+    t_a, adaptive, _ = _run(args.adaptive_samples, "adaptive", seed=1)
+    t_s, same, _ = _run(args.adaptive_samples, "batch", seed=1)
+    t_b, batch, _ = _run(args.samples, "batch", seed=2)
     out["speed"] = {"adaptive_samples": args.adaptive_samples, "adaptive_s": t_a,
                     "adaptive_ms_per_sample": 1e3 * t_a / args.adaptive_samples,
                     "batch_samples": args.samples, "batch_s": t_b, "batch_ms_per_sample": 1e3 * t_b / args.samples,
@@ -79,8 +81,9 @@ def main(argv=None):
                                                                              - adaptive.peak_overloads_g)))}
     out["batch_result"] = {k: v for k, v in batch.to_dict().items() if k.startswith(("fraction", "speed_mean"))}
     if args.million:
-        t_m, million = _run(1_000_000, "batch", seed=3)
-        out["million"] = {"s": t_m, "fallbacks": million.adaptive_fallbacks, **_peak_memory_mb(),
+        t_m, million, workers_mb = _run(1_000_000, "batch", seed=3)
+        out["million"] = {"s": t_m, "fallbacks": million.adaptive_fallbacks,
+                          "this_process_mb": _own_peak_memory_mb(), "largest_worker_mb": workers_mb,
                           **{k: v for k, v in million.to_dict().items() if k.startswith("fraction_over")}}
     text = json.dumps(out, indent=2)
     print(text)
