@@ -212,8 +212,9 @@ class Shooter:
         """Newton for all rows: ``x(T) = L`` and (if ``target_speed``) ``v(T) = v_t``.
 
         Returns ``(openings, taus, converged)``; with ``target_speed=False`` the
-        openings are fixed and only the launch times move. Each iteration
-        evaluates only the rows not yet converged. With ``confirm=False`` a row
+        openings are fixed and only the launch times move, and a row whose vehicle comes
+        to rest short of the stroke is given up at once (not converged: no exit), as is a
+        row that does not integrate. Each iteration evaluates only the rows still live. With ``confirm=False`` a row
         whose residual is under :data:`FINAL_STEP_TOL` takes its last (quadratically
         convergent) step unevaluated and counts as converged: the caller confirms it.
         """
@@ -250,6 +251,8 @@ class Shooter:
             if done.all():
                 break
             ok = np.isfinite(d_a) & np.isfinite(d_t)
+            # a row without a finite step (it does not integrate) would stay where it is: given up
+            gave_up = ~ok if target_speed else ~ok | self._stopped_short(wl, pl, end, np.where(done, 0.0, r_x))
             # damped, bounded steps keep single shooting on the resolved branch
             moving = ~done
             d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)[moving]
@@ -257,10 +260,24 @@ class Shooter:
             stepped = live[moving]
             w[0, stepped] = np.clip(w[0, stepped] - d_a, 1e-4, 1.5)
             w[1, stepped] = np.maximum(w[1, stepped] - d_t, 1e-3)
-            live = live[moving & ~last]
+            live = live[moving & ~last & ~gave_up]
             if not live.size:
                 break
         return w[0], w[1], converged
+
+    def _stopped_short(self, w, par, end, r_x):
+        """Rows whose vehicle came to rest short of the stroke within the trial launch time: no launch
+        time gives them an exit, so Newton's method on ``x(T) = L`` stops for them (checked on the grid:
+        a node moving backwards, every node before it short of the stroke)."""
+        out = np.zeros(len(r_x), bool)
+        rows = np.nonzero((r_x < 0.0) & (end[1] <= 0.0))[0]
+        if rows.size:
+            states = self.trajectories(w[0, rows], w[1, rows], par[:, rows])[0]
+            x, backwards = states[STATE.x_m], states[STATE.v_mps] < 0.0
+            first = np.where(backwards.any(axis=0), np.argmax(backwards, axis=0), len(self.tau))
+            before = np.arange(len(self.tau))[:, None] < first[None, :]
+            out[rows] = (first < len(self.tau)) & np.all(~before | (x < par[ROW.stroke_m, rows]), axis=0)
+        return out
 
     def trajectories(self, openings, taus, par):
         """States (6, N+1, R), overload at nodes and Hermite midpoints (2N+1, R), overload and its rate."""
