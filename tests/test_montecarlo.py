@@ -106,6 +106,15 @@ def test_samples_out_csv(capsys, tmp_path):
     assert code == 2 and "argument --samples-out" in err
 
 
+def test_montecarlo_plot(capsys, tmp_path):
+    code, _, _ = run(capsys, "montecarlo", "--pressure", "10", "--samples", "40", "--plot", tmp_path / "figs")
+    assert code == 0 and (tmp_path / "figs" / "montecarlo.png").stat().st_size > 10_000
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code, out, err = run(capsys, "montecarlo", "--pressure", "10", "--samples", "40", "--plot", blocker)
+    assert code == 2 and "argument --plot" in err and "is a file" in err and out == ""
+
+
 def test_a_dask_cluster_runs_the_chunks(launcher):
     """With the dask extra: a real LocalCluster of two worker processes gives the same samples."""
     distributed = pytest.importorskip("distributed")

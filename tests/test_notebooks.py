@@ -12,7 +12,7 @@ def test_there_are_notebooks():
     assert NOTEBOOKS
 
 
-@pytest.mark.slow  # about 90 s: the sizing and schedule sections solve dozens of NLPs
+@pytest.mark.slow  # about 110 s: the sizing and schedule sections solve dozens of NLPs
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
 def test_notebook_executes(path, monkeypatch):
     # the kernel shows figures inline whatever backend the suite (or the user) has set
@@ -23,6 +23,6 @@ def test_notebook_executes(path, monkeypatch):
     images = sum(1 for c in nb.cells if c.cell_type == "code" for o in c.outputs
                  if o.get("output_type") == "display_data" and "image/png" in o.get("data", {}))
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
-    assert "check passed: True" in text
+    assert "check passed: True" in text and "importance sampling:" in text
     # series 1 and 2 histories and summaries, the table, the valve, the what-if panel
     assert images >= 7, f"only {images} figures shown"

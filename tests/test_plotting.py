@@ -76,3 +76,20 @@ def test_cli_plot_dirs(tmp_path, capsys):
     assert sorted(p.name for p in (tmp_path / "t").iterdir()) == [
         "lookup_table.png", "series2_histories.png", "series2_summary.png", "valve_characteristic.png"]
     assert (tmp_path / "s" / "launch.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_montecarlo_histograms(launcher):
+    import matplotlib.pyplot as plt
+
+    from tpk_opt import montecarlo
+
+    runs = [montecarlo(launcher, 10.0, steps, 300, seed=2) for steps in (278, 400)]
+    fig, ax = plotting.plot_montecarlo(runs, labels=["nominal", "closed more"])
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend[0].startswith(f"nominal: {100 * runs[0].fraction_over_limit:.2f} % over")
+    assert legend[1].startswith("closed more: 0.00 % over") and legend[2] == "limit 70 g"
+    assert len(ax.patches) == 2 and ax.get_xlabel() == "peak overload [g]"
+    # a single run, labelled by its steps
+    _, ax = plotting.plot_montecarlo(runs[0])
+    assert ax.get_legend().get_texts()[0].get_text().startswith("278 steps:")
+    plt.close("all")

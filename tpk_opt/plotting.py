@@ -306,6 +306,38 @@ def table_figures(launcher, table):
             "lookup_table": plot_table(table)[0]}
 
 
+def plot_montecarlo(results, labels=None, ax=None, bins=60):
+    """Histograms of the peak overload [g] of Monte Carlo runs, with the limit and each run's share
+    over it (its 95 % interval in the legend).
+
+    Parameters
+    ----------
+    results : MonteCarloResult or list of MonteCarloResult
+        Of :func:`tpk_opt.montecarlo` (the limit is the first run's ``max_overload_g``).
+    labels : list of str, optional
+        One per run (default: its motor steps).
+
+    Returns
+    -------
+    fig, ax
+    """
+    results = [results] if not isinstance(results, (list, tuple)) else list(results)
+    fig, ax = _figure(ax)
+    peaks = [np.asarray(r.peak_overloads_g, float) for r in results]
+    edges = np.histogram_bin_edges(np.concatenate(peaks), bins=bins)
+    for i, (r, n) in enumerate(zip(results, peaks)):
+        low, high = r.fraction_over_limit_ci95
+        name = labels[i] if labels else f"{r.motor_steps} steps"
+        ax.hist(n, bins=edges, histtype="stepfilled", alpha=0.45,
+                label=f"{name}: {100 * r.fraction_over_limit:.2f} % over ({100 * low:.2f}-{100 * high:.2f} %)")
+    ax.axvline(results[0].max_overload_g, color="r", ls="--", label=f"limit {results[0].max_overload_g:g} g")
+    ax.set_xlabel("peak overload [g]")
+    ax.set_ylabel(f"launches (of {results[0].samples})")
+    ax.set_title(f"{results[0].pressure_bar:g} bar: launches drawn from the tolerance box")
+    ax.legend(fontsize=8, loc="upper left")
+    return fig, ax
+
+
 def plot_schedule_tradeoff(results, ax=None):
     """Peak overload against the actuator's rate: the schedules, the fixed setting, the bound.
 

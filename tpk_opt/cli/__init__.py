@@ -111,7 +111,8 @@ def build_parser():
                         "clear: remove every entry")
     p.set_defaults(func=tables.cmd_cache)
 
-    p = sub.add_parser("montecarlo", parents=[common], help="launches drawn from the tolerance box at one setting")
+    p = sub.add_parser("montecarlo", parents=[common, plot],
+                       help="launches drawn from the tolerance box at one setting")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--pressure", type=finite, metavar="BAR", help="outboard absolute pressure [bar]")
     where.add_argument("--depth", type=finite, metavar="M", help="carrier depth [m]")

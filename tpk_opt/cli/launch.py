@@ -156,6 +156,7 @@ def cmd_montecarlo(args):
     pressure, depth = operating_pressure(args, la)
     steps = _setting_steps(args, la, pressure)
     samples_out = output_path(args, "--samples-out", args.samples_out)
+    plot_directory(args)
     log(args, f"montecarlo: {args.samples} launches at {steps} steps ({args.method})")
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         res = montecarlo(la, pressure, steps, args.samples, args.seed, executor=pool, method=args.method)
@@ -174,6 +175,7 @@ def cmd_montecarlo(args):
             + (f"\n  {res.adaptive_fallbacks} launch(es) the design path could not settle were simulated "
                "adaptively" if res.adaptive_fallbacks else ""))
     emit(args, {"depth_m": depth, **res.to_dict()}, text)
+    save_plots(args, lambda: {"montecarlo": plotting().plot_montecarlo(res)[0]})
     return EXIT_OK
 
 
