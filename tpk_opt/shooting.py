@@ -212,11 +212,13 @@ class Shooter:
         """Newton for all rows: ``x(T) = L`` and (if ``target_speed``) ``v(T) = v_t``.
 
         Returns ``(openings, taus, converged)``; with ``target_speed=False`` the
-        openings are fixed and only the launch times move, and a row whose vehicle comes
-        to rest short of the stroke is given up at once (not converged: no exit), as is a
-        row that does not integrate. Each iteration evaluates only the rows still live. With ``confirm=False`` a row
-        whose residual is under :data:`FINAL_STEP_TOL` takes its last (quadratically
-        convergent) step unevaluated and counts as converged: the caller confirms it.
+        openings are fixed and only the launch times move. Each iteration evaluates
+        only the rows still live: a row without a finite step (it does not integrate)
+        is given up at once, and so, with the openings fixed, is a row whose vehicle
+        comes to rest short of the stroke (not converged: no exit). With
+        ``confirm=False`` a row whose residual is under :data:`FINAL_STEP_TOL` takes its
+        last (quadratically convergent) step unevaluated and counts as converged: the
+        caller confirms it.
         """
         w = np.vstack([openings, taus]).astype(float)
         par = np.asarray(par, float)
