@@ -124,3 +124,15 @@ def test_a_dask_cluster_runs_the_chunks(launcher):
     local = montecarlo(launcher, 10.0, 278, 64, seed=9)
     assert np.array_equal(remote.exit_speeds_mps, local.exit_speeds_mps)
     assert np.array_equal(remote.peak_overloads_g, local.peak_overloads_g)
+
+
+@pytest.mark.slow  # real-gas air: about 8 s
+def test_real_gas_batch_and_adaptive_agree(launcher):
+    """The batch path's predicted launches with real-gas air (the reference's gradient through the MX
+    graph) against the adaptive simulation, sample by sample (measured 1.3e-5 m/s, 1.8e-5 g)."""
+    real = launcher.replace(equation_of_state="real-air")
+    batch = montecarlo(real, 6.0, 1300, 40, seed=1)
+    adaptive = montecarlo(real, 6.0, 1300, 40, seed=1, method="adaptive")
+    assert batch.adaptive_fallbacks == 0 and np.isfinite(batch.exit_speeds_mps).all()
+    assert np.max(np.abs(batch.exit_speeds_mps - adaptive.exit_speeds_mps)) < 1e-4
+    assert np.max(np.abs(batch.peak_overloads_g - adaptive.peak_overloads_g)) < 1e-4
