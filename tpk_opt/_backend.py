@@ -25,6 +25,7 @@ class NamedIndex:
     def __iter__(self):
         return iter(self.names)
 
+
 def call_arrays(function, *args):
     """Evaluate a CasADi ``function`` on numpy arrays without CasADi's argument conversion.
 

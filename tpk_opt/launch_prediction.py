@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from .dynamics import STATE
-from .environment import PA_PER_BAR, STANDARD_GRAVITY
+from .environment import STANDARD_GRAVITY
 from .shooting import ROW, T_REF_S, shooting_graph
 
 #: Largest relative miss ``|x_N / L - 1|`` of a predicted launch time taken without Newton's method.
@@ -111,17 +111,14 @@ def figures_near(shooter, reference, openings, par):
     t_pk, n_pk = shooter.peaks(states[:, :, rows], n[:, rows], ndot[:, rows], openings[rows], taus[rows],
                                par[:, rows])
     dt, speeds = _taylor_exit(states[:, :, rows], n[:, rows], ndot[:, rows], par[ROW.stroke_m, rows])
-    force = n_pk * par[ROW.vehicle_mass_kg, rows] * STANDARD_GRAVITY / shooter.geometry.piston_area_m2
-    out = {"exits": served.copy(), "exit_speed_mps": np.full(len(openings), np.nan),
-           "exit_time_s": np.full(len(openings), np.nan), "peak_overload_g": np.full(len(openings), np.nan),
-           "peak_time_s": np.full(len(openings), np.nan), "peak_pressure_bar": np.full(len(openings), np.nan)}
-    for key, values in (("exit_speed_mps", speeds), ("exit_time_s", taus[rows] * T_REF_S + dt),
-                        ("peak_overload_g", n_pk), ("peak_time_s", t_pk),
-                        ("peak_pressure_bar", (par[ROW.pressure_out_pa, rows] + force) / PA_PER_BAR)):
-        out[key][rows] = values
+    parts = [(rows, shooter.report(np.ones(rows.size, bool), speeds, taus[rows] * T_REF_S + dt, n_pk, t_pk,
+                                   par[:, rows]))]
     rest = np.nonzero(~served)[0]
     if rest.size:
-        fig = shooter.figures(openings[rest], taus[rest], par[:, rest])
+        parts.append((rest, shooter.figures(openings[rest], taus[rest], par[:, rest])))
+    out = {key: np.full(len(openings), np.nan) for key in parts[0][1]}
+    out["exits"] = np.zeros(len(openings), bool)
+    for where, fig in parts:
         for key, values in fig.items():
-            out[key][rest] = values
+            out[key][where] = values
     return out

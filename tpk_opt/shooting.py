@@ -315,14 +315,19 @@ class Shooter:
             states[:, :, unconfirmed], n[:, unconfirmed], ndot[:, unconfirmed] = redo[0], redo[2], redo[3]
         t_pk, n_pk = self.peaks(states, n, ndot, openings, taus, par)
         exits = ok & np.all(states[STATE.v_mps, 1:, :] >= 0, axis=0)
-        force = n_pk * par[ROW.vehicle_mass_kg] * STANDARD_GRAVITY / self.geometry.piston_area_m2
+        return self.report(exits, states[STATE.v_mps, -1, :], taus * T_REF_S, n_pk, t_pk, par)
+
+    def report(self, exits, exit_speed_mps, exit_time_s, peak_overload_g, peak_time_s, par):
+        """The figures dict of :meth:`figures` from its arrays (the peak pressure is the piston's
+        load at the peak overload; every figure but the peak overload NaN where ``exits`` is False)."""
+        force = peak_overload_g * par[ROW.vehicle_mass_kg] * STANDARD_GRAVITY / self.geometry.piston_area_m2
 
         def where_exits(values):
             return np.where(exits, values, np.nan)
 
-        return {"exits": exits, "exit_speed_mps": where_exits(states[STATE.v_mps, -1, :]),
-                "exit_time_s": where_exits(taus * T_REF_S), "peak_overload_g": n_pk,
-                "peak_time_s": where_exits(t_pk),
+        return {"exits": exits, "exit_speed_mps": where_exits(exit_speed_mps),
+                "exit_time_s": where_exits(exit_time_s), "peak_overload_g": peak_overload_g,
+                "peak_time_s": where_exits(peak_time_s),
                 "peak_pressure_bar": where_exits((par[ROW.pressure_out_pa] + force) / PA_PER_BAR)}
 
     def shots(self, openings, taus, par):
