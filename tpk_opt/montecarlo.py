@@ -95,19 +95,19 @@ def draw(launcher, motor_steps, samples, seed):
     return out
 
 
-def _physics(chunk, i):
-    return {si: float(chunk[f][i]) * factor for f, si, factor in TOLERANCED}
+def _adaptive(launcher, pressure_bar, chunk, i):
+    """``(exit speed, NaN for no exit; peak overload)`` of draw ``i`` by the adaptive simulation."""
+    physics = {si: float(chunk[f][i]) * factor for f, si, factor in TOLERANCED}
+    res = simulate(launcher, pressure_bar, float(chunk["area_mm2"][i]), **physics)
+    return (res.exit_speed_mps if res.success else math.nan), res.peak_overload_g
 
 
 def _simulate_chunk(args):
     """Worker: simulate a chunk of draws adaptively; returns (exit speeds, NaN for no-exit; peaks; 0)."""
     launcher, pressure_bar, chunk, _ = args
-    speeds, peaks = [], []
-    for i in range(len(chunk["motor_steps"])):
-        res = simulate(launcher, pressure_bar, float(chunk["area_mm2"][i]), **_physics(chunk, i))
-        speeds.append(res.exit_speed_mps if res.success else math.nan)
-        peaks.append(res.peak_overload_g)
-    return np.array(speeds), np.array(peaks), 0
+    figures = [_adaptive(launcher, pressure_bar, chunk, i) for i in range(len(chunk["motor_steps"]))]
+    speeds, peaks = (np.array(v, float) for v in zip(*figures))
+    return speeds, peaks, 0
 
 
 def _batch_chunk(args):
@@ -127,9 +127,7 @@ def _batch_chunk(args):
         speeds[a:b], peaks[a:b] = fig["exit_speed_mps"], fig["peak_overload_g"]
     unsettled = np.nonzero(~np.isfinite(speeds))[0]
     for i in unsettled:  # the design path's no-exit, or its Newton not converged: the adaptive verdict
-        res = simulate(launcher, pressure_bar, float(chunk["area_mm2"][i]), **_physics(chunk, i))
-        speeds[i] = res.exit_speed_mps if res.success else math.nan
-        peaks[i] = res.peak_overload_g
+        speeds[i], peaks[i] = _adaptive(launcher, pressure_bar, chunk, i)
     return speeds, peaks, len(unsettled)
 
 
@@ -203,15 +201,14 @@ def montecarlo(launcher: Launcher, pressure_bar: float, motor_steps: int, sample
     if method not in METHODS:
         raise InputError(f"method = {method!r}: one of {', '.join(METHODS)}")
     params = draw(launcher, int(motor_steps), int(samples), seed)
-    params["area_mm2"] = np.atleast_1d(launcher.valve.area_mm2(launcher.motor.angle_deg(params["motor_steps"])))
+    params["area_mm2"] = np.atleast_1d(launcher.area_at_steps_mm2(params["motor_steps"]))
     workers = os.cpu_count() or 1
     in_process = executor is None and method == "batch" and samples <= 20000
     count = 1 if in_process else max(1, min(samples, chunks or 4 * workers))
     bounds = np.linspace(0, samples, count + 1).astype(int)
     reference = None
     if method == "batch":
-        nominal_area = float(launcher.valve.area_mm2(launcher.motor.angle_deg(int(motor_steps))))
-        reference = _reference(launcher, float(pressure_bar), nominal_area)
+        reference = _reference(launcher, float(pressure_bar), float(launcher.area_at_steps_mm2(int(motor_steps))))
     jobs = [(launcher, float(pressure_bar), {k: v[a:b] for k, v in params.items()}, reference)
             for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     work = _batch_chunk if method == "batch" else _simulate_chunk
