@@ -255,14 +255,14 @@ class Launcher:
         if self.characteristic != "geometric":
             read_characteristic_csv(self.characteristic, self.valve_area_max_mm2)
 
+    def _uncertain_ranges(self):
+        """``key -> (low, high)``: the values a toleranced parameter can take (``high`` None: unbounded)."""
+        return {"air_temperature_k": (0.0, None), "cylinder_pressure_bar": (self.surface_pressure_bar, None),
+                "vehicle_mass_kg": (0.0, None), "discharge_coefficient": (0.0, 1.0), "friction_force_n": (0.0, None)}
+
     def _validate_tolerances(self):
-        checks = (("air_temperature_k", self.air_temperature_k, 0.0, None),
-                  ("cylinder_pressure_bar", self.cylinder_pressure_bar, self.surface_pressure_bar, None),
-                  ("vehicle_mass_kg", self.vehicle_mass_kg, 0.0, None),
-                  ("discharge_coefficient", self.discharge_coefficient, 0.0, 1.0),
-                  ("friction_force_n", self.friction_force_n, 0.0, None))
-        for key, nominal, low, high in checks:
-            delta = getattr(self, "tolerance_" + key)
+        for key, (low, high) in self._uncertain_ranges().items():
+            nominal, delta = getattr(self, key), getattr(self, "tolerance_" + key)
             # friction may be 0 at the box's edge; the others must stay strictly inside
             below = nominal - delta < low if key == "friction_force_n" else nominal - delta <= low
             if below or (high is not None and nominal + delta > high):
@@ -271,9 +271,7 @@ class Launcher:
                                   f"{nominal + delta:g} leaves the valid range {bounds}")
 
     def _validate_uncertainty(self):
-        valid = {"air_temperature_k": (0.0, None), "cylinder_pressure_bar": (self.surface_pressure_bar, None),
-                 "vehicle_mass_kg": (0.0, None), "discharge_coefficient": (0.0, 1.0), "friction_force_n": (0.0, None)}
-        for key, (low, high) in valid.items():
+        for key, (low, high) in self._uncertain_ranges().items():
             std, nominal = getattr(self, "uncertainty_" + key), getattr(self, key)
             if std > 0 and (nominal - 6 * std <= low or (high is not None and nominal + 6 * std > high)):
                 raise ConfigError(f"uncertainty.{key} = {std!r}: a normal of this standard deviation about "
@@ -371,6 +369,10 @@ class Launcher:
     def max_motor_steps(self):
         """Steps from fully open to closed: the motor's range is ``0 ... max_motor_steps`` [-]."""
         return self.motor.max_steps(self.valve.closing_angle_deg)
+
+    def area_at_steps_mm2(self, steps):
+        """The valve's flow area [mm^2] with the motor at ``steps`` from fully open (a number or an array)."""
+        return self.valve.area_mm2(self.motor.angle_deg(steps))
 
     piston_area_m2 = property(lambda self: self.geometry.piston_area_m2, doc=Geometry.piston_area_m2.__doc__)
     valve_area_max_m2 = property(lambda self: self.geometry.valve_area_max_m2,

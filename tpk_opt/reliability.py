@@ -208,7 +208,7 @@ def _importance(space, launcher, pressure_bar, steps, u_star, event, threshold, 
     for (f, _, _), values in zip(space.fields, x):
         params[f] = values
     params["motor_steps"] = np.full(samples, steps)
-    params["area_mm2"] = np.full(samples, float(launcher.valve.area_mm2(launcher.motor.angle_deg(steps))))
+    params["area_mm2"] = np.full(samples, float(launcher.area_at_steps_mm2(steps)))
     speeds, peaks, _ = batch_figures(launcher, pressure_bar, params)
     if event == "over_limit":
         fail = peaks > threshold
@@ -256,7 +256,7 @@ def reliability(launcher, pressure_bar, motor_steps, samples=4000, seed=0, min_s
         rows = []
         for k in offsets:
             steps = motor_steps + k
-            area = float(launcher.valve.area_mm2(launcher.motor.angle_deg(steps)))
+            area = float(launcher.area_at_steps_mm2(steps))
             certain = _reach(space, pressure_bar, area, event, threshold)
             if certain is not None:
                 rows.append({"step_error": k, "beta": math.inf if certain == 0.0 else -math.inf,

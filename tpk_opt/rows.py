@@ -100,9 +100,8 @@ def evaluate(launcher, settings, steps, physics=None):
     """
     if not steps:
         return []
-    valve, motor = launcher.valve, launcher.motor
     shooter = shooter_of(launcher.geometry)
-    openings = np.atleast_1d(valve.area_mm2(motor.angle_deg(np.array(steps)))) / launcher.valve_area_max_mm2
+    openings = np.atleast_1d(launcher.area_at_steps_mm2(np.array(steps))) / launcher.valve_area_max_mm2
     physics = physics or [{}] * len(steps)
     par = columns([RowParameters.of(launcher, s.pressure_bar, s.target_speed_mps, s.max_overload_g, **ph)
                    for s, ph in zip(settings, physics)])

@@ -129,9 +129,8 @@ def row_sensitivities(launcher, row):
     if row.get("air_temperature_k") is not None:
         launcher = launcher.replace(air_temperature_k=row["air_temperature_k"])
     _, d_speed, d_over = launch_sensitivities(launcher, row["pressure_bar"], row["area_mm2"], REPORTED)
-    valve, motor = launcher.valve, launcher.motor
     s = row["motor_steps"]
-    per_step = float(valve.area_mm2(motor.angle_deg(s + 1)) - valve.area_mm2(motor.angle_deg(max(s - 1, 0))))
+    per_step = float(launcher.area_at_steps_mm2(s + 1) - launcher.area_at_steps_mm2(max(s - 1, 0)))
     per_step /= (s + 1) - max(s - 1, 0)
     d_speed["motor_steps"] = d_speed["area_mm2"] * per_step
     d_over["motor_steps"] = d_over["area_mm2"] * per_step
