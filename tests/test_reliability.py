@@ -94,6 +94,15 @@ def test_cli_reliability_json(capsys, tmp_path):
     assert set(data["design_point"]) == {"discharge_coefficient"}
     code, _, err = run(capsys, "reliability", "--pressure", "10", "--samples", "3")
     assert code == 2 and "argument --samples" in err
+    # the text names each variable's law: a normal one from [uncertainty], else the box's uniform one
+    cfg.write_text(cfg.read_text() + "[uncertainty]\ndischarge_coefficient = 0.0075\n")
+    code, out, _ = run(capsys, "reliability", "--pressure", "10", "--motor-steps", STEPS, "--samples", "500",
+                       "--config", cfg)
+    assert code == 0 and "uncertain: discharge_coefficient (normal, std 0.0075)" in out
+    cfg.write_text(cfg.read_text().split("[uncertainty]")[0])
+    code, out, _ = run(capsys, "reliability", "--pressure", "10", "--motor-steps", STEPS, "--samples", "500",
+                       "--config", cfg)
+    assert code == 0 and "uncertain: discharge_coefficient (uniform +- 0.04)" in out
 
 
 def test_a_normal_law_from_the_uncertainty_section(launcher, one_variable):

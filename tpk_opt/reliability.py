@@ -225,7 +225,8 @@ def reliability(launcher, pressure_bar, motor_steps, samples=4000, seed=0, min_s
     Parameters
     ----------
     launcher : Launcher
-        Its ``[tolerances]`` box is the uncertainty (uniform), its limit the threshold.
+        Its ``[tolerances]`` box (uniform laws) and ``[uncertainty]`` (normal laws where a standard
+        deviation is given) are the uncertainty, its limit the threshold.
     pressure_bar : float
         Outboard pressure [bar].
     motor_steps : int

@@ -181,6 +181,7 @@ def cmd_montecarlo(args):
 
 def cmd_reliability(args):
     from ..reliability import reliability
+    from ..tolerances import distributions
 
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
@@ -191,8 +192,10 @@ def cmd_reliability(args):
     except InputError as exc:
         raise flag_error(args, exc, {"samples": "--samples", "seed": "--seed", "min_speed_mps": "--min-speed",
                                      "launcher": "--config"}) from None
+    laws = distributions(la)
     lines = [f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps; uncertain: "
-             + ", ".join(res.variables) + " (uniform over the tolerance box)"]
+             + ", ".join(f"{v} ({'normal, std' if laws[v][0] == 'normal' else 'uniform +-'} {laws[v][2]:g})"
+                         for v in res.variables)]
     for e in (res.over_limit, res.below_speed):
         if e is None:
             continue
