@@ -9,6 +9,9 @@ import difflib
 
 from .errors import ConfigError
 
+#: The launcher values with a tolerance (``[tolerances]``) and a law (``[uncertainty]``).
+UNCERTAIN_KEYS = ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
+                  "friction_force_n")
 #: TOML section -> keys, in the order they are written.
 SECTIONS = {
     "launcher": (
@@ -22,10 +25,8 @@ SECTIONS = {
     "sea": ("water_density_kg_m3", "surface_pressure_bar"),
     "valve": ("characteristic", "closing_angle_deg"),
     "motor": ("step_angle_deg", "microsteps", "gear_ratio"),
-    "tolerances": ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
-                   "friction_force_n", "motor_steps"),
-    "uncertainty": ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
-                    "friction_force_n"),
+    "tolerances": UNCERTAIN_KEYS + ("motor_steps",),
+    "uncertainty": UNCERTAIN_KEYS,
 }
 #: Sections whose keys repeat other sections' names: field = prefix + key.
 SECTION_PREFIX = {"tolerances": "tolerance_", "uncertainty": "uncertainty_"}

@@ -7,12 +7,11 @@ friction is known exactly), and of the motor steps. Pure functions of a :class:`
 """
 import itertools
 
+from .config_keys import UNCERTAIN_KEYS
 from .params import USER_PARAMETERS
 
 #: Toleranced parameters: (config field, SI name in the model's parameter vector, factor to SI).
-TOLERANCED = tuple((name, *USER_PARAMETERS[name]) for name in
-                   ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
-                    "friction_force_n"))
+TOLERANCED = tuple((name, *USER_PARAMETERS[name]) for name in UNCERTAIN_KEYS)
 
 
 def corners(launcher, air_temperature_k=None):
