@@ -3,7 +3,7 @@
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
 traceback of another kind), with mass and energy conserved. 24 seeded cases of the seed model
 run by default; the slow job runs 48 more with the model variants (friction, wall heat),
-half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many), and 2 of real-gas air
+half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many), and 1 of real-gas air
 (``TPK_OPT_FUZZ_REAL_AIR_CASES``); 160 and 4 passed in one run;
 every case that once failed is kept in ``fuzz_regressions.json`` and runs always.
 """
@@ -121,11 +121,11 @@ def test_fuzzed_launchers(seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(int(os.environ.get("TPK_OPT_FUZZ_REAL_AIR_CASES", "2"))))
+@pytest.mark.parametrize("seed", range(int(os.environ.get("TPK_OPT_FUZZ_REAL_AIR_CASES", "1"))))
 def test_fuzzed_real_air_launchers(seed):
-    """Real-gas air over the same wide ranges (two cases by default: each costs 30-80 s, its
-    equation of state ~80x the ideal gas's; ``TPK_OPT_FUZZ_REAL_AIR_CASES`` for more; collected
-    before the many cases so that they start first on their workers)."""
+    """Real-gas air over the same wide ranges (one case by default, for CI's time: each costs 30-80 s,
+    its equation of state ~80x the ideal gas's; ``TPK_OPT_FUZZ_REAL_AIR_CASES`` for more; collected
+    before the many cases so that it starts first on its worker)."""
     run_case(real_air_launcher(1000 + seed), refine=False)
 
 
