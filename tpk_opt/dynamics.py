@@ -28,6 +28,7 @@ import math
 import casadi as ca
 
 from . import _backend as bk
+from . import dilute_air, isentrope_series
 from .environment import STANDARD_GRAVITY
 from .errors import InputError
 from .thermo import gas_model
@@ -105,7 +106,7 @@ def mass_flow(geometry, s, p):
             * gas_model(geometry).mass_flux(rho1, s[STATE.t1_k], p2))
 
 
-def acceleration(geometry, s, p):
+def acceleration(geometry, s, p, p2=None):
     """Vehicle acceleration [m/s^2]: ``((P2 - P_out) F_p - F_f) / m``.
 
     Coulomb friction ``F_f`` opposes the forward motion. On its stops (``x <= 0``, ``v <= 0``) the
@@ -115,7 +116,8 @@ def acceleration(geometry, s, p):
     that comes to rest in the tube ends the launch (``no-exit``), so its sliding back, where the
     friction would turn round, is never needed.
     """
-    _, p2 = pressures(geometry, s)
+    if p2 is None:
+        _, p2 = pressures(geometry, s)
     drive = (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2
     forward = (drive - p[PARAM.friction_force_n]) / p[PARAM.vehicle_mass_kg]
     on_stops = bk.logical_and(s[STATE.x_m] <= 0.0, s[STATE.v_mps] <= 0.0)
@@ -133,19 +135,61 @@ def wall_heat(geometry, s, p):
 def rhs(geometry, s, p):
     """Time derivative of the state ``ds/dt`` (list of 7 expressions)."""
     eos = gas_model(geometry)
-    m1, t1, m2, t2, v = s[STATE.m1_kg], s[STATE.t1_k], s[STATE.m2_kg], s[STATE.t2_k], s[STATE.v_mps]
+    m1, t1 = s[STATE.m1_kg], s[STATE.t1_k]
     rho1, rho2 = densities(geometry, s)
     p1, _, h1, cv1, du_drho1 = eos.properties(rho1, t1)
-    p2, u2, _, cv2, du_drho2 = eos.properties(rho2, t2)
     mdot = mass_flow(geometry, s, p)
+    q1, _ = wall_heat(geometry, s, p)
+    drho1 = -mdot / geometry.cylinder_volume_m3
+    dt1 = ((-mdot * p1 / rho1 + q1) / m1 - du_drho1 * drho1) / cv1
+    return _balances(geometry, s, p, mdot, h1, dt1, eos.properties(rho2, s[STATE.t2_k]))
+
+
+def _balances(geometry, s, p, mdot, h1, dt1, chamber):
+    """``ds/dt`` from the valve flow, the cylinder's enthalpy and temperature rate and the chamber's
+    ``(p2, u2, h2, c_v2, (du/drho)_T2)``."""
+    m2, v = s[STATE.m2_kg], s[STATE.v_mps]
+    _, rho2 = densities(geometry, s)
+    p2, u2, _, cv2, du_drho2 = chamber
     q1, q2 = wall_heat(geometry, s, p)
     area = geometry.piston_area_m2
-    drho1 = -mdot / geometry.cylinder_volume_m3
     drho2 = (mdot - rho2 * area * v) / chamber_volume(geometry, s[STATE.x_m])
-    dt1 = ((-mdot * p1 / rho1 + q1) / m1 - du_drho1 * drho1) / cv1
     dt2 = ((mdot * (h1 - u2) - p2 * area * v + q2) / m2 - du_drho2 * drho2) / cv2
     exchanged = q1 + q2 - p[PARAM.friction_force_n] * v  # the friction force of acceleration()
-    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p), exchanged]
+    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p, p2), exchanged]
+
+
+def on_series(geometry):
+    """True when the design path integrates the geometry on the isentrope series
+    (:func:`series_rhs`): real-gas air in an adiabatic launcher."""
+    return getattr(geometry, "real_gas", False) and geometry.wall_heat_transfer_w_m2_k == 0.0
+
+
+#: The charge temperatures [K] the series are used for (colder charges take the exact equation).
+SERIES_CHARGE_TEMPERATURE_K = (240.0, 360.0)
+
+
+def series_rhs(geometry, s, p, c):
+    """``ds/dt`` of an adiabatic real-gas launch with the cylinder and valve on the isentrope series
+    ``c`` (:func:`tpk_opt.isentrope_series.series` of the row's charge) and the chamber on the
+    low-density fit (:mod:`tpk_opt.dilute_air`); NaN outside their domains (the caller then
+    integrates the exact model)."""
+    rho1, rho2 = densities(geometry, s)
+    chamber = dilute_air.properties(rho2, s[STATE.t2_k])
+    _, h1, g1, flux = isentrope_series.cylinder(c, rho1, chamber[0])
+    mdot = p[PARAM.discharge_coefficient] * p[PARAM.area_m2] * flux
+    dt1 = -g1 * s[STATE.t1_k] * mdot / s[STATE.m1_kg]  # d ln T = G d ln rho on the isentrope
+    t0 = p[PARAM.air_temperature_k]
+    inside = (isentrope_series.inside(c, rho1) * dilute_air.inside(rho2, s[STATE.t2_k])
+              * (t0 >= SERIES_CHARGE_TEMPERATURE_K[0]) * (t0 <= SERIES_CHARGE_TEMPERATURE_K[1]))
+    return [ca.if_else(inside, d, math.nan) for d in _balances(geometry, s, p, mdot, h1, dt1, chamber)]
+
+
+def series_pressures(geometry, s, c):
+    """``(P1, P2)`` [Pa] on the series and the low-density fit (see :func:`series_rhs`)."""
+    rho1, rho2 = densities(geometry, s)
+    p2 = dilute_air.properties(rho2, s[STATE.t2_k])[0]
+    return isentrope_series.cylinder(c, rho1, p2)[0], p2
 
 
 def energy(geometry, s, p):
@@ -197,26 +241,35 @@ class LaunchModel:
     OUTPUTS = ("p1_pa", "p2_pa", "mass_flow_kg_s", "acceleration_mps2", "overload_g",
                "overload_rate_g_s", "overload_curvature_g_s2", "energy_j")
 
-    def __init__(self, geometry, scale):
-        self.geometry, self.scale = geometry, tuple(scale)
+    def __init__(self, geometry, scale, series=False):
+        self.geometry, self.scale, self.series = geometry, tuple(scale), bool(series)
         s = ca.SX.sym("s", len(STATES))
-        p = ca.SX.sym("p", len(PARAMETERS))
-        f = ca.vertcat(*rhs(geometry, s, p))
-        acc = acceleration(geometry, s, p)
+        #: Entries of the parameter vector the functions take: ``p``, then (on the series) ``c``.
+        self.n_parameters = len(PARAMETERS) + (isentrope_series.SIZE if series else 0)
+        p_ext = ca.SX.sym("p", self.n_parameters)
+        p = p_ext[:len(PARAMETERS)]
+        if series:
+            f = ca.vertcat(*series_rhs(geometry, s, p, p_ext[len(PARAMETERS):]))
+            acc = f[STATE.v_mps]
+        else:
+            f = ca.vertcat(*rhs(geometry, s, p))
+            acc = acceleration(geometry, s, p)
         n = acc / STANDARD_GRAVITY
         ndot = ca.jtimes(n, s, f)
-        nddot = ca.jtimes(ndot, s, f)
-        p1, p2 = pressures(geometry, s)
-        self.ode = ca.Function("ode", [s, p], [f], ["s", "p"], ["sdot"])
-        self.outputs = ca.Function(
-            "outputs", [s, p],
-            [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot, energy(geometry, s, p)],
-            ["s", "p"], list(self.OUTPUTS))
+        self.ode = ca.Function("ode", [s, p_ext], [f], ["s", "p"], ["sdot"])
+        if not series:
+            nddot = ca.jtimes(ndot, s, f)
+            p1, p2 = pressures(geometry, s)
+            self.outputs = ca.Function(
+                "outputs", [s, p],
+                [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot, energy(geometry, s, p)],
+                ["s", "p"], list(self.OUTPUTS))
         #: ``(s, p) -> (n, dn/dt)`` alone: what the design path needs at its grid points (for the real
         #: gas far cheaper than :attr:`outputs`, whose second derivative it would otherwise evaluate).
-        self.overload = ca.Function("overload", [s, p], [n, ndot], ["s", "p"], ["overload_g", "overload_rate_g_s"])
-        self.initial = ca.Function("initial", [p], [ca.vertcat(*initial_state(geometry, p))])
-        self._scaled = (s, p, f)
+        self.overload = ca.Function("overload", [s, p_ext], [n, ndot], ["s", "p"], ["overload_g", "overload_rate_g_s"])
+        p_in = ca.SX.sym("p", len(PARAMETERS))
+        self.initial = ca.Function("initial", [p_in], [ca.vertcat(*initial_state(geometry, p_in))])
+        self._scaled = (s, p_ext, f)
 
     def output_index(self, name):
         """Position of an output of :attr:`outputs` by name."""
@@ -237,9 +290,10 @@ class LaunchModel:
 
 
 @functools.lru_cache(maxsize=16)
-def model_of(geometry, scale):
-    """The (memoised) :class:`LaunchModel` of a geometry and state scaling."""
-    return LaunchModel(geometry, scale)
+def model_of(geometry, scale, series=False):
+    """The (memoised) :class:`LaunchModel` of a geometry and state scaling (``series``: the design
+    path's isentrope-series model of an adiabatic real-gas launcher, :func:`series_rhs`)."""
+    return LaunchModel(geometry, scale, series)
 
 
 def launch_model(launcher):

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import cache
+from . import cache, isentrope_series
 from ._backend import NamedIndex, call_arrays
 from .discretisation import (  # noqa: F401  (the design path's grid, re-exported)
     GRID_EXPONENT,
@@ -43,7 +43,7 @@ from .discretisation import (  # noqa: F401  (the design path's grid, re-exporte
     rk4_step,
     time_grid,
 )
-from .dynamics import PARAM, STATE, model_of, parameter_vector, state_scale
+from .dynamics import PARAM, STATE, model_of, on_series, parameter_vector, state_scale
 from .environment import PA_PER_BAR, STANDARD_GRAVITY
 
 #: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
@@ -101,17 +101,18 @@ def columns(rows):
     return np.column_stack([r.vector() for r in rows])
 
 
-def symbol_type(geometry):
-    """``casadi.SX`` for the ideal gas (one flat graph); ``casadi.MX`` for real-gas air, whose
-    right-hand side (an equation of state and an isentropic nozzle, thousands of operations) is
-    called as one function per RK4 stage instead of being copied into the graph 128 times."""
-    return ca.MX if getattr(geometry, "real_gas", False) else ca.SX
+def symbol_type(geometry, series=False):
+    """``casadi.SX`` for the ideal gas and the isentrope series (one flat graph); ``casadi.MX`` for
+    the exact real-gas air, whose right-hand side (an equation of state and an isentropic nozzle,
+    thousands of operations) is called as one function per RK4 stage instead of being copied into
+    the graph 128 times."""
+    return ca.MX if getattr(geometry, "real_gas", False) and not series else ca.SX
 
 
-def row_inputs(geometry, valve_area_max_m2=None):
+def row_inputs(geometry, valve_area_max_m2=None, series=False):
     """``(w, par, p, q)``: the graph's inputs and the model parameters and ``(p, T)`` built from them
     (the valve's full-open area [m^2] the geometry's unless given, e.g. as a symbol)."""
-    sym = symbol_type(geometry)
+    sym = symbol_type(geometry, series)
     w = sym.sym("w", 2)
     par = sym.sym("par", len(ROW))
     area_max = geometry.valve_area_max_m2 if valve_area_max_m2 is None else valve_area_max_m2
@@ -121,34 +122,47 @@ def row_inputs(geometry, valve_area_max_m2=None):
     return w, par, p, ca.vertcat(p, w[1] * T_REF_S)
 
 
-def _scaled_model(geometry):
+def _scaled_model(geometry, series=False):
     """``(model, ode, scale)``: the scaled model of a geometry, its right-hand side and state scale."""
-    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE))
+    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE), series)
     y, q, f = model.scaled_dae()
     return model, ca.Function("ode_scaled", [y, q], [f]), ca.DM(model.scale)
 
 
+def _extended_inputs(geometry, series):
+    """``(model, ode, scale, w, par, p, p_ext, q)``: :func:`row_inputs` with the parameters the
+    model's functions take. On the series, ``par`` is extended by the charge's isentrope series
+    ``c`` (:func:`tpk_opt.isentrope_series.series`), an input the :class:`Shooter` computes once
+    per charge, and ``p_ext = [p; c]``."""
+    model, ode, scale = _scaled_model(geometry, series)
+    w, par, p, q_val = row_inputs(geometry, series=series)
+    if not series:
+        return model, ode, scale, w, par, p, p, q_val
+    c = ca.SX.sym("c", isentrope_series.SIZE)
+    return model, ode, scale, w, ca.vertcat(par, c), p, ca.vertcat(p, c), ca.vertcat(p, c, q_val[-1])
+
+
 @functools.lru_cache(maxsize=8)
-def shooting_graph(geometry, n_intervals=N_INTERVALS):
-    """``(w, par, states, n, ndot)`` SX graph of the RK4 shooting (built once per geometry and grid)."""
+def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False):
+    """``(w, par, states, n, ndot)`` graph of the RK4 shooting (built once per geometry and grid;
+    ``series``: on the isentrope-series model, ``par`` then extended by the series, see
+    :class:`Shooter`)."""
     grid = time_grid(n_intervals)
-    model, ode, scale = _scaled_model(geometry)
-    w, par, p, q_val = row_inputs(geometry)
+    model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series)
     states = rk4_states(ode, model.initial(p), q_val, scale, grid)
-    n, ndot = model.overload.map(n_intervals + 1)(states, ca.repmat(p, 1, n_intervals + 1))
+    n, ndot = model.overload.map(n_intervals + 1)(states, ca.repmat(p_ext, 1, n_intervals + 1))
     return w, par, states, n, ndot
 
 
 @functools.lru_cache(maxsize=8)
-def partial_step_function(geometry):
+def partial_step_function(geometry, series=False):
     """``(y, h, w, par) -> (n, dn/dt, d(dn/dt)/dh)``: the overload after one RK4 step of size ``h``
     (a fraction of the launch time) from the unscaled state ``y``: the design path's own solution
     between its grid points, on which the peak overload is found."""
-    model, ode, scale = _scaled_model(geometry)
-    w, par, p, q_val = row_inputs(geometry)
-    y = symbol_type(geometry).sym("y", len(STATE))
-    h = symbol_type(geometry).sym("h")
-    n, ndot = model.overload(rk4_step(ode, y / scale, h, q_val) * scale, p)
+    model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series)
+    y = symbol_type(geometry, series).sym("y", len(STATE))
+    h = symbol_type(geometry, series).sym("h")
+    n, ndot = model.overload(rk4_step(ode, y / scale, h, q_val) * scale, p_ext)
     return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
 
 
@@ -164,31 +178,45 @@ class ShotResult:
 
 
 class Shooter:
-    """Mapped evaluations of the RK4 shooting for many rows (one per geometry; use :func:`shooter_of`)."""
+    """Mapped evaluations of the RK4 shooting for many rows (one per geometry; use :func:`shooter_of`).
 
-    def __init__(self, geometry, use_cache=True, n_intervals=N_INTERVALS):
+    An adiabatic real-gas launcher is integrated on the isentrope series (``series``, the default
+    for it; :func:`tpk_opt.dynamics.series_rhs`), a tenth of the exact model's cost; a row whose
+    launch leaves the series' domain (its results not finite) is evaluated again on the exact
+    model, so every figure is the exact model's wherever the series do not hold.
+    """
+
+    def __init__(self, geometry, use_cache=True, n_intervals=N_INTERVALS, series=None):
         self.geometry = geometry
+        #: True when the launches run on the isentrope series (exact model for rows outside them).
+        self.series = on_series(geometry) if series is None else bool(series)
         #: Grid points as fractions of the launch time.
         self.tau = time_grid(n_intervals)
-        w, par, states, n, ndot = shooting_graph(geometry, n_intervals)
+        self._exact = Shooter(geometry, use_cache, n_intervals, series=False) if self.series else None
+        w, par, states, n, ndot = shooting_graph(geometry, n_intervals, self.series)
         end = ca.vertcat(states[STATE.x_m, -1], states[STATE.v_mps, -1])
         self.shoot = ca.Function("tpk_shoot", [w, par], [states, n, ndot])
         self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
         # the exit alone, with dx(T)/dT: cheaper than the full Jacobian
         self.exit = ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[STATE.x_m, -1], w, ca.DM([0.0, 1.0]))])
         #: The overload along a partial step (the peak between grid points); small, never cached.
-        self.partial_step = partial_step_function(geometry)
+        self.partial_step = partial_step_function(geometry, self.series)
         self._maps = {}
+        #: The charges' isentrope series by ``(P10, T0)`` (computed once per charge).
+        self._series = {}
+        self._series_function = isentrope_series.series_function() if self.series else None
         compiled = cache.load(self.functions, geometry.to_dict()) if use_cache else None
         #: True when the functions run as compiled C from the on-disk cache.
-        self.compiled = compiled is not None
+        self.compiled = compiled is not None and (self._exact is None or self._exact.compiled)
         if compiled is not None:
-            self.shoot, self.newton, self.exit = compiled
+            self.shoot, self.newton, self.exit = compiled[:3]
+            if self.series:
+                self._series_function = compiled[3]
 
     @property
     def functions(self):
         """The batch functions (what the compiled cache stores), in a fixed order."""
-        return [self.shoot, self.newton, self.exit]
+        return [self.shoot, self.newton, self.exit] + ([self._series_function] if self.series else [])
 
     def _mapped(self, which, count):
         """The function ``which`` mapped over ``count`` rows (built once per count)."""
@@ -200,8 +228,34 @@ class Shooter:
         return self._maps[key]
 
     def _call(self, which, *args):
-        """The function ``which`` on numpy arrays of rows (columns of the last input), mapped over them."""
-        return call_arrays(self._mapped(which, np.shape(args[-1])[1]), *args)
+        """The function ``which`` on numpy arrays of rows (columns of the last input, the rows'
+        parameters), mapped over them; on the series, with each row's isentrope series, and the rows
+        whose outputs are not all finite again on the exact model."""
+        count = np.shape(args[-1])[1]
+        if self._exact is None:
+            return call_arrays(self._mapped(which, count), *args)
+        out = call_arrays(self._mapped(which, count), *args[:-1], self.with_series(np.asarray(args[-1], float)))
+        blocks = [o.reshape(o.shape[0], count, -1) for o in out]  # (rows of an output, row, columns)
+        bad = np.nonzero(~np.all([np.isfinite(b).all(axis=(0, 2)) for b in blocks], axis=0))[0]
+        if bad.size:
+            redo = self._exact._call(which, *(np.atleast_2d(a)[:, bad] for a in args))
+            for b, r in zip(blocks, redo):
+                b[:, bad, :] = r.reshape(r.shape[0], bad.size, -1)
+        return [b.reshape(b.shape[0], -1) for b in blocks]
+
+    def with_series(self, par):
+        """The rows' parameters with their charges' isentrope series below (computed once per charge)."""
+        charges = par[[ROW.cylinder_pressure_pa, ROW.air_temperature_k]]
+        unique, which = np.unique(charges, axis=1, return_inverse=True)
+        new = [j for j, k in enumerate(map(tuple, unique.T)) if k not in self._series]
+        if new:
+            if len(self._series) + len(new) > 100_000:
+                self._series.clear()
+                new = list(range(unique.shape[1]))
+            values, = call_arrays(self._series_function.map(len(new)), unique[0, new], unique[1, new])
+            self._series.update(zip(map(tuple, unique[:, new].T), values.T))
+        series = np.column_stack([self._series[k] for k in map(tuple, unique.T)])
+        return np.vstack([par, series[:, np.ravel(which)]])
 
     def end_and_jacobian(self, w, par):
         """``(x(T), v(T))`` (2, R) and their Jacobian in ``(a, tau)`` (2, 2, R) for R rows."""
@@ -397,7 +451,10 @@ def compile_batch_functions(launcher, progress=None):
         No compiler, cache disabled or unwritable, compile failure.
     """
     geometry = launcher.geometry
-    entry = cache.build(Shooter(geometry, use_cache=False).functions, geometry=geometry.to_dict(), progress=progress)
+    shooter = Shooter(geometry, use_cache=False)
+    if shooter.series:  # the exact model's functions too: the rows outside the series run on them
+        cache.build(shooter._exact.functions, geometry=geometry.to_dict(), progress=progress)
+    entry = cache.build(shooter.functions, geometry=geometry.to_dict(), progress=progress)
     shooter_of.cache_clear()
     return entry
 
