@@ -5,7 +5,8 @@ usage: python benchmarks/bench_real_gas.py [--repeats N] [--no-compile] [--write
 
 Each figure is the median of ``--repeats`` in-process builds after one warm-up build (the
 functions are built once per geometry, as in a session that builds several tables); the
-first build of each (graph construction included) is reported beside. The compiled
+first build of each (graph construction included) is reported beside. The two variants'
+builds alternate, so a drift of this shared machine's speed moves both alike. The compiled
 functions go into a temporary cache of this run's own (compiling the real-gas functions takes
 about a minute), never the user's.
 """
@@ -24,7 +25,7 @@ CACHE_DIR = Path(tempfile.mkdtemp(prefix="tpk_opt_bench_real_gas_"))
 atexit.register(shutil.rmtree, CACHE_DIR, True)
 os.environ["TPK_OPT_CACHE"] = "off"
 
-from tpk_opt import Launcher, build_table, cache, shooting  # noqa: E402  # noqa: E402
+from tpk_opt import Launcher, build_table, shooting  # noqa: E402
 
 VARIANTS = {"ideal": Launcher.default(), "real-air": Launcher.default().replace(equation_of_state="real-air")}
 
@@ -35,10 +36,16 @@ def _time(fn):
     return time.perf_counter() - t, out
 
 
-def measure(launcher, repeats):
-    first, table = _time(lambda: build_table(launcher))
-    times = [_time(lambda: build_table(launcher))[0] for _ in range(repeats)]
-    return {"first_s": first, "median_s": statistics.median(times), "rows": len(table.rows)}
+def measure(launchers, repeats):
+    """``{name: {"first_s", "median_s", "rows"}}`` of the launchers' default tables, their builds
+    alternating."""
+    first = {name: _time(lambda la=la: build_table(la)) for name, la in launchers.items()}
+    times = {name: [] for name in launchers}
+    for _ in range(repeats):
+        for name, la in launchers.items():
+            times[name].append(_time(lambda la=la: build_table(la))[0])
+    return {name: {"first_s": first[name][0], "median_s": statistics.median(times[name]),
+                   "rows": len(first[name][1].rows)} for name in launchers}
 
 
 def main(argv=None):
@@ -47,17 +54,17 @@ def main(argv=None):
     ap.add_argument("--no-compile", action="store_true", help="only the virtual machine")
     ap.add_argument("--write-results", nargs="?", const=str(Path(__file__).with_name("results_real_gas.json")))
     args = ap.parse_args(argv)
-    results = {"virtual_machine": {}, "compiled": {}}
-    for name, la in VARIANTS.items():
-        results["virtual_machine"][name] = measure(la, args.repeats)
+    results = {"virtual_machine": measure(VARIANTS, args.repeats), "compiled": {}}
     if not args.no_compile:
         os.environ["TPK_OPT_CACHE"] = str(CACHE_DIR)
+        compile_s = {}
         for name, la in VARIANTS.items():
-            t, _ = _time(lambda la=la: shooting.compile_batch_functions(la))
-            shooting.shooter_of.cache_clear()
-            assert shooting.runs_compiled(la), "the compiled functions did not load"
-            results["compiled"][name] = {"compile_s": t, **measure(la, args.repeats)}
-        cache.clear() if hasattr(cache, "clear") else None
+            compile_s[name], _ = _time(lambda la=la: shooting.compile_batch_functions(la))
+        shooting.shooter_of.cache_clear()
+        assert all(shooting.runs_compiled(la) for la in VARIANTS.values()), "the compiled functions did not load"
+        results["compiled"] = measure(VARIANTS, args.repeats)
+        for name in VARIANTS:
+            results["compiled"][name]["compile_s"] = compile_s[name]
     print(f"{'default table (refined)':<30}{'ideal':>10}{'real-air':>10}{'ratio':>8}")
     for mode, rows in results.items():
         if rows:

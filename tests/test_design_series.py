@@ -19,7 +19,8 @@ CHARGES = [(220e5, 293.15), (250e5, 350.0), (100e5, 250.0), (30e5, 300.0)]
 
 def test_dilute_fit_against_the_exact_equation():
     """Over its domain (up to 40 kg/m3, 200-450 K): pressure within 5e-6, u and h within 0.5 J/kg,
-    c_v within 1e-4, (du/drho)_T within 0.05 J m3/kg2 (measured 2.2e-6, 0.28 J/kg, 6e-5, 0.018)."""
+    c_v within 1e-4, (du/drho)_T within 0.05 J m3/kg2 of about 200 (measured 2.4e-6, 0.34 J/kg,
+    5.3e-5, 0.035)."""
     rho, t = (a.ravel() for a in np.meshgrid(np.linspace(0.2, 40.0, 31), np.linspace(200.0, 450.0, 29)))
     fit = dilute_air.properties(rho, t)
     exact = real_air.properties(rho, t, ("p_pa", "u_j_kg", "h_j_kg", "cv_j_kg_k", "du_drho"))
@@ -140,3 +141,22 @@ def test_series_launch_keeps_mass_and_the_cylinder_entropy():
     s = real_air.entropy(rho1, states[STATE.t1_k])
     assert rho1[-1] < 0.95 * rho1[0]  # the cylinder did empty
     assert np.max(np.abs(s - s[0])) < 1e-4
+
+
+def test_the_compiled_form_computes_the_same_numbers():
+    """What the compiled cache stores for the series (MX calling the right-hand side per stage, which
+    compiles in about a minute where the flat graph took five) evaluates, in the virtual machine, to
+    the flat graph's numbers within 1e-12 relative."""
+    shooter = Shooter(REAL.geometry, use_cache=False)
+    par = shooter.with_series(columns([RowParameters.of(REAL, b) for b in (2.0, 10.0)]))
+    w = np.array([[0.4, 0.8], [1.0, 1.1]])
+    stored = dict(zip(("shoot", "newton", "exit"), shooter.functions[:3]))
+    assert all(isinstance(f, ca.Function) for f in stored.values()) and len(shooter.functions) == 4
+    for name, compiled_form in stored.items():
+        flat = getattr(shooter, name)
+        assert flat.n_instructions() > 20 * compiled_form.n_instructions()  # not the same graph
+        for a, b in zip(flat.map(2)(w, par), compiled_form.map(2)(w, par)):
+            a, b = np.asarray(a), np.asarray(b)
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(a)))
+    c = np.asarray(shooter.functions[3](220e5, 293.15)).ravel()
+    assert np.array_equal(c, shooter.with_series(columns([RowParameters.of(REAL, 2.0)]))[-len(c):, 0])

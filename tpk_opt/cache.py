@@ -151,7 +151,8 @@ def load(functions, geometry=None):
     Never raises for a cache problem: a corrupt, foreign or unloadable entry, or
     an unusable location, gives one :class:`CacheWarning` and ``None``. With
     ``geometry`` (as recorded by :func:`build`), the functions are serialised
-    for the key only when some entry was built for that geometry.
+    for the key only when some entry was built for that geometry; ``functions``
+    may then be a callable returning them, called only then.
 
     Returns
     -------
@@ -169,6 +170,8 @@ def load(functions, geometry=None):
     except OSError as exc:
         _warn(f"compiled cache {root} is unreadable ({exc.strerror})")
         return None
+    if callable(functions):
+        functions = functions()
     inputs = key_inputs(functions)
     entry = root / key(functions, inputs)
     if not entry.exists():

@@ -101,18 +101,19 @@ def columns(rows):
     return np.column_stack([r.vector() for r in rows])
 
 
-def symbol_type(geometry, series=False):
-    """``casadi.SX`` for the ideal gas and the isentrope series (one flat graph); ``casadi.MX`` for
-    the exact real-gas air, whose right-hand side (an equation of state and an isentropic nozzle,
-    thousands of operations) is called as one function per RK4 stage instead of being copied into
-    the graph 128 times."""
-    return ca.MX if getattr(geometry, "real_gas", False) and not series else ca.SX
+def symbol_type(geometry, series=False, compiled=False):
+    """``casadi.SX`` for the ideal gas and, in the virtual machine, the isentrope series (one flat
+    graph); ``casadi.MX`` for the exact real-gas air, whose right-hand side (an equation of state and
+    an isentropic nozzle, thousands of operations) is called as one function per RK4 stage instead
+    of being copied into the graph 128 times, and for the series when ``compiled`` (their flat graph
+    of 200,000 operations takes a C compiler minutes and gigabytes; called per stage, seconds)."""
+    return ca.MX if getattr(geometry, "real_gas", False) and (compiled or not series) else ca.SX
 
 
-def row_inputs(geometry, valve_area_max_m2=None, series=False):
+def row_inputs(geometry, valve_area_max_m2=None, series=False, compiled=False):
     """``(w, par, p, q)``: the graph's inputs and the model parameters and ``(p, T)`` built from them
     (the valve's full-open area [m^2] the geometry's unless given, e.g. as a symbol)."""
-    sym = symbol_type(geometry, series)
+    sym = symbol_type(geometry, series, compiled)
     w = sym.sym("w", 2)
     par = sym.sym("par", len(ROW))
     area_max = geometry.valve_area_max_m2 if valve_area_max_m2 is None else valve_area_max_m2
@@ -129,26 +130,26 @@ def _scaled_model(geometry, series=False):
     return model, ca.Function("ode_scaled", [y, q], [f]), ca.DM(model.scale)
 
 
-def _extended_inputs(geometry, series):
+def _extended_inputs(geometry, series, compiled=False):
     """``(model, ode, scale, w, par, p, p_ext, q)``: :func:`row_inputs` with the parameters the
     model's functions take. On the series, ``par`` is extended by the charge's isentrope series
     ``c`` (:func:`tpk_opt.isentrope_series.series`), an input the :class:`Shooter` computes once
     per charge, and ``p_ext = [p; c]``."""
     model, ode, scale = _scaled_model(geometry, series)
-    w, par, p, q_val = row_inputs(geometry, series=series)
+    w, par, p, q_val = row_inputs(geometry, series=series, compiled=compiled)
     if not series:
         return model, ode, scale, w, par, p, p, q_val
-    c = ca.SX.sym("c", isentrope_series.SIZE)
+    c = symbol_type(geometry, series, compiled).sym("c", isentrope_series.SIZE)
     return model, ode, scale, w, ca.vertcat(par, c), p, ca.vertcat(p, c), ca.vertcat(p, c, q_val[-1])
 
 
 @functools.lru_cache(maxsize=8)
-def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False):
+def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False, compiled=False):
     """``(w, par, states, n, ndot)`` graph of the RK4 shooting (built once per geometry and grid;
     ``series``: on the isentrope-series model, ``par`` then extended by the series, see
-    :class:`Shooter`)."""
+    :class:`Shooter`; ``compiled``: the form the compiled cache stores, see :func:`symbol_type`)."""
     grid = time_grid(n_intervals)
-    model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series)
+    model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series, compiled)
     states = rk4_states(ode, model.initial(p), q_val, scale, grid)
     n, ndot = model.overload.map(n_intervals + 1)(states, ca.repmat(p_ext, 1, n_intervals + 1))
     return w, par, states, n, ndot
@@ -164,6 +165,16 @@ def partial_step_function(geometry, series=False):
     h = symbol_type(geometry, series).sym("h")
     n, ndot = model.overload(rk4_step(ode, y / scale, h, q_val) * scale, p_ext)
     return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
+
+
+def _batch_functions(graph):
+    """``[shoot, newton, exit]`` of a shooting graph ``(w, par, states, n, ndot)``."""
+    w, par, states, n, ndot = graph
+    end = ca.vertcat(states[STATE.x_m, -1], states[STATE.v_mps, -1])
+    # exit: the end alone, with dx(T)/dT: cheaper than the full Jacobian
+    return [ca.Function("tpk_shoot", [w, par], [states, n, ndot]),
+            ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)]),
+            ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[STATE.x_m, -1], w, ca.DM([0.0, 1.0]))])]
 
 
 @dataclass
@@ -193,19 +204,15 @@ class Shooter:
         #: Grid points as fractions of the launch time.
         self.tau = time_grid(n_intervals)
         self._exact = Shooter(geometry, use_cache, n_intervals, series=False) if self.series else None
-        w, par, states, n, ndot = shooting_graph(geometry, n_intervals, self.series)
-        end = ca.vertcat(states[STATE.x_m, -1], states[STATE.v_mps, -1])
-        self.shoot = ca.Function("tpk_shoot", [w, par], [states, n, ndot])
-        self.newton = ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)])
-        # the exit alone, with dx(T)/dT: cheaper than the full Jacobian
-        self.exit = ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[STATE.x_m, -1], w, ca.DM([0.0, 1.0]))])
+        self._n_intervals = n_intervals
+        self.shoot, self.newton, self.exit = _batch_functions(shooting_graph(geometry, n_intervals, self.series))
         #: The overload along a partial step (the peak between grid points); small, never cached.
         self.partial_step = partial_step_function(geometry, self.series)
         self._maps = {}
         #: The charges' isentrope series by ``(P10, T0)`` (computed once per charge).
         self._series = {}
         self._series_function = isentrope_series.series_function() if self.series else None
-        compiled = cache.load(self.functions, geometry.to_dict()) if use_cache else None
+        compiled = cache.load(lambda: self.functions, geometry.to_dict()) if use_cache else None
         #: True when the functions run as compiled C from the on-disk cache.
         self.compiled = compiled is not None and (self._exact is None or self._exact.compiled)
         if compiled is not None:
@@ -213,10 +220,15 @@ class Shooter:
             if self.series:
                 self._series_function = compiled[3]
 
-    @property
+    @functools.cached_property
     def functions(self):
-        """The batch functions (what the compiled cache stores), in a fixed order."""
-        return [self.shoot, self.newton, self.exit] + ([self._series_function] if self.series else [])
+        """The batch functions the compiled cache stores, in a fixed order: :attr:`shoot`,
+        :attr:`newton`, :attr:`exit`; on the series the same functions in their compiled form (see
+        :func:`symbol_type`) and the series of a charge."""
+        if not self.series:
+            return [self.shoot, self.newton, self.exit]
+        graph = shooting_graph(self.geometry, self._n_intervals, True, compiled=True)
+        return _batch_functions(graph) + [self._series_function]
 
     def _mapped(self, which, count):
         """The function ``which`` mapped over ``count`` rows (built once per count)."""
@@ -246,7 +258,10 @@ class Shooter:
     def with_series(self, par):
         """The rows' parameters with their charges' isentrope series below (computed once per charge)."""
         charges = par[[ROW.cylinder_pressure_pa, ROW.air_temperature_k]]
-        unique, which = np.unique(charges, axis=1, return_inverse=True)
+        if (charges == charges[:, :1]).all():  # a table's rows: one charge
+            unique, which = charges[:, :1], np.zeros(charges.shape[1], int)
+        else:
+            unique, which = np.unique(charges, axis=1, return_inverse=True)
         new = [j for j, k in enumerate(map(tuple, unique.T)) if k not in self._series]
         if new:
             if len(self._series) + len(new) > 100_000:
