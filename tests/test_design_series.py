@@ -160,3 +160,23 @@ def test_the_compiled_form_computes_the_same_numbers():
             assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(a)))
     c = np.asarray(shooter.functions[3](220e5, 293.15)).ravel()
     assert np.array_equal(c, shooter.with_series(columns([RowParameters.of(REAL, 2.0)]))[-len(c):, 0])
+
+
+def test_a_table_on_the_series_has_the_exact_models_settings(monkeypatch):
+    """The same motor steps and statuses at 2, 6 and 10 bar as a table on the exact model, its
+    figures within 2e-5 m/s and 1e-4 g."""
+    from tpk_opt import build_table, shooting
+
+    pressures = [2.0, 6.0, 10.0]
+    on = build_table(REAL, pressures_bar=pressures, refine=False)
+    monkeypatch.setattr(shooting, "on_series", lambda geometry: False)
+    shooting.shooter_of.cache_clear()
+    try:
+        off = build_table(REAL, pressures_bar=pressures, refine=False)
+    finally:
+        shooting.shooter_of.cache_clear()
+    assert [r["motor_steps"] for r in on.rows] == [r["motor_steps"] for r in off.rows]
+    assert [r["status"] for r in on.rows] == [r["status"] for r in off.rows] == ["ok", "ok", "valve-limited"]
+    for a, b in zip(on.rows, off.rows):
+        assert abs(a["exit_speed_mps"] - b["exit_speed_mps"]) < 2e-5
+        assert abs(a["peak_overload_g"] - b["peak_overload_g"]) < 1e-4

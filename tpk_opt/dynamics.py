@@ -225,12 +225,16 @@ def state_scale(geometry, cylinder_pressure_pa, air_temperature_k, stroke_m):
 class LaunchModel:
     """CasADi functions of one geometry and state scaling, built once (use :func:`model_of`).
 
+    With ``series`` (the design path's model of an adiabatic real-gas launcher, :func:`series_rhs`)
+    the functions' ``p`` is ``[p; c]``, ``c`` the charge's isentrope series, and there is no
+    :attr:`outputs` (the simulation and the gate use the exact model).
+
     Attributes
     ----------
     geometry : Geometry
     ode : casadi.Function
         ``(s, p) -> ds/dt``.
-    outputs : casadi.Function
+    outputs : casadi.Function or None
         ``(s, p) -> [P1, P2, mdot, acc, n, dn/dt, d2n/dt2, E]`` (SI, n in g; :data:`OUTPUTS`).
     initial : casadi.Function
         ``p -> s(0)``.
@@ -257,6 +261,7 @@ class LaunchModel:
         n = acc / STANDARD_GRAVITY
         ndot = ca.jtimes(n, s, f)
         self.ode = ca.Function("ode", [s, p_ext], [f], ["s", "p"], ["sdot"])
+        self.outputs = None
         if not series:
             nddot = ca.jtimes(ndot, s, f)
             p1, p2 = pressures(geometry, s)
