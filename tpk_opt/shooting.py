@@ -334,7 +334,7 @@ def shooter_of(geometry):
     return Shooter(geometry)
 
 
-def compilebatch_functions(launcher, progress=None):
+def compile_batch_functions(launcher, progress=None):
     """Compile a launcher geometry's batch functions into the on-disk cache (synchronously).
 
     Parameters
