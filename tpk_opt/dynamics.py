@@ -98,10 +98,12 @@ def pressures(geometry, s):
     return eos.pressure(rho1, s[STATE.t1_k]), eos.pressure(rho2, s[STATE.t2_k])
 
 
-def mass_flow(geometry, s, p):
-    """Valve mass flow cylinder -> chamber [kg/s]: ``mu A`` times the gas's mass flux."""
+def mass_flow(geometry, s, p, p2=None):
+    """Valve mass flow cylinder -> chamber [kg/s]: ``mu A`` times the gas's mass flux (to the chamber
+    pressure ``p2`` [Pa], computed from the state unless the caller has it)."""
     rho1, _ = densities(geometry, s)
-    _, p2 = pressures(geometry, s)
+    if p2 is None:
+        _, p2 = pressures(geometry, s)
     return (p[PARAM.discharge_coefficient] * p[PARAM.area_m2]
             * gas_model(geometry).mass_flux(rho1, s[STATE.t1_k], p2))
 
@@ -138,20 +140,21 @@ def rhs(geometry, s, p):
     m1, t1 = s[STATE.m1_kg], s[STATE.t1_k]
     rho1, rho2 = densities(geometry, s)
     p1, _, h1, cv1, du_drho1 = eos.properties(rho1, t1)
-    mdot = mass_flow(geometry, s, p)
-    q1, _ = wall_heat(geometry, s, p)
+    chamber = eos.properties(rho2, s[STATE.t2_k])
+    mdot = mass_flow(geometry, s, p, chamber[0])
+    heat = wall_heat(geometry, s, p)
     drho1 = -mdot / geometry.cylinder_volume_m3
-    dt1 = ((-mdot * p1 / rho1 + q1) / m1 - du_drho1 * drho1) / cv1
-    return _balances(geometry, s, p, mdot, h1, dt1, eos.properties(rho2, s[STATE.t2_k]))
+    dt1 = ((-mdot * p1 / rho1 + heat[0]) / m1 - du_drho1 * drho1) / cv1
+    return _balances(geometry, s, p, mdot, h1, dt1, chamber, heat)
 
 
-def _balances(geometry, s, p, mdot, h1, dt1, chamber):
-    """``ds/dt`` from the valve flow, the cylinder's enthalpy and temperature rate and the chamber's
-    ``(p2, u2, h2, c_v2, (du/drho)_T2)``."""
+def _balances(geometry, s, p, mdot, h1, dt1, chamber, heat):
+    """``ds/dt`` from the valve flow, the cylinder's enthalpy and temperature rate, the chamber's
+    ``(p2, u2, h2, c_v2, (du/drho)_T2)`` and the walls' heat flows ``(Q1, Q2)``."""
     m2, v = s[STATE.m2_kg], s[STATE.v_mps]
     _, rho2 = densities(geometry, s)
     p2, u2, _, cv2, du_drho2 = chamber
-    q1, q2 = wall_heat(geometry, s, p)
+    q1, q2 = heat
     area = geometry.piston_area_m2
     drho2 = (mdot - rho2 * area * v) / chamber_volume(geometry, s[STATE.x_m])
     dt2 = ((mdot * (h1 - u2) - p2 * area * v + q2) / m2 - du_drho2 * drho2) / cv2
@@ -165,31 +168,19 @@ def on_series(geometry):
     return getattr(geometry, "real_gas", False) and geometry.wall_heat_transfer_w_m2_k == 0.0
 
 
-#: The charge temperatures [K] the series are used for (colder charges take the exact equation).
-SERIES_CHARGE_TEMPERATURE_K = (240.0, 360.0)
-
-
 def series_rhs(geometry, s, p, c):
     """``ds/dt`` of an adiabatic real-gas launch with the cylinder and valve on the isentrope series
     ``c`` (:func:`tpk_opt.isentrope_series.series` of the row's charge) and the chamber on the
-    low-density fit (:mod:`tpk_opt.dilute_air`); NaN outside their domains (the caller then
-    integrates the exact model)."""
+    low-density fit (:mod:`tpk_opt.dilute_air`); NaN outside their domains (a charge outside the
+    series' temperatures has NaN series; the caller then integrates the exact model)."""
     rho1, rho2 = densities(geometry, s)
     chamber = dilute_air.properties(rho2, s[STATE.t2_k])
     _, h1, g1, flux = isentrope_series.cylinder(c, rho1, chamber[0])
     mdot = p[PARAM.discharge_coefficient] * p[PARAM.area_m2] * flux
     dt1 = -g1 * s[STATE.t1_k] * mdot / s[STATE.m1_kg]  # d ln T = G d ln rho on the isentrope
-    t0 = p[PARAM.air_temperature_k]
-    inside = (isentrope_series.inside(c, rho1) * dilute_air.inside(rho2, s[STATE.t2_k])
-              * (t0 >= SERIES_CHARGE_TEMPERATURE_K[0]) * (t0 <= SERIES_CHARGE_TEMPERATURE_K[1]))
-    return [ca.if_else(inside, d, math.nan) for d in _balances(geometry, s, p, mdot, h1, dt1, chamber)]
-
-
-def series_pressures(geometry, s, c):
-    """``(P1, P2)`` [Pa] on the series and the low-density fit (see :func:`series_rhs`)."""
-    rho1, rho2 = densities(geometry, s)
-    p2 = dilute_air.properties(rho2, s[STATE.t2_k])[0]
-    return isentrope_series.cylinder(c, rho1, p2)[0], p2
+    inside = isentrope_series.inside(c, rho1) * dilute_air.inside(rho2, s[STATE.t2_k])
+    heat = wall_heat(geometry, s, p)  # zero: on_series launchers are adiabatic
+    return [ca.if_else(inside, d, math.nan) for d in _balances(geometry, s, p, mdot, h1, dt1, chamber, heat)]
 
 
 def energy(geometry, s, p):
@@ -248,9 +239,8 @@ class LaunchModel:
     def __init__(self, geometry, scale, series=False):
         self.geometry, self.scale, self.series = geometry, tuple(scale), bool(series)
         s = ca.SX.sym("s", len(STATES))
-        #: Entries of the parameter vector the functions take: ``p``, then (on the series) ``c``.
-        self.n_parameters = len(PARAMETERS) + (isentrope_series.SIZE if series else 0)
-        p_ext = ca.SX.sym("p", self.n_parameters)
+        # the parameter vector the functions take: ``p``, then (on the series) ``c``
+        p_ext = ca.SX.sym("p", len(PARAMETERS) + (isentrope_series.SIZE if series else 0))
         p = p_ext[:len(PARAMETERS)]
         if series:
             f = ca.vertcat(*series_rhs(geometry, s, p, p_ext[len(PARAMETERS):]))

@@ -42,7 +42,7 @@ MASTER_DEGREE, CYLINDER_DEGREE, THROAT_DEGREE = 8, 6, 8
 NEWTON_STEPS = 5
 #: Scale of the enthalpy series [J/kg].
 ENTHALPY_SCALE = 1e5
-_PROPS = ("p_pa", "h_j_kg", "sound_speed2_m2_s2", "grueneisen")
+_PROPS = ("p_pa", "h_j_kg", "grueneisen")
 
 #: Entries of the series vector (:func:`series`).
 ENTRIES = (("rho10", 1), ("h0", 1), ("lp_min", 1), ("lp_max", 1), ("log_p", CYLINDER_DEGREE + 1),
@@ -50,7 +50,9 @@ ENTRIES = (("rho10", 1), ("h0", 1), ("lp_min", 1), ("lp_max", 1), ("log_p", CYLI
            ("throat_y", THROAT_DEGREE + 1), ("throat_enthalpy", THROAT_DEGREE + 1))
 SIZE = sum(n for _, n in ENTRIES)
 _OFFSET = dict(zip((k for k, _ in ENTRIES), np.cumsum([0] + [n for _, n in ENTRIES])[:-1].tolist()))
-
+#: The charge temperatures [K] the series are built for: outside, the series are NaN (so a launch on
+#: them is NaN and runs on the exact equation instead).
+CHARGE_TEMPERATURE_K = (240.0, 360.0)
 
 
 def chebyshev_basis(x, degree):
@@ -109,17 +111,17 @@ def _master(rho10, t0):
     nodes, _ = _lobatto(MASTER_DEGREE)
     ys = [float(_to_interval(x, Y_THROAT_MIN, 0.0)) for x in nodes]
     lt = ca.log(t0)
-    p, h0, _, g = _state(rho10, t0)
+    p, h0, g = _state(rho10, t0)
     values = [(ca.log(p), 0.0, g)]
 
     def slope(y, log_t):
-        return _state(rho10 * math.exp(y), ca.exp(log_t))[3]
+        return _state(rho10 * math.exp(y), ca.exp(log_t))[2]
     for y_prev, y in zip(ys[:-1], ys[1:]):
         step = y - y_prev
         k2 = slope(y_prev + step / 2, lt + step / 2 * g)
         k3 = slope(y_prev + step / 2, lt + step / 2 * k2)
         lt = lt + step / 6 * (g + 2 * k2 + 2 * k3 + slope(y, lt + step * k3))
-        p, h, _, g = _state(rho10 * math.exp(y), ca.exp(lt))
+        p, h, g = _state(rho10 * math.exp(y), ca.exp(lt))
         values.append((ca.log(p), (h - h0) / ENTHALPY_SCALE, g))
     return [list(v) for v in zip(*values)], h0
 
@@ -166,8 +168,10 @@ def series(cylinder_pressure_pa, air_temperature_k):
             y = y - (lp - target) / dlp
         throat_y.append(y)
         throat_h.append(on_master(y)[1])
-    return ca.vertcat(rho10, h0, lp_min, lp_max, *_fit(cyl_lp, inverse), *_fit(cyl_g, inverse),
-                      *_fit(choked_lp, inverse), *_fit(throat_y, t_inverse), *_fit(throat_h, t_inverse))
+    c = ca.vertcat(rho10, h0, lp_min, lp_max, *_fit(cyl_lp, inverse), *_fit(cyl_g, inverse),
+                   *_fit(choked_lp, inverse), *_fit(throat_y, t_inverse), *_fit(throat_h, t_inverse))
+    low, high = CHARGE_TEMPERATURE_K
+    return ca.if_else((air_temperature_k >= low) * (air_temperature_k <= high), c, ca.DM.nan(SIZE, 1))
 
 
 @functools.lru_cache(maxsize=1)
@@ -207,6 +211,7 @@ def cylinder(c, rho1, p_down):
 
 
 def inside(c, rho1):
-    """1 where the cylinder density ``rho1`` lies in the series' domain, else 0 (expression)."""
-    y1 = ca.log(rho1 / _entry(c, "rho10"))
-    return (y1 >= Y_MIN) * (y1 <= 1e-3)
+    """1 where the cylinder density ``rho1`` lies in the series' domain, ``ln(rho1 / rho10)`` in
+    ``[Y_MIN, 1e-3]``, else 0 (expression)."""
+    rho10 = _entry(c, "rho10")
+    return (rho1 >= math.exp(Y_MIN) * rho10) * (rho1 <= math.exp(1e-3) * rho10)
