@@ -26,3 +26,11 @@ class SolverError(TpkError, RuntimeError):
 
 class TableError(TpkError, ValueError):
     """A lookup-table file cannot be read or fails validation."""
+
+
+class OutputError(TpkError, OSError):
+    """A file tpk_opt was asked to write cannot be written there (names the parameter and the path).
+
+    Raised before any work where the target is known to be wrong (a device, a FIFO, a
+    directory, a missing directory) and for a write that fails (read-only or full file system).
+    """

@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 from ._version import __version__
-from .errors import TableError
+from .errors import InputError, TableError
 from .status import Status
 from .tablefile import INTERPOLATION
 
@@ -108,6 +108,8 @@ def c_header(meta, depths_mm, steps):
  *   (integer rule: s_a + floor((2 (s_b - s_a) (d - d_a) + D) / (2 D)), D = d_b - d_a).
  * Outside the rows' depth range tpk_motor_steps returns TPK_TOO_SHALLOW or TPK_TOO_DEEP.
  * C99, no dynamic memory, fixed-width integers; products in 64 bits, no overflow for any input.
+ * Include it in any number of translation units: the functions are static inline (no warning
+ * where they are not called), the tables static const.
  */
 #ifndef TPK_VALVE_TABLE_H
 #define TPK_VALVE_TABLE_H
@@ -129,7 +131,7 @@ static const int32_t tpk_steps[TPK_TABLE_ROWS] = {{
 }};
 
 /* floor(num / den) for den > 0 (C division truncates towards zero). */
-static int64_t tpk_floor_div(int64_t num, int64_t den)
+static inline int64_t tpk_floor_div(int64_t num, int64_t den)
 {{
     int64_t q = num / den;
     return (num % den != 0 && num < 0) ? q - 1 : q;
@@ -137,7 +139,7 @@ static int64_t tpk_floor_div(int64_t num, int64_t den)
 
 /* Motor steps at a depth [mm]: the table's rows interpolated linearly in depth, rounded half up.
  * Returns TPK_TOO_SHALLOW (< first row) or TPK_TOO_DEEP (> last row) outside the table. */
-static int32_t tpk_motor_steps(int32_t depth_mm)
+static inline int32_t tpk_motor_steps(int32_t depth_mm)
 {{
     int32_t i;
     if (depth_mm < tpk_depth_mm[0]) {{
@@ -187,6 +189,19 @@ int main(void)
 """
 
 
+#: Most depths the self-test probes (every millimetre of 10 km: a launcher serves far less).
+MAX_SELF_TEST_PROBES = 10_000_000
+
+
+def check_self_test_size(depths_mm, margin_mm=5, probe_mm=None):
+    """Raise :class:`InputError` (naming ``depths_mm``) before anything is allocated if the
+    self-test would probe more than :data:`MAX_SELF_TEST_PROBES` depths."""
+    count = len(probe_mm) if probe_mm is not None else depths_mm[-1] - depths_mm[0] + 2 * margin_mm + 1
+    if count > MAX_SELF_TEST_PROBES:
+        raise InputError(f"depths_mm: the rows span {depths_mm[0]} ... {depths_mm[-1]} mm: the self-test would "
+                         f"probe {count:,} depths (every millimetre), more than {MAX_SELF_TEST_PROBES:,}")
+
+
 def self_test(header, depths_mm, steps, margin_mm=5, probe_mm=None):
     """Compile the header and compare ``tpk_motor_steps`` with :func:`motor_steps`.
 
@@ -205,7 +220,14 @@ def self_test(header, depths_mm, steps, margin_mm=5, probe_mm=None):
     -------
     (ok, message) : (bool or None, str)
         ``None`` when no C compiler exists (nothing was tested).
+
+    Raises
+    ------
+    InputError
+        More than :data:`MAX_SELF_TEST_PROBES` depths to probe (checked before anything is
+        allocated: :func:`check_self_test_size`).
     """
+    check_self_test_size(depths_mm, margin_mm, probe_mm)
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
     if cc is None:
         return None, "self-test skipped: no C compiler found (set CC, or install cc/gcc)"

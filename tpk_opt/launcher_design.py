@@ -46,6 +46,52 @@ DEFAULT_RANGE = (0.1, 10.0)
 MAX_CORNER_ROUNDS = 6
 
 
+def _valid(launcher, key, value):
+    try:
+        launcher.replace(**{key: value})
+    except ConfigError:
+        return False
+    return True
+
+
+def _valid_extent(launcher, key, wanted):
+    """``wanted`` if the launcher is valid with ``key`` at it, else the valid value nearest to it on
+    the way from the launcher's own (bisection on the configuration's own validation: plausible
+    ranges, the tolerance box, the uncertainty's six standard deviations)."""
+    if _valid(launcher, key, wanted):
+        return wanted
+    inside, outside = float(getattr(launcher, key)), wanted
+    for _ in range(200):
+        middle = 0.5 * (inside + outside)
+        if middle in (inside, outside):
+            break
+        inside, outside = (middle, outside) if _valid(launcher, key, middle) else (inside, middle)
+    return inside
+
+
+def default_bounds(launcher, key):
+    """The default bounds of a free key: :data:`DEFAULT_RANGE` times the launcher's value, clipped to
+    the key's valid range (both ends are values the configuration accepts).
+
+    Returns
+    -------
+    (float, float)
+        ``(low, high)`` in the key's unit.
+    """
+    base = float(getattr(launcher, key))
+    high = min(base * DEFAULT_RANGE[1], PLAUSIBLE_RANGES[key][1])
+    return _valid_extent(launcher, key, base * DEFAULT_RANGE[0]), _valid_extent(launcher, key, high)
+
+
+def hold_to_bounds(sol, bounds):
+    """``sol`` with every free value clipped exactly into its bounds (IPOPT may leave a bound by its
+    ``bound_relax_factor``, 1e-8 relative; a value on a bound is then exactly the bound, and is
+    reported binding there)."""
+    for key, (low, high) in bounds.items():
+        sol.values[key] = min(max(sol.values[key], low), high)
+    return sol
+
+
 def validate_design_request(launcher, free, objective, bounds):
     """``(free, bounds)`` checked: the free keys, the objective and the bounds (user units).
 
@@ -72,10 +118,7 @@ def validate_design_request(launcher, free, objective, bounds):
     if "valve_area_max_mm2" in free and launcher.characteristic != "geometric":
         raise InputError("free: 'valve_area_max_mm2' cannot change with a measured valve characteristic "
                          f"({launcher.characteristic}): the measured areas belong to one valve")
-    out = {}
-    for key in free:
-        base = float(getattr(launcher, key))
-        out[key] = (base * DEFAULT_RANGE[0], min(base * DEFAULT_RANGE[1], PLAUSIBLE_RANGES[key][1]))
+    out = {key: default_bounds(launcher, key) for key in free}
     for key, (low, high) in (bounds or {}).items():
         if key not in free:
             raise InputError(f"bounds: {key!r} is not a free key (free: {', '.join(free)})")
@@ -150,13 +193,13 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
         problem = SizingProblem(launcher, free, objective, rows, corner_rows)
         x0 = problem.start(z, openings, taus, [corner_taus[j][c] for j, cs in enumerate(active or []) for c in cs])
         # first a design near the start that meets every depth (or how close one comes), then the optimum
-        relaxed = problem.solve((z_lo, z_hi), x0, relaxed=True)
+        relaxed = hold_to_bounds(problem.solve((z_lo, z_hi), x0, relaxed=True), bounds)
         misses = relaxed.speeds_mps - np.array([r.target_speed_mps for r in rows])
         if not np.all(np.abs(misses) <= SPEED_TOLERANCE_MPS):  # fewer corners can only make it easier
             if not relaxed.success and relaxed.ipopt_status != "Infeasible_Problem_Detected":
                 raise SolverError(f"IPOPT failed on the relaxed sizing problem ({relaxed.ipopt_status})")
             return infeasible(free, objective, bounds, base, depths, pressures, rows, relaxed)
-        sol = problem.solve((z_lo, z_hi), relaxed.x)
+        sol = hold_to_bounds(problem.solve((z_lo, z_hi), relaxed.x), bounds)
         if not sol.success:
             raise SolverError(f"IPOPT did not solve the sizing problem ({sol.ipopt_status}) although a design "
                               "within the bounds meets every depth: " + ", ".join(

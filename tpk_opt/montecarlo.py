@@ -32,6 +32,7 @@ from .params import Launcher
 from .shooting import ROW, RowParameters, shooter_of
 from .simulate import simulate
 from .tolerances import TOLERANCED, distributions
+from .workers import process_pool
 
 #: Evaluation methods of :func:`montecarlo`.
 METHODS = ("batch", "adaptive")
@@ -212,16 +213,13 @@ def montecarlo(launcher: Launcher, pressure_bar: float, motor_steps: int, sample
     jobs = [(launcher, float(pressure_bar), {k: v[a:b] for k, v in params.items()}, reference)
             for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     work = _batch_chunk if method == "batch" else _simulate_chunk
-    own = executor is None and not in_process
-    if own:
-        from concurrent.futures import ProcessPoolExecutor
-
-        executor = ProcessPoolExecutor(max_workers=workers)
-    try:
-        parts = [work(job) for job in jobs] if in_process else list(executor.map(work, jobs))
-    finally:
-        if own:
-            executor.shutdown()
+    if in_process:
+        parts = [work(job) for job in jobs]
+    elif executor is None:  # our own workers, ended with the call whatever ends it (workers.process_pool)
+        with process_pool(workers) as pool:
+            parts = list(pool.map(work, jobs))
+    else:
+        parts = list(executor.map(work, jobs))
     speeds = np.concatenate([p[0] for p in parts])
     peaks = np.concatenate([p[1] for p in parts])
     return _statistics(launcher, pressure_bar, motor_steps, samples, seed, method, params, speeds, peaks,

@@ -15,13 +15,12 @@ import hashlib
 import io
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from .environment import depth_to_pressure_bar
 from .errors import TableError
+from .outfile import write_file
 from .status import SPEED_TOLERANCE_MPS, Status, parse_status
 from .textfile import read_text
 
@@ -90,24 +89,20 @@ class Table:
         return out.getvalue()
 
     def write(self, path, fmt=None):
-        """Write atomically (a temporary file renamed into place) as ``csv`` or ``json``.
+        """Write as ``csv`` or ``json`` by the one safe writer (:func:`tpk_opt.outfile.write_file`:
+        atomic, regular files only, symlinks followed, no temporary file left on failure).
 
-        The file gets the permissions of a plain ``open`` (``0o666`` less the umask).
+        The file gets the permissions of a plain ``open`` (an existing file keeps its mode, a new
+        one ``0o666`` less the umask).
+
+        Raises
+        ------
+        OutputError
+            The path is refused or the write failed (names ``path``).
         """
         path = Path(path)
         fmt = fmt or ("json" if path.suffix.lower() == ".json" else "csv")
-        text = self.to_json() if fmt == "json" else self.to_csv()
-        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.")
-        try:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.fchmod(fd, 0o666 & ~umask)
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+        write_file(path, self.to_json() if fmt == "json" else self.to_csv(), "path")
 
 
 def _cell(value):

@@ -98,8 +98,15 @@ class ScheduleResult:
         """The largest rate the schedule uses [deg/s]."""
         return float(np.max(np.abs(np.diff(self.angle_deg) / np.diff(self.time_s))))
 
+    @property
+    def solved(self):
+        """True when IPOPT returned a schedule (every status but ``infeasible`` and ``solver-failed``):
+        only then do the optimiser's figures and the schedule mean anything."""
+        return self.status not in ("infeasible", "solver-failed")
+
     def to_dict(self):
-        """JSON-ready: the figures and the schedule as lists."""
+        """JSON-ready: the figures and the schedule as lists (``None`` where IPOPT found none:
+        :attr:`solved`)."""
         out = {k: getattr(self, k) for k in (
             "status", "message", "pressure_bar", "depth_m", "max_rate_deg_s", "max_overload_g", "exit_speed_mps",
             "peak_overload_g", "resim_exit_speed_mps", "resim_peak_overload_g", "fixed_peak_overload_g",
@@ -107,6 +114,8 @@ class ScheduleResult:
         out.update(success=self.success, largest_rate_deg_s=self.largest_rate_deg_s,
                    schedule={c: [float(v) for v in getattr(self, c)] for c in SCHEDULE_COLUMNS})
         out["schedule"]["motor_steps"] = [int(v) for v in self.motor_steps]
+        if not self.solved:  # IPOPT's last iterate is no schedule: no figures to quote
+            out.update(exit_speed_mps=None, peak_overload_g=None, schedule=None, largest_rate_deg_s=None)
         return out
 
     def to_csv(self):

@@ -3,12 +3,16 @@
 Exit codes: 0 ok, 1 ``check`` found violations (``design``: infeasible,
 ``schedule``: not verified or out of reach), 2 bad input (one line that
 names the bad key or flag), 3 a solver failed (its message is printed; a
-table is still written complete, its failed rows flagged), 141 stdout was
-closed before the output was written.
+table is still written complete, its failed rows flagged), 130 and 143
+after SIGINT and SIGTERM, 141 stdout was closed before the output was written.
 """
 import argparse
+import contextlib
 import os
+import re
+import signal
 import sys
+import threading
 import warnings
 
 from .._version import __version__
@@ -18,6 +22,8 @@ from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
 
 #: Exit code when stdout is closed early (128 + SIGPIPE, as a shell reports it).
 EXIT_BROKEN_PIPE = 141
+#: Exit codes after SIGINT and SIGTERM (128 + the signal, as a shell reports it).
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
 
 
 class Parser(argparse.ArgumentParser):
@@ -108,7 +114,7 @@ def build_parser():
     p = sub.add_parser("cache", parents=[common], help="the compiled cache: build, info, clear")
     p.add_argument("action", choices=("build", "info", "clear"),
                    help="build: compile the configured launcher's functions; info: location and entries; "
-                        "clear: remove every entry")
+                        "clear: remove the cache's own entries (nothing else in its directory)")
     p.set_defaults(func=tables.cmd_cache)
 
     p = sub.add_parser("montecarlo", parents=[common, plot],
@@ -163,13 +169,72 @@ def _warning_printer(args):
     return show
 
 
-def main(argv=None):
-    """Run ``tpk-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
-    parser = build_parser()
+#: A value that starts with a minus sign and a digit: a negative number or range (``-10:10:5``).
+_NEGATIVE = re.compile(r"^-\.?\d")
+
+
+def _value_flags(parser):
+    """The option strings of ``parser`` and its subcommands that take exactly one value."""
+    out = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                out |= _value_flags(sub)
+        elif action.option_strings and action.nargs is None and isinstance(
+                action, (argparse._StoreAction, argparse._AppendAction)):
+            out.update(action.option_strings)
+    return out
+
+
+def join_negative_values(parser, argv):
+    """``--depths -10:10:5`` as ``--depths=-10:10:5``: argparse takes a value that starts with a minus
+    sign and is not a plain number for a flag, so the value's own check never saw it."""
+    flags, out, i = _value_flags(parser), [], 0
+    while i < len(argv):
+        token = argv[i]
+        if token in flags and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):
+            out.append(f"{token}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(token)
+        i += 1
+    return out
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: unwinds like a KeyboardInterrupt (worker processes ended, temporary files
+    removed, no output file half written)."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds():
+    """SIGTERM raises :class:`Terminated` for the duration (main thread only; else unchanged)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        args = parser.parse_args(argv)
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def main(argv=None):
+    """Run ``tpk-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
+
+    SIGINT (exit 130) and SIGTERM (exit 143) stop the command: its worker processes are ended
+    and no output file is left half written or as a temporary file.
+    """
+    parser = build_parser()
+    argv = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
+    try:
+        args = parser.parse_args(join_negative_values(parser, argv))
         args.prog = f"tpk-opt {args.command}"
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _sigterm_unwinds():
             warnings.simplefilter("default")
             warnings.showwarning = _warning_printer(args)
             return args.func(args)
@@ -184,7 +249,10 @@ def main(argv=None):
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("tpk-opt: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except Terminated:
+        print("tpk-opt: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except BrokenPipeError:  # the reader of stdout went away (``| head``): no traceback, and no success
         sys.stdout = open(os.devnull, "w")  # claimed either, since the verdict may not have been read
         return EXIT_BROKEN_PIPE

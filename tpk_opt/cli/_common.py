@@ -2,13 +2,14 @@
 import argparse
 import json
 import math
+import os
 import re
 import sys
 import time
 from pathlib import Path
 
 from ..environment import depth_to_pressure_bar, pressure_to_depth_m
-from ..errors import ConfigError
+from ..errors import ConfigError, OutputError
 from ..params import Launcher
 
 EXIT_OK, EXIT_VIOLATION, EXIT_BAD_INPUT, EXIT_SOLVER = 0, 1, 2, 3
@@ -95,27 +96,37 @@ def emit(args, payload, text):
 
 
 def output_path(args, flag, value):
-    """Check that ``value`` (a file to write) is not a directory and its directory exists."""
+    """``value`` (a file to write) checked before any work (:func:`tpk_opt.outfile.check_target`):
+    not a directory, FIFO or device, in a directory that exists and is writable."""
+    from ..outfile import check_target
+
     if value is None:
         return None
-    path = Path(value)
-    if path.is_dir():
-        raise UsageError(f"{args.prog}: argument {flag}: {value!r} is a directory, not a file")
-    parent = path.parent
-    if str(parent) and not parent.is_dir():
-        raise UsageError(f"{args.prog}: argument {flag}: directory {str(parent)!r} does not exist")
-    return path
-
-
-def write_text(args, path, text, what, flag="-o"):
-    """Write ``text`` to ``path`` atomically (a temporary file renamed into place) and say so."""
     try:
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError as exc:
-        raise UsageError(f"{args.prog}: argument {flag}: cannot write {str(path)!r} ({exc.strerror})") from None
+        check_target(value, flag)
+    except OutputError as exc:
+        raise flag_error(args, exc, {flag: flag}) from None
+    return Path(value)
+
+
+def write_output(args, path, data, what, flag="-o"):
+    """Write ``data`` (text or bytes) to ``path`` by the one safe writer and say so; a failure is a
+    usage error naming ``flag`` (one line, exit 2, no temporary file left)."""
+    from ..outfile import write_file
+
+    try:
+        write_file(path, data, flag)
+    except OutputError as exc:
+        raise flag_error(args, exc, {flag: flag}) from None
     log(args, f"{args.command}: wrote {what} to {path}")
+
+
+def write_table(args, table, path, fmt=None, flag="-o"):
+    """:meth:`tpk_opt.tablefile.Table.write` with its failure as a usage error naming ``flag``."""
+    try:
+        table.write(path, fmt)
+    except OutputError as exc:
+        raise flag_error(args, exc, {"path": flag}) from None
 
 
 def plot_directory(args):
@@ -126,11 +137,19 @@ def plot_directory(args):
     path = Path(value)
     if path.exists() and not path.is_dir():
         raise UsageError(f"{args.prog}: argument --plot: {value!r} is a file, not a directory")
+    probe = path
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise UsageError(f"{args.prog}: argument --plot: cannot write in {str(probe)!r} (permission denied)")
     return path
 
 
 def save_plots(args, figures):
-    """Write ``{name: matplotlib figure}`` as PNGs into ``--plot DIR`` (created if missing)."""
+    """Write ``{name: matplotlib figure}`` as PNGs into ``--plot DIR`` (created if missing), each by
+    the safe writer (a figure is rendered in memory first: a failed write leaves no partial PNG)."""
+    import io
+
     out = plot_directory(args)
     if out is None:
         return
@@ -139,8 +158,9 @@ def save_plots(args, figures):
     except OSError as exc:
         raise UsageError(f"{args.prog}: argument --plot: cannot create {str(out)!r} ({exc.strerror})") from None
     for name, fig in figures().items():
-        fig.savefig(out / f"{name}.png", dpi=110)
-        log(args, f"plot: wrote {out / (name + '.png')}")
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        write_output(args, out / f"{name}.png", buf.getvalue(), f"the figure {name}", "--plot")
 
 
 def plotting():

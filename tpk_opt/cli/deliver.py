@@ -1,16 +1,37 @@
 """Commands that hand a table on: export (for the carrier's firmware) and report (for the design review)."""
 import sys
+import warnings
 
+from ..errors import InputError
 from ._common import (
     EXIT_OK,
     EXIT_VIOLATION,
+    UsageError,
     emit,
     launcher,
     output_path,
     progress,
     table_and_configuration,
-    write_text,
+    write_output,
 )
+
+
+def _export_configuration(args, table):
+    """The launcher the rows are validated against; a table built for another configuration is
+    refused when ``--config`` names one, and said (a warning) when the embedded defaults stand in."""
+    from ..check_config import meta_differences, require_meta
+
+    require_meta(table.meta)  # no '# meta:' line: nothing says what launcher the rows are for
+    la = launcher(args)
+    diffs = meta_differences(table.meta, la)
+    if diffs and args.config:
+        raise UsageError(f"{args.prog}: argument --config: the table was not built for {args.config!r} "
+                         f"({len(diffs)} difference(s), first {diffs[0]})")
+    if diffs:
+        warnings.warn(f"the table was not built for the embedded defaults ({len(diffs)} difference(s), first "
+                      f"{diffs[0]}); the export carries the table's own configuration digest (give --config to "
+                      "pin the configuration it must match)", stacklevel=2)
+    return la
 
 
 def cmd_export(args):
@@ -19,11 +40,16 @@ def cmd_export(args):
 
     out = output_path(args, "-o", args.output)
     table = read_table(args.file)
-    rows = validate(table, launcher(args))
+    rows = validate(table, _export_configuration(args, table))
     depths, steps = firmware.integer_rows(rows)
+    if args.self_test:  # before anything is written or allocated
+        try:
+            firmware.check_self_test_size(depths)
+        except InputError as exc:
+            raise UsageError(f"{args.prog}: argument --self-test: {str(exc).split(': ', 1)[1]}") from None
     text = (firmware.c_header if args.format == "c" else firmware.json_export)(table.meta, depths, steps)
     if out is not None:
-        write_text(args, out, text, f"{len(depths)} rows ({args.format})")
+        write_output(args, out, text, f"{len(depths)} rows ({args.format})")
     elif not args.self_test:
         sys.stdout.write(text)
     if args.self_test:
@@ -43,7 +69,7 @@ def cmd_report(args):
     table, la, source = table_and_configuration(args)
     check = check_table(table, la, progress=progress(args), robust=args.robust)
     text = report_html(table, la, check, source, str(args.file))
-    write_text(args, out, text, "the report")
+    write_output(args, out, text, "the report")
     emit(args, {"report": str(out), "passed": check.passed, "n_violations": len(check.violations())},
          f"report {out}: check {'PASS' if check.passed else 'FAIL'}")
     return EXIT_OK if check.passed else EXIT_VIOLATION

@@ -13,7 +13,7 @@ from ._common import (
     plotting,
     progress,
     save_plots,
-    write_text,
+    write_output,
 )
 
 #: Largest Monte Carlo sample count accepted on the command line.
@@ -142,9 +142,8 @@ def _setting_steps(args, la, pressure):
 
 
 def cmd_montecarlo(args):
-    from concurrent.futures import ProcessPoolExecutor
-
     from ..montecarlo import montecarlo, samples_csv
+    from ..workers import process_pool
 
     if not 1 <= args.samples <= MAX_SAMPLES:
         raise UsageError(f"{args.prog}: argument --samples: must be in [1, {MAX_SAMPLES}], got {args.samples}")
@@ -152,16 +151,16 @@ def cmd_montecarlo(args):
         raise UsageError(f"{args.prog}: argument --seed: must be >= 0, got {args.seed}")
     if args.workers is not None and not 1 <= args.workers <= 1024:
         raise UsageError(f"{args.prog}: argument --workers: must be in [1, 1024], got {args.workers}")
+    samples_out = output_path(args, "--samples-out", args.samples_out)
+    plot_directory(args)
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
     steps = _setting_steps(args, la, pressure)
-    samples_out = output_path(args, "--samples-out", args.samples_out)
-    plot_directory(args)
     log(args, f"montecarlo: {args.samples} launches at {steps} steps ({args.method})")
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+    with process_pool(args.workers) as pool:  # SIGINT/SIGTERM end its workers too
         res = montecarlo(la, pressure, steps, args.samples, args.seed, executor=pool, method=args.method)
     if samples_out is not None:
-        write_text(args, samples_out, samples_csv(res), f"{res.samples} samples", "--samples-out")
+        write_output(args, samples_out, samples_csv(res), f"{res.samples} samples", "--samples-out")
     low, high = res.fraction_over_limit_ci95
     text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps, {res.samples} launches "
             f"(random seed {res.seed}, {res.method})\n"

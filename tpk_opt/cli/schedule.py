@@ -11,13 +11,14 @@ from ._common import (
     finite,
     flag_error,
     launcher,
+    log,
     operating_pressure,
     output_path,
     plot_directory,
     plotting,
     progress,
     save_plots,
-    write_text,
+    write_output,
 )
 
 _FLAGS = {"max_rate_deg_s": "--max-rate-deg-s", "rates_deg_s": "--rates", "max_overload_g": "--max-overload",
@@ -36,8 +37,14 @@ def parse_rates(args):
                          f"{args.rates!r}") from None
 
 
+#: Trade-off columns that hold whatever IPOPT found (the others describe the depth).
+_ALWAYS = ("status", "fixed_peak_overload_g", "bound_overload_g")
+
+
 def _row(r):
-    return {"rate_deg_s": r.max_rate_deg_s, **{k: getattr(r, k) for k in TRADEOFF_COLUMNS[1:]}}
+    """A trade-off row: the schedule's figures only where IPOPT found a schedule."""
+    return {"rate_deg_s": r.max_rate_deg_s,
+            **{k: getattr(r, k) if r.solved or k in _ALWAYS else None for k in TRADEOFF_COLUMNS[1:]}}
 
 
 def _text(results):
@@ -47,9 +54,12 @@ def _text(results):
     lines.append(f"{'rate deg/s':>10} {'peak g':>8} {'v_exit m/s':>10} {'resim g':>8}  status")
     for r in results:
         resim = "n/a" if r.resim_peak_overload_g is None else f"{r.resim_peak_overload_g:.3f}"
-        lines.append(f"{r.max_rate_deg_s:10g} {r.peak_overload_g:8.3f} {r.exit_speed_mps:10.4f} {resim:>8}  {r.status}")
+        peak, speed = (f"{r.peak_overload_g:8.3f}", f"{r.exit_speed_mps:10.4f}") if r.solved else ("n/a", "n/a")
+        lines.append(f"{r.max_rate_deg_s:10g} {peak:>8} {speed:>10} {resim:>8}  {r.status}")
     if len(results) == 1:
-        lines += [results[0].message, "", results[0].to_csv().rstrip()]
+        lines.append(results[0].message)
+        if results[0].success:  # a schedule that failed is no schedule to copy
+            lines += ["", results[0].to_csv().rstrip()]
     return "\n".join(lines)
 
 
@@ -67,14 +77,19 @@ def cmd_schedule(args):
             results = rate_tradeoff(la, pressure, parse_rates(args), args.max_overload, progress=progress(args))
     except InputError as exc:
         raise flag_error(args, exc, _FLAGS) from None
-    save_plots(args, lambda: plotting().schedule_figures(results))
-    if out is not None:
+    if all(r.solved for r in results):
+        save_plots(args, lambda: plotting().schedule_figures(results))
+    elif plot_directory(args) is not None:
+        log(args, "schedule: no figures (no schedule was found)")
+    if out is not None and args.rates is None and not results[0].success:
+        log(args, f"schedule: nothing written to {out} (the schedule is {results[0].status})")
+    elif out is not None:
         if args.rates is None:
             text = results[0].to_csv()
         else:
             text = ",".join(TRADEOFF_COLUMNS) + "\n" + "".join(
                 ",".join("" if v is None else str(v) for v in _row(r).values()) + "\n" for r in results)
-        write_text(args, out, text, "the schedule" if args.rates is None else "the trade-off")
+        write_output(args, out, text, "the schedule" if args.rates is None else "the trade-off")
     payload = results[0].to_dict() if args.rates is None else {"rates": [r.to_dict() for r in results]}
     emit(args, payload, _text(results))
     if any(r.status == "solver-failed" for r in results):

@@ -12,7 +12,8 @@ from ._common import (
     log,
     output_path,
     progress,
-    write_text,
+    write_output,
+    write_table,
 )
 from .tables import table_text
 
@@ -82,10 +83,10 @@ def cmd_design(args):
         raise flag_error(args, exc, _FLAGS) from None
     if result.status == "optimal":
         if out is not None:
-            result.table.write(out)
+            write_table(args, result.table, out)
             log(args, f"design: wrote the table at the design ({len(result.table.rows)} rows) to {out}")
         if config_out is not None:
-            write_text(args, config_out, result.launcher.to_toml(), "the design's configuration", "--config-out")
+            write_output(args, config_out, result.launcher.to_toml(), "the design's configuration", "--config-out")
     elif out is not None or config_out is not None:
         log(args, "design: nothing written (the design does not serve every depth)")
     emit(args, result.to_dict(), design_text(result))

@@ -17,6 +17,7 @@ from ._common import (
     progress,
     save_plots,
     table_and_configuration,
+    write_table,
 )
 
 #: Library parameter names -> the flags that set them.
@@ -37,6 +38,16 @@ def table_text(table):
     return "\n".join(lines)
 
 
+def table_summary(table):
+    """One line: the rows' depth range and how many rows have each status."""
+    counts = {}
+    for r in table.rows:
+        counts[str(r["status"])] = counts.get(str(r["status"]), 0) + 1
+    depths = [r["depth_m"] for r in table.rows]
+    return (f"depths {min(depths):.2f} ... {max(depths):.2f} m, "
+            + ", ".join(f"{n} {status}" for status, n in counts.items()))
+
+
 def cmd_table(args):
     from ..shooting import runs_compiled
     from ..table import build_table, failed_rows, parse_range
@@ -44,6 +55,14 @@ def cmd_table(args):
     la = launcher(args)
     out = output_path(args, "-o", args.output)
     plot_directory(args)
+    fmt = "json" if args.json else args.format
+    if out is not None and fmt is None:
+        fmt = "json" if out.suffix.lower() == ".json" else "csv"
+    if args.sensitivities and fmt != "json":  # refused before the work: only JSON holds them
+        where = (f"-o {str(out)!r} is {fmt.upper()}" if out is not None else
+                 f"--format is {fmt}" if fmt else "stdout gets the text table")
+        raise UsageError(f"{args.prog}: argument --sensitivities: only the JSON form holds them, and {where} "
+                         "(use -o FILE.json, --format json or --json)")
     try:
         if args.depths is not None:
             grid = {"depths_m": args.depths}
@@ -64,13 +83,12 @@ def cmd_table(args):
         for i, row in enumerate(table.rows, 1):
             row["sensitivities"] = row_sensitivities(la, row)
             log(args, f"table: sensitivities {i}/{len(table.rows)}")
-    fmt = "json" if args.json else args.format
     save_plots(args, lambda: plotting().table_figures(la, table))
     if out is not None:
-        table.write(out, fmt)
+        write_table(args, table, out, fmt)
         log(args, f"table: wrote {len(table.rows)} rows to {out}")
-        if not args.json:
-            print(table_text(table))
+        if not args.json:  # the file holds the table; stdout says what it holds
+            print(f"{len(table.rows)} rows ({fmt}) in {out}: " + table_summary(table))
     elif fmt == "json":
         print(table.to_json(), end="")
     elif fmt == "csv":
@@ -138,6 +156,10 @@ def cmd_cache(args):
             lines.append(f"  {e['key']}  {size}  {'valid' if e['valid'] else 'CORRUPT'}  {geo}")
         emit(args, info, "\n".join(lines))
     else:
-        removed = cache.clear()
-        emit(args, {"removed": removed}, f"removed {removed} cache item(s) from {cache.directory()}")
+        done = cache.clear()
+        left = done["left"]
+        emit(args, {"directory": str(cache.directory()), **done},
+             f"removed {len(done['removed'])} cache item(s) from {cache.directory()}"
+             + (f"; left {len(left)} item(s) that are not the cache's own or belong to a running build: "
+                + ", ".join(left) if left else ""))
     return EXIT_OK
