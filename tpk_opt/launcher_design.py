@@ -84,11 +84,16 @@ def default_bounds(launcher, key):
 
 
 def hold_to_bounds(sol, bounds):
-    """``sol`` with every free value clipped exactly into its bounds (IPOPT may leave a bound by its
-    ``bound_relax_factor``, 1e-8 relative; a value on a bound is then exactly the bound, and is
-    reported binding there)."""
+    """``sol`` with every free value held exactly to its bounds: clipped into them (IPOPT may leave a
+    bound by its ``bound_relax_factor``, 1e-8 relative), and a value within :data:`ACTIVE_TOL` of a
+    bound set to the bound, where it is reported binding (the table at the design is built, and
+    judged, at these values)."""
     for key, (low, high) in bounds.items():
-        sol.values[key] = min(max(sol.values[key], low), high)
+        value = min(max(sol.values[key], low), high)
+        for edge in (low, high):
+            if abs(value - edge) <= ACTIVE_TOL * abs(edge):
+                value = edge
+        sol.values[key] = value
     return sol
 
 
