@@ -129,11 +129,11 @@ def _swap(header, rows):
     (_rename("depth_m", "depth"), "missing column 'depth_m' (found 'depth': a column name must carry its unit)"),
     (_col("peak_overload_g", "nan"), "row 2: peak_overload_g = 'nan' is not finite"),
     (_col("exit_speed_mps", "fast"), "row 2: exit_speed_mps = 'fast' is not a number"),
-    (_swap, "row 2: depth_m = 9.816633884 is not greater than the previous row's 19.76508474"),
+    (_swap, "row 2: depth_m = 9.817 is not greater than the previous row's 19.765"),
     (_col("motor_steps", "99999"), "row 2: motor_steps = 99999 outside the motor's range 0...5334"),
     (_col("motor_steps", "12.5"), "row 2: motor_steps = 12.5 is not a whole number"),
     (_col("area_mm2", "15.9"), "row 2: area_mm2 = 15.9 does not match angle_deg = 27.37125"),
-    (_col("pressure_bar", "3.5"), "row 2: pressure_bar = 3.5 does not match depth_m = 19.76508474"),
+    (_col("pressure_bar", "3.5"), "row 2: pressure_bar = 3.5 does not match depth_m = 19.765"),
     (_col("status", "great"), "row 2: status 'great' is not one of"),
 ])
 def test_invalid_table_exit_2(capsys, fresh, tmp_path, change, fragment):
@@ -193,7 +193,7 @@ def test_two_row_table_fails_on_its_midpoint(capsys, tmp_path):
     assert run(capsys, "table", "--pressures", "2:11:9", "--config", cfg, "-o", path, "--no-refine")[0] == 0
     code, out, _ = run(capsys, "check", path, "--config", cfg)
     assert code == 1
-    assert "midpoint at depth 54.58 m (6.5 bar, 1490 steps): exit speed 18.118 m/s misses the target 18 m/s" in out
+    assert "midpoint at depth 54.59 m (6.5 bar, 1490 steps): exit speed 18.118 m/s misses the target 18 m/s" in out
     # refined, the same request passes its own gate
     assert run(capsys, "table", "--pressures", "2:11:9", "--config", cfg, "-o", path)[0] == 0
     code, out, _ = run(capsys, "check", path, "--config", cfg)
@@ -297,7 +297,7 @@ def test_a_truncated_table_fails(capsys, fresh, tmp_path):
         return header, rows[:5]
     code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "cut.csv", cut))
     assert code == 1
-    assert "table: meta.grid declares a row at depth 59.55888818 m that the table does not have" in out
+    assert "table: meta.grid declares a row at depth 59.559 m that the table does not have" in out
 
 
 def test_an_extra_row_fails(capsys, fresh, tmp_path):
@@ -306,7 +306,7 @@ def test_an_extra_row_fails(capsys, fresh, tmp_path):
     path = tmp_path / "extra.json"
     path.write_text(json.dumps(data))
     code, out, _ = run(capsys, "check", path)
-    assert code == 1 and "the row at depth 39.66198646 m is not in meta.grid" in out, out
+    assert code == 1 and "the row at depth 39.662 m is not in meta.grid" in out, out
 
 
 def test_unrefined_default_table_fails_between_10_and_11_bar(capsys, tmp_path):
@@ -344,11 +344,14 @@ def test_every_step_certifies_the_intervals(capsys, launcher, tmp_path):
     from tpk_opt.check_steps import step_depths
     from tpk_opt.tablefile import carrier_steps
     a, b = {"depth_m": 10.0, "motor_steps": 100}, {"depth_m": 12.0, "motor_steps": 96}
-    spans = step_depths(a, b)
+    spans = step_depths(a, b)  # whole millimetres
     assert [k for k, _, _ in spans] == [96, 97, 98, 99, 100]
-    assert spans[0][1] == 11.75 and spans[-1][2] == 10.25 and spans[-1][1] == 10.0 and spans[0][2] == 12.0
-    for k, lo, hi in spans:  # the spans tile the interval; inside each the carrier applies its count
-        assert carrier_steps(0.5 * (lo + hi), 10.0, 100, 12.0, 96) == k
+    # 100 - 4 (d - 10000) / 2000 rounds half up: 99.5 at 10250 mm gives 100, 96.5 at 11750 mm gives 97
+    assert spans[-1] == (100, 10000, 10250) and spans[0] == (96, 11751, 12000)
+    covered = [d for _, lo, hi in sorted(spans, key=lambda x: x[1]) for d in range(lo, hi + 1)]
+    assert covered == list(range(10000, 12001))  # the spans tile the interval, every millimetre once
+    for k, lo, hi in spans:  # inside each the carrier applies its count
+        assert all(carrier_steps(d, 10000, 100, 12000, 96) == k for d in range(lo, hi + 1))
     path = tmp_path / "t.csv"
     assert run(capsys, "table", "--pressures", "9:10:1", "-o", path)[0] == 0
     code, out, _ = run(capsys, "check", path, "--every-step")

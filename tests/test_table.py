@@ -17,8 +17,8 @@ def test_2d_table_meets_target_at_each_temperature(launcher, table_2d):
         assert r["status"] == "ok"
         res = simulate(launcher, r["pressure_bar"], r["area_mm2"], air_temperature_k=r["air_temperature_k"])
         assert abs(res.exit_speed_mps - launcher.target_speed_mps) < 0.01
-    for p in (3.0, 6.0, 9.0):
-        areas = [r["area_mm2"] for r in table_2d.rows if r["pressure_bar"] == p]
+    for d in sorted({r["depth_m"] for r in table_2d.rows}):
+        areas = [r["area_mm2"] for r in table_2d.rows if r["depth_m"] == d]
         assert areas[0] > areas[1] > areas[2]  # hotter air needs a smaller area
 
 
@@ -26,7 +26,8 @@ def test_2d_table_check_and_bad_grid(capsys, launcher, table_2d, tmp_path):
     report = check_table(table_2d, launcher)
     kinds = [p.kind for p in report.points]
     assert report.passed and kinds.count("row") == 9 and kinds.count("cell-centre") == 4
-    assert kinds.count("midpoint") == 6 + 6
+    # along depth: a midpoint per column and interval; along temperature: the bound's points
+    assert kinds.count("midpoint") == 6 and kinds.count("temperature-point") >= 6
     path = tmp_path / "t2.csv"
     table_2d.write(path)
     assert run(capsys, "check", path)[0] == 0

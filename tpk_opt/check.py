@@ -15,17 +15,21 @@ uses a fixed RK4 grid), and this module imports nothing of the optimiser.
 
 Points: every row at its motor steps, and the midpoint of every pair of
 neighbouring rows at the steps the carrier applies there
-(:func:`tpk_opt.tablefile.carrier_steps`; in a 2-D table also along the
-temperature axis and at every cell centre, bilinear). Every point must keep
-the peak overload under the limit. A midpoint between two ``ok`` rows must
-meet the target within ``speed_tol_mps``; so must any other midpoint where
-the target is reachable under the limit, and where it is not, the midpoint may
-be no more than ``speed_tol_mps`` slower than the best safe speed the gate
-finds there (:meth:`Resimulator.best_speed`: the most open safe step; where
-the exit speed is not monotone in the opening a faster safe point passes). With
+(:func:`tpk_opt.tablefile.carrier_steps`, on the rows' whole millimetres: the
+carrier's rule exactly; in a 2-D table also every cell centre, bilinear, and
+along every row, in the air temperature, as many points as the bound of
+:func:`tpk_opt.check_search.bounded_points` needs to keep the interpolation
+between columns under the limit). Every point must keep the peak overload under
+the limit. A row that claims ``ok`` and a point between two ``ok`` rows must
+meet the target within ``speed_tol_mps``. Every other point, whatever its
+status claims, is judged against the best safe setting the gate finds there
+itself (:func:`tpk_opt.check_search.best_safe_setting`, the whole step range,
+no monotonicity assumed): no safe whole step count may come closer to the
+target by more than ``speed_tol_mps``. With
 ``robust`` (automatic for a table that claims robustness) every point is also
 simulated at the 16 corners of the tolerance box and at the steps +- the step
-tolerance. ``every_step`` adds :mod:`tpk_opt.check_steps`.
+tolerance, and "safe" means safe at all of them. ``every_step`` adds
+:mod:`tpk_opt.check_steps`.
 """
 import math
 from collections.abc import Callable
@@ -33,12 +37,13 @@ from dataclasses import asdict, dataclass, field
 
 from .check_claims import STATED_OVERLOAD_TOL_G, stated_figure_violations, status_violations
 from .check_config import grid_differences, meta_differences, require_meta
+from .check_search import best_safe_setting, bounded_points
 from .check_steps import point_spec, step_points
 from .errors import TableError
 from .params import Launcher
 from .simulate import simulate
 from .status import Status
-from .tablefile import ROBUST_COLUMNS, Table, carrier_steps, validate
+from .tablefile import ROBUST_COLUMNS, Table, carrier_steps, carrier_steps_2d, depth_mm, temperature_dk, validate
 from .tolerances import corners, step_range
 
 #: Statuses that only a robust table writes.
@@ -50,7 +55,9 @@ class CheckPoint:
     """One re-simulated point of a table (figures at the nominal launcher).
 
     ``expected_speed_mps`` is what the point's speed was judged against
-    (the target, or the best reachable speed there; ``None`` when nothing exits).
+    (the target, or the best safe speed the gate found there; ``None`` when
+    nothing exits); ``best_setting`` the gate's search there (``None`` where the
+    point meets the target and no search was needed).
     """
 
     kind: str  # "row", "midpoint", "cell-centre", "step-shallow", "step-deep"
@@ -63,6 +70,7 @@ class CheckPoint:
     air_temperature_k: float | None = None
     worst_overload_g: float | None = None
     expected_speed_mps: float | None = None
+    best_setting: dict | None = None
     violations: list = field(default_factory=list)
     notes: list = field(default_factory=list)
 
@@ -143,26 +151,10 @@ class Resimulator:
             return False
         return not self.robust or self.worst(pressure, steps, temperature)[0] <= self.n_max
 
-    def best_speed(self, pressure, temperature=None):
-        """``(speed, reachable)``: the best exit speed a safe setting gives here.
-
-        The most open safe whole step count is found by bisection (the peak
-        overload falls as the valve closes); its speed, or the target if that
-        speed reaches it (``reachable``). ``(None, False)`` when no setting is safe.
-        """
-        v_t = self.launcher.target_speed_mps
-        if not self.safe(pressure, 0, temperature):
-            if not self.safe(pressure, self.top, temperature):
-                return None, False
-            lo, hi = 0, self.top  # unsafe, safe
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                lo, hi = (lo, mid) if self.safe(pressure, mid, temperature) else (mid, hi)
-            steps = hi
-        else:
-            steps = 0
-        v = self.launch(pressure, steps, temperature).exit_speed_mps
-        return (v_t, True) if v >= v_t else (v, False)
+    def best(self, pressure, temperature, beat_mps, start_steps=()):
+        """The gate's best safe setting here, if one misses the target by less than ``beat_mps``
+        (:func:`tpk_opt.check_search.best_safe_setting`)."""
+        return best_safe_setting(self, pressure, temperature, beat_mps, start_steps)
 
 
 def claims_robustness(table, rows):
@@ -216,7 +208,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     problems = meta_differences(table.meta, launcher, robust) + grid_differences(table.meta, rows)
     n_max = float(launcher.max_overload_g if max_overload_g is None else max_overload_g)
     sim = Resimulator(launcher, n_max, robust)
-    todo = check_points(rows, launcher.sea)
+    todo = check_points(rows, launcher.sea) + temperature_points(sim, rows, launcher.sea, speed_tol_mps)
     if every_step:
         todo += step_points(rows, launcher.sea)
     points = []
@@ -231,27 +223,33 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
 
 
 def _between(kind, rows, sea):
-    depth = sum(r["depth_m"] for r in rows) / len(rows)
-    temps = [r.get("air_temperature_k") for r in rows]
-    temp = None if temps[0] is None else sum(temps) / len(temps)
-    if len(rows) == 2 and rows[0]["depth_m"] != rows[1]["depth_m"]:
+    """The point between rows (two along depth, or a cell's four) at the steps the carrier applies."""
+    d = [depth_mm(r["depth_m"]) for r in rows]
+    if len(rows) == 2:
         a, b = rows
-        steps = carrier_steps(depth, a["depth_m"], a["motor_steps"], b["depth_m"], b["motor_steps"])
-    else:  # along temperature, or a cell centre: the mean, rounded half up
-        steps = int(math.floor(sum(r["motor_steps"] for r in rows) / len(rows) + 0.5))
-    return point_spec(kind, depth, temp, steps, rows, sea)
+        mid = (d[0] + d[1]) // 2
+        steps = carrier_steps(mid, d[0], a["motor_steps"], d[1], b["motor_steps"])
+        return point_spec(kind, mid / 1000.0, a.get("air_temperature_k"), steps, rows, sea)
+    t = [temperature_dk(r["air_temperature_k"]) for r in rows]  # a cell: (d_a, t_a), (d_a, t_b), (d_b, t_a), (d_b, t_b)
+    mid_d, mid_t = (d[0] + d[3]) // 2, (t[0] + t[3]) // 2
+    steps = carrier_steps_2d(mid_d, mid_t, d[0], d[3], t[0], t[3], *(r["motor_steps"] for r in rows))
+    return point_spec(kind, mid_d / 1000.0, mid_t / 10.0, steps, rows, sea)
 
 
 def check_points(rows, sea):
-    """The points to simulate: every row and every midpoint between neighbouring rows (dicts)."""
+    """The points to simulate: every row, every midpoint in depth, every cell centre (dicts).
+
+    Along the air temperature of a 2-D table the points depend on the
+    re-simulation (:func:`temperature_points`).
+    """
     row_specs = [point_spec("row", r["depth_m"], r.get("air_temperature_k"), r["motor_steps"], [r], sea, r)
                  for r in rows]
     if "air_temperature_k" not in rows[0]:
         todo = []
         for i, spec in enumerate(row_specs):
             todo.append(spec)
-            if i + 1 < len(rows):
-                todo.append(_between("midpoint", rows[i:i + 2], sea))
+            if i + 1 < len(rows) and depth_mm(rows[i + 1]["depth_m"]) - depth_mm(rows[i]["depth_m"]) > 1:
+                todo.append(_between("midpoint", rows[i:i + 2], sea))  # rows 1 mm apart leave no depth between
         return todo
     depths = sorted({r["depth_m"] for r in rows})
     temps = sorted({r["air_temperature_k"] for r in rows})
@@ -261,9 +259,53 @@ def check_points(rows, sea):
         todo += [_between("midpoint", [grid[a, t], grid[b, t]], sea) for t in temps]
         todo += [_between("cell-centre", [grid[a, t], grid[a, u], grid[b, t], grid[b, u]], sea)
                  for t, u in zip(temps, temps[1:])]
-    for d in depths:
-        todo += [_between("midpoint", [grid[d, t], grid[d, u]], sea) for t, u in zip(temps, temps[1:])]
     return todo
+
+
+def temperature_points(sim, rows, sea, speed_tol):
+    """Points along the air temperature between neighbouring columns of a 2-D table (dicts).
+
+    At every row depth the carrier's steps between two columns are linear in
+    the temperature [0.1 K], rounded (:func:`tpk_opt.tablefile.carrier_steps`).
+    The peak overload (and, between two ``ok`` rows, the speed's miss) along the
+    segment is bounded by :func:`tpk_opt.check_search.bounded_points`: points are
+    added until no interval between them can exceed the limit (or the speed
+    tolerance) by the local slope bound, down to single tenths of a kelvin.
+    """
+    if "air_temperature_k" not in rows[0]:
+        return []
+    by_depth = {}
+    for r in rows:
+        by_depth.setdefault(r["depth_m"], []).append(r)
+    return [spec for line in by_depth.values() for a, b in zip(line, line[1:])
+            for spec in _temperature_segment(sim, a, b, sea, speed_tol)]
+
+
+def _temperature_segment(sim, a, b, sea, speed_tol):
+    """The points :func:`temperature_points` judges between two columns ``a`` and ``b`` of one depth."""
+    v_t, pressure = sim.launcher.target_speed_mps, point_spec("row", a["depth_m"], None, 0, [], sea)["pressure"]
+    t_a, t_b = temperature_dk(a["air_temperature_k"]), temperature_dk(b["air_temperature_k"])
+    both_ok = a["status"] == Status.OK and b["status"] == Status.OK
+    speed_missed = []  # once a point between two ok columns misses, the speed needs no further bound
+
+    def steps_at(t):
+        return carrier_steps(t, t_a, a["motor_steps"], t_b, b["motor_steps"])
+
+    def figures(t):
+        res = sim.launch(pressure, steps_at(t), t / 10.0)
+        if res is None:
+            return None, None
+        miss = abs(res.exit_speed_mps - v_t) if res.success else None
+        if miss is None or miss > speed_tol:
+            speed_missed.append(t)
+        return res.peak_overload_g, miss
+
+    def exceeds(bounds):
+        (_, n_hi), (_, miss_hi) = bounds
+        return not n_hi <= sim.n_max or (both_ok and not speed_missed and not miss_hi <= speed_tol)
+
+    return [point_spec("temperature-point", a["depth_m"], t / 10.0, steps_at(t), [a, b], sea)
+            for t in bounded_points(figures, t_a, t_b, exceeds)]
 
 
 class _RowContext:
@@ -282,49 +324,56 @@ def _check_point(sim, spec, speed_tol):
     exits = res is not None and res.success
     pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], steps, sim.area(steps),
                     res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g, spec["temp"])
-    v_t = sim.launcher.target_speed_mps
     if pt.peak_overload_g is not None and pt.peak_overload_g > sim.n_max:
         pt.violations.append(f"peak overload {pt.peak_overload_g:.3f} g exceeds the limit {sim.n_max:g} g "
                              f"by {pt.peak_overload_g - sim.n_max:.3f} g")
     if row is not None:
         pt.violations += stated_figure_violations(row, res if exits else None)
         pt.violations += status_violations(row, res, _RowContext(sim, spec))
-        if row["status"] == Status.OK:
-            pt.expected_speed_mps = v_t
-    elif spec["both_ok"]:
-        pt.expected_speed_mps = v_t
-    else:
-        pt.expected_speed_mps, reachable = sim.best_speed(spec["pressure"], spec["temp"])
-        if pt.expected_speed_mps is not None and not reachable:
-            pt.notes.append(f"judged against the best safe speed {pt.expected_speed_mps:.4f} m/s (the target is "
-                            "out of reach here)")
-    if row is None:
-        _judge_speed(pt, exits, speed_tol, v_t)
-    elif pt.expected_speed_mps is not None and exits and abs(pt.exit_speed_mps - v_t) > speed_tol:
-        pt.violations.append(f"exit speed {pt.exit_speed_mps:.3f} m/s misses the target {v_t:g} m/s by "
-                             f"{pt.exit_speed_mps - v_t:+.3f} m/s (tolerance {speed_tol:g})")
+    if row is None or row["status"] != Status.SOLVER_FAILED:
+        _judge_speed(sim, pt, spec, exits, speed_tol)
     if sim.robust and (row is None or row["status"] not in (Status.NO_EXIT, Status.SOLVER_FAILED)):
         _check_corners(sim, pt, row, spec)
     return pt
 
 
-def _judge_speed(pt, exits, speed_tol, v_t):
-    """A point between rows against the target, or (out of reach) against the best safe speed."""
-    expected = pt.expected_speed_mps
-    if expected is None:
+def _judge_speed(sim, pt, spec, exits, speed_tol):
+    """Against the target where the point claims it (an ``ok`` row, between two ``ok`` rows), and
+    everywhere against the best safe setting the gate finds: none may come closer to the target by
+    more than ``speed_tol``."""
+    v_t, row = sim.launcher.target_speed_mps, spec["row"]
+    what = "exit speed" if row is None else f"status {row['status']}: exit speed"
+    claims_target = spec["both_ok"]  # an ok row, or a point between two ok rows
+    miss = abs(pt.exit_speed_mps - v_t) if exits else None
+    if exits and miss <= speed_tol:
+        pt.expected_speed_mps = v_t
         return
+    if claims_target and exits:
+        pt.expected_speed_mps = v_t
+        pt.violations.append(f"exit speed {pt.exit_speed_mps:.3f} m/s misses the target {v_t:g} m/s by "
+                             f"{pt.exit_speed_mps - v_t:+.3f} m/s (tolerance {speed_tol:g})")
+        return
+    beat = (miss if exits else v_t) - speed_tol
+    best = sim.best(spec["pressure"], spec["temp"], beat, (pt.motor_steps,))
+    pt.best_setting = {"steps": best.steps, "exit_speed_mps": best.exit_speed_mps,
+                       "peak_overload_g": best.peak_overload_g, "launches": best.evaluations}
+    if best.exhausted:
+        pt.violations.append(f"the gate could not bound the best safe setting here within {best.evaluations} "
+                             "launches")
+    if best.steps is None:
+        pt.expected_speed_mps = pt.exit_speed_mps
+        if exits:
+            pt.notes.append(f"judged against the best safe setting: none is closer to the target by more than "
+                            f"{speed_tol:g} m/s ({best.evaluations} step counts searched)")
+        return
+    pt.expected_speed_mps = best.exit_speed_mps
     if not exits:
-        pt.violations.append(f"no exit: the vehicle does not leave the tube, though {expected:.3f} m/s is "
-                             "reachable here")
+        pt.violations.append(f"{'' if row is None else what.split(':')[0] + ': '}no exit: the vehicle does not "
+                             f"leave the tube, but the gate's best safe setting here is {best.describe()}")
         return
-    v = pt.exit_speed_mps
-    if expected == v_t or v > v_t + speed_tol:
-        if abs(v - v_t) > speed_tol:
-            pt.violations.append(f"exit speed {v:.3f} m/s misses the target {v_t:g} m/s by {v - v_t:+.3f} m/s "
-                                 f"(tolerance {speed_tol:g})")
-    elif v < expected - speed_tol:  # out of reach: at least the best safe speed the gate finds
-        pt.violations.append(f"exit speed {v:.3f} m/s is {expected - v:.3f} m/s below the best safe speed "
-                             f"{expected:.4f} m/s here (tolerance {speed_tol:g})")
+    pt.violations.append(f"{what} {pt.exit_speed_mps:.3f} m/s misses the target {v_t:g} m/s by "
+                         f"{pt.exit_speed_mps - v_t:+.3f} m/s, but the gate's best safe setting here is "
+                         f"{best.describe()} (tolerance {speed_tol:g} m/s)")
 
 
 def _check_corners(sim, pt, row, spec):

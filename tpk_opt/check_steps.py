@@ -1,8 +1,8 @@
 """``check --every-step``: certify every depth between the rows, not only rows and midpoints.
 
 Between two rows the carrier applies whole step counts; each count ``k``
-between the rows' counts applies on a sub-interval of depths
-``[d_lo(k), d_hi(k)]`` (where the interpolated steps round to ``k``). At a
+between the rows' counts applies on a run of whole millimetres
+``[d_lo(k), d_hi(k)]`` (where the carrier's integer rule gives ``k``). At a
 fixed valve setting the peak overload falls as the depth grows (more outboard
 pressure opposes the same charge), so simulating ``k`` at the shallowest depth
 of its sub-interval bounds the overload over the whole sub-interval. The exit
@@ -15,11 +15,10 @@ and re-accelerate, and their exit speed oscillates with depth: between rows
 that slow (deep, flagged rows far from the target) the speed is judged at the
 two ends only.
 """
-import math
-
 from .environment import depth_to_pressure_bar
 from .errors import InputError
 from .status import Status
+from .tablefile import carrier_steps, depth_mm
 
 
 def point_spec(kind, depth, temp, steps, neighbours, sea, row=None):
@@ -28,18 +27,39 @@ def point_spec(kind, depth, temp, steps, neighbours, sea, row=None):
             "steps": steps, "both_ok": all(r["status"] == Status.OK for r in neighbours), "row": row}
 
 
+def _first(lo, hi, pred):
+    """The smallest whole ``x`` in ``[lo, hi]`` with ``pred(x)`` (``pred`` monotone), else ``hi + 1``."""
+    while lo <= hi:
+        mid = (lo + hi) // 2
+        if pred(mid):
+            hi = mid - 1
+        else:
+            lo = mid + 1
+    return lo
+
+
 def step_depths(row_a, row_b):
-    """``(k, shallowest, deepest)`` depth [m] of every step count the carrier applies between two rows."""
-    d_a, s_a, d_b, s_b = row_a["depth_m"], row_a["motor_steps"], row_b["depth_m"], row_b["motor_steps"]
+    """``(k, shallowest, deepest)`` depth [mm] of every step count the carrier applies between two rows.
+
+    The carrier's rule (:func:`tpk_opt.tablefile.carrier_steps`) on whole
+    millimetres is monotone in the depth, so each count's millimetres are found
+    by bisection on the rule itself (exactly what the carrier applies).
+    """
+    d_a, s_a, d_b, s_b = depth_mm(row_a["depth_m"]), row_a["motor_steps"], depth_mm(row_b["depth_m"]), row_b[
+        "motor_steps"]
     if s_a == s_b:
         return [(s_a, d_a, d_b)]
+    rising = s_b > s_a
+
+    def reaches(k):  # the first millimetre at which the rule has reached k (in its direction)
+        return _first(d_a, d_b, lambda d: (carrier_steps(d, d_a, s_a, d_b, s_b) >= k) if rising
+                      else (carrier_steps(d, d_a, s_a, d_b, s_b) <= k))
+
     out = []
     for k in range(min(s_a, s_b), max(s_a, s_b) + 1):
-        # steps(t) = s_a + (s_b - s_a) t rounds to k for k - 1/2 <= steps(t) < k + 1/2
-        t1, t2 = sorted(((k - 0.5 - s_a) / (s_b - s_a), (k + 0.5 - s_a) / (s_b - s_a)))
-        t1, t2 = max(t1, 0.0), min(t2, 1.0)
-        if t1 <= t2:
-            out.append((k, d_a + t1 * (d_b - d_a), d_a + t2 * (d_b - d_a)))
+        lo, hi = reaches(k), reaches(k + 1 if rising else k - 1) - 1
+        if lo <= hi:
+            out.append((k, lo, hi))
     return out
 
 
@@ -51,7 +71,7 @@ def step_points(rows, sea):
     todo = []
     for a, b in zip(rows, rows[1:]):
         for k, lo, hi in step_depths(a, b):
-            todo.append(point_spec("step-shallow", lo, None, k, [a, b], sea))
-            if not math.isclose(lo, hi):
-                todo.append(point_spec("step-deep", hi, None, k, [a, b], sea))
+            todo.append(point_spec("step-shallow", lo / 1000.0, None, k, [a, b], sea))
+            if hi != lo:
+                todo.append(point_spec("step-deep", hi / 1000.0, None, k, [a, b], sea))
     return todo

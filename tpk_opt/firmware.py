@@ -1,8 +1,9 @@
 """The lookup table as the carrier's controller receives it: a C99 header or a compact JSON file.
 
-Integer units: row depths in millimetres (rounded to the nearest), motor steps
-as whole numbers. The interpolation is the table's rule
-(:data:`tpk_opt.tablefile.INTERPOLATION`) on those integer rows, in integer
+Integer units: row depths in millimetres, motor steps as whole numbers. A
+table's rows are written in these units already (:data:`tpk_opt.tablefile.FORMAT_VERSION`
+4), so nothing is rounded here and the header applies the rule the gate
+certified (:func:`tpk_opt.tablefile.carrier_steps`), in the same integer
 arithmetic: between rows ``(d_a, s_a)`` and ``(d_b, s_b)``, ``D = d_b - d_a``::
 
     steps(d) = s_a + floor((2 (s_b - s_a) (d - d_a) + D) / (2 D))
@@ -11,12 +12,12 @@ which is ``s_a + (s_b - s_a)(d - d_a)/D`` rounded half up, exactly. The
 products are formed in 64 bits (``|s_b - s_a| < 2^31``, ``d - d_a <= D <
 2^32``), so no ``int32_t`` input overflows; a depth outside the table's range
 returns :data:`TOO_SHALLOW` or :data:`TOO_DEEP`. :func:`motor_steps` is the
-same rule in Python, the reference of ``--self-test``.
+same rule on the exported rows (it calls the gate's
+:func:`~tpk_opt.tablefile.carrier_steps`), the reference of ``--self-test``.
 """
 import bisect
 import hashlib
 import json
-import math
 import os
 import shutil
 import subprocess
@@ -26,7 +27,8 @@ from pathlib import Path
 from ._version import __version__
 from .errors import InputError, TableError
 from .status import Status
-from .tablefile import INTERPOLATION
+from .tablefile import INTERPOLATION, carrier_steps
+from .tablefile import depth_mm as row_depth_mm
 
 #: Returned for a depth shallower than the first row.
 TOO_SHALLOW = -1
@@ -51,7 +53,10 @@ def integer_rows(rows):
     for i, r in enumerate(rows, 1):
         if r["status"] == Status.SOLVER_FAILED:
             raise TableError(f"row {i} is solver-failed: no setting to export")
-    depths = [int(math.floor(r["depth_m"] * 1000.0 + 0.5)) for r in rows]
+    depths = [row_depth_mm(r["depth_m"]) for r in rows]
+    for i, d in enumerate(depths, 1):
+        if d is None:
+            raise TableError(f"row {i}: depth_m = {rows[i - 1]['depth_m']:.10g} is not a whole millimetre")
     steps = [int(r["motor_steps"]) for r in rows]
     for i in range(1, len(depths)):
         if depths[i] <= depths[i - 1]:
@@ -70,9 +75,7 @@ def motor_steps(depth_mm, depths_mm, steps):
     i = bisect.bisect_left(depths_mm, depth_mm)
     if i == 0:
         return steps[0]
-    d_a, d_b, s_a, s_b = depths_mm[i - 1], depths_mm[i], steps[i - 1], steps[i]
-    span = d_b - d_a
-    return s_a + (2 * (s_b - s_a) * (depth_mm - d_a) + span) // (2 * span)
+    return carrier_steps(depth_mm, depths_mm[i - 1], steps[i - 1], depths_mm[i], steps[i])
 
 
 def config_digest(meta):

@@ -21,6 +21,8 @@ All midpoints of one level are solved and evaluated together (one batch per
 air temperature of a 2-D table; a 2-D table inserts a depth at every
 temperature). Robust tables judge the midpoints at every tolerance corner.
 """
+import math
+
 import numpy as np
 
 from .environment import depth_to_pressure_bar, pressure_to_depth_m
@@ -31,23 +33,30 @@ from .scan import regula_falsi
 from .shooting import T_REF_S, RowParameters, shooter_of
 from .shooting import columns as parameter_columns
 from .status import Status, safe_limit_g
-from .tablefile import carrier_steps
+from .tablefile import carrier_steps, depth_mm, round_depth_m
 
 #: Speed miss of an interpolated midpoint that makes it a row [m/s] (the gate allows 0.1).
 REFINE_SPEED_TOL_MPS = 0.05
 #: Bisection levels at most.
-MAX_LEVELS = 12
+MAX_LEVELS = 18
 #: Rows inserted at most: this many per requested row, and at least :data:`MIN_INSERTED`
 #: (where the best setting jumps between branches no number of rows resolves it; the gate
 #: then reports the interval).
 INSERTED_PER_ROW = 4
 MIN_INSERTED = 20
-#: Intervals narrower than this are not split further [m].
-MIN_INTERVAL_M = 0.1
+#: Intervals narrower than this are not split further [m]: two rows a millimetre apart leave the
+#: carrier no depth to interpolate (it reads whole millimetres), so a jump of the best setting
+#: between branches is resolved by rows on both sides of it.
+MIN_INTERVAL_M = 0.002
 #: How close to the target the open valve's speed is at an inserted saturation depth [m/s] (from
 #: above: the row still reaches the target).
 SATURATION_TOL_MPS = 1e-7
 _MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
+
+
+def midpoint_m(a, b):
+    """The whole millimetre at (or just above) the middle of two row depths [m]."""
+    return round_depth_m(0.001 * ((depth_mm(a) + depth_mm(b)) // 2))
 
 
 def solve_columns(variants, depths, robust):
@@ -98,7 +107,8 @@ def saturation_depths(variants, columns):
             # the shallow end of the bracket: the open valve still reaches the target there
             p_sat, _ = regula_falsi(_OpenValveShortfall(la, shooter), lo, -1.0, hi, 1.0,
                                     lambda g: -SATURATION_TOL_MPS <= g <= 0.0)
-            found.append(float(pressure_to_depth_m(p_sat, *la.sea)))
+            # the whole millimetre at or above it: the open valve still reaches the target there
+            found.append(math.floor(float(pressure_to_depth_m(p_sat, *la.sea)) * 1000.0) / 1000.0)
     return sorted(set(found) - set(depths))
 
 
@@ -108,11 +118,12 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
     for j, la in enumerate(variants):
         jobs = []
         for a, b in pairs:
-            m = 0.5 * (a + b)
+            m = midpoint_m(a, b)
             setting, row = candidates[m][j]
             if row["status"] in (Status.SOLVER_FAILED, Status.NO_EXIT):
                 continue  # nothing settles there, or nothing exits even fully open: nothing to judge
-            steps = carrier_steps(m, a, columns[a][j][1]["motor_steps"], b, columns[b][j][1]["motor_steps"])
+            steps = carrier_steps(depth_mm(m), depth_mm(a), columns[a][j][1]["motor_steps"], depth_mm(b),
+                                  columns[b][j][1]["motor_steps"])
             jobs.append((a, b, m, setting, row, steps))
         shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs])
         for (a, b, m, setting, row, steps), shot in zip(jobs, shots):
@@ -161,15 +172,21 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
     depths = sorted(columns)
     pending = list(zip(depths, depths[1:]))
     for level in range(MAX_LEVELS):
-        pending = [(a, b) for a, b in pending if b - a > MIN_INTERVAL_M][:max(budget - len(inserted), 0)]
+        pending = [(a, b) for a, b in pending if depth_mm(b) - depth_mm(a) >= depth_mm(MIN_INTERVAL_M)][
+            :max(budget - len(inserted), 0)]
         if not pending:
             break
-        candidates = solve_columns(variants, [0.5 * (a + b) for a, b in pending], robust)
+        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in pending], robust)
         bad = _judge(variants, columns, pending, candidates, robust, tol)
         if progress:
             progress(f"table: refinement level {level + 1}: {len(pending)} intervals, {len(bad)} rows inserted")
         for m in bad:
             columns[m] = candidates[m]
         inserted += sorted(bad)
-        pending = [p for a, b in pending if 0.5 * (a + b) in bad for p in ((a, 0.5 * (a + b)), (0.5 * (a + b), b))]
+        halves = []
+        for a, b in pending:
+            m = midpoint_m(a, b)
+            if m in bad:
+                halves += [(a, m), (m, b)]
+        pending = halves
     return sorted(inserted)

@@ -82,9 +82,90 @@ def quantise(launcher, settings):
             status = Status.QUANTISATION_LIMITED
         angle = float(motor.angle_deg(steps))
         rows.append(setting_row(s, steps, float(valve.area_mm2(angle)), angle, shot, status))
+    rows = _best_by_scan(launcher, settings, rows)
     return rows[0] if single else rows
 
 
+#: Strides of the scan of every row that misses the target [steps], coarse to fine: each level
+#: scans, at its stride, the ranges the previous level found promising.
+SCAN_STRIDES = (64, 8, 1)
+#: Statuses a scan leaves alone: nothing exits, nothing was solved, or the target is met.
+_SETTLED = (Status.NO_EXIT, Status.SOLVER_FAILED, Status.OK)
+
+
+def _best_by_scan(launcher, settings, rows):
+    """Rows that miss the target moved to the safe step count closest to it over the whole range.
+
+    Where the target is out of reach the exit speed need not be monotone in the
+    opening (a slow launch stalls on its stops and re-accelerates), so the
+    neighbourhood of the continuous optimum is not enough: every 64th step count
+    is evaluated (all such rows in one batch), then every 8th and finally every
+    step count around each local best and across each change between safe and
+    unsafe (:data:`SCAN_STRIDES`). A row that the scan improves by more than the
+    status tolerance gets that setting, ``overload-limited`` where one step
+    more open is over the limit, else ``speed-limited`` (``ok`` or
+    ``quantisation-limited`` if it reaches the target): the gate judges every
+    row against the best safe setting it finds itself.
+    """
+    top = launcher.max_motor_steps - 1
+    live = [i for i, r in enumerate(rows) if r["status"] not in _SETTLED and r["exit_speed_mps"] is not None
+            and abs(r["exit_speed_mps"] - settings[i].target_speed_mps) > SPEED_TOLERANCE_MPS]
+    if not live:
+        return rows
+    scanned = {i: {} for i in live}
+    todo = {i: list(range(0, top + 1, SCAN_STRIDES[0])) + [top] for i in live}
+    for level in range(len(SCAN_STRIDES)):
+        for i, found in _scan(launcher, settings, live, todo).items():
+            scanned[i].update(found)
+        if level + 1 < len(SCAN_STRIDES):
+            nxt = SCAN_STRIDES[level + 1]
+            todo = {i: sorted({k for a, b in _promising(scanned[i]) for k in range(a, b + 1, nxt)} - set(scanned[i]))
+                    for i in live}
+    found = {i: min(((m, k, shot) for k, (m, shot) in scanned[i].items() if m is not None), default=None)
+             for i in live}
+    scanned_fine = scanned
+    out = list(rows)
+    for i in live:
+        if found[i] is None:
+            continue
+        miss, steps, shot = found[i]
+        s, row = settings[i], rows[i]
+        if miss < abs(row["exit_speed_mps"] - s.target_speed_mps) - SPEED_TOLERANCE_MPS:
+            more_open = scanned_fine[i].get(steps - 1, (None, None))
+            status = Status.OK if miss <= SPEED_TOLERANCE_MPS else (
+                Status.QUANTISATION_LIMITED if shot.exit_speed_mps >= s.target_speed_mps else
+                Status.OVERLOAD_LIMITED if steps > 0 and more_open[1] is not None and more_open[0] is None else
+                Status.SPEED_LIMITED)
+            angle = float(launcher.motor.angle_deg(steps))
+            out[i] = setting_row(s, steps, float(launcher.valve.area_mm2(angle)), angle, shot, status)
+    return out
+
+
+def _scan(launcher, settings, live, candidates):
+    """``{i: {steps: (miss or None if unsafe, shot)}}`` of every candidate step count, in one batch."""
+    owner = [i for i in live for _ in candidates[i]]
+    steps = [k for i in live for k in candidates[i]]
+    out = {i: {} for i in live}
+    for i, k, shot in zip(owner, steps, evaluate(launcher, [settings[i] for i in owner], steps)):
+        s = settings[i]
+        safe = shot is not None and shot.peak_overload_g <= safe_limit_g(s.max_overload_g)
+        out[i][k] = (abs(shot.exit_speed_mps - s.target_speed_mps) if safe else None, shot)
+    return out
+
+
+def _promising(scanned):
+    """Step ranges to scan step by step: around every local best of the coarse scan and across every
+    change between safe and unsafe (where the best safe setting sits when the overload binds)."""
+    keys = sorted(scanned)
+    miss = [scanned[k][0] for k in keys]  # None where unsafe
+    out = []
+    for j, k in enumerate(keys):
+        left, right = (miss[j - 1] if j else None), (miss[j + 1] if j + 1 < len(keys) else None)
+        if miss[j] is not None and all(m is None or miss[j] <= m for m in (left, right)):
+            out.append((keys[max(j - 1, 0)], keys[min(j + 1, len(keys) - 1)]))  # a local best
+        if j + 1 < len(keys) and (miss[j] is None) != (right is None):
+            out.append((k, keys[j + 1]))  # the overload crosses the limit here
+    return out
 def evaluate(launcher, settings, steps, physics=None):
     """ShotResult of settings at whole step counts, all in one batch.
 

@@ -28,7 +28,7 @@ from .refine import refine as refine_columns
 from .refine import solve_columns
 from .shooting import N_INTERVALS
 from .status import Status
-from .tablefile import ALL_COLUMNS, Table, table_meta
+from .tablefile import ALL_COLUMNS, MM_PER_M, Table, round_temperature_k, table_meta
 
 #: How the rows were found (recorded in ``meta.method``).
 METHOD = (f"NLP on RK4 single shooting ({N_INTERVALS} intervals): IPOPT, or Newton at its zero-residual optimum, "
@@ -58,6 +58,9 @@ def parse_range(text, name):
 def operating_points(launcher, pressures_bar=None, depths_m=None):
     """``(depths_m, pressures_bar)`` arrays in depth order from either grid.
 
+    Depths are rounded to whole millimetres (the carrier's unit, in which the
+    table's rows are written) and the pressures are those of the rounded depths.
+
     Raises
     ------
     InputError
@@ -86,10 +89,14 @@ def operating_points(launcher, pressures_bar=None, depths_m=None):
         bad = pressures[pressures >= launcher.cylinder_pressure_bar][0]
         raise InputError(f"{name}: outboard pressure {bad:.6g} bar is not below the cylinder charge "
                          f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar}")
+    # rows are written in the carrier's units (tablefile.FORMAT_VERSION): whole millimetres
+    depths = np.floor(depths * MM_PER_M + 0.5) / MM_PER_M
+    pressures = np.atleast_1d(depth_to_pressure_bar(depths, *launcher.sea))
     order = np.argsort(depths, kind="stable")
     depths, pressures = depths[order], pressures[order]
     if np.any(np.diff(depths) <= 0):
-        raise InputError(f"{name}: repeated operating point at depth {depths[np.argmax(np.diff(depths) <= 0)]:.6g} m")
+        raise InputError(f"{name}: repeated operating point at depth {depths[np.argmax(np.diff(depths) <= 0)]:.6g} m "
+                         "(rows are at whole millimetres)")
     return depths, pressures
 
 
@@ -114,7 +121,8 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
         ``speed_max_mps``.
     temperatures_k : sequence of float, optional
         Cylinder air temperatures [K]: a 2-D table with a row per depth and
-        temperature (``air_temperature_k`` column), depth-major.
+        temperature (``air_temperature_k`` column), depth-major; rounded to
+        whole tenths of a kelvin (the carrier's unit).
     refine : bool
         Insert rows where the carrier's interpolation would miss (:mod:`tpk_opt.refine`).
 
@@ -125,7 +133,9 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
         their ``status``, never dropped.
     """
     depths, _ = operating_points(launcher, pressures_bar, depths_m)
-    temps = None if temperatures_k is None else [float(t) for t in temperatures_k]
+    temps = None if temperatures_k is None else [round_temperature_k(float(t)) for t in temperatures_k]
+    if temps is not None and len(set(temps)) != len(temps):
+        raise InputError(f"temperatures_k: two temperatures round to the same tenth of a kelvin ({temps})")
     variants = [launcher] if temps is None else [_at_temperature(launcher, t) for t in temps]
     columns = solve_columns(variants, depths, robust)
     if progress:

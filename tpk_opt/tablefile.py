@@ -24,8 +24,9 @@ from .outfile import write_file
 from .status import SPEED_TOLERANCE_MPS, Status, parse_status
 from .textfile import read_text
 
-#: Version of the metadata layout; the gate refuses other versions.
-FORMAT_VERSION = 3
+#: Version of the metadata layout; the gate refuses other versions (4: rows at whole millimetres
+#: and tenths of a kelvin, the carrier's units).
+FORMAT_VERSION = 4
 #: Columns of a table, in order (units in the names).
 COLUMNS = ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps", "exit_speed_mps",
            "peak_overload_g", "peak_pressure_bar", "exit_time_s", "status", "optimal_area_mm2")
@@ -40,19 +41,73 @@ EXIT_FIGURES = ("exit_speed_mps", "exit_time_s")
 #: Numeric columns only a ``solver-failed`` row may leave empty.
 PEAK_FIGURES = ("peak_overload_g", "peak_pressure_bar")
 #: How the carrier is assumed to set the valve between two rows.
-INTERPOLATION = "motor_steps interpolated linearly in depth between neighbouring rows, rounded to whole steps"
+INTERPOLATION = ("motor_steps interpolated linearly in depth [mm] between neighbouring rows "
+                 "(bilinearly in depth [mm] and air temperature [0.1 K] in a 2-D table), rounded half up to "
+                 "whole steps in integer arithmetic")
 #: Tolerance of the consistency of steps <-> angle <-> area and depth <-> pressure [-].
 CONSISTENCY_RTOL = 1e-8
+#: Row depths are whole millimetres and air temperatures whole tenths of a kelvin: the units the
+#: carrier's firmware works in (:mod:`tpk_opt.firmware`), so the rule the gate certifies between
+#: rows is the one the carrier applies.
+MM_PER_M = 1000
+DK_PER_K = 10
 
 
-def carrier_steps(depth_m, depth_a_m, steps_a, depth_b_m, steps_b):
-    """The motor steps the carrier applies at ``depth_m`` between two rows (:data:`INTERPOLATION`).
+def _whole(value, per_unit):
+    """``value * per_unit`` as an int if it is whole (to 1e-6 of a unit), else ``None``."""
+    scaled = value * per_unit
+    whole = int(math.floor(scaled + 0.5))
+    return whole if abs(scaled - whole) <= 1e-6 else None
 
-    Linear in depth between ``(depth_a_m, steps_a)`` and ``(depth_b_m, steps_b)``,
-    rounded half up to a whole step.
+
+def depth_mm(depth_m):
+    """A row depth [m] in whole millimetres (``None`` if it is not whole)."""
+    return _whole(depth_m, MM_PER_M)
+
+
+def temperature_dk(temperature_k):
+    """An air temperature [K] in whole tenths of a kelvin (``None`` if it is not whole)."""
+    return _whole(temperature_k, DK_PER_K)
+
+
+def round_depth_m(depth_m):
+    """A depth [m] rounded to the nearest whole millimetre, returned in metres."""
+    return math.floor(depth_m * MM_PER_M + 0.5) / MM_PER_M
+
+
+def round_temperature_k(temperature_k):
+    """An air temperature [K] rounded to the nearest tenth of a kelvin, returned in kelvin."""
+    return math.floor(temperature_k * DK_PER_K + 0.5) / DK_PER_K
+
+
+def _round_half_up(num, den):
+    """``num / den`` rounded half up, exactly, for integers with ``den > 0``."""
+    return (2 * num + den) // (2 * den)
+
+
+def carrier_steps(x, x_a, steps_a, x_b, steps_b):
+    """The motor steps the carrier applies at ``x`` between two rows (:data:`INTERPOLATION`).
+
+    ``x``, ``x_a``, ``x_b`` are whole carrier units (a depth [mm], or an air
+    temperature [0.1 K] along a row of a 2-D table); linear between
+    ``(x_a, steps_a)`` and ``(x_b, steps_b)``, rounded half up, in exact integer
+    arithmetic: ``steps_a + floor((2 (steps_b - steps_a) (x - x_a) + D) / (2 D))``
+    with ``D = x_b - x_a``. :mod:`tpk_opt.firmware` exports the same rule in C.
     """
-    t = (depth_m - depth_a_m) / (depth_b_m - depth_a_m)
-    return int(math.floor(steps_a + (steps_b - steps_a) * t + 0.5))
+    span = x_b - x_a
+    return steps_a + _round_half_up((steps_b - steps_a) * (x - x_a), span)
+
+
+def carrier_steps_2d(d, t, d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb):
+    """The motor steps the carrier applies in the cell ``[d_a, d_b] x [t_a, t_b]`` of a 2-D table.
+
+    Depths in whole millimetres, air temperatures in whole tenths of a kelvin;
+    ``s_xy`` the rows' steps at ``(d_x, t_y)``. Bilinear, rounded half up, in
+    exact integer arithmetic (on a cell edge it is :func:`carrier_steps`).
+    """
+    num = (s_aa * (d_b - d) * (t_b - t) + s_ab * (d_b - d) * (t - t_a)
+           + s_ba * (d - d_a) * (t_b - t) + s_bb * (d - d_a) * (t - t_a))
+    return _round_half_up(num, (d_b - d_a) * (t_b - t_a))
 
 
 @dataclass
@@ -273,6 +328,7 @@ def validate(table, launcher):
         for key in ("air_temperature_k", "optimal_area_mm2") + ROBUST_COLUMNS:
             if key in row:
                 r[key] = _number(row, key, i, optional=key != "air_temperature_k")
+        _check_units(r, i)
         _check_setting(r, i, valve, motor, top)
         p = float(depth_to_pressure_bar(r["depth_m"], *launcher.sea))
         if not math.isclose(r["pressure_bar"], p, rel_tol=CONSISTENCY_RTOL):
@@ -283,6 +339,15 @@ def validate(table, launcher):
     if "air_temperature_k" in out[0]:
         _check_full_grid(out)
     return out
+
+
+def _check_units(r, i):
+    if depth_mm(r["depth_m"]) is None:
+        raise TableError(f"row {i}: depth_m = {r['depth_m']:.10g} is not a whole millimetre (rows are written in "
+                         "the carrier's units)")
+    if "air_temperature_k" in r and temperature_dk(r["air_temperature_k"]) is None:
+        raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g} is not a whole tenth of a "
+                         "kelvin (rows are written in the carrier's units)")
 
 
 def _check_setting(r, i, valve, motor, top):
