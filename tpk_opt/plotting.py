@@ -110,16 +110,44 @@ def plot_summary(rows, ax=None, thesis_rows=None, max_overload_g=None, target_sp
         ax.axhline(target_speed_mps, color="tab:blue", ls=":", lw=1, label=f"target {target_speed_mps:g} m/s")
     if max_overload_g is not None:
         ax2.axhline(max_overload_g, color="red", ls="--", lw=1, label=f"limit {max_overload_g:g} g")
+    if target_speed_mps is not None and max_overload_g is not None:  # the two lines never coincide
+        _place(ax, speeds, target_speed_mps, 0.3)
+        _place(ax2, [r["peak_overload_g"] for r in rows], max_overload_g, 0.85)
     ax.set_xlabel("outboard pressure [bar]" if x == "pressure_bar" else "depth [m]")
     ax.set_ylabel("exit speed [m/s]", color="tab:blue")
     ax2.set_ylabel("peak overload [g]", color="tab:orange")
     handles = ax.get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
     labels = ax.get_legend_handles_labels()[1] + ax2.get_legend_handles_labels()[1]
-    ax.legend(handles, labels, fontsize=7, loc="center left")
+    ax.legend(handles, labels, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncols=2)
     ax.grid(True, alpha=0.3)
     if title:
         ax.set_title(title)
     return fig, (ax, ax2)
+
+
+def _place(ax, values, line, fraction):
+    """y-limits of ``ax`` that show every value and put the reference ``line`` at ``fraction`` of the
+    height (two twin axes' lines at different fractions cannot overlap)."""
+    values = [v for v in values if v is not None and np.isfinite(v)] or [line]
+    span = 1.1 * max((line - min(values)) / fraction, (max(values) - line) / (1 - fraction), 1e-3 * abs(line))
+    ax.set_ylim(line - fraction * span, line + (1 - fraction) * span)
+
+
+def _depth_labels(ax, rows, min_px=14.0):
+    """One label per cluster of operating points closer than ``min_px`` on screen ("98 ... 99 m")."""
+    ax.figure.canvas.draw()  # the data-to-pixel transform of the final limits
+    pixels = ax.transData.transform([(r["angle_deg"], r["area_mm2"]) for r in rows])
+    groups = []
+    for r, xy in sorted(zip(rows, pixels), key=lambda t: t[0]["depth_m"]):
+        if groups and np.hypot(*(xy - groups[-1][1])) < min_px:
+            groups[-1][0].append(r)
+        else:
+            groups.append(([r], xy))
+    for members, _ in groups:
+        lo, hi = members[0]["depth_m"], members[-1]["depth_m"]
+        text = f"{lo:.0f} m" if f"{lo:.0f}" == f"{hi:.0f}" else f"{lo:.0f} ... {hi:.0f} m"
+        ax.annotate(text, (members[0]["angle_deg"], members[0]["area_mm2"]), fontsize=7, xytext=(5, 3),
+                    textcoords="offset points")
 
 
 def plot_valve_characteristic(valve, table=None, ax=None):
@@ -141,9 +169,7 @@ def plot_valve_characteristic(valve, table=None, ax=None):
     if table is not None:
         ax.scatter([r["angle_deg"] for r in table.rows], [r["area_mm2"] for r in table.rows],
                    c=[r["depth_m"] for r in table.rows], cmap="viridis", zorder=3, label="table rows")
-        for r in table.rows:
-            ax.annotate(f"{r['depth_m']:.0f} m", (r["angle_deg"], r["area_mm2"]), fontsize=7,
-                        xytext=(4, 4), textcoords="offset points")
+        _depth_labels(ax, table.rows)
     ax.set_xlabel("ball rotation from fully open [deg]")
     ax.set_ylabel("flow area [mm²]")
     ax.grid(True, alpha=0.3)
@@ -249,6 +275,11 @@ def plot_check(report, axes=None):
     if worst:
         ax_n.plot([p.depth_m for p in worst], [p.worst_overload_g for p in worst], "v", color="tab:red", ms=4,
                   label="worst tolerance corner")
+    judged = [p for p in report.points if p.exit_speed_mps is not None and p.expected_speed_mps is not None
+              and abs(p.expected_speed_mps - report.target_speed_mps) > report.speed_tol_mps]
+    if judged:  # outside the target band, but judged against the best safe speed there: show it
+        ax_v.errorbar([p.depth_m for p in judged], [p.expected_speed_mps for p in judged], yerr=report.speed_tol_mps,
+                      fmt="_", ms=14, color="tab:green", capsize=3, label="best safe speed there (judged against)")
     bad = [p for p in report.points if not p.passed]
     if bad:
         ax_n.plot([p.depth_m for p in bad], [p.peak_overload_g or 0.0 for p in bad], "rx", ms=10, label="violation")

@@ -21,17 +21,34 @@ from .tablefile import ALL_COLUMNS, Table, validate
 
 _STYLE = """
 body { font-family: system-ui, -apple-system, Segoe UI, sans-serif; margin: 2em auto; max-width: 1100px;
-       color: #222; line-height: 1.4; }
+       padding: 0 1em; color: #222; line-height: 1.4; }
 h1 { font-size: 1.6em; margin-bottom: 0.2em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
 .verdict { font-size: 1.3em; font-weight: bold; padding: 0.5em 1em; border-radius: 4px; display: inline-block; }
 .pass { background: #e3f4e3; color: #1d6b1d; } .fail { background: #fbe3e3; color: #9b1c1c; }
-table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em 0; }
-th, td { border: 1px solid #ddd; padding: 0.2em 0.5em; text-align: right; }
-th { background: #f4f4f4; } td.text, th.text { text-align: left; }
+table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em 0; max-width: 100%; }
+th, td { border: 1px solid #ddd; padding: 0.2em 0.45em; text-align: right; }
+td { font-variant-numeric: tabular-nums; white-space: nowrap; }
+th { background: #f4f4f4; font-weight: 600; vertical-align: bottom; }
+th .unit { display: block; font-weight: normal; color: #555; }
+td.text, th.text { text-align: left; white-space: normal; }
+table.rows { font-size: 0.78em; width: 100%; }
 tr.flag td { background: #fff7e0; } li.violation { color: #9b1c1c; }
-.meta td { text-align: left; } figure { margin: 1em 0; } figcaption { font-size: 0.9em; color: #555; }
+.meta td { text-align: left; white-space: normal; overflow-wrap: anywhere; }
+figure { margin: 1em 0; } figcaption { font-size: 0.9em; color: #555; max-width: 75ch; }
 img { max-width: 100%; } .scroll { overflow-x: auto; }
 """
+#: The rows table's columns: header, unit and format (fixed decimals per column, so the numbers of a
+#: column align on the decimal point; depths are whole millimetres).
+ROW_COLUMNS = {
+    "depth_m": ("depth", "m", ".3f"), "pressure_bar": ("P<sub>out</sub>", "bar", ".4f"),
+    "air_temperature_k": ("T<sub>0</sub>", "K", ".1f"), "area_mm2": ("area", "mm²", ".4f"),
+    "angle_deg": ("angle", "deg", ".5f"), "motor_steps": ("steps", "", "d"),
+    "exit_speed_mps": ("v<sub>exit</sub>", "m/s", ".4f"), "peak_overload_g": ("n<sub>peak</sub>", "g", ".3f"),
+    "peak_pressure_bar": ("P<sub>2,max</sub>", "bar", ".3f"), "exit_time_s": ("t<sub>exit</sub>", "s", ".5f"),
+    "status": ("status", "", None), "optimal_area_mm2": ("optimal area", "mm²", ".4f"),
+    "worst_overload_g": ("worst corner", "g", ".3f"), "speed_min_mps": ("v<sub>min</sub>", "m/s", ".4f"),
+    "speed_max_mps": ("v<sub>max</sub>", "m/s", ".4f"),
+}
 
 
 def _png(fig):
@@ -40,9 +57,11 @@ def _png(fig):
     return base64.b64encode(buf.getvalue()).decode()
 
 
-def _cell(value):
+def _cell(value, spec=None):
     if value is None:
         return ""
+    if spec is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return format(int(value) if spec == "d" else float(value), spec)
     if isinstance(value, float):
         return f"{value:.6g}"
     return html.escape(str(value))
@@ -50,13 +69,32 @@ def _cell(value):
 
 def _rows_table(table):
     cols = [c for c in ALL_COLUMNS if c in table.columns]
-    head = "".join(f"<th{' class=text' if c == 'status' else ''}>{html.escape(c)}</th>" for c in cols)
+    head = "".join(f"<th{' class=text' if c == 'status' else ''} title=\"{c}\">{ROW_COLUMNS[c][0]}"
+                   f"<span class=unit>{ROW_COLUMNS[c][1] and '[' + ROW_COLUMNS[c][1] + ']'}</span></th>" for c in cols)
     body = []
     for r in table.rows:
         flag = ' class="flag"' if str(r["status"]) != "ok" else ""
-        body.append(f"<tr{flag}>" + "".join(f"<td{' class=text' if c == 'status' else ''}>{_cell(r.get(c))}</td>"
-                                            for c in cols) + "</tr>")
-    return f"<div class=scroll><table><tr>{head}</tr>{''.join(body)}</table></div>"
+        body.append(f"<tr{flag}>" + "".join(f"<td{' class=text' if c == 'status' else ''}>"
+                                            f"{_cell(r.get(c), ROW_COLUMNS[c][2])}</td>" for c in cols) + "</tr>")
+    return f"<div class=scroll><table class=rows><tr>{head}</tr>{''.join(body)}</table></div>"
+
+
+def outside_band(check):
+    """One line of text per re-simulated point whose exit speed lies outside the target band, saying
+    what the gate judged it against (the figure shows these points outside the band)."""
+    out = []
+    for p in check.points:
+        if p.exit_speed_mps is None or abs(p.exit_speed_mps - check.target_speed_mps) <= check.speed_tol_mps:
+            continue
+        where = f"{p.kind} at {p.depth_m:.3f} m ({p.motor_steps} steps): {p.exit_speed_mps:.4f} m/s"
+        expected = p.expected_speed_mps
+        if expected is not None and abs(expected - check.target_speed_mps) > check.speed_tol_mps:
+            why = (f"the target is out of reach there under the limit; judged against the best safe speed the "
+                   f"gate found, {expected:.4f} m/s (+- {check.speed_tol_mps:g})")
+        else:
+            why = "judged against the target"
+        out.append(f"{where}: {why}: {'passes' if p.passed else 'a violation'}")
+    return out
 
 
 def _config_table(config):
@@ -72,10 +110,13 @@ def _config_table(config):
 def _figures(table, launcher, check):
     from . import plotting
 
+    outside = outside_band(check)
+    band = (f" {len(outside)} point(s) lie outside the target band of +- {check.speed_tol_mps:g} m/s; each is "
+            "drawn with the speed it was judged against (green):") if outside else ""
     figs = [("Settings against depth: ball rotation and motor steps (flagged rows marked).",
              plotting.plot_table(table)[0]),
             ("What the gate re-simulated: peak overload and exit speed of every row and every point between "
-             "rows, against the limit and the target.", plotting.plot_check(check)[0])]
+             "rows, against the limit and the target." + band, plotting.plot_check(check)[0])]
     exiting = [r for r in table.rows if r.get("exit_speed_mps") is not None]
     if exiting:
         figs.append(("Exit speed and peak overload of the rows (the design path's figures at the motor steps).",
@@ -84,9 +125,11 @@ def _figures(table, launcher, check):
     figs.append(("The ball valve's characteristic with the rows' operating points.",
                  plotting.plot_valve_characteristic(launcher.valve, table)[0]))
     out = []
-    for caption, fig in figs:
-        out.append(f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{_png(fig)}">'
-                   f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    for i, (caption, fig) in enumerate(figs):
+        items = "".join(f"<li>{html.escape(line)}</li>" for line in outside) if i == 1 and outside else ""
+        out.append(f'<figure><img alt="{html.escape(caption.split(".")[0])}" '
+                   f'src="data:image/png;base64,{_png(fig)}"><figcaption>{html.escape(caption)}'
+                   + (f"<ul class=band>{items}</ul>" if items else "") + "</figcaption></figure>")
         plotting.plt.close(fig)
     return out
 
