@@ -9,7 +9,7 @@ from tpk_opt import montecarlo
 
 
 def test_montecarlo_robust_setting_never_over_limit_and_reproducible(launcher, robust_table):
-    row = next(r for r in robust_table.rows if r["pressure_bar"] == 10.0)
+    row = next(r for r in robust_table.rows if abs(r["pressure_bar"] - 10.0) < 1e-3)  # 89.404 m, 9.99998 bar
     a = montecarlo(launcher, 10.0, row["motor_steps"], 120, seed=7)
     b = montecarlo(launcher, 10.0, row["motor_steps"], 120, seed=7)
     c = montecarlo(launcher, 10.0, row["motor_steps"], 120, seed=8)

@@ -369,11 +369,11 @@ def _judge_speed(sim, pt, spec, exits, speed_tol):
     pt.expected_speed_mps = best.exit_speed_mps
     if not exits:
         pt.violations.append(f"{'' if row is None else what.split(':')[0] + ': '}no exit: the vehicle does not "
-                             f"leave the tube, but the gate's best safe setting here is {best.describe()}")
+                             f"leave the tube, but the gate's search finds a safe setting here: {best.describe()}")
         return
     pt.violations.append(f"{what} {pt.exit_speed_mps:.3f} m/s misses the target {v_t:g} m/s by "
-                         f"{pt.exit_speed_mps - v_t:+.3f} m/s, but the gate's best safe setting here is "
-                         f"{best.describe()} (tolerance {speed_tol:g} m/s)")
+                         f"{pt.exit_speed_mps - v_t:+.3f} m/s, but the gate's search finds a safe setting closer to "
+                         f"the target here: {best.describe()} (tolerance {speed_tol:g} m/s)")
 
 
 def _check_corners(sim, pt, row, spec):

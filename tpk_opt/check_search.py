@@ -57,7 +57,8 @@ class BestSetting:
 
     ``steps``/``exit_speed_mps``/``peak_overload_g``/``miss_mps`` (``|v - v_t|``)
     describe it, ``None`` when no safe step count was found that beats the
-    threshold the search was given; ``evaluations`` counts distinct step counts
+    threshold the search was given (with the tolerance box: the first one
+    found that beats it); ``evaluations`` counts distinct step counts
     simulated; ``exhausted`` says the search stopped at :data:`MAX_EVALUATIONS`.
     """
 
@@ -170,7 +171,9 @@ def best_safe_setting(sim, pressure, temp, beat_mps, start_steps=()):
         nonlocal best, beat
         miss = abs(s.v[k] - v_t)
         if miss < beat and s.safe(k):
-            best, beat = k, miss - RESOLUTION_MPS
+            # a better setting proves the point wrong; nominally the search goes on to the best one,
+            # with the tolerance box (48 launches a step count) the first one found is named
+            best, beat = k, (-math.inf if sim.robust else miss - RESOLUTION_MPS)
 
     for k in sorted(s.v):
         consider(k)

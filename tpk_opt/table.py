@@ -58,8 +58,6 @@ def parse_range(text, name):
 def operating_points(launcher, pressures_bar=None, depths_m=None):
     """``(depths_m, pressures_bar)`` arrays in depth order from either grid.
 
-    Depths are rounded to whole millimetres (the carrier's unit, in which the
-    table's rows are written) and the pressures are those of the rounded depths.
 
     Raises
     ------
@@ -89,14 +87,10 @@ def operating_points(launcher, pressures_bar=None, depths_m=None):
         bad = pressures[pressures >= launcher.cylinder_pressure_bar][0]
         raise InputError(f"{name}: outboard pressure {bad:.6g} bar is not below the cylinder charge "
                          f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar}")
-    # rows are written in the carrier's units (tablefile.FORMAT_VERSION): whole millimetres
-    depths = np.floor(depths * MM_PER_M + 0.5) / MM_PER_M
-    pressures = np.atleast_1d(depth_to_pressure_bar(depths, *launcher.sea))
     order = np.argsort(depths, kind="stable")
     depths, pressures = depths[order], pressures[order]
     if np.any(np.diff(depths) <= 0):
-        raise InputError(f"{name}: repeated operating point at depth {depths[np.argmax(np.diff(depths) <= 0)]:.6g} m "
-                         "(rows are at whole millimetres)")
+        raise InputError(f"{name}: repeated operating point at depth {depths[np.argmax(np.diff(depths) <= 0)]:.6g} m")
     return depths, pressures
 
 
@@ -111,6 +105,8 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
         Outboard pressures [bar] (default 2, 3, ..., 11: the thesis's series 2).
     depths_m : sequence of float, optional
         Depths [m] instead of pressures (hydrostatics of the ``[sea]`` settings).
+        Either grid's depths are rounded to whole millimetres, the carrier's
+        unit in which rows are written (the pressures follow the rounded depths).
     progress : callable, optional
         Called with a line of text per stage.
     grid : dict, optional
@@ -133,6 +129,12 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
         their ``status``, never dropped.
     """
     depths, _ = operating_points(launcher, pressures_bar, depths_m)
+    # rows are written in the carrier's units (tablefile.FORMAT_VERSION): whole millimetres, the
+    # pressures those of the rounded depths
+    depths = np.floor(depths * MM_PER_M + 0.5) / MM_PER_M
+    if np.any(np.diff(depths) <= 0):
+        raise InputError(f"{'depths_m' if depths_m is not None else 'pressures_bar'}: two operating points round to "
+                         f"the same millimetre ({depths[np.argmax(np.diff(depths) <= 0)]:.3f} m)")
     temps = None if temperatures_k is None else [round_temperature_k(float(t)) for t in temperatures_k]
     if temps is not None and len(set(temps)) != len(temps):
         raise InputError(f"temperatures_k: two temperatures round to the same tenth of a kelvin ({temps})")
