@@ -220,3 +220,27 @@ def test_rows_are_written_in_whole_millimetres_and_a_fraction_is_refused(capsys,
     (tmp_path / "bad.csv").write_text(text)
     code, out, err = run(capsys, "check", tmp_path / "bad.csv")
     assert code == 2 and "row 1: depth_m = 9.8171 is not a whole millimetre" in err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["30 g, 7.52 bar", "70 g, 11 bar", "fuzz 3", "fuzz 7"])
+def test_the_search_is_never_beaten_by_a_scan_of_every_second_step(case):
+    """The branch and bound against a scan of every second step count of the whole range (about
+    2,700 launches a case): no scanned safe setting is closer to the target than the search's by
+    more than its resolution."""
+    from test_fuzz_launchers import random_launcher
+
+    if case.startswith("fuzz"):
+        la = Launcher.from_dict(random_launcher(int(case.split()[1]), variants=False), source="fuzz case")
+        p = 0.3 * la.cylinder_pressure_bar
+    else:
+        la = Launcher.default().replace(max_overload_g=float(case.split()[0]))
+        p = float(case.split(", ")[1].split()[0])
+    sim = Resimulator(la, la.max_overload_g, robust=False)
+    best = best_safe_setting(sim, p, None, math.inf)
+    v_t = la.target_speed_mps
+    scanned = [abs(sim.launch(p, k).exit_speed_mps - v_t) for k in range(0, sim.top + 1, 2) if sim.safe(p, k)]
+    if best.steps is None:
+        assert not scanned
+    else:
+        assert scanned and best.miss_mps <= min(scanned) + 0.005

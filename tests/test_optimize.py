@@ -169,3 +169,22 @@ def test_a_row_whose_open_valve_cannot_be_integrated_is_failed_not_an_abort(laun
     table = build_table(launcher.replace(max_overload_g=45.0), pressures_bar=[2.0, 7.0], refine=False)
     statuses = [r["status"] for r in table.rows]
     assert statuses[0] == "ok" and statuses[1] == "solver-failed"  # 2 bar by Newton, 7 bar failed
+
+
+@pytest.mark.parametrize("override", [{"friction_force_n": 3000.0}, {"stroke_m": 0.8}, {"vehicle_mass_kg": 21.0},
+                                      {"air_temperature_k": 280.0}, {"discharge_coefficient": 0.9},
+                                      {"cylinder_pressure_pa": 2.1e7}])
+def test_every_override_reaches_the_reported_launch(override):
+    """The adaptive launch a setting reports is the launch of the overridden launcher: it meets the
+    target as the setting says (a friction of 3000 N once gave 23.38 m/s there, the launch without
+    the override)."""
+    from tpk_opt import Launcher, simulate
+
+    la = Launcher.default()
+    s = optimize(la, 6.0, **override)
+    assert s.status == "ok" and abs(s.launch.exit_speed_mps - 18.9) < 0.01
+    # and it is the overridden launcher's launch, simulated independently of the setting's plumbing
+    key, value = next(iter(override.items()))
+    ref = (simulate(la.replace(stroke_m=value), 6.0, s.optimal_area_mm2) if key == "stroke_m"
+           else simulate(la, 6.0, s.optimal_area_mm2, **override))
+    assert s.launch.exit_speed_mps == pytest.approx(ref.exit_speed_mps, abs=1e-9)

@@ -205,7 +205,7 @@ def _open_intervals(s, keys, v_t, beat):
         bound = _miss_bound(v_lo, v_hi, v_t)
         if not bound < beat:
             continue
-        if robust and s.v[a] > 0 and s.v[b] > 0:
+        if robust and all(s.v[k] > 0 and s.n[k] <= s.sim.n_max for k in (a, b)):  # both nominally safe
             w_a, w_b = s.worst(a), s.worst(b)
             if math.isfinite(w_a) and math.isfinite(w_b):
                 lip = max(_local(sn, i), SLOPE_FACTOR * abs(w_b - w_a) / h)

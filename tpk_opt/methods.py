@@ -27,7 +27,7 @@ leave the tube, else ``solver-failed`` (with ``fallback=False``: an error).
 """
 import numpy as np
 
-from .dynamics import STATE
+from .dynamics import PARAMETERS, STATE
 from .errors import InputError, SolverError
 from .scan import best_safe_opening
 from .setting import IPOPT_OK, MIN_OPENING, ValveSetting, classify, setting_problem
@@ -256,19 +256,23 @@ def solve_settings(launcher, pressures_bar, method="auto", fallback=True, progre
         if s is None:
             settings[i] = _unsettled(launcher, pressures[i], rows[i], failures.get(i), fallback, method)
         elif resimulate:
-            s.launch = simulate(launcher, s.pressure_bar, s.optimal_area_mm2,
-                                **_physics(rows[i]))
+            s.launch = _row_launch(launcher, rows[i], s.pressure_bar, s.optimal_area_mm2)
     return settings
 
 
-def _physics(row):
-    return {"discharge_coefficient": row.discharge_coefficient, "vehicle_mass_kg": row.vehicle_mass_kg,
-            "air_temperature_k": row.air_temperature_k, "cylinder_pressure_pa": row.cylinder_pressure_pa}
+def _row_launch(launcher, row, pressure_bar, area_mm2=None):
+    """The adaptive launch of a row with every one of its overrides: the physics parameters and the
+    stroke (a geometry key, so a launcher of that stroke)."""
+    if row.stroke_m != launcher.stroke_m:
+        launcher = launcher.replace(stroke_m=row.stroke_m)
+    physics = {name: getattr(row, name) for name in PARAMETERS
+               if name not in ("pressure_out_pa", "area_m2") and hasattr(row, name)}
+    return simulate(launcher, float(pressure_bar), area_mm2, **physics)
 
 
 def _unsettled(launcher, pressure, row, failure, fallback, method):
     try:
-        full_open = simulate(launcher, float(pressure), **_physics(row))
+        full_open = _row_launch(launcher, row, pressure)
     except SolverError as exc:  # not even the open valve can be integrated: a failed row, not an abort
         full_open, failure = None, f"{failure or 'no method settled the row'}; the open valve: {exc}"
     if full_open is not None and not full_open.success:
