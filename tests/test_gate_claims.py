@@ -11,7 +11,8 @@ import pytest
 from conftest import run_cli as run
 
 from tpk_opt import Launcher, simulate
-from tpk_opt.check import Resimulator, check_points, check_table
+from tpk_opt.check import Resimulator, check_table
+from tpk_opt.check_points import check_points
 from tpk_opt.check_search import best_safe_setting
 from tpk_opt.environment import depth_to_pressure_bar
 from tpk_opt.firmware import integer_rows, motor_steps, self_test
@@ -244,3 +245,45 @@ def test_the_search_is_never_beaten_by_a_scan_of_every_second_step(case):
         assert not scanned
     else:
         assert scanned and best.miss_mps <= min(scanned) + 0.005
+
+
+@pytest.fixture(scope="module")
+def robust_two(la):
+    return build_table(la, depths_m=[50.0, 60.0], robust=True)
+
+
+def test_a_robust_tables_speed_range_is_re_simulated(la, robust_two):
+    assert check_table(robust_two, la).passed
+    table = copy.deepcopy(robust_two)
+    for r in table.rows:
+        r.update(speed_min_mps=18.85, speed_max_mps=18.95)  # the box really spans about 17.5-20.3 m/s
+    report = check_table(table, la)
+    lines = [v for _, v in report.violations()]
+    assert sum("stated speed_min_mps = 18.85 differs" in v for v in lines) == 2
+    assert sum("stated speed_max_mps = 18.95 differs" in v for v in lines) == 2
+
+
+def test_a_robust_column_in_any_row_makes_the_check_robust(la, tmp_path):
+    """A JSON table may give robust columns in some rows only: any of them is a claim of robustness,
+    so the corners are checked (here a row whose worst corner is 71.4 g claims 69 g)."""
+    table = build_table(la, depths_m=[79.456, 89.404], robust=False)
+    table.meta["robust"] = False
+    table.rows[1]["worst_overload_g"] = 69.0
+    report = check_table(table, la)
+    assert report.robust and not report.passed
+    assert any("robust: peak overload" in v and "exceeds the limit 70 g" in v for _, v in report.violations())
+
+
+def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la):
+    table = build_table(la, depths_m=[587.0])  # 60 bar: nothing leaves the tube, even fully open
+    assert table.rows[0]["status"] == "no-exit" and table.rows[0]["peak_overload_g"] > 30.0
+    assert check_table(table, la).passed
+    nominal = table.rows[0]["peak_overload_g"]
+    robust = check_table(table, la, robust=True)
+    worst = robust.points[0].worst_overload_g
+    assert robust.passed and worst > nominal  # its peaks over the box are simulated too
+    below = check_table(table, la, robust=True, max_overload_g=0.5 * (nominal + worst))
+    assert any("robust: peak overload" in v for _, v in below.violations())
+    tampered = copy.deepcopy(table)
+    tampered.rows[0]["peak_overload_g"] = nominal - 1.0
+    assert any("stated peak_overload_g" in v for _, v in check_table(tampered, la).violations())

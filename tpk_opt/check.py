@@ -15,7 +15,7 @@ uses a fixed RK4 grid), and this module imports nothing of the optimiser.
 
 Points: every row at its motor steps, and the midpoint of every pair of
 neighbouring rows at the steps the carrier applies there
-(:func:`tpk_opt.tablefile.carrier_steps`, on the rows' whole millimetres: the
+(:mod:`tpk_opt.check_points`; :func:`tpk_opt.tablefile.carrier_steps`, on the rows' whole millimetres: the
 carrier's rule exactly; in a 2-D table also every cell centre, bilinear, and
 along every row, in the air temperature, as many points as the bound of
 :func:`tpk_opt.check_search.bounded_points` needs to keep the interpolation
@@ -35,15 +35,16 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-from .check_claims import STATED_OVERLOAD_TOL_G, stated_figure_violations, status_violations
+from .check_claims import STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS, stated_figure_violations, status_violations
 from .check_config import grid_differences, meta_differences, require_meta
-from .check_search import best_safe_setting, bounded_points
-from .check_steps import point_spec, step_points
+from .check_points import check_points, temperature_points
+from .check_search import best_safe_setting
+from .check_steps import step_points
 from .errors import TableError
 from .params import Launcher
 from .simulate import simulate
 from .status import Status
-from .tablefile import ROBUST_COLUMNS, Table, carrier_steps, carrier_steps_2d, depth_mm, temperature_dk, validate
+from .tablefile import ROBUST_COLUMNS, Table, validate
 from .tolerances import corners, step_range
 
 #: Statuses that only a robust table writes.
@@ -134,16 +135,33 @@ class Resimulator:
             self._memo[key] = simulate(self.launcher, pressure, area, **physics) if area > 0 else None
         return self._memo[key]
 
-    def worst(self, pressure, steps, temperature=None):
-        """``(worst overload, steps, corner)`` over the tolerance box and the motor's step error."""
+    def box(self, pressure, steps, temperature=None):
+        """The launches over the tolerance box and the motor's step error (16 corners x the steps
+        the motor may end up at): ``[(steps, corner, LaunchResult or None)]``."""
+        return [(k, corner, self.launch(pressure, k, **corner))
+                for k in step_range(steps, self.launcher.tolerance_motor_steps, self.max_steps)
+                for corner in corners(self.launcher, temperature)]
+
+    def worst(self, pressure, steps, temperature=None, exit_needed=True):
+        """``(worst overload, steps, corner)`` over the tolerance box and the motor's step error.
+
+        A corner that does not leave the tube counts as ``inf`` (no safe setting), unless
+        ``exit_needed`` is False (a ``no-exit`` row: then its peak counts).
+        """
         worst, where = -math.inf, None
-        for k in step_range(steps, self.launcher.tolerance_motor_steps, self.max_steps):
-            for corner in corners(self.launcher, temperature):
-                res = self.launch(pressure, k, **corner)
-                n = math.inf if res is not None and not res.success else (0.0 if res is None else res.peak_overload_g)
-                if n > worst:
-                    worst, where = n, (k, corner)
+        for k, corner, res in self.box(pressure, steps, temperature):
+            n = 0.0 if res is None else (math.inf if exit_needed and not res.success else res.peak_overload_g)
+            if n > worst:
+                worst, where = n, (k, corner)
         return worst, *where
+
+    def speed_range(self, pressure, steps, temperature=None):
+        """``(slowest, fastest)`` exit speed over the box [m/s]: the slowest ``None`` where a corner
+        does not exit, the fastest ``None`` where none does (as a robust table states them)."""
+        speeds = [res.exit_speed_mps for _, _, res in self.box(pressure, steps, temperature)
+                  if res is not None and res.success]
+        n = len(self.box(pressure, steps, temperature))
+        return (min(speeds) if len(speeds) == n else None), (max(speeds) if speeds else None)
 
     def safe(self, pressure, steps, temperature=None):
         res = self.launch(pressure, steps, temperature)
@@ -158,8 +176,8 @@ class Resimulator:
 
 
 def claims_robustness(table, rows):
-    """True when the table says it is robust (meta, columns or statuses)."""
-    return bool(table.meta.get("robust")) or any(c in rows[0] for c in ROBUST_COLUMNS) or any(
+    """True when the table says it is robust (meta, a robust column in any row, or a status)."""
+    return bool(table.meta.get("robust")) or any(c in r for r in rows for c in ROBUST_COLUMNS) or any(
         r["status"] in ROBUST_STATUSES for r in rows)
 
 
@@ -222,92 +240,6 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
                        trusted_table_config)
 
 
-def _between(kind, rows, sea):
-    """The point between rows (two along depth, or a cell's four) at the steps the carrier applies."""
-    d = [depth_mm(r["depth_m"]) for r in rows]
-    if len(rows) == 2:
-        a, b = rows
-        mid = (d[0] + d[1]) // 2
-        steps = carrier_steps(mid, d[0], a["motor_steps"], d[1], b["motor_steps"])
-        return point_spec(kind, mid / 1000.0, a.get("air_temperature_k"), steps, rows, sea)
-    t = [temperature_dk(r["air_temperature_k"]) for r in rows]  # a cell: (d_a, t_a), (d_a, t_b), (d_b, t_a), (d_b, t_b)
-    mid_d, mid_t = (d[0] + d[3]) // 2, (t[0] + t[3]) // 2
-    steps = carrier_steps_2d(mid_d, mid_t, d[0], d[3], t[0], t[3], *(r["motor_steps"] for r in rows))
-    return point_spec(kind, mid_d / 1000.0, mid_t / 10.0, steps, rows, sea)
-
-
-def check_points(rows, sea):
-    """The points to simulate: every row, every midpoint in depth, every cell centre (dicts).
-
-    Along the air temperature of a 2-D table the points depend on the
-    re-simulation (:func:`temperature_points`).
-    """
-    row_specs = [point_spec("row", r["depth_m"], r.get("air_temperature_k"), r["motor_steps"], [r], sea, r)
-                 for r in rows]
-    if "air_temperature_k" not in rows[0]:
-        todo = []
-        for i, spec in enumerate(row_specs):
-            todo.append(spec)
-            if i + 1 < len(rows) and depth_mm(rows[i + 1]["depth_m"]) - depth_mm(rows[i]["depth_m"]) > 1:
-                todo.append(_between("midpoint", rows[i:i + 2], sea))  # rows 1 mm apart leave no depth between
-        return todo
-    depths = sorted({r["depth_m"] for r in rows})
-    temps = sorted({r["air_temperature_k"] for r in rows})
-    grid = {(r["depth_m"], r["air_temperature_k"]): r for r in rows}
-    todo = row_specs
-    for a, b in zip(depths, depths[1:]):
-        todo += [_between("midpoint", [grid[a, t], grid[b, t]], sea) for t in temps]
-        todo += [_between("cell-centre", [grid[a, t], grid[a, u], grid[b, t], grid[b, u]], sea)
-                 for t, u in zip(temps, temps[1:])]
-    return todo
-
-
-def temperature_points(sim, rows, sea, speed_tol):
-    """Points along the air temperature between neighbouring columns of a 2-D table (dicts).
-
-    At every row depth the carrier's steps between two columns are linear in
-    the temperature [0.1 K], rounded (:func:`tpk_opt.tablefile.carrier_steps`).
-    The peak overload (and, between two ``ok`` rows, the speed's miss) along the
-    segment is bounded by :func:`tpk_opt.check_search.bounded_points`: points are
-    added until no interval between them can exceed the limit (or the speed
-    tolerance) by the local slope bound, down to single tenths of a kelvin.
-    """
-    if "air_temperature_k" not in rows[0]:
-        return []
-    by_depth = {}
-    for r in rows:
-        by_depth.setdefault(r["depth_m"], []).append(r)
-    return [spec for line in by_depth.values() for a, b in zip(line, line[1:])
-            for spec in _temperature_segment(sim, a, b, sea, speed_tol)]
-
-
-def _temperature_segment(sim, a, b, sea, speed_tol):
-    """The points :func:`temperature_points` judges between two columns ``a`` and ``b`` of one depth."""
-    v_t, pressure = sim.launcher.target_speed_mps, point_spec("row", a["depth_m"], None, 0, [], sea)["pressure"]
-    t_a, t_b = temperature_dk(a["air_temperature_k"]), temperature_dk(b["air_temperature_k"])
-    both_ok = a["status"] == Status.OK and b["status"] == Status.OK
-    speed_missed = []  # once a point between two ok columns misses, the speed needs no further bound
-
-    def steps_at(t):
-        return carrier_steps(t, t_a, a["motor_steps"], t_b, b["motor_steps"])
-
-    def figures(t):
-        res = sim.launch(pressure, steps_at(t), t / 10.0)
-        if res is None:
-            return None, None
-        miss = abs(res.exit_speed_mps - v_t) if res.success else None
-        if miss is None or miss > speed_tol:
-            speed_missed.append(t)
-        return res.peak_overload_g, miss
-
-    def exceeds(bounds):
-        (_, n_hi), (_, miss_hi) = bounds
-        return not n_hi <= sim.n_max or (both_ok and not speed_missed and not miss_hi <= speed_tol)
-
-    return [point_spec("temperature-point", a["depth_m"], t / 10.0, steps_at(t), [a, b], sea)
-            for t in bounded_points(figures, t_a, t_b, exceeds)]
-
-
 class _RowContext:
     def __init__(self, sim, spec):
         self.sim, self.spec = sim, spec
@@ -328,11 +260,11 @@ def _check_point(sim, spec, speed_tol):
         pt.violations.append(f"peak overload {pt.peak_overload_g:.3f} g exceeds the limit {sim.n_max:g} g "
                              f"by {pt.peak_overload_g - sim.n_max:.3f} g")
     if row is not None:
-        pt.violations += stated_figure_violations(row, res if exits else None)
+        pt.violations += stated_figure_violations(row, res)
         pt.violations += status_violations(row, res, _RowContext(sim, spec))
     if row is None or row["status"] != Status.SOLVER_FAILED:
         _judge_speed(sim, pt, spec, exits, speed_tol)
-    if sim.robust and (row is None or row["status"] not in (Status.NO_EXIT, Status.SOLVER_FAILED)):
+    if sim.robust and (row is None or row["status"] != Status.SOLVER_FAILED):
         _check_corners(sim, pt, row, spec)
     return pt
 
@@ -377,7 +309,12 @@ def _judge_speed(sim, pt, spec, exits, speed_tol):
 
 
 def _check_corners(sim, pt, row, spec):
-    worst, k, corner = sim.worst(spec["pressure"], pt.motor_steps, spec["temp"])
+    """The point at every corner of the tolerance box; a row's stated worst case and speed range.
+
+    A ``no-exit`` row claims no exit, so there its corners' peaks count whether they exit or not.
+    """
+    no_exit = row is not None and row["status"] == Status.NO_EXIT
+    worst, k, corner = sim.worst(spec["pressure"], pt.motor_steps, spec["temp"], exit_needed=not no_exit)
     pt.worst_overload_g = worst
     desc = ", ".join(f"{name} = {value:.6g}" for name, value in corner.items())
     if math.isinf(worst):
@@ -385,7 +322,18 @@ def _check_corners(sim, pt, row, spec):
     elif worst > sim.n_max:
         pt.violations.append(f"robust: peak overload {worst:.3f} g exceeds the limit {sim.n_max:g} g by "
                              f"{worst - sim.n_max:.3f} g at {k} steps, {desc}")
-    stated = None if row is None else row.get("worst_overload_g")
+    if row is None or no_exit:
+        return
+    stated = row.get("worst_overload_g")
     if stated is not None and not math.isinf(worst) and abs(stated - worst) > STATED_OVERLOAD_TOL_G:
         pt.violations.append(f"stated worst-case overload {stated:.3f} g differs from the re-simulated "
                              f"{worst:.3f} g")
+    for column, actual in zip(("speed_min_mps", "speed_max_mps"),
+                              sim.speed_range(spec["pressure"], pt.motor_steps, spec["temp"])):
+        if column not in row:
+            continue
+        stated = row[column]
+        if (stated is None) != (actual is None) or (
+                stated is not None and abs(stated - actual) > STATED_SPEED_TOL_MPS):
+            pt.violations.append(f"stated {column} = {stated!r} differs from the re-simulated {actual!r} "
+                                 f"over the tolerance box (tolerance {STATED_SPEED_TOL_MPS:g} m/s)")

@@ -40,12 +40,20 @@ STATED = (("exit_speed_mps", "exit_speed_mps", STATED_SPEED_TOL_MPS, "m/s"),
           ("exit_time_s", "exit_time_s", STATED_TIME_TOL_S, "s"))
 
 
+#: Figures a launch has only if the vehicle leaves the tube (the peaks exist either way).
+EXIT_ONLY = ("exit_speed_mps", "exit_time_s")
+
+
 def stated_figure_violations(row, launch):
-    """Stated figures that differ from the re-simulated launch (``None``: no launch at all)."""
+    """Stated figures that differ from the re-simulated launch (``None``: no launch at all).
+
+    A launch that does not leave the tube has its peaks but no exit figures.
+    """
+    exits = launch is not None and launch.success
     out = []
     for column, attr, tol, unit in STATED:
         stated = row.get(column)
-        actual = None if launch is None else getattr(launch, attr)
+        actual = None if launch is None or (column in EXIT_ONLY and not exits) else getattr(launch, attr)
         if stated is None and actual is None:
             continue
         if stated is None or actual is None:
