@@ -273,3 +273,25 @@ def test_table_to_a_file_prints_a_summary_not_the_table(capsys, tmp_path):
 def test_a_negative_range_gets_its_own_message(capsys, argv, message):
     code, out, err = run(capsys, *argv)
     assert code == 2 and out == "" and err.startswith(message) and "expected one argument" not in err
+
+
+# ---------------------------------------------------------------- bounded work far past the launcher
+def test_a_design_over_depths_out_of_reach_is_infeasible_without_the_joint_problem(capsys):
+    start = time.monotonic()
+    code, out, err = run(capsys, "design", "--free", "chamber_volume_m3", "--minimize", "chamber_volume_m3",
+                         "--depths", "10:300:50", "--json")
+    data = json.loads(out)
+    assert code == 1 and data["status"] == "infeasible" and data["ipopt_status"].startswith("not solved")
+    assert [s["depth_m"] for s in data["shortfalls"]] == [160.0, 210.0, 260.0]  # 10, 60, 110 m are reachable
+    assert all(s["best_speed_mps"] < 18.9 - 1 for s in data["shortfalls"])
+    assert "3 of 6 depths fall short even with the design best for each alone" in data["message"]
+    assert "depths the start does not serve screened alone" in err
+    assert time.monotonic() - start < 20  # was > 590 s for 10:500:10 before the screening (about 13 s now)
+
+
+def test_a_table_far_below_the_launcher_is_quick_and_all_no_exit(capsys, tmp_path):
+    start = time.monotonic()
+    code, out, err = run(capsys, "table", "--depths", "1200:2000:200", "-o", tmp_path / "deep.csv")
+    rows = read_table(tmp_path / "deep.csv").rows
+    assert code == 0 and [r["status"] for r in rows] == ["no-exit"] * 5
+    assert "table: 5 rows (0 inserted): 5 no-exit" in err and time.monotonic() - start < 15

@@ -86,10 +86,12 @@ def test_the_summary_puts_the_limit_and_the_target_at_different_heights(reviewed
     plotting.plt.close(fig)
 
 
-def test_depth_labels_of_the_valve_characteristic_do_not_overprint(launcher):
+@pytest.mark.parametrize("grid", [{"pressures_bar": [2.0, 6.0, 10.0, 11.0]},  # 10.82 and 11 bar: both open
+                                  {"depths_m": list(range(10, 100, 3)), "refine": False}])  # 30 rows, dense
+def test_depth_labels_of_the_valve_characteristic_do_not_overprint(launcher, grid):
     from tpk_opt import plotting
 
-    table = build_table(launcher, pressures_bar=[2.0, 6.0, 10.0, 11.0])  # 10.82 and 11 bar: both fully open
+    table = build_table(launcher, **grid)
     fig, ax = plotting.plot_valve_characteristic(launcher.valve, table)
     fig.canvas.draw()
     boxes = [t.get_window_extent() for t in ax.texts]
@@ -97,7 +99,7 @@ def test_depth_labels_of_the_valve_characteristic_do_not_overprint(launcher):
     assert any(" ... " in t.get_text() for t in ax.texts)
     for i, a in enumerate(boxes):
         for b in boxes[i + 1:]:
-            assert not a.overlaps(b)
+            assert not a.overlaps(b), (a, b)
     plotting.plt.close(fig)
 
 

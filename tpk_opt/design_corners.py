@@ -23,7 +23,7 @@ _NO_START = (Status.ROBUST_INFEASIBLE, Status.NO_EXIT, Status.SOLVER_FAILED)
 
 
 def start_point(launcher, free, z0, pressures, robust):
-    """``(z0, openings, taus, corner_taus, corner_peaks)``: the start of the sizing NLP.
+    """``(z0, openings, taus, corner_taus, corner_peaks, served)``: the start of the sizing NLP.
 
     Parameters
     ----------
@@ -40,22 +40,24 @@ def start_point(launcher, free, z0, pressures, robust):
     -------
     tuple
         Openings ``A / A_max`` and launch times [T_REF_S] per depth (with ``robust``, of the
-        robust settings), and per depth the corners' launch times and peaks (lists of arrays,
-        empty without ``robust``).
+        robust settings), per depth the corners' launch times and peaks (lists of arrays,
+        empty without ``robust``), and per depth whether the start design serves it (its
+        setting ``ok``: the target met under the limit; boolean array).
     """
     start = launcher.replace(**{k: getattr(launcher, k) * z for k, z in zip(free, z0)})
     settings = solve_settings(start, pressures)
     openings = np.array([s.optimal_area_mm2 / start.valve_area_max_mm2 if s.nlp_exit_time_s else 1.0
                          for s in settings])
     taus = np.array([s.nlp_exit_time_s / T_REF_S if s.nlp_exit_time_s else 1.0 for s in settings])
+    served = np.array([s.status == Status.OK for s in settings])
     if not robust:
-        return np.asarray(z0, float), openings, taus, [], []
+        return np.asarray(z0, float), openings, taus, [], [], served
     for j, row in enumerate(robust_rows(start, settings, quantise(start, settings))):
         if row["status"] not in _NO_START:
             openings[j] = row["area_mm2"] / start.valve_area_max_mm2
             taus[j] = row["exit_time_s"] / T_REF_S
     corner_taus, corner_peaks = corner_overloads(start, openings, taus, pressures)
-    return np.asarray(z0, float), openings, taus, corner_taus, corner_peaks
+    return np.asarray(z0, float), openings, taus, corner_taus, corner_peaks, served
 
 
 def corner_overloads(launcher, openings, taus, pressures):

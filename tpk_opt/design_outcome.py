@@ -200,3 +200,32 @@ def infeasible(free, objective, bounds, base, depths, pressures, rows, relaxed):
                         [], shortfalls, [float(d) for d in depths], [float(p) for p in pressures],
                         relaxed.speeds_mps.tolist(), relaxed.worst_g.tolist(), relaxed.ipopt_status,
                         relaxed.iterations)
+
+
+def infeasible_alone(free, objective, bounds, base, depths, pressures, rows, short):
+    """The :class:`DesignResult` of a request some depths of which no design of the bounds serves
+    even on its own (``short``: ``{depth index: that depth's relaxed SizingSolution}``, of
+    :func:`tpk_opt.launcher_design.short_alone`); the other depths were not solved jointly."""
+    shortfalls = []
+    for j, sol in sorted(short.items()):
+        exits = sol.success
+        speed = float(sol.speeds_mps[0])
+        shortfalls.append({"depth_m": float(depths[j]), "pressure_bar": float(pressures[j]),
+                           "best_speed_mps": speed if exits else None,
+                           "miss_mps": speed - rows[j].target_speed_mps if exits else None,
+                           "peak_overload_g": float(sol.worst_g[0]) if exits else None})
+    first = shortfalls[0]
+    # the closest design: the one best for the depth that falls furthest short (no exit: the deepest)
+    worst = max(short, key=lambda j: (not short[j].success, abs(short[j].speeds_mps[0] - rows[j].target_speed_mps)))
+    near = ", ".join(f"{k} = {short[worst].values[k]:.6g} {UNITS[k]}" for k in free)
+    best = ("does not leave the tube under the limit" if first["best_speed_mps"] is None else
+            f"reaches at best {first['best_speed_mps']:.4f} m/s ({first['miss_mps']:+.4f} m/s)")
+    where = _point(first["depth_m"], first["pressure_bar"])
+    message = (f"no design within the bounds serves every depth: {len(shortfalls)} of {len(depths)} depths fall "
+               f"short even with the design best for each alone, the shallowest {where}, which {best} (closest "
+               f"design for the furthest short, {_point(depths[worst], pressures[worst])}: {near})")
+    unsolved = [None] * len(depths)  # the joint problem was not solved: no per-depth figures of one design
+    return DesignResult("infeasible", message, free, _objective(objective, None), dict(short[worst].values), base,
+                        bounds, [],
+                        shortfalls, [float(d) for d in depths], [float(p) for p in pressures], unsolved, unsolved,
+                        "not solved (depths out of reach alone)", 0)

@@ -31,7 +31,16 @@ import numpy as np
 
 from .config_keys import PLAUSIBLE_RANGES
 from .design_corners import corner_overloads, start_point
-from .design_outcome import ACTIVE_TOL, OBJECTIVES, UNITS, DesignResult, air_mass_kg, infeasible, solved
+from .design_outcome import (
+    ACTIVE_TOL,
+    OBJECTIVES,
+    UNITS,
+    DesignResult,
+    air_mass_kg,
+    infeasible,
+    infeasible_alone,
+    solved,
+)
 from .errors import ConfigError, InputError, SolverError
 from .params import Launcher
 from .shooting import RowParameters
@@ -185,14 +194,17 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
     rows = [RowParameters.of(launcher, float(p)) for p in pressures]
     box = corners(launcher) if robust else []
     all_corner_rows = [[RowParameters.of(launcher, float(p), **c) for c in box] for p in pressures]
-    z, openings, taus, corner_taus, corner_peaks = start_point(launcher, free, np.clip(1.0, z_lo, z_hi), pressures,
-                                                                          robust)
+    z, openings, taus, corner_taus, corner_peaks, served = start_point(launcher, free, np.clip(1.0, z_lo, z_hi),
+                                                                        pressures, robust)
     # robust: the corners enter the NLP as they bind (each depth's worst at the start first; then any
     # corner the solution takes over the limit), an active set that ends with every corner checked
     active = [[int(np.argmax(peaks))] for peaks in corner_peaks] if robust else None
     if progress:
         progress(f"design: {len(free)} free value(s), {len(pressures)} depths"
                  + (f" x {len(box)} tolerance corners" if robust else "") + f", minimising {objective}")
+    short = short_alone(launcher, free, rows, (z_lo, z_hi), z, openings, taus, ~served, bounds, progress)
+    if short:  # some depth cannot be served by any design of the bounds: no joint NLP needed to say so
+        return infeasible_alone(free, objective, bounds, base, depths, pressures, rows, short)
     for _ in range(MAX_CORNER_ROUNDS):
         corner_rows = [[all_corner_rows[j][c] for c in cs] for j, cs in enumerate(active)] if robust else None
         problem = SizingProblem(launcher, free, objective, rows, corner_rows)
@@ -226,6 +238,32 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
     else:
         raise SolverError(f"the robust design did not settle its corners in {MAX_CORNER_ROUNDS} rounds")
     return solved(launcher, free, objective, bounds, base, depths, pressures, rows, sol, robust, build, progress)
+
+
+def short_alone(launcher, free, rows, z_bounds, z, openings, taus, screen, bounds, progress=None):
+    """The depths that no design of the bounds serves even on its own: ``{j: SizingSolution}``.
+
+    Screened (``screen``, a boolean per depth): the depths the start design does not serve (no
+    exit, valve-, speed- or overload-limited). Each gets the relaxed sizing problem of that depth
+    alone (about 0.25-0.5 s):
+    if even the design best for it alone misses the target, no design serves the range, and the
+    joint problem (whose cost grows with the depths, and which IPOPT may wander in for hundreds of
+    iterations where many depths are out of reach) is not solved. Cheaper than it, and in time
+    proportional to the screened depths. The corners of a robust design are left out here: fewer
+    launches can only make a depth easier.
+    """
+    screened = [j for j in range(len(rows)) if screen[j]]
+    out = {}
+    for i, j in enumerate(screened, 1):
+        alone = SizingProblem(launcher, free, "peak_overload_g", [rows[j]])  # the objective is not used
+        sol = alone.solve(z_bounds, alone.start(z, openings[j:j + 1], taus[j:j + 1], []), relaxed=True)
+        if sol.ipopt_status == "Infeasible_Problem_Detected" or (
+                sol.success and abs(sol.speeds_mps[0] - rows[j].target_speed_mps) > SPEED_TOLERANCE_MPS):
+            out[j] = hold_to_bounds(sol, bounds)
+        if progress:
+            progress(f"design: {i}/{len(screened)} depths the start does not serve screened alone, "
+                     f"{len(out)} out of reach")
+    return out
 
 
 def tradeoff(launcher: Launcher, x_key: str, x_values, y_key: str, progress: Callable[[str], None] | None = None,

@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .environment import pressure_to_depth_m
+from .figure_layout import cluster_labels, place_line
 
 #: Panels of :func:`plot_histories`: (result attribute, y label, scale).
 HISTORY_PANELS = (
@@ -111,8 +112,8 @@ def plot_summary(rows, ax=None, thesis_rows=None, max_overload_g=None, target_sp
     if max_overload_g is not None:
         ax2.axhline(max_overload_g, color="red", ls="--", lw=1, label=f"limit {max_overload_g:g} g")
     if target_speed_mps is not None and max_overload_g is not None:  # the two lines never coincide
-        _place(ax, speeds, target_speed_mps, 0.3)
-        _place(ax2, [r["peak_overload_g"] for r in rows], max_overload_g, 0.85)
+        place_line(ax, speeds, target_speed_mps, 0.3)
+        place_line(ax2, [r["peak_overload_g"] for r in rows], max_overload_g, 0.85)
     ax.set_xlabel("outboard pressure [bar]" if x == "pressure_bar" else "depth [m]")
     ax.set_ylabel("exit speed [m/s]", color="tab:blue")
     ax2.set_ylabel("peak overload [g]", color="tab:orange")
@@ -123,31 +124,6 @@ def plot_summary(rows, ax=None, thesis_rows=None, max_overload_g=None, target_sp
     if title:
         ax.set_title(title)
     return fig, (ax, ax2)
-
-
-def _place(ax, values, line, fraction):
-    """y-limits of ``ax`` that show every value and put the reference ``line`` at ``fraction`` of the
-    height (two twin axes' lines at different fractions cannot overlap)."""
-    values = [v for v in values if v is not None and np.isfinite(v)] or [line]
-    span = 1.1 * max((line - min(values)) / fraction, (max(values) - line) / (1 - fraction), 1e-3 * abs(line))
-    ax.set_ylim(line - fraction * span, line + (1 - fraction) * span)
-
-
-def _depth_labels(ax, rows, min_px=14.0):
-    """One label per cluster of operating points closer than ``min_px`` on screen ("98 ... 99 m")."""
-    ax.figure.canvas.draw()  # the data-to-pixel transform of the final limits
-    pixels = ax.transData.transform([(r["angle_deg"], r["area_mm2"]) for r in rows])
-    groups = []
-    for r, xy in sorted(zip(rows, pixels), key=lambda t: t[0]["depth_m"]):
-        if groups and np.hypot(*(xy - groups[-1][1])) < min_px:
-            groups[-1][0].append(r)
-        else:
-            groups.append(([r], xy))
-    for members, _ in groups:
-        lo, hi = members[0]["depth_m"], members[-1]["depth_m"]
-        text = f"{lo:.0f} m" if f"{lo:.0f}" == f"{hi:.0f}" else f"{lo:.0f} ... {hi:.0f} m"
-        ax.annotate(text, (members[0]["angle_deg"], members[0]["area_mm2"]), fontsize=7, xytext=(5, 3),
-                    textcoords="offset points")
 
 
 def plot_valve_characteristic(valve, table=None, ax=None):
@@ -169,11 +145,12 @@ def plot_valve_characteristic(valve, table=None, ax=None):
     if table is not None:
         ax.scatter([r["angle_deg"] for r in table.rows], [r["area_mm2"] for r in table.rows],
                    c=[r["depth_m"] for r in table.rows], cmap="viridis", zorder=3, label="table rows")
-        _depth_labels(ax, table.rows)
     ax.set_xlabel("ball rotation from fully open [deg]")
     ax.set_ylabel("flow area [mm²]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
+    if table is not None:  # last: the labels are laid out on the figure's final axes
+        cluster_labels(ax, table.rows)
     return fig, ax
 
 
