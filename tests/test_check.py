@@ -1,5 +1,6 @@
 """tpk-opt check: fresh tables pass, tampered tables fail with the right exit code."""
 import json
+import re
 
 import pytest
 from conftest import run_cli as run
@@ -71,10 +72,15 @@ def test_opened_up_table_fails(capsys, launcher, fresh, tmp_path):
             set_setting(launcher, header, r, int(deepest))
         return header, rows
     code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "open.csv", open_up))
-    assert code == 1
-    assert "row at depth 9.82 m (2 bar, 0 steps): peak overload 83.0" in out
-    assert "exceeds the limit 70 g by 13.0" in out
-    assert "FAIL" in out
+    assert code == 1 and "FAIL" in out
+    # the shallowest row (2 bar) fully open: its peak is the independent scipy model's (tests/scipy_reference.py)
+    found = re.search(r"row at depth 9.82 m \(2 bar, 0 steps\): peak overload ([\d.]+) g exceeds the limit 70 g by "
+                      r"([\d.]+) g", out)
+    assert found, out
+    row = fresh[0].rows[0]
+    ref = launch(Plain.from_launcher(launcher, row["pressure_bar"], valve_of(launcher).area_mm2(0.0)))
+    assert float(found[1]) == pytest.approx(ref["peak_overload"], abs=1.5e-3)  # printed to 3 decimals
+    assert float(found[2]) == pytest.approx(ref["peak_overload"] - 70.0, abs=1.5e-3)
 
 
 def test_one_row_moved_consistently_fails_on_speed(capsys, launcher, fresh, tmp_path):
@@ -123,6 +129,8 @@ def _swap(header, rows):
     return header, rows
 
 
+# The angle 27.37125 deg is row 2's 2433 steps (0.01125 deg each), the builder's setting: a regression pin,
+# like the step counts of the default table quoted below (2127, 2432: rows 3 and 2 as of a38e43c).
 @pytest.mark.parametrize("change, fragment", [
     (_col("motor_steps", "2000"), "row 2: angle_deg = 27.37125 does not match motor_steps = 2000"),
     (_drop("peak_overload_g"), "missing column 'peak_overload_g'"),
@@ -193,6 +201,8 @@ def test_two_row_table_fails_on_its_midpoint(capsys, tmp_path):
     assert run(capsys, "table", "--pressures", "2:11:9", "--config", cfg, "-o", path, "--no-refine")[0] == 0
     code, out, _ = run(capsys, "check", path, "--config", cfg)
     assert code == 1
+    # regression pin: the gate's report of this table as of a38e43c (steps from the builder's rows and the
+    # carrier's rule; the speed re-simulated, checked against scipy in test_resimulation_is_independent_and_exact)
     assert "midpoint at depth 54.59 m (6.5 bar, 1490 steps): exit speed 18.118 m/s misses the target 18 m/s" in out
     # refined, the same request passes its own gate
     assert run(capsys, "table", "--pressures", "2:11:9", "--config", cfg, "-o", path)[0] == 0
@@ -243,15 +253,21 @@ def test_zeroed_tolerances_do_not_pass_the_robust_check(capsys, fresh, tmp_path)
     assert "robust: peak overload" in out  # the pinned box, not the table's
 
 
-@pytest.mark.parametrize("column, value, fragment", [
-    ("exit_speed_mps", "25", "stated exit_speed_mps 25 m/s differs from the re-simulated 18.9025 m/s"),
-    ("peak_overload_g", "30", "stated peak_overload_g 30 g differs from the re-simulated 37.157"),
-    ("peak_pressure_bar", "5", "stated peak_pressure_bar 5 bar differs"),
-    ("exit_time_s", "0.5", "stated exit_time_s 0.5 s differs"),
+@pytest.mark.parametrize("column, value, unit, reference", [
+    ("exit_speed_mps", "25", "m/s", "exit_speed"),
+    ("peak_overload_g", "30", "g", "peak_overload"),
+    ("peak_pressure_bar", "5", "bar", None),
+    ("exit_time_s", "0.5", "s", "exit_time"),
 ])
-def test_stated_figures_are_verified(capsys, fresh, tmp_path, column, value, fragment):
+def test_stated_figures_are_verified(capsys, launcher, fresh, tmp_path, column, value, unit, reference):
     code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "s.csv", _col(column, value)))
-    assert code == 1 and "row at depth 19.77 m" in out and fragment in out, out
+    assert code == 1 and "row at depth 19.77 m" in out, out
+    found = re.search(rf"stated {column} {value} {unit} differs from the re-simulated (\S+) {unit}", out)
+    assert found, out
+    if reference:  # the re-simulated figure (6 significant digits) is the independent scipy model's
+        row = fresh[0].rows[1]
+        ref = launch(Plain.from_launcher(launcher, row["pressure_bar"], row["area_mm2"]))
+        assert float(found[1]) == pytest.approx(ref[reference], rel=1e-5)
 
 
 def _resimulated(launcher, header, row, steps):
@@ -314,6 +330,7 @@ def test_unrefined_default_table_fails_between_10_and_11_bar(capsys, tmp_path):
     assert run(capsys, "table", "--no-refine", "-o", path)[0] == 0
     code, out, _ = run(capsys, "check", path)
     assert code == 1 and "FAIL: 1 violation(s)" in out
+    # regression pin: the gate's report of the unrefined default table as of a38e43c (see above)
     assert "midpoint at depth 94.38 m (10.5 bar, 139 steps): exit speed 18.738 m/s misses the target" in out
 
 

@@ -21,10 +21,20 @@ from scipy_reference import Plain, launch
 
 from tpk_opt import Launcher, simulate
 from tpk_opt.check import Resimulator, check_table
-from tpk_opt.check_claims import STATED, STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS
-from tpk_opt.status import OVERLOAD_MARGIN_G, SPEED_TOLERANCE_MPS
 from tpk_opt.table import build_table
 from tpk_opt.tolerances import corners, step_range
+
+# The gate's documented tolerances, written out here (not imported) so that a changed constant fails a
+# test instead of moving it: tpk_opt/check_claims.py's and tpk_opt/status.py's docstrings, docs/model.md
+# ("what the gate allows (0.01 m/s, 0.05 g)").
+#: Stated figure vs re-simulation: (column, re-simulation attribute, tolerance, unit).
+STATED = (("exit_speed_mps", "exit_speed_mps", 0.01, "m/s"), ("peak_overload_g", "peak_overload_g", 0.05, "g"),
+          ("peak_pressure_bar", "peak_pressure_bar", 0.05, "bar"), ("exit_time_s", "exit_time_s", 1e-4, "s"))
+STATED_SPEED_TOL_MPS, STATED_OVERLOAD_TOL_G = 0.01, 0.05
+#: An ok row meets the target within this [m/s] (status.SPEED_TOLERANCE_MPS).
+SPEED_TOLERANCE_MPS = 0.01
+#: The builder keeps its design-path peaks this far under the limit [g] (status.OVERLOAD_MARGIN_G).
+OVERLOAD_MARGIN_G = 0.01
 
 #: How far past a threshold the figure is put [g]: twice the builder's overload margin, which is
 #: itself five times the design path's measured overload error (status.OVERLOAD_MARGIN_G).
@@ -293,6 +303,35 @@ def test_robust_limited_holds_only_when_one_step_more_open_breaks_a_corner(la, r
     else:
         assert lines == [f"status robust-limited, but one step more open ({k - 1} steps) is safe at every "
                          f"tolerance corner ({worst_more_open:.3f} g)"]
+
+
+@pytest.fixture(scope="module")
+def far_off(la, table):
+    """The 7 bar row moved to the first step count more closed that misses by over 0.1 m/s, claiming
+    quantisation-limited (its neighbours are no closer by more than the stated-speed tolerance), and the
+    smallest miss of a safe step count within 12 of the row's own (scanned here)."""
+    row = table.rows[1]
+    k = _near_steps(la, row, 0.1, 0.13)
+    tampered, res = retarget(la, table, 1, k, "quantisation-limited")
+    best = min(abs(r.exit_speed_mps - la.target_speed_mps) for r in (
+        simulate(la, row["pressure_bar"], float(la.valve.area_mm2(la.motor.angle_deg(j))))
+        for j in range(row["motor_steps"] - 12, row["motor_steps"] + 13)) if r.peak_overload_g <= la.max_overload_g)
+    return tampered, la.target_speed_mps - res.exit_speed_mps, best
+
+
+@pytest.mark.parametrize("side", ["closer-by-over-tol", "closer-by-under-tol"])
+def test_an_off_target_row_fails_only_when_a_safe_setting_is_closer_by_more_than_the_tolerance(la, far_off, side):
+    """A row off the target by ``m`` (more than the speed tolerance) is judged against the best safe setting
+    (miss ``b``): it fails when ``m - b`` exceeds the tolerance, here put at ``m - 1.5 b`` and ``m - 0.5 b``."""
+    tampered, miss, best = far_off
+    tol = miss - (1.5 if side == "closer-by-over-tol" else 0.5) * best
+    report = check_table(tampered, la, speed_tol_mps=tol)
+    lines = [v for _, v in report.violations()]
+    if side == "closer-by-under-tol":
+        assert report.passed, lines
+    else:
+        assert len(lines) == 1 and lines[0].startswith("status quantisation-limited: exit speed") and \
+            "m/s from the target)" in lines[0], lines  # names the closer setting
 
 
 # ----------------------------------------------------------------------------- the tolerance box
