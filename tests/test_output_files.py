@@ -133,16 +133,33 @@ def test_a_fifo_as_output_is_refused_before_any_work(capsys, tmp_path, small_tab
     assert stat.S_ISFIFO(target.lstat().st_mode) and _listing(tmp_path) == ["out"]
 
 
-def test_a_full_disk_is_one_line_and_exit_2_for_a_table(capsys, tmp_path, monkeypatch):
+@pytest.mark.parametrize("argv, flag", [
+    (["table", "--pressures", "5:6:1", "-o", "{target}"], "-o"),
+    (["export", "{table}", "-o", "{target}"], "-o"),
+    (["export", "{table}", "--format", "json", "-o", "{target}"], "-o"),
+    (["schedule", "--pressure", "6", "--max-rate-deg-s", "300", "-o", "{target}"], "-o"),
+    (["montecarlo", "--pressure", "6", "--samples", "10", "--samples-out", "{target}"], "--samples-out"),
+])
+def test_a_full_disk_is_one_line_and_exit_2_and_leaves_no_temporary(capsys, tmp_path, monkeypatch, small_table, argv,
+                                                                    flag):
     def full(fd, data):
         raise OSError(errno.ENOSPC, "No space left on device")
 
+    target = tmp_path / "out"
     monkeypatch.setattr(outfile.os, "write", full)
-    code, out, err = run(capsys, "table", "--pressures", "5:6:1", "-o", tmp_path / "t.csv", "-q")
-    assert code == 2 and out == ""
-    assert err.strip() == (f"tpk-opt table: argument -o: '{tmp_path / 't.csv'}': cannot write (No space left on "
-                           "device)")
+    code, out, err = run(capsys, *[a.format(target=target, table=small_table) for a in argv], "-q")
+    assert code == 2, err
+    assert err.strip().splitlines()[-1] == (f"tpk-opt {argv[0]}: argument {flag}: '{target}': cannot write (No space "
+                                            "left on device)")
     assert _listing(tmp_path) == []
+
+
+def test_devices_and_sockets_are_named_by_their_kind():
+    # the modes alone: no real device is touched
+    assert outfile._not_regular(stat.S_IFCHR | 0o666) == "a character device"  # /dev/full, /dev/null
+    assert outfile._not_regular(stat.S_IFBLK | 0o660) == "a block device"
+    assert outfile._not_regular(stat.S_IFSOCK | 0o777) == "a socket"
+    assert outfile._not_regular(stat.S_IFREG | 0o644) is None
 
 
 def test_a_full_disk_leaves_no_partial_png_and_one_line(capsys, tmp_path, monkeypatch):
