@@ -334,6 +334,45 @@ def test_an_off_target_row_fails_only_when_a_safe_setting_is_closer_by_more_than
             "m/s from the target)" in lines[0], lines  # names the closer setting
 
 
+@pytest.fixture(scope="module")
+def coarse(la):
+    """A motor geared 3:1 instead of 10:1: one step changes the 7 bar exit speed by about 0.022 m/s, over the
+    stated-speed tolerance the neighbour rules allow (0.01 m/s); the default motor's step is about 0.0066 m/s,
+    under it. Returns the launcher, its table and the 7 bar row's step count and speed per step."""
+    coarse = la.replace(gear_ratio=3.0)
+    table = build_table(coarse, pressures_bar=[6.0, 7.0])
+    row = table.rows[1]
+    k = _near_steps(coarse, row, 0.0, 0.05)  # the first step count short of the target
+    speeds = [simulate(coarse, row["pressure_bar"], float(coarse.valve.area_mm2(coarse.motor.angle_deg(j))))
+              .exit_speed_mps for j in (k - 1, k)]
+    assert STATED_SPEED_TOL_MPS < speeds[0] - speeds[1] < 3 * STATED_SPEED_TOL_MPS
+    return coarse, table, k
+
+
+def test_quantisation_limited_fails_when_a_neighbour_is_closer_by_more_than_the_stated_speed_tolerance(coarse):
+    la, table, k = coarse
+    closer = check_table(retarget(la, table, 1, k + 1, "quantisation-limited")[0], la)  # k is closer by 0.022 m/s
+    lines = [v for _, v in closer.violations()]
+    assert len(lines) == 1 and lines[0].startswith(f"status quantisation-limited, but {k} steps is safe"), lines
+    best = min((k - 1, k), key=lambda j: abs(retarget(la, table, 1, j)[1].exit_speed_mps - la.target_speed_mps))
+    assert check_table(retarget(la, table, 1, best, "quantisation-limited")[0], la).passed
+
+
+@pytest.mark.parametrize("motor", ["coarse", "default"])
+def test_speed_limited_fails_when_one_step_more_open_is_faster_by_more_than_the_stated_speed_tolerance(la, table,
+                                                                                                     coarse, motor):
+    if motor == "coarse":
+        la, table, k = coarse
+    else:
+        k = _near_steps(la, table.rows[1], 0.0, STATED_SPEED_TOL_MPS)  # one step more open: 0.0066 m/s faster
+    report = check_table(retarget(la, table, 1, k + 1 if motor == "coarse" else k, "speed-limited")[0], la)
+    lines = [v for _, v in report.violations()]
+    if motor == "default":
+        assert report.passed, lines
+    else:
+        assert len(lines) == 1 and lines[0].startswith(f"status speed-limited, but {k} steps is safe"), lines
+
+
 # ----------------------------------------------------------------------------- the tolerance box
 #: The box of tpk_opt/data/defaults.toml, written out: [launcher] and [tolerances] (nominal +- delta).
 BOX = {"air_temperature_k": (293.15 - 15.0, 293.15 + 15.0),

@@ -71,11 +71,13 @@ MUTANTS = (
     Mutant("resim-safe-limit+0.5g", "tpk_opt/check.py", "res.peak_overload_g > self.n_max:",
            "res.peak_overload_g > self.n_max + 0.5:"),
     Mutant("resim-safe-robust+0.5g", "tpk_opt/check.py", "self.worst(pressure, steps, temperature)[0] <= self.n_max",
-           "self.worst(pressure, steps, temperature)[0] <= self.n_max + 0.5"),
+           "self.worst(pressure, steps, temperature)[0] <= self.n_max + 0.5",
+           equivalent="Resimulator.safe is not called by the gate (its search uses check_search._Samples.safe, "
+                      "mutated separately); only tests call it, as an oracle, and none with robust=True"),
     Mutant("best-beat-tol-x1.5", "tpk_opt/check.py", "beat = (miss if exits else v_t) - speed_tol",
            "beat = (miss if exits else v_t) - 1.5 * speed_tol"),
     Mutant("corners-skipped-for-rows", "tpk_opt/check.py",
-           "if sim.robust and (row is None or row[\"status\"] not in (Status.NO_EXIT, Status.SOLVER_FAILED)):",
+           "if sim.robust and (row is None or row[\"status\"] != Status.SOLVER_FAILED):",
            "if sim.robust and row is None:"),
     # --- check_claims.py: stated figures and status rules
     Mutant("stated-overload-tol-2g", "tpk_opt/check_claims.py", "STATED_OVERLOAD_TOL_G = 0.05",
@@ -113,7 +115,10 @@ MUTANTS = (
     # --- check_search.py: the gate's own search for the best safe setting
     Mutant("slope-factor-1", "tpk_opt/check_search.py", "SLOPE_FACTOR = 2.0", "SLOPE_FACTOR = 1.0"),
     Mutant("slope-factor-0.5", "tpk_opt/check_search.py", "SLOPE_FACTOR = 2.0", "SLOPE_FACTOR = 0.5"),
-    Mutant("resolution-x10", "tpk_opt/check_search.py", "RESOLUTION_MPS = 0.005", "RESOLUTION_MPS = 0.05"),
+    Mutant("resolution-x10", "tpk_opt/check_search.py", "RESOLUTION_MPS = 0.005", "RESOLUTION_MPS = 0.05",
+           equivalent="the resolution only tightens the search's threshold after a closer safe setting has been "
+                      "found, and the point is a violation as soon as one is: it changes which setting the "
+                      "report names and how many launches the search spends, not the verdict"),
     Mutant("search-prunes-under-limit", "tpk_opt/check_search.py", "if n_lo > s.sim.n_max:",
            "if n_lo > s.sim.n_max - 5:"),
     Mutant("search-safe-limit+0.5g", "tpk_opt/check_search.py",
