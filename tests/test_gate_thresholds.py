@@ -391,6 +391,11 @@ def test_every_axis_of_the_tolerance_box_is_the_configurations(la):
     assert len(box) == len(expected) == 16
     for corner in expected:  # every corner once
         assert sum(all(c[k] == pytest.approx(v, rel=1e-12) for k, v in corner.items()) for c in box) == 1
+    # a 2-D table's row: the box is centred on the row's air temperature, 283.15 +- 15 K, the rest unchanged
+    cold = corners(la, 283.15)
+    assert sorted({c["air_temperature_k"] for c in cold}) == pytest.approx([268.15, 298.15], rel=1e-12)
+    assert [{k: v for k, v in c.items() if k != "air_temperature_k"} for c in cold] == [
+        {k: v for k, v in c.items() if k != "air_temperature_k"} for c in box]
     # the motor's step error (motor_steps = 1): one step either way, clipped to the valve's range
     top = la.max_motor_steps - 1
     assert step_range(1222, 1, top) == [1221, 1222, 1223]

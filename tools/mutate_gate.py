@@ -115,10 +115,7 @@ MUTANTS = (
     # --- check_search.py: the gate's own search for the best safe setting
     Mutant("slope-factor-1", "tpk_opt/check_search.py", "SLOPE_FACTOR = 2.0", "SLOPE_FACTOR = 1.0"),
     Mutant("slope-factor-0.5", "tpk_opt/check_search.py", "SLOPE_FACTOR = 2.0", "SLOPE_FACTOR = 0.5"),
-    Mutant("resolution-x10", "tpk_opt/check_search.py", "RESOLUTION_MPS = 0.005", "RESOLUTION_MPS = 0.05",
-           equivalent="the resolution only tightens the search's threshold after a closer safe setting has been "
-                      "found, and the point is a violation as soon as one is: it changes which setting the "
-                      "report names and how many launches the search spends, not the verdict"),
+    Mutant("resolution-x10", "tpk_opt/check_search.py", "RESOLUTION_MPS = 0.005", "RESOLUTION_MPS = 0.05"),
     Mutant("search-prunes-under-limit", "tpk_opt/check_search.py", "if n_lo > s.sim.n_max:",
            "if n_lo > s.sim.n_max - 5:"),
     Mutant("search-safe-limit+0.5g", "tpk_opt/check_search.py",
