@@ -162,9 +162,11 @@ def test_the_compiled_form_computes_the_same_numbers():
     assert np.array_equal(c, shooter.with_series(columns([RowParameters.of(REAL, 2.0)]))[-len(c):, 0])
 
 
+@pytest.mark.slow
 def test_a_table_on_the_series_has_the_exact_models_settings(monkeypatch):
     """The same motor steps and statuses at 2, 6 and 10 bar as a table on the exact model, its
-    figures within 2e-5 m/s and 1e-4 g."""
+    figures within 2e-5 m/s and 1e-4 g (slow: the valve-limited 10 bar row is scanned over the
+    whole step range, on the exact model about 30 s)."""
     from tpk_opt import build_table, shooting
 
     pressures = [2.0, 6.0, 10.0]
