@@ -293,3 +293,34 @@ def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la):
     tampered = copy.deepcopy(table)
     tampered.rows[0]["peak_overload_g"] = nominal - 1.0
     assert any("stated peak_overload_g" in v for _, v in check_table(tampered, la).violations())
+
+
+def test_a_motor_of_few_steps_gets_its_best_step(la):
+    """A 34-step motor (1.8 deg a step, no gearing) and a 3 m/s target at 2 bar: the speed is not
+    monotone in the opening there (27 steps 4.11 m/s, 28 steps 1.55 m/s, 29 steps 2.74 m/s), so the
+    neighbours of the continuous optimum are not the best; the builder's scan finds 29 steps and the
+    gate confirms the row."""
+    d = la.to_dict()
+    d["motor"] = {"step_angle_deg": 1.8, "microsteps": 1, "gear_ratio": 1}
+    d["mission"]["target_speed_mps"] = 3.0
+    coarse = Launcher.from_dict(d, source="test")
+    table = build_table(coarse, pressures_bar=[2.0], refine=False)
+    row = table.rows[0]
+    assert coarse.max_motor_steps == 34 and row["motor_steps"] == 29 and row["status"] == "speed-limited"
+    assert check_table(table, coarse).passed
+
+
+@pytest.mark.parametrize("speed, peak, fails", [(19.5, 60.0, False), (19.5, 71.0, False), (18.0, 60.0, True)])
+def test_closure_limited_claims_too_fast_or_over_the_limit(speed, peak, fails):
+    """The claim of ``closure-limited`` at the most closed step: the setting is too fast or over the
+    limit; a setting that is neither is a false claim (the rule itself, on stated figures)."""
+    from types import SimpleNamespace
+
+    from tpk_opt.check_claims import status_violations
+    from tpk_opt.status import Status
+
+    launch = SimpleNamespace(success=True, exit_speed_mps=speed, peak_overload_g=peak)
+    ctx = SimpleNamespace(v_t=18.9, n_max=70.0, top=5333, launch_at=None, robust_worst=None)
+    lines = status_violations({"status": Status.CLOSURE_LIMITED, "motor_steps": 5333}, launch, ctx)
+    assert bool(lines) == fails
+    assert all("neither too fast" in ln for ln in lines)

@@ -42,7 +42,10 @@ from dataclasses import dataclass
 
 #: Step counts simulated before the bounds take over.
 INITIAL_SAMPLES = 17
-#: Local slope bound = this times the steepest neighbouring secant slope.
+#: Local slope bound = this times the steepest neighbouring secant slope. A safety margin over the
+#: secants: on every launcher tested (tests/test_gate_claims.py, the mutation run of
+#: tools/mutate_gate.py) a factor of 1 already finds the best setting, 0.5 does not; 2 covers
+#: figures whose slope grows between samples up to twice the neighbouring secant's.
 SLOPE_FACTOR = 2.0
 #: A setting counts as closer to the target only by more than this [m/s].
 RESOLUTION_MPS = 0.005

@@ -89,6 +89,8 @@ def quantise(launcher, settings):
 #: Strides of the scan of every row that misses the target [steps], coarse to fine: each level
 #: scans, at its stride, the ranges the previous level found promising.
 SCAN_STRIDES = (64, 8, 1)
+#: The coarsest level has at least this many step counts (a motor of few steps is scanned finer).
+SCAN_POINTS = 32
 #: Statuses a scan leaves alone: nothing exits, nothing was solved, or the target is met.
 _SETTLED = (Status.NO_EXIT, Status.SOLVER_FAILED, Status.OK)
 
@@ -112,13 +114,15 @@ def _best_by_scan(launcher, settings, rows):
             and abs(r["exit_speed_mps"] - settings[i].target_speed_mps) > SPEED_TOLERANCE_MPS]
     if not live:
         return rows
+    # a motor of few steps: the coarse grid keeps at least SCAN_POINTS step counts
+    strides = sorted({min(s, max(1, (top + 1) // SCAN_POINTS)) for s in SCAN_STRIDES}, reverse=True)
     scanned = {i: {} for i in live}
-    todo = {i: list(range(0, top + 1, SCAN_STRIDES[0])) + [top] for i in live}
-    for level in range(len(SCAN_STRIDES)):
+    todo = {i: list(range(0, top + 1, strides[0])) + [top] for i in live}
+    for level in range(len(strides)):
         for i, found in _scan(launcher, settings, live, todo).items():
             scanned[i].update(found)
-        if level + 1 < len(SCAN_STRIDES):
-            nxt = SCAN_STRIDES[level + 1]
+        if level + 1 < len(strides):
+            nxt = strides[level + 1]
             todo = {i: sorted({k for a, b in _promising(scanned[i]) for k in range(a, b + 1, nxt)} - set(scanned[i]))
                     for i in live}
     found = {i: min(((m, k, shot) for k, (m, shot) in scanned[i].items() if m is not None), default=None)
