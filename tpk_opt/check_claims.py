@@ -13,7 +13,8 @@ A status is verified by what it claims (:class:`tpk_opt.status.Status`):
 ``valve-limited``      fully open (0 steps) and short of the target
 ``overload-limited``   short of the target, and one step more open exceeds the limit less
                        the builder's margin (:data:`~tpk_opt.status.OVERLOAD_MARGIN_G`)
-``closure-limited``    the most closed step that opens, and still too fast or over the limit
+``closure-limited``    the most closed step that opens (or whose next step does not exit),
+                       and still too fast or over the limit
 ``quantisation-limited`` no neighbouring safe step is closer to the target
 ``speed-limited``      short of the target, and no neighbouring safe step is faster
 ``no-exit``            fully open and the vehicle does not leave the tube
@@ -111,8 +112,10 @@ def status_violations(row, launch, ctx):
                             f"under the {ctx.n_max:g} g limit"]
         return short
     if status == Status.CLOSURE_LIMITED:
-        out = [] if steps == ctx.top else [f"status closure-limited claims the most closed opening ({ctx.top} "
-                                           f"steps), but the row is at {steps} steps"]
+        more_closed = ctx.launch_at(steps + 1) if steps < ctx.top else None
+        out = [] if more_closed is None or not more_closed.success else [
+            f"status closure-limited claims the most closed opening that gets the vehicle out ({ctx.top} steps, "
+            f"or one whose next step does not exit), but {steps + 1} steps still exits"]
         if v <= ctx.v_t and launch.peak_overload_g <= ctx.n_max:
             out.append(f"status closure-limited, but the setting is neither too fast ({v:.4f} m/s) nor over the limit")
         return out

@@ -40,6 +40,8 @@ import heapq
 import math
 from dataclasses import dataclass
 
+from .errors import SolverError
+
 #: Step counts simulated before the bounds take over.
 INITIAL_SAMPLES = 17
 #: Local slope bound = this times the steepest neighbouring secant slope. A safety margin over the
@@ -92,7 +94,11 @@ class _Samples:
 
     def add(self, k):
         if k not in self.v:
-            res = self.sim.launch(self.pressure, k, self.temp)
+            try:
+                res = self.sim.launch(self.pressure, k, self.temp)
+            except SolverError:  # a launch the integrator cannot follow: unknown, never a safe setting
+                self.v[k], self.n[k], self.w[k] = 0.0, math.nan, math.inf
+                return k
             exits = res is not None and res.success
             self.v[k] = res.exit_speed_mps if exits else 0.0
             self.n[k] = _value(None if res is None else res.peak_overload_g)

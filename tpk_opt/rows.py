@@ -107,11 +107,12 @@ def _best_by_scan(launcher, settings, rows):
     status tolerance gets that setting, ``overload-limited`` where one step
     more open is over the limit, else ``speed-limited`` (``ok`` or
     ``quantisation-limited`` if it reaches the target): the gate judges every
-    row against the best safe setting it finds itself.
+    row against the best safe setting it finds itself. A row without figures (the
+    most closed step does not exit) gets any safe setting the scan finds.
     """
     top = launcher.max_motor_steps - 1
-    live = [i for i, r in enumerate(rows) if r["status"] not in _SETTLED and r["exit_speed_mps"] is not None
-            and abs(r["exit_speed_mps"] - settings[i].target_speed_mps) > SPEED_TOLERANCE_MPS]
+    live = [i for i, r in enumerate(rows) if r["status"] not in _SETTLED and (
+        r["exit_speed_mps"] is None or abs(r["exit_speed_mps"] - settings[i].target_speed_mps) > SPEED_TOLERANCE_MPS)]
     if not live:
         return rows
     # a motor of few steps: the coarse grid keeps at least SCAN_POINTS step counts
@@ -131,10 +132,13 @@ def _best_by_scan(launcher, settings, rows):
     out = list(rows)
     for i in live:
         if found[i] is None:
+            if rows[i]["exit_speed_mps"] is None:  # nothing safe, and the most closed step does not exit
+                out[i] = _most_closed_exiting(launcher, settings[i], scanned[i], rows[i])
             continue
         miss, steps, shot = found[i]
         s, row = settings[i], rows[i]
-        if miss < abs(row["exit_speed_mps"] - s.target_speed_mps) - SPEED_TOLERANCE_MPS:
+        if row["exit_speed_mps"] is None or (
+                miss < abs(row["exit_speed_mps"] - s.target_speed_mps) - SPEED_TOLERANCE_MPS):
             more_open = scanned_fine[i].get(steps - 1, (None, None))
             status = Status.OK if miss <= SPEED_TOLERANCE_MPS else (
                 Status.QUANTISATION_LIMITED if shot.exit_speed_mps >= s.target_speed_mps else
@@ -143,6 +147,24 @@ def _best_by_scan(launcher, settings, rows):
             angle = float(launcher.motor.angle_deg(steps))
             out[i] = setting_row(s, steps, float(launcher.valve.area_mm2(angle)), angle, shot, status)
     return out
+
+
+def _most_closed_exiting(launcher, setting, scanned, row):
+    """A row with no safe setting whose most closed step does not exit: at the most closed step that
+    gets the vehicle out (``closure-limited``, over the limit), so that it has figures; found by
+    bisection between the scanned steps that exit and those that do not."""
+    exiting = [k for k, (_, shot) in scanned.items() if shot is not None]
+    if not exiting:
+        return row
+    lo = max(exiting)
+    hi = min([k for k, (_, shot) in scanned.items() if shot is None and k > lo], default=None)
+    shot = scanned[lo][1]
+    while hi is not None and hi - lo > 1:
+        mid = (lo + hi) // 2
+        trial = evaluate(launcher, [setting], [mid])[0]
+        lo, hi, shot = (mid, hi, trial) if trial is not None else (lo, mid, shot)
+    angle = float(launcher.motor.angle_deg(lo))
+    return setting_row(setting, lo, float(launcher.valve.area_mm2(angle)), angle, shot, Status.CLOSURE_LIMITED)
 
 
 def _scan(launcher, settings, live, candidates):
