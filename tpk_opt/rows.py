@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from .shooting import T_REF_S, RowParameters, columns, shooter_of
+from .simulate import simulate
 from .status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 
 
@@ -126,8 +127,7 @@ def _best_by_scan(launcher, settings, rows):
             nxt = strides[level + 1]
             todo = {i: sorted({k for a, b in _promising(scanned[i]) for k in range(a, b + 1, nxt)} - set(scanned[i]))
                     for i in live}
-    found = {i: min(((m, k, shot) for k, (m, shot) in scanned[i].items() if m is not None), default=None)
-             for i in live}
+    found = {i: _verified_best(launcher, settings[i], rows[i], scanned[i]) for i in live}
     scanned_fine = scanned
     out = list(rows)
     for i in live:
@@ -147,6 +147,33 @@ def _best_by_scan(launcher, settings, rows):
             angle = float(launcher.motor.angle_deg(steps))
             out[i] = setting_row(s, steps, float(launcher.valve.area_mm2(angle)), angle, shot, status)
     return out
+
+
+#: Candidates of a scan checked by the adaptive simulation at most, best first.
+VERIFIED_CANDIDATES = 5
+#: A candidate's design-path figures must agree with the adaptive simulation within these (half the
+#: gate's stated-figure tolerances, :mod:`tpk_opt.check_claims`) [m/s], [g].
+AGREE_SPEED_MPS, AGREE_OVERLOAD_G = 0.005, 0.025
+
+
+def _verified_best(launcher, setting, row, scanned):
+    """``(miss, steps, shot)`` of the safe scanned step closest to the target whose design-path figures
+    the adaptive simulation confirms, or ``None``.
+
+    Far from the target (a slow launch that stalls on its stops and re-accelerates) the fixed RK4
+    grid of the design path can be off by more than the gate's tolerances, even on whether the
+    vehicle exits; a row moves only to a setting the adaptive launch confirms, trying the
+    :data:`VERIFIED_CANDIDATES` best ones.
+    """
+    own = row["exit_speed_mps"]
+    worth = math.inf if own is None else abs(own - setting.target_speed_mps) - SPEED_TOLERANCE_MPS
+    ranked = sorted((m, k, shot) for k, (m, shot) in scanned.items() if m is not None and m < worth)
+    for miss, k, shot in ranked[:VERIFIED_CANDIDATES]:
+        res = simulate(launcher, setting.pressure_bar, float(launcher.area_at_steps_mm2(k)))
+        if (res.success and abs(res.exit_speed_mps - shot.exit_speed_mps) <= AGREE_SPEED_MPS
+                and abs(res.peak_overload_g - shot.peak_overload_g) <= AGREE_OVERLOAD_G):
+            return miss, k, shot
+    return None
 
 
 def _most_closed_exiting(launcher, setting, scanned, row):
