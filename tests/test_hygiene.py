@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -134,7 +135,9 @@ def test_a_process_pool_left_by_an_exception_ends_its_workers():
         with process_pool(2) as pool:
             pool.submit(time.sleep, 30)
             pool.submit(time.sleep, 30)
-            time.sleep(0.3)
+            start = time.monotonic()  # the workers start on submit; on a loaded machine that takes a while
+            while len(pool._processes) < 2 and time.monotonic() - start < 20:
+                time.sleep(0.05)
             workers = list(pool._processes.values())
             raise RuntimeError("stop")
     assert workers and not any(p.is_alive() for p in workers)
@@ -295,3 +298,22 @@ def test_a_table_far_below_the_launcher_is_quick_and_all_no_exit(capsys, tmp_pat
     rows = read_table(tmp_path / "deep.csv").rows
     assert code == 0 and [r["status"] for r in rows] == ["no-exit"] * 5
     assert "table: 5 rows (0 inserted): 5 no-exit" in err and time.monotonic() - start < 15
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated"),
+                                             pytest.param(signal.SIGINT, 130, "interrupted", marks=pytest.mark.slow)])
+def test_a_signal_stops_a_long_check_inside_the_integrator(tmp_path, sig, code, word):
+    """CasADi catches an exception a signal raises inside one of its calls ("rhs failed:
+    KeyboardInterrupt") and goes on; the CLI raises it again until it unwinds, so a long ``check``
+    stops within a second or so with the signal's exit code (it once ran on after SIGTERM)."""
+    table = Path(__file__).parent.parent / "tables" / "default.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "tpk_opt.cli", "check", str(table), "--every-step"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    time.sleep(3.0)  # the adaptive launches of --every-step take about 25 s in all
+    proc.send_signal(sig)
+    try:
+        out, err = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail("the check went on after the signal")
+    assert proc.returncode == code and f"tpk-opt: {word}" in err and "Traceback" not in err

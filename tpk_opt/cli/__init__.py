@@ -206,21 +206,51 @@ class Terminated(BaseException):
     removed, no output file half written)."""
 
 
+#: After a signal, its exception is raised again this often [s] until it unwinds: CasADi catches an
+#: exception raised inside one of its calls ("rhs failed: KeyboardInterrupt") and goes on.
+REPEAT_S = 0.05
+_pending = []
+#: The signal exception of this command, kept after it unwinds: an error that comes out of a
+#: library call the signal interrupted (a SolverError, or Python's SystemError from a C call) is
+#: the signal, not a failure of the command.
+_received = []
+
+
+def _repeat(signum, frame):
+    if _pending:
+        raise _pending[0]()
+
+
+def _raise(exc_type):
+    _pending[:] = _received[:] = [exc_type]
+    signal.signal(signal.SIGALRM, _repeat)
+    signal.setitimer(signal.ITIMER_REAL, REPEAT_S, REPEAT_S)
+    raise exc_type()
+
+
 def _raise_terminated(signum, frame):
-    raise Terminated()
+    _raise(Terminated)
+
+
+def _raise_interrupted(signum, frame):
+    _raise(KeyboardInterrupt)
 
 
 @contextlib.contextmanager
 def _sigterm_unwinds():
-    """SIGTERM raises :class:`Terminated` for the duration (main thread only; else unchanged)."""
+    """SIGTERM raises :class:`Terminated`, SIGINT :class:`KeyboardInterrupt`, for the duration, and
+    again every :data:`REPEAT_S` until one unwinds (main thread only; else unchanged)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated), signal.signal(signal.SIGINT, _raise_interrupted)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        _pending.clear()
+        signal.signal(signal.SIGTERM, previous[0])
+        signal.signal(signal.SIGINT, previous[1])
 
 
 def main(argv=None):
@@ -230,6 +260,7 @@ def main(argv=None):
     and no output file is left half written or as a temporary file.
     """
     parser = build_parser()
+    _received.clear()
     argv = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
     try:
         args = parser.parse_args(join_negative_values(parser, argv))
@@ -241,18 +272,18 @@ def main(argv=None):
     except UsageError as exc:
         print(f"{exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except SolverError as exc:
-        print(f"tpk-opt: solver failed: {exc}", file=sys.stderr)
-        return EXIT_SOLVER
-    except TpkError as exc:
-        print(f"tpk-opt: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("tpk-opt: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except Terminated:
-        print("tpk-opt: terminated", file=sys.stderr)
-        return EXIT_TERMINATED
+    except (KeyboardInterrupt, Terminated, SystemError, TpkError) as exc:
+        if _received or not isinstance(exc, (SystemError, TpkError)):
+            interrupted = (_received or [type(exc)])[0] is KeyboardInterrupt
+            print(f"tpk-opt: {'interrupted' if interrupted else 'terminated'}", file=sys.stderr)
+            return EXIT_INTERRUPTED if interrupted else EXIT_TERMINATED
+        if isinstance(exc, SolverError):
+            print(f"tpk-opt: solver failed: {exc}", file=sys.stderr)
+            return EXIT_SOLVER
+        if isinstance(exc, TpkError):
+            print(f"tpk-opt: error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        raise
     except BrokenPipeError:  # the reader of stdout went away (``| head``): no traceback, and no success
         sys.stdout = open(os.devnull, "w")  # claimed either, since the verdict may not have been read
         return EXIT_BROKEN_PIPE
