@@ -346,8 +346,10 @@ def test_shipped_table_passes_with_no_excused_point(capsys):
     assert len(inserted) == 1 and 97.0 < inserted[0] < 98.0  # the saturation depth
 
 
-@pytest.mark.parametrize("config, grid", [("[mission]\nmax_overload_g = 30\n", ["--pressures", "7:11:2"]),
-                                          ("", ["--depths", "150:200:25"])])
+@pytest.mark.parametrize("config, grid", [
+    # slow: 15 inserted rows resolve a jump of the best setting between branches down to 1 mm (about 16 s)
+    pytest.param("[mission]\nmax_overload_g = 30\n", ["--pressures", "7:11:2"], marks=pytest.mark.slow),
+    ("", ["--depths", "150:200:25"])])
 def test_hard_tables_are_written_complete_and_pass(capsys, tmp_path, config, grid):
     cfg = _toml(tmp_path, config)
     path = tmp_path / "hard.csv"
