@@ -158,10 +158,9 @@ class Resimulator:
     def speed_range(self, pressure, steps, temperature=None):
         """``(slowest, fastest)`` exit speed over the box [m/s]: the slowest ``None`` where a corner
         does not exit, the fastest ``None`` where none does (as a robust table states them)."""
-        speeds = [res.exit_speed_mps for _, _, res in self.box(pressure, steps, temperature)
-                  if res is not None and res.success]
-        n = len(self.box(pressure, steps, temperature))
-        return (min(speeds) if len(speeds) == n else None), (max(speeds) if speeds else None)
+        box = self.box(pressure, steps, temperature)
+        speeds = [res.exit_speed_mps for _, _, res in box if res is not None and res.success]
+        return (min(speeds) if len(speeds) == len(box) else None), (max(speeds) if speeds else None)
 
     def safe(self, pressure, steps, temperature=None):
         res = self.launch(pressure, steps, temperature)

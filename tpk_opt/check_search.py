@@ -36,7 +36,6 @@ each); points on the target need no search.
 :func:`bounded_points` applies the same bound along a row of a 2-D table, in
 the air temperature, to bound the carrier's interpolation between columns.
 """
-import heapq
 import math
 from dataclasses import dataclass
 
@@ -246,27 +245,20 @@ def bounded_points(f, lo, hi, exceeds, initial=4):
         x = lo + round(i * (hi - lo) / initial)
         if x not in values:
             values[x] = f(x)
-    heap = []
     while True:
         keys = sorted(values)
         columns = list(zip(*(values[k] for k in keys)))
         slopes = [_slopes(keys, dict(zip(keys, (math.nan if c is None else c for c in col)))) for col in columns]
-        heap = []
+        split = []
         for i, (a, b) in enumerate(zip(keys, keys[1:])):
             if b - a < 2:
                 continue
-            bounds = []
-            for j, col in enumerate(columns):
-                fa, fb = col[i], col[i + 1]
-                if fa is None or fb is None:
-                    bounds.append((-math.inf, math.inf))
-                else:
-                    bounds.append(_range(fa, fb, _local(slopes[j], i), b - a))
+            bounds = [(-math.inf, math.inf) if col[i] is None or col[i + 1] is None
+                      else _range(col[i], col[i + 1], _local(slopes[j], i), b - a) for j, col in enumerate(columns)]
             if exceeds(bounds):
-                heapq.heappush(heap, (a - b, a, b))
-        if not heap:
+                split.append((a + b) // 2)
+        if not split:
             break
-        while heap:
-            _, a, b = heapq.heappop(heap)
-            values[(a + b) // 2] = f((a + b) // 2)
+        for x in split:
+            values[x] = f(x)
     return [k for k in sorted(values) if lo < k < hi]

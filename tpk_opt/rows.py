@@ -128,7 +128,6 @@ def _best_by_scan(launcher, settings, rows):
             todo = {i: sorted({k for a, b in _promising(scanned[i]) for k in range(a, b + 1, nxt)} - set(scanned[i]))
                     for i in live}
     found = {i: _verified_best(launcher, settings[i], rows[i], scanned[i]) for i in live}
-    scanned_fine = scanned
     out = list(rows)
     for i in live:
         if found[i] is None:
@@ -139,14 +138,19 @@ def _best_by_scan(launcher, settings, rows):
         s, row = settings[i], rows[i]
         if row["exit_speed_mps"] is None or (
                 miss < abs(row["exit_speed_mps"] - s.target_speed_mps) - SPEED_TOLERANCE_MPS):
-            more_open = scanned_fine[i].get(steps - 1, (None, None))
+            more_open = scanned[i].get(steps - 1, (None, None))
             status = Status.OK if miss <= SPEED_TOLERANCE_MPS else (
                 Status.QUANTISATION_LIMITED if shot.exit_speed_mps >= s.target_speed_mps else
                 Status.OVERLOAD_LIMITED if steps > 0 and more_open[1] is not None and more_open[0] is None else
                 Status.SPEED_LIMITED)
-            angle = float(launcher.motor.angle_deg(steps))
-            out[i] = setting_row(s, steps, float(launcher.valve.area_mm2(angle)), angle, shot, status)
+            out[i] = _row_at(launcher, s, steps, shot, status)
     return out
+
+
+def _row_at(launcher, setting, steps, shot, status):
+    """The row of ``setting`` at whole ``steps`` with the figures ``shot`` (angle and area from the motor)."""
+    angle = float(launcher.motor.angle_deg(steps))
+    return setting_row(setting, steps, float(launcher.valve.area_mm2(angle)), angle, shot, status)
 
 
 #: Candidates of a scan checked by the adaptive simulation at most, best first.
@@ -190,8 +194,7 @@ def _most_closed_exiting(launcher, setting, scanned, row):
         mid = (lo + hi) // 2
         trial = evaluate(launcher, [setting], [mid])[0]
         lo, hi, shot = (mid, hi, trial) if trial is not None else (lo, mid, shot)
-    angle = float(launcher.motor.angle_deg(lo))
-    return setting_row(setting, lo, float(launcher.valve.area_mm2(angle)), angle, shot, Status.CLOSURE_LIMITED)
+    return _row_at(launcher, setting, lo, shot, Status.CLOSURE_LIMITED)
 
 
 def _scan(launcher, settings, live, candidates):
