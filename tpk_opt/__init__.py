@@ -20,31 +20,46 @@ valve_of, motor_of  the configured ball valve and stepper motor
 montecarlo          launches drawn from the [tolerances] box -> MonteCarloResult (with standard errors)
 reliability         probabilities over the limit / below a speed: FORM + importance sampling -> ReliabilityResult
 depth_to_pressure_bar, pressure_to_depth_m   hydrostatics
-tpk_opt.plotting    figures (matplotlib; imported on demand)
+plotting            figures (``tpk_opt.plotting``, the module tpk_opt.deliverables.plotting; matplotlib,
+                    imported on first use)
 """
+from tpk_opt.calibration.calibrate import CalibrationResult, calibrate, read_series1_csv, seed_table1, thesis_table1
+from tpk_opt.calibration.series import series1, series1_launches
+from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
+from tpk_opt.config.params import Launcher
+from tpk_opt.config.tablefile import Table, read_table
+from tpk_opt.config.valve import motor_of, valve_of
+from tpk_opt.core.errors import ConfigError, InputError, SolverError, TableError, TpkError
+from tpk_opt.core.status import Status
+from tpk_opt.design.optimize import optimize
+from tpk_opt.design.setting import ValveSetting
+from tpk_opt.design.table import build_table
+from tpk_opt.gate.check import CheckReport, check_table
+from tpk_opt.gate.pinned_config import table_launcher
+from tpk_opt.model.schedule_sim import ScheduledLaunch, simulate_schedule
+from tpk_opt.model.sensitivity import launch_sensitivities
+from tpk_opt.model.simulate import LaunchResult, simulate
+from tpk_opt.schedule.valve_schedule import ScheduleResult, rate_tradeoff, schedule
+from tpk_opt.sizing.launcher_design import design, tradeoff
+from tpk_opt.sizing.outcome import DesignResult
+from tpk_opt.uncertainty.montecarlo import MonteCarloResult, montecarlo
+from tpk_opt.uncertainty.reliability import ReliabilityResult, reliability
+
 from ._version import __version__
-from .calibrate import CalibrationResult, calibrate, read_series1_csv, seed_table1, thesis_table1
-from .check import CheckReport, check_table
-from .check_config import table_launcher
-from .environment import depth_to_pressure_bar, pressure_to_depth_m
-from .errors import ConfigError, InputError, SolverError, TableError, TpkError
-from .launcher_design import DesignResult, design, tradeoff
-from .montecarlo import MonteCarloResult, montecarlo
-from .optimize import ValveSetting, optimize
-from .params import Launcher
-from .reliability import ReliabilityResult, reliability
-from .schedule_sim import ScheduledLaunch, simulate_schedule
-from .sensitivity import launch_sensitivities
-from .series import series1, series1_launches
-from .simulate import LaunchResult, simulate
-from .status import Status
-from .table import build_table
-from .tablefile import Table, read_table
-from .valve import motor_of, valve_of
-from .valve_schedule import ScheduleResult, rate_tradeoff, schedule
 
 #: Former name of :func:`launch_sensitivities` (kept for existing scripts).
 figure_sensitivities = launch_sensitivities
+
+
+
+def __getattr__(name):
+    """``tpk_opt.plotting``: the figures module, imported on first use (matplotlib is slow to import)."""
+    if name == "plotting":
+        from tpk_opt.deliverables import plotting
+
+        return plotting
+    raise AttributeError(f"module 'tpk_opt' has no attribute {name!r}")
+
 
 __all__ = [
     "__version__",

@@ -15,8 +15,9 @@ import sys
 import threading
 import warnings
 
-from .._version import __version__
-from ..errors import SolverError, TpkError
+from tpk_opt._version import __version__
+from tpk_opt.core.errors import SolverError, TpkError
+
 from . import deliver, launch, schedule, sizing, tables
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
 

@@ -8,9 +8,9 @@ import sys
 import time
 from pathlib import Path
 
-from ..environment import depth_to_pressure_bar, pressure_to_depth_m
-from ..errors import ConfigError, OutputError
-from ..params import Launcher
+from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
+from tpk_opt.config.params import Launcher
+from tpk_opt.core.errors import ConfigError, OutputError
 
 EXIT_OK, EXIT_VIOLATION, EXIT_BAD_INPUT, EXIT_SOLVER = 0, 1, 2, 3
 
@@ -96,9 +96,9 @@ def emit(args, payload, text):
 
 
 def output_path(args, flag, value):
-    """``value`` (a file to write) checked before any work (:func:`tpk_opt.outfile.check_target`):
+    """``value`` (a file to write) checked before any work (:func:`tpk_opt.core.outfile.check_target`):
     not a directory, FIFO or device, in a directory that exists and is writable."""
-    from ..outfile import check_target
+    from tpk_opt.core.outfile import check_target
 
     if value is None:
         return None
@@ -112,7 +112,7 @@ def output_path(args, flag, value):
 def write_output(args, path, data, what, flag="-o"):
     """Write ``data`` (text or bytes) to ``path`` by the one safe writer and say so; a failure is a
     usage error naming ``flag`` (one line, exit 2, no temporary file left)."""
-    from ..outfile import write_file
+    from tpk_opt.core.outfile import write_file
 
     try:
         write_file(path, data, flag)
@@ -122,7 +122,7 @@ def write_output(args, path, data, what, flag="-o"):
 
 
 def write_table(args, table, path, fmt=None, flag="-o"):
-    """:meth:`tpk_opt.tablefile.Table.write` with its failure as a usage error naming ``flag``."""
+    """:meth:`tpk_opt.config.tablefile.Table.write` with its failure as a usage error naming ``flag``."""
     try:
         table.write(path, fmt)
     except OutputError as exc:
@@ -164,12 +164,13 @@ def save_plots(args, figures):
 
 
 def plotting():
-    """The plotting module, headless (only ``--plot`` needs matplotlib)."""
+    """The figure sets of ``--plot`` (:mod:`tpk_opt.deliverables.figure_sets`), headless: only
+    ``--plot`` needs matplotlib."""
     import matplotlib
 
     matplotlib.use("Agg")
-    from .. import plotting as module
-    return module
+    from tpk_opt.deliverables import figure_sets
+    return figure_sets
 
 
 def flag_error(args, exc, flags):
@@ -198,8 +199,8 @@ def launcher(args):
 def table_and_configuration(args):
     """``(table, launcher, source)`` of a command that reads a table and pins a configuration:
     ``--config`` (or the embedded defaults), or with ``--trust-table-config`` the table's own."""
-    from ..check_config import table_launcher
-    from ..tablefile import read_table
+    from tpk_opt.config.tablefile import read_table
+    from tpk_opt.gate.pinned_config import table_launcher
 
     if args.trust_table_config and args.config:
         raise UsageError(f"{args.prog}: argument --trust-table-config: not allowed with argument --config")

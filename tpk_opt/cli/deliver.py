@@ -2,7 +2,8 @@
 import sys
 import warnings
 
-from ..errors import InputError
+from tpk_opt.core.errors import InputError
+
 from ._common import (
     EXIT_OK,
     EXIT_VIOLATION,
@@ -19,7 +20,7 @@ from ._common import (
 def _export_configuration(args, table):
     """The launcher the rows are validated against; a table built for another configuration is
     refused when ``--config`` names one, and said (a warning) when the embedded defaults stand in."""
-    from ..check_config import meta_differences, require_meta
+    from tpk_opt.gate.pinned_config import meta_differences, require_meta
 
     require_meta(table.meta)  # no '# meta:' line: nothing says what launcher the rows are for
     la = launcher(args)
@@ -35,8 +36,8 @@ def _export_configuration(args, table):
 
 
 def cmd_export(args):
-    from .. import firmware
-    from ..tablefile import read_table, validate
+    from tpk_opt.config.tablefile import read_table, validate
+    from tpk_opt.deliverables import firmware
 
     out = output_path(args, "-o", args.output)
     table = read_table(args.file)
@@ -62,8 +63,8 @@ def cmd_export(args):
 
 
 def cmd_report(args):
-    from ..check import check_table
-    from ..report import report_html
+    from tpk_opt.deliverables.report import report_html
+    from tpk_opt.gate.check import check_table
 
     out = output_path(args, "-o", args.output)
     table, la, source = table_and_configuration(args)

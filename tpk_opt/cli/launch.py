@@ -1,5 +1,6 @@
 """Commands about launches at one operating point: simulate, series1, calibrate, optimize, montecarlo."""
-from ..errors import InputError, SolverError
+from tpk_opt.core.errors import InputError, SolverError
+
 from ._common import (
     EXIT_OK,
     UsageError,
@@ -21,7 +22,7 @@ MAX_SAMPLES = 10_000_000
 
 
 def cmd_simulate(args):
-    from ..simulate import simulate
+    from tpk_opt.model.simulate import simulate
 
     la = launcher(args)
     plot_directory(args)
@@ -52,13 +53,14 @@ def cmd_simulate(args):
 
 
 def cmd_series1(args):
-    from ..series import series1, series1_launches
+    from tpk_opt.calibration.calibrate import thesis_table1
+    from tpk_opt.calibration.series import series1, series1_launches
 
     la = launcher(args)
     plot_directory(args)
     launches = series1_launches(la, progress=progress(args))
     rows = series1(la, launches=launches)
-    save_plots(args, lambda: plotting().series1_figures(la, launches, rows))
+    save_plots(args, lambda: plotting().series1_figures(la, launches, rows, thesis_table1()))
     lines = [f"{'P_out bar':>9} {'v_exit m/s':>11} {'thesis':>7} {'n_peak g':>9} {'thesis':>6} {'P2max bar':>9}"]
     for r in rows:
         v = "no exit" if r["exit_speed_mps"] is None else f"{r['exit_speed_mps']:.3f}"
@@ -71,7 +73,7 @@ def cmd_series1(args):
 
 
 def cmd_calibrate(args):
-    from ..calibrate import calibrate, read_series1_csv
+    from tpk_opt.calibration.calibrate import calibrate, read_series1_csv
 
     la = launcher(args)
     try:
@@ -90,8 +92,8 @@ def cmd_calibrate(args):
 
 
 def cmd_optimize(args):
-    from ..optimize import optimize
-    from ..rows import quantise
+    from tpk_opt.design.optimize import optimize
+    from tpk_opt.design.rows import quantise
 
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
@@ -105,7 +107,7 @@ def cmd_optimize(args):
                "ipopt_iterations": setting.iterations, "target_speed_mps": setting.target_speed_mps,
                "max_overload_g": setting.max_overload_g}
     if args.json:
-        from ..sensitivity import row_sensitivities
+        from tpk_opt.model.sensitivity import row_sensitivities
         payload["sensitivities"] = row_sensitivities(la, row)
     text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m): {row['status']} ({setting.message})\n"
             f"  optimal area    {row['optimal_area_mm2']:10.4f} mm2 (IPOPT: {setting.ipopt_status}, "
@@ -125,9 +127,9 @@ def _fmt(value, spec):
 
 def _setting_steps(args, la, pressure):
     """``--motor-steps``, checked, or the (robust with ``--robust``) optimum's steps at the pressure."""
-    from ..optimize import optimize
-    from ..robust import robust_rows
-    from ..rows import quantise
+    from tpk_opt.design.optimize import optimize
+    from tpk_opt.design.robust import robust_rows
+    from tpk_opt.design.rows import quantise
 
     steps, top = args.motor_steps, la.max_motor_steps
     if steps is not None and not 0 <= steps < top:
@@ -142,8 +144,8 @@ def _setting_steps(args, la, pressure):
 
 
 def cmd_montecarlo(args):
-    from ..montecarlo import montecarlo, samples_csv
-    from ..workers import process_pool
+    from tpk_opt.core.workers import process_pool
+    from tpk_opt.uncertainty.montecarlo import montecarlo, samples_csv
 
     if not 1 <= args.samples <= MAX_SAMPLES:
         raise UsageError(f"{args.prog}: argument --samples: must be in [1, {MAX_SAMPLES}], got {args.samples}")
@@ -174,13 +176,13 @@ def cmd_montecarlo(args):
             + (f"\n  {res.adaptive_fallbacks} launch(es) the design path could not settle were simulated "
                "adaptively" if res.adaptive_fallbacks else ""))
     emit(args, {"depth_m": depth, **res.to_dict()}, text)
-    save_plots(args, lambda: {"montecarlo": plotting().plot_montecarlo(res)[0]})
+    save_plots(args, lambda: plotting().montecarlo_figures(res))
     return EXIT_OK
 
 
 def cmd_reliability(args):
-    from ..reliability import reliability
-    from ..tolerances import distributions
+    from tpk_opt.config.tolerances import distributions
+    from tpk_opt.uncertainty.reliability import reliability
 
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)

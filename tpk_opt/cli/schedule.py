@@ -1,7 +1,8 @@
 """The schedule command: a valve that moves during the launch, and what its actuator's rate buys."""
 import argparse
 
-from ..errors import InputError
+from tpk_opt.core.errors import InputError
+
 from ._common import (
     EXIT_OK,
     EXIT_SOLVER,
@@ -64,7 +65,7 @@ def _text(results):
 
 
 def cmd_schedule(args):
-    from ..valve_schedule import rate_tradeoff, schedule
+    from tpk_opt.schedule.valve_schedule import rate_tradeoff, schedule
 
     la = launcher(args)
     out = output_path(args, "-o", args.output)

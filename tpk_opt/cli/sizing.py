@@ -1,7 +1,8 @@
 """The design command: size the launcher so that every depth of a range works."""
 import math
 
-from ..errors import InputError
+from tpk_opt.core.errors import InputError
+
 from ._common import (
     EXIT_OK,
     EXIT_VIOLATION,
@@ -43,7 +44,7 @@ def parse_bounds(args):
 
 def design_text(result):
     """The result as text for the terminal."""
-    from ..launcher_design import UNITS
+    from tpk_opt.sizing.outcome import UNITS
 
     lines = [f"design: {result.status}" + ("" if result.success else f": {result.message}")]
     if result.status != "infeasible":
@@ -64,8 +65,8 @@ def design_text(result):
 
 
 def cmd_design(args):
-    from ..launcher_design import design
-    from ..table import parse_range
+    from tpk_opt.design.table import parse_range
+    from tpk_opt.sizing.launcher_design import design
 
     la = launcher(args)
     out = output_path(args, "-o", args.output)
@@ -95,8 +96,8 @@ def cmd_design(args):
 
 def add_parser(sub, parents):
     """The ``design`` subcommand."""
-    from ..launcher_design import OBJECTIVES
-    from ..sizing import DESIGN_KEYS
+    from tpk_opt.sizing.outcome import OBJECTIVES
+    from tpk_opt.sizing.problem import DESIGN_KEYS
 
     p = sub.add_parser("design", parents=parents,
                        help="size the launcher so that every depth of the range reaches the target under the limit")

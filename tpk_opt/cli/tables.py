@@ -1,7 +1,8 @@
 """Commands about lookup tables and the compiled cache: table, check, cache."""
 import sys
 
-from ..errors import InputError
+from tpk_opt.core.errors import InputError
+
 from ._common import (
     EXIT_OK,
     EXIT_SOLVER,
@@ -48,9 +49,16 @@ def table_summary(table):
             + ", ".join(f"{n} {status}" for status, n in counts.items()))
 
 
+def _row_launches(la, table):
+    """The launch of every row of a table (its figures), by the reference simulation."""
+    from tpk_opt.model.simulate import simulate
+
+    return [simulate(la, r["pressure_bar"], r["area_mm2"]) for r in table.rows]
+
+
 def cmd_table(args):
-    from ..shooting import runs_compiled
-    from ..table import build_table, failed_rows, parse_range
+    from tpk_opt.design.shooting import runs_compiled
+    from tpk_opt.design.table import build_table, failed_rows, parse_range
 
     la = launcher(args)
     out = output_path(args, "-o", args.output)
@@ -79,11 +87,11 @@ def cmd_table(args):
     except InputError as exc:
         raise flag_error(args, exc, _FLAGS) from None
     if args.sensitivities:
-        from ..sensitivity import row_sensitivities
+        from tpk_opt.model.sensitivity import row_sensitivities
         for i, row in enumerate(table.rows, 1):
             row["sensitivities"] = row_sensitivities(la, row)
             log(args, f"table: sensitivities {i}/{len(table.rows)}")
-    save_plots(args, lambda: plotting().table_figures(la, table))
+    save_plots(args, lambda: plotting().table_figures(la, table, _row_launches(la, table)))
     if out is not None:
         write_table(args, table, out, fmt)
         log(args, f"table: wrote {len(table.rows)} rows to {out}")
@@ -96,7 +104,7 @@ def cmd_table(args):
     else:
         print(table_text(table))
     if not runs_compiled(la) and not getattr(args, "warned", False):
-        from .. import cache
+        from tpk_opt.design import cache
 
         if cache.directory() is not None and cache.compiler() is not None:
             log(args, "tpk-opt: hint: ran in CasADi's virtual machine; `tpk-opt cache build` compiles this "
@@ -110,7 +118,7 @@ def cmd_table(args):
 
 
 def cmd_check(args):
-    from ..check import check_table
+    from tpk_opt.gate.check import check_table
     for flag, value in (("--max-overload", args.max_overload), ("--speed-tol", args.speed_tol)):
         if value is not None and value <= 0:
             raise UsageError(f"{args.prog}: argument {flag}: must be > 0, got {value!r}")
@@ -137,10 +145,10 @@ def cmd_check(args):
 
 
 def cmd_cache(args):
-    from .. import cache
+    from tpk_opt.design import cache
 
     if args.action == "build":
-        from ..shooting import compile_batch_functions
+        from tpk_opt.design.shooting import compile_batch_functions
 
         entry = compile_batch_functions(launcher(args), progress=progress(args))
         emit(args, {"entry": str(entry)}, f"compiled into {entry}")
@@ -156,7 +164,9 @@ def cmd_cache(args):
             lines.append(f"  {e['key']}  {size}  {'valid' if e['valid'] else 'CORRUPT'}  {geo}")
         emit(args, info, "\n".join(lines))
     else:
-        done = cache.clear()
+        from tpk_opt.design.cache_clear import clear
+
+        done = clear()
         left = done["left"]
         emit(args, {"directory": str(cache.directory()), **done},
              f"removed {len(done['removed'])} cache item(s) from {cache.directory()}"

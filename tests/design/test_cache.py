@@ -1,0 +1,262 @@
+"""The compiled cache: explicit, keyed by content, verified before use, never able to break a run."""
+import json
+import os
+import warnings
+
+import numpy as np
+import pytest
+
+from tpk_opt.cli import main
+from tpk_opt.design import cache
+from tpk_opt.design.graph import RowParameters, columns, shooting_graph
+from tpk_opt.design.shooting import Shooter, compile_batch_functions, shooter_of
+from tpk_opt.model.dynamics import model_of
+
+TABLE = ["table", "--pressures", "4:6:1", "--no-refine", "-q"]
+
+
+def functions(launcher):
+    return Shooter(launcher.geometry, use_cache=False).functions
+
+
+@pytest.fixture(autouse=True)
+def fresh_shooters():
+    shooter_of.cache_clear()
+    yield
+    shooter_of.cache_clear()
+
+
+@pytest.fixture(scope="module")
+def reference_output():
+    """What `table` prints with the cache off (the output every cache state must reproduce)."""
+    os.environ["TPK_OPT_CACHE"] = "off"
+    shooter_of.cache_clear()
+    from contextlib import redirect_stdout
+    from io import StringIO
+    buf = StringIO()
+    with redirect_stdout(buf):
+        assert main(TABLE) == 0
+    return buf.getvalue()
+
+
+def run_table(capsys):
+    shooter_of.cache_clear()
+    code = main(TABLE)
+    out, err = capsys.readouterr()
+    return code, out, [ln for ln in err.splitlines() if ln.strip()]
+
+
+def fake_entry(root, launcher, content=b"\x7fELF not really a library", **meta_changes):
+    """A cache entry at the right key whose metadata describes ``content``."""
+    fs = functions(launcher)
+    inputs = cache.key_inputs(fs)
+    entry = root / cache.key(fs, inputs)
+    entry.mkdir(parents=True)
+    (entry / cache.LIBRARY).write_bytes(content)
+    import hashlib
+    meta = {"inputs": inputs, "size": len(content), "sha256": hashlib.sha256(content).hexdigest(),
+            "geometry": launcher.geometry.to_dict()}
+    meta.update(meta_changes)
+    (entry / cache.METADATA).write_text(json.dumps(meta))
+    return entry
+
+
+def test_key_depends_on_the_geometry_not_on_the_parameters(launcher):
+    base = cache.key(functions(launcher))
+    for change in (dict(vehicle_mass_kg=25.0), dict(cylinder_pressure_bar=200.0), dict(stroke_m=0.9),
+                   dict(target_speed_mps=17.0), dict(air_temperature_k=280.0)):
+        assert cache.key(functions(launcher.replace(**change))) == base
+    for change in (dict(caliber_m=0.1), dict(valve_area_max_mm2=50.0), dict(chamber_volume_m3=0.003),
+                   dict(gas_constant_j_kg_k=288.0)):
+        assert cache.key(functions(launcher.replace(**change))) != base
+
+
+def test_a_constant_baked_into_the_graph_changes_the_key(launcher, monkeypatch):
+    """Standard gravity enters the overload in the compiled graph; no source list to keep."""
+    import tpk_opt.model.dynamics as dynamics
+    base = cache.key(functions(launcher))
+    monkeypatch.setattr(dynamics, "STANDARD_GRAVITY", 9.81)
+    model_of.cache_clear()
+    shooting_graph.cache_clear()
+    try:
+        assert cache.key(functions(launcher)) != base
+    finally:
+        monkeypatch.undo()
+        model_of.cache_clear()
+        shooting_graph.cache_clear()
+    assert cache.key(functions(launcher)) == base
+
+
+def test_key_includes_compiler_and_machine(launcher, monkeypatch, tmp_path):
+    fs = functions(launcher)
+    inputs = cache.key_inputs(fs)
+    assert {"casadi", "machine", "flags", "compiler"} <= set(inputs)
+    other = dict(inputs, machine="sparc64")
+    assert cache.key(fs, other) != cache.key(fs, inputs)
+
+
+@pytest.mark.parametrize("location", ["off", "", "nonexistent-home", "empty-home"])
+def test_locations(monkeypatch, tmp_path, location):
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    monkeypatch.setenv("TPK_OPT_CACHE", "off" if location == "off" else "")
+    if location == "nonexistent-home":
+        monkeypatch.setenv("HOME", "/nonexistent")
+        assert cache.directory() == cache.Path("/nonexistent/.cache/tpk_opt")
+    elif location == "empty-home":
+        monkeypatch.setenv("HOME", "")
+        assert cache.directory() is None  # never /.cache
+    elif location == "off":
+        assert cache.directory() is None
+    else:
+        monkeypatch.setenv("HOME", str(tmp_path))
+        assert cache.directory() == tmp_path / ".cache" / "tpk_opt"
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "garbage", "foreign-machine", "no-metadata"])
+def test_damaged_entries_warn_once_and_change_nothing(capsys, monkeypatch, tmp_path, launcher, reference_output,
+                                                       damage):
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    content = b"\x7fELF" + bytes(range(256)) * 64
+    entry = fake_entry(tmp_path, launcher, content, **({"inputs": {"machine": "sparc64"}}
+                                                        if damage == "foreign-machine" else {}))
+    lib = entry / cache.LIBRARY
+    if damage == "truncated":
+        lib.write_bytes(content[:100])
+    elif damage == "empty":
+        lib.write_bytes(b"")
+    elif damage == "no-metadata":
+        (entry / cache.METADATA).unlink()
+    # "garbage": metadata consistent with a file that is no library: the load itself fails
+    code, out, err = run_table(capsys)
+    assert code == 0 and out == reference_output
+    assert len(err) == 1 and err[0].startswith("tpk-opt: warning: compiled cache entry"), err
+    assert "Traceback" not in "\n".join(err)
+    # other commands that use the batch functions behave alike
+    shooter_of.cache_clear()
+    monkeypatch.setenv("TPK_OPT_CACHE", "off")
+    assert main(["optimize", "--pressure", "5", "--json"]) == 0
+    expected = json.loads(capsys.readouterr().out)
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    shooter_of.cache_clear()
+    assert main(["optimize", "--pressure", "5", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == expected and captured.err.count("tpk-opt: warning:") == 1
+
+
+@pytest.mark.parametrize("where", ["file", "read-only", "under-a-file"])
+def test_unusable_locations_never_break_a_run(capsys, monkeypatch, tmp_path, reference_output, where):
+    target = tmp_path / "c"
+    if where == "file":
+        target.write_text("not a directory")
+    elif where == "under-a-file":
+        (tmp_path / "f").write_text("x")
+        target = tmp_path / "f" / "cache"
+    else:
+        target.mkdir()
+        target.chmod(0o555)
+    monkeypatch.setenv("TPK_OPT_CACHE", str(target))
+    code, out, err = run_table(capsys)
+    assert code == 0 and out == reference_output
+    assert len(err) <= 1 and "Traceback" not in "\n".join(err)
+    if where != "read-only":
+        assert err and err[0].startswith("tpk-opt: warning: compiled cache"), err
+
+
+def test_missing_library_gives_one_hint_unless_quiet(capsys, monkeypatch, tmp_path, reference_output):
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    code, out, err = run_table(capsys)
+    assert code == 0 and out == reference_output and err == []  # --quiet
+    shooter_of.cache_clear()
+    assert main([a for a in TABLE if a != "-q"]) == 0
+    captured = capsys.readouterr()
+    hints = [ln for ln in captured.err.splitlines() if ln.startswith("tpk-opt:")]
+    assert captured.out == reference_output
+    if cache.compiler() is not None:
+        assert len(hints) == 1 and "tpk-opt cache build" in hints[0] and "hint" in hints[0]
+
+
+def test_stale_and_live_locks(monkeypatch, tmp_path):
+    lock = tmp_path / "k.lock"
+    lock.write_text("999999999 0\n")  # a killed builder: dead PID, old
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cache._acquire(lock)
+    assert any("stale build lock" in str(w.message) for w in caught)
+    assert lock.read_text().split()[0] == str(os.getpid())
+    with pytest.raises(cache.CacheError, match="another build is running"):
+        cache._acquire(lock)  # our own live, fresh lock
+    lock.unlink()
+
+
+def test_failed_build_releases_its_lock_and_leaves_nothing(monkeypatch, tmp_path, launcher):
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", "false")  # a "compiler" that always fails
+    with pytest.raises(cache.CacheError, match="failed"):
+        compile_batch_functions(launcher)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_build_refuses_when_disabled(monkeypatch, launcher):
+    monkeypatch.setenv("TPK_OPT_CACHE", "off")
+    with pytest.raises(cache.CacheError, match="disabled"):
+        compile_batch_functions(launcher)
+
+
+def test_entries_of_other_geometries_cost_nothing(capsys, monkeypatch, tmp_path, launcher, reference_output):
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    fake_entry(tmp_path, launcher.replace(caliber_m=0.1), b"garbage")  # another launcher's entry
+    code, out, err = run_table(capsys)
+    assert code == 0 and out == reference_output and err == []
+
+
+def test_cache_info_and_clear(capsys, monkeypatch, tmp_path, launcher):
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    fake_entry(tmp_path, launcher)
+    assert main(["cache", "info", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["directory"] == str(tmp_path) and len(info["entries"]) == 1 and info["entries"][0]["valid"]
+    assert main(["cache", "clear"]) == 0
+    assert "removed 1" in capsys.readouterr().out and list(tmp_path.iterdir()) == []
+
+
+def _children():
+    me = str(os.getpid())
+    kids = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[1] == me:
+            kids.append(pid)
+    return kids
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
+def test_library_calls_leave_no_child_process(monkeypatch, tmp_path, launcher):
+    from tpk_opt import build_table, optimize
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))  # an enabled, empty cache: nothing may compile
+    before = set(_children())
+    optimize(launcher, 6.0)
+    build_table(launcher, pressures_bar=[3.0, 5.0])
+    assert set(_children()) - before == set()
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(cache.compiler() is None, reason="no C compiler on this machine")
+def test_compiled_library_gives_the_same_numbers(capsys, monkeypatch, tmp_path, launcher, reference_output):
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    lines = []
+    entry = compile_batch_functions(launcher, progress=lines.append)
+    assert (entry / cache.LIBRARY).is_file() and not list(tmp_path.glob("*.lock"))
+    assert any("compiling" in ln for ln in lines)
+    vm, compiled = Shooter(launcher.geometry, use_cache=False), Shooter(launcher.geometry)
+    assert compiled.compiled and not vm.compiled
+    par = columns([RowParameters.of(launcher, p) for p in (2.0, 6.0, 11.0)])
+    a, tau = np.array([0.3, 0.6, 1.0]), np.array([1.0, 0.8, 0.75])
+    for x, y in zip(vm.trajectories(a, tau, par), compiled.trajectories(a, tau, par)):
+        assert np.allclose(x, y, rtol=1e-12, atol=1e-12)
+    code, out, err = run_table(capsys)
+    assert code == 0 and out == reference_output and err == []  # compiled: no hint, same table

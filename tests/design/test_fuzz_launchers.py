@@ -1,0 +1,145 @@
+"""Fuzzing: valid but unusual launchers (and model variants) through simulate, optimize and a 3-row table.
+
+Every case must end in a result with an honest status or a one-line tpk_opt error (never a
+traceback of another kind), with mass and energy conserved. 24 seeded cases of the seed model
+run by default; the slow job runs 36 more with the model variants (friction, wall heat),
+half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many), and 1 of real-gas air
+(``TPK_OPT_FUZZ_REAL_AIR_CASES``); 160 and 4 passed in one run;
+every case that once failed is kept in ``fuzz_regressions.json`` and runs always.
+"""
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tpk_opt import Launcher, TpkError, build_table, optimize, simulate
+from tpk_opt.core.status import Status
+
+REGRESSIONS = Path(__file__).parent / "fuzz_regressions.json"
+
+
+def random_launcher(seed, variants=True):
+    """A valid launcher drawn log-uniformly over wide ranges (calibers, masses, volumes, gases...),
+    with the model variants (friction, wall heat, real-gas air) drawn too unless ``variants`` is
+    False."""
+    rng = np.random.default_rng(seed)
+
+    def log_uniform(lo, hi):
+        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+    gas = [(1.4, 287.0), (1.667, 2077.0), (1.3, 189.0), (1.4, 297.0)][int(rng.integers(4))]  # air, He, CO2, N2
+    config = {
+        "launcher": {"caliber_m": log_uniform(0.03, 0.6), "vehicle_mass_kg": log_uniform(0.5, 2000.0),
+                     "cylinder_volume_m3": log_uniform(2e-4, 0.2), "cylinder_pressure_bar": log_uniform(15.0, 400.0),
+                     "chamber_volume_m3": log_uniform(1e-5, 0.05), "stroke_m": log_uniform(0.2, 8.0),
+                     "valve_area_max_mm2": log_uniform(1.0, 2e4), "air_temperature_k": rng.uniform(250.0, 330.0),
+                     "discharge_coefficient": rng.uniform(0.6, 1.0)},
+        "gas": {"gamma": gas[0], "gas_constant_j_kg_k": gas[1]},
+        "mission": {"target_speed_mps": log_uniform(2.0, 60.0), "max_overload_g": log_uniform(5.0, 500.0)},
+        "tolerances": {"cylinder_pressure_bar": 1.0, "air_temperature_k": 5.0, "vehicle_mass_kg": 0.0,
+                       "discharge_coefficient": 0.0},
+    }
+    # the model variants, drawn after the rest so that the older cases keep their launchers: friction
+    # up to about the force of 2 bar on the piston, and wall heat (real-gas air: real_air_launcher)
+    caliber = config["launcher"]["caliber_m"]
+    if not variants:
+        return config
+    if rng.uniform() < 0.3:
+        config["launcher"]["friction_force_n"] = log_uniform(1.0, 2e5 * math.pi * caliber ** 2 / 4)
+    if rng.uniform() < 0.3:
+        body = config["launcher"]
+        body["wall_heat_transfer_w_m2_k"] = log_uniform(1.0, 3000.0)
+        # the wetted areas of the drawn volumes: a cylinder three diameters long, the chamber a tube
+        # of the caliber
+        diameter = (4.0 * body["cylinder_volume_m3"] / (3.0 * math.pi)) ** (1.0 / 3.0)
+        piston = math.pi * caliber ** 2 / 4
+        body["cylinder_wall_area_m2"] = 3.5 * math.pi * diameter ** 2
+        body["chamber_wall_area_m2"] = 2.0 * piston + math.pi * caliber * body["chamber_volume_m3"] / piston
+    return config
+
+
+def real_air_launcher(seed):
+    """A fuzzed launcher of real-gas air (its gas keys replaced by the equation of state)."""
+    config = random_launcher(seed)
+    config["gas"] = {"equation_of_state": "real-air"}
+    return config
+
+
+def _one_line(exc):
+    return isinstance(exc, TpkError) and "\n" not in str(exc) and str(exc)
+
+
+def run_case(config, refine=True):
+    """simulate at two depths, optimize at one, a 3-row table (refined unless ``refine`` is False);
+    returns what happened (for messages)."""
+    la = Launcher.from_dict(config, source="fuzz case")
+    top = la.cylinder_pressure_bar
+    pressures = [p for p in (1.5, 0.3 * top, 0.7 * top) if 1.05 < p < top]
+    done = []
+    for p in pressures[:2]:
+        try:
+            r = simulate(la, p)
+        except TpkError as exc:
+            assert _one_line(exc), exc
+            done.append(f"simulate {p:.3g} bar: error {exc}")
+            continue
+        assert r.status in ("ok", "no-exit") and r.mass_residual < 1e-6 and r.energy_residual < 1e-6
+        assert r.peak_overload_g >= 0 and (r.exit_speed_mps is None or r.exit_speed_mps > 0)
+        done.append(f"simulate {p:.3g} bar: {r.status}")
+    try:
+        s = optimize(la, pressures[0], resimulate=False)
+        assert isinstance(s.status, Status)
+        done.append(f"optimize: {s.status}")
+    except TpkError as exc:
+        assert _one_line(exc), exc
+    try:
+        t = build_table(la, pressures_bar=pressures, refine=refine)
+        assert len(t.rows) >= len(pressures) and all(isinstance(r["status"], Status) for r in t.rows)
+        done.append("table: " + ", ".join(str(r["status"]) for r in t.rows))
+    except TpkError as exc:
+        assert _one_line(exc), exc
+    return done
+
+
+def _regressions():
+    return json.loads(REGRESSIONS.read_text()) if REGRESSIONS.exists() else []
+
+
+#: Fuzzed launchers of the default run (the seed model, tables exactly as requested: about 1 s each).
+DEFAULT_CASES = 24
+
+
+@pytest.mark.parametrize("seed", range(DEFAULT_CASES))
+def test_fuzzed_launchers(seed):
+    """The default run's cases: the seed model, unrefined tables (a variant can make one case cost
+    a minute: a wall-heated launch that never exits runs to its time limit); the slow job draws the
+    variants and refines."""
+    run_case(random_launcher(seed, variants=False), refine=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(int(os.environ.get("TPK_OPT_FUZZ_REAL_AIR_CASES", "1"))))
+def test_fuzzed_real_air_launchers(seed):
+    """Real-gas air over the same wide ranges (one case by default, for CI's time: each costs 30-80 s,
+    its equation of state ~80x the ideal gas's; ``TPK_OPT_FUZZ_REAL_AIR_CASES`` for more; collected
+    before the many cases so that it starts first on its worker)."""
+    run_case(real_air_launcher(1000 + seed), refine=False)
+
+
+#: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=400 python -m pytest -m slow -n 2`` for more);
+#: every second one refines its table.
+SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "36"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(DEFAULT_CASES, DEFAULT_CASES + SLOW_CASES))
+def test_fuzzed_launchers_many(seed):
+    run_case(random_launcher(seed), refine=seed % 2 == 0)
+
+
+@pytest.mark.parametrize("case", _regressions(), ids=lambda c: c["why"][:40])
+def test_cases_that_once_failed(case):
+    run_case(case["config"])

@@ -1,0 +1,92 @@
+import numpy as np
+import pytest
+from scipy_reference import Plain, launch
+
+from tpk_opt import InputError, simulate
+from tpk_opt.config.environment import STANDARD_GRAVITY
+
+LAUNCHES = [(2.0, None), (11.0, None), (6.0, 20.0), (2.0, 5.0)]
+
+
+@pytest.fixture(scope="module")
+def launches(launcher):
+    return [simulate(launcher, p, a) for p, a in LAUNCHES]
+
+
+def test_mass_and_energy_are_conserved(launches):
+    # invariants of the model (docs/model.md), measured as the largest relative deviation
+    # from the initial value over all output samples (exit state included)
+    for r in launches:
+        mass = r.m1_kg + r.m2_kg
+        assert np.max(np.abs(mass - mass[0])) / mass[0] < 1e-8
+        assert np.max(np.abs(r.energy_j - r.energy_j[0])) / r.energy_j[0] < 1e-8
+
+
+def test_launch_ends_exactly_at_the_stroke(launcher, launches):
+    for r in launches:
+        assert r.status == "ok" and r.success
+        assert r.x_m[-1] == pytest.approx(launcher.stroke_m, rel=1e-12)
+        assert r.time_s[-1] == r.exit_time_s and r.v_mps[-1] == r.exit_speed_mps
+        assert np.all(np.diff(r.x_m) >= 0) and np.all(r.x_m[:-1] < launcher.stroke_m)
+
+
+def test_peak_is_the_true_maximum(launcher, launches):
+    # against the independent scipy model, whose peak is an event on dP2/dt = 0 (exact to its
+    # rtol 1e-12): the refined peak agrees to 1e-8, the largest sample does not have to
+    for (p, a), r in zip(LAUNCHES, launches):
+        ref = launch(Plain.from_launcher(launcher, p, a if a is not None else launcher.valve_area_max_mm2), rtol=1e-12)
+        assert r.peak_overload_g == pytest.approx(ref["peak_overload"], rel=1e-8)
+        assert r.overload_g.max() <= ref["peak_overload"] * (1 + 1e-9)
+        assert r.time_s[0] < r.peak_time_s < r.exit_time_s
+
+
+def test_peak_pressure_and_overload_are_consistent(launcher, launches):
+    # n = (P2 - P_out) F_p / (m g0): at the peak both are maximal together
+    for r in launches:
+        n = (r.peak_pressure_bar - r.pressure_bar) * 1e5 * launcher.piston_area_m2 / (
+            launcher.vehicle_mass_kg * STANDARD_GRAVITY)
+        assert n == pytest.approx(r.peak_overload_g, rel=1e-12)
+
+
+def test_cylinder_pressure_independent_of_depth_when_choked(launcher):
+    # the seed: "the pressure in the cylinder in the absence of regulation does not
+    # depend on the pressure of the external environment" (choked flow)
+    a, b = simulate(launcher, 2.0), simulate(launcher, 11.0)
+    t = np.linspace(0, min(a.exit_time_s, b.exit_time_s), 50)
+    assert np.max(b.p2_bar / b.p1_bar) < 0.528
+    assert np.allclose(np.interp(t, a.time_s, a.p1_bar), np.interp(t, b.time_s, b.p1_bar), rtol=1e-6)
+
+
+def test_more_area_more_speed_and_overload(launcher):
+    small, large = simulate(launcher, 6.0, 20.0), simulate(launcher, 6.0, 40.0)
+    assert large.exit_speed_mps > small.exit_speed_mps
+    assert large.peak_overload_g > small.peak_overload_g
+
+
+def test_vehicle_rests_on_stops_without_nan(launcher):
+    r = simulate(launcher, 2.0, 1.0)
+    for key in ("p1_bar", "p2_bar", "overload_g", "v_mps", "t2_k"):
+        assert np.all(np.isfinite(getattr(r, key)))
+    assert np.all(r.v_mps >= 0)
+
+
+def test_no_exit_has_no_exit_speed(launcher):
+    weak = launcher.replace(cylinder_pressure_bar=25.0, cylinder_volume_m3=0.001)
+    r = simulate(weak, 11.0)
+    assert r.status == "no-exit" and not r.success
+    assert r.exit_speed_mps is None and r.exit_time_s is None
+    assert r.to_dict()["exit_speed_mps"] is None
+    assert "stops before the stroke" in r.message
+
+
+@pytest.mark.parametrize("kwargs, fragment", [
+    (dict(pressure_bar=-1.0), "pressure_bar = -1.0"),
+    (dict(pressure_bar=float("nan")), "pressure_bar = nan"),
+    (dict(pressure_bar=300.0), "below the cylinder charge"),
+    (dict(pressure_bar=5.0, area_mm2=0.0), "area_mm2 = 0.0"),
+    (dict(pressure_bar=5.0, area_mm2=1000.0), "exceeds the fully open valve"),
+])
+def test_bad_input_names_the_parameter(launcher, kwargs, fragment):
+    with pytest.raises(InputError) as exc:
+        simulate(launcher, **kwargs)
+    assert fragment in str(exc.value)

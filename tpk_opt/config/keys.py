@@ -1,0 +1,85 @@
+"""The configuration's keys: TOML sections, value kinds and plausible ranges, and flattening.
+
+Pure data and two helpers used by :class:`tpk_opt.config.params.Launcher`: which keys each TOML
+section holds (the field names, units in the names), which must be positive, whole numbers or
+strings, the range a value must lie in, and the mapping of ``{section: {key: value}}`` onto
+field names with one-line errors for unknown sections and keys.
+"""
+import difflib
+
+from tpk_opt.core.errors import ConfigError
+
+#: The launcher values with a tolerance (``[tolerances]``) and a law (``[uncertainty]``).
+UNCERTAIN_KEYS = ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
+                  "friction_force_n")
+#: TOML section -> keys, in the order they are written.
+SECTIONS = {
+    "launcher": (
+        "caliber_m", "vehicle_mass_kg", "cylinder_volume_m3", "cylinder_pressure_bar",
+        "chamber_volume_m3", "stroke_m", "valve_area_max_mm2", "air_temperature_k",
+        "discharge_coefficient", "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2",
+        "chamber_wall_area_m2",
+    ),
+    "gas": ("equation_of_state", "gamma", "gas_constant_j_kg_k"),
+    "mission": ("target_speed_mps", "max_overload_g"),
+    "sea": ("water_density_kg_m3", "surface_pressure_bar"),
+    "valve": ("characteristic", "closing_angle_deg"),
+    "motor": ("step_angle_deg", "microsteps", "gear_ratio"),
+    "tolerances": UNCERTAIN_KEYS + ("motor_steps",),
+    "uncertainty": UNCERTAIN_KEYS,
+}
+#: Sections whose keys repeat other sections' names: field = prefix + key.
+SECTION_PREFIX = {"tolerances": "tolerance_", "uncertainty": "uncertainty_"}
+
+POSITIVE_KEYS = {
+    "caliber_m", "vehicle_mass_kg", "cylinder_volume_m3", "cylinder_pressure_bar",
+    "chamber_volume_m3", "stroke_m", "valve_area_max_mm2", "air_temperature_k",
+    "discharge_coefficient", "gas_constant_j_kg_k", "target_speed_mps", "max_overload_g",
+    "water_density_kg_m3", "surface_pressure_bar", "closing_angle_deg", "step_angle_deg",
+    "microsteps", "gear_ratio",
+}
+STRING_KEYS = {"characteristic", "equation_of_state"}
+#: The equations of state of ``[gas] equation_of_state``: the seed's ideal gas (``gamma`` and
+#: ``gas_constant_j_kg_k``) or real-gas air (Lemmon et al. 2000, :mod:`tpk_opt.gas.real_air`).
+EQUATIONS_OF_STATE = ("ideal", "real-air")
+#: Plausible ranges ``(low, high)`` of the physical keys, wide enough for any launcher of
+#: the field; a value outside is a typo or a unit error, refused with the key named.
+PLAUSIBLE_RANGES = {
+    "caliber_m": (0.0, 5.0), "vehicle_mass_kg": (0.0, 1e5), "cylinder_volume_m3": (0.0, 100.0),
+    "cylinder_pressure_bar": (0.0, 2000.0), "chamber_volume_m3": (0.0, 100.0), "stroke_m": (0.0, 100.0),
+    "valve_area_max_mm2": (0.0, 1e6), "air_temperature_k": (100.0, 1000.0), "gas_constant_j_kg_k": (0.0, 1e4),
+    "gamma": (0.0, 2.0), "target_speed_mps": (0.0, 1000.0), "max_overload_g": (0.0, 1e4),
+    "water_density_kg_m3": (500.0, 2000.0), "surface_pressure_bar": (0.0, 10.0), "step_angle_deg": (0.0, 90.0),
+    "microsteps": (0.0, 1024.0), "gear_ratio": (0.0, 1e4), "tolerance_motor_steps": (-1.0, 1000.0),
+    "friction_force_n": (-1.0, 1e8), "wall_heat_transfer_w_m2_k": (-1.0, 1e5), "cylinder_wall_area_m2": (-1.0, 1e4),
+    "chamber_wall_area_m2": (-1.0, 1e4),
+}
+NON_NEGATIVE_KEYS = {SECTION_PREFIX[s] + k for s in ("tolerances", "uncertainty") for k in SECTIONS[s]} | {
+    "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2"}
+WHOLE_KEYS = {"microsteps", "tolerance_motor_steps"}
+
+
+def qualified_key(name):
+    for sec, keys in SECTIONS.items():
+        prefix = SECTION_PREFIX.get(sec, "")
+        if name.startswith(prefix) and name[len(prefix):] in keys:
+            return f"{sec}.{name[len(prefix):]}"
+    return name
+
+
+def flatten_sections(data, source):
+    flat = {}
+    for sec, body in data.items():
+        if sec not in SECTIONS:
+            hint = difflib.get_close_matches(sec, SECTIONS, n=1)
+            raise ConfigError(f"{source}: unknown section [{sec}]"
+                              + (f" (did you mean [{hint[0]}]?)" if hint else ""))
+        if not isinstance(body, dict):
+            raise ConfigError(f"{source}: [{sec}] must be a table of keys, got {body!r}")
+        for key, value in body.items():
+            if key not in SECTIONS[sec]:
+                hint = difflib.get_close_matches(key, SECTIONS[sec], n=1)
+                raise ConfigError(f"{source}: unknown key {sec}.{key}"
+                                  + (f" (did you mean {sec}.{hint[0]}?)" if hint else ""))
+            flat[SECTION_PREFIX.get(sec, "") + key] = value
+    return flat

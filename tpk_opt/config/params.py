@@ -1,0 +1,385 @@
+"""The launcher configuration: a frozen, validated dataclass and its TOML form.
+
+Field names are the TOML keys (units in the names); each section of the TOML
+file (``[launcher]``, ``[gas]``, ``[mission]``, ``[sea]``, ...) lists its keys in
+:data:`SECTIONS`. Derived SI quantities are properties (``cylinder_pressure_pa``).
+"""
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from tpk_opt.config.environment import PA_PER_BAR
+from tpk_opt.config.keys import (
+    EQUATIONS_OF_STATE,
+    NON_NEGATIVE_KEYS,
+    PLAUSIBLE_RANGES,
+    POSITIVE_KEYS,
+    SECTION_PREFIX,
+    SECTIONS,
+    STRING_KEYS,
+    WHOLE_KEYS,
+    flatten_sections,
+    qualified_key,
+)
+from tpk_opt.config.valve import motor_of, read_characteristic_csv, valve_of
+from tpk_opt.core.errors import ConfigError
+
+#: The package's data files (embedded defaults, the thesis's Table 1).
+DATA_DIR = Path(__file__).resolve().parents[1] / "data"
+#: User-facing parameters (configuration units) -> (their SI entry of the model's parameter vector,
+#: :data:`tpk_opt.model.dynamics.PARAMETERS`, and the factor to SI); the stroke is no entry of it (``None``).
+USER_PARAMETERS = {
+    "pressure_bar": ("pressure_out_pa", PA_PER_BAR),
+    "area_mm2": ("area_m2", 1e-6),
+    "discharge_coefficient": ("discharge_coefficient", 1.0),
+    "vehicle_mass_kg": ("vehicle_mass_kg", 1.0),
+    "air_temperature_k": ("air_temperature_k", 1.0),
+    "cylinder_pressure_bar": ("cylinder_pressure_pa", PA_PER_BAR),
+    "friction_force_n": ("friction_force_n", 1.0),
+    "stroke_m": (None, 1.0),
+}
+
+
+#: Launcher fields that fix the model's equations: the key of its CasADi functions and compiled cache.
+GEOMETRY_FIELDS = ("caliber_m", "cylinder_volume_m3", "chamber_volume_m3", "valve_area_max_mm2", "gamma",
+                   "gas_constant_j_kg_k", "equation_of_state", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2",
+                   "chamber_wall_area_m2")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the launch model's equations are built from (the rest are parameters of its functions).
+
+    Attributes
+    ----------
+    caliber_m, cylinder_volume_m3, chamber_volume_m3, valve_area_max_mm2, gamma, gas_constant_j_kg_k
+        As in :class:`Launcher` ([m], [m^3], [m^3], [mm^2], [-], [J/(kg K)]).
+    equation_of_state, wall_heat_transfer_w_m2_k, cylinder_wall_area_m2, chamber_wall_area_m2
+        As in :class:`Launcher` ([-], [W/(m^2 K)], [m^2], [m^2]).
+    """
+
+    caliber_m: float
+    cylinder_volume_m3: float
+    chamber_volume_m3: float
+    valve_area_max_mm2: float
+    gamma: float
+    gas_constant_j_kg_k: float
+    equation_of_state: str = "ideal"
+    wall_heat_transfer_w_m2_k: float = 0.0
+    cylinder_wall_area_m2: float = 0.0
+    chamber_wall_area_m2: float = 0.0
+
+    @property
+    def real_gas(self):
+        """True for real-gas air (``equation_of_state = "real-air"``)."""
+        return self.equation_of_state == "real-air"
+
+    @property
+    def piston_area_m2(self):
+        """Piston (caliber) area F_p = pi d^2 / 4 [m^2]."""
+        return math.pi * self.caliber_m ** 2 / 4.0
+
+    @property
+    def valve_area_max_m2(self):
+        """Full-open valve area A_max [m^2]."""
+        return self.valve_area_max_mm2 * 1e-6
+
+    @property
+    def cv(self):
+        """Specific heat at constant volume c_v = R/(g-1) [J/(kg K)]."""
+        return self.gas_constant_j_kg_k / (self.gamma - 1.0)
+
+    @property
+    def cp(self):
+        """Specific heat at constant pressure c_p = g c_v [J/(kg K)]."""
+        return self.gamma * self.cv
+
+    def to_dict(self) -> dict:
+        """The fields as a JSON-ready dict."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Launcher:
+    """Every parameter of the launcher model (validated on construction).
+
+    Attributes
+    ----------
+    caliber_m : float
+        Caliber = piston diameter d [m].
+    vehicle_mass_kg : float
+        Mass of the launched vehicle m [kg].
+    cylinder_volume_m3 : float
+        High-pressure cylinder volume V1 [m^3].
+    cylinder_pressure_bar : float
+        Cylinder charge pressure P10 [bar] (absolute).
+    chamber_volume_m3 : float
+        Initial expansion-chamber volume V20 [m^3].
+    stroke_m : float
+        Travel of the vehicle until it leaves the tube L [m] (calibrated).
+    valve_area_max_mm2 : float
+        Geometric flow area of the fully open ball valve A_max [mm^2] (calibrated).
+    air_temperature_k : float
+        Initial air temperature T0 in cylinder and chamber [K].
+    discharge_coefficient : float
+        Valve flow coefficient mu [-], in (0, 1].
+    friction_force_n : float
+        Coulomb friction of piston and obturator F_f [N], >= 0: it opposes the motion, and the
+        vehicle leaves its stops only once the net pressure force exceeds it.
+    wall_heat_transfer_w_m2_k : float
+        Heat transfer coefficient between the air and the walls h [W/(m^2 K)], >= 0 (0: adiabatic,
+        the seed's model); the walls stay at the initial air temperature T0.
+    cylinder_wall_area_m2 : float
+        Wetted wall area of the cylinder [m^2].
+    chamber_wall_area_m2 : float
+        Wetted wall area of the chamber at rest [m^2]; it grows by ``pi d`` per metre of travel.
+    equation_of_state : str
+        ``"ideal"`` (the seed's ideal gas of ``gamma`` and ``gas_constant_j_kg_k``) or
+        ``"real-air"`` (Lemmon et al. 2000 air; then ``gamma`` and ``gas_constant_j_kg_k`` are not
+        used, and a configuration that sets them is refused).
+    gamma : float
+        Ratio of specific heats of the gas [-], > 1 (ideal gas only).
+    gas_constant_j_kg_k : float
+        Specific gas constant R [J/(kg K)] (ideal gas only).
+    target_speed_mps : float
+        Required exit speed [m/s].
+    max_overload_g : float
+        Permissible peak overload [g].
+    water_density_kg_m3 : float
+        Sea-water density for depth <-> pressure [kg/m^3].
+    surface_pressure_bar : float
+        Atmospheric pressure at the surface [bar].
+    characteristic : str
+        Ball-valve area-vs-angle characteristic: ``"geometric"`` (the
+        overlapping-circles model of :mod:`tpk_opt.config.valve`) or the path of a
+        measured ``angle_deg,area_mm2`` CSV (relative to the TOML file).
+    closing_angle_deg : float
+        Ball rotation from fully open to closed of the geometric model [deg], in (0, 90).
+    step_angle_deg : float
+        Stepper motor full-step angle [deg].
+    microsteps : int
+        Microsteps per full step [-].
+    gear_ratio : float
+        Motor turns per ball turn [-].
+    tolerance_air_temperature_k, tolerance_cylinder_pressure_bar, tolerance_vehicle_mass_kg,
+    tolerance_discharge_coefficient, tolerance_friction_force_n, tolerance_motor_steps : float
+        Symmetric deltas of the ``[tolerances]`` section (K, bar, kg, -, N, steps)
+        spanning the box of launchers a robust setting must keep safe.
+    uncertainty_air_temperature_k, uncertainty_cylinder_pressure_bar, uncertainty_vehicle_mass_kg,
+    uncertainty_discharge_coefficient, uncertainty_friction_force_n : float
+        The ``[uncertainty]`` section: what Monte Carlo and reliability draw. 0 (the default): uniform
+        over the tolerance box; a positive value: a normal distribution about the nominal value with
+        this standard deviation (K, bar, kg, -, N), which must keep 6 of them inside the valid range.
+    """
+
+    caliber_m: float
+    vehicle_mass_kg: float
+    cylinder_volume_m3: float
+    cylinder_pressure_bar: float
+    chamber_volume_m3: float
+    stroke_m: float
+    valve_area_max_mm2: float
+    air_temperature_k: float
+    discharge_coefficient: float
+    friction_force_n: float
+    wall_heat_transfer_w_m2_k: float
+    cylinder_wall_area_m2: float
+    chamber_wall_area_m2: float
+    equation_of_state: str
+    gamma: float
+    gas_constant_j_kg_k: float
+    target_speed_mps: float
+    max_overload_g: float
+    water_density_kg_m3: float
+    surface_pressure_bar: float
+    characteristic: str
+    closing_angle_deg: float
+    step_angle_deg: float
+    microsteps: int
+    gear_ratio: float
+    tolerance_air_temperature_k: float
+    tolerance_cylinder_pressure_bar: float
+    tolerance_vehicle_mass_kg: float
+    tolerance_discharge_coefficient: float
+    tolerance_friction_force_n: float
+    tolerance_motor_steps: int
+    uncertainty_air_temperature_k: float = 0.0
+    uncertainty_cylinder_pressure_bar: float = 0.0
+    uncertainty_vehicle_mass_kg: float = 0.0
+    uncertainty_discharge_coefficient: float = 0.0
+    uncertainty_friction_force_n: float = 0.0
+
+    def __post_init__(self):
+        for name in _field_names():
+            value = getattr(self, name)
+            key = qualified_key(name)
+            if name in STRING_KEYS:
+                if not isinstance(value, str) or not value:
+                    raise ConfigError(f"{key} = {value!r}: must be a non-empty string")
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"{key} = {value!r}: must be a number, got {type(value).__name__}")
+            if not math.isfinite(value):
+                raise ConfigError(f"{key} = {value!r}: must be finite")
+            if name in POSITIVE_KEYS and value <= 0:
+                raise ConfigError(f"{key} = {value!r}: must be > 0")
+            if name in NON_NEGATIVE_KEYS and value < 0:
+                raise ConfigError(f"{key} = {value!r}: must be >= 0")
+            low, high = PLAUSIBLE_RANGES.get(name, (-math.inf, math.inf))
+            if not low < value <= high:
+                raise ConfigError(f"{key} = {value!r}: outside the plausible range ({low:g}, {high:g}]")
+            if name in WHOLE_KEYS:
+                if value != int(value):
+                    raise ConfigError(f"{key} = {value!r}: must be a whole number")
+                object.__setattr__(self, name, int(value))
+            else:
+                object.__setattr__(self, name, float(value))
+        if self.gamma <= 1.0:
+            raise ConfigError(f"gas.gamma = {self.gamma!r}: must be > 1")
+        if self.discharge_coefficient > 1.0:
+            raise ConfigError(f"launcher.discharge_coefficient = {self.discharge_coefficient!r}: must be <= 1")
+        if self.cylinder_pressure_bar <= self.surface_pressure_bar:
+            raise ConfigError(
+                f"launcher.cylinder_pressure_bar = {self.cylinder_pressure_bar!r}: must be above "
+                f"sea.surface_pressure_bar = {self.surface_pressure_bar!r}")
+        self._validate_tolerances()
+        self._validate_uncertainty()
+        if self.equation_of_state not in EQUATIONS_OF_STATE:
+            raise ConfigError(f"gas.equation_of_state = {self.equation_of_state!r}: must be one of "
+                              + ", ".join(repr(e) for e in EQUATIONS_OF_STATE))
+        if self.closing_angle_deg >= 90.0:
+            raise ConfigError(f"valve.closing_angle_deg = {self.closing_angle_deg!r}: must be < 90")
+        if self.characteristic != "geometric":
+            read_characteristic_csv(self.characteristic, self.valve_area_max_mm2)
+
+    def _uncertain_ranges(self):
+        """``key -> (low, high)``: the values a toleranced parameter can take (``high`` None: unbounded)."""
+        return {"air_temperature_k": (0.0, None), "cylinder_pressure_bar": (self.surface_pressure_bar, None),
+                "vehicle_mass_kg": (0.0, None), "discharge_coefficient": (0.0, 1.0), "friction_force_n": (0.0, None)}
+
+    def _validate_tolerances(self):
+        for key, (low, high) in self._uncertain_ranges().items():
+            nominal, delta = getattr(self, key), getattr(self, "tolerance_" + key)
+            # friction may be 0 at the box's edge; the others must stay strictly inside
+            below = nominal - delta < low if key == "friction_force_n" else nominal - delta <= low
+            if below or (high is not None and nominal + delta > high):
+                bounds = f"({low}, {high}]" if high is not None else f"> {low}"
+                raise ConfigError(f"tolerances.{key} = {delta!r}: the box {nominal - delta:g} ... "
+                                  f"{nominal + delta:g} leaves the valid range {bounds}")
+
+    def _validate_uncertainty(self):
+        for key, (low, high) in self._uncertain_ranges().items():
+            std, nominal = getattr(self, "uncertainty_" + key), getattr(self, key)
+            if std > 0 and (nominal - 6 * std <= low or (high is not None and nominal + 6 * std > high)):
+                raise ConfigError(f"uncertainty.{key} = {std!r}: a normal of this standard deviation about "
+                                  f"{nominal:g} reaches outside the valid range within 6 standard deviations")
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def default(cls) -> "Launcher":
+        """The embedded defaults: the thesis's launcher with the calibrated A_max and L."""
+        text = (DATA_DIR / "defaults.toml").read_text()
+        return cls(**flatten_sections(tomllib.loads(text), source="embedded defaults"))
+
+    @classmethod
+    def from_toml(cls, path: "str | Path") -> "Launcher":
+        """Load a TOML file; any subset of keys overrides the embedded defaults.
+
+        Raises
+        ------
+        ConfigError
+            Unreadable file, TOML syntax error, unknown section or key, bad value.
+        """
+        from tpk_opt.core.textfile import read_text
+
+        path = Path(path)
+        try:
+            data = tomllib.loads(read_text(path, "path", ConfigError))
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"path = {str(path)!r}: invalid TOML ({exc})") from None
+        char = data.get("valve", {}).get("characteristic") if isinstance(data.get("valve"), dict) else None
+        if isinstance(char, str) and char not in ("geometric", "") and not Path(char).is_absolute():
+            data["valve"]["characteristic"] = str((path.parent / char).resolve())
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "configuration") -> "Launcher":
+        """Build from a nested ``{section: {key: value}}`` mapping over the defaults.
+
+        With ``[gas] equation_of_state = "real-air"`` the ideal gas's ``gamma`` and
+        ``gas_constant_j_kg_k`` are not used: a mapping that sets them is refused.
+        """
+        flat = flatten_sections(data, source)
+        if flat.get("equation_of_state") == "real-air":
+            unused = [k for k in ("gamma", "gas_constant_j_kg_k") if k in flat]
+            if unused:
+                raise ConfigError(f"{source}: gas.{unused[0]} is not used with gas.equation_of_state = "
+                                  "\"real-air\" (real-gas air has its own equation); remove it")
+        return dataclasses.replace(cls.default(), **flat)
+
+    def to_dict(self) -> dict:
+        """The configuration as ``{section: {key: value}}`` (the TOML layout)."""
+        return {sec: {k: getattr(self, SECTION_PREFIX.get(sec, "") + k) for k in keys}
+                for sec, keys in SECTIONS.items()}
+
+    def to_toml(self) -> str:
+        """The configuration as TOML text (every key it uses; :meth:`from_toml` reads it back unchanged)."""
+        unused = ("gamma", "gas_constant_j_kg_k") if self.equation_of_state == "real-air" else ()
+        lines = ["# tpk_opt launcher configuration"]
+        for sec, body in self.to_dict().items():
+            lines += ["", f"[{sec}]"]
+            lines += [f"{k} = {json.dumps(v) if isinstance(v, str) else repr(v)}" for k, v in body.items()
+                      if not (sec == "gas" and k in unused)]
+        return "\n".join(lines) + "\n"
+
+    def replace(self, **changes) -> "Launcher":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def geometry(self):
+        """The :class:`Geometry`: what the model's equations are built from."""
+        return Geometry(**{k: getattr(self, k) for k in GEOMETRY_FIELDS})
+
+    @property
+    def sea(self):
+        """``(water_density_kg_m3, surface_pressure_bar)``: the arguments of the hydrostatics."""
+        return (self.water_density_kg_m3, self.surface_pressure_bar)
+
+    @property
+    def cylinder_pressure_pa(self):
+        """Cylinder charge pressure P10 [Pa]."""
+        return self.cylinder_pressure_bar * PA_PER_BAR
+
+    @property
+    def valve(self):
+        """The configured ball-valve characteristic (:func:`tpk_opt.config.valve.valve_of`)."""
+        return valve_of(self)
+
+    @property
+    def motor(self):
+        """The configured stepper motor (:func:`tpk_opt.config.valve.motor_of`)."""
+        return motor_of(self)
+
+    @property
+    def max_motor_steps(self):
+        """Steps from fully open to closed: the motor's range is ``0 ... max_motor_steps`` [-]."""
+        return self.motor.max_steps(self.valve.closing_angle_deg)
+
+    def area_at_steps_mm2(self, steps):
+        """The valve's flow area [mm^2] with the motor at ``steps`` from fully open (a number or an array)."""
+        return self.valve.area_mm2(self.motor.angle_deg(steps))
+
+    piston_area_m2 = property(lambda self: self.geometry.piston_area_m2, doc=Geometry.piston_area_m2.__doc__)
+    valve_area_max_m2 = property(lambda self: self.geometry.valve_area_max_m2,
+                                 doc=Geometry.valve_area_max_m2.__doc__)
+    cv = property(lambda self: self.geometry.cv, doc=Geometry.cv.__doc__)
+    cp = property(lambda self: self.geometry.cp, doc=Geometry.cp.__doc__)
+
+
+def _field_names():
+    return [f.name for f in dataclasses.fields(Launcher)]

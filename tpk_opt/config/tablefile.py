@@ -1,0 +1,390 @@
+"""The lookup-table file format: columns, metadata, reading, writing, schema validation.
+
+Nothing here imports the optimiser: the gate (:mod:`tpk_opt.gate.check`) reads
+tables through this module alone.
+
+A table is ``meta`` (a dict) and ``rows`` (dicts of :data:`ALL_COLUMNS`). CSV:
+``#`` comment lines on top, one of them ``# meta: {...}`` (the full JSON
+metadata), then a header and the rows. JSON: ``{"meta": ..., "rows": [...]}``.
+The metadata holds the complete configuration (``config``, the TOML keys), the
+limits, the motor, the valve characteristic (a measured one embedded with its
+points and SHA-256), the grid (requested and inserted depths), the
+interpolation rule, the tool and CasADi versions and :data:`FORMAT_VERSION`.
+"""
+import hashlib
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from tpk_opt.config.environment import depth_to_pressure_bar
+from tpk_opt.core.errors import TableError
+from tpk_opt.core.outfile import write_file
+from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, parse_status
+from tpk_opt.core.textfile import read_text
+
+#: Version of the metadata layout; the gate refuses other versions (4: rows at whole millimetres
+#: and tenths of a kelvin, the carrier's units).
+FORMAT_VERSION = 4
+#: Columns of a table, in order (units in the names).
+COLUMNS = ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps", "exit_speed_mps",
+           "peak_overload_g", "peak_pressure_bar", "exit_time_s", "status", "optimal_area_mm2")
+#: Extra columns of a robust table.
+ROBUST_COLUMNS = ("worst_overload_g", "speed_min_mps", "speed_max_mps")
+#: Every column a table may have, in the order written (2-D and robust tables add some).
+ALL_COLUMNS = COLUMNS[:2] + ("air_temperature_k",) + COLUMNS[2:] + ROBUST_COLUMNS
+#: Columns every table must have (optimal_area_mm2 is informative only).
+REQUIRED = COLUMNS[:-1]
+#: Numeric columns a row may leave empty where the vehicle does not exit.
+EXIT_FIGURES = ("exit_speed_mps", "exit_time_s")
+#: Numeric columns only a ``solver-failed`` row may leave empty.
+PEAK_FIGURES = ("peak_overload_g", "peak_pressure_bar")
+#: How the carrier is assumed to set the valve between two rows.
+INTERPOLATION = ("motor_steps interpolated linearly in depth [mm] between neighbouring rows "
+                 "(bilinearly in depth [mm] and air temperature [0.1 K] in a 2-D table), rounded half up to "
+                 "whole steps in integer arithmetic")
+#: Tolerance of the consistency of steps <-> angle <-> area and depth <-> pressure [-].
+CONSISTENCY_RTOL = 1e-8
+#: Row depths are whole millimetres and air temperatures whole tenths of a kelvin: the units the
+#: carrier's firmware works in (:mod:`tpk_opt.deliverables.firmware`), so the rule the gate certifies between
+#: rows is the one the carrier applies.
+MM_PER_M = 1000
+DK_PER_K = 10
+
+
+def _whole(value, per_unit):
+    """``value * per_unit`` as an int if it is whole (to 1e-6 of a unit), else ``None``."""
+    scaled = value * per_unit
+    whole = int(math.floor(scaled + 0.5))
+    return whole if abs(scaled - whole) <= 1e-6 else None
+
+
+def depth_mm(depth_m):
+    """A row depth [m] in whole millimetres (``None`` if it is not whole)."""
+    return _whole(depth_m, MM_PER_M)
+
+
+def temperature_dk(temperature_k):
+    """An air temperature [K] in whole tenths of a kelvin (``None`` if it is not whole)."""
+    return _whole(temperature_k, DK_PER_K)
+
+
+def round_depth_m(depth_m):
+    """A depth [m] rounded to the nearest whole millimetre, returned in metres."""
+    return math.floor(depth_m * MM_PER_M + 0.5) / MM_PER_M
+
+
+def round_temperature_k(temperature_k):
+    """An air temperature [K] rounded to the nearest tenth of a kelvin, returned in kelvin."""
+    return math.floor(temperature_k * DK_PER_K + 0.5) / DK_PER_K
+
+
+def _round_half_up(num, den):
+    """``num / den`` rounded half up, exactly, for integers with ``den > 0``."""
+    return (2 * num + den) // (2 * den)
+
+
+def carrier_steps(x, x_a, steps_a, x_b, steps_b):
+    """The motor steps the carrier applies at ``x`` between two rows (:data:`INTERPOLATION`).
+
+    ``x``, ``x_a``, ``x_b`` are whole carrier units (a depth [mm], or an air
+    temperature [0.1 K] along a row of a 2-D table); linear between
+    ``(x_a, steps_a)`` and ``(x_b, steps_b)``, rounded half up, in exact integer
+    arithmetic: ``steps_a + floor((2 (steps_b - steps_a) (x - x_a) + D) / (2 D))``
+    with ``D = x_b - x_a``. :mod:`tpk_opt.deliverables.firmware` exports the same rule in C.
+    """
+    span = x_b - x_a
+    return steps_a + _round_half_up((steps_b - steps_a) * (x - x_a), span)
+
+
+def carrier_steps_2d(d, t, d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb):
+    """The motor steps the carrier applies in the cell ``[d_a, d_b] x [t_a, t_b]`` of a 2-D table.
+
+    Depths in whole millimetres, air temperatures in whole tenths of a kelvin;
+    ``s_xy`` the rows' steps at ``(d_x, t_y)``. Bilinear, rounded half up, in
+    exact integer arithmetic (on a cell edge it is :func:`carrier_steps`).
+    """
+    num = (s_aa * (d_b - d) * (t_b - t) + s_ab * (d_b - d) * (t - t_a)
+           + s_ba * (d - d_a) * (t_b - t) + s_bb * (d - d_a) * (t - t_a))
+    return _round_half_up(num, (d_b - d_a) * (t_b - t_a))
+
+
+@dataclass
+class Table:
+    """A lookup table: ``meta`` (everything to reproduce it) and ``rows`` (dicts of columns)."""
+
+    meta: dict
+    rows: list
+
+    @property
+    def columns(self):
+        """The columns present, in the standard order."""
+        present = set(self.rows[0]) if self.rows else set(COLUMNS)
+        return [c for c in ALL_COLUMNS if c in present]
+
+    def to_json(self):
+        """The JSON form ``{"meta": ..., "rows": [...]}`` (text)."""
+        return json.dumps({"meta": self.meta, "rows": self.rows}, indent=2, allow_nan=False) + "\n"
+
+    def to_csv(self):
+        """The CSV form with its comment lines (text)."""
+        out = io.StringIO()
+        lim, mot = self.meta["limits"], self.meta["motor"]
+        out.write(f"# tpk_opt valve-angle lookup table (tpk_opt {self.meta['tool_version']}, "
+                  f"CasADi {self.meta['casadi_version']})\n")
+        out.write(f"# target {lim['target_speed_mps']} m/s within {lim['speed_tolerance_mps']} m/s, "
+                  f"overload limit {lim['max_overload_g']} g; motor {mot['deg_per_step']} deg/step, "
+                  f"steps 0 (open) ... {mot['max_steps']} (closed)\n")
+        out.write(f"# between rows: {self.meta['interpolation']}\n")
+        out.write("# meta: " + json.dumps(self.meta, separators=(",", ":"), allow_nan=False) + "\n")
+        out.write(",".join(self.columns) + "\n")
+        for row in self.rows:
+            out.write(",".join(_cell(row.get(c)) for c in self.columns) + "\n")
+        return out.getvalue()
+
+    def write(self, path, fmt=None):
+        """Write as ``csv`` or ``json`` by the one safe writer (:func:`tpk_opt.core.outfile.write_file`:
+        atomic, regular files only, symlinks followed, no temporary file left on failure).
+
+        The file gets the permissions of a plain ``open`` (an existing file keeps its mode, a new
+        one ``0o666`` less the umask).
+
+        Raises
+        ------
+        OutputError
+            The path is refused or the write failed (names ``path``).
+        """
+        path = Path(path)
+        fmt = fmt or ("json" if path.suffix.lower() == ".json" else "csv")
+        write_file(path, self.to_json() if fmt == "json" else self.to_csv(), "path")
+
+
+def _cell(value):
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int):
+        return str(value)
+    return "" if value is None else f"{value:.10g}"
+
+
+def valve_meta(launcher):
+    """The valve characteristic as the metadata records it (a measured one with its points)."""
+    valve = launcher.valve
+    if launcher.characteristic == "geometric":
+        return {"characteristic": "geometric", "area_max_mm2": valve.area_max_mm2,
+                "closing_angle_deg": valve.closing_angle_deg}
+    points = {"angles_deg": list(valve.angles_deg), "areas_mm2": list(valve.areas_mm2)}
+    digest = hashlib.sha256(json.dumps(points, separators=(",", ":")).encode()).hexdigest()
+    return {"characteristic": "measured", **points, "sha256": digest}
+
+
+def table_meta(launcher, grid=None, method=None):
+    """The metadata block of a table built with ``launcher`` (JSON-ready dict)."""
+    import casadi
+
+    from tpk_opt._version import __version__
+
+    motor = launcher.motor
+    meta = {
+        "tool": "tpk_opt", "tool_version": __version__, "casadi_version": casadi.__version__,
+        "format_version": FORMAT_VERSION,
+        "config": launcher.to_dict(),
+        "limits": {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,
+                   "speed_tolerance_mps": SPEED_TOLERANCE_MPS},
+        "motor": {"deg_per_step": motor.deg_per_step, "max_steps": launcher.max_motor_steps},
+        "valve": valve_meta(launcher),
+        "grid": grid or {},
+        "interpolation": INTERPOLATION,
+    }
+    if method:
+        meta["method"] = method
+    return meta
+
+
+# ----------------------------------------------------------------------------- reading
+def read_table(path: "str | Path") -> Table:
+    """Read a table in CSV or JSON (as written by ``tpk-opt table``).
+
+    Raises
+    ------
+    TableError
+        Unreadable, binary or non-UTF-8 file, invalid JSON, malformed metadata,
+        ragged CSV rows (the message names the file and the row).
+    """
+    path = Path(path)
+    text = read_text(path, "path", TableError)
+    if not text.strip():
+        raise TableError(f"{path}: empty file")
+    if text.lstrip().startswith("{"):
+        try:
+            data = json.loads(text)
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise TableError(f"{path}: not valid JSON ({exc})") from None
+        if not isinstance(data, dict) or not isinstance(data.get("rows"), list):
+            raise TableError(f"{path}: JSON must be an object with a 'rows' list")
+        for i, row in enumerate(data["rows"], 1):
+            if not isinstance(row, dict):
+                raise TableError(f"{path}: row {i} is not an object")
+        return Table(_meta_dict(data.get("meta"), path), data["rows"])
+    return _read_csv(text, path)
+
+
+def _meta_dict(meta, path):
+    if meta is None:
+        return {}
+    if not isinstance(meta, dict):
+        raise TableError(f"{path}: the table's meta must be a JSON object, got {type(meta).__name__}")
+    return meta
+
+
+def _read_csv(text, path):
+    meta, lines = None, []
+    for ln in text.splitlines():
+        if ln.startswith("# meta:"):
+            if meta is not None:
+                raise TableError(f"{path}: more than one '# meta:' line")
+            try:
+                meta = _meta_dict(json.loads(ln[len("# meta:"):]), path)
+            except (json.JSONDecodeError, RecursionError) as exc:
+                raise TableError(f"{path}: the '# meta:' line is not valid JSON ({exc})") from None
+        elif ln.strip() and not ln.startswith("#"):
+            lines.append(ln)
+    if not lines:
+        raise TableError(f"{path}: no header row and no data")
+    header = [h.strip() for h in lines[0].split(",")]
+    if len(set(header)) != len(header):
+        raise TableError(f"{path}: the header repeats a column")
+    rows = []
+    for i, ln in enumerate(lines[1:], 1):
+        cells = [c.strip() for c in ln.split(",")]
+        if len(cells) != len(header):
+            raise TableError(f"{path}: row {i} has {len(cells)} cells, the header {len(header)}")
+        rows.append(dict(zip(header, cells)))
+    return Table(meta or {}, rows)
+
+
+# ----------------------------------------------------------------------------- validation
+def _number(row, key, i, optional=False):
+    value = row.get(key)
+    if optional and value in (None, ""):
+        return None
+    if isinstance(value, bool):
+        raise TableError(f"row {i}: {key} = {value!r} is not a number")
+    try:
+        x = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise TableError(f"row {i}: {key} = {value!r} is not a number") from None
+    if not math.isfinite(x):
+        raise TableError(f"row {i}: {key} = {value!r} is not finite")
+    return x
+
+
+def validate(table, launcher):
+    """Check columns, numbers, statuses, order, step range and consistency.
+
+    Parameters
+    ----------
+    table : Table
+    launcher : Launcher
+        The configuration whose valve, motor and sea the rows must agree with.
+
+    Returns
+    -------
+    list of dict
+        The rows as numbers (``motor_steps`` int, ``status`` a :class:`Status`).
+
+    Raises
+    ------
+    TableError
+        The first problem found, naming the row and the column.
+    """
+    if not table.rows:
+        raise TableError("the table has no rows")
+    present = set(table.rows[0])
+    for col in REQUIRED:
+        if col not in present:
+            unit_less = col.rsplit("_", 1)[0]
+            hint = f" (found {unit_less!r}: a column name must carry its unit)" if unit_less in present else ""
+            raise TableError(f"missing column {col!r}{hint}")
+    valve, motor, top = launcher.valve, launcher.motor, launcher.max_motor_steps
+    out = []
+    for i, row in enumerate(table.rows, 1):
+        missing = [c for c in REQUIRED if c not in row]
+        if missing:
+            raise TableError(f"row {i}: no {missing[0]!r}")
+        status = parse_status(row["status"]) if isinstance(row["status"], str) else None
+        if status is None:
+            raise TableError(f"row {i}: status {row['status']!r} is not one of {', '.join(s.value for s in Status)}")
+        r = {k: _number(row, k, i) for k in ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps")}
+        r["status"] = status
+        for key in PEAK_FIGURES:
+            r[key] = _number(row, key, i, optional=status == Status.SOLVER_FAILED)
+        exits = status not in (Status.NO_EXIT, Status.SOLVER_FAILED)
+        for key in EXIT_FIGURES:
+            r[key] = _number(row, key, i, optional=not exits)
+        for key in ("air_temperature_k", "optimal_area_mm2") + ROBUST_COLUMNS:
+            if key in row:
+                r[key] = _number(row, key, i, optional=key != "air_temperature_k")
+        _check_units(r, i)
+        _check_setting(r, i, valve, motor, top)
+        p = float(depth_to_pressure_bar(r["depth_m"], *launcher.sea))
+        if not math.isclose(r["pressure_bar"], p, rel_tol=CONSISTENCY_RTOL):
+            raise TableError(f"row {i}: pressure_bar = {r['pressure_bar']:.10g} does not match depth_m = "
+                             f"{r['depth_m']:.10g} ({p:.10g} bar)")
+        _check_order(out, r, i)
+        out.append(r)
+    if "air_temperature_k" in out[0]:
+        _check_full_grid(out)
+    return out
+
+
+def _check_units(r, i):
+    if depth_mm(r["depth_m"]) is None:
+        raise TableError(f"row {i}: depth_m = {r['depth_m']:.10g} is not a whole millimetre (rows are written in "
+                         "the carrier's units)")
+    if "air_temperature_k" in r and temperature_dk(r["air_temperature_k"]) is None:
+        raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g} is not a whole tenth of a "
+                         "kelvin (rows are written in the carrier's units)")
+
+
+def _check_setting(r, i, valve, motor, top):
+    steps = r["motor_steps"]
+    if steps != int(steps):
+        raise TableError(f"row {i}: motor_steps = {steps:.10g} is not a whole number")
+    if not 0 <= steps <= top:
+        raise TableError(f"row {i}: motor_steps = {int(steps)} outside the motor's range 0...{top}")
+    r["motor_steps"] = int(steps)
+    angle = float(motor.angle_deg(r["motor_steps"]))
+    if not math.isclose(r["angle_deg"], angle, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
+        raise TableError(f"row {i}: angle_deg = {r['angle_deg']:.10g} does not match motor_steps = "
+                         f"{r['motor_steps']} ({angle:.10g} deg at {motor.deg_per_step:.10g} deg/step)")
+    area = float(valve.area_mm2(angle))
+    if not math.isclose(r["area_mm2"], area, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
+        raise TableError(f"row {i}: area_mm2 = {r['area_mm2']:.10g} does not match angle_deg = "
+                         f"{r['angle_deg']:.10g} ({area:.10g} mm2 by the valve characteristic)")
+
+
+def _check_order(previous, r, i):
+    if not previous:
+        return
+    last = previous[-1]
+    if ("air_temperature_k" in r) != ("air_temperature_k" in last):
+        raise TableError(f"row {i}: air_temperature_k is given in some rows only")
+    if "air_temperature_k" in r and r["depth_m"] == last["depth_m"]:
+        if r["air_temperature_k"] <= last["air_temperature_k"]:
+            raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g} is not greater than "
+                             f"the previous row's {last['air_temperature_k']:.10g} at the same depth")
+    elif r["depth_m"] <= last["depth_m"]:
+        raise TableError(f"row {i}: depth_m = {r['depth_m']:.10g} is not greater than the previous row's "
+                         f"{last['depth_m']:.10g} (depths must increase strictly)")
+
+
+def _check_full_grid(rows):
+    temps = [r["air_temperature_k"] for r in rows if r["depth_m"] == rows[0]["depth_m"]]
+    depths = sorted({r["depth_m"] for r in rows})
+    if len(rows) != len(depths) * len(temps) or any(
+            [r["air_temperature_k"] for r in rows if r["depth_m"] == d] != temps for d in depths):
+        raise TableError(f"a 2-D table needs every depth at the same air temperatures {temps}")

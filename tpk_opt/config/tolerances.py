@@ -1,0 +1,65 @@
+"""The tolerance box of a launcher: which parameters are uncertain, by how much, its corners, their laws.
+
+``[tolerances]`` holds symmetric deltas of the cylinder air temperature, the
+cylinder charge, the vehicle mass, the discharge coefficient and the friction
+force (a corner per sign of each non-zero delta: 16 for the defaults, whose
+friction is known exactly), and of the motor steps. Pure functions of a :class:`~tpk_opt.config.params.Launcher`.
+"""
+import itertools
+
+from tpk_opt.config.keys import UNCERTAIN_KEYS
+from tpk_opt.config.params import USER_PARAMETERS
+
+#: Toleranced parameters: (config field, SI name in the model's parameter vector, factor to SI).
+TOLERANCED = tuple((name, *USER_PARAMETERS[name]) for name in UNCERTAIN_KEYS)
+
+
+def corners(launcher, air_temperature_k=None):
+    """The corners of the tolerance box as physics overrides (SI names); a parameter whose delta is
+    0 takes its nominal value in every corner (no repeated corners).
+
+    Parameters
+    ----------
+    launcher : Launcher
+    air_temperature_k : float, optional
+        Nominal air temperature [K] (a 2-D table's row); default the launcher's.
+
+    Returns
+    -------
+    list of dict
+        ``{SI name: value}`` per corner, e.g. ``{"air_temperature_k": 278.15, ...}``.
+    """
+    nominal = {"air_temperature_k": launcher.air_temperature_k if air_temperature_k is None else air_temperature_k}
+    out = []
+    for signs in itertools.product((-1.0, 1.0), repeat=len(TOLERANCED)):
+        corner = {}
+        for sign, (field, si, factor) in zip(signs, TOLERANCED):
+            centre = nominal.get(field, getattr(launcher, field))
+            corner[si] = (centre + sign * getattr(launcher, "tolerance_" + field)) * factor
+        if corner not in out:
+            out.append(corner)
+    return out
+
+
+def step_range(steps, tolerance, top):
+    """The step counts the motor may end up at: ``steps`` +- ``tolerance`` within ``0 ... top``."""
+    return sorted({min(max(steps + d, 0), top) for d in (-tolerance, 0, tolerance)})
+
+
+def distributions(launcher):
+    """What Monte Carlo and reliability draw, per toleranced parameter (config field names).
+
+    Returns
+    -------
+    dict
+        ``field -> ("uniform", nominal, delta)`` (over the tolerance box: the default, and
+        ``delta`` may be 0: the nominal value) or ``("normal", nominal, std)`` where
+        ``[uncertainty]`` gives the parameter a standard deviation.
+    """
+    out = {}
+    for field, _, _ in TOLERANCED:
+        std = getattr(launcher, "uncertainty_" + field)
+        nominal = getattr(launcher, field)
+        delta = getattr(launcher, "tolerance_" + field)
+        out[field] = ("normal", nominal, std) if std > 0 else ("uniform", nominal, delta)
+    return out

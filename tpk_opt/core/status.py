@@ -1,0 +1,57 @@
+"""The one vocabulary of a valve setting's status, written in tables and read by the gate.
+
+A status says which case holds for a setting and is a claim ``tpk-opt check``
+verifies against its own re-simulation (see :mod:`tpk_opt.gate.claims`).
+The values are strings (``Status.OK == "ok"``), so CSV and JSON files hold
+the plain words.
+"""
+import enum
+
+
+class Status(enum.StrEnum):
+    """Status of a valve setting (a table row)."""
+
+    #: The target exit speed is met within :data:`SPEED_TOLERANCE_MPS`, the overload under the limit.
+    OK = "ok"
+    #: The target needs more overload than allowed: the largest safe setting.
+    OVERLOAD_LIMITED = "overload-limited"
+    #: Even the fully open valve falls short of the target (its speed, under the limit).
+    VALVE_LIMITED = "valve-limited"
+    #: Even the most closed setting that still opens is too fast or over the limit.
+    CLOSURE_LIMITED = "closure-limited"
+    #: No whole motor step meets the target within the tolerance: the closest safe step.
+    QUANTISATION_LIMITED = "quantisation-limited"
+    #: No safe opening reaches the target, and the fastest safe one is none of the above.
+    SPEED_LIMITED = "speed-limited"
+    #: Even the fully open valve does not get the vehicle out of the tube.
+    NO_EXIT = "no-exit"
+    #: Closed beyond the nominal optimum so that every tolerance corner stays under the limit.
+    ROBUST_LIMITED = "robust-limited"
+    #: No setting keeps every tolerance corner under the limit.
+    ROBUST_INFEASIBLE = "robust-infeasible"
+    #: The optimiser failed on this row (its message says how); never safe to use.
+    SOLVER_FAILED = "solver-failed"
+
+    def __repr__(self):
+        return repr(self.value)
+
+
+#: A setting meets the target when its exit speed is within this of it [m/s].
+SPEED_TOLERANCE_MPS = 0.01
+#: The table builder keeps every peak overload of its design path at least this far under the
+#: limit [g], so that the design path's error (measured below 2e-3 g) cannot carry a row over
+#: the limit in the gate's adaptive re-simulation.
+OVERLOAD_MARGIN_G = 0.01
+
+
+def safe_limit_g(max_overload_g):
+    """The largest design-path peak overload the builder accepts under a limit [g]."""
+    return max_overload_g - OVERLOAD_MARGIN_G
+
+
+def parse_status(text):
+    """The :class:`Status` of a string, or ``None`` if it is not one."""
+    try:
+        return Status(text)
+    except ValueError:
+        return None

@@ -1,0 +1,87 @@
+"""The discretisation of the design path: the time grid, classical Runge-Kutta steps, the overload
+points a constraint holds under the limit, the interval where the Hermite interpolant peaks.
+
+The grid ``t_k = T (k/N)^GRID_EXPONENT`` is denser early, where the overload
+peaks; the launch time ``T`` enters the graphs in units of :data:`T_REF_S`.
+Used by the batch design path (:mod:`tpk_opt.design.shooting`) and the sizing NLP
+(:mod:`tpk_opt.sizing.problem`), which integrate the same model on the same grid.
+"""
+import casadi as ca
+import numpy as np
+
+N_INTERVALS = 32
+GRID_EXPONENT = 1.5
+#: Unit of the launch time inside the graph [s].
+T_REF_S = 0.1
+
+
+def time_grid(n_intervals=N_INTERVALS):
+    """Grid points as fractions of the launch time, ``(k/N)^GRID_EXPONENT`` (array of N+1)."""
+    return np.linspace(0.0, 1.0, n_intervals + 1) ** GRID_EXPONENT
+
+
+#: Grid points of the design path as fractions of the launch time.
+TAU = time_grid()
+
+
+def rk4_step(ode, y, h, q):
+    """One classical Runge-Kutta step of ``dy/dtau = ode(y, q)`` of size ``h``."""
+    k1 = ode(y, q)
+    k2 = ode(y + h / 2 * k1, q)
+    k3 = ode(y + h / 2 * k2, q)
+    k4 = ode(y + h * k3, q)
+    return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def rk4_states(ode, y0, q, scale, grid):
+    """States (unscaled) at the grid points of RK4 steps of ``dy/dtau = ode(y, q)`` from ``y0``
+    (unscaled; the steps run on ``y / scale``), one column per point of ``grid``."""
+    yk = y0 / scale
+    nodes = [yk]
+    for k in range(len(grid) - 1):
+        yk = rk4_step(ode, yk, float(grid[k + 1] - grid[k]), q)
+        nodes.append(yk)
+    return ca.horzcat(*nodes) * ca.repmat(scale, 1, len(grid))
+
+
+def overload_points(n, ndot, tau):
+    """The overload a design-path constraint holds under the limit: at every grid point after the
+    start and at the cubic-Hermite midpoints between them (column; ``n``, ``ndot`` rows over the
+    grid :data:`TAU`, ``tau`` the launch time in :data:`T_REF_S`)."""
+    times = ca.DM(TAU) * tau * T_REF_S
+    return ca.vertcat(n[1:].T, hermite_midpoints(n.T, ndot.T, times))
+
+
+def hermite_midpoints(n, ndot, times):
+    """Cubic Hermite values of ``n`` halfway between grid points (O(h^4) exact)."""
+    h = times[1:] - times[:-1]
+    if isinstance(n, np.ndarray):
+        with np.errstate(invalid="ignore", over="ignore"):  # rows that did not integrate stay non-finite
+            return 0.5 * (n[:-1] + n[1:]) + h * (ndot[:-1] - ndot[1:]) / 8.0
+    return 0.5 * (n[:-1] + n[1:]) + h * (ndot[:-1] - ndot[1:]) / 8.0
+
+
+def peak_intervals(times, n, ndot):
+    """``(i, s)`` per row (column of ``n``, ``ndot`` over the grid ``times``): the grid interval holding
+    the largest overload and the fraction ``s`` of it where the cubic Hermite interpolant peaks;
+    ``s`` is NaN where the peak is at a grid point (the start, the exit while the overload still
+    rises, or a row that did not integrate)."""
+    cols = np.arange(n.shape[1])
+    finite = np.all(np.isfinite(n), axis=0) & np.all(np.isfinite(ndot), axis=0)
+    k = np.argmax(np.where(np.isfinite(n), n, -np.inf), axis=0)
+    i = np.where(ndot[k, cols] < 0.0, k - 1, k)
+    valid = finite & (i >= 0) & (i + 1 < n.shape[0])
+    i = np.clip(i, 0, n.shape[0] - 2)
+    valid &= (ndot[i, cols] > 0.0) & (ndot[i + 1, cols] < 0.0)
+    h = times[i + 1] - times[i]
+    p0, p1, m0, m1 = n[i, cols], n[i + 1, cols], ndot[i, cols] * h, ndot[i + 1, cols] * h
+    # p(s) = a s^3 + b s^2 + c s + p0 on s in [0, 1]; p'(s) = 3a s^2 + 2b s + c: its first root in (0, 1)
+    a, b, c = 3 * (2 * p0 + m0 - 2 * p1 + m1), 2 * (-3 * p0 - 2 * m0 + 3 * p1 - m1), m0
+    with np.errstate(all="ignore"):
+        disc = b * b - 4.0 * a * c
+        q = -0.5 * (b + np.copysign(np.sqrt(disc), b))
+        first, second, linear = q / a, np.where(q != 0.0, c / q, np.nan), np.where(b != 0.0, -c / b, np.nan)
+    inside = lambda r: np.isfinite(r) & (r > 0.0) & (r < 1.0)  # noqa: E731
+    quadratic = np.where(inside(first), first, np.where(inside(second), second, np.nan))
+    root = np.where(a == 0.0, np.where(inside(linear), linear, np.nan), np.where(disc >= 0.0, quadratic, np.nan))
+    return i, np.where(valid, np.where(np.isnan(root), 0.5, root), np.nan)

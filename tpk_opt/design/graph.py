@@ -1,0 +1,148 @@
+"""The design path's CasADi graphs: a row's parameters, the RK4 shooting graph and the partial step.
+
+One graph per geometry (and grid), with the valve opening ``a = A/A_max`` and the
+launch time ``T`` as inputs and the row's operating and uncertain quantities as its
+parameters (:class:`RowParameters`)::
+
+    w   = [a, T / T_REF_S]
+    par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f]   (SI units, :data:`ROW`)
+
+On the isentrope series (adiabatic real-gas air, :func:`tpk_opt.model.dynamics.series_rhs`)
+``par`` is extended by the charge's series, which :class:`tpk_opt.design.shooting.Shooter`
+computes once per charge. :mod:`tpk_opt.design.shooting` evaluates these graphs for many rows.
+"""
+import dataclasses
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from tpk_opt.config.environment import PA_PER_BAR
+from tpk_opt.core.backend import NamedIndex
+from tpk_opt.design.discretisation import N_INTERVALS, T_REF_S, rk4_states, rk4_step, time_grid
+from tpk_opt.gas import isentrope_series
+from tpk_opt.model.dynamics import PARAM, STATE, model_of, parameter_vector, state_scale
+
+#: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
+#: (RK4 is invariant under the scaling: it moves results only at round-off).
+SCALE_REFERENCE = (220e5, 293.15, 1.0)
+
+
+@dataclass(frozen=True)
+class RowParameters:
+    """The parameters of one row of the design path (SI units), in the graph's order."""
+
+    pressure_out_pa: float
+    target_speed_mps: float
+    max_overload_g: float
+    discharge_coefficient: float
+    vehicle_mass_kg: float
+    air_temperature_k: float
+    cylinder_pressure_pa: float
+    stroke_m: float
+    friction_force_n: float = 0.0
+
+    @classmethod
+    def of(cls, launcher, pressure_bar, target_speed_mps=None, max_overload_g=None, stroke_m=None, **physics):
+        """A launcher's row at an outboard pressure [bar].
+
+        ``physics`` overrides the model parameters by their names in
+        :data:`tpk_opt.model.dynamics.PARAMETERS` (SI), e.g. a tolerance corner.
+        """
+        p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, 0.0, **physics)
+        return cls(p[PARAM.pressure_out_pa],
+                   float(launcher.target_speed_mps if target_speed_mps is None else target_speed_mps),
+                   float(launcher.max_overload_g if max_overload_g is None else max_overload_g),
+                   p[PARAM.discharge_coefficient], p[PARAM.vehicle_mass_kg], p[PARAM.air_temperature_k],
+                   p[PARAM.cylinder_pressure_pa], float(launcher.stroke_m if stroke_m is None else stroke_m),
+                   p[PARAM.friction_force_n])
+
+    def vector(self):
+        """The values in the graph's order (list)."""
+        return [float(v) for v in dataclasses.astuple(self)]
+
+
+#: Named positions of a row's parameter vector (``ROW.stroke_m``).
+ROW = NamedIndex(f.name for f in dataclasses.fields(RowParameters))
+
+
+def columns(rows):
+    """Parameters of many rows as an array (len(ROW), R), one column per row."""
+    return np.column_stack([r.vector() for r in rows])
+
+
+def symbol_type(geometry, series=False, compiled=False):
+    """``casadi.SX`` for the ideal gas and, in the virtual machine, the isentrope series (one flat
+    graph); ``casadi.MX`` for the exact real-gas air, whose right-hand side (an equation of state and
+    an isentropic nozzle, thousands of operations) is called as one function per RK4 stage instead
+    of being copied into the graph 128 times, and for the series when ``compiled`` (their flat graph
+    of 200,000 operations takes a C compiler minutes and gigabytes; called per stage, seconds)."""
+    return ca.MX if getattr(geometry, "real_gas", False) and (compiled or not series) else ca.SX
+
+
+def row_inputs(geometry, valve_area_max_m2=None, series=False, compiled=False):
+    """``(w, par, p, q)``: the graph's inputs and the model parameters and ``(p, T)`` built from them
+    (the valve's full-open area [m^2] the geometry's unless given, e.g. as a symbol)."""
+    sym = symbol_type(geometry, series, compiled)
+    w = sym.sym("w", 2)
+    par = sym.sym("par", len(ROW))
+    area_max = geometry.valve_area_max_m2 if valve_area_max_m2 is None else valve_area_max_m2
+    p = ca.vertcat(par[ROW.pressure_out_pa], w[0] * area_max, par[ROW.discharge_coefficient],
+                   par[ROW.vehicle_mass_kg], par[ROW.air_temperature_k], par[ROW.cylinder_pressure_pa],
+                   par[ROW.friction_force_n])
+    return w, par, p, ca.vertcat(p, w[1] * T_REF_S)
+
+
+def _scaled_model(geometry, series=False):
+    """``(model, ode, scale)``: the scaled model of a geometry, its right-hand side and state scale."""
+    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE), series)
+    y, q, f = model.scaled_dae()
+    return model, ca.Function("ode_scaled", [y, q], [f]), ca.DM(model.scale)
+
+
+def _extended_inputs(geometry, series, compiled=False):
+    """``(model, ode, scale, w, par, p, p_ext, q)``: :func:`row_inputs` with the parameters the
+    model's functions take. On the series, ``par`` is extended by the charge's isentrope series
+    ``c`` (:func:`tpk_opt.gas.isentrope_series.series`), an input the :class:`Shooter` computes once
+    per charge, and ``p_ext = [p; c]``."""
+    model, ode, scale = _scaled_model(geometry, series)
+    w, par, p, q_val = row_inputs(geometry, series=series, compiled=compiled)
+    if not series:
+        return model, ode, scale, w, par, p, p, q_val
+    c = symbol_type(geometry, series, compiled).sym("c", isentrope_series.SIZE)
+    return model, ode, scale, w, ca.vertcat(par, c), p, ca.vertcat(p, c), ca.vertcat(p, c, q_val[-1])
+
+
+@functools.lru_cache(maxsize=8)
+def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False, compiled=False):
+    """``(w, par, states, n, ndot)`` graph of the RK4 shooting (built once per geometry and grid;
+    ``series``: on the isentrope-series model, ``par`` then extended by the series, see
+    :class:`Shooter`; ``compiled``: the form the compiled cache stores, see :func:`symbol_type`)."""
+    grid = time_grid(n_intervals)
+    model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series, compiled)
+    states = rk4_states(ode, model.initial(p), q_val, scale, grid)
+    n, ndot = model.overload.map(n_intervals + 1)(states, ca.repmat(p_ext, 1, n_intervals + 1))
+    return w, par, states, n, ndot
+
+
+@functools.lru_cache(maxsize=8)
+def partial_step_function(geometry, series=False):
+    """``(y, h, w, par) -> (n, dn/dt, d(dn/dt)/dh)``: the overload after one RK4 step of size ``h``
+    (a fraction of the launch time) from the unscaled state ``y``: the design path's own solution
+    between its grid points, on which the peak overload is found."""
+    model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series)
+    y = symbol_type(geometry, series).sym("y", len(STATE))
+    h = symbol_type(geometry, series).sym("h")
+    n, ndot = model.overload(rk4_step(ode, y / scale, h, q_val) * scale, p_ext)
+    return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
+
+
+def batch_functions(graph):
+    """``[shoot, newton, exit]`` of a shooting graph ``(w, par, states, n, ndot)``."""
+    w, par, states, n, ndot = graph
+    end = ca.vertcat(states[STATE.x_m, -1], states[STATE.v_mps, -1])
+    # exit: the end alone, with dx(T)/dT: cheaper than the full Jacobian
+    return [ca.Function("tpk_shoot", [w, par], [states, n, ndot]),
+            ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)]),
+            ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[STATE.x_m, -1], w, ca.DM([0.0, 1.0]))])]

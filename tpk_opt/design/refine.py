@@ -1,0 +1,194 @@
+"""Rows inserted where the carrier's interpolation between two rows would miss.
+
+The carrier interpolates the motor steps linearly in depth between two rows
+(:func:`tpk_opt.config.tablefile.carrier_steps`). Between two rows far apart, or on
+both sides of a change of regime (the depth where the open valve just reaches
+the target, the "saturation" depth), that can miss the target or exceed the
+overload limit. :func:`refine` makes a table that passes ``tpk-opt check``:
+
+1. at every interval between a ``valve-limited`` row and a shallower row that
+   meets the target, the saturation depth (open valve exactly at the target
+   speed, by bisection in pressure on the design path) becomes a row;
+2. adaptive bisection: every interval's midpoint is solved as a row of its own
+   (the best setting there) and evaluated at the steps the carrier would apply;
+   where that point exceeds the limit, or misses the best speed by more than
+   :data:`REFINE_SPEED_TOL_MPS` (the target where the midpoint's own row meets
+   it), the midpoint becomes a row and both halves are examined again, down to
+   :data:`MIN_INTERVAL_M`, and at most :data:`INSERTED_PER_ROW` rows per requested row
+   (where the best setting jumps between branches, no number of rows resolves the jump).
+
+All midpoints of one level are solved and evaluated together (one batch per
+air temperature of a 2-D table; a 2-D table inserts a depth at every
+temperature). Robust tables judge the midpoints at every tolerance corner.
+"""
+import math
+
+import numpy as np
+
+from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
+from tpk_opt.config.tablefile import carrier_steps, depth_mm, round_depth_m
+from tpk_opt.core.status import Status, safe_limit_g
+from tpk_opt.design.discretisation import T_REF_S
+from tpk_opt.design.graph import RowParameters
+from tpk_opt.design.graph import columns as parameter_columns
+from tpk_opt.design.methods import solve_settings
+from tpk_opt.design.robust import robust_results, robust_rows
+from tpk_opt.design.rows import evaluate, quantise
+from tpk_opt.design.scan import regula_falsi
+from tpk_opt.design.shooting import shooter_of
+
+#: Speed miss of an interpolated midpoint that makes it a row [m/s] (the gate allows 0.1).
+REFINE_SPEED_TOL_MPS = 0.05
+#: Bisection levels at most.
+MAX_LEVELS = 18
+#: Rows inserted at most: this many per requested row, and at least :data:`MIN_INSERTED`
+#: (where the best setting jumps between branches no number of rows resolves it; the gate
+#: then reports the interval).
+INSERTED_PER_ROW = 4
+MIN_INSERTED = 20
+#: Intervals narrower than this are not split further [m]: two rows a millimetre apart leave the
+#: carrier no depth to interpolate (it reads whole millimetres), so a jump of the best setting
+#: between branches is resolved by rows on both sides of it.
+MIN_INTERVAL_M = 0.002
+#: How close to the target the open valve's speed is at an inserted saturation depth [m/s] (from
+#: above: the row still reaches the target).
+SATURATION_TOL_MPS = 1e-7
+_MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
+
+
+def midpoint_m(a, b):
+    """The whole millimetre at (or just above) the middle of two row depths [m]."""
+    return round_depth_m(0.001 * ((depth_mm(a) + depth_mm(b)) // 2))
+
+
+def solve_columns(variants, depths, robust):
+    """Rows at ``depths`` for every variant: ``{depth: [(setting, row) per variant]}``."""
+    out = {float(d): [] for d in depths}
+    if not len(depths):
+        return out
+    for la in variants:
+        pressures = depth_to_pressure_bar(np.asarray(depths, float), *la.sea)
+        settings = solve_settings(la, np.atleast_1d(pressures))
+        rows = quantise(la, settings)
+        if robust:
+            rows = robust_rows(la, settings, rows)
+        for d, s, r in zip(depths, settings, rows):
+            out[float(d)].append((s, {"depth_m": float(d), **r}))
+    return out
+
+
+class _OpenValveShortfall:
+    """``p -> (v_t - v, shot)`` of the open valve at outboard pressure ``p`` [bar] (<= 0: it reaches
+    the target), warm-starting each launch time from the last."""
+
+    def __init__(self, launcher, shooter):
+        self.launcher, self.shooter, self.tau = launcher, shooter, 1.0
+
+    def __call__(self, pressure_bar):
+        par = parameter_columns([RowParameters.of(self.launcher, pressure_bar)])
+        shot = self.shooter.shots([1.0], [self.tau], par)[0]
+        if shot is None:
+            return None, None
+        self.tau = shot.exit_time_s / T_REF_S
+        return self.launcher.target_speed_mps - shot.exit_speed_mps, shot
+
+
+def saturation_depths(variants, columns):
+    """Depths where the open valve just reaches the target, between a row that meets it and a
+    deeper ``valve-limited`` row (one per such interval and variant)."""
+    depths = sorted(columns)
+    found = []
+    for j, la in enumerate(variants):
+        pairs = [(a, b) for a, b in zip(depths, depths[1:])
+                 if columns[a][j][1]["status"] in _MEETS_TARGET and columns[b][j][1]["status"] == Status.VALVE_LIMITED]
+        if not pairs:
+            continue
+        shooter = shooter_of(la.geometry)
+        for a, b in pairs:
+            lo, hi = (float(depth_to_pressure_bar(d, *la.sea)) for d in (a, b))
+            # the shallow end of the bracket: the open valve still reaches the target there
+            p_sat, _ = regula_falsi(_OpenValveShortfall(la, shooter), lo, -1.0, hi, 1.0,
+                                    lambda g: -SATURATION_TOL_MPS <= g <= 0.0)
+            # the whole millimetre at or above it: the open valve still reaches the target there
+            found.append(math.floor(float(pressure_to_depth_m(p_sat, *la.sea)) * 1000.0) / 1000.0)
+    return sorted(set(found) - set(depths))
+
+
+def _judge(variants, columns, pairs, candidates, robust, tol):
+    """The midpoints (of ``pairs``) whose interpolated setting fails at some variant."""
+    bad = set()
+    for j, la in enumerate(variants):
+        jobs = []
+        for a, b in pairs:
+            m = midpoint_m(a, b)
+            setting, row = candidates[m][j]
+            if row["status"] in (Status.SOLVER_FAILED, Status.NO_EXIT):
+                continue  # nothing settles there, or nothing exits even fully open: nothing to judge
+            steps = carrier_steps(depth_mm(m), depth_mm(a), columns[a][j][1]["motor_steps"], depth_mm(b),
+                                  columns[b][j][1]["motor_steps"])
+            jobs.append((a, b, m, setting, row, steps))
+        shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs])
+        for (a, b, m, setting, row, steps), shot in zip(jobs, shots):
+            worst = shot.peak_overload_g if shot is not None else None
+            if robust and shot is not None:
+                shot, worst, _, _ = robust_results(la, setting, steps, row.get("air_temperature_k"))
+            if shot is None:
+                if row["status"] != Status.NO_EXIT:
+                    bad.add(m)
+                continue
+            both_ok = all(columns[d][j][1]["status"] == Status.OK for d in (a, b))
+            v, v_t = shot.exit_speed_mps, setting.target_speed_mps
+            if worst > safe_limit_g(setting.max_overload_g):
+                bad.add(m)
+            elif both_ok or row["status"] in _MEETS_TARGET:
+                if abs(v - v_t) > tol:
+                    bad.add(m)
+            elif row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol:
+                bad.add(m)
+    return bad
+
+
+def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_MPS):
+    """Insert rows until every interval's interpolated midpoint passes (see module docstring).
+
+    Parameters
+    ----------
+    variants : list of Launcher
+        One per air temperature of the table (one for a 1-D table).
+    columns : dict
+        ``{depth: [(setting, row) per variant]}`` of the requested grid (updated in place).
+    robust : bool
+        Judge midpoints at every corner of the tolerance box.
+    progress : callable, optional
+    tol : float
+        Allowed speed miss of an interpolated midpoint [m/s].
+
+    Returns
+    -------
+    list of float
+        The inserted depths [m], sorted.
+    """
+    budget = max(MIN_INSERTED, INSERTED_PER_ROW * len(columns))
+    inserted = saturation_depths(variants, columns)
+    columns.update(solve_columns(variants, inserted, robust))
+    depths = sorted(columns)
+    pending = list(zip(depths, depths[1:]))
+    for level in range(MAX_LEVELS):
+        pending = [(a, b) for a, b in pending if depth_mm(b) - depth_mm(a) >= depth_mm(MIN_INTERVAL_M)][
+            :max(budget - len(inserted), 0)]
+        if not pending:
+            break
+        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in pending], robust)
+        bad = _judge(variants, columns, pending, candidates, robust, tol)
+        if progress:
+            progress(f"table: refinement level {level + 1}: {len(pending)} intervals, {len(bad)} rows inserted")
+        for m in bad:
+            columns[m] = candidates[m]
+        inserted += sorted(bad)
+        halves = []
+        for a, b in pending:
+            m = midpoint_m(a, b)
+            if m in bad:
+                halves += [(a, m), (m, b)]
+        pending = halves
+    return sorted(inserted)

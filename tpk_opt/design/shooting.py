@@ -1,0 +1,359 @@
+"""The RK4 design path: one shooting graph per geometry, mapped evaluations, batch Newton, exact peak.
+
+``N_INTERVALS`` classical Runge-Kutta (RK4) steps of the time- and state-scaled
+model on the grid ``t_k = T (k/N)^GRID_EXPONENT`` (denser early, where the
+overload peaks), written as one CasADi graph (:mod:`tpk_opt.design.graph`) with
+the valve opening ``a = A/A_max`` and the launch time ``T`` as inputs and the
+operating and uncertain quantities as the row's parameters (:class:`RowParameters`)::
+
+    w   = [a, T / T_REF_S]
+    par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f]   (SI units, :data:`ROW`)
+
+Figures between the grid points are recovered exactly enough for a table:
+the exit by Newton's method on ``x(T) = L`` (``dx/dT = v``), the peak overload
+by Newton's method on ``dn/dt = 0`` along a partial RK4 step, started where the
+cubic Hermite interpolant of ``n`` and ``dn/dt`` peaks: both are figures of the
+RK4 solution itself, fourth order in the step. Measured against the adaptive
+simulation on the default table's rows: exit speed within 3e-5 m/s, peak
+overload within 3.5e-5 g.
+
+:class:`Shooter` evaluates the graph for many rows in one mapped call and
+solves ``x(T) = L`` (and ``v(T) = v_target``) by a vectorised Newton; its
+functions run as compiled C when :func:`compile_batch_functions` has put them
+in the on-disk cache (:mod:`tpk_opt.design.cache`), else in CasADi's virtual machine.
+An adiabatic real-gas launcher runs on the isentrope series, its rows outside
+them on the exact model (see :class:`Shooter`).
+"""
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
+from tpk_opt.core.backend import call_arrays
+from tpk_opt.design import cache
+from tpk_opt.design.discretisation import (
+    N_INTERVALS,
+    T_REF_S,
+    hermite_midpoints,
+    peak_intervals,
+    time_grid,
+)
+from tpk_opt.design.graph import (
+    ROW,
+    batch_functions,
+    partial_step_function,
+    shooting_graph,
+)
+from tpk_opt.gas import isentrope_series
+from tpk_opt.model.dynamics import STATE, on_series
+
+NEWTON_TOL = 1e-11
+NEWTON_MAX_ITER = 25
+#: Below this residual a Newton step lands under NEWTON_TOL (quadratic convergence): with
+#: ``confirm=False`` it is taken without evaluating the result (the caller's evaluation confirms).
+FINAL_STEP_TOL = 3e-8
+#: Newton steps that place the peak overload between grid points (from the Hermite estimate).
+PEAK_NEWTON_ITER = 3
+
+
+@dataclass
+class ShotResult:
+    """A launch's results on the design path (exact exit, peak on the RK4 solution)."""
+
+    exit_speed_mps: float
+    exit_time_s: float
+    peak_overload_g: float
+    peak_time_s: float
+    peak_pressure_bar: float
+
+
+class Shooter:
+    """Mapped evaluations of the RK4 shooting for many rows (one per geometry; use :func:`shooter_of`).
+
+    An adiabatic real-gas launcher is integrated on the isentrope series (``series``, the default
+    for it; :func:`tpk_opt.model.dynamics.series_rhs`), a tenth of the exact model's cost; a row whose
+    launch leaves the series' domain (its results not finite) is evaluated again on the exact
+    model, so every figure is the exact model's wherever the series do not hold.
+    """
+
+    def __init__(self, geometry, use_cache=True, n_intervals=N_INTERVALS, series=None):
+        self.geometry = geometry
+        #: True when the launches run on the isentrope series (exact model for rows outside them).
+        self.series = on_series(geometry) if series is None else bool(series)
+        #: Grid points as fractions of the launch time.
+        self.tau = time_grid(n_intervals)
+        self._exact = Shooter(geometry, use_cache, n_intervals, series=False) if self.series else None
+        self._n_intervals = n_intervals
+        self.shoot, self.newton, self.exit = batch_functions(shooting_graph(geometry, n_intervals, self.series))
+        #: The overload along a partial step (the peak between grid points); small, never cached.
+        self.partial_step = partial_step_function(geometry, self.series)
+        self._maps = {}
+        #: The charges' isentrope series by ``(P10, T0)`` (computed once per charge).
+        self._series = {}
+        self._series_function = isentrope_series.series_function() if self.series else None
+        compiled = cache.load(lambda: self.functions, geometry.to_dict()) if use_cache else None
+        #: True when the functions run as compiled C from the on-disk cache.
+        self.compiled = compiled is not None and (self._exact is None or self._exact.compiled)
+        if compiled is not None:
+            self.shoot, self.newton, self.exit = compiled[:3]
+            if self.series:
+                self._series_function = compiled[3]
+
+    @functools.cached_property
+    def functions(self):
+        """The batch functions the compiled cache stores, in a fixed order: :attr:`shoot`,
+        :attr:`newton`, :attr:`exit`; on the series the same functions in their compiled form (see
+        :func:`symbol_type`) and the series of a charge."""
+        if not self.series:
+            return [self.shoot, self.newton, self.exit]
+        graph = shooting_graph(self.geometry, self._n_intervals, True, compiled=True)
+        return batch_functions(graph) + [self._series_function]
+
+    def _mapped(self, which, count):
+        """The function ``which`` mapped over ``count`` rows (built once per count)."""
+        key = (which, count)
+        if key not in self._maps:
+            if len(self._maps) >= 64:
+                self._maps.pop(next(iter(self._maps)))
+            self._maps[key] = getattr(self, which).map(count)
+        return self._maps[key]
+
+    def _call(self, which, *args):
+        """The function ``which`` on numpy arrays of rows (columns of the last input, the rows'
+        parameters), mapped over them; on the series, with each row's isentrope series, and the rows
+        whose outputs are not all finite again on the exact model."""
+        count = np.shape(args[-1])[1]
+        if self._exact is None:
+            return call_arrays(self._mapped(which, count), *args)
+        out = call_arrays(self._mapped(which, count), *args[:-1], self.with_series(np.asarray(args[-1], float)))
+        blocks = [o.reshape(o.shape[0], count, -1) for o in out]  # (rows of an output, row, columns)
+        bad = np.nonzero(~np.all([np.isfinite(b).all(axis=(0, 2)) for b in blocks], axis=0))[0]
+        if bad.size:
+            redo = self._exact._call(which, *(np.atleast_2d(a)[:, bad] for a in args))
+            for b, r in zip(blocks, redo):
+                b[:, bad, :] = r.reshape(r.shape[0], bad.size, -1)
+        return [b.reshape(b.shape[0], -1) for b in blocks]
+
+    def with_series(self, par):
+        """The rows' parameters with their charges' isentrope series below (computed once per charge)."""
+        charges = par[[ROW.cylinder_pressure_pa, ROW.air_temperature_k]]
+        if (charges == charges[:, :1]).all():  # a table's rows: one charge
+            unique, which = charges[:, :1], np.zeros(charges.shape[1], int)
+        else:
+            unique, which = np.unique(charges, axis=1, return_inverse=True)
+        new = [j for j, k in enumerate(map(tuple, unique.T)) if k not in self._series]
+        if new:
+            if len(self._series) + len(new) > 100_000:
+                self._series.clear()
+                new = list(range(unique.shape[1]))
+            values, = call_arrays(self._series_function.map(len(new)), unique[0, new], unique[1, new])
+            self._series.update(zip(map(tuple, unique[:, new].T), values.T))
+        series = np.column_stack([self._series[k] for k in map(tuple, unique.T)])
+        return np.vstack([par, series[:, np.ravel(which)]])
+
+    def end_and_jacobian(self, w, par):
+        """``(x(T), v(T))`` (2, R) and their Jacobian in ``(a, tau)`` (2, 2, R) for R rows."""
+        end, jac = self._call("newton", w, par)
+        return end.reshape(2, -1, order="F"), jac.reshape(2, 2, -1, order="F")
+
+    def solve(self, openings, taus, par, target_speed=True, confirm=True):
+        """Newton for all rows: ``x(T) = L`` and (if ``target_speed``) ``v(T) = v_t``.
+
+        Returns ``(openings, taus, converged)``; with ``target_speed=False`` the
+        openings are fixed and only the launch times move. Each iteration evaluates
+        only the rows still live: a row without a finite step (it does not integrate)
+        is given up at once, and so, with the openings fixed, is a row whose vehicle
+        comes to rest short of the stroke (not converged: no exit). With
+        ``confirm=False`` a row whose residual is under :data:`FINAL_STEP_TOL` takes its
+        last (quadratically convergent) step unevaluated and counts as converged: the
+        caller confirms it.
+        """
+        w = np.vstack([openings, taus]).astype(float)
+        par = np.asarray(par, float)
+        converged = np.zeros(w.shape[1], bool)
+        live = np.arange(w.shape[1])  # rows still iterating: a converged row is left where it is
+        for _ in range(NEWTON_MAX_ITER):
+            wl, pl = w[:, live], par[:, live]
+            stroke, v_t = pl[ROW.stroke_m], pl[ROW.target_speed_mps]
+            if target_speed:
+                end, jac = self.end_and_jacobian(wl, pl)
+            else:
+                end, dx_dt = self._call("exit", wl, pl)
+                end, dx_dt = end.reshape(2, -1, order="F"), dx_dt.ravel()
+            r_x = end[0] / stroke - 1.0
+            if target_speed:
+                r_v = end[1] / v_t - 1.0
+                a11, a12 = jac[0, 0] / stroke, jac[0, 1] / stroke
+                a21, a22 = jac[1, 0] / v_t, jac[1, 1] / v_t
+                det = a11 * a22 - a12 * a21
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    d_a = (a22 * r_x - a12 * r_v) / det
+                    d_t = (a11 * r_v - a21 * r_x) / det
+                res = np.maximum(abs(r_x), abs(r_v))
+            else:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    d_t = r_x / (dx_dt / stroke)
+                d_a = np.zeros_like(d_t)
+                res = abs(r_x)
+            done = np.isfinite(res) & (res < NEWTON_TOL)
+            last = np.isfinite(res) & (res < FINAL_STEP_TOL) & ~done if not confirm else np.zeros_like(done)
+            converged[live[done | last]] = True
+            if done.all():
+                break
+            ok = np.isfinite(d_a) & np.isfinite(d_t)
+            # a row without a finite step (it does not integrate) would stay where it is: given up
+            gave_up = ~ok if target_speed else ~ok | self._stopped_short(wl, pl, end, np.where(done, 0.0, r_x))
+            # damped, bounded steps keep single shooting on the resolved branch
+            moving = ~done
+            d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)[moving]
+            d_t = np.where(ok, np.clip(d_t, -0.5 * wl[1], 0.5 * wl[1]), 0.0)[moving]
+            stepped = live[moving]
+            w[0, stepped] = np.clip(w[0, stepped] - d_a, 1e-4, 1.5)
+            w[1, stepped] = np.maximum(w[1, stepped] - d_t, 1e-3)
+            live = live[moving & ~last & ~gave_up]
+            if not live.size:
+                break
+        return w[0], w[1], converged
+
+    def _stopped_short(self, w, par, end, r_x):
+        """Rows whose vehicle came to rest short of the stroke within the trial launch time: no launch
+        time gives them an exit, so Newton's method on ``x(T) = L`` stops for them (checked on the grid:
+        a node moving backwards, every node before it short of the stroke)."""
+        out = np.zeros(len(r_x), bool)
+        rows = np.nonzero((r_x < 0.0) & (end[1] <= 0.0))[0]
+        if rows.size:
+            states = self.trajectories(w[0, rows], w[1, rows], par[:, rows])[0]
+            x, backwards = states[STATE.x_m], states[STATE.v_mps] < 0.0
+            first = np.where(backwards.any(axis=0), np.argmax(backwards, axis=0), len(self.tau))
+            before = np.arange(len(self.tau))[:, None] < first[None, :]
+            out[rows] = (first < len(self.tau)) & np.all(~before | (x < par[ROW.stroke_m, rows]), axis=0)
+        return out
+
+    def trajectories(self, openings, taus, par):
+        """States (6, N+1, R), overload at nodes and Hermite midpoints (2N+1, R), overload and its rate."""
+        w = np.vstack([openings, taus])
+        states, n, ndot = self._call("shoot", w, par)
+        count, nodes = w.shape[1], len(self.tau)
+        states = states.reshape(len(STATE), count, nodes).transpose(0, 2, 1)
+        n = n.reshape(count, nodes).T
+        ndot = ndot.reshape(count, nodes).T
+        times = self.tau[:, None] * taus[None, :] * T_REF_S
+        mids = hermite_midpoints(n, ndot, times)
+        return states, np.vstack([n, mids]), n, ndot
+
+    def figures(self, openings, taus, par):
+        """The launches' figures as arrays (one entry per row), launch times solved first.
+
+        Returns
+        -------
+        dict
+            ``exits`` (bool), ``exit_speed_mps``, ``exit_time_s``, ``peak_overload_g``, ``peak_time_s``,
+            ``peak_pressure_bar`` (NaN where the vehicle does not exit, but the peak overload).
+        """
+        par = np.asarray(par, float)
+        openings = np.asarray(openings, float)
+        _, taus, ok = self.solve(openings, np.asarray(taus, float), par, target_speed=False, confirm=False)
+        states, _, n, ndot = self.trajectories(openings, taus, par)
+        with np.errstate(invalid="ignore"):
+            unconfirmed = np.nonzero(ok & ~(abs(states[STATE.x_m, -1, :] / par[ROW.stroke_m] - 1.0) < NEWTON_TOL))[0]
+        if unconfirmed.size:  # the unevaluated last step fell short: finish those rows the usual way
+            _, taus[unconfirmed], ok[unconfirmed] = self.solve(openings[unconfirmed], taus[unconfirmed],
+                                                               par[:, unconfirmed], target_speed=False)
+            redo = self.trajectories(openings[unconfirmed], taus[unconfirmed], par[:, unconfirmed])
+            states[:, :, unconfirmed], n[:, unconfirmed], ndot[:, unconfirmed] = redo[0], redo[2], redo[3]
+        t_pk, n_pk = self.peaks(states, n, ndot, openings, taus, par)
+        exits = ok & np.all(states[STATE.v_mps, 1:, :] >= 0, axis=0)
+        return self.report(exits, states[STATE.v_mps, -1, :], taus * T_REF_S, n_pk, t_pk, par)
+
+    def report(self, exits, exit_speed_mps, exit_time_s, peak_overload_g, peak_time_s, par):
+        """The figures dict of :meth:`figures` from its arrays (the peak pressure is the piston's
+        load at the peak overload; every figure but the peak overload NaN where ``exits`` is False)."""
+        force = peak_overload_g * par[ROW.vehicle_mass_kg] * STANDARD_GRAVITY / self.geometry.piston_area_m2
+
+        def where_exits(values):
+            return np.where(exits, values, np.nan)
+
+        return {"exits": exits, "exit_speed_mps": where_exits(exit_speed_mps),
+                "exit_time_s": where_exits(exit_time_s), "peak_overload_g": peak_overload_g,
+                "peak_time_s": where_exits(peak_time_s),
+                "peak_pressure_bar": where_exits((par[ROW.pressure_out_pa] + force) / PA_PER_BAR)}
+
+    def shots(self, openings, taus, par):
+        """:class:`ShotResult` per row (``None`` where the vehicle does not exit), times solved first."""
+        fig = self.figures(openings, taus, par)
+        names = ("exit_speed_mps", "exit_time_s", "peak_overload_g", "peak_time_s", "peak_pressure_bar")
+        return [ShotResult(*(float(fig[k][i]) for k in names)) if fig["exits"][i] else None
+                for i in range(len(fig["exits"]))]
+
+    def peaks(self, states, n, ndot, openings, taus, par):
+        """``(t*, n*)`` arrays: the largest overload of each row's RK4 solution itself, found between
+        grid points by Newton's method on ``dn/dt = 0`` along a partial RK4 step (started at the cubic
+        Hermite estimate), so the peak carries RK4's fourth-order error and no interpolation error."""
+        cols = np.arange(len(openings))
+        with np.errstate(invalid="ignore"):
+            n_pk = np.max(n, axis=0)
+        t_pk = self.tau[np.argmax(n, axis=0)] * taus * T_REF_S
+        starts, fractions = peak_intervals(self.tau, n, ndot)
+        rows = np.nonzero(np.isfinite(fractions) & np.all(np.isfinite(states[:, starts, cols]), axis=0))[0]
+        if not rows.size:
+            return t_pk, n_pk
+        starts, fractions = starts[rows], fractions[rows]
+        widths = self.tau[starts + 1] - self.tau[starts]
+        y, w = states[:, starts, rows], np.vstack([openings[rows], taus[rows]])
+
+        def step(h):
+            return [v.ravel() for v in self._call("partial_step", y, h, w, par[:, rows])]
+
+        h = fractions * widths
+        for _ in range(PEAK_NEWTON_ITER):
+            _, ndot_h, slope = step(h)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                move = np.where(slope < 0.0, ndot_h / slope, 0.0)
+            h = np.clip(h - np.nan_to_num(move), 0.0, widths)
+        n_h = step(h)[0]
+        better = np.isfinite(n_h) & (n_h >= n_pk[rows])
+        n_pk[rows[better]] = n_h[better]
+        t_pk[rows[better]] = ((self.tau[starts] + h) * taus[rows] * T_REF_S)[better]
+        return t_pk, n_pk
+
+
+@functools.lru_cache(maxsize=8)
+def shooter_of(geometry):
+    """The (memoised) :class:`Shooter` of a geometry: compiled C if the on-disk cache holds a
+    verified entry for its functions, else CasADi's virtual machine."""
+    return Shooter(geometry)
+
+
+def compile_batch_functions(launcher, progress=None):
+    """Compile a launcher geometry's batch functions into the on-disk cache (synchronously).
+
+    Parameters
+    ----------
+    launcher : Launcher
+        Only its :attr:`~tpk_opt.config.params.Launcher.geometry` matters.
+    progress : callable, optional
+        Called with a line of text per stage.
+
+    Returns
+    -------
+    pathlib.Path
+        The cache entry.
+
+    Raises
+    ------
+    tpk_opt.design.cache.CacheError
+        No compiler, cache disabled or unwritable, compile failure.
+    """
+    geometry = launcher.geometry
+    shooter = Shooter(geometry, use_cache=False)
+    if shooter.series:  # the exact model's functions too: the rows outside the series run on them
+        cache.build(shooter._exact.functions, geometry=geometry.to_dict(), progress=progress)
+    entry = cache.build(shooter.functions, geometry=geometry.to_dict(), progress=progress)
+    shooter_of.cache_clear()
+    return entry
+
+
+def runs_compiled(launcher):
+    """True when the launcher geometry's batch functions run as compiled C."""
+    return shooter_of(launcher.geometry).compiled

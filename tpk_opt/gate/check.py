@@ -1,0 +1,338 @@
+"""``tpk-opt check``: the gate. Validate a lookup table, then verify it by independent re-simulation.
+
+What the gate trusts: nothing in the file. Physics, limits, tolerance box and
+valve characteristic come from the configuration it is given (the embedded
+defaults unless the caller passes another); the table's metadata is compared
+with it key by key (:mod:`tpk_opt.gate.pinned_config`), its rows must be exactly
+the grid it declares, and every stated figure and status is compared with
+the re-simulation (:mod:`tpk_opt.gate.claims`).
+
+Re-simulation: :func:`tpk_opt.model.simulate.simulate`, CVODES (Adams-Moulton,
+rtol 1e-10, atol 1e-12 on scaled states, adaptive steps), exit located by
+Newton on x = L, true peak by Newton on dn/dt = 0. It shares the model
+equations with the optimiser but none of its discretisation (the optimiser
+uses a fixed RK4 grid), and this module imports nothing of the optimiser.
+
+Points: every row at its motor steps, and the midpoint of every pair of
+neighbouring rows at the steps the carrier applies there
+(:mod:`tpk_opt.gate.points`; :func:`tpk_opt.config.tablefile.carrier_steps`, on the rows' whole millimetres: the
+carrier's rule exactly; in a 2-D table also every cell centre, bilinear, and
+along every row, in the air temperature, as many points as the bound of
+:func:`tpk_opt.gate.search.bounded_points` needs to keep the interpolation
+between columns under the limit). Every point must keep the peak overload under
+the limit. A row that claims ``ok`` and a point between two ``ok`` rows must
+meet the target within ``speed_tol_mps``. Every other point, whatever its
+status claims, is judged against the best safe setting the gate finds there
+itself (:func:`tpk_opt.gate.search.best_safe_setting`, the whole step range,
+no monotonicity assumed): no safe whole step count may come closer to the
+target by more than ``speed_tol_mps``. With
+``robust`` (automatic for a table that claims robustness) every point is also
+simulated at the 16 corners of the tolerance box and at the steps +- the step
+tolerance, and "safe" means safe at all of them. ``every_step`` adds
+:mod:`tpk_opt.gate.steps`.
+"""
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+from tpk_opt.config.params import Launcher
+from tpk_opt.config.tablefile import ROBUST_COLUMNS, Table, validate
+from tpk_opt.config.tolerances import corners, step_range
+from tpk_opt.core.errors import TableError
+from tpk_opt.core.status import Status
+from tpk_opt.gate.claims import STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS, stated_figure_violations, status_violations
+from tpk_opt.gate.pinned_config import grid_differences, meta_differences, require_meta
+from tpk_opt.gate.points import check_points, temperature_points
+from tpk_opt.gate.search import best_safe_setting
+from tpk_opt.gate.steps import step_points
+from tpk_opt.model.simulate import simulate
+
+#: Statuses that only a robust table writes.
+ROBUST_STATUSES = (Status.ROBUST_LIMITED, Status.ROBUST_INFEASIBLE)
+
+
+@dataclass
+class CheckPoint:
+    """One re-simulated point of a table (figures at the nominal launcher).
+
+    ``expected_speed_mps`` is what the point's speed was judged against
+    (the target, or the best safe speed the gate found there; ``None`` when
+    nothing exits); ``best_setting`` the gate's search there (``None`` where the
+    point meets the target and no search was needed).
+    """
+
+    kind: str  # "row", "midpoint", "cell-centre", "step-shallow", "step-deep"
+    depth_m: float
+    pressure_bar: float
+    motor_steps: int
+    area_mm2: float
+    exit_speed_mps: float | None
+    peak_overload_g: float | None
+    air_temperature_k: float | None = None
+    worst_overload_g: float | None = None
+    expected_speed_mps: float | None = None
+    best_setting: dict | None = None
+    violations: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+    @property
+    def passed(self):
+        return not self.violations
+
+    def to_dict(self):
+        return {**asdict(self), "passed": self.passed}
+
+
+@dataclass
+class CheckReport:
+    """The verdict of the gate: points, table-level problems and the limits used."""
+
+    points: list
+    problems: list
+    max_overload_g: float
+    target_speed_mps: float
+    speed_tol_mps: float
+    robust: bool = False
+    every_step: bool = False
+    trusted_table_config: bool = False
+
+    @property
+    def passed(self):
+        return not self.problems and all(p.passed for p in self.points)
+
+    def violations(self):
+        """``(point or None, line)`` of every violation, table-level problems first."""
+        return [(None, v) for v in self.problems] + [(p, v) for p in self.points for v in p.violations]
+
+    def to_dict(self):
+        return {"passed": self.passed, "robust": self.robust, "every_step": self.every_step,
+                "trusted_table_config": self.trusted_table_config, "max_overload_g": self.max_overload_g,
+                "target_speed_mps": self.target_speed_mps, "speed_tol_mps": self.speed_tol_mps,
+                "n_points": len(self.points), "n_violations": len(self.violations()), "problems": self.problems,
+                "points": [p.to_dict() for p in self.points]}
+
+
+class Resimulator:
+    """Adaptive launches of one configuration at whole motor steps, memoised."""
+
+    def __init__(self, launcher, n_max, robust):
+        self.launcher, self.n_max, self.robust = launcher, n_max, robust
+        self.valve, self.motor = launcher.valve, launcher.motor
+        self.max_steps = launcher.max_motor_steps
+        self.top = self.max_steps - 1  # the most closed step that still opens
+        self._memo = {}
+
+    def area(self, steps):
+        return float(self.valve.area_mm2(self.motor.angle_deg(steps)))
+
+    def launch(self, pressure, steps, temperature=None, **physics):
+        """LaunchResult at ``steps`` (``None`` for a closed valve)."""
+        if temperature is not None:
+            physics.setdefault("air_temperature_k", temperature)
+        key = (pressure, steps, tuple(sorted(physics.items())))
+        if key not in self._memo:
+            area = self.area(steps)
+            self._memo[key] = simulate(self.launcher, pressure, area, **physics) if area > 0 else None
+        return self._memo[key]
+
+    def box(self, pressure, steps, temperature=None):
+        """The launches over the tolerance box and the motor's step error (16 corners x the steps
+        the motor may end up at): ``[(steps, corner, LaunchResult or None)]``."""
+        return [(k, corner, self.launch(pressure, k, **corner))
+                for k in step_range(steps, self.launcher.tolerance_motor_steps, self.max_steps)
+                for corner in corners(self.launcher, temperature)]
+
+    def worst(self, pressure, steps, temperature=None, exit_needed=True):
+        """``(worst overload, steps, corner)`` over the tolerance box and the motor's step error.
+
+        A corner that does not leave the tube counts as ``inf`` (no safe setting), unless
+        ``exit_needed`` is False (a ``no-exit`` row: then its peak counts).
+        """
+        worst, where = -math.inf, None
+        for k, corner, res in self.box(pressure, steps, temperature):
+            n = 0.0 if res is None else (math.inf if exit_needed and not res.success else res.peak_overload_g)
+            if n > worst:
+                worst, where = n, (k, corner)
+        return worst, *where
+
+    def speed_range(self, pressure, steps, temperature=None):
+        """``(slowest, fastest)`` exit speed over the box [m/s]: the slowest ``None`` where a corner
+        does not exit, the fastest ``None`` where none does (as a robust table states them)."""
+        box = self.box(pressure, steps, temperature)
+        speeds = [res.exit_speed_mps for _, _, res in box if res is not None and res.success]
+        return (min(speeds) if len(speeds) == len(box) else None), (max(speeds) if speeds else None)
+
+    def safe(self, pressure, steps, temperature=None):
+        res = self.launch(pressure, steps, temperature)
+        if res is None or not res.success or res.peak_overload_g > self.n_max:
+            return False
+        return not self.robust or self.worst(pressure, steps, temperature)[0] <= self.n_max
+
+    def best(self, pressure, temperature, beat_mps, start_steps=()):
+        """The gate's best safe setting here, if one misses the target by less than ``beat_mps``
+        (:func:`tpk_opt.gate.search.best_safe_setting`)."""
+        return best_safe_setting(self, pressure, temperature, beat_mps, start_steps)
+
+
+def claims_robustness(table, rows):
+    """True when the table says it is robust (meta, a robust column in any row, or a status)."""
+    return bool(table.meta.get("robust")) or any(c in r for r in rows for c in ROBUST_COLUMNS) or any(
+        r["status"] in ROBUST_STATUSES for r in rows)
+
+
+def check_table(table: Table, launcher: Launcher, max_overload_g: float | None = None, speed_tol_mps: float = 0.1,
+                progress: Callable[[str], None] | None = None, robust: bool = False, every_step: bool = False,
+                trusted_table_config: bool = False) -> CheckReport:
+    """Validate and verify a table (rows, interpolation midpoints, optionally every step).
+
+    Parameters
+    ----------
+    table : Table
+    launcher : Launcher
+        The pinned configuration (physics, limits, tolerances, valve).
+    max_overload_g : float, optional
+        Limit [g]; default ``launcher.max_overload_g``.
+    speed_tol_mps : float
+        Allowed exit-speed miss of points judged against the target or the best reachable speed [m/s].
+    progress : callable, optional
+        Called with a line ``check: k/N ...`` per point.
+    robust : bool
+        Also simulate every point at the corners of the tolerance box (automatic for robust tables).
+    every_step : bool
+        Also certify every depth between the rows (:func:`tpk_opt.gate.steps.step_points`).
+    trusted_table_config : bool
+        Recorded in the report: ``launcher`` came from the table itself.
+
+    Returns
+    -------
+    CheckReport
+
+    Raises
+    ------
+    TableError
+        The table fails validation or carries no usable metadata (before anything is simulated).
+    """
+    require_meta(table.meta)
+    differences = meta_differences(table.meta, launcher, robust=True)
+    try:
+        rows = validate(table, launcher)
+    except TableError as exc:
+        if not differences:
+            raise
+        more = f" and {len(differences) - 1} more" if len(differences) > 1 else ""
+        raise TableError(f"{exc}: the table was built for another configuration ({differences[0]}{more})") from None
+    robust = robust or claims_robustness(table, rows)
+    problems = meta_differences(table.meta, launcher, robust) + grid_differences(table.meta, rows)
+    n_max = float(launcher.max_overload_g if max_overload_g is None else max_overload_g)
+    sim = Resimulator(launcher, n_max, robust)
+    todo = check_points(rows, launcher.sea) + temperature_points(sim, rows, launcher.sea, speed_tol_mps)
+    if every_step:
+        todo += step_points(rows, launcher.sea)
+    points = []
+    for k, spec in enumerate(todo, 1):
+        pt = _check_point(sim, spec, speed_tol_mps)
+        points.append(pt)
+        if progress:
+            progress(f"check: {k}/{len(todo)} {pt.kind} depth {pt.depth_m:.2f} m, {pt.motor_steps} steps: "
+                     + ("ok" if pt.passed else "VIOLATION"))
+    return CheckReport(points, problems, n_max, launcher.target_speed_mps, speed_tol_mps, robust, every_step,
+                       trusted_table_config)
+
+
+class _RowContext:
+    def __init__(self, sim, spec):
+        self.sim, self.spec = sim, spec
+        self.n_max, self.v_t, self.top = sim.n_max, sim.launcher.target_speed_mps, sim.top
+        self.robust_worst = (lambda k: sim.worst(spec["pressure"], k, spec["temp"])[0]) if sim.robust else None
+
+    def launch_at(self, steps):
+        return self.sim.launch(self.spec["pressure"], steps, self.spec["temp"])
+
+
+def _check_point(sim, spec, speed_tol):
+    steps, row = spec["steps"], spec["row"]
+    res = sim.launch(spec["pressure"], steps, spec["temp"])
+    exits = res is not None and res.success
+    pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], steps, sim.area(steps),
+                    res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g, spec["temp"])
+    if pt.peak_overload_g is not None and pt.peak_overload_g > sim.n_max:
+        pt.violations.append(f"peak overload {pt.peak_overload_g:.3f} g exceeds the limit {sim.n_max:g} g "
+                             f"by {pt.peak_overload_g - sim.n_max:.3f} g")
+    if row is not None:
+        pt.violations += stated_figure_violations(row, res)
+        pt.violations += status_violations(row, res, _RowContext(sim, spec))
+    if row is None or row["status"] != Status.SOLVER_FAILED:
+        _judge_speed(sim, pt, spec, exits, speed_tol)
+    if sim.robust and (row is None or row["status"] != Status.SOLVER_FAILED):
+        _check_corners(sim, pt, row, spec)
+    return pt
+
+
+def _judge_speed(sim, pt, spec, exits, speed_tol):
+    """Against the target where the point claims it (an ``ok`` row, between two ``ok`` rows), and
+    everywhere against the best safe setting the gate finds: none may come closer to the target by
+    more than ``speed_tol``."""
+    v_t, row = sim.launcher.target_speed_mps, spec["row"]
+    what = "exit speed" if row is None else f"status {row['status']}: exit speed"
+    claims_target = spec["both_ok"]  # an ok row, or a point between two ok rows
+    miss = abs(pt.exit_speed_mps - v_t) if exits else None
+    if exits and miss <= speed_tol:
+        pt.expected_speed_mps = v_t
+        return
+    if claims_target and exits:
+        pt.expected_speed_mps = v_t
+        pt.violations.append(f"exit speed {pt.exit_speed_mps:.3f} m/s misses the target {v_t:g} m/s by "
+                             f"{pt.exit_speed_mps - v_t:+.3f} m/s (tolerance {speed_tol:g})")
+        return
+    beat = (miss if exits else v_t) - speed_tol
+    best = sim.best(spec["pressure"], spec["temp"], beat, (pt.motor_steps,))
+    pt.best_setting = {"steps": best.steps, "exit_speed_mps": best.exit_speed_mps,
+                       "peak_overload_g": best.peak_overload_g, "launches": best.evaluations}
+    if best.exhausted:
+        pt.violations.append(f"the gate could not bound the best safe setting here within {best.evaluations} "
+                             "launches")
+    if best.steps is None:
+        pt.expected_speed_mps = pt.exit_speed_mps
+        if exits:
+            pt.notes.append(f"judged against the best safe setting: none is closer to the target by more than "
+                            f"{speed_tol:g} m/s ({best.evaluations} step counts searched)")
+        return
+    pt.expected_speed_mps = best.exit_speed_mps
+    if not exits:
+        pt.violations.append(f"{'' if row is None else what.split(':')[0] + ': '}no exit: the vehicle does not "
+                             f"leave the tube, but the gate's search finds a safe setting here: {best.describe()}")
+        return
+    pt.violations.append(f"{what} {pt.exit_speed_mps:.3f} m/s misses the target {v_t:g} m/s by "
+                         f"{pt.exit_speed_mps - v_t:+.3f} m/s, but the gate's search finds a safe setting closer to "
+                         f"the target here: {best.describe()} (tolerance {speed_tol:g} m/s)")
+
+
+def _check_corners(sim, pt, row, spec):
+    """The point at every corner of the tolerance box; a row's stated worst case and speed range.
+
+    A ``no-exit`` row claims no exit, so there its corners' peaks count whether they exit or not.
+    """
+    no_exit = row is not None and row["status"] == Status.NO_EXIT
+    worst, k, corner = sim.worst(spec["pressure"], pt.motor_steps, spec["temp"], exit_needed=not no_exit)
+    pt.worst_overload_g = worst
+    desc = ", ".join(f"{name} = {value:.6g}" for name, value in corner.items())
+    if math.isinf(worst):
+        pt.violations.append(f"robust: the vehicle does not leave the tube at {k} steps, {desc}")
+    elif worst > sim.n_max:
+        pt.violations.append(f"robust: peak overload {worst:.3f} g exceeds the limit {sim.n_max:g} g by "
+                             f"{worst - sim.n_max:.3f} g at {k} steps, {desc}")
+    if row is None or no_exit:
+        return
+    stated = row.get("worst_overload_g")
+    if stated is not None and not math.isinf(worst) and abs(stated - worst) > STATED_OVERLOAD_TOL_G:
+        pt.violations.append(f"stated worst-case overload {stated:.3f} g differs from the re-simulated "
+                             f"{worst:.3f} g")
+    for column, actual in zip(("speed_min_mps", "speed_max_mps"),
+                              sim.speed_range(spec["pressure"], pt.motor_steps, spec["temp"])):
+        if column not in row:
+            continue
+        stated = row[column]
+        if (stated is None) != (actual is None) or (
+                stated is not None and abs(stated - actual) > STATED_SPEED_TOL_MPS):
+            pt.violations.append(f"stated {column} = {stated!r} differs from the re-simulated {actual!r} "
+                                 f"over the tolerance box (tolerance {STATED_SPEED_TOL_MPS:g} m/s)")

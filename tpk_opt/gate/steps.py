@@ -1,0 +1,77 @@
+"""``check --every-step``: certify every depth between the rows, not only rows and midpoints.
+
+Between two rows the carrier applies whole step counts; each count ``k``
+between the rows' counts applies on a run of whole millimetres
+``[d_lo(k), d_hi(k)]`` (where the carrier's integer rule gives ``k``). At a
+fixed valve setting the peak overload falls as the depth grows (more outboard
+pressure opposes the same charge), so simulating ``k`` at the shallowest depth
+of its sub-interval bounds the overload over the whole sub-interval. The exit
+speed falls with depth too on the fast branch (the vehicle still accelerating
+towards the exit: above about 8 m/s for the default launcher), so there the
+shallow end bounds it from above and the deep end from below, and the two ends
+of every step count certify the interval. Both properties are checked by the
+tests over the launcher's range of areas and pressures. Slower launches stall
+and re-accelerate, and their exit speed oscillates with depth: between rows
+that slow (deep, flagged rows far from the target) the speed is judged at the
+two ends only.
+"""
+from tpk_opt.config.environment import depth_to_pressure_bar
+from tpk_opt.config.tablefile import carrier_steps, depth_mm
+from tpk_opt.core.errors import InputError
+from tpk_opt.core.status import Status
+
+
+def point_spec(kind, depth, temp, steps, neighbours, sea, row=None):
+    """A point for the gate to simulate (dict): where, at which steps, and how to judge it."""
+    return {"kind": kind, "depth": depth, "pressure": float(depth_to_pressure_bar(depth, *sea)), "temp": temp,
+            "steps": steps, "both_ok": all(r["status"] == Status.OK for r in neighbours), "row": row}
+
+
+def _first(lo, hi, pred):
+    """The smallest whole ``x`` in ``[lo, hi]`` with ``pred(x)`` (``pred`` monotone), else ``hi + 1``."""
+    while lo <= hi:
+        mid = (lo + hi) // 2
+        if pred(mid):
+            hi = mid - 1
+        else:
+            lo = mid + 1
+    return lo
+
+
+def step_depths(row_a, row_b):
+    """``(k, shallowest, deepest)`` depth [mm] of every step count the carrier applies between two rows.
+
+    The carrier's rule (:func:`tpk_opt.config.tablefile.carrier_steps`) on whole
+    millimetres is monotone in the depth, so each count's millimetres are found
+    by bisection on the rule itself (exactly what the carrier applies).
+    """
+    d_a, s_a, d_b, s_b = depth_mm(row_a["depth_m"]), row_a["motor_steps"], depth_mm(row_b["depth_m"]), row_b[
+        "motor_steps"]
+    if s_a == s_b:
+        return [(s_a, d_a, d_b)]
+    rising = s_b > s_a
+
+    def reaches(k):  # the first millimetre at which the rule has reached k (in its direction)
+        return _first(d_a, d_b, lambda d: (carrier_steps(d, d_a, s_a, d_b, s_b) >= k) if rising
+                      else (carrier_steps(d, d_a, s_a, d_b, s_b) <= k))
+
+    out = []
+    for k in range(min(s_a, s_b), max(s_a, s_b) + 1):
+        lo, hi = reaches(k), reaches(k + 1 if rising else k - 1) - 1
+        if lo <= hi:
+            out.append((k, lo, hi))
+    return out
+
+
+def step_points(rows, sea):
+    """The extra points of ``--every-step``: both ends of every step count of every interval."""
+    if "air_temperature_k" in rows[0]:
+        raise InputError("every_step: a 2-D (depth x temperature) table is checked at its rows, midpoints and "
+                         "cell centres only")
+    todo = []
+    for a, b in zip(rows, rows[1:]):
+        for k, lo, hi in step_depths(a, b):
+            todo.append(point_spec("step-shallow", lo / 1000.0, None, k, [a, b], sea))
+            if hi != lo:
+                todo.append(point_spec("step-deep", hi / 1000.0, None, k, [a, b], sea))
+    return todo

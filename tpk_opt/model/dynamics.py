@@ -1,0 +1,298 @@
+"""The zero-dimensional launch model and its CasADi functions (equations: ``docs/model.md``).
+
+States ``s = [m1, T1, m2, T2, x, v, Q]`` (:data:`STATE`): gas mass [kg] and
+temperature [K] in the cylinder (1) and the expansion chamber (2), travel [m]
+and speed [m/s] of the vehicle, and the energy the system has exchanged so far
+[J] (heat from the walls minus friction work; 0 in the seed's adiabatic,
+frictionless model). The operating and uncertain parameters form the vector
+``p = [P_out, A, mu, m, T0, P10, F_f]`` (:data:`PARAM`), so one set of CasADi
+functions, built once per :class:`~tpk_opt.config.params.Geometry` (and state
+scaling), serves every depth, valve setting and tolerance corner. The
+geometry, the gas (:mod:`tpk_opt.gas.thermo`: ideal or real-gas air) and the wall
+heat transfer are constants. Every function takes the geometry (a
+:class:`~tpk_opt.config.params.Launcher` serves as well).
+
+The balances hold for any equation of state ``p(rho, T)``, ``u(rho, T)``:
+
+* cylinder: ``m1 du1/dt = -mdot p1/rho1 + Q1`` (outflow at its own enthalpy);
+* chamber: ``m2 du2/dt = mdot (h1 - u2) - p2 F_p v + Q2`` (inflow at the
+  cylinder's stagnation enthalpy ``h1``);
+* ``du = c_v dT + (du/drho)_T drho``, with ``drho1/dt = -mdot/V1`` and
+  ``drho2/dt = (mdot - rho2 F_p v)/V2``;
+* walls at the initial air temperature: ``Q_i = h_w A_i (T0 - T_i)``, the
+  chamber's wall ``A2 = A20 + pi d x``.
+"""
+import functools
+import math
+
+import casadi as ca
+
+from tpk_opt.config.environment import STANDARD_GRAVITY
+from tpk_opt.core import backend as bk
+from tpk_opt.core.errors import InputError
+from tpk_opt.gas import dilute_air, isentrope_series
+from tpk_opt.gas.thermo import gas_model
+
+#: Names of the state components, in order.
+STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps", "exchanged_j")
+#: Names of the parameter vector components, in order (SI units).
+PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_mass_kg",
+              "air_temperature_k", "cylinder_pressure_pa", "friction_force_n")
+#: Named positions of the state and parameter vectors (``STATE.x_m``, ``PARAM.area_m2``).
+STATE, PARAM = bk.NamedIndex(STATES), bk.NamedIndex(PARAMETERS)
+
+
+def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):
+    """The parameter vector ``p`` for one launch (launcher values unless overridden).
+
+    Parameters
+    ----------
+    launcher : Launcher
+    pressure_out_pa : float
+        Outboard pressure [Pa].
+    area_m2 : float
+        Valve flow area [m^2].
+    **overrides
+        Any other entry of :data:`PARAMETERS` by name (SI units).
+    """
+    values = {
+        "pressure_out_pa": pressure_out_pa,
+        "area_m2": area_m2,
+        "discharge_coefficient": launcher.discharge_coefficient,
+        "vehicle_mass_kg": launcher.vehicle_mass_kg,
+        "air_temperature_k": launcher.air_temperature_k,
+        "cylinder_pressure_pa": launcher.cylinder_pressure_pa,
+        "friction_force_n": launcher.friction_force_n,
+    }
+    unknown = set(overrides) - set(values)
+    if unknown:
+        raise InputError(f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(PARAMETERS)}")
+    values.update(overrides)
+    return [float(values[k]) for k in PARAMETERS]
+
+
+def initial_state(geometry, p):
+    """State at ignition: charged cylinder, chamber at outboard pressure, at rest."""
+    p_out, t0, p10 = p[PARAM.pressure_out_pa], p[PARAM.air_temperature_k], p[PARAM.cylinder_pressure_pa]
+    eos = gas_model(geometry)
+    m1 = eos.density(p10, t0) * geometry.cylinder_volume_m3
+    m2 = eos.density(p_out, t0) * geometry.chamber_volume_m3
+    return [m1, t0, m2, t0, 0.0 * t0, 0.0 * t0, 0.0 * t0]
+
+
+def chamber_volume(geometry, x):
+    """Chamber volume ``V2 = V20 + F_p x`` [m^3]."""
+    return geometry.chamber_volume_m3 + geometry.piston_area_m2 * x
+
+
+def densities(geometry, s):
+    """Cylinder and chamber gas densities ``(rho1, rho2)`` [kg/m^3] of a state."""
+    return (s[STATE.m1_kg] / geometry.cylinder_volume_m3,
+            s[STATE.m2_kg] / chamber_volume(geometry, s[STATE.x_m]))
+
+
+def pressures(geometry, s):
+    """Cylinder and chamber pressures ``(P1, P2)`` [Pa] of a state."""
+    eos = gas_model(geometry)
+    rho1, rho2 = densities(geometry, s)
+    return eos.pressure(rho1, s[STATE.t1_k]), eos.pressure(rho2, s[STATE.t2_k])
+
+
+def mass_flow(geometry, s, p, p2=None):
+    """Valve mass flow cylinder -> chamber [kg/s]: ``mu A`` times the gas's mass flux (to the chamber
+    pressure ``p2`` [Pa], computed from the state unless the caller has it)."""
+    rho1, _ = densities(geometry, s)
+    if p2 is None:
+        _, p2 = pressures(geometry, s)
+    return (p[PARAM.discharge_coefficient] * p[PARAM.area_m2]
+            * gas_model(geometry).mass_flux(rho1, s[STATE.t1_k], p2))
+
+
+def acceleration(geometry, s, p, p2=None):
+    """Vehicle acceleration [m/s^2]: ``((P2 - P_out) F_p - F_f) / m``.
+
+    Coulomb friction ``F_f`` opposes the forward motion. On its stops (``x <= 0``, ``v <= 0``) the
+    vehicle stays put until the net pressure force exceeds it (and it cannot be pushed
+    backwards), so there the acceleration is not negative. Off the stops the same expression
+    holds on both sides of ``v = 0`` (smooth, so no integrator chatters at a stall): a vehicle
+    that comes to rest in the tube ends the launch (``no-exit``), so its sliding back, where the
+    friction would turn round, is never needed.
+    """
+    if p2 is None:
+        _, p2 = pressures(geometry, s)
+    drive = (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2
+    forward = (drive - p[PARAM.friction_force_n]) / p[PARAM.vehicle_mass_kg]
+    on_stops = bk.logical_and(s[STATE.x_m] <= 0.0, s[STATE.v_mps] <= 0.0)
+    return bk.where(on_stops, bk.fmax(forward, 0.0), forward)
+
+
+def wall_heat(geometry, s, p):
+    """Heat flows from the walls into the cylinder and chamber gas ``(Q1, Q2)`` [W]."""
+    h_w, t_wall = geometry.wall_heat_transfer_w_m2_k, p[PARAM.air_temperature_k]
+    area2 = geometry.chamber_wall_area_m2 + math.pi * geometry.caliber_m * s[STATE.x_m]
+    return (h_w * geometry.cylinder_wall_area_m2 * (t_wall - s[STATE.t1_k]),
+            h_w * area2 * (t_wall - s[STATE.t2_k]))
+
+
+def rhs(geometry, s, p):
+    """Time derivative of the state ``ds/dt`` (list of 7 expressions)."""
+    eos = gas_model(geometry)
+    m1, t1 = s[STATE.m1_kg], s[STATE.t1_k]
+    rho1, rho2 = densities(geometry, s)
+    p1, _, h1, cv1, du_drho1 = eos.properties(rho1, t1)
+    chamber = eos.properties(rho2, s[STATE.t2_k])
+    mdot = mass_flow(geometry, s, p, chamber[0])
+    heat = wall_heat(geometry, s, p)
+    drho1 = -mdot / geometry.cylinder_volume_m3
+    dt1 = ((-mdot * p1 / rho1 + heat[0]) / m1 - du_drho1 * drho1) / cv1
+    return _balances(geometry, s, p, mdot, h1, dt1, chamber, heat)
+
+
+def _balances(geometry, s, p, mdot, h1, dt1, chamber, heat):
+    """``ds/dt`` from the valve flow, the cylinder's enthalpy and temperature rate, the chamber's
+    ``(p2, u2, h2, c_v2, (du/drho)_T2)`` and the walls' heat flows ``(Q1, Q2)``."""
+    m2, v = s[STATE.m2_kg], s[STATE.v_mps]
+    _, rho2 = densities(geometry, s)
+    p2, u2, _, cv2, du_drho2 = chamber
+    q1, q2 = heat
+    area = geometry.piston_area_m2
+    drho2 = (mdot - rho2 * area * v) / chamber_volume(geometry, s[STATE.x_m])
+    dt2 = ((mdot * (h1 - u2) - p2 * area * v + q2) / m2 - du_drho2 * drho2) / cv2
+    exchanged = q1 + q2 - p[PARAM.friction_force_n] * v  # the friction force of acceleration()
+    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p, p2), exchanged]
+
+
+def on_series(geometry):
+    """True when the design path integrates the geometry on the isentrope series
+    (:func:`series_rhs`): real-gas air in an adiabatic launcher."""
+    return getattr(geometry, "real_gas", False) and geometry.wall_heat_transfer_w_m2_k == 0.0
+
+
+def series_rhs(geometry, s, p, c):
+    """``ds/dt`` of an adiabatic real-gas launch with the cylinder and valve on the isentrope series
+    ``c`` (:func:`tpk_opt.gas.isentrope_series.series` of the row's charge) and the chamber on the
+    low-density fit (:mod:`tpk_opt.gas.dilute_air`); NaN outside their domains (a charge outside the
+    series' temperatures has NaN series; the caller then integrates the exact model)."""
+    rho1, rho2 = densities(geometry, s)
+    chamber = dilute_air.properties(rho2, s[STATE.t2_k])
+    _, h1, g1, flux = isentrope_series.cylinder(c, rho1, chamber[0])
+    mdot = p[PARAM.discharge_coefficient] * p[PARAM.area_m2] * flux
+    dt1 = -g1 * s[STATE.t1_k] * mdot / s[STATE.m1_kg]  # d ln T = G d ln rho on the isentrope
+    inside = isentrope_series.inside(c, rho1) * dilute_air.inside(rho2, s[STATE.t2_k])
+    heat = wall_heat(geometry, s, p)  # zero: on_series launchers are adiabatic
+    return [ca.if_else(inside, d, math.nan) for d in _balances(geometry, s, p, mdot, h1, dt1, chamber, heat)]
+
+
+def energy(geometry, s, p):
+    """Conserved energy ``m1 u1 + m2 u2 + m v^2/2 + P_out F_p x - Q`` [J] (``Q``: heat from the
+    walls minus friction work so far)."""
+    eos = gas_model(geometry)
+    rho1, rho2 = densities(geometry, s)
+    u1 = eos.properties(rho1, s[STATE.t1_k])[1]
+    u2 = eos.properties(rho2, s[STATE.t2_k])[1]
+    v = s[STATE.v_mps]
+    return (s[STATE.m1_kg] * u1 + s[STATE.m2_kg] * u2 + 0.5 * p[PARAM.vehicle_mass_kg] * v * v
+            + p[PARAM.pressure_out_pa] * geometry.piston_area_m2 * s[STATE.x_m] - s[STATE.exchanged_j])
+
+
+def cylinder_entropy(geometry, s):
+    """Specific entropy of the cylinder gas [J/(kg K)] (constant in an adiabatic launch)."""
+    rho1, _ = densities(geometry, s)
+    return gas_model(geometry).entropy(rho1, s[STATE.t1_k])
+
+
+def state_scale(geometry, cylinder_pressure_pa, air_temperature_k, stroke_m):
+    """Scales that make the states of order one inside the integrators (tuple, SI).
+
+    The cylinder's charge mass, the chamber's share of it, the temperature, the
+    stroke, 10 m/s and the charge's ``P10 V1`` [J].
+    """
+    m_ref = gas_model(geometry).density(cylinder_pressure_pa, air_temperature_k) * geometry.cylinder_volume_m3
+    m2_ref = m_ref * geometry.chamber_volume_m3 / geometry.cylinder_volume_m3
+    return (m_ref, air_temperature_k, m2_ref, air_temperature_k, stroke_m, 10.0,
+            cylinder_pressure_pa * geometry.cylinder_volume_m3)
+
+
+class LaunchModel:
+    """CasADi functions of one geometry and state scaling, built once (use :func:`model_of`).
+
+    With ``series`` (the design path's model of an adiabatic real-gas launcher, :func:`series_rhs`)
+    the functions' ``p`` is ``[p; c]``, ``c`` the charge's isentrope series, and there is no
+    :attr:`outputs` (the simulation and the gate use the exact model).
+
+    Attributes
+    ----------
+    geometry : Geometry
+    ode : casadi.Function
+        ``(s, p) -> ds/dt``.
+    outputs : casadi.Function or None
+        ``(s, p) -> [P1, P2, mdot, acc, n, dn/dt, d2n/dt2, E]`` (SI, n in g; :data:`OUTPUTS`).
+    initial : casadi.Function
+        ``p -> s(0)``.
+    scale : tuple of float
+        State scaling used inside the integrators (states of order one).
+    """
+
+    OUTPUTS = ("p1_pa", "p2_pa", "mass_flow_kg_s", "acceleration_mps2", "overload_g",
+               "overload_rate_g_s", "overload_curvature_g_s2", "energy_j")
+
+    def __init__(self, geometry, scale, series=False):
+        self.geometry, self.scale, self.series = geometry, tuple(scale), bool(series)
+        s = ca.SX.sym("s", len(STATES))
+        # the parameter vector the functions take: ``p``, then (on the series) ``c``
+        p_ext = ca.SX.sym("p", len(PARAMETERS) + (isentrope_series.SIZE if series else 0))
+        p = p_ext[:len(PARAMETERS)]
+        if series:
+            f = ca.vertcat(*series_rhs(geometry, s, p, p_ext[len(PARAMETERS):]))
+            acc = f[STATE.v_mps]
+        else:
+            f = ca.vertcat(*rhs(geometry, s, p))
+            acc = acceleration(geometry, s, p)
+        n = acc / STANDARD_GRAVITY
+        ndot = ca.jtimes(n, s, f)
+        self.ode = ca.Function("ode", [s, p_ext], [f], ["s", "p"], ["sdot"])
+        self.outputs = None
+        if not series:
+            nddot = ca.jtimes(ndot, s, f)
+            p1, p2 = pressures(geometry, s)
+            self.outputs = ca.Function(
+                "outputs", [s, p],
+                [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot, energy(geometry, s, p)],
+                ["s", "p"], list(self.OUTPUTS))
+        #: ``(s, p) -> (n, dn/dt)`` alone: what the design path needs at its grid points (for the real
+        #: gas far cheaper than :attr:`outputs`, whose second derivative it would otherwise evaluate).
+        self.overload = ca.Function("overload", [s, p_ext], [n, ndot], ["s", "p"], ["overload_g", "overload_rate_g_s"])
+        p_in = ca.SX.sym("p", len(PARAMETERS))
+        self.initial = ca.Function("initial", [p_in], [ca.vertcat(*initial_state(geometry, p_in))])
+        self._scaled = (s, p_ext, f)
+
+    def output_index(self, name):
+        """Position of an output of :attr:`outputs` by name."""
+        return self.OUTPUTS.index(name)
+
+    def scaled_dae(self):
+        """Time-scaled, state-scaled ODE ``dy/dtau = H f(S y) / S`` for integrators.
+
+        Returns ``(y, q, rhs)`` with ``q = [p; H]``: integrating ``tau`` over
+        [0, 1] advances the physical time by ``H``.
+        """
+        s, p, f = self._scaled
+        y = ca.SX.sym("y", len(STATES))
+        h = ca.SX.sym("h")
+        scale = ca.DM(self.scale)
+        f_y = ca.substitute(f, s, y * scale)
+        return y, ca.vertcat(p, h), h * f_y / scale
+
+
+@functools.lru_cache(maxsize=16)
+def model_of(geometry, scale, series=False):
+    """The (memoised) :class:`LaunchModel` of a geometry and state scaling (``series``: the design
+    path's isentrope-series model of an adiabatic real-gas launcher, :func:`series_rhs`)."""
+    return LaunchModel(geometry, scale, series)
+
+
+def launch_model(launcher):
+    """The :class:`LaunchModel` of a launcher, scaled by its own charge, temperature and stroke."""
+    geometry = launcher.geometry
+    return model_of(geometry, state_scale(geometry, launcher.cylinder_pressure_pa, launcher.air_temperature_k,
+                                          launcher.stroke_m))

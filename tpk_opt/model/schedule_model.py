@@ -1,0 +1,100 @@
+"""The launch model with a moving valve: the ball angle is a state, its rate an input.
+
+The launch model of :mod:`tpk_opt.model.dynamics` with one more state, the ball's
+rotation from fully open ``theta`` [deg], and its rate ``dtheta/dt`` [deg/s] as
+an input; the valve's flow area is the configured characteristic at
+``theta`` (:mod:`tpk_opt.config.valve`), so the ``area_m2`` entry of the parameter
+vector is not used. A schedule that holds the angle reproduces the fixed
+setting exactly. Built once per geometry and valve (:func:`scheduled_model`);
+used by the schedule optimiser and by its adaptive re-simulation alike.
+"""
+import functools
+
+import casadi as ca
+
+from tpk_opt.config.environment import STANDARD_GRAVITY
+from tpk_opt.core.backend import NamedIndex
+from tpk_opt.model.dynamics import (
+    PARAM,
+    PARAMETERS,
+    STATES,
+    acceleration,
+    energy,
+    initial_state,
+    mass_flow,
+    pressures,
+    rhs,
+    state_scale,
+)
+
+#: States of the scheduled launch: the launch's and the ball angle [deg].
+SCHEDULE_STATES = STATES + ("angle_deg",)
+#: Named positions of the scheduled state (``SSTATE.angle_deg``).
+SSTATE = NamedIndex(SCHEDULE_STATES)
+#: Outputs of :attr:`ScheduledModel.outputs`.
+OUTPUTS = ("p2_pa", "mass_flow_kg_s", "area_mm2", "overload_g", "overload_rate_g_s", "overload_curvature_g_s2",
+           "energy_j")
+
+
+def _with_area(p, area_m2):
+    """The parameter vector with its valve area replaced."""
+    return ca.vertcat(p[:PARAM.area_m2], area_m2, p[PARAM.area_m2 + 1:])
+
+
+class ScheduledModel:
+    """CasADi functions of the launch with a moving valve (use :func:`scheduled_model`).
+
+    Attributes
+    ----------
+    ode : casadi.Function
+        ``(s, p, rate) -> ds/dt`` (``s`` of :data:`SCHEDULE_STATES`, ``rate`` [deg/s]).
+    overload : casadi.Function
+        ``(s, p, rate) -> (n, dn/dt)`` [g, g/s].
+    outputs : casadi.Function
+        ``(s, p, rate) ->`` :data:`OUTPUTS` (SI, n in g, area in mm^2).
+    initial : casadi.Function
+        ``(p, theta0) -> s(0)``.
+    """
+
+    def __init__(self, geometry, valve):
+        self.geometry, self.valve = geometry, valve
+        s = ca.SX.sym("s", len(SCHEDULE_STATES))
+        p = ca.SX.sym("p", len(PARAMETERS))
+        rate = ca.SX.sym("rate")
+        theta0 = ca.SX.sym("theta0")
+        launch = s[:len(STATES)]
+        area_mm2 = valve.area_mm2(s[SSTATE.angle_deg])
+        p_eff = _with_area(p, area_mm2 * 1e-6)
+        f = ca.vertcat(*rhs(geometry, launch, p_eff), rate)
+        n = acceleration(geometry, launch, p_eff) / STANDARD_GRAVITY
+        ndot = ca.jtimes(n, s, f)
+        nddot = ca.jtimes(ndot, s, f)
+        self.ode = ca.Function("ode_scheduled", [s, p, rate], [f])
+        self.overload = ca.Function("overload_scheduled", [s, p, rate], [n, ndot])
+        self.outputs = ca.Function("outputs_scheduled", [s, p, rate],
+                                   [pressures(geometry, launch)[1], mass_flow(geometry, launch, p_eff), area_mm2, n,
+                                    ndot, nddot, energy(geometry, launch, p_eff)])
+        p0 = _with_area(p, valve.area_mm2(theta0) * 1e-6)
+        self.initial = ca.Function("initial_scheduled", [p, theta0],
+                                   [ca.vertcat(*initial_state(geometry, p0), theta0)])
+
+    def scale(self, cylinder_pressure_pa, air_temperature_k, stroke_m):
+        """States scaled to order one: the launch's scale and the closing angle (tuple)."""
+        return tuple(state_scale(self.geometry, cylinder_pressure_pa, air_temperature_k, stroke_m)) + (
+            float(self.valve.closing_angle_deg),)
+
+    def output_index(self, name):
+        """Position of an output of :attr:`outputs` by name."""
+        return OUTPUTS.index(name)
+
+
+@functools.lru_cache(maxsize=8)
+def scheduled_model(geometry, valve):
+    """The (memoised) :class:`ScheduledModel` of a geometry and a valve characteristic."""
+    return ScheduledModel(geometry, valve)
+
+
+def constant_acceleration_bound_g(target_speed_mps, stroke_m):
+    """The overload of a vehicle accelerated evenly over the stroke to the target, ``v^2 / (2 L g)``
+    [g]: no schedule can launch with a lower peak."""
+    return target_speed_mps ** 2 / (2.0 * stroke_m * STANDARD_GRAVITY)

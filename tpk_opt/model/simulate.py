@@ -1,0 +1,389 @@
+"""One launch: adaptive CasADi integration (CVODES) ending exactly at the stroke.
+
+Method
+------
+1. Integrate the time-scaled model over an output grid with a horizon guess
+   (doubled until the travel crosses the stroke, or the vehicle falls back).
+2. Locate the exit time by Newton's method on ``x(t) = L`` from the last
+   sample before the crossing (``dx/dt = v``), each iterate one integrator call.
+3. Keep the search's samples as the histories if at least N_SAMPLES/2 lie
+   before the exit, else integrate again over a uniform grid on ``[0, t_exit]``.
+4. Locate the true peak overload by safeguarded Newton on ``dn/dt = 0``
+   around the largest sample (``dn/dt`` and ``d2n/dt2`` are exact CasADi
+   expressions of the state).
+
+CVODES runs Adams-Moulton with functional iteration at ``rtol = 1e-10`` and
+``atol = 1e-12`` on states scaled to order one.
+"""
+import functools
+import math
+import re
+import threading
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from tpk_opt.config.environment import PA_PER_BAR
+from tpk_opt.config.params import Launcher
+from tpk_opt.core.errors import InputError, SolverError
+from tpk_opt.model.dynamics import PARAM, STATE, STATES, launch_model, parameter_vector
+
+#: Number of output samples of a launch's time histories.
+N_SAMPLES = 400
+#: Integrator settings of every simulation (adaptive, tight).
+_TOLERANCES = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 200000, "disable_internal_warnings": True}
+#: CVODES settings by method: Adams-Moulton with functional iteration (non-stiff, tried first) and
+#: BDF with Newton iteration (stiff launches: a valve far larger than the chamber it fills).
+CVODES_METHODS = {
+    "adams": {**_TOLERANCES, "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"},
+    "bdf": {**_TOLERANCES, "linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton"},
+}
+CVODES_OPTIONS = CVODES_METHODS["adams"]
+#: Largest relative drift of the total gas mass or the energy a launch may show.
+MAX_RESIDUAL = 1e-6
+#: Longest launch searched before a launch is declared ``no-exit`` [s].
+MAX_LAUNCH_TIME_S = 60.0
+
+
+#: The time histories of a launch, in the order :class:`LaunchResult` holds them.
+HISTORIES = ("time_s", "p1_bar", "p2_bar", "t1_k", "t2_k", "m1_kg", "m2_kg", "mass_flow_kg_s", "x_m", "v_mps",
+             "acceleration_mps2", "overload_g", "energy_j")
+
+
+@dataclass
+class LaunchResult:
+    """One simulated launch.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"`` (the vehicle left the tube) or ``"no-exit"`` (it stopped or fell
+        back before the stroke; then the exit figures are ``None``).
+    message : str
+        One line explaining the status.
+    pressure_bar, area_mm2 : float
+        Outboard pressure [bar] and valve area [mm^2] simulated.
+    exit_speed_mps, exit_time_s : float or None
+        Speed [m/s] and time [s] at travel = stroke.
+    peak_overload_g, peak_time_s : float
+        True maximum of the overload n(t) [g] over the launch, and its time [s].
+    peak_pressure_bar : float
+        Chamber pressure at the peak overload [bar].
+    mass_residual, energy_residual : float
+        Largest relative drift of the total gas mass and of the energy over the
+        launch [-] (both conserved exactly by the model; a launch drifting by
+        more than :data:`MAX_RESIDUAL` is an error, never a result).
+    integrator : str
+        The CVODES method that integrated it: ``"adams"``, or ``"bdf"`` for a
+        stiff launch the Adams method could not integrate.
+    time_s, p1_bar, p2_bar, t1_k, t2_k, m1_kg, m2_kg, mass_flow_kg_s, x_m, v_mps,
+    acceleration_mps2, overload_g, energy_j : ndarray
+        Time histories from 0 to the exit (or the stop) [s, bar, bar, K, K, kg,
+        kg, kg/s, m, m/s, m/s^2, g, J]: at least N_SAMPLES/2 points, uniform in
+        time on each search segment (the last interval ends at the exit).
+    """
+
+    status: str
+    message: str
+    pressure_bar: float
+    area_mm2: float
+    exit_speed_mps: float | None
+    exit_time_s: float | None
+    peak_overload_g: float
+    peak_time_s: float
+    peak_pressure_bar: float
+    mass_residual: float
+    energy_residual: float
+    integrator: str
+    time_s: np.ndarray = field(repr=False)
+    p1_bar: np.ndarray = field(repr=False)
+    p2_bar: np.ndarray = field(repr=False)
+    t1_k: np.ndarray = field(repr=False)
+    t2_k: np.ndarray = field(repr=False)
+    m1_kg: np.ndarray = field(repr=False)
+    m2_kg: np.ndarray = field(repr=False)
+    mass_flow_kg_s: np.ndarray = field(repr=False)
+    x_m: np.ndarray = field(repr=False)
+    v_mps: np.ndarray = field(repr=False)
+    acceleration_mps2: np.ndarray = field(repr=False)
+    overload_g: np.ndarray = field(repr=False)
+    energy_j: np.ndarray = field(repr=False)
+
+    @property
+    def success(self):
+        """True when the vehicle left the tube."""
+        return self.status == "ok"
+
+    @property
+    def histories(self):
+        """The time histories as ``{name: array}`` (:data:`HISTORIES`)."""
+        return {name: getattr(self, name) for name in HISTORIES}
+
+    def to_dict(self):
+        """The scalar figures as a JSON-ready dict (the interface's names)."""
+        return {"pressure_bar": self.pressure_bar, "area_mm2": self.area_mm2,
+                "exit_speed_mps": self.exit_speed_mps, "peak_overload_g": self.peak_overload_g,
+                "peak_pressure_bar": self.peak_pressure_bar, "exit_time_s": self.exit_time_s,
+                "status": self.status, "mass_residual": self.mass_residual,
+                "energy_residual": self.energy_residual, "integrator": self.integrator}
+
+
+_THREAD = threading.local()
+
+
+@functools.lru_cache(maxsize=64)
+def _mapped_outputs(model, count):
+    return model.outputs.map(count)
+
+
+def _integrators(launcher, method="adams"):
+    """The launch's CVODES integrators, built once per launcher, method and thread
+    (a CasADi integrator's memory must not be shared by concurrent calls)."""
+    cache = getattr(_THREAD, "integrators", None)
+    if cache is None:
+        cache = _THREAD.integrators = {}
+    key = (launcher, method)
+    if key not in cache:
+        if len(cache) >= 16:
+            cache.pop(next(iter(cache)))
+        cache[key] = _build_integrators(launcher, CVODES_METHODS[method])
+    return cache[key]
+
+
+def _build_integrators(launcher, options):
+    model = launch_model(launcher)
+    y, q, f = model.scaled_dae()
+    dae = {"x": y, "p": q, "ode": f}
+    grid = list(np.linspace(0.0, 1.0, N_SAMPLES + 1)[1:])
+    return (ca.integrator("launch_grid", "cvodes", dae, 0.0, grid, options),
+            ca.integrator("launch_step", "cvodes", dae, 0.0, 1.0, options))
+
+
+def validate_operating_point(launcher, pressure_bar, area_mm2):
+    """Check an outboard pressure [bar] and valve area [mm^2]; raise InputError."""
+    if not isinstance(pressure_bar, (int, float)) or not math.isfinite(pressure_bar) or pressure_bar <= 0:
+        raise InputError(f"pressure_bar = {pressure_bar!r}: must be a finite number > 0")
+    if pressure_bar >= launcher.cylinder_pressure_bar:
+        raise InputError(f"pressure_bar = {pressure_bar!r}: must be below the cylinder charge "
+                         f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar!r}")
+    if not isinstance(area_mm2, (int, float)) or not math.isfinite(area_mm2) or area_mm2 <= 0:
+        raise InputError(f"area_mm2 = {area_mm2!r}: must be a finite number > 0")
+    if area_mm2 > launcher.valve_area_max_mm2 * (1 + 1e-12):
+        raise InputError(f"area_mm2 = {area_mm2!r}: exceeds the fully open valve, "
+                         f"launcher.valve_area_max_mm2 = {launcher.valve_area_max_mm2!r}")
+
+
+class _Launch:
+    """Numerics of one launch (internal): scaled states, integrator calls."""
+
+    def __init__(self, launcher, p, method="adams"):
+        self.launcher, self.p, self.method = launcher, list(p), method
+        self.model = launch_model(launcher)
+        self.scale = np.array(self.model.scale)
+        self.grid, self.step = _integrators(launcher, method)
+        self.y0 = np.asarray(self.model.initial(self.p)).ravel() / self.scale
+        self.before = None
+
+    def advance(self, y, dt):
+        """Scaled state after ``dt`` seconds from scaled state ``y``."""
+        if dt == 0.0:
+            return np.array(y)
+        try:
+            out = self.step(x0=y, p=self.p + [dt])["xf"]
+        except RuntimeError as exc:
+            raise SolverError(_cvodes_failure(exc)) from None
+        return np.asarray(out).ravel()
+
+    def samples(self, y, horizon):
+        """Scaled states at ``N_SAMPLES`` uniform times over ``(0, horizon]``."""
+        try:
+            out = self.grid(x0=y, p=self.p + [horizon])["xf"]
+        except RuntimeError as exc:
+            raise SolverError(_cvodes_failure(exc)) from None
+        return np.asarray(out)
+
+    def out(self, y, name):
+        return float(self.model.outputs(y * self.scale, self.p)[self.model.output_index(name)])
+
+    def horizon_guess(self):
+        """Time to the stroke under the full initial pressure difference, x5 [s]."""
+        la = self.launcher
+        dp = la.cylinder_pressure_pa * la.cylinder_volume_m3 / (
+            la.cylinder_volume_m3 + la.chamber_volume_m3) - self.p[PARAM.pressure_out_pa]
+        acc = max(dp, 1e3) * la.piston_area_m2 / self.p[PARAM.vehicle_mass_kg]
+        return 5.0 * math.sqrt(2.0 * la.stroke_m / acc)
+
+    def find_exit(self):
+        """``(t_exit, y_exit)`` at travel = stroke, or ``(None, (t_stop, y))``.
+
+        Keeps the samples before the exit (``self.before``: times and scaled
+        states) for the histories.
+        """
+        x, v = STATE.x_m, STATE.v_mps
+        x_l = self.launcher.stroke_m / self.scale[x]
+        t0, y, horizon = 0.0, self.y0, self.horizon_guess()
+        times, states = [], []
+        while t0 < MAX_LAUNCH_TIME_S:
+            ys = self.samples(y, horizon)
+            dt = horizon / N_SAMPLES
+            crossed = np.nonzero(ys[x] >= x_l)[0]
+            back = np.nonzero((ys[v] < 0.0) & (ys[x] > 0.0))[0]
+            if back.size and (not crossed.size or back[0] < crossed[0]):
+                k = back[0]
+                return None, (t0 + (k + 1) * dt, ys[:, k])
+            if crossed.size:
+                k = crossed[0]
+                times.append(t0 + dt * np.arange(1, k + 1))
+                states.append(ys[:, :k])
+                self.before = (np.concatenate(times), np.hstack(states))
+                y_prev = y if k == 0 else ys[:, k - 1]
+                return self._newton_exit(y_prev, t0 + k * dt, dt)
+            times.append(t0 + dt * np.arange(1, N_SAMPLES + 1))
+            states.append(ys)
+            t0, y, horizon = t0 + horizon, ys[:, -1], 2.0 * horizon
+        return None, (t0, y)
+
+    def _newton_exit(self, y_prev, t_prev, dt):
+        x_l, s, x, v = self.launcher.stroke_m, self.scale, STATE.x_m, STATE.v_mps
+        x0, v0 = y_prev[x] * s[x], y_prev[v] * s[v]
+        delta = min(max((x_l - x0) / max(v0, 1e-12), 0.0), dt)
+        for _ in range(50):
+            y = self.advance(y_prev, delta)
+            step = (y[x] * s[x] - x_l) / (y[v] * s[v])
+            delta = min(max(delta - step, 0.0), 2.0 * dt)
+            if abs(step) <= 1e-14 * (t_prev + delta) + 1e-300:
+                y = self.advance(y_prev, delta)
+                return t_prev + delta, y
+        raise SolverError("exit-time Newton iteration did not converge")
+
+    def refine_peak(self, ts, ys, n):
+        """True maximum ``(t, y, n)`` of the overload near the largest sample."""
+        k = int(np.argmax(n))
+        if k == len(n) - 1 or k == 0:
+            return ts[k], ys[:, k], float(n[k])
+        lo, hi = 0.0, ts[k + 1] - ts[k - 1]
+        y_lo = ys[:, k - 1]
+        delta = ts[k] - ts[k - 1]
+        i_rate = self.model.output_index("overload_rate_g_s")
+        i_curv = self.model.output_index("overload_curvature_g_s2")
+        for _ in range(60):
+            y = self.advance(y_lo, delta)
+            out = self.model.outputs(y * self.scale, self.p)
+            rate, curv = float(out[i_rate]), float(out[i_curv])
+            if rate > 0:
+                lo = delta
+            else:
+                hi = delta
+            step = rate / curv if curv < 0 else math.inf
+            new = delta - step
+            if not lo < new < hi:
+                new = 0.5 * (lo + hi)
+            converged = abs(new - delta) <= 1e-13 * ts[-1]
+            delta = new
+            if converged or hi - lo <= 1e-13 * ts[-1]:
+                break
+        y = self.advance(y_lo, delta)
+        n_star = self.out(y, "overload_g")
+        if n_star < n[k]:  # cannot happen for a smooth hump; keep the honest sample
+            return ts[k], ys[:, k], float(n[k])
+        return ts[k - 1] + delta, y, n_star
+
+
+def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None, **parameters) -> LaunchResult:
+    """Simulate one launch.
+
+    Parameters
+    ----------
+    launcher : Launcher
+        The launcher configuration.
+    pressure_bar : float
+        Outboard (absolute) pressure [bar].
+    area_mm2 : float, optional
+        Valve flow area [mm^2]; default fully open (``launcher.valve_area_max_mm2``).
+    **parameters
+        Overrides of other model parameters by the names of
+        :data:`tpk_opt.model.dynamics.PARAMETERS` (SI), e.g. ``air_temperature_k=278.15``.
+
+    Returns
+    -------
+    LaunchResult
+
+    Raises
+    ------
+    InputError
+        Bad pressure or area (the message names it).
+    SolverError
+        The integrator failed.
+    """
+    if area_mm2 is None:
+        area_mm2 = launcher.valve_area_max_mm2
+    validate_operating_point(launcher, pressure_bar, area_mm2)
+    p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6, **parameters)
+    failures = []
+    for method in CVODES_METHODS:
+        try:
+            return _simulate(_Launch(launcher, p, method), float(pressure_bar), float(area_mm2))
+        except SolverError as exc:
+            failures.append(f"{method}: {exc}")
+    raise SolverError(f"CVODES could not integrate the launch at {pressure_bar:g} bar, {area_mm2:g} mm2 "
+                      f"({'; '.join(failures)}); a valve of {area_mm2:g} mm2 filling a chamber of "
+                      f"{launcher.chamber_volume_m3 * 1e3:g} L is what makes a launch stiff")
+
+
+def _cvodes_failure(exc):
+    """One line from a CasADi integrator error: CVODES's return code where it has one."""
+    code = re.search(r'CVode returned "(\w+)"', str(exc))
+    return code.group(1) if code else (str(exc).strip().splitlines() or ["failed"])[-1][:200]
+
+
+def drift_residuals(mass_kg, energy_j):
+    """Largest relative drift of the total gas mass and of the energy along a launch's histories [-]."""
+    return (float(np.max(np.abs(mass_kg - mass_kg[0])) / mass_kg[0]),
+            float(np.max(np.abs(energy_j - energy_j[0])) / abs(energy_j[0])))
+
+
+def _simulate(run, pressure_bar, area_mm2):
+    launcher = run.launcher
+    t_end, y_end = run.find_exit()
+    if t_end is None:
+        t_end, y_end = y_end
+        status, message = "no-exit", (f"the vehicle stops before the stroke "
+                                      f"({y_end[STATE.x_m] * run.scale[STATE.x_m]:.4g} m of "
+                                      f"{launcher.stroke_m:.4g} m)")
+    else:
+        status, message = "ok", "the vehicle left the tube"
+    if status == "ok" and run.before[0].size >= N_SAMPLES // 2:
+        t_before, y_before = run.before  # the search resolved the launch: reuse its samples
+        ys = np.column_stack([run.y0, y_before, y_end])
+        ts = np.concatenate([[0.0], t_before, [t_end]])
+    else:
+        ys = np.column_stack([run.y0, run.samples(run.y0, t_end)])
+        if status == "ok":
+            ys[:, -1] = y_end
+        ts = np.linspace(0.0, t_end, N_SAMPLES + 1)
+    hist = _histories(run, ts, ys)
+    t_pk, y_pk, n_pk = run.refine_peak(ts, ys, hist["overload_g"])
+    exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if status == "ok" else None
+    mass_residual, energy_residual = drift_residuals(hist["m1_kg"] + hist["m2_kg"], hist["energy_j"])
+    if max(mass_residual, energy_residual) > MAX_RESIDUAL:
+        raise SolverError(f"the launch drifts: gas mass by {mass_residual:.2e}, energy by {energy_residual:.2e} "
+                          f"(relative; at most {MAX_RESIDUAL:g} is accepted)")
+    return LaunchResult(
+        status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
+        exit_speed_mps=exit_speed, exit_time_s=float(t_end) if status == "ok" else None,
+        peak_overload_g=n_pk, peak_time_s=float(t_pk),
+        peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, mass_residual=mass_residual,
+        energy_residual=energy_residual, integrator=run.method, **hist)
+
+
+def _histories(run, ts, ys):
+    s = ys * run.scale[:, None]
+    out = _mapped_outputs(run.model, s.shape[1])(s, run.p)
+    vals = {name: np.asarray(o).ravel() for name, o in zip(run.model.OUTPUTS, out)}
+    return {
+        "time_s": ts, **{name: s[i] for i, name in enumerate(STATES) if name in HISTORIES},
+        "p1_bar": vals["p1_pa"] / PA_PER_BAR, "p2_bar": vals["p2_pa"] / PA_PER_BAR,
+        "mass_flow_kg_s": vals["mass_flow_kg_s"], "acceleration_mps2": vals["acceleration_mps2"],
+        "overload_g": vals["overload_g"], "energy_j": vals["energy_j"],
+    }

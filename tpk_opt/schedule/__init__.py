@@ -1,0 +1,1 @@
+"""The valve moving during the launch: the optimal-control problem and ``schedule()``."""

@@ -1,0 +1,264 @@
+"""In-launch valve schedules: what a valve that moves during the launch buys, and at what rate.
+
+:func:`schedule` solves the optimal-control problem of :mod:`tpk_opt.schedule.ocp`
+at one depth (the ball angle a trajectory over the launch, its rate limited)
+and re-simulates the answer with the adaptive integrator
+(:func:`tpk_opt.model.schedule_sim.simulate_schedule`): the schedule is ``ok`` only
+when both agree within :data:`AGREE_SPEED_MPS` and :data:`AGREE_OVERLOAD_G`.
+Beside it stand the fixed setting's peak (the valve set before the launch,
+as in a table) and the constant-acceleration bound ``v^2 / (2 L g)``, which no
+schedule can beat. :func:`rate_tradeoff` gives the peak overload against the
+actuator's rate (one problem, solved rate after rate).
+"""
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tpk_opt.config.environment import PA_PER_BAR, pressure_to_depth_m
+from tpk_opt.config.params import Launcher
+from tpk_opt.core.errors import InputError
+from tpk_opt.core.status import SPEED_TOLERANCE_MPS
+from tpk_opt.design.discretisation import T_REF_S
+from tpk_opt.design.optimize import optimize
+from tpk_opt.design.setting import IPOPT_OK
+from tpk_opt.model.dynamics import parameter_vector
+from tpk_opt.model.schedule_model import SSTATE, constant_acceleration_bound_g
+from tpk_opt.model.schedule_sim import simulate_schedule
+from tpk_opt.model.simulate import validate_operating_point
+from tpk_opt.schedule.ocp import MAX_ANGLE_FRACTION, SEGMENTS, ScheduleProblem
+
+#: The optimiser and the adaptive re-simulation must agree within these [m/s], [g].
+AGREE_SPEED_MPS, AGREE_OVERLOAD_G = 0.01, 0.1
+#: The largest actuator rate accepted [deg/s] (the ball's whole travel in 0.1 ms).
+MAX_RATE_DEG_S = 1e6
+#: CSV columns of a schedule.
+SCHEDULE_COLUMNS = ("time_s", "angle_deg", "area_mm2", "motor_steps")
+
+
+@dataclass
+class ScheduleResult:
+    """A valve schedule at one depth and actuator rate.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"`` (solved, re-simulated within the agreement), ``"speed-limited"`` (with a limit:
+        the target is out of reach under it; the schedule comes closest), ``"unverified"`` (the
+        re-simulation disagrees: ``message`` says by how much), ``"infeasible"`` (no schedule leaves the
+        tube within the rate and limit) or ``"solver-failed"``.
+    message : str
+    pressure_bar, depth_m, max_rate_deg_s : float
+    max_overload_g : float or None
+        The limit of a limited problem (``None``: the peak was minimised).
+    time_s, angle_deg, area_mm2, motor_steps : ndarray
+        The schedule's nodes (the angle linear in time between them).
+    exit_speed_mps, peak_overload_g : float
+        The optimiser's figures; ``resim_exit_speed_mps``, ``resim_peak_overload_g`` the adaptive
+        re-simulation's.
+    fixed_peak_overload_g, fixed_angle_deg : float
+        The fixed setting at this depth (adaptive figure) and its angle.
+    bound_overload_g : float
+        ``v_t^2 / (2 L g)``: the constant-acceleration bound.
+    ipopt_status : str
+    iterations : int
+    launch : ScheduledLaunch
+        The re-simulation (histories).
+    """
+
+    status: str
+    message: str
+    pressure_bar: float
+    depth_m: float
+    max_rate_deg_s: float
+    max_overload_g: float | None
+    time_s: np.ndarray
+    angle_deg: np.ndarray
+    area_mm2: np.ndarray
+    motor_steps: np.ndarray
+    exit_speed_mps: float
+    peak_overload_g: float
+    resim_exit_speed_mps: float | None
+    resim_peak_overload_g: float | None
+    fixed_peak_overload_g: float
+    fixed_angle_deg: float
+    bound_overload_g: float
+    ipopt_status: str
+    iterations: int
+    launch: object = field(default=None, repr=False)
+
+    @property
+    def success(self):
+        """True for ``ok`` (and ``speed-limited``, an honest answer of a limited problem)."""
+        return self.status in ("ok", "speed-limited")
+
+    @property
+    def largest_rate_deg_s(self):
+        """The largest rate the schedule uses [deg/s]."""
+        return float(np.max(np.abs(np.diff(self.angle_deg) / np.diff(self.time_s))))
+
+    @property
+    def solved(self):
+        """True when IPOPT returned a schedule (every status but ``infeasible`` and ``solver-failed``):
+        only then do the optimiser's figures and the schedule mean anything."""
+        return self.status not in ("infeasible", "solver-failed")
+
+    def to_dict(self):
+        """JSON-ready: the figures and the schedule as lists (``None`` where IPOPT found none:
+        :attr:`solved`)."""
+        out = {k: getattr(self, k) for k in (
+            "status", "message", "pressure_bar", "depth_m", "max_rate_deg_s", "max_overload_g", "exit_speed_mps",
+            "peak_overload_g", "resim_exit_speed_mps", "resim_peak_overload_g", "fixed_peak_overload_g",
+            "fixed_angle_deg", "bound_overload_g", "ipopt_status", "iterations")}
+        out.update(success=self.success, largest_rate_deg_s=self.largest_rate_deg_s,
+                   schedule={c: [float(v) for v in getattr(self, c)] for c in SCHEDULE_COLUMNS})
+        out["schedule"]["motor_steps"] = [int(v) for v in self.motor_steps]
+        if not self.solved:  # IPOPT's last iterate is no schedule: no figures to quote
+            out.update(exit_speed_mps=None, peak_overload_g=None, schedule=None, largest_rate_deg_s=None)
+        return out
+
+    def to_csv(self):
+        """The schedule as CSV text (:data:`SCHEDULE_COLUMNS`)."""
+        lines = [",".join(SCHEDULE_COLUMNS)]
+        lines += [f"{t:.9g},{a:.9g},{s:.9g},{int(k)}" for t, a, s, k in
+                  zip(self.time_s, self.angle_deg, self.area_mm2, self.motor_steps)]
+        return "\n".join(lines) + "\n"
+
+
+def _positive(value, name, unit):
+    """A finite number > 0, else an :class:`InputError` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise InputError(f"{name} = {value!r}: must be a finite number > 0 [{unit}]")
+    return float(value)
+
+
+class _Solver:
+    """One depth's problem, its fixed setting and starts (shared by every rate of a trade-off)."""
+
+    def __init__(self, launcher, pressure_bar, max_overload_g, segments):
+        validate_operating_point(launcher, pressure_bar, launcher.valve_area_max_mm2)
+        if max_overload_g is not None:
+            _positive(max_overload_g, "max_overload_g", "g")
+        self.launcher, self.pressure_bar, self.limit = launcher, float(pressure_bar), max_overload_g
+        fixed = optimize(launcher, pressure_bar, max_overload_g=max_overload_g)
+        closing = launcher.valve.closing_angle_deg
+        self.fixed_angle = float(min(launcher.valve.angle_deg(fixed.optimal_area_mm2), closing * MAX_ANGLE_FRACTION))
+        self.fixed_peak = float(fixed.launch.peak_overload_g) if fixed.launch is not None else math.nan
+        p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, 0.0)
+        self.problem = ScheduleProblem(launcher, p, launcher.target_speed_mps, launcher.stroke_m, max_overload_g,
+                                       segments)
+        tau = (fixed.nlp_exit_time_s or 0.1) / T_REF_S
+        self.fixed_start = self.problem.start(self.fixed_angle, tau)
+        self.last = None
+
+    def solve(self, rate):
+        """The best of the solves from the last rate's answer and from the fixed setting."""
+        best = None
+        for x0 in [x for x in (self.last, self.fixed_start) if x is not None]:
+            x, status, iters, states, n_pts = self.problem.solve(rate, x0)
+            miss = abs(states[SSTATE.v_mps, -1] - self.launcher.target_speed_mps)
+            value = float(n_pts.max()) if self.limit is None else miss
+            if best is None or (status in IPOPT_OK, -value) > (best[1] in IPOPT_OK, -best[-1]):
+                best = (x, status, iters, states, n_pts, value)
+        if best[1] in IPOPT_OK:
+            self.last = best[0]
+        return best[:5]
+
+
+def schedule(launcher: Launcher, pressure_bar: float, max_rate_deg_s: float, max_overload_g: float | None = None,
+             segments: int = SEGMENTS) -> ScheduleResult:
+    """The valve schedule with the lowest peak overload (or, under a limit, the closest to the target).
+
+    Parameters
+    ----------
+    launcher : Launcher
+    pressure_bar : float
+        Outboard pressure [bar].
+    max_rate_deg_s : float
+        The actuator's largest ball rotation rate [deg/s].
+    max_overload_g : float, optional
+        A limit [g]: then the schedule comes as close to the target speed as it allows.
+    segments : int
+        Linear pieces of the schedule over the launch.
+
+    Returns
+    -------
+    ScheduleResult
+    """
+    rate = _positive(max_rate_deg_s, "max_rate_deg_s", "deg/s")
+    if rate > MAX_RATE_DEG_S:
+        raise InputError(f"max_rate_deg_s = {rate!r}: beyond any actuator (at most {MAX_RATE_DEG_S:g} deg/s)")
+    return rate_tradeoff(launcher, pressure_bar, [rate], max_overload_g, segments=segments)[0]
+
+
+def rate_tradeoff(launcher: Launcher, pressure_bar: float, rates_deg_s, max_overload_g: float | None = None,
+                  progress: Callable[[str], None] | None = None, segments: int = SEGMENTS) -> list:
+    """:func:`schedule` at each of several actuator rates [deg/s] (one problem, warm-started rate by
+    rate in increasing order; results in the order given)."""
+    rates = [_positive(r, "rates_deg_s", "deg/s") for r in (rates_deg_s or [])]
+    if any(r > MAX_RATE_DEG_S for r in rates):
+        raise InputError(f"rates_deg_s: {max(rates):g} deg/s is beyond any actuator (at most {MAX_RATE_DEG_S:g})")
+    if not rates:
+        raise InputError("rates_deg_s: no rate given")
+    if not isinstance(segments, int) or isinstance(segments, bool) or not 2 <= segments <= 200:
+        raise InputError(f"segments = {segments!r}: must be a whole number in 2 ... 200")
+    solver = _Solver(launcher, pressure_bar, max_overload_g, segments)
+    out = {}
+    for i, rate in enumerate(sorted(set(rates)), 1):
+        out[rate] = _result(solver, rate, *solver.solve(rate))
+        if progress:
+            progress(f"schedule: {i}/{len(set(rates))} rates")
+    return [out[r] for r in rates]
+
+
+def rate_limited(angles_deg, times_s, rate_deg_s):
+    """The angles with every step clipped to the rate limit, node by node (IPOPT meets the limit to
+    its tolerance, about 1e-7 deg; the schedule delivered meets it exactly) [deg]."""
+    out = np.array(angles_deg, float)
+    reach = np.diff(times_s) * rate_deg_s * (1.0 - 1e-12)
+    for k in range(len(out) - 1):
+        out[k + 1] = out[k] + np.clip(out[k + 1] - out[k], -reach[k], reach[k])
+    return out
+
+
+def _result(solver, rate, x, status, iterations, states, n_pts):
+    la, prob = solver.launcher, solver.problem
+    segments = prob.segments
+    time_s = np.linspace(0.0, x[0] * T_REF_S, segments + 1)
+    angles = rate_limited(np.clip(x[1:segments + 2] * prob.closing, 0.0, prob.closing * MAX_ANGLE_FRACTION),
+                          time_s, rate)
+    area = np.asarray(la.valve.area_mm2(angles), float)
+    steps = np.rint(la.motor.steps(angles)).astype(int)
+    speed, peak = float(states[SSTATE.v_mps, -1]), float(n_pts.max())
+    common = dict(pressure_bar=solver.pressure_bar, depth_m=float(pressure_to_depth_m(solver.pressure_bar, *la.sea)),
+                  max_rate_deg_s=rate, max_overload_g=solver.limit, time_s=time_s, angle_deg=angles, area_mm2=area,
+                  motor_steps=steps, exit_speed_mps=speed, peak_overload_g=peak,
+                  fixed_peak_overload_g=solver.fixed_peak, fixed_angle_deg=solver.fixed_angle,
+                  bound_overload_g=constant_acceleration_bound_g(la.target_speed_mps, la.stroke_m),
+                  ipopt_status=status, iterations=iterations)
+    if status == "Infeasible_Problem_Detected":
+        limit = "" if solver.limit is None else f" under {solver.limit:g} g"
+        return ScheduleResult("infeasible", f"no schedule within {rate:g} deg/s gets the vehicle out of the tube"
+                              f"{limit} (IPOPT: {status})", resim_exit_speed_mps=None, resim_peak_overload_g=None,
+                              **common)
+    if status not in IPOPT_OK:
+        return ScheduleResult("solver-failed", f"IPOPT: {status}", resim_exit_speed_mps=None,
+                              resim_peak_overload_g=None, **common)
+    launch = simulate_schedule(la, solver.pressure_bar, time_s, angles)
+    if not launch.success:
+        return ScheduleResult("unverified", f"the re-simulated vehicle does not leave the tube ({launch.message})",
+                              resim_exit_speed_mps=None, resim_peak_overload_g=launch.peak_overload_g,
+                              launch=launch, **common)
+    dv, dn = launch.exit_speed_mps - speed, launch.peak_overload_g - peak
+    if abs(dv) > AGREE_SPEED_MPS or abs(dn) > AGREE_OVERLOAD_G:
+        status_, message = "unverified", f"the re-simulation differs by {dv:+.4f} m/s and {dn:+.3f} g"
+    elif solver.limit is not None and abs(speed - la.target_speed_mps) > SPEED_TOLERANCE_MPS:
+        status_, message = "speed-limited", (f"under {solver.limit:g} g the schedule reaches {speed:.4f} m/s "
+                                             f"({speed - la.target_speed_mps:+.4f} m/s from the target)")
+    else:
+        status_, message = "ok", (f"peak {peak:.3f} g (fixed setting {solver.fixed_peak:.3f} g, bound "
+                                  f"{common['bound_overload_g']:.3f} g) at {speed:.4f} m/s; re-simulated "
+                                  f"{dv:+.1e} m/s, {dn:+.1e} g")
+    return ScheduleResult(status_, message, resim_exit_speed_mps=launch.exit_speed_mps,
+                          resim_peak_overload_g=launch.peak_overload_g, launch=launch, **common)
