@@ -13,7 +13,8 @@ from tpk_opt import Launcher
 from tpk_opt.design.graph import RowParameters, columns
 from tpk_opt.design.shooting import Shooter
 from tpk_opt.gas import dilute_air, isentrope_series, real_air
-from tpk_opt.model.dynamics import STATE, on_series
+from tpk_opt.gas.thermo import GasChoice
+from tpk_opt.model.dynamics import STATE
 
 REAL = Launcher.default().replace(equation_of_state="real-air")
 CHARGES = [(220e5, 293.15), (250e5, 350.0), (100e5, 250.0), (30e5, 300.0)]
@@ -104,7 +105,7 @@ def test_series_design_path_agrees_with_the_exact_model():
     """The default launcher's rows from 1 to 11 bar: exit speed within 2e-5 m/s and peak overload
     within 1e-4 g of the exact model's design path (measured 6e-6 m/s, 3e-5 g; the exact model's
     nozzle interpolation is itself good to 5e-5)."""
-    assert on_series(REAL.geometry) and not on_series(Launcher.default().geometry)
+    assert REAL.geometry.gas.on_series and not Launcher.default().geometry.gas.on_series
     series, exact = Shooter(REAL.geometry, use_cache=False), Shooter(REAL.geometry, use_cache=False, series=False)
     assert series.series and not exact.series
     pressures, openings = [1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 11.0], [0.3, 0.35, 0.4, 0.5, 0.6, 0.8, 1.0]
@@ -174,7 +175,7 @@ def test_a_table_on_the_series_has_the_exact_models_settings(monkeypatch):
 
     pressures = [2.0, 6.0, 10.0]
     on = build_table(REAL, pressures_bar=pressures, refine=False)
-    monkeypatch.setattr(shooting, "on_series", lambda geometry: False)
+    monkeypatch.setattr(GasChoice, "on_series", property(lambda self: False))
     shooting.shooter_of.cache_clear()
     try:
         off = build_table(REAL, pressures_bar=pressures, refine=False)

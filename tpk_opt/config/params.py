@@ -26,6 +26,7 @@ from tpk_opt.config.keys import (
 )
 from tpk_opt.config.valve import motor_of, read_characteristic_csv, valve_of
 from tpk_opt.core.errors import ConfigError
+from tpk_opt.gas.thermo import GasChoice
 
 #: The package's data files (embedded defaults, the thesis's Table 1).
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
@@ -73,9 +74,10 @@ class Geometry:
     chamber_wall_area_m2: float = 0.0
 
     @property
-    def real_gas(self):
-        """True for real-gas air (``equation_of_state = "real-air"``)."""
-        return self.equation_of_state == "real-air"
+    def gas(self):
+        """The :class:`~tpk_opt.gas.thermo.GasChoice` of this geometry: the air and how it is computed."""
+        return GasChoice(self.equation_of_state, self.gamma, self.gas_constant_j_kg_k,
+                         self.wall_heat_transfer_w_m2_k == 0.0)
 
     @property
     def piston_area_m2(self):
@@ -378,6 +380,7 @@ class Launcher:
     valve_area_max_m2 = property(lambda self: self.geometry.valve_area_max_m2,
                                  doc=Geometry.valve_area_max_m2.__doc__)
     cv = property(lambda self: self.geometry.cv, doc=Geometry.cv.__doc__)
+    gas = property(lambda self: self.geometry.gas, doc=Geometry.gas.__doc__)
     cp = property(lambda self: self.geometry.cp, doc=Geometry.cp.__doc__)
 
 

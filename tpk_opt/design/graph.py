@@ -72,19 +72,10 @@ def columns(rows):
     return np.column_stack([r.vector() for r in rows])
 
 
-def symbol_type(geometry, series=False, compiled=False):
-    """``casadi.SX`` for the ideal gas and, in the virtual machine, the isentrope series (one flat
-    graph); ``casadi.MX`` for the exact real-gas air, whose right-hand side (an equation of state and
-    an isentropic nozzle, thousands of operations) is called as one function per RK4 stage instead
-    of being copied into the graph 128 times, and for the series when ``compiled`` (their flat graph
-    of 200,000 operations takes a C compiler minutes and gigabytes; called per stage, seconds)."""
-    return ca.MX if getattr(geometry, "real_gas", False) and (compiled or not series) else ca.SX
-
-
 def row_inputs(geometry, valve_area_max_m2=None, series=False, compiled=False):
     """``(w, par, p, q)``: the graph's inputs and the model parameters and ``(p, T)`` built from them
     (the valve's full-open area [m^2] the geometry's unless given, e.g. as a symbol)."""
-    sym = symbol_type(geometry, series, compiled)
+    sym = geometry.gas.symbol_type(series, compiled)
     w = sym.sym("w", 2)
     par = sym.sym("par", len(ROW))
     area_max = geometry.valve_area_max_m2 if valve_area_max_m2 is None else valve_area_max_m2
@@ -110,7 +101,7 @@ def _extended_inputs(geometry, series, compiled=False):
     w, par, p, q_val = row_inputs(geometry, series=series, compiled=compiled)
     if not series:
         return model, ode, scale, w, par, p, p, q_val
-    c = symbol_type(geometry, series, compiled).sym("c", isentrope_series.SIZE)
+    c = geometry.gas.symbol_type(series, compiled).sym("c", isentrope_series.SIZE)
     return model, ode, scale, w, ca.vertcat(par, c), p, ca.vertcat(p, c), ca.vertcat(p, c, q_val[-1])
 
 
@@ -118,7 +109,8 @@ def _extended_inputs(geometry, series, compiled=False):
 def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False, compiled=False):
     """``(w, par, states, n, ndot)`` graph of the RK4 shooting (built once per geometry and grid;
     ``series``: on the isentrope-series model, ``par`` then extended by the series, see
-    :class:`Shooter`; ``compiled``: the form the compiled cache stores, see :func:`symbol_type`)."""
+    :class:`Shooter`; ``compiled``: the form the compiled cache stores, see
+    :meth:`~tpk_opt.gas.thermo.GasChoice.symbol_type`)."""
     grid = time_grid(n_intervals)
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series, compiled)
     states = rk4_states(ode, model.initial(p), q_val, scale, grid)
@@ -132,8 +124,8 @@ def partial_step_function(geometry, series=False):
     (a fraction of the launch time) from the unscaled state ``y``: the design path's own solution
     between its grid points, on which the peak overload is found."""
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series)
-    y = symbol_type(geometry, series).sym("y", len(STATE))
-    h = symbol_type(geometry, series).sym("h")
+    y = geometry.gas.symbol_type(series).sym("y", len(STATE))
+    h = geometry.gas.symbol_type(series).sym("h")
     n, ndot = model.overload(rk4_step(ode, y / scale, h, q_val) * scale, p_ext)
     return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
 

@@ -28,11 +28,12 @@ leave the tube, else ``solver-failed`` (with ``fallback=False``: an error).
 import numpy as np
 
 from tpk_opt.core.errors import InputError, SolverError
+from tpk_opt.core.nlp import IPOPT_OK
 from tpk_opt.core.status import Status
 from tpk_opt.design.discretisation import T_REF_S
 from tpk_opt.design.graph import ROW, RowParameters, columns
 from tpk_opt.design.scan import best_safe_opening
-from tpk_opt.design.setting import IPOPT_OK, MIN_OPENING, ValveSetting, classify, setting_problem
+from tpk_opt.design.setting import MIN_OPENING, ValveSetting, classify, setting_problem
 from tpk_opt.model.dynamics import PARAMETERS, STATE
 from tpk_opt.model.simulate import simulate
 

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field
 import casadi as ca
 import numpy as np
 
-from tpk_opt.core.errors import SolverError
+from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
 from tpk_opt.design.discretisation import overload_points
 from tpk_opt.design.graph import ROW, shooting_graph
@@ -34,13 +34,12 @@ from tpk_opt.model.dynamics import STATE
 
 #: Smallest opening any method may choose, as a fraction of A_max [-].
 MIN_OPENING = 1e-4
-IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "show_eval_warnings": False, "ipopt.sb": "yes",
-                 "ipopt.tol": 1e-12,
-                 "ipopt.acceptable_tol": 1e-9, "ipopt.max_iter": 200, "ipopt.mu_strategy": "adaptive"}
-#: Extra options of the warm-started solver (primal and dual start from a neighbouring row).
-WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
-                "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.mu_init": 1e-7, "ipopt.mu_strategy": "monotone"}
+#: IPOPT on two variables: a tolerance far below the speed tolerance costs a few iterations.
+IPOPT_OPTIONS = ipopt_options(tol=1e-12, acceptable_tol=1e-9, max_iter=200, mu_strategy="adaptive")
+#: The warm-started solver (primal and dual start from a neighbouring row).
+WARM_OPTIONS = ipopt_options(tol=1e-12, acceptable_tol=1e-9, max_iter=200, mu_strategy="monotone",
+                             warm_start_init_point="yes", warm_start_bound_push=1e-9, warm_start_mult_bound_push=1e-9,
+                             mu_init=1e-7)
 
 
 @dataclass
@@ -156,10 +155,11 @@ class SettingProblem:
         n_all = overload_points(n, ndot, w[1])
         v_t = par[ROW.target_speed_mps]
         objective = ((states[STATE.v_mps, -1] - v_t) / v_t) ** 2
-        g = ca.vertcat(states[STATE.x_m, -1] / par[ROW.stroke_m] - 1.0, n_all / par[ROW.max_overload_g] - 1.0)
-        self._source = {"x": w, "p": par, "f": objective, "g": g}
-        self.lbg = [0.0] + [-ca.inf] * (g.numel() - 1)
-        self.ubg = [0.0] * g.numel()
+        exit_g = states[STATE.x_m, -1] / par[ROW.stroke_m] - 1.0
+        overload_g = n_all / par[ROW.max_overload_g] - 1.0
+        self._source = dict(x=w, p=par, f=objective, g=ca.vertcat(exit_g, overload_g))
+        #: The constraints: the vehicle at the tube's end at the launch time, every overload point under the limit.
+        self.constraints = Blocks().add("exit", 1, 0.0, 0.0).add("overload", overload_g.numel(), -np.inf, 0.0)
 
     @property
     def shooter(self):
@@ -169,28 +169,19 @@ class SettingProblem:
     @functools.cached_property
     def cold(self):
         """IPOPT from a cold start."""
-        return ca.nlpsol("valve_setting", "ipopt", self._source, IPOPT_OPTIONS)
+        return ipopt("valve_setting", **self._source, options=IPOPT_OPTIONS)
 
     @functools.cached_property
     def warm(self):
         """IPOPT warm-started in primal and dual variables."""
-        return ca.nlpsol("valve_setting_warm", "ipopt", self._source, {**IPOPT_OPTIONS, **WARM_OPTIONS})
+        return ipopt("valve_setting_warm", **self._source, options=WARM_OPTIONS)
 
     def solve_nlp(self, par, w0, time_bounds, duals=None):
         """One IPOPT solve: ``(w, ipopt status, iterations, duals)`` (the duals returned, not stored)."""
-        args = dict(x0=w0, p=par, lbx=[MIN_OPENING, time_bounds[0]], ubx=[1.0, time_bounds[1]],
-                    lbg=self.lbg, ubg=self.ubg)
-        solver = self.cold
-        if duals is not None:
-            args.update(lam_x0=duals[0], lam_g0=duals[1])
-            solver = self.warm
-        try:
-            sol = solver(**args)
-        except RuntimeError as exc:
-            raise SolverError(f"IPOPT failed: {exc}") from None
-        stats = solver.stats()
-        duals = (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
-        return np.asarray(sol["x"]).ravel(), stats["return_status"], int(stats.get("iter_count", -1)), duals
+        variables = Blocks().add("opening", 1, MIN_OPENING, 1.0).add("tau", 1, *time_bounds)
+        out = solve(self.cold if duals is None else self.warm, "the setting problem", variables, self.constraints,
+                    w0, p=par, duals=duals)
+        return out.x, out.status, out.iterations, (out.lam_x, out.lam_g)
 
     def trajectory(self, w, par):
         """States (6, N+1) and overload at the grid and Hermite points of one solution."""

@@ -46,7 +46,7 @@ from tpk_opt.design.graph import (
     shooting_graph,
 )
 from tpk_opt.gas import isentrope_series
-from tpk_opt.model.dynamics import STATE, on_series
+from tpk_opt.model.dynamics import STATE
 
 NEWTON_TOL = 1e-11
 NEWTON_MAX_ITER = 25
@@ -80,7 +80,7 @@ class Shooter:
     def __init__(self, geometry, use_cache=True, n_intervals=N_INTERVALS, series=None):
         self.geometry = geometry
         #: True when the launches run on the isentrope series (exact model for rows outside them).
-        self.series = on_series(geometry) if series is None else bool(series)
+        self.series = geometry.gas.on_series if series is None else bool(series)
         #: Grid points as fractions of the launch time.
         self.tau = time_grid(n_intervals)
         self._exact = Shooter(geometry, use_cache, n_intervals, series=False) if self.series else None
@@ -104,7 +104,7 @@ class Shooter:
     def functions(self):
         """The batch functions the compiled cache stores, in a fixed order: :attr:`shoot`,
         :attr:`newton`, :attr:`exit`; on the series the same functions in their compiled form (see
-        :func:`symbol_type`) and the series of a charge."""
+        :meth:`~tpk_opt.gas.thermo.GasChoice.symbol_type`) and the series of a charge."""
         if not self.series:
             return [self.shoot, self.newton, self.exit]
         graph = shooting_graph(self.geometry, self._n_intervals, True, compiled=True)

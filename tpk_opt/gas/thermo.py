@@ -12,6 +12,9 @@ Every method takes floats, numpy arrays or CasADi symbols, with states
 ``rho`` [kg/m^3] and ``T`` [K].
 """
 import functools
+from dataclasses import dataclass
+
+import casadi as ca
 
 from tpk_opt.core import backend as bk
 from tpk_opt.gas import ideal as gas
@@ -83,11 +86,51 @@ def _model(equation_of_state, gamma, gas_constant_j_kg_k):
     return IdealGas(gamma, gas_constant_j_kg_k)
 
 
-def gas_model(geometry):
-    """The gas of a geometry (or launcher): an :class:`IdealGas` or :class:`RealAir`."""
-    return _model(getattr(geometry, "equation_of_state", "ideal"), geometry.gamma, geometry.gas_constant_j_kg_k)
+@dataclass(frozen=True)
+class GasChoice:
+    """Which air a launcher holds and how each part of tpk_opt computes it: the one object the
+    model, the design path and sizing ask (a :class:`~tpk_opt.config.params.Geometry`'s ``gas``).
+
+    Attributes
+    ----------
+    equation_of_state : {"ideal", "real-air"}
+        ``[gas] equation_of_state``.
+    gamma, gas_constant_j_kg_k : float
+        The ideal gas's constants ([-], [J/(kg K)]; unused by real-gas air).
+    adiabatic : bool
+        No wall heat transfer (``wall_heat_transfer_w_m2_k == 0``).
+    """
+
+    equation_of_state: str
+    gamma: float
+    gas_constant_j_kg_k: float
+    adiabatic: bool
+
+    @property
+    def real_gas(self):
+        """True for real-gas air."""
+        return self.equation_of_state == "real-air"
+
+    @property
+    def on_series(self):
+        """True when the design path integrates on the isentrope series (real-gas air in an
+        adiabatic launcher: the cylinder's states stay on the charge's isentrope)."""
+        return self.real_gas and self.adiabatic
+
+    def model(self):
+        """The equation of state and valve flow: an :class:`IdealGas` or :class:`RealAir`."""
+        return _model(self.equation_of_state, self.gamma, self.gas_constant_j_kg_k)
+
+    def symbol_type(self, series=False, compiled=False):
+        """The CasADi symbol type of the design path's graphs: ``casadi.SX`` for the ideal gas and, in
+        the virtual machine, the isentrope series (one flat graph); ``casadi.MX`` for the exact
+        real-gas air, whose right-hand side (an equation of state and an isentropic nozzle, thousands
+        of operations) is called as one function per RK4 stage instead of being copied into the
+        graph 128 times, and for the series when ``compiled`` (their flat graph of 200,000 operations
+        takes a C compiler minutes and gigabytes; called per stage, seconds)."""
+        return ca.MX if self.real_gas and (compiled or not series) else ca.SX
 
 
 def stored_air_kg(geometry, cylinder_pressure_pa, air_temperature_k, cylinder_volume_m3):
     """The air a charged cylinder holds, ``rho(P10, T0) V1`` [kg] (numbers or CasADi symbols)."""
-    return gas_model(geometry).density(cylinder_pressure_pa, air_temperature_k) * cylinder_volume_m3
+    return geometry.gas.model().density(cylinder_pressure_pa, air_temperature_k) * cylinder_volume_m3

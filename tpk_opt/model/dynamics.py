@@ -31,7 +31,6 @@ from tpk_opt.config.environment import STANDARD_GRAVITY
 from tpk_opt.core import backend as bk
 from tpk_opt.core.errors import InputError
 from tpk_opt.gas import dilute_air, isentrope_series
-from tpk_opt.gas.thermo import gas_model
 
 #: Names of the state components, in order.
 STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps", "exchanged_j")
@@ -74,7 +73,7 @@ def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):
 def initial_state(geometry, p):
     """State at ignition: charged cylinder, chamber at outboard pressure, at rest."""
     p_out, t0, p10 = p[PARAM.pressure_out_pa], p[PARAM.air_temperature_k], p[PARAM.cylinder_pressure_pa]
-    eos = gas_model(geometry)
+    eos = geometry.gas.model()
     m1 = eos.density(p10, t0) * geometry.cylinder_volume_m3
     m2 = eos.density(p_out, t0) * geometry.chamber_volume_m3
     return [m1, t0, m2, t0, 0.0 * t0, 0.0 * t0, 0.0 * t0]
@@ -93,7 +92,7 @@ def densities(geometry, s):
 
 def pressures(geometry, s):
     """Cylinder and chamber pressures ``(P1, P2)`` [Pa] of a state."""
-    eos = gas_model(geometry)
+    eos = geometry.gas.model()
     rho1, rho2 = densities(geometry, s)
     return eos.pressure(rho1, s[STATE.t1_k]), eos.pressure(rho2, s[STATE.t2_k])
 
@@ -105,7 +104,7 @@ def mass_flow(geometry, s, p, p2=None):
     if p2 is None:
         _, p2 = pressures(geometry, s)
     return (p[PARAM.discharge_coefficient] * p[PARAM.area_m2]
-            * gas_model(geometry).mass_flux(rho1, s[STATE.t1_k], p2))
+            * geometry.gas.model().mass_flux(rho1, s[STATE.t1_k], p2))
 
 
 def acceleration(geometry, s, p, p2=None):
@@ -136,7 +135,7 @@ def wall_heat(geometry, s, p):
 
 def rhs(geometry, s, p):
     """Time derivative of the state ``ds/dt`` (list of 7 expressions)."""
-    eos = gas_model(geometry)
+    eos = geometry.gas.model()
     m1, t1 = s[STATE.m1_kg], s[STATE.t1_k]
     rho1, rho2 = densities(geometry, s)
     p1, _, h1, cv1, du_drho1 = eos.properties(rho1, t1)
@@ -162,12 +161,6 @@ def _balances(geometry, s, p, mdot, h1, dt1, chamber, heat):
     return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p, p2), exchanged]
 
 
-def on_series(geometry):
-    """True when the design path integrates the geometry on the isentrope series
-    (:func:`series_rhs`): real-gas air in an adiabatic launcher."""
-    return getattr(geometry, "real_gas", False) and geometry.wall_heat_transfer_w_m2_k == 0.0
-
-
 def series_rhs(geometry, s, p, c):
     """``ds/dt`` of an adiabatic real-gas launch with the cylinder and valve on the isentrope series
     ``c`` (:func:`tpk_opt.gas.isentrope_series.series` of the row's charge) and the chamber on the
@@ -186,7 +179,7 @@ def series_rhs(geometry, s, p, c):
 def energy(geometry, s, p):
     """Conserved energy ``m1 u1 + m2 u2 + m v^2/2 + P_out F_p x - Q`` [J] (``Q``: heat from the
     walls minus friction work so far)."""
-    eos = gas_model(geometry)
+    eos = geometry.gas.model()
     rho1, rho2 = densities(geometry, s)
     u1 = eos.properties(rho1, s[STATE.t1_k])[1]
     u2 = eos.properties(rho2, s[STATE.t2_k])[1]
@@ -198,7 +191,7 @@ def energy(geometry, s, p):
 def cylinder_entropy(geometry, s):
     """Specific entropy of the cylinder gas [J/(kg K)] (constant in an adiabatic launch)."""
     rho1, _ = densities(geometry, s)
-    return gas_model(geometry).entropy(rho1, s[STATE.t1_k])
+    return geometry.gas.model().entropy(rho1, s[STATE.t1_k])
 
 
 def state_scale(geometry, cylinder_pressure_pa, air_temperature_k, stroke_m):
@@ -207,7 +200,7 @@ def state_scale(geometry, cylinder_pressure_pa, air_temperature_k, stroke_m):
     The cylinder's charge mass, the chamber's share of it, the temperature, the
     stroke, 10 m/s and the charge's ``P10 V1`` [J].
     """
-    m_ref = gas_model(geometry).density(cylinder_pressure_pa, air_temperature_k) * geometry.cylinder_volume_m3
+    m_ref = geometry.gas.model().density(cylinder_pressure_pa, air_temperature_k) * geometry.cylinder_volume_m3
     m2_ref = m_ref * geometry.chamber_volume_m3 / geometry.cylinder_volume_m3
     return (m_ref, air_temperature_k, m2_ref, air_temperature_k, stroke_m, 10.0,
             cylinder_pressure_pa * geometry.cylinder_volume_m3)

@@ -25,7 +25,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from tpk_opt.core.errors import SolverError
+from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.design.discretisation import T_REF_S, hermite_midpoints, rk4_states
 from tpk_opt.model.dynamics import PARAMETERS, STATES
 from tpk_opt.model.schedule_model import SSTATE, scheduled_model
@@ -34,9 +34,8 @@ from tpk_opt.model.schedule_model import SSTATE, scheduled_model
 SEGMENTS, STEPS_PER_SEGMENT = 24, 4
 #: The largest angle a schedule may reach, as a fraction of the closing angle (the valve stays open).
 MAX_ANGLE_FRACTION = 1.0 - 1e-3
-IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
-                 "ipopt.constr_viol_tol": 1e-10,
-                 "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 500, "show_eval_warnings": False}
+#: IPOPT on the multiple-shooting problem (continuity constraints at every node, held to 1e-10).
+IPOPT_OPTIONS = ipopt_options(tol=1e-10, acceptable_tol=1e-8, max_iter=500, constr_viol_tol=1e-10)
 #: Weight of the squared angle steps (as fractions of the closing angle) beside the objective.
 SMOOTHING = 1e-6
 N_LAUNCH = len(STATES)
@@ -109,12 +108,19 @@ class ScheduleProblem:
         g_over = ca.vec(n_pts) / self.n_ref - (1.0 if self.limited else e)
         g_back = -ca.vec(speeds) / target_speed_mps  # the vehicle never slides back into the tube
         self.x = ca.vertcat(tau, th, ca.vec(ys), e)
+        #: The launch time [T_REF_S], the angles at the nodes (fractions of the closing angle), the
+        #: scaled launch states at the segments' ends, and the peak overload (a fraction of the limit)
+        #: when it is the objective.
+        self.variables = (Blocks().add("tau", 1, 1e-3, 100.0).add("angle", segments + 1, 0.0, MAX_ANGLE_FRACTION)
+                          .add("states", ys.numel()).add("e", e.numel(), 0.0, 10.0))
         self.g = ca.vertcat(g_cont, g_term, g_rate, g_over, g_back)
-        self.counts = (g_cont.numel(), g_term.numel(), g_rate.numel() + g_over.numel() + g_back.numel())
+        n_ineq = g_rate.numel() + g_over.numel() + g_back.numel()
+        self.constraints = (Blocks().add("continuity", g_cont.numel(), 0.0, 0.0)
+                            .add("terminal", g_term.numel(), 0.0, 0.0).add("inequality", n_ineq, -np.inf, 0.0))
         # a faint preference for smooth schedules (it picks one of the equally good ones)
         smooth = SMOOTHING * ca.sumsqr(th[1:] - th[:-1])
         f = (speed_miss ** 2 if self.limited else e) + smooth
-        self.solver = ca.nlpsol("tpk_schedule", "ipopt", {"x": self.x, "p": rate, "f": f, "g": self.g}, IPOPT_OPTIONS)
+        self.solver = ipopt("tpk_schedule", self.x, f, self.g, p=rate, options=IPOPT_OPTIONS)
         self._trajectory = ca.Function("trajectory", [self.x], [ca.horzcat(y0, ys) * ca.repmat(scale, 1, segments + 1),
                                                                 n_pts])
 
@@ -131,20 +137,7 @@ class ScheduleProblem:
 
     def solve(self, rate_deg_s, x0):
         """IPOPT from ``x0`` at a rate limit [deg/s]: ``(x, status, iterations, trajectory, overloads)``."""
-        upper = np.full(self.x.numel(), np.inf)
-        lower = np.full(self.x.numel(), -np.inf)
-        lower[0], upper[0] = 1e-3, 100.0
-        lower[1:self.segments + 2], upper[1:self.segments + 2] = 0.0, MAX_ANGLE_FRACTION
-        if not self.limited:
-            lower[-1], upper[-1] = 0.0, 10.0
-        n_cont, n_term, n_ineq = self.counts
-        lbg = np.concatenate([np.zeros(n_cont + n_term), np.full(n_ineq, -np.inf)])
-        ubg = np.zeros(self.g.numel())
-        try:
-            sol = self.solver(x0=np.clip(x0, lower, upper), p=rate_deg_s, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
-        except RuntimeError as exc:
-            raise SolverError(f"IPOPT failed on the schedule problem: {exc}") from None
-        stats = self.solver.stats()
-        x = np.asarray(sol["x"]).ravel()
+        out = solve(self.solver, "the schedule problem", self.variables, self.constraints, x0, p=rate_deg_s)
+        x = out.x
         states, n_pts = (np.asarray(v) for v in self._trajectory(x))
-        return x, stats["return_status"], int(stats.get("iter_count", -1)), states, n_pts
+        return x, out.status, out.iterations, states, n_pts

@@ -19,10 +19,10 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR, pressure_to_depth_m
 from tpk_opt.config.params import Launcher
 from tpk_opt.core.errors import InputError
+from tpk_opt.core.nlp import IPOPT_OK
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS
 from tpk_opt.design.discretisation import T_REF_S
 from tpk_opt.design.optimize import optimize
-from tpk_opt.design.setting import IPOPT_OK
 from tpk_opt.model.dynamics import parameter_vector
 from tpk_opt.model.schedule_model import SSTATE, constant_acceleration_bound_g
 from tpk_opt.model.schedule_sim import simulate_schedule
@@ -225,8 +225,8 @@ def rate_limited(angles_deg, times_s, rate_deg_s):
 def _result(solver, rate, x, status, iterations, states, n_pts):
     la, prob = solver.launcher, solver.problem
     segments = prob.segments
-    time_s = np.linspace(0.0, x[0] * T_REF_S, segments + 1)
-    angles = rate_limited(np.clip(x[1:segments + 2] * prob.closing, 0.0, prob.closing * MAX_ANGLE_FRACTION),
+    time_s = np.linspace(0.0, x[prob.variables["tau"]][0] * T_REF_S, segments + 1)
+    angles = rate_limited(np.clip(x[prob.variables["angle"]] * prob.closing, 0.0, prob.closing * MAX_ANGLE_FRACTION),
                           time_s, rate)
     area = np.asarray(la.valve.area_mm2(angles), float)
     steps = np.rint(la.motor.steps(angles)).astype(int)

@@ -33,11 +33,11 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
 from tpk_opt.core.backend import NamedIndex
-from tpk_opt.core.errors import SolverError
+from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import safe_limit_g
 from tpk_opt.design.discretisation import N_INTERVALS, overload_points, rk4_states, time_grid
-from tpk_opt.design.graph import ROW, SCALE_REFERENCE, columns, row_inputs, symbol_type
-from tpk_opt.design.setting import IPOPT_OK, MIN_OPENING
+from tpk_opt.design.graph import ROW, SCALE_REFERENCE, columns, row_inputs
+from tpk_opt.design.setting import MIN_OPENING
 from tpk_opt.gas.thermo import stored_air_kg
 from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs, state_scale
 
@@ -49,24 +49,11 @@ SIZE = NamedIndex(("valve_area_max_m2", "cylinder_volume_m3", "chamber_volume_m3
 MAP_THREADS = 2
 #: Launch times may range over these multiples of T_REF_S.
 TAU_BOUNDS = (1e-3, 100.0)
-IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
-                 "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 400, "ipopt.mu_strategy": "adaptive",
-                 "show_eval_warnings": False}
+#: IPOPT on hundreds of variables (a size, and per launch an opening and a launch time).
+IPOPT_OPTIONS = ipopt_options(tol=1e-10, acceptable_tol=1e-8, max_iter=400, mu_strategy="adaptive")
 #: Weight of ``|z - z_start|^2`` beside the squared relative speed misses of the relaxed problem: it
 #: picks, of the designs that meet every depth, one near the start (a start for the design solve).
 PROXIMAL_WEIGHT = 1e-8
-
-
-class _SizedGeometry:
-    """A geometry whose two volumes are CasADi symbols (every other value the base geometry's)."""
-
-    def __init__(self, base, size):
-        self._base = base
-        self.cylinder_volume_m3 = size[SIZE.cylinder_volume_m3]
-        self.chamber_volume_m3 = size[SIZE.chamber_volume_m3]
-
-    def __getattr__(self, name):
-        return getattr(self._base, name)
 
 
 def sized_scenario(geometry, n_intervals=N_INTERVALS):
@@ -80,7 +67,9 @@ def sized_scenario(geometry, n_intervals=N_INTERVALS):
 @functools.lru_cache(maxsize=4)
 def _sized_scenario(geometry, n_intervals):
     s, p, size = ca.SX.sym("s", len(STATES)), ca.SX.sym("p", len(PARAMETERS)), ca.SX.sym("size", len(SIZE))
-    sized = _SizedGeometry(geometry, size)
+    # the geometry with its two volumes the size's symbols (every other value its own)
+    sized = dataclasses.replace(geometry, cylinder_volume_m3=size[SIZE.cylinder_volume_m3],
+                                chamber_volume_m3=size[SIZE.chamber_volume_m3])
     f = ca.vertcat(*rhs(sized, s, p))
     n = acceleration(sized, s, p) / STANDARD_GRAVITY
     ode = ca.Function("ode_sized", [s, p, size], [f])
@@ -89,7 +78,7 @@ def _sized_scenario(geometry, n_intervals):
     # the states scaled by the sized launcher's own charge (RK4 is invariant under the scaling)
     scale_of = ca.Function("scale_sized", [size], [ca.vertcat(*state_scale(sized, *SCALE_REFERENCE))])
 
-    sym = symbol_type(geometry)
+    sym = geometry.gas.symbol_type()
     y, q = sym.sym("y", len(STATES)), sym.sym("q", len(PARAMETERS) + 1 + len(SIZE))
     q_p, q_h, q_size = q[:len(PARAMETERS)], q[len(PARAMETERS)], q[len(PARAMETERS) + 1:]
     scaled = ca.Function("ode_sized_scaled", [y, q], [q_h * ode(y * scale_of(q_size), q_p, q_size) / scale_of(q_size)])
@@ -202,8 +191,8 @@ class SizingProblem:
         instead of a constraint (plus a small pull towards the start's design values)."""
         if relaxed not in self._solvers:
             f = self._miss if relaxed else self.objective_expr
-            self._solvers[relaxed] = ca.nlpsol("tpk_sizing_relaxed" if relaxed else "tpk_sizing", "ipopt",
-                                               {"x": self.x, "p": self.z_ref, "f": f, "g": self.g}, IPOPT_OPTIONS)
+            self._solvers[relaxed] = ipopt("tpk_sizing_relaxed" if relaxed else "tpk_sizing", self.x, f, self.g,
+                                           p=self.z_ref, options=IPOPT_OPTIONS)
         return self._solvers[relaxed]
 
     def solve(self, z_bounds, x0, relaxed=False):
@@ -214,32 +203,32 @@ class SizingProblem:
         SolverError
             IPOPT raised (an evaluation error it could not recover from).
         """
-        nz, nd, nc = len(self.free), self.depths, sum(self.corner_counts)
-        ne = 1 if self.objective == "peak_overload_g" else 0
-        lbx = np.concatenate([z_bounds[0], np.full(nd, MIN_OPENING), np.full(nd + nc, TAU_BOUNDS[0]), np.zeros(ne)])
-        ubx = np.concatenate([z_bounds[1], np.ones(nd), np.full(nd + nc, TAU_BOUNDS[1]), np.ones(ne)])
-        n_exit, n_speed = nd + nc, nd
-        n_over = self.g.numel() - n_exit - n_speed
-        speed_lo = -np.inf if relaxed else 0.0
-        speed_hi = np.inf if relaxed else 0.0
-        lbg = np.concatenate([np.zeros(n_exit), np.full(n_speed, speed_lo), np.full(n_over, -np.inf)])
-        ubg = np.concatenate([np.zeros(n_exit), np.full(n_speed, speed_hi), np.zeros(n_over)])
-        solver = self.solver(relaxed)
-        try:
-            sol = solver(x0=np.clip(x0, lbx, ubx), p=np.clip(x0[:nz], lbx[:nz], ubx[:nz]), lbx=lbx, ubx=ubx, lbg=lbg,
-                         ubg=ubg)
-        except RuntimeError as exc:
-            raise SolverError(f"IPOPT failed on the sizing problem: {exc}") from None
-        stats = solver.stats()
-        x = np.asarray(sol["x"]).ravel()
+        nd, nc = self.depths, sum(self.corner_counts)
+        variables = self.variables(z_bounds)
+        n_over = self.g.numel() - (nd + nc) - nd
+        speed = (-np.inf, np.inf) if relaxed else (0.0, 0.0)
+        constraints = (Blocks().add("exit", nd + nc, 0.0, 0.0).add("speed", nd, *speed)
+                       .add("overload", n_over, -np.inf, 0.0))
+        x0 = np.asarray(x0, float)
+        z0 = np.clip(x0[variables["z"]], variables.lower[variables["z"]], variables.upper[variables["z"]])
+        out = solve(self.solver(relaxed), "the sizing problem", variables, constraints, x0, p=z0)
+        x = out.x
         v_end, n_pts = self._figures(x)
         v_end, peaks = np.asarray(v_end).ravel(), np.asarray(n_pts).max(axis=0)
         worst = np.array([peaks[self.owner == j].max() for j in range(nd)])
-        values = dict(zip(DESIGN_KEYS, np.asarray(self._values(x[:nz])).ravel().tolist()))
+        values = dict(zip(DESIGN_KEYS, np.asarray(self._values(x[variables["z"]])).ravel().tolist()))
         return SizingSolution(
-            success=stats["return_status"] in IPOPT_OK, ipopt_status=stats["return_status"],
-            iterations=int(stats.get("iter_count", -1)), values=values, openings=x[nz:nz + nd], taus=x[nz + nd:],
-            speeds_mps=v_end[:nd], peaks_g=peaks[:nd], worst_g=worst, x=x)
+            success=out.success, ipopt_status=out.status, iterations=out.iterations, values=values,
+            openings=x[variables["opening"]], taus=x[variables["tau"]], speeds_mps=v_end[:nd], peaks_g=peaks[:nd],
+            worst_g=worst, x=x)
+
+    def variables(self, z_bounds):
+        """The decision variables' blocks: the free values ``z`` (multiples of the base values, within
+        ``z_bounds``), the depths' openings, the launch times (depths, then corners) [T_REF_S], and
+        the largest overload as a fraction of the limit when it is the objective."""
+        nd, nc = self.depths, sum(self.corner_counts)
+        return (Blocks().add("z", len(self.free), z_bounds[0], z_bounds[1]).add("opening", nd, MIN_OPENING, 1.0)
+                .add("tau", nd + nc, *TAU_BOUNDS).add("e", 1 if self.objective == "peak_overload_g" else 0, 0.0, 1.0))
 
     def start(self, z0, openings, taus, corner_taus):
         """The decision vector of a start (``z0`` multiples; per depth opening and launch time [T_REF_S])."""
