@@ -189,3 +189,12 @@ def test_every_override_reaches_the_reported_launch(override):
     ref = (simulate(la.replace(stroke_m=value), 6.0, s.optimal_area_mm2) if key == "stroke_m"
            else simulate(la, 6.0, s.optimal_area_mm2, **override))
     assert s.launch.exit_speed_mps == pytest.approx(ref.exit_speed_mps, abs=1e-9)
+    # the NLP and the design path saw the override too: their figures are the adaptive launch's
+    # within the RK4 grid's accuracy (0.01 m/s, 0.05 g)
+    assert abs(s.nlp_exit_speed_mps - ref.exit_speed_mps) < 0.01
+    assert abs(s.nlp_peak_overload_g - ref.peak_overload_g) < 0.05
+    # and the sensitivities of the overridden launch are taken at that launch
+    from tpk_opt import launch_sensitivities
+    if key != "stroke_m":
+        result, _, _ = launch_sensitivities(la, 6.0, s.optimal_area_mm2, **override)
+        assert result.exit_speed_mps == pytest.approx(ref.exit_speed_mps, abs=1e-9)

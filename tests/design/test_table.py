@@ -17,6 +17,10 @@ def test_2d_table_meets_target_at_each_temperature(launcher, table_2d):
         assert r["status"] == "ok"
         res = simulate(launcher, r["pressure_bar"], r["area_mm2"], air_temperature_k=r["air_temperature_k"])
         assert abs(res.exit_speed_mps - launcher.target_speed_mps) < 0.01
+        # the row states the launch at its own temperature (1 K moves the speed by about 0.024 m/s at 6 bar;
+        # the row's figures and this launch differ by the integrators' tolerances)
+        assert r["exit_speed_mps"] == pytest.approx(res.exit_speed_mps, abs=1e-4)
+        assert r["peak_overload_g"] == pytest.approx(res.peak_overload_g, abs=1e-3)
     for d in sorted({r["depth_m"] for r in table_2d.rows}):
         areas = [r["area_mm2"] for r in table_2d.rows if r["depth_m"] == d]
         assert areas[0] > areas[1] > areas[2]  # hotter air needs a smaller area

@@ -33,7 +33,7 @@ def cmd_simulate(args):
         if not 0 <= args.angle_deg < valve.closing_angle_deg:
             raise UsageError(f"{args.prog}: argument --angle-deg: must be in [0, {valve.closing_angle_deg}) "
                              f"(0 = fully open, {valve.closing_angle_deg} = closed), got {args.angle_deg!r}")
-        area = float(valve.area_mm2(args.angle_deg))
+        area = float(la.area_at_angle_mm2(args.angle_deg))
     result = simulate(la, pressure, area)
     payload = {"depth_m": depth, **result.to_dict(), "peak_time_s": result.peak_time_s,
                "message": result.message}

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tpk_opt.config.environment import PA_PER_BAR
+from tpk_opt.config.geometry import GEOMETRY_FIELDS, Geometry
 from tpk_opt.config.keys import (
     EQUATIONS_OF_STATE,
     NON_NEGATIVE_KEYS,
@@ -26,7 +27,6 @@ from tpk_opt.config.keys import (
 )
 from tpk_opt.config.valve import motor_of, read_characteristic_csv, valve_of
 from tpk_opt.core.errors import ConfigError
-from tpk_opt.gas.thermo import GasChoice
 
 #: The package's data files (embedded defaults, the thesis's Table 1).
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
@@ -42,66 +42,6 @@ USER_PARAMETERS = {
     "friction_force_n": ("friction_force_n", 1.0),
     "stroke_m": (None, 1.0),
 }
-
-
-#: Launcher fields that fix the model's equations: the key of its CasADi functions and compiled cache.
-GEOMETRY_FIELDS = ("caliber_m", "cylinder_volume_m3", "chamber_volume_m3", "valve_area_max_mm2", "gamma",
-                   "gas_constant_j_kg_k", "equation_of_state", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2",
-                   "chamber_wall_area_m2")
-
-
-@dataclass(frozen=True)
-class Geometry:
-    """What the launch model's equations are built from (the rest are parameters of its functions).
-
-    Attributes
-    ----------
-    caliber_m, cylinder_volume_m3, chamber_volume_m3, valve_area_max_mm2, gamma, gas_constant_j_kg_k
-        As in :class:`Launcher` ([m], [m^3], [m^3], [mm^2], [-], [J/(kg K)]).
-    equation_of_state, wall_heat_transfer_w_m2_k, cylinder_wall_area_m2, chamber_wall_area_m2
-        As in :class:`Launcher` ([-], [W/(m^2 K)], [m^2], [m^2]).
-    """
-
-    caliber_m: float
-    cylinder_volume_m3: float
-    chamber_volume_m3: float
-    valve_area_max_mm2: float
-    gamma: float
-    gas_constant_j_kg_k: float
-    equation_of_state: str = "ideal"
-    wall_heat_transfer_w_m2_k: float = 0.0
-    cylinder_wall_area_m2: float = 0.0
-    chamber_wall_area_m2: float = 0.0
-
-    @property
-    def gas(self):
-        """The :class:`~tpk_opt.gas.thermo.GasChoice` of this geometry: the air and how it is computed."""
-        return GasChoice(self.equation_of_state, self.gamma, self.gas_constant_j_kg_k,
-                         self.wall_heat_transfer_w_m2_k == 0.0)
-
-    @property
-    def piston_area_m2(self):
-        """Piston (caliber) area F_p = pi d^2 / 4 [m^2]."""
-        return math.pi * self.caliber_m ** 2 / 4.0
-
-    @property
-    def valve_area_max_m2(self):
-        """Full-open valve area A_max [m^2]."""
-        return self.valve_area_max_mm2 * 1e-6
-
-    @property
-    def cv(self):
-        """Specific heat at constant volume c_v = R/(g-1) [J/(kg K)]."""
-        return self.gas_constant_j_kg_k / (self.gamma - 1.0)
-
-    @property
-    def cp(self):
-        """Specific heat at constant pressure c_p = g c_v [J/(kg K)]."""
-        return self.gamma * self.cv
-
-    def to_dict(self) -> dict:
-        """The fields as a JSON-ready dict."""
-        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True)
@@ -372,9 +312,45 @@ class Launcher:
         """Steps from fully open to closed: the motor's range is ``0 ... max_motor_steps`` [-]."""
         return self.motor.max_steps(self.valve.closing_angle_deg)
 
+    # The one conversion of a valve setting: motor steps <-> ball angle <-> flow area <-> opening.
+    # Each takes a number or an array; steps are counted from fully open, an opening is the flow
+    # area as a fraction of A_max (the design path's variable).
+    def angle_at_steps_deg(self, steps):
+        """The ball's rotation from fully open [deg] with the motor at ``steps``."""
+        return self.motor.angle_deg(steps)
+
+    def steps_at_angle(self, angle_deg):
+        """Motor steps [-] (not rounded) that turn the ball ``angle_deg`` from fully open."""
+        return self.motor.steps(angle_deg)
+
+    def area_at_angle_mm2(self, angle_deg):
+        """The valve's flow area [mm^2] at a ball rotation [deg] (its characteristic)."""
+        return self.valve.area_mm2(angle_deg)
+
+    def angle_at_area_deg(self, area_mm2):
+        """The ball rotation [deg] that gives a flow area [mm^2] (the characteristic inverted)."""
+        return self.valve.angle_deg(area_mm2)
+
     def area_at_steps_mm2(self, steps):
-        """The valve's flow area [mm^2] with the motor at ``steps`` from fully open (a number or an array)."""
-        return self.valve.area_mm2(self.motor.angle_deg(steps))
+        """The valve's flow area [mm^2] with the motor at ``steps`` from fully open."""
+        return self.area_at_angle_mm2(self.angle_at_steps_deg(steps))
+
+    def steps_at_area(self, area_mm2):
+        """Motor steps [-] (not rounded) that give a flow area [mm^2]."""
+        return self.steps_at_angle(self.angle_at_area_deg(area_mm2))
+
+    def setting_at_steps(self, steps):
+        """``(angle_deg, area_mm2)`` of the valve with the motor at a whole step count (floats)."""
+        angle = float(self.angle_at_steps_deg(steps))
+        return angle, float(self.area_at_angle_mm2(angle))
+
+    def opening_at_area(self, area_mm2):
+        """The opening [-]: a flow area [mm^2] as a fraction of the full-open area A_max."""
+        return area_mm2 / self.valve_area_max_mm2
+
+    def area_at_opening_mm2(self, opening):
+        """The flow area [mm^2] of an opening [-] (a fraction of A_max)."""
+        return opening * self.valve_area_max_mm2
 
     piston_area_m2 = property(lambda self: self.geometry.piston_area_m2, doc=Geometry.piston_area_m2.__doc__)
     valve_area_max_m2 = property(lambda self: self.geometry.valve_area_max_m2,

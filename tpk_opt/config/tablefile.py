@@ -309,7 +309,7 @@ def validate(table, launcher):
             unit_less = col.rsplit("_", 1)[0]
             hint = f" (found {unit_less!r}: a column name must carry its unit)" if unit_less in present else ""
             raise TableError(f"missing column {col!r}{hint}")
-    valve, motor, top = launcher.valve, launcher.motor, launcher.max_motor_steps
+    top = launcher.max_motor_steps
     out = []
     for i, row in enumerate(table.rows, 1):
         missing = [c for c in REQUIRED if c not in row]
@@ -329,7 +329,7 @@ def validate(table, launcher):
             if key in row:
                 r[key] = _number(row, key, i, optional=key != "air_temperature_k")
         _check_units(r, i)
-        _check_setting(r, i, valve, motor, top)
+        _check_setting(r, i, launcher, top)
         p = float(depth_to_pressure_bar(r["depth_m"], *launcher.sea))
         if not math.isclose(r["pressure_bar"], p, rel_tol=CONSISTENCY_RTOL):
             raise TableError(f"row {i}: pressure_bar = {r['pressure_bar']:.10g} does not match depth_m = "
@@ -350,18 +350,17 @@ def _check_units(r, i):
                          "kelvin (rows are written in the carrier's units)")
 
 
-def _check_setting(r, i, valve, motor, top):
+def _check_setting(r, i, launcher, top):
     steps = r["motor_steps"]
     if steps != int(steps):
         raise TableError(f"row {i}: motor_steps = {steps:.10g} is not a whole number")
     if not 0 <= steps <= top:
         raise TableError(f"row {i}: motor_steps = {int(steps)} outside the motor's range 0...{top}")
     r["motor_steps"] = int(steps)
-    angle = float(motor.angle_deg(r["motor_steps"]))
+    angle, area = launcher.setting_at_steps(r["motor_steps"])
     if not math.isclose(r["angle_deg"], angle, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
         raise TableError(f"row {i}: angle_deg = {r['angle_deg']:.10g} does not match motor_steps = "
-                         f"{r['motor_steps']} ({angle:.10g} deg at {motor.deg_per_step:.10g} deg/step)")
-    area = float(valve.area_mm2(angle))
+                         f"{r['motor_steps']} ({angle:.10g} deg at {launcher.motor.deg_per_step:.10g} deg/step)")
     if not math.isclose(r["area_mm2"], area, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
         raise TableError(f"row {i}: area_mm2 = {r['area_mm2']:.10g} does not match angle_deg = "
                          f"{r['angle_deg']:.10g} ({area:.10g} mm2 by the valve characteristic)")

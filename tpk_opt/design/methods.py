@@ -47,7 +47,7 @@ def _setting(launcher, pressure, row, opening, status, message, fig_speed, fig_p
              ipopt_status="not-run", iterations=0, warm_start=None):
     return ValveSetting(pressure_bar=float(pressure), status=status, message=message, method=method,
                         ipopt_status=ipopt_status, iterations=iterations,
-                        optimal_area_mm2=float(opening * launcher.valve_area_max_mm2),
+                        optimal_area_mm2=float(launcher.area_at_opening_mm2(opening)),
                         nlp_exit_speed_mps=None if fig_speed is None else float(fig_speed),
                         nlp_peak_overload_g=None if fig_peak is None else float(fig_peak),
                         nlp_exit_time_s=None if fig_time is None else float(fig_time),

@@ -113,10 +113,9 @@ def _verified(launcher, setting, row, steps, tol, temperature):
         if steps is None and row["status"] not in _NOT_ROBUST:
             out["status"] = Status.ROBUST_INFEASIBLE
         return out
-    valve, motor = launcher.valve, launcher.motor
     nominal, worst, v_min, v_max = robust_results(launcher, setting, steps, temperature)
-    angle = float(motor.angle_deg(steps))
-    out.update(setting_row(setting, steps, float(valve.area_mm2(angle)), angle, nominal, row["status"]))
+    angle, area = launcher.setting_at_steps(steps)
+    out.update(setting_row(setting, steps, area, angle, nominal, row["status"]))
     out.update(worst_overload_g=worst, speed_min_mps=v_min, speed_max_mps=v_max)
     if steps != row["motor_steps"] and (
             row["status"] != Status.OK or abs(nominal.exit_speed_mps - setting.target_speed_mps) > SPEED_TOLERANCE_MPS):

@@ -45,10 +45,9 @@ def quantise(launcher, settings):
     """
     single = not isinstance(settings, (list, tuple))
     settings = [settings] if single else list(settings)
-    valve, motor = launcher.valve, launcher.motor
     top = launcher.max_motor_steps - 1  # the last step that still opens
     cand, owner = [], []
-    s_stars = np.atleast_1d(motor.steps(valve.angle_deg(np.array([s.optimal_area_mm2 for s in settings]))))
+    s_stars = np.atleast_1d(launcher.steps_at_area(np.array([s.optimal_area_mm2 for s in settings])))
     for i, (s, s_star) in enumerate(zip(settings, s_stars)):
         if s.status in (Status.NO_EXIT, Status.SOLVER_FAILED):
             continue
@@ -71,8 +70,8 @@ def quantise(launcher, settings):
             rows.append(setting_row(s, 0, launcher.valve_area_max_mm2, 0.0, None, Status.NO_EXIT))
             continue
         if s.status == Status.SOLVER_FAILED:
-            angle = float(motor.angle_deg(top))
-            rows.append(setting_row(s, top, float(valve.area_mm2(angle)), angle, None, Status.SOLVER_FAILED))
+            angle, area = launcher.setting_at_steps(top)
+            rows.append(setting_row(s, top, area, angle, None, Status.SOLVER_FAILED))
             continue
         status = s.status
         if i not in best:
@@ -83,8 +82,8 @@ def quantise(launcher, settings):
         miss, steps, shot = best[i]
         if status == Status.OK and miss > SPEED_TOLERANCE_MPS:
             status = Status.QUANTISATION_LIMITED
-        angle = float(motor.angle_deg(steps))
-        rows.append(setting_row(s, steps, float(valve.area_mm2(angle)), angle, shot, status))
+        angle, area = launcher.setting_at_steps(steps)
+        rows.append(setting_row(s, steps, area, angle, shot, status))
     rows = _best_by_scan(launcher, settings, rows)
     return rows[0] if single else rows
 
@@ -151,8 +150,8 @@ def _best_by_scan(launcher, settings, rows):
 
 def _row_at(launcher, setting, steps, shot, status):
     """The row of ``setting`` at whole ``steps`` with the figures ``shot`` (angle and area from the motor)."""
-    angle = float(launcher.motor.angle_deg(steps))
-    return setting_row(setting, steps, float(launcher.valve.area_mm2(angle)), angle, shot, status)
+    angle, area = launcher.setting_at_steps(steps)
+    return setting_row(setting, steps, area, angle, shot, status)
 
 
 #: Candidates of a scan checked by the adaptive simulation at most, best first.
@@ -240,7 +239,7 @@ def evaluate(launcher, settings, steps, physics=None):
     if not steps:
         return []
     shooter = shooter_of(launcher.geometry)
-    openings = np.atleast_1d(launcher.area_at_steps_mm2(np.array(steps))) / launcher.valve_area_max_mm2
+    openings = launcher.opening_at_area(np.atleast_1d(launcher.area_at_steps_mm2(np.array(steps))))
     physics = physics or [{}] * len(steps)
     par = columns([RowParameters.of(launcher, s.pressure_bar, s.target_speed_mps, s.max_overload_g, **ph)
                    for s, ph in zip(settings, physics)])

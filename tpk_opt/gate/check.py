@@ -117,13 +117,12 @@ class Resimulator:
 
     def __init__(self, launcher, n_max, robust):
         self.launcher, self.n_max, self.robust = launcher, n_max, robust
-        self.valve, self.motor = launcher.valve, launcher.motor
         self.max_steps = launcher.max_motor_steps
         self.top = self.max_steps - 1  # the most closed step that still opens
         self._memo = {}
 
     def area(self, steps):
-        return float(self.valve.area_mm2(self.motor.angle_deg(steps)))
+        return float(self.launcher.area_at_steps_mm2(steps))
 
     def launch(self, pressure, steps, temperature=None, **physics):
         """LaunchResult at ``steps`` (``None`` for a closed valve)."""

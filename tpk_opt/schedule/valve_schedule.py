@@ -143,7 +143,7 @@ class _Solver:
         self.launcher, self.pressure_bar, self.limit = launcher, float(pressure_bar), max_overload_g
         fixed = optimize(launcher, pressure_bar, max_overload_g=max_overload_g)
         closing = launcher.valve.closing_angle_deg
-        self.fixed_angle = float(min(launcher.valve.angle_deg(fixed.optimal_area_mm2), closing * MAX_ANGLE_FRACTION))
+        self.fixed_angle = float(min(launcher.angle_at_area_deg(fixed.optimal_area_mm2), closing * MAX_ANGLE_FRACTION))
         self.fixed_peak = float(fixed.launch.peak_overload_g) if fixed.launch is not None else math.nan
         p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, 0.0)
         self.problem = ScheduleProblem(launcher, p, launcher.target_speed_mps, launcher.stroke_m, max_overload_g,
@@ -228,8 +228,8 @@ def _result(solver, rate, x, status, iterations, states, n_pts):
     time_s = np.linspace(0.0, x[prob.variables["tau"]][0] * T_REF_S, segments + 1)
     angles = rate_limited(np.clip(x[prob.variables["angle"]] * prob.closing, 0.0, prob.closing * MAX_ANGLE_FRACTION),
                           time_s, rate)
-    area = np.asarray(la.valve.area_mm2(angles), float)
-    steps = np.rint(la.motor.steps(angles)).astype(int)
+    area = np.asarray(la.area_at_angle_mm2(angles), float)
+    steps = np.rint(la.steps_at_angle(angles)).astype(int)
     speed, peak = float(states[SSTATE.v_mps, -1]), float(n_pts.max())
     common = dict(pressure_bar=solver.pressure_bar, depth_m=float(pressure_to_depth_m(solver.pressure_bar, *la.sea)),
                   max_rate_deg_s=rate, max_overload_g=solver.limit, time_s=time_s, angle_deg=angles, area_mm2=area,

@@ -47,7 +47,7 @@ def start_point(launcher, free, z0, pressures, robust):
     """
     start = launcher.replace(**{k: getattr(launcher, k) * z for k, z in zip(free, z0)})
     settings = solve_settings(start, pressures)
-    openings = np.array([s.optimal_area_mm2 / start.valve_area_max_mm2 if s.nlp_exit_time_s else 1.0
+    openings = np.array([start.opening_at_area(s.optimal_area_mm2) if s.nlp_exit_time_s else 1.0
                          for s in settings])
     taus = np.array([s.nlp_exit_time_s / T_REF_S if s.nlp_exit_time_s else 1.0 for s in settings])
     served = np.array([s.status == Status.OK for s in settings])
@@ -55,7 +55,7 @@ def start_point(launcher, free, z0, pressures, robust):
         return np.asarray(z0, float), openings, taus, [], [], served
     for j, row in enumerate(robust_rows(start, settings, quantise(start, settings))):
         if row["status"] not in _NO_START:
-            openings[j] = row["area_mm2"] / start.valve_area_max_mm2
+            openings[j] = start.opening_at_area(row["area_mm2"])
             taus[j] = row["exit_time_s"] / T_REF_S
     corner_taus, corner_peaks = corner_overloads(start, openings, taus, pressures)
     return np.asarray(z0, float), openings, taus, corner_taus, corner_peaks, served

@@ -121,7 +121,7 @@ def _batch_chunk(args):
     par = np.repeat(np.array(RowParameters.of(launcher, pressure_bar).vector())[:, None], count, axis=1)
     for fieldname, si, factor in TOLERANCED:
         par[getattr(ROW, si)] = np.asarray(chunk[fieldname], float) * factor
-    openings = np.asarray(chunk["area_mm2"], float) / launcher.valve_area_max_mm2
+    openings = launcher.opening_at_area(np.asarray(chunk["area_mm2"], float))
     speeds, peaks = np.empty(count), np.empty(count)
     for a in range(0, count, BATCH_SIZE):
         b = min(a + BATCH_SIZE, count)
@@ -148,7 +148,7 @@ def _reference(launcher, pressure_bar, area_mm2, **physics):
     """The launch every batch launch's time is predicted from (the same for every chunk, so a
     sample's figures do not depend on the chunk it falls in)."""
     par = RowParameters.of(launcher, pressure_bar, **physics).vector()
-    return Reference.of(shooter_of(launcher.geometry), area_mm2 / launcher.valve_area_max_mm2, par)
+    return Reference.of(shooter_of(launcher.geometry), launcher.opening_at_area(area_mm2), par)
 
 
 def wilson_interval(fraction, samples, z=Z95):
