@@ -29,3 +29,22 @@ def test_bad_tolerances(tmp_path, text, fragment):
     with pytest.raises(ConfigError) as exc:
         Launcher.from_toml(path)
     assert fragment in str(exc.value)
+
+
+def test_tolerance_and_uncertainty_are_read_by_key_and_refuse_other_keys():
+    """The configuration's [tolerances] and [uncertainty] sections by their keys (the TOML's names)."""
+    import tomllib
+
+    from tpk_opt import Launcher
+    from tpk_opt.config.params import DATA_DIR
+
+    la = Launcher.default()
+    toml = tomllib.loads((DATA_DIR / "defaults.toml").read_text())
+    for key, value in toml["tolerances"].items():
+        assert la.tolerance(key) == value
+    for key in ("air_temperature_k", "friction_force_n"):
+        assert la.uncertainty(key) == toml.get("uncertainty", {}).get(key, 0.0)
+    with pytest.raises(KeyError, match=r"'stroke_m' is no key of \[tolerances\]"):
+        la.tolerance("stroke_m")
+    with pytest.raises(KeyError, match=r"'motor_steps' is no key of \[uncertainty\]"):
+        la.uncertainty("motor_steps")

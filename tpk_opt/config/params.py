@@ -10,6 +10,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.geometry import GEOMETRY_FIELDS, Geometry
@@ -30,17 +31,26 @@ from tpk_opt.core.errors import ConfigError
 
 #: The package's data files (embedded defaults, the thesis's Table 1).
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
-#: User-facing parameters (configuration units) -> (their SI entry of the model's parameter vector,
-#: :data:`tpk_opt.model.dynamics.PARAMETERS`, and the factor to SI); the stroke is no entry of it (``None``).
+class UserParameter(NamedTuple):
+    """A launch parameter's SI name in the model's parameter vector
+    (:data:`tpk_opt.model.dynamics.PARAMETERS`; ``None`` for the stroke, no entry of it) and the
+    factor from its configuration unit to SI."""
+
+    si_name: str | None
+    to_si: float
+
+
+#: The launch parameters in configuration units (their key) -> :class:`UserParameter`: the one
+#: bridge between a key and the model's SI vocabulary.
 USER_PARAMETERS = {
-    "pressure_bar": ("pressure_out_pa", PA_PER_BAR),
-    "area_mm2": ("area_m2", 1e-6),
-    "discharge_coefficient": ("discharge_coefficient", 1.0),
-    "vehicle_mass_kg": ("vehicle_mass_kg", 1.0),
-    "air_temperature_k": ("air_temperature_k", 1.0),
-    "cylinder_pressure_bar": ("cylinder_pressure_pa", PA_PER_BAR),
-    "friction_force_n": ("friction_force_n", 1.0),
-    "stroke_m": (None, 1.0),
+    "pressure_bar": UserParameter("pressure_out_pa", PA_PER_BAR),
+    "area_mm2": UserParameter("area_m2", 1e-6),
+    "discharge_coefficient": UserParameter("discharge_coefficient", 1.0),
+    "vehicle_mass_kg": UserParameter("vehicle_mass_kg", 1.0),
+    "air_temperature_k": UserParameter("air_temperature_k", 1.0),
+    "cylinder_pressure_bar": UserParameter("cylinder_pressure_pa", PA_PER_BAR),
+    "friction_force_n": UserParameter("friction_force_n", 1.0),
+    "stroke_m": UserParameter(None, 1.0),
 }
 
 
@@ -204,7 +214,7 @@ class Launcher:
 
     def _validate_tolerances(self):
         for key, (low, high) in self._uncertain_ranges().items():
-            nominal, delta = getattr(self, key), getattr(self, "tolerance_" + key)
+            nominal, delta = getattr(self, key), self.tolerance(key)
             # friction may be 0 at the box's edge; the others must stay strictly inside
             below = nominal - delta < low if key == "friction_force_n" else nominal - delta <= low
             if below or (high is not None and nominal + delta > high):
@@ -214,7 +224,7 @@ class Launcher:
 
     def _validate_uncertainty(self):
         for key, (low, high) in self._uncertain_ranges().items():
-            std, nominal = getattr(self, "uncertainty_" + key), getattr(self, key)
+            std, nominal = self.uncertainty(key), getattr(self, key)
             if std > 0 and (nominal - 6 * std <= low or (high is not None and nominal + 6 * std > high)):
                 raise ConfigError(f"uncertainty.{key} = {std!r}: a normal of this standard deviation about "
                                   f"{nominal:g} reaches outside the valid range within 6 standard deviations")
@@ -312,6 +322,16 @@ class Launcher:
         """Steps from fully open to closed: the motor's range is ``0 ... max_motor_steps`` [-]."""
         return self.motor.max_steps(self.valve.closing_angle_deg)
 
+    def tolerance(self, key):
+        """The half-width of the tolerance box of an uncertain parameter (``[tolerances] key``, in
+        the key's unit), e.g. ``tolerance("air_temperature_k")`` [K]."""
+        return getattr(self, SECTION_PREFIX["tolerances"] + _uncertain(key, "tolerances"))
+
+    def uncertainty(self, key):
+        """The standard deviation of an uncertain parameter (``[uncertainty] key``, in the key's
+        unit; 0: drawn uniformly over the tolerance box)."""
+        return getattr(self, SECTION_PREFIX["uncertainty"] + _uncertain(key, "uncertainty"))
+
     # The one conversion of a valve setting: motor steps <-> ball angle <-> flow area <-> opening.
     # Each takes a number or an array; steps are counted from fully open, an opening is the flow
     # area as a fraction of A_max (the design path's variable).
@@ -358,6 +378,12 @@ class Launcher:
     cv = property(lambda self: self.geometry.cv, doc=Geometry.cv.__doc__)
     gas = property(lambda self: self.geometry.gas, doc=Geometry.gas.__doc__)
     cp = property(lambda self: self.geometry.cp, doc=Geometry.cp.__doc__)
+
+
+def _uncertain(key, section):
+    if key not in SECTIONS[section]:
+        raise KeyError(f"{key!r} is no key of [{section}] ({', '.join(SECTIONS[section])})")
+    return key
 
 
 def _field_names():

@@ -6,12 +6,23 @@ force (a corner per sign of each non-zero delta: 16 for the defaults, whose
 friction is known exactly), and of the motor steps. Pure functions of a :class:`~tpk_opt.config.params.Launcher`.
 """
 import itertools
+from typing import NamedTuple
 
 from tpk_opt.config.keys import UNCERTAIN_KEYS
 from tpk_opt.config.params import USER_PARAMETERS
 
-#: Toleranced parameters: (config field, SI name in the model's parameter vector, factor to SI).
-TOLERANCED = tuple((name, *USER_PARAMETERS[name]) for name in UNCERTAIN_KEYS)
+
+class Toleranced(NamedTuple):
+    """A toleranced parameter: its configuration key, its SI name in the model's parameter vector
+    and the factor to SI."""
+
+    key: str
+    si_name: str
+    to_si: float
+
+
+#: The toleranced parameters, in the order of their corners.
+TOLERANCED = tuple(Toleranced(name, *USER_PARAMETERS[name]) for name in UNCERTAIN_KEYS)
 
 
 def corners(launcher, air_temperature_k=None):
@@ -35,7 +46,7 @@ def corners(launcher, air_temperature_k=None):
         corner = {}
         for sign, (field, si, factor) in zip(signs, TOLERANCED):
             centre = nominal.get(field, getattr(launcher, field))
-            corner[si] = (centre + sign * getattr(launcher, "tolerance_" + field)) * factor
+            corner[si] = (centre + sign * launcher.tolerance(field)) * factor
         if corner not in out:
             out.append(corner)
     return out
@@ -58,8 +69,6 @@ def distributions(launcher):
     """
     out = {}
     for field, _, _ in TOLERANCED:
-        std = getattr(launcher, "uncertainty_" + field)
-        nominal = getattr(launcher, field)
-        delta = getattr(launcher, "tolerance_" + field)
+        std, nominal, delta = launcher.uncertainty(field), getattr(launcher, field), launcher.tolerance(field)
         out[field] = ("normal", nominal, std) if std > 0 else ("uniform", nominal, delta)
     return out
