@@ -111,11 +111,21 @@ def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False, compiled=Fal
     ``series``: on the isentrope-series model, ``par`` then extended by the series, see
     :class:`Shooter`; ``compiled``: the form the compiled cache stores, see
     :meth:`~tpk_opt.gas.thermo.GasChoice.symbol_type`)."""
-    grid = time_grid(n_intervals)
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series, compiled)
-    states = rk4_states(ode, model.initial(p), q_val, scale, grid)
-    n, ndot = model.overload.map(n_intervals + 1)(states, ca.repmat(p_ext, 1, n_intervals + 1))
+    states, n, ndot = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, p_ext, n_intervals)
     return w, par, states, n, ndot
+
+
+def rk4_launch(ode, y0, q, scale, overload, p_overload, n_intervals=N_INTERVALS):
+    """``(states, n, ndot)``: the design path's launch on its grid, the one RK4 integration of the
+    shooting graph and the sizing scenario: RK4 steps of the scaled ``ode(y, q)`` from ``y0``
+    (unscaled; the steps run on ``y / scale``) and ``overload(states, p_overload)`` at every point
+    of the grid of ``n_intervals`` steps."""
+    grid = time_grid(n_intervals)
+    states = rk4_states(ode, y0, q, scale, grid)
+    nodes = len(grid)
+    n, ndot = overload.map(nodes)(states, ca.repmat(p_overload, 1, nodes))
+    return states, n, ndot
 
 
 @functools.lru_cache(maxsize=8)

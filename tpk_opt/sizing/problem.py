@@ -35,8 +35,8 @@ from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
 from tpk_opt.core.backend import NamedIndex
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import safe_limit_g
-from tpk_opt.design.discretisation import N_INTERVALS, overload_points, rk4_states, time_grid
-from tpk_opt.design.graph import ROW, SCALE_REFERENCE, columns, row_inputs
+from tpk_opt.design.discretisation import N_INTERVALS, overload_points
+from tpk_opt.design.graph import ROW, SCALE_REFERENCE, columns, rk4_launch, row_inputs
 from tpk_opt.design.setting import MIN_OPENING
 from tpk_opt.gas.thermo import stored_air_kg
 from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs, state_scale
@@ -66,30 +66,32 @@ def sized_scenario(geometry, n_intervals=N_INTERVALS):
 
 @functools.lru_cache(maxsize=4)
 def _sized_scenario(geometry, n_intervals):
-    s, p, size = ca.SX.sym("s", len(STATES)), ca.SX.sym("p", len(PARAMETERS)), ca.SX.sym("size", len(SIZE))
+    # the launch's functions with the size an input: the model parameters and the size in one vector
+    n_par = len(PARAMETERS)
+    s, p_size = ca.SX.sym("s", len(STATES)), ca.SX.sym("p_size", n_par + len(SIZE))
+    p, size = p_size[:n_par], p_size[n_par:]
     # the geometry with its two volumes the size's symbols (every other value its own)
     sized = dataclasses.replace(geometry, cylinder_volume_m3=size[SIZE.cylinder_volume_m3],
                                 chamber_volume_m3=size[SIZE.chamber_volume_m3])
     f = ca.vertcat(*rhs(sized, s, p))
     n = acceleration(sized, s, p) / STANDARD_GRAVITY
-    ode = ca.Function("ode_sized", [s, p, size], [f])
-    overload = ca.Function("overload_sized", [s, p, size], [n, ca.jtimes(n, s, f)])
-    initial = ca.Function("initial_sized", [p, size], [ca.vertcat(*initial_state(sized, p))])
+    ode = ca.Function("ode_sized", [s, p_size], [f])
+    overload = ca.Function("overload_sized", [s, p_size], [n, ca.jtimes(n, s, f)])
+    initial = ca.Function("initial_sized", [p_size], [ca.vertcat(*initial_state(sized, p))])
     # the states scaled by the sized launcher's own charge (RK4 is invariant under the scaling)
     scale_of = ca.Function("scale_sized", [size], [ca.vertcat(*state_scale(sized, *SCALE_REFERENCE))])
 
     sym = geometry.gas.symbol_type()
-    y, q = sym.sym("y", len(STATES)), sym.sym("q", len(PARAMETERS) + 1 + len(SIZE))
-    q_p, q_h, q_size = q[:len(PARAMETERS)], q[len(PARAMETERS)], q[len(PARAMETERS) + 1:]
-    scaled = ca.Function("ode_sized_scaled", [y, q], [q_h * ode(y * scale_of(q_size), q_p, q_size) / scale_of(q_size)])
+    y, q = sym.sym("y", len(STATES)), sym.sym("q", n_par + 1 + len(SIZE))
+    q_p, q_h, q_size = q[:n_par], q[n_par], q[n_par + 1:]
+    scaled = ca.Function("ode_sized_scaled", [y, q],
+                         [q_h * ode(y * scale_of(q_size), ca.vertcat(q_p, q_size)) / scale_of(q_size)])
 
     size_in = sym.sym("size", len(SIZE))
-    scale = scale_of(size_in)
     w, par, p_row, q_row = row_inputs(geometry, size_in[SIZE.valve_area_max_m2])
-    grid = time_grid(n_intervals)
-    states = rk4_states(scaled, initial(p_row, size_in), ca.vertcat(q_row, size_in), scale, grid)
-    nodes = len(grid)
-    n_grid, ndot = overload.map(nodes)(states, ca.repmat(p_row, 1, nodes), ca.repmat(size_in, 1, nodes))
+    p_sized = ca.vertcat(p_row, size_in)
+    states, n_grid, ndot = rk4_launch(scaled, initial(p_sized), ca.vertcat(q_row, size_in), scale_of(size_in),
+                                      overload, p_sized, n_intervals)
     return ca.Function("tpk_sized_scenario", [w, par, size_in],
                        [states[STATE.x_m, -1], states[STATE.v_mps, -1], overload_points(n_grid, ndot, w[1])],
                        ["w", "par", "size"], ["x_end_m", "v_end_mps", "overload_g"])
