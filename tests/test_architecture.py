@@ -52,6 +52,16 @@ def test_the_top_level_keeps_only_the_public_front():
     assert files == ["__init__.py", "__main__.py", "_version.py"]
 
 
+def test_no_public_name_shadows_a_room():
+    """``tpk_opt.<room>`` is the room after importing it (a public function of the same name would
+    hide it: ``tpk_opt.design`` is the sizing function, so that room is ``sizing``)."""
+    import importlib
+
+    for room in sorted({m.split(".")[1] for m in _layer_members() if m.count(".") == 1}):
+        module = importlib.import_module(f"tpk_opt.{room}")
+        assert getattr(tpk_opt, room) is module, room
+
+
 def test_no_module_over_400_lines():
     long = {str(p.relative_to(ROOT)): n for p in (ROOT / "tpk_opt").rglob("*.py")
             if (n := len(p.read_text().splitlines())) > 400}
@@ -60,14 +70,17 @@ def test_no_module_over_400_lines():
 
 INJECTED = {
     # a sibling product importing another (sizing and the valve schedule are independent rooms)
-    "tpk_opt/sizing/problem.py": ("from tpk_opt.schedule import valve_schedule",
-                                  "tpk_opt.sizing is not allowed to import tpk_opt.schedule"),
+    "tpk_opt/sizing/problem.py": ("from tpk_opt.scheduling import valve_schedule",
+                                  "tpk_opt.sizing is not allowed to import tpk_opt.scheduling"),
     # the model importing the design path above it
-    "tpk_opt/model/simulate.py": ("from tpk_opt.design import table",
-                                  "tpk_opt.model is not allowed to import tpk_opt.design"),
+    "tpk_opt/model/simulate.py": ("from tpk_opt.optimiser import table",
+                                  "tpk_opt.model is not allowed to import tpk_opt.optimiser"),
     # the gate importing the optimiser
-    "tpk_opt/gate/check.py": ("from tpk_opt.design import shooting",
-                              "tpk_opt.gate.check -> tpk_opt.design.shooting"),
+    "tpk_opt/gate/check.py": ("from tpk_opt.optimiser import shooting",
+                              "tpk_opt.gate.check -> tpk_opt.optimiser.shooting"),
+    # a figure computing what it draws
+    "tpk_opt/deliverables/plotting.py": ("from tpk_opt.model.simulate import simulate",
+                                         "tpk_opt.deliverables.plotting -> tpk_opt.model.simulate"),
 }
 
 
@@ -86,8 +99,8 @@ def test_an_import_the_wrong_way_breaks_the_contracts(tmp_path):
     assert broken.returncode == 1
     for _, message in INJECTED.values():
         assert message in broken.stdout
-    # all three contracts: the layers (sizing -> schedule, model -> design), the gate's forbidden list,
-    # and the cycles (model -> design -> model)
-    assert "Contracts: 0 kept, 3 broken." in broken.stdout
+    # all four contracts: the layers (sizing -> scheduling, model -> optimiser), the gate's and the
+    # deliverables' forbidden lists, and the cycles (model -> optimiser -> model)
+    assert "Contracts: 0 kept, 4 broken." in broken.stdout
     assert str(tmp_path) in subprocess.run([sys.executable, "-c", "import tpk_opt; print(tpk_opt.__file__)"],
                                            cwd=tmp_path, env=env, capture_output=True, text=True).stdout

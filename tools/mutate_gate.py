@@ -1,6 +1,6 @@
 """Mutation test of the gate: named semantic mutations, one at a time, against the gate's tests.
 
-Each mutation is one exact text replacement in one file of the gate (``tpk_opt/check*.py``) or of
+Each mutation is one exact text replacement in one file of the gate (``tpk_opt/gate/``) or of
 the code it shares with the table builder (the tolerance box, the status rules' margins, the
 carrier's interpolation). The script copies the repository (without ``.git``) to a temporary
 directory, checks that the copy's ``tpk_opt`` is the one imported there, runs the gate's tests on
@@ -32,7 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 #: The gate's tests, the fast boundary tests first (``-x`` stops at the first failure).
-TEST_FILES = ("tests/gate/test_gate_thresholds.py", "tests/gate/test_check.py", "tests/design/test_robust.py",
+TEST_FILES = ("tests/gate/test_gate_thresholds.py", "tests/gate/test_check.py", "tests/optimiser/test_robust.py",
               "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py")
 
 
@@ -73,14 +73,14 @@ MUTANTS = (
     Mutant("resim-safe-robust+0.5g", "tpk_opt/gate/check.py",
            "self.worst(pressure, steps, temperature)[0] <= self.n_max",
            "self.worst(pressure, steps, temperature)[0] <= self.n_max + 0.5",
-           equivalent="Resimulator.safe is not called by the gate (its search uses check_search._Samples.safe, "
+           equivalent="Resimulator.safe is not called by the gate (its search uses gate.search._Samples.safe, "
                       "mutated separately); only tests call it, as an oracle, and none with robust=True"),
     Mutant("best-beat-tol-x1.5", "tpk_opt/gate/check.py", "beat = (miss if exits else v_t) - speed_tol",
            "beat = (miss if exits else v_t) - 1.5 * speed_tol"),
     Mutant("corners-skipped-for-rows", "tpk_opt/gate/check.py",
            "if sim.robust and (row is None or row[\"status\"] != Status.SOLVER_FAILED):",
            "if sim.robust and row is None:"),
-    # --- check_claims.py: stated figures and status rules
+    # --- gate/claims.py: stated figures and status rules
     Mutant("stated-overload-tol-2g", "tpk_opt/gate/claims.py", "STATED_OVERLOAD_TOL_G = 0.05",
            "STATED_OVERLOAD_TOL_G = 2"),
     Mutant("stated-speed-tol-x2", "tpk_opt/gate/claims.py", "STATED_SPEED_TOL_MPS = 0.01",
@@ -113,7 +113,7 @@ MUTANTS = (
     Mutant("neighbour-safe-limit+0.5g", "tpk_opt/gate/claims.py",
            "return launch is not None and launch.success and launch.peak_overload_g <= n_max",
            "return launch is not None and launch.success and launch.peak_overload_g <= n_max + 0.5"),
-    # --- check_search.py: the gate's own search for the best safe setting
+    # --- gate/search.py: the gate's own search for the best safe setting
     Mutant("slope-factor-1", "tpk_opt/gate/search.py", "SLOPE_FACTOR = 2.0", "SLOPE_FACTOR = 1.0",
            equivalent="a safety margin, not a rule: on every launcher tested a factor of 1 already finds the "
                       "best setting (the secants of these smooth figures bound their slopes); slope-factor-0.5 "
@@ -136,8 +136,8 @@ MUTANTS = (
     Mutant("carrier-round-down", "tpk_opt/config/tablefile.py", "return (2 * num + den) // (2 * den)",
            "return num // den"),
     Mutant("box-discharge-half-width-halved", "tpk_opt/config/tolerances.py",
-           'corner[si] = (centre + sign * getattr(launcher, "tolerance_" + field)) * factor',
-           'corner[si] = (centre + sign * getattr(launcher, "tolerance_" + field)'
+           'corner[si] = (centre + sign * launcher.tolerance(field)) * factor',
+           'corner[si] = (centre + sign * launcher.tolerance(field)'
            ' * (0.5 if field == "discharge_coefficient" else 1.0)) * factor'),
     Mutant("box-temperature-nominal-ignored", "tpk_opt/config/tolerances.py",
            "launcher.air_temperature_k if air_temperature_k is None else air_temperature_k",

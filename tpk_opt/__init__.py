@@ -31,15 +31,15 @@ from tpk_opt.config.tablefile import Table, read_table
 from tpk_opt.config.valve import motor_of, valve_of
 from tpk_opt.core.errors import ConfigError, InputError, SolverError, TableError, TpkError
 from tpk_opt.core.status import Status
-from tpk_opt.design.optimize import optimize
-from tpk_opt.design.setting import ValveSetting
-from tpk_opt.design.table import build_table
 from tpk_opt.gate.check import CheckReport, check_table
 from tpk_opt.gate.pinned_config import table_launcher
 from tpk_opt.model.schedule_sim import ScheduledLaunch, simulate_schedule
 from tpk_opt.model.sensitivity import launch_sensitivities
 from tpk_opt.model.simulate import LaunchResult, simulate
-from tpk_opt.schedule.valve_schedule import ScheduleResult, rate_tradeoff, schedule
+from tpk_opt.optimiser.optimize import optimize
+from tpk_opt.optimiser.setting import ValveSetting
+from tpk_opt.optimiser.table import build_table
+from tpk_opt.scheduling.valve_schedule import ScheduleResult, rate_tradeoff, schedule
 from tpk_opt.sizing.launcher_design import design, tradeoff
 from tpk_opt.sizing.outcome import DesignResult
 from tpk_opt.uncertainty.montecarlo import MonteCarloResult, montecarlo

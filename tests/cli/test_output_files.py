@@ -181,3 +181,15 @@ def test_the_report_through_a_symlink_replaces_its_target(capsys, tmp_path, smal
     assert code == 0, err
     assert (tmp_path / "report.html").is_symlink() and real.read_text().startswith("<!DOCTYPE html>")
     assert _listing(tmp_path) == ["real.html", "report.html"]
+
+
+def test_the_plotted_launches_of_a_2d_table_are_at_each_rows_temperature():
+    """``table --plot`` draws each row's own launch: a 2-D row at its air temperature (at the
+    launcher's default temperature the cold row would show 19.1 m/s instead of its 18.9)."""
+    from tpk_opt import Launcher, build_table
+    from tpk_opt.cli.tables import _row_launches
+
+    la = Launcher.default()
+    table = build_table(la, pressures_bar=[2.0], temperatures_k=[278.15, 308.15], refine=False)
+    for row, launch in zip(table.rows, _row_launches(la, table)):
+        assert launch.exit_speed_mps == pytest.approx(row["exit_speed_mps"], abs=1e-3)

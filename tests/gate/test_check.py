@@ -8,8 +8,8 @@ from scipy_reference import Plain, launch
 
 from tpk_opt.config.tablefile import read_table
 from tpk_opt.config.valve import motor_of, valve_of
-from tpk_opt.design.table import build_table
 from tpk_opt.gate.check import check_table
+from tpk_opt.optimiser.table import build_table
 
 
 @pytest.fixture(scope="module")

@@ -15,10 +15,10 @@ from tpk_opt import Launcher, simulate
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, read_table, validate
 from tpk_opt.deliverables.firmware import integer_rows, motor_steps, self_test
-from tpk_opt.design.table import build_table
 from tpk_opt.gate.check import Resimulator, check_table
 from tpk_opt.gate.points import check_points
 from tpk_opt.gate.search import best_safe_setting
+from tpk_opt.optimiser.table import build_table
 
 
 @pytest.fixture(scope="module")
@@ -105,9 +105,6 @@ def test_check_and_report_give_the_same_verdict(capsys, la, three_rows, tmp_path
     html = tmp_path / "closed.html"
     code, _, _ = run(capsys, "report", path, "-o", html)
     assert code == 1 and "FAIL: 5 violation(s)" in html.read_text()  # the report shows check's verdict
-    html = tmp_path / "closed.html"
-    code, _, _ = run(capsys, "report", path, "-o", html)
-    assert code == 1 and "FAIL" in html.read_text()  # the report shows check's verdict
 
 
 def test_rows_far_too_fast_fail_whatever_they_claim(la, shipped):

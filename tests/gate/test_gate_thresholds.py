@@ -21,8 +21,8 @@ from scipy_reference import Plain, launch
 
 from tpk_opt import Launcher, simulate
 from tpk_opt.config.tolerances import corners, step_range
-from tpk_opt.design.table import build_table
 from tpk_opt.gate.check import Resimulator, check_table
+from tpk_opt.optimiser.table import build_table
 
 # The gate's documented tolerances, written out here (not imported) so that a changed constant fails a
 # test instead of moving it: tpk_opt/gate/claims.py's and tpk_opt/core/status.py's docstrings, docs/model.md

@@ -90,3 +90,17 @@ def test_bad_input_names_the_parameter(launcher, kwargs, fragment):
     with pytest.raises(InputError) as exc:
         simulate(launcher, **kwargs)
     assert fragment in str(exc.value)
+
+
+@pytest.mark.parametrize("override, message", [
+    ({"area_m2": 1e-5}, "area_m2: not an override"),
+    ({"pressure_out_pa": 6e5}, "pressure_out_pa: not an override"),
+    ({"stroke": 1.0}, r"unknown parameter\(s\) \['stroke'\]; known: discharge_coefficient, vehicle_mass_kg"),
+])
+def test_an_override_of_a_launch_argument_or_an_unknown_name_is_an_input_error(override, message):
+    from tpk_opt import Launcher, optimize
+
+    with pytest.raises(InputError, match=message):
+        simulate(Launcher.default(), 6.0, 20.0, **override)
+    with pytest.raises(InputError, match=message):
+        optimize(Launcher.default(), 6.0, **override)

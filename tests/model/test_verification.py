@@ -7,8 +7,8 @@ import pytest
 from conftest import run_cli as run
 
 from tpk_opt import SolverError, simulate
-from tpk_opt.design.graph import RowParameters, columns
-from tpk_opt.design.shooting import Shooter
+from tpk_opt.optimiser.graph import RowParameters, columns
+from tpk_opt.optimiser.shooting import Shooter
 
 
 def single_volume_exit_speed(launcher, pressure_bar):

@@ -92,8 +92,8 @@ def cmd_calibrate(args):
 
 
 def cmd_optimize(args):
-    from tpk_opt.design.optimize import optimize
-    from tpk_opt.design.rows import quantise
+    from tpk_opt.optimiser.optimize import optimize
+    from tpk_opt.optimiser.rows import quantise
 
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
@@ -127,9 +127,9 @@ def _fmt(value, spec):
 
 def _setting_steps(args, la, pressure):
     """``--motor-steps``, checked, or the (robust with ``--robust``) optimum's steps at the pressure."""
-    from tpk_opt.design.optimize import optimize
-    from tpk_opt.design.robust import robust_rows
-    from tpk_opt.design.rows import quantise
+    from tpk_opt.optimiser.optimize import optimize
+    from tpk_opt.optimiser.robust import robust_rows
+    from tpk_opt.optimiser.rows import quantise
 
     steps, top = args.motor_steps, la.max_motor_steps
     if steps is not None and not 0 <= steps < top:

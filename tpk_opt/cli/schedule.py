@@ -65,7 +65,7 @@ def _text(results):
 
 
 def cmd_schedule(args):
-    from tpk_opt.schedule.valve_schedule import rate_tradeoff, schedule
+    from tpk_opt.scheduling.valve_schedule import rate_tradeoff, schedule
 
     la = launcher(args)
     out = output_path(args, "-o", args.output)

@@ -65,7 +65,7 @@ def design_text(result):
 
 
 def cmd_design(args):
-    from tpk_opt.design.table import parse_range
+    from tpk_opt.optimiser.table import parse_range
     from tpk_opt.sizing.launcher_design import design
 
     la = launcher(args)

@@ -53,12 +53,14 @@ def _row_launches(la, table):
     """The launch of every row of a table (its figures), by the reference simulation."""
     from tpk_opt.model.simulate import simulate
 
-    return [simulate(la, r["pressure_bar"], r["area_mm2"]) for r in table.rows]
+    return [simulate(la, r["pressure_bar"], r["area_mm2"], **({} if r.get("air_temperature_k") is None else
+                                                              {"air_temperature_k": r["air_temperature_k"]}))
+            for r in table.rows]
 
 
 def cmd_table(args):
-    from tpk_opt.design.shooting import runs_compiled
-    from tpk_opt.design.table import build_table, failed_rows, parse_range
+    from tpk_opt.optimiser.shooting import runs_compiled
+    from tpk_opt.optimiser.table import build_table, failed_rows, parse_range
 
     la = launcher(args)
     out = output_path(args, "-o", args.output)
@@ -104,7 +106,7 @@ def cmd_table(args):
     else:
         print(table_text(table))
     if not runs_compiled(la) and not getattr(args, "warned", False):
-        from tpk_opt.design import cache
+        from tpk_opt.optimiser import cache
 
         if cache.directory() is not None and cache.compiler() is not None:
             log(args, "tpk-opt: hint: ran in CasADi's virtual machine; `tpk-opt cache build` compiles this "
@@ -145,10 +147,10 @@ def cmd_check(args):
 
 
 def cmd_cache(args):
-    from tpk_opt.design import cache
+    from tpk_opt.optimiser import cache
 
     if args.action == "build":
-        from tpk_opt.design.shooting import compile_batch_functions
+        from tpk_opt.optimiser.shooting import compile_batch_functions
 
         entry = compile_batch_functions(launcher(args), progress=progress(args))
         emit(args, {"entry": str(entry)}, f"compiled into {entry}")
@@ -164,7 +166,7 @@ def cmd_cache(args):
             lines.append(f"  {e['key']}  {size}  {'valid' if e['valid'] else 'CORRUPT'}  {geo}")
         emit(args, info, "\n".join(lines))
     else:
-        from tpk_opt.design.cache_clear import clear
+        from tpk_opt.optimiser.cache_clear import clear
 
         done = clear()
         left = done["left"]

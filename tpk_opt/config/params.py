@@ -279,7 +279,7 @@ class Launcher:
 
     def to_toml(self) -> str:
         """The configuration as TOML text (every key it uses; :meth:`from_toml` reads it back unchanged)."""
-        unused = ("gamma", "gas_constant_j_kg_k") if self.equation_of_state == "real-air" else ()
+        unused = ("gamma", "gas_constant_j_kg_k") if self.gas.real_gas else ()
         lines = ["# tpk_opt launcher configuration"]
         for sec, body in self.to_dict().items():
             lines += ["", f"[{sec}]"]

@@ -1,7 +1,7 @@
 """The one helper of tpk_opt's IPOPT problems: options, bounds by name, the outcome.
 
-The three nonlinear programs (the setting per depth, :mod:`tpk_opt.design.setting`; sizing,
-:mod:`tpk_opt.sizing.problem`; the valve schedule, :mod:`tpk_opt.schedule.ocp`) build their
+The three nonlinear programs (the setting per depth, :mod:`tpk_opt.optimiser.setting`; sizing,
+:mod:`tpk_opt.sizing.problem`; the valve schedule, :mod:`tpk_opt.scheduling.ocp`) build their
 CasADi expressions themselves and share the plumbing here: quiet IPOPT options with each problem's
 tolerances, their variables and constraints as named blocks with bounds (never packed by index
 arithmetic), and one solve that starts inside the bounds, turns an exception of IPOPT into a

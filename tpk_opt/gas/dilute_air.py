@@ -14,7 +14,7 @@ the ideal gas's ``u0(T)`` is a polynomial fit of the exact ``alpha0`` (within 0.
 Every property is an exact derivative of these, so the balances stay thermodynamically
 consistent.
 
-Accuracy against the exact equation over the domain (``tests/test_design_series.py``):
+Accuracy against the exact equation over the domain (``tests/gas/test_design_series.py``):
 pressure within 5e-6 relative, internal energy within 0.5 J/kg, ``c_v`` within 1e-4
 relative, ``(du/drho)_T`` within 0.05 J m^3/kg^2 (of about 200). The design path uses it only inside the
 domain (:func:`inside`); outside it the exact equation is used.

@@ -1,6 +1,6 @@
 """Ideal gas and isentropic orifice flow (the thesis's eqs. 5, 6, 9, 10).
 
-Pure functions on floats, numpy arrays and CasADi symbols (see ``_backend``).
+Pure functions on floats, numpy arrays and CasADi symbols (see :mod:`tpk_opt.core.backend`).
 """
 from tpk_opt.core import backend as bk
 

@@ -17,7 +17,7 @@ the exact equation of state (:mod:`tpk_opt.gas.real_air`): an RK4 march in ``y``
 ``d ln T / dy = G`` through the Chebyshev-Lobatto nodes of ``[Y_THROAT_MIN, 0]``
 gives a master series, on which the throats and the inversion are placed by
 Newton's method. The launch's derivatives in ``P10`` and ``T0`` stay exact.
-Accuracy against the exact equation (``tests/test_design_series.py``): pressure
+Accuracy against the exact equation (``tests/gas/test_design_series.py``): pressure
 within 1e-6, enthalpy within 0.1 J/kg, mass flux within 2e-5 of CoolProp's
 isentropic expansion. Below ``rho1 = rho10 exp(Y_MIN)`` the cylinder leaves
 the series' domain (:func:`inside`).

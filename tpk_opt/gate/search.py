@@ -44,7 +44,7 @@ from tpk_opt.core.errors import SolverError
 #: Step counts simulated before the bounds take over.
 INITIAL_SAMPLES = 17
 #: Local slope bound = this times the steepest neighbouring secant slope. A safety margin over the
-#: secants: on every launcher tested (tests/test_gate_claims.py, the mutation run of
+#: secants: on every launcher tested (tests/gate/test_gate_claims.py, the mutation run of
 #: tools/mutate_gate.py) a factor of 1 already finds the best setting, 0.5 does not; 2 covers
 #: figures whose slope grows between samples up to twice the neighbouring secant's.
 SLOPE_FACTOR = 2.0

@@ -41,7 +41,7 @@ PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_ma
 STATE, PARAM = bk.NamedIndex(STATES), bk.NamedIndex(PARAMETERS)
 
 
-def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):
+def parameter_vector(launcher, pressure_out_pa, area_m2, /, **overrides):
     """The parameter vector ``p`` for one launch (launcher values unless overridden).
 
     Parameters
@@ -63,9 +63,14 @@ def parameter_vector(launcher, pressure_out_pa, area_m2, **overrides):
         "cylinder_pressure_pa": launcher.cylinder_pressure_pa,
         "friction_force_n": launcher.friction_force_n,
     }
+    inputs = {"pressure_out_pa", "area_m2"} & set(overrides)
+    if inputs:
+        raise InputError(f"{', '.join(sorted(inputs))}: not an override (the outboard pressure and the valve area "
+                         "are the launch's own arguments, pressure_bar and area_mm2)")
     unknown = set(overrides) - set(values)
     if unknown:
-        raise InputError(f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(PARAMETERS)}")
+        known = [k for k in PARAMETERS if k not in ("pressure_out_pa", "area_m2")]
+        raise InputError(f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(known)}")
     values.update(overrides)
     return [float(values[k]) for k in PARAMETERS]
 

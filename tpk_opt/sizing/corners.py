@@ -12,12 +12,12 @@ import numpy as np
 
 from tpk_opt.config.tolerances import corners
 from tpk_opt.core.status import Status
-from tpk_opt.design.discretisation import T_REF_S
-from tpk_opt.design.graph import RowParameters, columns
-from tpk_opt.design.methods import solve_settings
-from tpk_opt.design.robust import robust_rows
-from tpk_opt.design.rows import quantise
-from tpk_opt.design.shooting import shooter_of
+from tpk_opt.optimiser.discretisation import T_REF_S
+from tpk_opt.optimiser.graph import RowParameters, columns
+from tpk_opt.optimiser.methods import solve_settings
+from tpk_opt.optimiser.robust import robust_rows
+from tpk_opt.optimiser.rows import quantise
+from tpk_opt.optimiser.shooting import shooter_of
 
 #: Rows whose robust setting is no start (nothing safe, no exit, failed).
 _NO_START = (Status.ROBUST_INFEASIBLE, Status.NO_EXIT, Status.SOLVER_FAILED)

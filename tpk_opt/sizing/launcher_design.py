@@ -34,8 +34,8 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.config.tolerances import corners
 from tpk_opt.core.errors import ConfigError, InputError, SolverError
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, safe_limit_g
-from tpk_opt.design.graph import RowParameters
-from tpk_opt.design.table import operating_points
+from tpk_opt.optimiser.graph import RowParameters
+from tpk_opt.optimiser.table import operating_points
 from tpk_opt.sizing.corners import corner_overloads, start_point
 from tpk_opt.sizing.outcome import (
     ACTIVE_TOL,
@@ -160,7 +160,7 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
     objective : str
         A key of :data:`OBJECTIVES`.
     pressures_bar, depths_m : sequence of float, optional
-        The range (default 2, 3, ..., 11 bar), as for :func:`tpk_opt.design.table.build_table`.
+        The range (default 2, 3, ..., 11 bar), as for :func:`tpk_opt.optimiser.table.build_table`.
     bounds : dict, optional
         ``{key: (low, high)}`` in user units (default :data:`DEFAULT_RANGE` times the launcher's
         value).

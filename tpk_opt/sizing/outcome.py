@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 
 from tpk_opt.config.params import Launcher
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
-from tpk_opt.design.table import build_table
 from tpk_opt.gas.thermo import stored_air_kg
+from tpk_opt.optimiser.table import build_table
 from tpk_opt.sizing.problem import DESIGN_KEYS
 
 #: Unit of every design key and objective.

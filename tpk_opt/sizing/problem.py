@@ -13,7 +13,7 @@ and for the ``peak_overload_g`` objective an epigraph variable ``e``::
                 midpoint of every launch                           (the limit)
                 MIN_OPENING <= a_j <= 1,  z within its bounds
 
-Every launch is the design path's RK4 shooting (:mod:`tpk_opt.design.discretisation`)
+Every launch is the design path's RK4 shooting (:mod:`tpk_opt.optimiser.discretisation`)
 of the same model (:mod:`tpk_opt.model.dynamics`), here with the valve's full-open
 area and the two volumes as inputs of the graph instead of constants
 (:func:`sized_scenario`); the charge pressure and the stroke are already
@@ -35,11 +35,11 @@ from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
 from tpk_opt.core.backend import NamedIndex
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import safe_limit_g
-from tpk_opt.design.discretisation import N_INTERVALS, overload_points
-from tpk_opt.design.graph import ROW, SCALE_REFERENCE, columns, rk4_launch, row_inputs
-from tpk_opt.design.setting import MIN_OPENING
 from tpk_opt.gas.thermo import stored_air_kg
 from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs, state_scale
+from tpk_opt.optimiser.discretisation import N_INTERVALS, overload_points
+from tpk_opt.optimiser.graph import ROW, SCALE_REFERENCE, columns, rk4_launch, row_inputs
+from tpk_opt.optimiser.setting import MIN_OPENING
 
 #: The launcher values a design may change (configuration keys, user units).
 DESIGN_KEYS = ("valve_area_max_mm2", "cylinder_pressure_bar", "cylinder_volume_m3", "chamber_volume_m3", "stroke_m")

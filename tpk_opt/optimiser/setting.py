@@ -4,8 +4,8 @@ Problem (series 2 of the thesis, for every depth)
 -------------------------------------------------
 Decision ``w = (a, tau)``: valve opening ``a = A / A_max`` in ``[MIN_OPENING, 1]``
 and the free launch time ``T = tau * T_REF_S``. Dynamics: the RK4 shooting of
-:mod:`tpk_opt.design.shooting` (one SX graph, exact first and second derivatives).
-Parameters: the row's :class:`~tpk_opt.design.graph.RowParameters` (outboard
+:mod:`tpk_opt.optimiser.shooting` (one SX graph, exact first and second derivatives).
+Parameters: the row's :class:`~tpk_opt.optimiser.graph.RowParameters` (outboard
 pressure, target speed, overload limit and the physics ``mu, m, T0, P10, L``),
 so one problem serves every depth, mission and tolerance corner of a
 geometry::
@@ -16,7 +16,7 @@ geometry::
                 cubic-Hermite midpoint between them          (the whole launch)
                 MIN_OPENING <= a <= 1
 
-Methods that solve it are in :mod:`tpk_opt.design.methods`; each returns a
+Methods that solve it are in :mod:`tpk_opt.optimiser.methods`; each returns a
 :class:`ValveSetting` whose status comes from :func:`classify`.
 """
 import functools
@@ -27,10 +27,10 @@ import numpy as np
 
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
-from tpk_opt.design.discretisation import overload_points
-from tpk_opt.design.graph import ROW, shooting_graph
-from tpk_opt.design.shooting import shooter_of
 from tpk_opt.model.dynamics import STATE
+from tpk_opt.optimiser.discretisation import overload_points
+from tpk_opt.optimiser.graph import ROW, shooting_graph
+from tpk_opt.optimiser.shooting import shooter_of
 
 #: Smallest opening any method may choose, as a fraction of A_max [-].
 MIN_OPENING = 1e-4
@@ -88,6 +88,9 @@ class ValveSetting:
     max_overload_g: float
     launch: object = field(repr=False, default=None)
     warm_start: dict | None = field(repr=False, default=None)
+    #: The row's parameters (SI, :class:`~tpk_opt.optimiser.graph.RowParameters`) with every override
+    #: the setting was solved under: what every later evaluation of the setting starts from.
+    row: object = field(repr=False, default=None)
 
     @property
     def success(self):
@@ -96,7 +99,7 @@ class ValveSetting:
 
     def to_dict(self):
         """The scalar fields as a JSON-ready dict."""
-        out = {k: v for k, v in asdict(self).items() if k not in ("launch", "warm_start")}
+        out = {k: v for k, v in asdict(self).items() if k not in ("launch", "warm_start", "row")}
         out["success"] = self.success
         return out
 
@@ -163,7 +166,7 @@ class SettingProblem:
 
     @property
     def shooter(self):
-        """The geometry's current :class:`~tpk_opt.design.shooting.Shooter` (compiled once the cache holds it)."""
+        """The geometry's current :class:`~tpk_opt.optimiser.shooting.Shooter` (compiled once the cache holds it)."""
         return shooter_of(self.geometry)
 
     @functools.cached_property

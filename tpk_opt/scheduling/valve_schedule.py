@@ -1,6 +1,6 @@
 """In-launch valve schedules: what a valve that moves during the launch buys, and at what rate.
 
-:func:`schedule` solves the optimal-control problem of :mod:`tpk_opt.schedule.ocp`
+:func:`schedule` solves the optimal-control problem of :mod:`tpk_opt.scheduling.ocp`
 at one depth (the ball angle a trajectory over the launch, its rate limited)
 and re-simulates the answer with the adaptive integrator
 (:func:`tpk_opt.model.schedule_sim.simulate_schedule`): the schedule is ``ok`` only
@@ -21,13 +21,13 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.core.errors import InputError
 from tpk_opt.core.nlp import IPOPT_OK
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS
-from tpk_opt.design.discretisation import T_REF_S
-from tpk_opt.design.optimize import optimize
 from tpk_opt.model.dynamics import parameter_vector
 from tpk_opt.model.schedule_model import SSTATE, constant_acceleration_bound_g
 from tpk_opt.model.schedule_sim import simulate_schedule
 from tpk_opt.model.simulate import validate_operating_point
-from tpk_opt.schedule.ocp import MAX_ANGLE_FRACTION, SEGMENTS, ScheduleProblem
+from tpk_opt.optimiser.discretisation import T_REF_S
+from tpk_opt.optimiser.optimize import optimize
+from tpk_opt.scheduling.ocp import MAX_ANGLE_FRACTION, SEGMENTS, ScheduleProblem
 
 #: The optimiser and the adaptive re-simulation must agree within these [m/s], [g].
 AGREE_SPEED_MPS, AGREE_OVERLOAD_G = 0.01, 0.1

@@ -3,15 +3,16 @@
 :func:`quantise` rounds each setting to whole motor steps on the safe side and
 evaluates the rounded settings, all rows in one batch (:func:`evaluate`).
 """
+import dataclasses
 import math
 
 import numpy as np
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
-from tpk_opt.design.discretisation import T_REF_S
-from tpk_opt.design.graph import RowParameters, columns
-from tpk_opt.design.shooting import shooter_of
 from tpk_opt.model.simulate import simulate
+from tpk_opt.optimiser.discretisation import T_REF_S
+from tpk_opt.optimiser.graph import RowParameters, columns
+from tpk_opt.optimiser.shooting import shooter_of
 
 
 def setting_row(setting, steps, area, angle, shot, status):
@@ -34,7 +35,7 @@ def quantise(launcher, settings):
     """Round continuous settings to whole motor steps on the safe side.
 
     For each setting the two neighbouring step counts are evaluated (all rows in
-    one batch, :class:`tpk_opt.design.shooting.Shooter`: exact exit, Hermite peak);
+    one batch, :class:`tpk_opt.optimiser.shooting.Shooter`: exact exit, Hermite peak);
     the one that keeps the overload under the limit with the exit speed closest
     to the target wins; if neither does, the first more closed step count that
     does (all of them evaluated in one batch), else the most closed step that
@@ -241,10 +242,17 @@ def evaluate(launcher, settings, steps, physics=None):
     shooter = shooter_of(launcher.geometry)
     openings = launcher.opening_at_area(np.atleast_1d(launcher.area_at_steps_mm2(np.array(steps))))
     physics = physics or [{}] * len(steps)
-    par = columns([RowParameters.of(launcher, s.pressure_bar, s.target_speed_mps, s.max_overload_g, **ph)
-                   for s, ph in zip(settings, physics)])
+    par = columns([dataclasses.replace(_row_of(launcher, s), **ph) for s, ph in zip(settings, physics)])
     taus = np.array([s.nlp_exit_time_s / T_REF_S for s in settings])
     return shooter.shots(openings, taus, par)
+
+
+def _row_of(launcher, setting):
+    """The row parameters a setting was solved under (its overrides included), or a plain row of the
+    launcher at its pressure, target and limit."""
+    if setting.row is not None:
+        return setting.row
+    return RowParameters.of(launcher, setting.pressure_bar, setting.target_speed_mps, setting.max_overload_g)
 
 
 def _close_until_safe(launcher, setting, steps, top):

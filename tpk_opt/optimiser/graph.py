@@ -8,8 +8,8 @@ parameters (:class:`RowParameters`)::
     par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f]   (SI units, :data:`ROW`)
 
 On the isentrope series (adiabatic real-gas air, :func:`tpk_opt.model.dynamics.series_rhs`)
-``par`` is extended by the charge's series, which :class:`tpk_opt.design.shooting.Shooter`
-computes once per charge. :mod:`tpk_opt.design.shooting` evaluates these graphs for many rows.
+``par`` is extended by the charge's series, which :class:`tpk_opt.optimiser.shooting.Shooter`
+computes once per charge. :mod:`tpk_opt.optimiser.shooting` evaluates these graphs for many rows.
 """
 import dataclasses
 import functools
@@ -20,9 +20,9 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.backend import NamedIndex
-from tpk_opt.design.discretisation import N_INTERVALS, T_REF_S, rk4_states, rk4_step, time_grid
 from tpk_opt.gas import isentrope_series
 from tpk_opt.model.dynamics import PARAM, STATE, model_of, parameter_vector, state_scale
+from tpk_opt.optimiser.discretisation import N_INTERVALS, T_REF_S, rk4_states, rk4_step, time_grid
 
 #: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
 #: (RK4 is invariant under the scaling: it moves results only at round-off).
@@ -62,6 +62,11 @@ class RowParameters:
         """The values in the graph's order (list)."""
         return [float(v) for v in dataclasses.astuple(self)]
 
+
+#: The model parameters a row carries and an override may set (SI names of
+#: :data:`tpk_opt.model.dynamics.PARAMETERS`; the pressure and the area are a row's inputs).
+ROW_PHYSICS = ("discharge_coefficient", "vehicle_mass_kg", "air_temperature_k", "cylinder_pressure_pa",
+               "friction_force_n")
 
 #: Named positions of a row's parameter vector (``ROW.stroke_m``).
 ROW = NamedIndex(f.name for f in dataclasses.fields(RowParameters))

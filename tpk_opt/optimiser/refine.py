@@ -28,14 +28,14 @@ import numpy as np
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, round_depth_m
 from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.design.discretisation import T_REF_S
-from tpk_opt.design.graph import RowParameters
-from tpk_opt.design.graph import columns as parameter_columns
-from tpk_opt.design.methods import solve_settings
-from tpk_opt.design.robust import robust_results, robust_rows
-from tpk_opt.design.rows import evaluate, quantise
-from tpk_opt.design.scan import regula_falsi
-from tpk_opt.design.shooting import shooter_of
+from tpk_opt.optimiser.discretisation import T_REF_S
+from tpk_opt.optimiser.graph import RowParameters
+from tpk_opt.optimiser.graph import columns as parameter_columns
+from tpk_opt.optimiser.methods import solve_settings
+from tpk_opt.optimiser.robust import robust_results, robust_rows
+from tpk_opt.optimiser.rows import evaluate, quantise
+from tpk_opt.optimiser.scan import regula_falsi
+from tpk_opt.optimiser.shooting import shooter_of
 
 #: Speed miss of an interpolated midpoint that makes it a row [m/s] (the gate allows 0.1).
 REFINE_SPEED_TOL_MPS = 0.05

@@ -10,9 +10,9 @@ from scipy_reference import Plain, launch
 
 from tpk_opt import SolverError, simulate
 from tpk_opt.config.environment import depth_to_pressure_bar
-from tpk_opt.design.optimize import optimize
-from tpk_opt.design.setting import SettingProblem
-from tpk_opt.design.table import build_table
+from tpk_opt.optimiser.optimize import optimize
+from tpk_opt.optimiser.setting import SettingProblem
+from tpk_opt.optimiser.table import build_table
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,7 @@ def test_valve_limited_case(launcher):
 
 
 def test_overload_limited_row_rounds_to_the_safe_side(launcher):
-    from tpk_opt.design.rows import quantise
+    from tpk_opt.optimiser.rows import quantise
     setting = optimize(launcher, 2.0, target_speed_mps=60.0)
     row = quantise(launcher, setting)
     assert row["peak_overload_g"] <= 70.0
@@ -133,7 +133,7 @@ def test_a_scan_that_fails_too_is_a_solver_failed_row_and_the_table_is_written(l
     import sys
 
     from tpk_opt.cli import main
-    methods_module = sys.modules["tpk_opt.design.methods"]
+    methods_module = sys.modules["tpk_opt.optimiser.methods"]
 
     def broken_scan(*args, **kwargs):
         raise RuntimeError("simulated failure")
@@ -160,7 +160,7 @@ def test_a_row_whose_open_valve_cannot_be_integrated_is_failed_not_an_abort(laun
     import sys
 
     from tpk_opt import SolverError, build_table
-    methods_module = sys.modules["tpk_opt.design.methods"]
+    methods_module = sys.modules["tpk_opt.optimiser.methods"]
 
     def stiff(*args, **kwargs):
         raise SolverError("CVODES could not integrate the launch (simulated)")
@@ -193,6 +193,13 @@ def test_every_override_reaches_the_reported_launch(override):
     # within the RK4 grid's accuracy (0.01 m/s, 0.05 g)
     assert abs(s.nlp_exit_speed_mps - ref.exit_speed_mps) < 0.01
     assert abs(s.nlp_peak_overload_g - ref.peak_overload_g) < 0.05
+    # the setting keeps its overrides: rounded to whole motor steps it is still the overridden launcher's
+    from tpk_opt.optimiser.rows import quantise
+    row = quantise(la, s)
+    row_ref = (simulate(la.replace(stroke_m=value), 6.0, row["area_mm2"]) if key == "stroke_m"
+               else simulate(la, 6.0, row["area_mm2"], **override))
+    assert row["status"] == "ok" and abs(row_ref.exit_speed_mps - 18.9) < 0.1
+    assert row["exit_speed_mps"] == pytest.approx(row_ref.exit_speed_mps, abs=0.01)
     # and the sensitivities of the overridden launch are taken at that launch
     from tpk_opt import launch_sensitivities
     if key != "stroke_m":

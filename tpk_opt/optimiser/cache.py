@@ -1,7 +1,7 @@
 """Optional on-disk cache of compiled CasADi functions: explicit, content-keyed, never fatal.
 
 What it speeds up: the table's batch functions (RK4 shooting, its Newton
-Jacobian, the exit; :mod:`tpk_opt.design.shooting`) run 2-4x faster as C code than in
+Jacobian, the exit; :mod:`tpk_opt.optimiser.shooting`) run 2-4x faster as C code than in
 CasADi's virtual machine. Compiling is a deliberate act: :func:`build`
 (``tpk-opt cache build``) generates C code and compiles it synchronously with
 the machine's C compiler; nothing in tpk_opt ever starts a process otherwise.

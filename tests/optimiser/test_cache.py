@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from tpk_opt.cli import main
-from tpk_opt.design import cache
-from tpk_opt.design.graph import RowParameters, columns, shooting_graph
-from tpk_opt.design.shooting import Shooter, compile_batch_functions, shooter_of
 from tpk_opt.model.dynamics import model_of
+from tpk_opt.optimiser import cache
+from tpk_opt.optimiser.graph import RowParameters, columns, shooting_graph
+from tpk_opt.optimiser.shooting import Shooter, compile_batch_functions, shooter_of
 
 TABLE = ["table", "--pressures", "4:6:1", "--no-refine", "-q"]
 

@@ -3,7 +3,7 @@ points a constraint holds under the limit, the interval where the Hermite interp
 
 The grid ``t_k = T (k/N)^GRID_EXPONENT`` is denser early, where the overload
 peaks; the launch time ``T`` enters the graphs in units of :data:`T_REF_S`.
-Used by the batch design path (:mod:`tpk_opt.design.shooting`) and the sizing NLP
+Used by the batch design path (:mod:`tpk_opt.optimiser.shooting`) and the sizing NLP
 (:mod:`tpk_opt.sizing.problem`), which integrate the same model on the same grid.
 """
 import casadi as ca

@@ -4,7 +4,7 @@ import pytest
 from scipy_reference import Plain, launch
 
 from tpk_opt import build_table, optimize
-from tpk_opt.design.methods import METHODS, solve_settings
+from tpk_opt.optimiser.methods import METHODS, solve_settings
 
 
 @pytest.fixture(scope="module")

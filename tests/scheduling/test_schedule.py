@@ -15,7 +15,7 @@ from tpk_opt.config.valve import MeasuredValve
 from tpk_opt.core.errors import InputError
 from tpk_opt.model.schedule_model import constant_acceleration_bound_g
 from tpk_opt.model.schedule_sim import simulate_schedule
-from tpk_opt.schedule.valve_schedule import AGREE_OVERLOAD_G, rate_tradeoff, schedule
+from tpk_opt.scheduling.valve_schedule import AGREE_OVERLOAD_G, rate_tradeoff, schedule
 
 
 def test_valve_area_of_a_symbol(launcher):

@@ -16,7 +16,7 @@ ipopt     Row by row: IPOPT warm-started in primal and dual variables from a
           within a window of its guess. The exit speed is not monotone in the
           area at great depth, so a solution no bound explains (a local
           maximum of the speed below the target) is no answer.
-scan      Row by row: :func:`tpk_opt.design.scan.best_safe_opening`.
+scan      Row by row: :func:`tpk_opt.optimiser.scan.best_safe_opening`.
 auto      ``newton`` for all rows, ``ipopt`` for those left (warm-started from
           the nearest solved row), ``scan`` for those still left.
 ========  ========================================================================
@@ -30,12 +30,12 @@ import numpy as np
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.core.nlp import IPOPT_OK
 from tpk_opt.core.status import Status
-from tpk_opt.design.discretisation import T_REF_S
-from tpk_opt.design.graph import ROW, RowParameters, columns
-from tpk_opt.design.scan import best_safe_opening
-from tpk_opt.design.setting import MIN_OPENING, ValveSetting, classify, setting_problem
-from tpk_opt.model.dynamics import PARAMETERS, STATE
+from tpk_opt.model.dynamics import STATE
 from tpk_opt.model.simulate import simulate
+from tpk_opt.optimiser.discretisation import T_REF_S
+from tpk_opt.optimiser.graph import ROW, ROW_PHYSICS, RowParameters, columns
+from tpk_opt.optimiser.scan import best_safe_opening
+from tpk_opt.optimiser.setting import MIN_OPENING, ValveSetting, classify, setting_problem
 
 #: The launch time may move within this factor of its guess per IPOPT solve.
 TIME_WINDOW = 2.0
@@ -179,7 +179,7 @@ def ipopt(launcher, pressures, rows, settings, progress=None, warm_start=None, f
 
 # ----------------------------------------------------------------------------- scan
 def scan(launcher, pressures, rows, settings, progress=None, warm_start=None, failures=None):
-    """Settle the unsettled rows by :func:`tpk_opt.design.scan.best_safe_opening`."""
+    """Settle the unsettled rows by :func:`tpk_opt.optimiser.scan.best_safe_opening`."""
     problem = setting_problem(launcher)
     for i in range(len(rows)):
         if settings[i] is not None:
@@ -256,9 +256,10 @@ def solve_settings(launcher, pressures_bar, method="auto", fallback=True, progre
         scan(launcher, pressures, rows, settings, progress, failures=failures)
     for i, s in enumerate(settings):
         if s is None:
-            settings[i] = _unsettled(launcher, pressures[i], rows[i], failures.get(i), fallback, method)
+            settings[i] = s = _unsettled(launcher, pressures[i], rows[i], failures.get(i), fallback, method)
         elif resimulate:
             s.launch = _row_launch(launcher, rows[i], s.pressure_bar, s.optimal_area_mm2)
+        s.row = rows[i]
     return settings
 
 
@@ -267,8 +268,7 @@ def _row_launch(launcher, row, pressure_bar, area_mm2=None):
     stroke (a geometry key, so a launcher of that stroke)."""
     if row.stroke_m != launcher.stroke_m:
         launcher = launcher.replace(stroke_m=row.stroke_m)
-    physics = {name: getattr(row, name) for name in PARAMETERS
-               if name not in ("pressure_out_pa", "area_m2") and hasattr(row, name)}
+    physics = {name: getattr(row, name) for name in ROW_PHYSICS}
     return simulate(launcher, float(pressure_bar), area_mm2, **physics)
 
 

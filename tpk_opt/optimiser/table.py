@@ -1,7 +1,7 @@
 """The valve-angle lookup table: depth -> area -> ball-valve angle -> motor steps.
 
-Every row is the series-2 NLP's solution (:mod:`tpk_opt.design.optimize`; all rows
-together, :func:`~tpk_opt.design.methods.solve_settings`), then quantised to whole motor
+Every row is the series-2 NLP's solution (:mod:`tpk_opt.optimiser.optimize`; all rows
+together, :func:`~tpk_opt.optimiser.methods.solve_settings`), then quantised to whole motor
 steps and evaluated again at the rounded setting (exact exit and Hermite peak
 of the design path, within 1e-4 m/s and 1e-3 g of the adaptive simulation
 near the target, see tests): the row's ``area_mm2``, ``exit_speed_mps``,
@@ -12,7 +12,7 @@ target (more steps close the valve, so the safe side is up);
 ``optimal_area_mm2`` keeps the continuous optimum.
 
 Unless ``refine=False``, rows are inserted where the carrier's interpolation
-between two rows would miss (:mod:`tpk_opt.design.refine`); ``meta.grid`` records
+between two rows would miss (:mod:`tpk_opt.optimiser.refine`); ``meta.grid`` records
 the requested and the inserted depths. A row the optimiser cannot settle is
 written with an honest status, never dropped, and never aborts the table.
 """
@@ -26,9 +26,9 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.config.tablefile import ALL_COLUMNS, MM_PER_M, Table, round_temperature_k, table_meta
 from tpk_opt.core.errors import ConfigError, InputError
 from tpk_opt.core.status import Status
-from tpk_opt.design.discretisation import N_INTERVALS
-from tpk_opt.design.refine import refine as refine_columns
-from tpk_opt.design.refine import solve_columns
+from tpk_opt.optimiser.discretisation import N_INTERVALS
+from tpk_opt.optimiser.refine import refine as refine_columns
+from tpk_opt.optimiser.refine import solve_columns
 
 #: How the rows were found (recorded in ``meta.method``).
 METHOD = (f"NLP on RK4 single shooting ({N_INTERVALS} intervals): IPOPT, or Newton at its zero-residual optimum, "
@@ -113,14 +113,14 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
         Description of the requested grid for the metadata (e.g. ``{"depths_m": "10:98:1"}``).
     robust : bool
         Keep every corner of the ``[tolerances]`` box under the overload limit
-        (:mod:`tpk_opt.design.robust`); adds ``worst_overload_g``, ``speed_min_mps``,
+        (:mod:`tpk_opt.optimiser.robust`); adds ``worst_overload_g``, ``speed_min_mps``,
         ``speed_max_mps``.
     temperatures_k : sequence of float, optional
         Cylinder air temperatures [K]: a 2-D table with a row per depth and
         temperature (``air_temperature_k`` column), depth-major; rounded to
         whole tenths of a kelvin (the carrier's unit).
     refine : bool
-        Insert rows where the carrier's interpolation would miss (:mod:`tpk_opt.design.refine`).
+        Insert rows where the carrier's interpolation would miss (:mod:`tpk_opt.optimiser.refine`).
 
     Returns
     -------

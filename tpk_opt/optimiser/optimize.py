@@ -1,15 +1,15 @@
 """Series 2 at one depth: the best valve setting by the setting problem's methods.
 
-The problem, its result type and its classifier are in :mod:`tpk_opt.design.setting`,
-the methods in :mod:`tpk_opt.design.methods`. For one row the default is IPOPT
+The problem, its result type and its classifier are in :mod:`tpk_opt.optimiser.setting`,
+the methods in :mod:`tpk_opt.optimiser.methods`. For one row the default is IPOPT
 (silent, built once per geometry, warm-started primal and dual from a
 neighbouring depth) with the scan as its fallback; a table solves all its
 rows together (``method="auto"``).
 """
 from tpk_opt.config.params import Launcher
-from tpk_opt.design.methods import solve_settings
-from tpk_opt.design.setting import ValveSetting
 from tpk_opt.model.simulate import validate_operating_point
+from tpk_opt.optimiser.methods import solve_settings
+from tpk_opt.optimiser.setting import ValveSetting
 
 
 def optimize(launcher: Launcher, pressure_bar: float, target_speed_mps: float | None = None,
@@ -30,14 +30,16 @@ def optimize(launcher: Launcher, pressure_bar: float, target_speed_mps: float | 
         Re-simulate the optimum adaptively (``ValveSetting.launch``).
     fallback : bool
         Where IPOPT fails or ends at a point no constraint explains, find the
-        best safe opening by a scan (:mod:`tpk_opt.design.scan`, ``method == "scan"``,
+        best safe opening by a scan (:mod:`tpk_opt.optimiser.scan`, ``method == "scan"``,
         IPOPT's failure in ``ipopt_status`` and ``message``); a row no method
         settles is ``solver-failed``. With ``False`` raise instead.
     method : str
-        A method of :data:`tpk_opt.design.methods.METHODS`.
+        A method of :data:`tpk_opt.optimiser.methods.METHODS`.
     **physics
-        Overrides of ``discharge_coefficient``, ``vehicle_mass_kg``,
-        ``air_temperature_k``, ``cylinder_pressure_pa``, ``stroke_m`` (SI).
+        Overrides of ``discharge_coefficient`` [-], ``vehicle_mass_kg`` [kg],
+        ``air_temperature_k`` [K], ``cylinder_pressure_pa`` [Pa], ``friction_force_n`` [N] and
+        ``stroke_m`` [m]: every figure the setting reports (the NLP's, the design path's, the
+        attached launch) is of the launcher with them.
 
     Returns
     -------

@@ -5,7 +5,7 @@ traceback of another kind), with mass and energy conserved. 24 seeded cases of t
 run by default; the slow job runs 36 more with the model variants (friction, wall heat),
 half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many), and 1 of real-gas air
 (``TPK_OPT_FUZZ_REAL_AIR_CASES``); 160 and 4 passed in one run;
-every case that once failed is kept in ``fuzz_regressions.json`` and runs always.
+every case that once failed is kept in ``fuzz_regressions.json`` and runs in the slow job (CI).
 """
 import json
 import math
@@ -140,6 +140,9 @@ def test_fuzzed_launchers_many(seed):
     run_case(random_launcher(seed), refine=seed % 2 == 0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", _regressions(), ids=lambda c: c["why"][:40])
 def test_cases_that_once_failed(case):
+    """Each costs 9-12 s (refined tables of extreme launchers): in the slow job, which CI runs on
+    every change."""
     run_case(case["config"])

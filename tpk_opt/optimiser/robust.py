@@ -18,7 +18,7 @@ adaptively.
 """
 from tpk_opt.config.tolerances import corners, step_range
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
-from tpk_opt.design.rows import evaluate, setting_row
+from tpk_opt.optimiser.rows import evaluate, setting_row
 
 #: Rows a robust table leaves as they are (nothing to make robust).
 _NOT_ROBUST = (Status.NO_EXIT, Status.SOLVER_FAILED)
@@ -37,7 +37,7 @@ def _worst(launcher, settings, steps, temperatures):
 
 
 def robust_rows(launcher, settings, rows, temperatures=None):
-    """Move nominal rows (from :func:`tpk_opt.design.rows.quantise`) to robust step counts.
+    """Move nominal rows (from :func:`tpk_opt.optimiser.rows.quantise`) to robust step counts.
 
     Returns new row dicts with ``ROBUST_COLUMNS`` added; rows needing a more
     closed valve than nominal, at a cost in speed, get status ``robust-limited``.

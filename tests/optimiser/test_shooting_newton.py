@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from tpk_opt import simulate
-from tpk_opt.design import shooting
-from tpk_opt.design.graph import ROW, RowParameters
+from tpk_opt.optimiser import shooting
+from tpk_opt.optimiser.graph import ROW, RowParameters
 
 
 def _counting(shooter):

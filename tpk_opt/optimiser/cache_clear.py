@@ -1,13 +1,13 @@
 """Clearing the compiled cache (``tpk-opt cache clear``): what in its directory is its own.
 
-Only what :mod:`tpk_opt.design.cache` itself writes is removed: an entry, a killed build's
+Only what :mod:`tpk_opt.optimiser.cache` itself writes is removed: an entry, a killed build's
 temporary directory, a stale lock. Anything else in the location (a user's files, a symlink, a
 running build) is left where it is and reported.
 """
 import json
 import re
 
-from tpk_opt.design.cache import LIBRARY, METADATA, directory, lock_is_stale
+from tpk_opt.optimiser.cache import LIBRARY, METADATA, directory, lock_is_stale
 
 #: What an entry directory may hold (``functions.c`` only while it is being built).
 ENTRY_FILES = frozenset((LIBRARY, METADATA, "functions.c"))

@@ -2,7 +2,7 @@
 
 ``N_INTERVALS`` classical Runge-Kutta (RK4) steps of the time- and state-scaled
 model on the grid ``t_k = T (k/N)^GRID_EXPONENT`` (denser early, where the
-overload peaks), written as one CasADi graph (:mod:`tpk_opt.design.graph`) with
+overload peaks), written as one CasADi graph (:mod:`tpk_opt.optimiser.graph`) with
 the valve opening ``a = A/A_max`` and the launch time ``T`` as inputs and the
 operating and uncertain quantities as the row's parameters (:class:`RowParameters`)::
 
@@ -20,7 +20,7 @@ overload within 3.5e-5 g.
 :class:`Shooter` evaluates the graph for many rows in one mapped call and
 solves ``x(T) = L`` (and ``v(T) = v_target``) by a vectorised Newton; its
 functions run as compiled C when :func:`compile_batch_functions` has put them
-in the on-disk cache (:mod:`tpk_opt.design.cache`), else in CasADi's virtual machine.
+in the on-disk cache (:mod:`tpk_opt.optimiser.cache`), else in CasADi's virtual machine.
 An adiabatic real-gas launcher runs on the isentrope series, its rows outside
 them on the exact model (see :class:`Shooter`).
 """
@@ -31,22 +31,22 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
 from tpk_opt.core.backend import call_arrays
-from tpk_opt.design import cache
-from tpk_opt.design.discretisation import (
+from tpk_opt.gas import isentrope_series
+from tpk_opt.model.dynamics import STATE
+from tpk_opt.optimiser import cache
+from tpk_opt.optimiser.discretisation import (
     N_INTERVALS,
     T_REF_S,
     hermite_midpoints,
     peak_intervals,
     time_grid,
 )
-from tpk_opt.design.graph import (
+from tpk_opt.optimiser.graph import (
     ROW,
     batch_functions,
     partial_step_function,
     shooting_graph,
 )
-from tpk_opt.gas import isentrope_series
-from tpk_opt.model.dynamics import STATE
 
 NEWTON_TOL = 1e-11
 NEWTON_MAX_ITER = 25
@@ -342,7 +342,7 @@ def compile_batch_functions(launcher, progress=None):
 
     Raises
     ------
-    tpk_opt.design.cache.CacheError
+    tpk_opt.optimiser.cache.CacheError
         No compiler, cache disabled or unwritable, compile failure.
     """
     geometry = launcher.geometry

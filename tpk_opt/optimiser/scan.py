@@ -2,9 +2,9 @@
 
 When IPOPT fails (infeasible from a warm start, iteration limit) or ends at a
 point no constraint explains (a local maximum of the exit speed below the
-target, see :mod:`tpk_opt.design.methods`), the setting is found directly
+target, see :mod:`tpk_opt.optimiser.methods`), the setting is found directly
 on the same RK4 discretisation: :data:`SCAN_POINTS` openings spaced
-geometrically from :data:`~tpk_opt.design.setting.MIN_OPENING` to the open valve,
+geometrically from :data:`~tpk_opt.optimiser.setting.MIN_OPENING` to the open valve,
 all evaluated in one mapped call (exact exit and peak); among the safe
 ones (exit, peak overload under the limit) the one closest to the target
 wins, and a boundary with an unsafe neighbour is located by regula falsi. The
@@ -17,13 +17,13 @@ status says which case holds (see :class:`tpk_opt.core.status.Status`):
 * ``speed-limited`` -- the fastest safe opening is an interior maximum of the speed;
 * ``None`` when no opening gets the vehicle out (the caller decides: no-exit).
 
-(:func:`tpk_opt.design.setting.classify` words the message of every status.)
+(:func:`tpk_opt.optimiser.setting.classify` words the message of every status.)
 """
 import numpy as np
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
-from tpk_opt.design.discretisation import T_REF_S
-from tpk_opt.design.graph import ROW
+from tpk_opt.optimiser.discretisation import T_REF_S
+from tpk_opt.optimiser.graph import ROW
 
 #: Openings scanned, geometrically spaced from the smallest opening to 1.
 SCAN_POINTS = 97
@@ -117,9 +117,9 @@ def best_safe_opening(shooter, par, min_opening):
 
     Parameters
     ----------
-    shooter : tpk_opt.design.shooting.Shooter
+    shooter : tpk_opt.optimiser.shooting.Shooter
     par : sequence of float
-        The row's NLP parameters (in the order of :class:`tpk_opt.design.graph.RowParameters`).
+        The row's NLP parameters (in the order of :class:`tpk_opt.optimiser.graph.RowParameters`).
     min_opening : float
         Smallest opening considered [-].
     """
