@@ -81,8 +81,20 @@ def test_a_broken_header_fails_the_self_test():
     assert ok is False and "differ" in message
 
 
-def test_tables_that_cannot_be_exported(capsys, launcher, tmp_path):
-    two_d = tmp_path / "2d.csv"
-    build_table(launcher, pressures_bar=[5.0, 6.0], temperatures_k=[283.0, 293.0], refine=False).write(two_d)
-    code, _, err = run(capsys, "export", two_d)
-    assert code == 2 and "a 2-D (depth x temperature) table cannot be exported" in err
+def test_a_2d_table_goes_from_table_to_check_export_and_report(capsys, tmp_path):
+    """The chain a user runs: a depth x temperature table, its check, the C header with its
+    self-test, the JSON grid and the report (with the heat map)."""
+    import json
+
+    path = tmp_path / "t2.csv"
+    assert run(capsys, "table", "--depths", "10:30:10", "--temperatures", "278:308:15", "-o", path)[0] == 0
+    assert run(capsys, "check", path)[0] == 0
+    code, out, err = run(capsys, "export", path, "--format", "c", "-o", tmp_path / "t2.h", "--self-test")
+    assert code == 0 and ("self-test passed" in out or "self-test skipped" in out), out + err
+    header = (tmp_path / "t2.h").read_text()
+    assert "int32_t tpk_motor_steps_2d(int32_t depth_mm, int32_t air_temperature_dk)" in header
+    code, out, _ = run(capsys, "export", path, "--format", "json")
+    grid = json.loads(out)
+    assert (grid["depth_mm"], grid["air_temperature_dk"]) == ([10000, 20000, 30000], [2780, 2930, 3080])
+    code, _, _ = run(capsys, "report", path, "-o", tmp_path / "t2.html")
+    assert code == 0 and "Motor steps over depth and air temperature" in (tmp_path / "t2.html").read_text()

@@ -429,3 +429,17 @@ def test_a_measured_valve_travels_inside_the_table(capsys, launcher, tmp_path):
     code, out, err = run(capsys, "check", table, "--config", cfg2)
     assert code == 2 and "does not match angle_deg" in err  # the rows' areas are not this valve's
     assert "built for another configuration (meta.valve.areas_mm2: the table's differs" in err
+
+
+def test_the_gate_keeps_the_figures_of_its_launches_not_their_histories(launcher):
+    """A check of thousands of points memoises every launch: only the scalar figures (a robust
+    2-D check once grew to 8 GB keeping the time histories)."""
+    from tpk_opt import simulate
+    from tpk_opt.gate.check import Resimulator
+
+    sim = Resimulator(launcher, launcher.max_overload_g, robust=False)
+    kept = sim.launch(6.0, 1500)
+    full = simulate(launcher, 6.0, float(launcher.area_at_steps_mm2(1500)))
+    assert kept.time_s.size == 0 and full.time_s.size > 100
+    assert (kept.exit_speed_mps, kept.peak_overload_g, kept.peak_pressure_bar, kept.exit_time_s, kept.status) == (
+        full.exit_speed_mps, full.peak_overload_g, full.peak_pressure_bar, full.exit_time_s, full.status)

@@ -8,7 +8,9 @@ from tpk_opt import build_table, check_table, simulate
 
 @pytest.fixture(scope="module")
 def table_2d(launcher):
-    return build_table(launcher, pressures_bar=[3.0, 6.0, 9.0], temperatures_k=[278.15, 293.15, 308.15])
+    # unrefined: the grid as requested (refined, a cell centre that misses by over the refinement's
+    # 0.05 m/s inserts a fourth depth, 64.533 m, at every temperature)
+    return build_table(launcher, pressures_bar=[3.0, 6.0, 9.0], temperatures_k=[278.15, 293.15, 308.15], refine=False)
 
 
 def test_2d_table_meets_target_at_each_temperature(launcher, table_2d):

@@ -42,6 +42,8 @@ def cmd_export(args):
     out = output_path(args, "-o", args.output)
     table = read_table(args.file)
     rows = validate(table, _export_configuration(args, table))
+    if "air_temperature_k" in rows[0]:
+        return _export_2d(args, table, rows, out)
     depths, steps = firmware.integer_rows(rows)
     if args.self_test:  # before anything is written or allocated
         try:
@@ -56,6 +58,26 @@ def cmd_export(args):
     if args.self_test:
         header = text if args.format == "c" else firmware.c_header(table.meta, depths, steps)
         ok, message = firmware.self_test(header, depths, steps)
+        print(message)
+        if ok is False:
+            return EXIT_VIOLATION
+    return EXIT_OK
+
+
+def _export_2d(args, table, rows, out):
+    """``export`` of a depth x air temperature table: ``tpk_motor_steps_2d`` in the header, the grid in JSON."""
+    from tpk_opt.deliverables import firmware_2d
+
+    depths, temps, steps = firmware_2d.integer_grid(rows)
+    export = firmware_2d.c_header_2d if args.format == "c" else firmware_2d.json_export_2d
+    text = export(table.meta, depths, temps, steps)
+    if out is not None:
+        write_output(args, out, text, f"{len(depths)} x {len(temps)} grid ({args.format})")
+    elif not args.self_test:
+        sys.stdout.write(text)
+    if args.self_test:
+        header = text if args.format == "c" else firmware_2d.c_header_2d(table.meta, depths, temps, steps)
+        ok, message = firmware_2d.self_test_2d(header, depths, temps, steps)
         print(message)
         if ok is False:
             return EXIT_VIOLATION

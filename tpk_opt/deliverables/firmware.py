@@ -231,29 +231,40 @@ def self_test(header, depths_mm, steps, margin_mm=5, probe_mm=None):
         allocated: :func:`check_self_test_size`).
     """
     check_self_test_size(depths_mm, margin_mm, probe_mm)
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if cc is None:
-        return None, "self-test skipped: no C compiler found (set CC, or install cc/gcc)"
     probes = list(range(depths_mm[0] - margin_mm, depths_mm[-1] + margin_mm + 1)) if probe_mm is None else probe_mm
     probes = [d for d in probes if -(2 ** 31) <= d < 2 ** 31]
-    with tempfile.TemporaryDirectory(prefix="tpk_opt_selftest_") as tmp:
-        tmp = Path(tmp)
-        (tmp / "tpk_valve_table.h").write_text(header)
-        (tmp / "main.c").write_text(_SELF_TEST_MAIN)
-        built = subprocess.run([cc, *C_FLAGS, str(tmp / "main.c"), "-o", str(tmp / "selftest")],
-                               capture_output=True, text=True, check=False)
-        if built.returncode != 0:
-            first = (built.stderr.strip().splitlines() or ["no message"])[0]
-            return False, f"self-test: the header does not compile with {' '.join(C_FLAGS)}: {first}"
-        ran = subprocess.run([str(tmp / "selftest")], input="\n".join(map(str, probes)) + "\n",
-                             capture_output=True, text=True, check=False)
-    got = [int(v) for v in ran.stdout.split()]
+    ran = compile_and_run(header, _SELF_TEST_MAIN, "\n".join(map(str, probes)) + "\n")
+    if ran[0] is not True:
+        return ran
+    got = ran[1]
     expected = [motor_steps(d, depths_mm, steps) for d in probes]
-    if ran.returncode != 0 or len(got) != len(expected):
+    if len(got) != len(expected):
         return False, "self-test: the compiled program failed"
     bad = [(d, g, e) for d, g, e in zip(probes, got, expected) if g != e]
     if bad:
         d, g, e = bad[0]
         return False, f"self-test: {len(bad)} depth(s) differ, first at {d} mm: C gives {g}, tpk_opt {e}"
     return True, (f"self-test passed: {len(expected)} depths ({min(probes)} ... {max(probes)} mm) agree with "
-                  f"tpk_opt's rule ({cc} {' '.join(C_FLAGS)})")
+                  f"tpk_opt's rule ({' '.join(C_FLAGS)})")
+
+
+def compile_and_run(header, main_c, stdin):
+    """Compile ``main_c`` with the header as ``tpk_valve_table.h`` (:data:`C_FLAGS`) and run it on
+    ``stdin``: ``(True, [int, ...])`` its output, ``(None, message)`` without a C compiler,
+    ``(False, message)`` when it does not compile or fails."""
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if cc is None:
+        return None, "self-test skipped: no C compiler found (set CC, or install cc/gcc)"
+    with tempfile.TemporaryDirectory(prefix="tpk_opt_selftest_") as tmp:
+        tmp = Path(tmp)
+        (tmp / "tpk_valve_table.h").write_text(header)
+        (tmp / "main.c").write_text(main_c)
+        built = subprocess.run([cc, *C_FLAGS, str(tmp / "main.c"), "-o", str(tmp / "selftest")],
+                               capture_output=True, text=True, check=False)
+        if built.returncode != 0:
+            first = (built.stderr.strip().splitlines() or ["no message"])[0]
+            return False, f"self-test: the header does not compile with {' '.join(C_FLAGS)}: {first}"
+        ran = subprocess.run([str(tmp / "selftest")], input=stdin, capture_output=True, text=True, check=False)
+    if ran.returncode != 0:
+        return False, "self-test: the compiled program failed"
+    return True, [int(v) for v in ran.stdout.split()]

@@ -179,6 +179,40 @@ def plot_table(table, ax=None):
     return fig, (ax, ax2)
 
 
+def plot_table_2d(table, check=None, ax=None, worst=8):
+    """A 2-D table's motor steps as a heat map over depth and air temperature.
+
+    Parameters
+    ----------
+    table : Table
+        With an ``air_temperature_k`` column (a row per depth and temperature).
+    check : CheckReport, optional
+        The gate's result on the table: its violations (red crosses) and its ``worst`` points by
+        peak overload (white triangles) are marked.
+    ax : Axes, optional
+
+    Returns
+    -------
+    fig, ax
+    """
+    fig, ax = _figure(ax)
+    depths, temps = (sorted({r[k] for r in table.rows}) for k in ("depth_m", "air_temperature_k"))
+    steps = {(r["depth_m"], r["air_temperature_k"]): r["motor_steps"] for r in table.rows}
+    grid = np.array([[steps[d, t] for d in depths] for t in temps], float)
+    fig.colorbar(ax.pcolormesh(depths, temps, grid, shading="gouraud", cmap="viridis"), ax=ax,
+                 label="motor steps from fully open [-]")
+    ax.plot(np.repeat(depths, len(temps)), np.tile(temps, len(depths)), ".", color="k", ms=2, label="rows")
+    pts = [] if check is None else [p for p in check.points if p.air_temperature_k is not None]
+    top = sorted((p for p in pts if p.peak_overload_g is not None), key=lambda p: -p.peak_overload_g)[:worst]
+    for marks, style, label in ((top, dict(marker="v", color="w", mec="k", ms=7), "highest peak overloads checked"),
+                                ([p for p in pts if not p.passed], dict(marker="x", color="r", ms=9), "violation")):
+        if marks:
+            ax.plot([p.depth_m for p in marks], [p.air_temperature_k for p in marks], ls="none", label=label, **style)
+    ax.set(xlabel="depth [m]", ylabel="air temperature [K]")
+    ax.legend(fontsize=8, loc="upper left")
+    return fig, ax
+
+
 def _unit_of(key):
     """The unit a key's name ends in (``"chamber_volume_m3"`` -> ``"m3"``)."""
     return key.rsplit("_", 1)[-1]

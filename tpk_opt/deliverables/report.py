@@ -113,8 +113,14 @@ def _figures(table, launcher, check):
     outside = outside_band(check)
     band = (f" {len(outside)} point(s) lie outside the target band of +- {check.speed_tol_mps:g} m/s; each is "
             "drawn with the speed it was judged against (green):") if outside else ""
-    figs = [("Settings against depth: ball rotation and motor steps (flagged rows marked).",
-             plotting.plot_table(table)[0]),
+    if "air_temperature_k" in table.rows[0]:
+        first = ("Motor steps over depth and air temperature (the carrier interpolates bilinearly between the "
+                 "rows, dots); the gate's highest peak overloads and any violation marked.",
+                 plotting.plot_table_2d(table, check)[0])
+    else:
+        first = ("Settings against depth: ball rotation and motor steps (flagged rows marked).",
+                 plotting.plot_table(table)[0])
+    figs = [first,
             ("What the gate re-simulated: peak overload and exit speed of every row and every point between "
              "rows, against the limit and the target." + band, plotting.plot_check(check)[0])]
     exiting = [r for r in table.rows if r.get("exit_speed_mps") is not None]

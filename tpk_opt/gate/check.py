@@ -61,7 +61,7 @@ class CheckPoint:
     point meets the target and no search was needed).
     """
 
-    kind: str  # "row", "midpoint", "cell-centre", "step-shallow", "step-deep"
+    kind: str  # "row", "midpoint", "cell-centre", "temperature-point", "step-shallow", "step-deep"
     depth_m: float
     pressure_bar: float
     motor_steps: int
@@ -131,7 +131,8 @@ class Resimulator:
         key = (pressure, steps, tuple(sorted(physics.items())))
         if key not in self._memo:
             area = self.area(steps)
-            self._memo[key] = simulate(self.launcher, pressure, area, **physics) if area > 0 else None
+            # the figures only: a check of thousands of points would otherwise keep gigabytes of histories
+            self._memo[key] = simulate(self.launcher, pressure, area, **physics).figures_only() if area > 0 else None
         return self._memo[key]
 
     def box(self, pressure, steps, temperature=None):

@@ -66,8 +66,9 @@ def step_depths(row_a, row_b):
 def step_points(rows, sea):
     """The extra points of ``--every-step``: both ends of every step count of every interval."""
     if "air_temperature_k" in rows[0]:
-        raise InputError("every_step: a 2-D (depth x temperature) table is checked at its rows, midpoints and "
-                         "cell centres only")
+        raise InputError("every_step: not for a 2-D (depth x temperature) table: it is checked at its rows, the "
+                         "midpoints between rows, the cell centres and the points along the temperature that bound "
+                         "the interpolation between its columns")
     todo = []
     for a, b in zip(rows, rows[1:]):
         for k, lo, hi in step_depths(a, b):

@@ -15,6 +15,7 @@ Method
 CVODES runs Adams-Moulton with functional iteration at ``rtol = 1e-10`` and
 ``atol = 1e-12`` on states scaled to order one.
 """
+import dataclasses
 import functools
 import math
 import re
@@ -119,6 +120,12 @@ class LaunchResult:
     def histories(self):
         """The time histories as ``{name: array}`` (:data:`HISTORIES`)."""
         return {name: getattr(self, name) for name in HISTORIES}
+
+    def figures_only(self):
+        """A copy with the scalar figures and empty time histories: what a caller that keeps many
+        launches needs (a launch's histories hold some 40 kB)."""
+        empty = np.zeros(0)
+        return dataclasses.replace(self, **{name: empty for name in HISTORIES})
 
     def to_dict(self):
         """The scalar figures as a JSON-ready dict (the interface's names)."""

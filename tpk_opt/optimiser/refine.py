@@ -61,19 +61,26 @@ def midpoint_m(a, b):
     return round_depth_m(0.001 * ((depth_mm(a) + depth_mm(b)) // 2))
 
 
-def solve_columns(variants, depths, robust):
-    """Rows at ``depths`` for every variant: ``{depth: [(setting, row) per variant]}``."""
+def solve_columns(variants, depths, robust, memo=None):
+    """Rows at ``depths`` for every variant: ``{depth: [(setting, row) per variant]}``.
+
+    ``memo`` (a dict the caller keeps for one table) holds the rows solved before, by variant and
+    depth: a refinement that judges the same point again does not solve it again."""
+    memo = {} if memo is None else memo
     out = {float(d): [] for d in depths}
-    if not len(depths):
-        return out
     for la in variants:
-        pressures = depth_to_pressure_bar(np.asarray(depths, float), *la.sea)
-        settings = solve_settings(la, np.atleast_1d(pressures))
-        rows = quantise(la, settings)
-        if robust:
-            rows = robust_rows(la, settings, rows)
-        for d, s, r in zip(depths, settings, rows):
-            out[float(d)].append((s, {"depth_m": float(d), **r}))
+        todo = [float(d) for d in depths if (la, float(d), robust) not in memo]
+        if todo:
+            pressures = depth_to_pressure_bar(np.asarray(todo, float), *la.sea)
+            settings = solve_settings(la, np.atleast_1d(pressures))
+            rows = quantise(la, settings)
+            if robust:
+                rows = robust_rows(la, settings, rows)
+            for d, s, r in zip(todo, settings, rows):
+                memo[la, d, robust] = (s, {"depth_m": d, **r})
+        for d in depths:
+            s, r = memo[la, float(d), robust]
+            out[float(d)].append((s, dict(r)))
     return out
 
 
@@ -148,7 +155,7 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
     return bad
 
 
-def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_MPS):
+def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_MPS, memo=None):
     """Insert rows until every interval's interpolated midpoint passes (see module docstring).
 
     Parameters
@@ -162,6 +169,8 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
     progress : callable, optional
     tol : float
         Allowed speed miss of an interpolated midpoint [m/s].
+    memo : dict, optional
+        Rows solved before (:func:`solve_columns`).
 
     Returns
     -------
@@ -170,7 +179,7 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
     """
     budget = max(MIN_INSERTED, INSERTED_PER_ROW * len(columns))
     inserted = saturation_depths(variants, columns)
-    columns.update(solve_columns(variants, inserted, robust))
+    columns.update(solve_columns(variants, inserted, robust, memo))
     depths = sorted(columns)
     pending = list(zip(depths, depths[1:]))
     for level in range(MAX_LEVELS):
@@ -178,7 +187,7 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
             :max(budget - len(inserted), 0)]
         if not pending:
             break
-        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in pending], robust)
+        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in pending], robust, memo)
         bad = _judge(variants, columns, pending, candidates, robust, tol)
         if progress:
             progress(f"table: refinement level {level + 1}: {len(pending)} intervals, {len(bad)} rows inserted")

@@ -29,6 +29,7 @@ from tpk_opt.core.status import Status
 from tpk_opt.optimiser.discretisation import N_INTERVALS
 from tpk_opt.optimiser.refine import refine as refine_columns
 from tpk_opt.optimiser.refine import solve_columns
+from tpk_opt.optimiser.refine_2d import refine_2d
 
 #: How the rows were found (recorded in ``meta.method``).
 METHOD = (f"NLP on RK4 single shooting ({N_INTERVALS} intervals): IPOPT, or Newton at its zero-residual optimum, "
@@ -142,7 +143,13 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
     columns = solve_columns(variants, depths, robust)
     if progress:
         progress(f"table: {len(depths)} depths x {len(variants)} air temperature(s) solved")
-    inserted = refine_columns(variants, columns, robust, progress) if refine else []
+    requested_temps = None if temps is None else list(temps)
+    inserted_temps = []
+    if refine and temps is not None:
+        inserted, inserted_temps = refine_2d(lambda t: _at_temperature(launcher, t), variants, temps, columns, robust,
+                                             progress)
+    else:
+        inserted = refine_columns(variants, columns, robust, progress) if refine else []
     rows = []
     for d in sorted(columns):
         for j, (_, row) in enumerate(columns[d]):
@@ -151,7 +158,9 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
             rows.append({c: row[c] for c in ALL_COLUMNS if c in row})
     meta = table_meta(launcher, {**(grid or {}), "requested_depths_m": [float(d) for d in depths],
                                  "inserted_depths_m": inserted, "refined": bool(refine),
-                                 **({"temperatures_k": temps} if temps is not None else {})}, METHOD)
+                                 **({"temperatures_k": temps, "requested_temperatures_k": requested_temps,
+                                     "inserted_temperatures_k": inserted_temps} if temps is not None else {})},
+                      METHOD)
     meta["robust"] = bool(robust)
     if robust:
         meta["tolerances"] = launcher.to_dict()["tolerances"]

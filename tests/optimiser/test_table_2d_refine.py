@@ -1,0 +1,63 @@
+"""2-D tables refined until they pass: depths and air temperatures inserted, the grid rectangular.
+
+The refinement judges the points the carrier interpolates between temperature columns (cell
+centres, points halfway between columns at every row depth) against each point's own best
+setting; the gate (an independent re-simulation) then checks the table with nothing excused.
+"""
+import pytest
+
+from tpk_opt import Launcher, build_table, check_table
+from tpk_opt.optimiser.refine import solve_columns
+from tpk_opt.optimiser.refine_2d import judge_between_columns
+
+
+def _rectangular(table):
+    depths = {r["depth_m"] for r in table.rows}
+    temps = {r["air_temperature_k"] for r in table.rows}
+    return len(table.rows) == len(depths) * len(temps) == len({(r["depth_m"], r["air_temperature_k"])
+                                                                for r in table.rows})
+
+
+def test_a_coarse_grid_across_the_saturation_depth_fails_between_its_columns():
+    """90 and 99 m at 278 and 308 K: the open valve reaches the target at 90 m and not at 99 m, and the
+    saturation depth moves with the temperature, so the cell's centre and the point between the
+    columns at 99 m miss."""
+    la = Launcher.default()
+    variants = [la.replace(air_temperature_k=t) for t in (278.0, 308.0)]
+    columns = solve_columns(variants, [90.0, 99.0], False)
+    bad = judge_between_columns(lambda t: la.replace(air_temperature_k=t), [90.0, 99.0], [278.0, 308.0], columns,
+                                False)
+    assert ("cell", 94.5, 293.0) in bad and ("temperature", 99.0, 293.0) in bad
+
+
+def test_a_shallow_2d_table_needs_nothing_inserted_and_passes():
+    table = build_table(Launcher.default(), depths_m=[10.0, 20.0, 30.0], temperatures_k=[278.0, 293.0, 308.0])
+    grid = table.meta["grid"]
+    assert grid["inserted_temperatures_k"] == [] and grid["inserted_depths_m"] == []
+    assert grid["temperatures_k"] == grid["requested_temperatures_k"] == [278.0, 293.0, 308.0]
+    assert _rectangular(table) and check_table(table, Launcher.default()).passed
+
+
+@pytest.mark.slow
+def test_the_default_2d_table_is_refined_until_it_passes_the_gate():
+    """``tpk-opt table --temperatures 278:308:15`` (34 s): it once failed its own check at a cell
+    centre (96.25 m) and between columns (99.35 m)."""
+    la = Launcher.default()
+    table = build_table(la, temperatures_k=[278.0, 293.0, 308.0])
+    grid = table.meta["grid"]
+    assert _rectangular(table) and grid["inserted_temperatures_k"] and grid["inserted_depths_m"]
+    assert sorted(grid["temperatures_k"]) == sorted(grid["requested_temperatures_k"] + grid["inserted_temperatures_k"])
+    report = check_table(table, la)
+    assert report.passed, [v for _, v in report.violations()][:3]
+    assert not report.problems
+
+
+@pytest.mark.slow
+def test_a_robust_2d_table_passes_the_robust_gate():
+    """10-50 m at 278 and 308 K, every corner of the tolerance box (5 s; across the saturation depth
+    a robust 2-D table does not converge yet: its rows are all robust-limited there)."""
+    la = Launcher.default()
+    table = build_table(la, depths_m=[10.0, 30.0, 50.0], temperatures_k=[278.0, 308.0], robust=True)
+    assert _rectangular(table) and table.meta["robust"]
+    report = check_table(table, la, robust=True)
+    assert report.passed and report.robust, [v for _, v in report.violations()][:3]

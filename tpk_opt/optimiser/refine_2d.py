@@ -1,0 +1,162 @@
+"""Refinement of a 2-D table (depth x air temperature) that keeps its grid rectangular.
+
+The carrier interpolates a 2-D table bilinearly in whole millimetres and tenths of a kelvin
+(:func:`tpk_opt.config.tablefile.carrier_steps_2d`; along a column or a row it is
+:func:`~tpk_opt.config.tablefile.carrier_steps`). Between the rows of one air temperature the
+depth refinement (:func:`tpk_opt.optimiser.refine.refine`) already inserts depths, at every
+temperature. Between two temperature columns the carrier can still miss: the saturation depth
+(the open valve just at the target) moves with the temperature, so a cell that holds it at one
+side does not at the other. :func:`refine_2d` repeats, until nothing fails or :data:`MAX_ROUNDS`:
+
+1. the depth refinement of every column;
+2. the judgement of every cell's centre and of every row depth's point halfway between two
+   temperature columns, at the steps the carrier applies there: each is solved as a row of its
+   own (the best setting at its depth and temperature) and evaluated like a depth midpoint (over
+   the limit, or missing the target or the best speed by more than the tolerance, fails);
+3. a failing cell centre inserts its depth (a row at every temperature), or its temperature when
+   the cell is already :data:`~tpk_opt.optimiser.refine.MIN_INTERVAL_M` deep; a failing point
+   between columns inserts its temperature (a row at every depth), down to
+   :data:`MIN_TEMPERATURE_INTERVAL_K`.
+"""
+import dataclasses
+
+from tpk_opt.config.environment import depth_to_pressure_bar
+from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, round_depth_m, temperature_dk
+from tpk_opt.core.status import Status, safe_limit_g
+from tpk_opt.optimiser.graph import RowParameters
+from tpk_opt.optimiser.refine import MIN_INTERVAL_M, REFINE_SPEED_TOL_MPS, refine, solve_columns
+from tpk_opt.optimiser.robust import robust_results
+from tpk_opt.optimiser.rows import evaluate
+
+#: Rounds of depth refinement and judgement of the points between columns at most.
+MAX_ROUNDS = 6
+#: Temperature columns closer than this are not split further [K].
+MIN_TEMPERATURE_INTERVAL_K = 0.2
+#: Temperature columns inserted at most (each is a row at every depth).
+MAX_INSERTED_TEMPERATURES = 12
+_MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
+
+
+def _between_columns(depths, temps, columns):
+    """The points between temperature columns: ``(kind, depth [m], temperature [K], steps, corners)``
+    for every cell centre and every row depth's point halfway between two columns (``corners`` the
+    ``(setting, row)`` of the rows the carrier interpolates there)."""
+    out = []
+    t_dk = [temperature_dk(t) for t in temps]
+    for j in range(len(temps) - 1):
+        mid_t = (t_dk[j] + t_dk[j + 1]) // 2
+        if mid_t in (t_dk[j], t_dk[j + 1]):
+            continue  # columns a tenth of a kelvin apart leave no temperature between
+        for i, d in enumerate(depths):
+            a, b = columns[d][j], columns[d][j + 1]
+            steps = carrier_steps(mid_t, t_dk[j], a[1]["motor_steps"], t_dk[j + 1], b[1]["motor_steps"])
+            out.append(("temperature", d, mid_t / 10.0, steps, (a, b)))
+            if i + 1 == len(depths) or depth_mm(depths[i + 1]) - depth_mm(d) < 2:
+                continue
+            e = depths[i + 1]
+            c, f = columns[e][j], columns[e][j + 1]
+            mid_d = (depth_mm(d) + depth_mm(e)) // 2
+            steps = carrier_steps_2d(mid_d, mid_t, depth_mm(d), depth_mm(e), t_dk[j], t_dk[j + 1],
+                                     *(x[1]["motor_steps"] for x in (a, b, c, f)))
+            out.append(("cell", round_depth_m(mid_d / 1000.0), mid_t / 10.0, steps, (a, b, c, f)))
+    return out
+
+
+def _failing(point, setting, row, shot, worst, tol):
+    """Whether a point between columns fails, judged against its own best setting ``row``."""
+    _, _, _, _, corners = point
+    if shot is None:
+        return row["status"] != Status.NO_EXIT
+    if worst > safe_limit_g(setting.max_overload_g):
+        return True
+    v, v_t = shot.exit_speed_mps, setting.target_speed_mps
+    if all(c[1]["status"] == Status.OK for c in corners) or row["status"] in _MEETS_TARGET:
+        return abs(v - v_t) > tol
+    return row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol
+
+
+def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=REFINE_SPEED_TOL_MPS, memo=None):
+    """The failing points between temperature columns: ``[(kind, depth [m], temperature [K])]``.
+
+    ``at_temperature(t)`` is the launcher at air temperature ``t`` [K]. A point whose corner rows
+    are all ``ok`` claims the target and is judged against it (launched from a corner's setting at
+    its own depth and temperature); any other is judged against its own best setting, solved."""
+    points = _between_columns(depths, temps, columns)
+    bad = []
+    for t in sorted({p[2] for p in points}):
+        group = [p for p in points if p[2] == t]
+        la = at_temperature(t)
+        claims = [p for p in group if all(c[1]["status"] == Status.OK for c in p[4])]
+        judged = [p for p in group if p not in claims]
+        best = solve_columns([la], sorted({p[1] for p in judged}), robust, memo)
+        jobs = [(p, *best[p[1]][0]) for p in judged
+                if best[p[1]][0][1]["status"] not in (Status.SOLVER_FAILED, Status.NO_EXIT)]
+        jobs += [(p, _setting_at(la, p), {"status": Status.OK}) for p in claims]
+        shots = evaluate(la, [s for _, s, _ in jobs], [p[3] for p, _, _ in jobs])
+        for (p, setting, row), shot in zip(jobs, shots):
+            worst = shot.peak_overload_g if shot is not None else None
+            if robust and shot is not None:
+                shot, worst, _, _ = robust_results(la, setting, p[3], None)
+            if _failing(p, setting, row, shot, worst, tol):
+                bad.append(p[:3])
+    return bad
+
+
+def _setting_at(la, point):
+    """A corner's setting moved to the point's depth and temperature (its launch time a start)."""
+    corner_setting = point[4][0][0]
+    pressure = float(depth_to_pressure_bar(point[1], *la.sea))
+    return dataclasses.replace(corner_setting, pressure_bar=pressure, row=RowParameters.of(la, pressure))
+
+
+def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=None):
+    """Refine a 2-D table until no point between rows or columns fails (see module docstring).
+
+    Parameters
+    ----------
+    at_temperature : callable
+        ``t [K] -> Launcher`` at that air temperature.
+    variants, temps : list
+        The launcher and its air temperature [K] per column, in temperature order (extended in place).
+    columns : dict
+        ``{depth: [(setting, row) per column]}`` (updated in place).
+    robust : bool
+    progress : callable, optional
+
+    Returns
+    -------
+    (list of float, list of float)
+        The inserted depths [m] and air temperatures [K], sorted.
+    """
+    depths_in, temps_in, memo = [], [], {}
+    for round_no in range(MAX_ROUNDS):
+        depths_in += refine(variants, columns, robust, progress, memo=memo)
+        depths = sorted(columns)
+        bad = judge_between_columns(at_temperature, depths, temps, columns, robust, memo=memo)
+        new_depths, new_temps = set(), set()
+        for kind, d, t in bad:
+            j = max(i for i, u in enumerate(temps) if u < t)
+            split_t = temps[j + 1] - temps[j] >= 2 * MIN_TEMPERATURE_INTERVAL_K
+            i = depths.index(max(x for x in depths if x < d)) if kind == "cell" else None
+            if kind == "cell" and depth_mm(depths[i + 1]) - depth_mm(depths[i]) >= 2 * depth_mm(MIN_INTERVAL_M):
+                new_depths.add(d)
+            elif split_t:
+                new_temps.add(t)
+        new_temps = sorted(new_temps)[:max(MAX_INSERTED_TEMPERATURES - len(temps_in), 0)]
+        if progress:
+            progress(f"table: between temperature columns, round {round_no + 1}: {len(bad)} points fail; "
+                     f"{len(new_depths)} depths and {len(new_temps)} temperatures inserted")
+        if not new_depths and not new_temps:
+            break
+        for t in new_temps:
+            la = at_temperature(t)
+            solved = solve_columns([la], sorted(columns), robust, memo)
+            j = sum(u < t for u in temps)
+            variants.insert(j, la)
+            temps.insert(j, t)
+            for d in columns:
+                columns[d].insert(j, solved[d][0])
+        columns.update(solve_columns(variants, sorted(new_depths), robust, memo))
+        depths_in += sorted(new_depths)
+        temps_in += new_temps
+    return sorted(depths_in), sorted(temps_in)
