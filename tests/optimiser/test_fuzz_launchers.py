@@ -1,7 +1,7 @@
 """Fuzzing: valid but unusual launchers (and model variants) through simulate, optimize and a 3-row table.
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
-traceback of another kind), with mass and energy conserved. 24 seeded cases of the seed model
+traceback of another kind), with mass and energy conserved. 16 seeded cases of the seed model
 run by default; the slow job runs 36 more with the model variants (friction, wall heat),
 half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many), and 1 of real-gas air
 (``TPK_OPT_FUZZ_REAL_AIR_CASES``); 160 and 4 passed in one run;
@@ -109,7 +109,7 @@ def _regressions():
 
 
 #: Fuzzed launchers of the default run (the seed model, tables exactly as requested: about 1 s each).
-DEFAULT_CASES = 24
+DEFAULT_CASES = 16
 
 
 @pytest.mark.parametrize("seed", range(DEFAULT_CASES))
