@@ -113,3 +113,9 @@ def test_grids_that_cannot_be_exported_are_refused():
         integer_grid(failed)
     with pytest.raises(TableError, match="too large for the header's 64-bit arithmetic"):
         integer_grid(_rows([0, 2 ** 31 - 1], [-(2 ** 31), 2 ** 31 - 1], [[2 ** 30, 0], [0, 2 ** 30]]))
+
+
+def test_a_grid_whose_denominator_alone_could_overflow_is_refused():
+    """All steps 0 (the numerator vanishes) but 2 (d_b - d_a)(t_b - t_a) >= 2^63: the header forms it."""
+    with pytest.raises(TableError, match="64-bit arithmetic"):
+        integer_grid(_rows([-(2 ** 31), 2 ** 31 - 1], [0, 2 ** 31 - 1], [[0, 0], [0, 0]]))

@@ -443,3 +443,35 @@ def test_the_gate_keeps_the_figures_of_its_launches_not_their_histories(launcher
     assert kept.time_s.size == 0 and full.time_s.size > 100
     assert (kept.exit_speed_mps, kept.peak_overload_g, kept.peak_pressure_bar, kept.exit_time_s, kept.status) == (
         full.exit_speed_mps, full.peak_overload_g, full.peak_pressure_bar, full.exit_time_s, full.status)
+
+
+def test_a_2d_tables_temperatures_are_held_to_the_configurations_range_and_to_its_grid(capsys, launcher, tmp_path):
+    """A row at 0 K (or 1e9 K) is refused before any launch (it once ran CVODES into NaN, or for
+    minutes); meta.grid's requested and inserted temperatures must be the rows'."""
+    table = build_table(launcher, depths_m=[10.0, 20.0], temperatures_k=[278.0, 308.0], refine=False)
+    path = tmp_path / "t.csv"
+    for value, message in ((0.0, "air_temperature_k = 0: outside the plausible range (100, 1000] K"),
+                           (1e9, "air_temperature_k = 1000000000: outside the plausible range")):
+        bad = json.loads(table.to_json())
+        for r in bad["rows"]:
+            if r["air_temperature_k"] == 308.0:
+                r["air_temperature_k"] = value
+        bad["meta"]["grid"]["temperatures_k"] = [278.0, value]
+        path.with_suffix(".json").write_text(json.dumps(bad))
+        code, _, err = run(capsys, "check", path.with_suffix(".json"))
+        assert code == 2 and message in err
+    grid = json.loads(table.to_json())
+    grid["meta"]["grid"]["requested_temperatures_k"] = [278.0, 293.0, 308.0]
+    path.with_suffix(".json").write_text(json.dumps(grid))
+    code, out, _ = run(capsys, "check", path.with_suffix(".json"))
+    assert code == 1 and "meta.grid's requested and inserted air temperatures [278.0, 293.0, 308.0]" in out
+
+
+def test_an_input_error_of_the_table_is_not_blamed_on_every_step(capsys, launcher, tmp_path):
+    table = json.loads(build_table(launcher, depths_m=[10.0, 20.0], refine=False).to_json())
+    table["rows"][0]["depth_m"] = -20.0
+    table["rows"][0]["pressure_bar"] = 1.01325 - 1025 * 9.80665 * 20.0 / 1e5
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps(table))
+    code, _, err = run(capsys, "check", path)
+    assert code == 2 and "--every-step" not in err

@@ -130,7 +130,10 @@ def cmd_check(args):
                              robust=args.robust, every_step=args.every_step,
                              trusted_table_config=args.trust_table_config)
     except InputError as exc:
-        raise UsageError(f"{args.prog}: argument --every-step: {str(exc).split(': ', 1)[-1]}") from None
+        text = str(exc)
+        if text.startswith("every_step:"):
+            raise UsageError(f"{args.prog}: argument --every-step: {text.split(': ', 1)[-1]}") from None
+        raise UsageError(f"{args.prog}: {text}") from None
     lines = [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, {p.motor_steps} steps): " if p else
               "table: ") + v for p, v in report.violations()]
     notes = [f"note: {p.kind} at depth {p.depth_m:.2f} m ({p.motor_steps} steps): {n}"

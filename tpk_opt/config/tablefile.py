@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tpk_opt.config.environment import depth_to_pressure_bar
+from tpk_opt.config.keys import PLAUSIBLE_RANGES
 from tpk_opt.core.errors import TableError
 from tpk_opt.core.outfile import write_file
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, parse_status
@@ -345,9 +346,14 @@ def _check_units(r, i):
     if depth_mm(r["depth_m"]) is None:
         raise TableError(f"row {i}: depth_m = {r['depth_m']:.10g} is not a whole millimetre (rows are written in "
                          "the carrier's units)")
-    if "air_temperature_k" in r and temperature_dk(r["air_temperature_k"]) is None:
-        raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g} is not a whole tenth of a "
-                         "kelvin (rows are written in the carrier's units)")
+    if "air_temperature_k" in r:
+        low, high = PLAUSIBLE_RANGES["air_temperature_k"]
+        if not low < r["air_temperature_k"] <= high:  # also NaN
+            raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g}: outside the plausible "
+                             f"range ({low:g}, {high:g}] K of the configuration's air temperature")
+        if temperature_dk(r["air_temperature_k"]) is None:
+            raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g} is not a whole tenth of "
+                             "a kelvin (rows are written in the carrier's units)")
 
 
 def _check_setting(r, i, launcher, top):

@@ -62,7 +62,8 @@ def integer_grid(rows):
     largest = max(abs(s) for line in steps for s in line)
     span_d = max(b - a for a, b in zip(depths, depths[1:]))
     span_t = max(b - a for a, b in zip(temps, temps[1:]))
-    if 2 * 4 * largest * span_d * span_t + span_d * span_t >= _INT64:
+    # the header forms 2 num + den (|num| <= 4 largest D T) and 2 den (den <= D T) in 64 bits
+    if max(2 * 4 * largest * span_d * span_t + span_d * span_t, 2 * span_d * span_t) >= _INT64:
         raise TableError("the 2-D table's cells are too large for the header's 64-bit arithmetic")
     return depths, temps, steps
 

@@ -128,6 +128,13 @@ def grid_differences(meta, rows):
                       key=lambda t: (t is None, t))
         if not isinstance(temps, list) or len(temps) != len(have) or not all(map(_same, temps, have)):
             out.append(f"the rows' air temperatures {have} differ from meta.grid.temperatures_k {temps!r}")
+        parts = [grid.get(k) for k in ("requested_temperatures_k", "inserted_temperatures_k")]
+        if any(p is not None for p in parts):  # tables before the 2-D refinement do not have them
+            declared = sorted(float(v) for p in parts if isinstance(p, list) for v in p)
+            if not all(isinstance(p, list) for p in parts) or len(declared) != len(have) or not all(
+                    map(_same, declared, have)):
+                out.append(f"meta.grid's requested and inserted air temperatures {declared} are not the rows' "
+                           f"{have}")
     return out
 
 
