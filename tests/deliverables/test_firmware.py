@@ -98,3 +98,17 @@ def test_a_2d_table_goes_from_table_to_check_export_and_report(capsys, tmp_path)
     assert (grid["depth_mm"], grid["air_temperature_dk"]) == ([10000, 20000, 30000], [2780, 2930, 3080])
     code, _, _ = run(capsys, "report", path, "-o", tmp_path / "t2.html")
     assert code == 0 and "Motor steps over depth and air temperature" in (tmp_path / "t2.html").read_text()
+
+
+def test_a_table_that_assumes_another_interpolation_is_not_exported(capsys, launcher, tmp_path):
+    """The header applies the rule the gate certifies; a table whose meta says the carrier does
+    something else cannot be given that header (it was a warning and a header)."""
+    import json
+
+    data = json.loads(build_table(launcher, pressures_bar=[5.0, 6.0], refine=False).to_json())
+    data["meta"]["interpolation"] = "nearest row"
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps(data))
+    code, _, err = run(capsys, "export", path, "-o", tmp_path / "t.h")
+    assert code == 2 and "meta.interpolation: the table assumes 'nearest row'" in err
+    assert not (tmp_path / "t.h").exists()

@@ -2,7 +2,7 @@
 import sys
 import warnings
 
-from tpk_opt.core.errors import InputError
+from tpk_opt.core.errors import InputError, TableError
 
 from ._common import (
     EXIT_OK,
@@ -20,9 +20,13 @@ from ._common import (
 def _export_configuration(args, table):
     """The launcher the rows are validated against; a table built for another configuration is
     refused when ``--config`` names one, and said (a warning) when the embedded defaults stand in."""
+    from tpk_opt.config.tablefile import INTERPOLATION
     from tpk_opt.gate.pinned_config import meta_differences, require_meta
 
     require_meta(table.meta)  # no '# meta:' line: nothing says what launcher the rows are for
+    if table.meta.get("interpolation") != INTERPOLATION:  # the header applies this rule and no other
+        raise TableError(f"meta.interpolation: the table assumes {table.meta.get('interpolation')!r}; the export "
+                         f"applies {INTERPOLATION!r}")
     la = launcher(args)
     diffs = meta_differences(table.meta, la)
     if diffs and args.config:
