@@ -317,34 +317,3 @@ def test_a_signal_stops_a_long_check_inside_the_integrator(tmp_path, sig, code, 
         proc.kill()
         pytest.fail("the check went on after the signal")
     assert proc.returncode == code and f"tpk-opt: {word}" in err and "Traceback" not in err
-
-
-def test_stopping_the_workers_is_not_cut_short_by_the_repeated_signal():
-    """The CLI raises its signal exception again every 50 ms until the command unwinds; one that
-    lands inside the pool's cleanup once left the workers running and the command hanging at
-    exit (seen in CI under load). The cleanup holds the signals back until it is done."""
-    from tpk_opt.core.workers import process_pool
-
-    class Again(BaseException):
-        pass
-
-    def again(signum, frame):
-        raise Again()
-
-    previous = signal.signal(signal.SIGALRM, again)
-    workers = []
-    try:
-        with pytest.raises((RuntimeError, Again)):
-            with process_pool(2) as pool:
-                pool.submit(time.sleep, 30)
-                pool.submit(time.sleep, 30)
-                start = time.monotonic()
-                while len(pool._processes) < 2 and time.monotonic() - start < 20:
-                    time.sleep(0.05)
-                workers = list(pool._processes.values())
-                signal.setitimer(signal.ITIMER_REAL, 0.001, 0.001)  # a raising signal every millisecond
-                raise RuntimeError("stop")
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-    assert len(workers) == 2 and not any(p.is_alive() for p in workers)

@@ -34,32 +34,8 @@ def _worker_setup():
             pass
 
 
-#: Signals held back while the workers are stopped: ``tpk-opt`` raises its signal exception again
-#: every 50 ms until the command unwinds (SIGALRM), and one raised in the middle of stopping the
-#: workers would leave them running (the interpreter's exit then waits for them).
-HELD_SIGNALS = {signal.SIGALRM, signal.SIGTERM, signal.SIGINT}
-
-
-@contextlib.contextmanager
-def _signals_held():
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_SIGNALS)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-
-
 def terminate(pool):
-    """Stop ``pool``'s worker processes now (queued work is cancelled, running work is lost); the
-    signals of :data:`HELD_SIGNALS` are held back until it is done."""
-    with _signals_held():
-        _terminate(pool)
-
-
-def _terminate(pool):
+    """Stop ``pool``'s worker processes now (queued work is cancelled, running work is lost)."""
     processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for p in processes:
