@@ -41,47 +41,31 @@ def _export_configuration(args, table):
 
 def cmd_export(args):
     from tpk_opt.config.tablefile import read_table, validate
-    from tpk_opt.deliverables import firmware
+    from tpk_opt.deliverables import firmware, firmware_2d
 
     out = output_path(args, "-o", args.output)
     table = read_table(args.file)
     rows = validate(table, _export_configuration(args, table))
-    if "air_temperature_k" in rows[0]:
-        return _export_2d(args, table, rows, out)
-    depths, steps = firmware.integer_rows(rows)
-    if args.self_test:  # before anything is written or allocated
-        try:
-            firmware.check_self_test_size(depths)
-        except InputError as exc:
-            raise UsageError(f"{args.prog}: argument --self-test: {str(exc).split(': ', 1)[1]}") from None
-    text = (firmware.c_header if args.format == "c" else firmware.json_export)(table.meta, depths, steps)
+    if "air_temperature_k" in rows[0]:  # a depth x air temperature grid: tpk_motor_steps_2d
+        grid = firmware_2d.integer_grid(rows)
+        what = f"{len(grid[0])} x {len(grid[1])} grid"
+        header, as_json, test = firmware_2d.c_header_2d, firmware_2d.json_export_2d, firmware_2d.self_test_2d
+    else:
+        grid = firmware.integer_rows(rows)
+        what = f"{len(grid[0])} rows"
+        header, as_json, test = firmware.c_header, firmware.json_export, firmware.self_test
+        if args.self_test:  # before anything is written or allocated
+            try:
+                firmware.check_self_test_size(grid[0])
+            except InputError as exc:
+                raise UsageError(f"{args.prog}: argument --self-test: {str(exc).split(': ', 1)[1]}") from None
+    text = (header if args.format == "c" else as_json)(table.meta, *grid)
     if out is not None:
-        write_output(args, out, text, f"{len(depths)} rows ({args.format})")
+        write_output(args, out, text, f"{what} ({args.format})")
     elif not args.self_test:
         sys.stdout.write(text)
     if args.self_test:
-        header = text if args.format == "c" else firmware.c_header(table.meta, depths, steps)
-        ok, message = firmware.self_test(header, depths, steps)
-        print(message)
-        if ok is False:
-            return EXIT_VIOLATION
-    return EXIT_OK
-
-
-def _export_2d(args, table, rows, out):
-    """``export`` of a depth x air temperature table: ``tpk_motor_steps_2d`` in the header, the grid in JSON."""
-    from tpk_opt.deliverables import firmware_2d
-
-    depths, temps, steps = firmware_2d.integer_grid(rows)
-    export = firmware_2d.c_header_2d if args.format == "c" else firmware_2d.json_export_2d
-    text = export(table.meta, depths, temps, steps)
-    if out is not None:
-        write_output(args, out, text, f"{len(depths)} x {len(temps)} grid ({args.format})")
-    elif not args.self_test:
-        sys.stdout.write(text)
-    if args.self_test:
-        header = text if args.format == "c" else firmware_2d.c_header_2d(table.meta, depths, temps, steps)
-        ok, message = firmware_2d.self_test_2d(header, depths, temps, steps)
+        ok, message = test(text if args.format == "c" else header(table.meta, *grid), *grid)
         print(message)
         if ok is False:
             return EXIT_VIOLATION

@@ -36,6 +36,14 @@ TOO_SHALLOW = -1
 TOO_DEEP = -2
 #: Version of the JSON export's layout (``docs/firmware.md``).
 JSON_FORMAT_VERSION = 1
+#: The header's floor division (shared by the 1-D and the 2-D header).
+C_FLOOR_DIV = """/* floor(num / den) for den > 0 (C division truncates towards zero). */
+static inline int64_t tpk_floor_div(int64_t num, int64_t den)
+{
+    int64_t q = num / den;
+    return (num % den != 0 && num < 0) ? q - 1 : q;
+}
+"""
 #: Flags the self-test compiles the header with.
 C_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1")
 
@@ -133,13 +141,7 @@ static const int32_t tpk_steps[TPK_TABLE_ROWS] = {{
 {_c_array(steps)}
 }};
 
-/* floor(num / den) for den > 0 (C division truncates towards zero). */
-static inline int64_t tpk_floor_div(int64_t num, int64_t den)
-{{
-    int64_t q = num / den;
-    return (num % den != 0 && num < 0) ? q - 1 : q;
-}}
-
+{C_FLOOR_DIV}
 /* Motor steps at a depth [mm]: the table's rows interpolated linearly in depth, rounded half up.
  * Returns TPK_TOO_SHALLOW (< first row) or TPK_TOO_DEEP (> last row) outside the table. */
 static inline int32_t tpk_motor_steps(int32_t depth_mm)

@@ -24,7 +24,14 @@ from tpk_opt._version import __version__
 from tpk_opt.config.tablefile import INTERPOLATION, carrier_steps_2d, depth_mm, temperature_dk
 from tpk_opt.core.errors import TableError
 from tpk_opt.core.status import Status
-from tpk_opt.deliverables.firmware import C_FLAGS, JSON_FORMAT_VERSION, TOO_DEEP, TOO_SHALLOW, config_digest
+from tpk_opt.deliverables.firmware import (
+    C_FLAGS,
+    C_FLOOR_DIV,
+    JSON_FORMAT_VERSION,
+    TOO_DEEP,
+    TOO_SHALLOW,
+    config_digest,
+)
 from tpk_opt.deliverables.firmware import compile_and_run as _compile_and_run
 
 #: Returned for an air temperature colder than the first column.
@@ -137,13 +144,7 @@ static const int32_t tpk_steps[TPK_TABLE_DEPTHS][TPK_TABLE_TEMPERATURES] = {{
 {_c_rows(steps)}
 }};
 
-/* floor(num / den) for den > 0 (C division truncates towards zero). */
-static inline int64_t tpk_floor_div(int64_t num, int64_t den)
-{{
-    int64_t q = num / den;
-    return (num % den != 0 && num < 0) ? q - 1 : q;
-}}
-
+{C_FLOOR_DIV}
 /* Motor steps at a depth [mm] and air temperature [0.1 K]: the grid interpolated bilinearly,
  * rounded half up. Negative codes outside the grid. */
 static inline int32_t tpk_motor_steps_2d(int32_t depth_mm, int32_t air_temperature_dk)

@@ -121,6 +121,28 @@ def saturation_depths(variants, columns):
     return sorted(set(found) - set(depths))
 
 
+def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_target, tol):
+    """Whether the carrier's ``steps`` at a point between rows fail there.
+
+    ``setting`` and ``row`` are the point's own best (solved there), ``shot`` the design path's
+    launch at ``steps`` (``None``: no exit), ``claims_target`` whether every row the carrier
+    interpolates there is ``ok``. It fails over the limit (at the worst corner when ``robust``),
+    off the target by more than ``tol`` where it claims the target or its own row meets it, and
+    otherwise slower than its own row by more than ``tol``; a point that does not exit fails unless
+    nothing exits there even fully open."""
+    worst = shot.peak_overload_g if shot is not None else None
+    if robust and shot is not None:
+        shot, worst, _, _ = robust_results(la, setting, steps, row.get("air_temperature_k"))
+    if shot is None:
+        return row["status"] != Status.NO_EXIT
+    if worst > safe_limit_g(setting.max_overload_g):
+        return True
+    v, v_t = shot.exit_speed_mps, setting.target_speed_mps
+    if claims_target or row["status"] in _MEETS_TARGET:
+        return abs(v - v_t) > tol
+    return row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol
+
+
 def _judge(variants, columns, pairs, candidates, robust, tol):
     """The midpoints (of ``pairs``) whose interpolated setting fails at some variant."""
     bad = set()
@@ -136,21 +158,8 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
             jobs.append((a, b, m, setting, row, steps))
         shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs])
         for (a, b, m, setting, row, steps), shot in zip(jobs, shots):
-            worst = shot.peak_overload_g if shot is not None else None
-            if robust and shot is not None:
-                shot, worst, _, _ = robust_results(la, setting, steps, row.get("air_temperature_k"))
-            if shot is None:
-                if row["status"] != Status.NO_EXIT:
-                    bad.add(m)
-                continue
             both_ok = all(columns[d][j][1]["status"] == Status.OK for d in (a, b))
-            v, v_t = shot.exit_speed_mps, setting.target_speed_mps
-            if worst > safe_limit_g(setting.max_overload_g):
-                bad.add(m)
-            elif both_ok or row["status"] in _MEETS_TARGET:
-                if abs(v - v_t) > tol:
-                    bad.add(m)
-            elif row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol:
+            if interpolated_point_fails(la, setting, row, steps, shot, robust, both_ok, tol):
                 bad.add(m)
     return bad
 

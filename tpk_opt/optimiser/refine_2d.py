@@ -22,10 +22,15 @@ import dataclasses
 
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, round_depth_m, temperature_dk
-from tpk_opt.core.status import Status, safe_limit_g
+from tpk_opt.core.status import Status
 from tpk_opt.optimiser.graph import RowParameters
-from tpk_opt.optimiser.refine import MIN_INTERVAL_M, REFINE_SPEED_TOL_MPS, refine, solve_columns
-from tpk_opt.optimiser.robust import robust_results
+from tpk_opt.optimiser.refine import (
+    MIN_INTERVAL_M,
+    REFINE_SPEED_TOL_MPS,
+    interpolated_point_fails,
+    refine,
+    solve_columns,
+)
 from tpk_opt.optimiser.rows import evaluate
 
 #: Rounds of depth refinement and judgement of the points between columns at most.
@@ -34,7 +39,6 @@ MAX_ROUNDS = 6
 MIN_TEMPERATURE_INTERVAL_K = 0.2
 #: Temperature columns inserted at most (each is a row at every depth).
 MAX_INSERTED_TEMPERATURES = 12
-_MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
 
 
 def _between_columns(depths, temps, columns):
@@ -62,19 +66,6 @@ def _between_columns(depths, temps, columns):
     return out
 
 
-def _failing(point, setting, row, shot, worst, tol):
-    """Whether a point between columns fails, judged against its own best setting ``row``."""
-    _, _, _, _, corners = point
-    if shot is None:
-        return row["status"] != Status.NO_EXIT
-    if worst > safe_limit_g(setting.max_overload_g):
-        return True
-    v, v_t = shot.exit_speed_mps, setting.target_speed_mps
-    if all(c[1]["status"] == Status.OK for c in corners) or row["status"] in _MEETS_TARGET:
-        return abs(v - v_t) > tol
-    return row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol
-
-
 def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=REFINE_SPEED_TOL_MPS, memo=None):
     """The failing points between temperature columns: ``[(kind, depth [m], temperature [K])]``.
 
@@ -89,15 +80,12 @@ def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=RE
         claims = [p for p in group if all(c[1]["status"] == Status.OK for c in p[4])]
         judged = [p for p in group if p not in claims]
         best = solve_columns([la], sorted({p[1] for p in judged}), robust, memo)
-        jobs = [(p, *best[p[1]][0]) for p in judged
+        jobs = [(p, *best[p[1]][0], False) for p in judged
                 if best[p[1]][0][1]["status"] not in (Status.SOLVER_FAILED, Status.NO_EXIT)]
-        jobs += [(p, _setting_at(la, p), {"status": Status.OK}) for p in claims]
-        shots = evaluate(la, [s for _, s, _ in jobs], [p[3] for p, _, _ in jobs])
-        for (p, setting, row), shot in zip(jobs, shots):
-            worst = shot.peak_overload_g if shot is not None else None
-            if robust and shot is not None:
-                shot, worst, _, _ = robust_results(la, setting, p[3], None)
-            if _failing(p, setting, row, shot, worst, tol):
+        jobs += [(p, _setting_at(la, p), {"status": Status.OK}, True) for p in claims]
+        shots = evaluate(la, [s for _, s, _, _ in jobs], [p[3] for p, *_ in jobs])
+        for (p, setting, row, claims_target), shot in zip(jobs, shots):
+            if interpolated_point_fails(la, setting, row, p[3], shot, robust, claims_target, tol):
                 bad.append(p[:3])
     return bad
 
