@@ -4,6 +4,7 @@ import pytest
 from conftest import run_cli as run
 
 from tpk_opt import launch_sensitivities, simulate
+from tpk_opt.model.sensitivity import FIGURES, figure_derivatives
 
 NAMES = ["area_mm2", "stroke_m", "air_temperature_k", "vehicle_mass_kg", "cylinder_pressure_bar",
          "discharge_coefficient", "pressure_bar"]
@@ -20,6 +21,29 @@ def _figures(launcher, name, delta, pressure=6.0, area=30.0):
         launcher = launcher.replace(**{name: getattr(launcher, name) + delta})
     r = simulate(launcher, pressure, area)
     return r.exit_speed_mps, r.peak_overload_g
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_pressure_and_time_derivatives_match_central_differences(launcher, name):
+    # the figures a test firing may record besides speed and overload (calibration's residuals)
+    _, d = figure_derivatives(launcher, 6.0, 30.0, NAMES)
+    h = STEPS[name]
+    plus, minus = (_launch(launcher, name, sign * h) for sign in (1, -1))
+    for figure in ("peak_pressure_bar", "exit_time_s"):
+        fd = (getattr(plus, figure) - getattr(minus, figure)) / (2 * h)
+        if name == "stroke_m" and figure == "peak_pressure_bar":  # interior peak: the stroke does not move it
+            assert d[figure][name] == 0.0 and abs(fd) < 1e-6
+        else:
+            assert d[figure][name] == pytest.approx(fd, rel=1e-4), figure
+    assert set(d) == set(FIGURES)
+
+
+def _launch(launcher, name, delta, pressure=6.0, area=30.0):
+    if name == "area_mm2":
+        return simulate(launcher, pressure, area + delta)
+    if name == "pressure_bar":
+        return simulate(launcher, pressure + delta, area)
+    return simulate(launcher.replace(**{name: getattr(launcher, name) + delta}), pressure, area)
 
 
 @pytest.mark.parametrize("name", NAMES)

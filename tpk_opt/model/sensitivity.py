@@ -37,14 +37,22 @@ def _flow_jacobian(launcher):
 
 
 @functools.lru_cache(maxsize=16)
-def _overload_jacobian(launcher):
-    """``(s, p) -> (n, dn/ds, dn/dp, dn/dt)``."""
+def _peak_jacobian(launcher):
+    """``(s, p) -> (n, dn/ds, dn/dp, dn/dt, P2, dP2/ds, dP2/dp, dP2/dt)``: the overload and the
+    chamber pressure with their gradients and rates along the launch."""
     model = launch_model(launcher)
     s = ca.SX.sym("s", len(STATES))
     p = ca.SX.sym("p", len(PARAMETERS))
     out = model.outputs(s, p)
     n, ndot = out[model.output_index("overload_g")], out[model.output_index("overload_rate_g_s")]
-    return ca.Function("overload_jacobian", [s, p], [n, ca.jacobian(n, s), ca.jacobian(n, p), ndot])
+    p2 = out[model.output_index("p2_pa")]
+    p2dot = ca.jtimes(p2, s, model.ode(s, p))
+    return ca.Function("peak_jacobian", [s, p], [n, ca.jacobian(n, s), ca.jacobian(n, p), ndot,
+                                                 p2, ca.jacobian(p2, s), ca.jacobian(p2, p), p2dot])
+
+
+#: The figures :func:`figure_derivatives` differentiates (the interface's JSON names).
+FIGURES = ("exit_speed_mps", "peak_overload_g", "peak_pressure_bar", "exit_time_s")
 
 
 def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
@@ -74,6 +82,26 @@ def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: floa
     d_overload : dict
         ``name -> d(peak overload)/d(name)`` [g per user unit].
     """
+    result, d = figure_derivatives(launcher, pressure_bar, area_mm2, parameters, result, **physics)
+    return result, d["exit_speed_mps"], d["peak_overload_g"]
+
+
+def figure_derivatives(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
+                       parameters=("area_mm2", "stroke_m"), result: LaunchResult | None = None, **physics):
+    """Derivatives of every figure of a launch (:data:`FIGURES`) with respect to parameters.
+
+    Same arguments as :func:`launch_sensitivities`. The peak chamber pressure is the chamber
+    pressure at the peak overload (where ``dn/dt = 0``; off the stops the overload is an affine
+    function of the chamber pressure, so the two peaks coincide), the exit time ``T`` follows from
+    ``x(T) = L``: ``dT/dp = -(dx/dp)(T) / v(T)``.
+
+    Returns
+    -------
+    result : LaunchResult
+    derivatives : dict
+        ``figure -> {name: d(figure)/d(name)}`` for the figures of :data:`FIGURES` [figure's unit per
+        user unit: m/s, g, bar, s].
+    """
     unknown = [k for k in parameters if k not in USER_PARAMETERS]
     if unknown:
         raise InputError(f"parameters: unknown {unknown}; known: {', '.join(USER_PARAMETERS)}")
@@ -85,7 +113,7 @@ def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: floa
         raise InputError(f"no sensitivities of a launch with status {result.status!r} (it does not exit)")
     model = launch_model(launcher)
     p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6, **physics)
-    flow, over = _flow_jacobian(launcher), _overload_jacobian(launcher)
+    flow, peak = _flow_jacobian(launcher), _peak_jacobian(launcher)
 
     s_t, j_t = (np.asarray(a) for a in flow(p, result.exit_time_s))
     s_t = s_t.ravel()
@@ -96,20 +124,22 @@ def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: floa
 
     at_exit = result.peak_time_s >= result.exit_time_s * (1 - 1e-12)
     s_k, j_k = (np.asarray(x) for x in flow(p, result.peak_time_s))
-    _, dn_ds, dn_dp, ndot = (np.asarray(x) for x in over(s_k.ravel(), p))
-    dndp = (dn_ds @ j_k + dn_dp).ravel() + (float(ndot) * dtdp if at_exit else 0.0)
+    _, dn_ds, dn_dp, ndot, _, dp2_ds, dp2_dp, p2dot = (np.asarray(x) for x in peak(s_k.ravel(), p))
+    ndot, p2dot = ndot.item(), p2dot.item()
+    dndp = (dn_ds @ j_k + dn_dp).ravel() + (ndot * dtdp if at_exit else 0.0)
+    dp2dp = ((dp2_ds @ j_k + dp2_dp).ravel() + (p2dot * dtdp if at_exit else 0.0)) / PA_PER_BAR
 
-    d_speed, d_over = {}, {}
+    out = {figure: {} for figure in FIGURES}
     for name in parameters:
         key, factor = USER_PARAMETERS[name]
-        if key is None:  # the stroke: only the exit time moves
-            d_speed[name] = a / v
-            d_over[name] = float(ndot) / v if at_exit else 0.0
+        if key is None:  # the stroke: only the exit time moves, by 1/v per metre
+            values = (a / v, ndot / v if at_exit else 0.0, p2dot / v / PA_PER_BAR if at_exit else 0.0, 1.0 / v)
         else:
             i = PARAMETERS.index(key)
-            d_speed[name] = float(dvdp[i] * factor)
-            d_over[name] = float(dndp[i] * factor)
-    return result, d_speed, d_over
+            values = (dvdp[i] * factor, dndp[i] * factor, dp2dp[i] * factor, dtdp[i] * factor)
+        for figure, value in zip(FIGURES, values):
+            out[figure][name] = float(value)
+    return result, out
 
 
 #: Parameters whose sensitivities a table row / setting reports (user units).
