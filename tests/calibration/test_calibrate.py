@@ -19,7 +19,8 @@ def test_calibration_reproduces_the_embedded_defaults(launcher, fit):
 
 
 def test_table1_reproduced_within_one_percent_rms(fit):
-    assert fit.rms_rel_err <= 0.01
+    assert fit.rms_rel_err == pytest.approx(0.009535, abs=5e-6)  # the 0.953 % of the README and defaults.toml
+    assert fit.weights == "relative" and fit.dof == 18 and fit.status == "ok"
     assert fit.max_rel_err < 0.03
     assert len(fit.rows) == 10
 
@@ -56,10 +57,10 @@ def test_seed_table1_values():
 
 @pytest.mark.parametrize("text, fragment", [
     ("", "no data"),
-    ("pressure_bar,exit_speed_mps\n2,30\n", "missing column(s) peak_overload_g"),
-    ("pressure_bar,exit_speed_mps,peak_overload_g\n2,abc,80\n", "line 2: not 3 numbers"),
-    ("pressure_bar,exit_speed_mps,peak_overload_g\n2,nan,80\n", "exit_speed_mps = nan"),
-    ("pressure_bar,exit_speed_mps,peak_overload_g\n", "at least 1 data row"),
+    ("pressure_bar,exit_speed_mps\n2,30\n", "a series-1 file has the columns pressure_bar,exit_speed_mps,peak_overload"),
+    ("pressure_bar,exit_speed_mps,peak_overload_g\n2,abc,80\n", "line 2: exit_speed_mps = 'abc': not a number"),
+    ("pressure_bar,exit_speed_mps,peak_overload_g\n2,nan,80\n", "exit_speed_mps = 'nan': must be finite"),
+    ("pressure_bar,exit_speed_mps,peak_overload_g\n", "no firings (only a header)"),
 ])
 def test_bad_data_file(tmp_path, text, fragment):
     path = tmp_path / "d.csv"

@@ -1,204 +1,288 @@
-"""Calibration of the unknowns A_max and L to series-1 (fully open) data.
+"""Calibration of the model to test firings: any keys, weighted least squares, the fit's uncertainty.
 
-Least squares on the relative errors of exit speed and peak overload,
-solved by Levenberg-Marquardt-damped Gauss-Newton whose Jacobian is exact:
-CasADi forward sensitivities through the CVODES integrator
-(:mod:`tpk_opt.model.sensitivity`). The default data are the thesis's Table 1.
+Without keys named it fits the unknowns of the seed, the full-open area ``A_max`` and the stroke
+``L``, to the thesis's Table 1 (the relative errors of exit speed and peak overload: rms 0.953 %).
+A team's own firings (:mod:`tpk_opt.calibration.firings`) may vary the operating point, the charge,
+the temperature, the mass and the valve from firing to firing, measure any of the figures with
+standard deviations of N shots, and record shots that did not leave the tube.
+
+Method: :mod:`~tpk_opt.calibration.residuals` (exact derivatives),
+:mod:`~tpk_opt.calibration.least_squares` (bounded, globalised Levenberg-Marquardt),
+:mod:`~tpk_opt.calibration.fit_statistics` and :mod:`~tpk_opt.calibration.intervals` (what the data
+pin down, and how well).
 """
-import csv
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from tpk_opt.calibration import fit_statistics as stats
+from tpk_opt.calibration.firings import Firing, Measurement, parse_firings, read_firings
+from tpk_opt.calibration.intervals import confidence_intervals
+from tpk_opt.calibration.least_squares import default_bounds, solve
+from tpk_opt.calibration.residuals import FitProblem, exact_keys
+from tpk_opt.config.keys import PLAUSIBLE_RANGES, POSITIVE_KEYS, SECTIONS
 from tpk_opt.config.params import DATA_DIR, Launcher
-from tpk_opt.core.errors import InputError, SolverError
-from tpk_opt.core.textfile import read_text
-from tpk_opt.model.sensitivity import launch_sensitivities
+from tpk_opt.core.errors import InputError
 
-#: Columns of a series-1 data file.
-DATA_COLUMNS = ("pressure_bar", "exit_speed_mps", "peak_overload_g")
+#: The keys fitted when none are named: the seed's unknowns.
+DEFAULT_KEYS = ("valve_area_max_mm2", "stroke_m")
+#: Keys a fit may name: every numeric ``[launcher]`` key and the main valve's opening time.
+FITTABLE = tuple(SECTIONS["launcher"]) + tuple(k for k in ("opening_time_s",) if k in SECTIONS["valve"])
 
 
 @dataclass
 class CalibrationResult:
-    """Calibrated full-open area and stroke, with the fit quality.
+    """A fit of the model to firings.
 
     Attributes
     ----------
-    valve_area_max_mm2 : float
-        Fitted full-open valve area A_max [mm^2].
-    stroke_m : float
-        Fitted stroke L [m].
-    air_temperature_k : float
-        Air temperature assumed (not identifiable, fixed) [K].
+    fitted : dict
+        ``key -> value`` [the key's unit].
+    standard_errors : dict
+        ``key -> s.e.`` (None where not identifiable or without degrees of freedom).
+    ci95 : dict
+        ``key -> [lo, hi]``, the 95 % interval; ``ci95_method``: ``"fisher"`` or ``"profile"``.
+    correlation : list of list
+        Correlation matrix of the fitted keys (key order), or None.
+    chi2 : float
+        Sum of squared residuals (chi-squared where every measurement has a standard deviation).
+    dof : int
+        Residuals less free keys.
     rms_rel_err, max_rel_err : float
-        Root-mean-square and worst relative error over all data values [-].
+        Root-mean-square and worst ``model/measured - 1`` over every measured figure [-].
     rows : list of dict
-        Per data point: measured and modelled speed and overload, relative errors.
-    iterations : int
-    success : bool
+        Per firing: inputs, measured and model figures, residuals, ``exited``, ``model_status``.
+    status : str
+        ``"ok"``, ``"not-identifiable"``, ``"outcome-violated"`` or ``"not-converged"``.
     message : str
+    iterations : int
     launcher : Launcher
         The input launcher with the fitted values.
+    binding : list of str
+        Keys held at a bound of the search.
     """
 
-    valve_area_max_mm2: float
-    stroke_m: float
-    air_temperature_k: float
+    fitted: dict
+    standard_errors: dict
+    ci95: dict
+    ci95_method: dict
+    correlation: list | None
+    chi2: float
+    dof: int
     rms_rel_err: float
     max_rel_err: float
     rows: list
-    iterations: int
-    success: bool
+    status: str
     message: str
+    iterations: int
     launcher: object
+    bounds: dict = field(default_factory=dict)
+    binding: list = field(default_factory=list)
+    weights: str = "relative"
+    derivatives: dict = field(default_factory=dict)
+
+    @property
+    def success(self):
+        """True when the fit converged, identifies every key and honours every outcome."""
+        return self.status == "ok"
+
+    valve_area_max_mm2 = property(lambda self: self.launcher.valve_area_max_mm2, doc="A_max of the fit [mm^2].")
+    stroke_m = property(lambda self: self.launcher.stroke_m, doc="L of the fit [m].")
+    air_temperature_k = property(lambda self: self.launcher.air_temperature_k, doc="T0 of the fit [K].")
 
     def to_dict(self):
-        return {"valve_area_max_mm2": self.valve_area_max_mm2, "stroke_m": self.stroke_m,
-                "air_temperature_k": self.air_temperature_k, "rms_rel_err": self.rms_rel_err,
-                "max_rel_err": self.max_rel_err, "iterations": self.iterations,
-                "success": self.success, "message": self.message, "rows": self.rows}
+        """JSON-ready: the fit, its uncertainty, the rows and the status (the former top-level
+        ``valve_area_max_mm2``, ``stroke_m`` and ``air_temperature_k`` beside them)."""
+        return {"fitted": self.fitted, "standard_errors": self.standard_errors, "ci95": self.ci95,
+                "ci95_method": self.ci95_method, "correlation": self.correlation, "chi2": self.chi2,
+                "dof": self.dof, "rms_rel_err": self.rms_rel_err, "max_rel_err": self.max_rel_err,
+                "weights": self.weights, "bounds": self.bounds, "binding": self.binding,
+                "derivatives": self.derivatives, "rows": self.rows, "status": self.status,
+                "success": self.success, "message": self.message, "iterations": self.iterations,
+                "valve_area_max_mm2": self.valve_area_max_mm2, "stroke_m": self.stroke_m,
+                "air_temperature_k": self.air_temperature_k}
 
 
 def thesis_table1() -> np.ndarray:
     """The thesis's Table 1 as an ``(n, 3)`` array (pressure [bar], speed [m/s], overload [g])."""
-    with (DATA_DIR / "table1.csv").open() as fh:
-        return _parse_data(fh, "Table 1")
+    return _as_array(table1_firings())
 
 
-def read_series1_csv(path: "str | Path") -> np.ndarray:
-    """Read a series-1 data set ``pressure_bar,exit_speed_mps,peak_overload_g``.
-
-    ``#`` lines are comments. Raises :class:`InputError` naming the file, the
-    line and the column of any problem.
-    """
-    text = read_text(path, "path", InputError)
-    return _parse_data(text.splitlines(keepends=True), str(path))
+def table1_firings():
+    """The thesis's Table 1 as firings (the valve fully open, relative errors)."""
+    path = DATA_DIR / "table1.csv"
+    return parse_firings(path.read_text().splitlines(), "Table 1")
 
 
-def _parse_data(fh, source):
-    lines = [(i, ln) for i, ln in enumerate(fh, 1) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise InputError(f"path = {source!r}: no data (empty file)")
-    reader = csv.reader([ln for _, ln in lines])
-    header = [h.strip() for h in next(reader)]
-    missing = [c for c in DATA_COLUMNS if c not in header]
-    if missing:
-        raise InputError(f"path = {source!r}: missing column(s) {', '.join(missing)} "
-                         f"(need {','.join(DATA_COLUMNS)})")
-    idx = [header.index(c) for c in DATA_COLUMNS]
-    rows = []
-    for (lineno, _), rec in zip(lines[1:], reader):
-        try:
-            vals = [float(rec[i]) for i in idx]
-        except (ValueError, IndexError):
-            raise InputError(f"path = {source!r}: line {lineno}: not {len(DATA_COLUMNS)} numbers: "
-                             f"{','.join(rec)!r}") from None
-        for col, v in zip(DATA_COLUMNS, vals):
-            if not math.isfinite(v) or v <= 0:
-                raise InputError(f"path = {source!r}: line {lineno}: {col} = {v!r} must be finite and > 0")
-        rows.append(vals)
-    if len(rows) < 1:
-        raise InputError(f"path = {source!r}: needs at least 1 data row for 2 unknowns x 2 figures")
-    return np.array(rows)
+def read_series1_csv(path) -> np.ndarray:
+    """Read a series-1 data set ``pressure_bar,exit_speed_mps,peak_overload_g`` (a firings file of
+    these columns) as an ``(n, 3)`` array. Raises :class:`InputError` naming the line and column."""
+    firings = read_firings(path)
+    if any(set(f.measured) != {"exit_speed_mps", "peak_overload_g"} for f in firings):
+        raise InputError(f"path = {str(path)!r}: a series-1 file has the columns "
+                         "pressure_bar,exit_speed_mps,peak_overload_g (read other firings with read_firings)")
+    return _as_array(firings)
 
 
-def _residuals(launcher, data, with_jacobian):
-    res, jac, rows = [], [], []
-    for p_bar, v_meas, n_meas in data:
-        if with_jacobian:
-            r, dv, dn = launch_sensitivities(launcher, float(p_bar), None, ("area_mm2", "stroke_m"))
-        else:
-            from tpk_opt.model.simulate import simulate
-            r = simulate(launcher, float(p_bar))
-        if not r.success:
-            return None, None, None
-        ev, en = (r.exit_speed_mps - v_meas) / v_meas, (r.peak_overload_g - n_meas) / n_meas
-        res += [ev, en]
-        rows.append({"pressure_bar": float(p_bar), "exit_speed_mps": r.exit_speed_mps,
-                     "data_exit_speed_mps": float(v_meas), "speed_rel_err": ev,
-                     "peak_overload_g": r.peak_overload_g, "data_peak_overload_g": float(n_meas),
-                     "overload_rel_err": en})
-        if with_jacobian:
-            # d(A_max) moves the simulated full-open area: d/dA_max = d/d(area)
-            jac += [[dv["area_mm2"] / v_meas, dv["stroke_m"] / v_meas],
-                    [dn["area_mm2"] / n_meas, dn["stroke_m"] / n_meas]]
-    return np.array(res), (np.array(jac) if with_jacobian else None), rows
+def _as_array(firings):
+    return np.array([[f.pressure_bar, f.measured["exit_speed_mps"].value, f.measured["peak_overload_g"].value]
+                     for f in firings])
 
 
-#: Largest cosine between the residual and a column of the Jacobian that counts as converged [-].
-ORTHOGONALITY_TOL = 1e-4
+def _firings_of(data):
+    if data is None:
+        return table1_firings()
+    if isinstance(data, (list, tuple)) and data and all(isinstance(f, Firing) for f in data):
+        return list(data)
+    arr = np.asarray(data, float)
+    if arr.ndim != 2 or arr.shape[1] != 3 or len(arr) == 0:
+        raise InputError("data: an (n, 3) array of pressure_bar, exit_speed_mps, peak_overload_g, or firings")
+    return [Firing(i, float(p), measured={"exit_speed_mps": Measurement(float(v)),
+                                          "peak_overload_g": Measurement(float(n))})
+            for i, (p, v, n) in enumerate(arr, 1)]
 
 
-def calibrate(launcher: Launcher, data=None, max_iterations: int = 50, tol: float = 1e-8,
-              progress: Callable[[str], None] | None = None) -> "CalibrationResult":
-    """Fit ``valve_area_max_mm2`` and ``stroke_m`` to series-1 data.
+def validate_fit(launcher, keys, bounds):
+    """The fitted keys and their search bounds, checked: one-line errors naming ``--fit``/``--bounds``."""
+    keys = tuple(dict.fromkeys(keys))
+    for k in keys:
+        if k not in FITTABLE:
+            raise InputError(f"--fit {k}: not a numeric [launcher] key or valve.opening_time_s; "
+                             f"fittable: {', '.join(FITTABLE)}")
+    unknown = sorted(set(bounds) - set(keys))
+    if unknown:
+        raise InputError(f"--bounds {unknown[0]}: not a fitted key (add --fit {unknown[0]})")
+    out = []
+    for k in keys:
+        lo_valid, hi_valid = PLAUSIBLE_RANGES.get(k, (-math.inf, math.inf))
+        lo_valid = max(lo_valid, 0.0)
+        hi_valid = 1.0 if k == "discharge_coefficient" else hi_valid
+        lo, hi = bounds.get(k) or default_bounds(launcher, k, (lo_valid, hi_valid))
+        positive = k in POSITIVE_KEYS
+        if not (lo < hi) or lo < lo_valid or hi > hi_valid or (positive and lo <= 0):
+            raise InputError(f"--bounds {k}={lo:g}:{hi:g}: needs LO < HI inside the key's valid range "
+                             f"{'(' if positive else '['}{lo_valid:g}, {hi_valid:g}]")
+        out.append((float(lo), float(hi)))
+    if "valve_area_max_mm2" in keys and launcher.characteristic != "geometric":
+        raise InputError("--fit valve_area_max_mm2: the measured valve characteristic fixes A_max "
+                         f"({launcher.characteristic}); fit with the geometric characteristic")
+    return keys, out
+
+
+def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iterations: int = 50, tol: float = 1e-8,
+              progress: Callable[[str], None] | None = None, scan: bool = True,
+              intervals: bool = True) -> CalibrationResult:
+    """Fit keys of the launcher to test firings by weighted least squares.
 
     Parameters
     ----------
     launcher : Launcher
-        Starting point (its A_max and L) and all other, fixed, parameters.
-    data : array-like (n, 3), optional
-        Rows ``pressure_bar, exit_speed_mps, peak_overload_g``; default Table 1.
+        Starting point of the fitted keys and every other, fixed, value.
+    data : list of Firing or array-like (n, 3), optional
+        Firings (:func:`tpk_opt.calibration.firings.read_firings`), or rows ``pressure_bar,
+        exit_speed_mps, peak_overload_g``; default the thesis's Table 1.
+    fit : sequence of str, optional
+        The keys to fit (:data:`FITTABLE`); default ``valve_area_max_mm2`` and ``stroke_m``.
+    bounds : dict, optional
+        ``key -> (lo, hi)`` search bounds; default a factor 3 either side of the configured value.
     max_iterations : int
     tol : float
-        Convergence on the relative parameter step [-].
+        Convergence on the relative step [-].
     progress : callable, optional
-        Called with one line of text per iteration.
+        Called with a line of text per iteration.
+    scan : bool
+        Start also from the best point of a coarse scan of the bounds (a flat valley does not stop
+        the fit early).
+    intervals : bool
+        Compute the 95 % intervals (a profile likelihood where the model is not linear enough); without,
+        the standard errors and correlations only.
 
     Returns
     -------
     CalibrationResult
+        Its ``status`` says whether the data identify every key and the fit honours every outcome.
 
     Raises
     ------
-    SolverError
-        The iteration did not converge or the start point gives no exit.
+    InputError
+        Unknown key, bad bounds, firings the launcher cannot take, or nothing measured.
     """
-    data = thesis_table1() if data is None else np.asarray(data, float)
-    theta = np.array([launcher.valve_area_max_mm2, launcher.stroke_m])
-    current = launcher
-    r, jac, rows = _residuals(current, data, True)
-    if r is None:
-        raise SolverError("calibration start point: a launch of the data set does not exit")
-    lam, rel = 1e-3, math.inf
-    for it in range(1, max_iterations + 1):
-        d = np.diag(jac.T @ jac)
-        step = -np.linalg.solve(jac.T @ jac + lam * np.diag(d), jac.T @ r)
-        trial_theta = np.maximum(theta + step, 0.2 * theta)
-        trial = launcher.replace(valve_area_max_mm2=float(trial_theta[0]), stroke_m=float(trial_theta[1]))
-        r_new, jac_new, rows_new = _residuals(trial, data, True)
-        if r_new is not None and r_new @ r_new <= r @ r:
-            rel = np.max(np.abs(trial_theta - theta) / theta)
-            theta, current, r, jac, rows = trial_theta, trial, r_new, jac_new, rows_new
-            lam = max(lam / 10, 1e-12)
-            if progress:
-                progress(f"calibrate: iteration {it}: A_max = {theta[0]:.6f} mm2, L = {theta[1]:.6f} m, "
-                         f"rms = {math.sqrt(np.mean(r ** 2)):.5%}")
-            if rel < tol:
-                break
+    firings = _firings_of(data)
+    keys, box = validate_fit(launcher, DEFAULT_KEYS if not fit else fit, dict(bounds or {}))
+    problem = FitProblem(launcher, firings, keys)
+    if not any(f.measured for f in firings):
+        raise InputError("data: no firing measures a figure (exited = 0 rows constrain the fit, they do not measure)")
+    start = np.array([getattr(launcher, k) for k in keys], float)
+    sol = solve(problem, start, box, max_iterations, tol, progress, scan)
+    ev = sol.evaluation
+    values = sol.values
+    free = [i for i, k in enumerate(keys) if k not in sol.binding]
+    dof = len(ev.residuals) - len(free)
+    null, _ = stats.null_direction(ev.jacobian[:, free], values[free]) if free else (None, 1.0)
+    se = {k: None for k in keys}
+    ci = {k: [float(v), float(v)] if k in sol.binding else None for k, v in zip(keys, values)}
+    method = {k: "bound" if k in sol.binding else None for k in keys}
+    corr = None
+    if null is None and free and dof > 0 and not ev.violations:
+        cov = stats.covariance(ev.jacobian[:, free], ev.cost, dof)
+        if len(free) == len(keys) and intervals:
+            ends, methods = confidence_intervals(problem, values, box, cov, ev.cost, dof)
         else:
-            lam *= 10
-            if lam > 1e8:
-                break
-    else:
-        raise SolverError(f"calibration did not converge in {max_iterations} iterations")
-    grad = np.linalg.norm(jac.T @ r)
-    # where no step decreases the misfit any more, the optimum is reached to the precision of the
-    # launch sensitivities (1e-7, about 5e-5 with friction, whose start of motion is a kink the
-    # sensitivities cross without an event) if the residual is orthogonal to the Jacobian's
-    # columns (MINPACK's gtol test)
-    cosine = float(np.max(np.abs(jac.T @ r) / (np.linalg.norm(jac, axis=0) * np.linalg.norm(r) + 1e-300)))
-    ok = grad < 1e-8 or rel < tol or cosine < ORTHOGONALITY_TOL
+            ends, methods = _free_intervals(values, box, cov, dof, free)
+        for j, i in enumerate(free):
+            se[keys[i]] = float(math.sqrt(cov[j, j]))
+        for i in free:
+            ci[keys[i]], method[keys[i]] = ends[i], methods[i]
+        corr = _embed(stats.correlation(cov), free, len(keys), diagonal=1.0).tolist()
+    status, message = _status(sol, null, dof, keys, free)
+    fitted = dict(zip(keys, (float(v) for v in values)))
+    weights = {m.std is None for f in firings for m in f.measured.values()}
+    rel = ev.relative_errors
     return CalibrationResult(
-        valve_area_max_mm2=float(theta[0]), stroke_m=float(theta[1]),
-        air_temperature_k=launcher.air_temperature_k, rms_rel_err=float(math.sqrt(np.mean(r ** 2))),
-        max_rel_err=float(np.max(np.abs(r))), rows=rows, iterations=it, success=bool(ok),
-        message="converged" if ok else f"stopped with gradient norm {grad:.3g} (residual-Jacobian cosine "
-                                       f"{cosine:.2g})", launcher=current)
+        fitted=fitted, standard_errors=se, ci95=ci, ci95_method=method, correlation=corr, chi2=ev.cost, dof=dof,
+        rms_rel_err=float(math.sqrt(np.mean(rel ** 2))) if len(rel) else math.nan,
+        max_rel_err=float(np.max(np.abs(rel))) if len(rel) else math.nan, rows=ev.rows, status=status,
+        message=message, iterations=sol.iterations, launcher=launcher.replace(**fitted),
+        bounds={k: list(b) for k, b in zip(keys, box)}, binding=list(sol.binding),
+        weights="relative" if weights == {True} else ("std" if weights == {False} else "mixed"),
+        derivatives={k: "exact" if k in exact_keys() else "central difference" for k in keys})
+
+
+def _embed(matrix, free, n, diagonal=0.0):
+    """A free keys' matrix in the full key order (rows and columns of held keys zero)."""
+    out = np.zeros((n, n))
+    out[np.ix_(free, free)] = matrix
+    for i in set(range(n)) - set(free):
+        out[i, i] = diagonal
+    return out
+
+
+def _free_intervals(values, box, cov, dof, free):
+    """Fisher intervals of the free keys (without the linearity check), inside the bounds."""
+    intervals, _ = stats.fisher_intervals(values[free], cov, dof)
+    full = [None] * len(values)
+    for j, i in enumerate(free):
+        lo, hi = intervals[j]
+        full[i] = [float(max(lo, box[i][0])), float(min(hi, box[i][1]))]
+    return full, ["fisher"] * len(values)
+
+
+def _status(sol, null, dof, keys, free):
+    ev = sol.evaluation
+    if ev.violations:
+        return "outcome-violated", "the fit contradicts firing outcomes: " + "; ".join(ev.violations)
+    if not sol.converged:
+        return "not-converged", sol.message
+    if null is not None:
+        return "not-identifiable", stats.describe_null([keys[i] for i in free], null)
+    text = sol.message
+    if sol.binding:
+        text += "; held at a bound: " + ", ".join(sol.binding)
+    if dof <= 0:
+        text += f"; no degrees of freedom ({len(ev.residuals)} residuals): no uncertainty"
+    return "ok", text
 
 
 #: Former name of :func:`thesis_table1` (kept for existing scripts).

@@ -18,7 +18,7 @@ import warnings
 from tpk_opt._version import __version__
 from tpk_opt.core.errors import SolverError, TpkError
 
-from . import deliver, launch, schedule, sizing, tables
+from . import calibration, deliver, launch, schedule, sizing, tables
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
 
 #: Exit code when stdout is closed early (128 + SIGPIPE, as a shell reports it).
@@ -153,9 +153,7 @@ def build_parser():
                        help="series 1 (valve fully open) beside the thesis's Table 1")
     p.set_defaults(func=launch.cmd_series1)
 
-    p = sub.add_parser("calibrate", parents=[common], help="fit A_max and L to series-1 data")
-    p.add_argument("--data", metavar="CSV", help="pressure_bar,exit_speed_mps,peak_overload_g (default: Table 1)")
-    p.set_defaults(func=launch.cmd_calibrate)
+    calibration.add_parser(sub, [common, plot])
 
     sizing.add_parser(sub, [common])
     schedule.add_parser(sub, [common, plot])

@@ -1,5 +1,5 @@
-"""Commands about launches at one operating point: simulate, series1, calibrate, optimize, montecarlo."""
-from tpk_opt.core.errors import InputError, SolverError
+"""Commands about launches at one operating point: simulate, series1, optimize, montecarlo."""
+from tpk_opt.core.errors import InputError
 
 from ._common import (
     EXIT_OK,
@@ -69,25 +69,6 @@ def cmd_series1(args):
         lines.append(f"{r['pressure_bar']:9.3g} {v:>11} {ref_v:>7} {r['peak_overload_g']:9.2f} "
                      f"{ref_n:>6} {r['peak_pressure_bar']:9.2f}")
     emit(args, {"rows": rows}, "\n".join(lines))
-    return EXIT_OK
-
-
-def cmd_calibrate(args):
-    from tpk_opt.calibration.calibrate import calibrate, read_series1_csv
-
-    la = launcher(args)
-    try:
-        data = read_series1_csv(args.data) if args.data else None
-    except InputError as exc:
-        raise flag_error(args, exc, {"path": "--data"}) from None
-    result = calibrate(la, data, progress=progress(args))
-    if not result.success:
-        raise SolverError(f"calibration: {result.message}")
-    text = (f"valve_area_max_mm2 = {result.valve_area_max_mm2:.6g}\n"
-            f"stroke_m           = {result.stroke_m:.6g}\n"
-            f"air_temperature_k  = {result.air_temperature_k:.6g} (fixed: only mu*A*sqrt(T0) is identifiable)\n"
-            f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
-    emit(args, result.to_dict(), text)
     return EXIT_OK
 
 

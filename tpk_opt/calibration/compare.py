@@ -1,0 +1,99 @@
+"""Which physics the firings support: the same fit with several model variants, side by side.
+
+Each variant fits the same firings; the figures of merit are
+
+* chi-squared (the sum of squared residuals) and its degrees of freedom;
+* AIC and BIC: with a standard deviation for every measurement the Gaussian likelihood's
+  ``chi2 + 2k`` and ``chi2 + k ln n``; otherwise, with the variance estimated from the fit,
+  ``n ln(chi2/n) + 2k`` and ``n ln(chi2/n) + k ln n`` (``k`` fitted keys, ``n`` residuals);
+* the leave-one-out prediction error: each measured firing left out in turn, the others fitted
+  (from the whole fit, without the scan), the left-out firing's residuals predicted; their rms.
+
+A lower AIC, BIC or leave-one-out error is the better supported variant; a difference of 2 in AIC
+or BIC is the usual threshold of a meaningful one.
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tpk_opt.calibration.calibrate import calibrate
+from tpk_opt.calibration.residuals import FitProblem
+from tpk_opt.core.errors import InputError
+
+#: The variants by name: a change of the configuration and the keys fitted besides the user's.
+VARIANTS = {
+    "ideal": ({"equation_of_state": "ideal"}, ()),
+    "real-air": ({"equation_of_state": "real-air"}, ()),
+    "friction": ({}, ("friction_force_n",)),
+    "opening-time": ({}, ("opening_time_s",)),
+}
+
+
+@dataclass
+class VariantFit:
+    """One variant's fit and its figures of merit."""
+
+    name: str
+    keys: tuple
+    chi2: float
+    dof: int
+    aic: float
+    bic: float
+    loo_rms: float | None
+    status: str
+    fitted: dict
+
+    def to_dict(self):
+        return dict(self.__dict__, keys=list(self.keys))
+
+
+def parse_variants(text):
+    """``"ideal,real-air"`` -> the variants' names; an unknown one is a one-line error."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in VARIANTS]
+    if bad or not names:
+        raise InputError(f"--compare {text}: unknown variant {bad[0] if bad else '(none)'!r}; known: "
+                         + ", ".join(VARIANTS))
+    return names
+
+
+def information_criteria(chi2, n, k, weighted):
+    """``(aic, bic)`` of a least-squares fit (see the module's docstring)."""
+    if weighted:
+        return chi2 + 2 * k, chi2 + k * math.log(n)
+    base = n * math.log(max(chi2, 1e-300) / n)
+    return base + 2 * k, base + k * math.log(n)
+
+
+def leave_one_out(launcher, firings, keys, bounds, fitted):
+    """rms of the left-out firings' predicted residuals (None with fewer than 3 measured firings)."""
+    measured = [i for i, f in enumerate(firings) if f.measured]
+    if len(measured) < 3:
+        return None
+    start = launcher.replace(**fitted)
+    predicted = []
+    for i in measured:
+        rest = firings[:i] + firings[i + 1:]
+        fit = calibrate(start, rest, keys, bounds, scan=False, intervals=False)
+        ev = FitProblem(fit.launcher, [firings[i]], ()).evaluate([], jacobian=False)
+        predicted += list(ev.residuals) if not ev.violations else [math.inf]
+    return float(math.sqrt(np.mean(np.square(predicted))))
+
+
+def compare(launcher, firings, keys, variants, bounds=None, progress=None):
+    """Fit every variant and return their :class:`VariantFit` in the order named."""
+    out = []
+    weighted = all(m.std is not None for f in firings for m in f.measured.values())
+    for name in variants:
+        change, extra = VARIANTS[name]
+        la = launcher.replace(**change) if change else launcher
+        fit_keys = tuple(dict.fromkeys(tuple(keys) + extra))
+        if progress:
+            progress(f"calibrate --compare: {name} (fitting {', '.join(fit_keys)})")
+        fit = calibrate(la, firings, fit_keys, bounds, intervals=False)
+        n = len([1 for r in fit.rows for k in r if k.startswith("residual_")])
+        aic, bic = information_criteria(fit.chi2, n, len(fit_keys), weighted)
+        loo = leave_one_out(la, firings, fit_keys, bounds, fit.fitted) if fit.success else None
+        out.append(VariantFit(name, fit_keys, fit.chi2, fit.dof, aic, bic, loo, fit.status, fit.fitted))
+    return out

@@ -1,0 +1,118 @@
+"""How well a fit pins its keys down: identifiability, standard errors, correlations, 95 % intervals.
+
+* Identifiability: the singular values of the Jacobian in relative units (columns ``dr/d ln k``).
+  A singular value below :data:`RANK_TOL` times the largest means that a combination of the keys
+  leaves every residual unchanged: the data identify only the products ``prod k_i^c_i`` with ``c``
+  orthogonal to the null direction (the flow's ``mu A`` is such a product).
+* Standard errors: ``cov = s^2 (J^T J)^-1`` with the residual variance ``s^2 = chi^2 / dof`` (the
+  Jacobian of the weighted residuals at the optimum), as ``scipy.optimize.curve_fit`` does with
+  ``absolute_sigma=False``; intervals use Student's t with ``dof`` degrees of freedom.
+* 95 % intervals: the Fisher interval ``k +- t s.e.`` where the model is linear enough, checked at
+  its ends: along the linearised profile the misfit must rise by ``t^2 s^2`` within
+  :data:`LINEARITY_TOL`. Where it does not, the end is the profile likelihood's: the value of the
+  key at which the misfit, minimised over the other keys, has risen by ``t^2 s^2``.
+"""
+import math
+
+import numpy as np
+
+#: Singular value ratio below which the data do not identify a combination of the keys [-].
+RANK_TOL = 1e-6
+#: Largest relative departure of the misfit's rise at a Fisher interval's end from the linear
+#: model's ``t^2 s^2`` that still counts as linear [-].
+LINEARITY_TOL = 0.1
+
+
+def _betacf(a, b, x):
+    """Continued fraction of the incomplete beta function (modified Lentz)."""
+    tiny, c, d = 1e-300, 1.0, 1.0 - (a + b) * x / (a + 1.0)
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 300):
+        for num in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
+                    -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
+            d = 1.0 + num * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + num / c
+            c = c if abs(c) > tiny else tiny
+            h *= d * c
+        if abs(d * c - 1.0) < 1e-15:
+            break
+    return h
+
+
+def regularized_beta(a, b, x):
+    """The regularized incomplete beta function ``I_x(a, b)`` [-]."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x))
+    if x < (a + 1.0) / (a + b + 2.0):
+        return front * _betacf(a, b, x) / a
+    return 1.0 - front * _betacf(b, a, 1.0 - x) / b
+
+
+def student_t_cdf(t, dof):
+    """Student's t distribution function with ``dof`` degrees of freedom [-]."""
+    tail = 0.5 * regularized_beta(dof / 2.0, 0.5, dof / (dof + t * t))
+    return 1.0 - tail if t >= 0 else tail
+
+
+def student_t_quantile(q, dof):
+    """The ``q`` quantile of Student's t (bisection on :func:`student_t_cdf`, to 1e-12)."""
+    lo, hi = -1e4, 1e4
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if student_t_cdf(mid, dof) < q else (lo, mid)
+        if hi - lo < 1e-12:
+            break
+    return 0.5 * (lo + hi)
+
+
+def null_direction(jacobian, values):
+    """The unidentified combination, or None: the right singular vector of ``J diag(k)`` (the
+    Jacobian in relative units) whose singular value is below :data:`RANK_TOL` times the largest.
+
+    Returns ``(direction, ratio)``: ``d ln k`` components of unit norm, and the singular value ratio.
+    """
+    rel = jacobian * np.where(np.asarray(values) != 0, np.abs(values), 1.0)
+    if rel.shape[0] == 0 or not np.any(rel):
+        return np.ones(rel.shape[1]) / math.sqrt(rel.shape[1]), 0.0
+    _, sv, vt = np.linalg.svd(rel, full_matrices=False)
+    if len(sv) < rel.shape[1]:  # fewer residuals than keys
+        return vt[-1] if len(sv) else np.ones(rel.shape[1]), 0.0
+    ratio = float(sv[-1] / sv[0])
+    return (vt[-1], ratio) if ratio < RANK_TOL else (None, ratio)
+
+
+def describe_null(keys, direction):
+    """One line: which change of the keys the data cannot see, and what they do identify."""
+    d = direction / np.max(np.abs(direction))
+    moves = " with ".join(f"{k} x (1 {'+' if c >= 0 else '-'} {abs(c):.3g} e)" for k, c in zip(keys, d)
+                          if abs(c) > 1e-3)
+    text = f"the data cannot tell {moves} (any small e) from the fit"
+    if len(keys) == 2 and all(abs(c) > 1e-3 for c in d):
+        exponent = -d[0] / d[1]  # k0 * k1^x is constant along the direction
+        text += f"; they identify only {keys[0]} * {keys[1]}^{exponent:.3g}"
+    return text
+
+
+def covariance(jacobian, cost, dof):
+    """``s^2 (J^T J)^-1`` with ``s^2 = cost / dof``; None without degrees of freedom."""
+    if dof <= 0:
+        return None
+    return cost / dof * np.linalg.inv(jacobian.T @ jacobian)
+
+
+def correlation(cov):
+    """The correlation matrix of a covariance."""
+    se = np.sqrt(np.diag(cov))
+    return cov / np.outer(se, se)
+
+
+def fisher_intervals(values, cov, dof, level=0.95):
+    """``[(lo, hi)]`` of ``k +- t s.e.`` and the t quantile used."""
+    t = student_t_quantile(0.5 + level / 2, dof)
+    se = np.sqrt(np.diag(cov))
+    return [(v - t * s, v + t * s) for v, s in zip(values, se)], t

@@ -1,0 +1,184 @@
+"""The residuals of a fit to firings, and their Jacobian with respect to the fitted keys.
+
+A residual is ``(model - measured) / scale`` with the scale the measurement's standard error
+``std / sqrt(N)`` or, without a standard deviation, the measured value (a relative error).
+
+Derivatives are exact (CasADi forward sensitivities through CVODES,
+:func:`tpk_opt.model.sensitivity.figure_derivatives`) for the keys of the model's parameter vector
+and the stroke; the full-open area ``valve_area_max_mm2`` moves the area of every firing whose
+valve is fully open or set by angle or motor steps (the geometric characteristic scales with it).
+The geometry's other keys (volumes, caliber, wall areas and heat transfer) enter the CasADi
+functions as constants: their derivatives are central differences of the adaptive simulation with
+a relative step of :data:`GEOMETRY_STEP` (error about 1e-6 relative), and the result says so.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from tpk_opt.config.params import USER_PARAMETERS
+from tpk_opt.core.errors import ConfigError, InputError
+from tpk_opt.model.sensitivity import figure_derivatives
+from tpk_opt.model.simulate import simulate
+
+#: Relative step of the central differences for geometry keys [-].
+GEOMETRY_STEP = 1e-5
+#: Keys of the model's parameter vector (fitted or per firing, they reuse the CasADi functions); the
+#: full-open area is not among them: it sets the area of a fully open firing, so it changes the launcher.
+PHYSICS_KEYS = {name: spec for name, spec in USER_PARAMETERS.items()
+                if spec.si_name is not None and name not in ("pressure_bar", "area_mm2", "valve_area_max_mm2")}
+
+
+def exact_keys():
+    """The keys whose derivatives are exact CasADi sensitivities."""
+    return set(PHYSICS_KEYS) | {"stroke_m", "valve_area_max_mm2"}
+
+
+@dataclass
+class Evaluation:
+    """The residuals of a fit at one point of the fitted keys.
+
+    Attributes
+    ----------
+    residuals : ndarray
+        One per measured figure of every firing [-].
+    jacobian : ndarray or None
+        ``d residual / d key`` (rows: residuals, columns: the fitted keys) [per key unit].
+    rows : list of dict
+        Per firing: inputs, measured and model figures, residuals, ``exited`` and ``model_status``.
+    violations : list of str
+        Firings whose outcome the model contradicts (an ``exited`` that it does not reproduce, or a
+        measured firing that does not exit in the model).
+    relative_errors : ndarray
+        ``model / measured - 1`` of every measured figure [-].
+    """
+
+    residuals: np.ndarray
+    jacobian: np.ndarray | None
+    rows: list
+    violations: list
+    relative_errors: np.ndarray
+
+    @property
+    def cost(self):
+        """Sum of squared residuals (chi-squared when every measurement has a std) [-]."""
+        return float(self.residuals @ self.residuals)
+
+
+class FitProblem:
+    """The firings, the base launcher and the fitted keys: residuals at any point of the keys.
+
+    Parameters
+    ----------
+    launcher : Launcher
+        Every value that is neither fitted nor set per firing.
+    firings : list of Firing
+    keys : sequence of str
+        The fitted ``[launcher]`` keys.
+    """
+
+    def __init__(self, launcher, firings, keys):
+        self.launcher, self.firings, self.keys = launcher, list(firings), tuple(keys)
+        for f in self.firings:
+            both = sorted(set(f.launcher_values) & set(self.keys))
+            if both:
+                raise InputError(f"--fit {both[0]}: the firings file sets it per firing (line {f.line}); "
+                                 "a key is fitted or given, not both")
+            try:
+                self._launcher(f, {})
+            except ConfigError as exc:
+                raise InputError(f"firing at line {f.line}: {exc}") from None
+
+    def _launcher(self, firing, theta):
+        """The firing's launcher (fitted and per-firing keys that the parameter vector does not hold)."""
+        changes = {k: v for k, v in {**theta, **firing.launcher_values}.items() if k not in PHYSICS_KEYS}
+        return self.launcher.replace(**changes) if changes else self.launcher
+
+    def _physics(self, firing, theta):
+        """The SI overrides of the parameter vector: fitted and per-firing keys it holds."""
+        values = {k: v for k, v in {**theta, **firing.launcher_values}.items() if k in PHYSICS_KEYS}
+        return {PHYSICS_KEYS[k].si_name: v * PHYSICS_KEYS[k].to_si for k, v in values.items()}
+
+    @staticmethod
+    def _area(launcher, firing):
+        if firing.valve is None:
+            return launcher.valve_area_max_mm2
+        column, value = firing.valve
+        if column == "area_mm2":
+            if value > launcher.valve_area_max_mm2:
+                raise InputError(f"firing at line {firing.line}: area_mm2 = {value:g} is larger than the "
+                                 f"full-open area valve_area_max_mm2 = {launcher.valve_area_max_mm2:g}")
+            return value
+        if column == "angle_deg":
+            return float(launcher.area_at_angle_mm2(value))
+        return float(launcher.area_at_steps_mm2(value))
+
+    def evaluate(self, values, jacobian=True):
+        """Residuals (and their Jacobian) with the fitted keys at ``values`` (a sequence in key order)."""
+        theta = dict(zip(self.keys, (float(v) for v in values)))
+        res, rel, jac, rows, violations = [], [], [], [], []
+        for f in self.firings:
+            la, physics = self._launcher(f, theta), self._physics(f, theta)
+            area = self._area(la, f)
+            result = simulate(la, f.pressure_bar, area, **physics)
+            row = {**f.inputs(), "area_mm2": area, "exited": f.exited, "model_status": result.status}
+            rows.append(row)
+            if f.exited == 0 and result.success:
+                violations.append(f"line {f.line}: the vehicle stayed in the tube, the model leaves it at "
+                                  f"{result.exit_speed_mps:.3f} m/s")
+            if not f.measured:
+                if f.exited == 1 and not result.success:
+                    violations.append(f"line {f.line}: the vehicle left the tube, the model's does not")
+                continue
+            if not result.success:
+                violations.append(f"line {f.line}: measured, but the model's vehicle does not leave the tube")
+                continue
+            derivs = self._derivatives(f, theta, la, area, physics, result) if jacobian else None
+            for figure, m in f.measured.items():
+                model = getattr(result, figure)
+                r = (model - m.value) / m.scale()
+                res.append(r)
+                rel.append(model / m.value - 1.0)
+                row.update({figure: m.value, f"model_{figure}": model, f"residual_{figure}": r})
+                if m.std is not None:
+                    row.update({f"{figure}_std": m.std, "shots": m.shots})
+                if jacobian:
+                    jac.append([derivs[figure][k] / m.scale() for k in self.keys])
+        jac = np.array(jac, float).reshape(len(res), len(self.keys)) if jacobian else None
+        return Evaluation(np.array(res, float), jac, rows, violations, np.array(rel, float))
+
+    def _derivatives(self, firing, theta, launcher, area, physics, result):
+        """``figure -> {key: d figure / d key}`` at one firing."""
+        names = [k for k in self.keys if k in PHYSICS_KEYS or k == "stroke_m"]
+        full_open = "valve_area_max_mm2" in self.keys
+        if full_open:
+            names += ["area_mm2"] + (["valve_area_max_mm2"] if "valve_area_max_mm2" in USER_PARAMETERS else [])
+        _, d = figure_derivatives(launcher, firing.pressure_bar, area, tuple(dict.fromkeys(names)), result,
+                                  **physics)
+        out = {figure: dict(values) for figure, values in d.items()}
+        if full_open:  # the area follows A_max unless the firing gives the area itself
+            follows = firing.valve is None or firing.valve[0] != "area_mm2"
+            share = area / launcher.valve_area_max_mm2 if follows else 0.0
+            for figure in out:
+                # plus the partial derivative where the model holds A_max itself (the opening ramp)
+                out[figure]["valve_area_max_mm2"] = (out[figure]["area_mm2"] * share
+                                                     + out[figure].get("valve_area_max_mm2", 0.0))
+        for key in self.keys:
+            if key not in exact_keys():
+                self._central_difference(firing, theta, key, out)
+        return out
+
+    def _central_difference(self, firing, theta, key, out):
+        value = theta[key]
+        h = GEOMETRY_STEP * max(abs(value), 1e-12)
+        figures = []
+        for sign in (1, -1):
+            shifted = {**theta, key: value + sign * h}
+            la = self._launcher(firing, shifted)
+            r = simulate(la, firing.pressure_bar, self._area(la, firing), **self._physics(firing, shifted))
+            if not r.success:
+                raise InputError(f"--fit {key}: a step of {h:.3g} from {value:.6g} stops the launch at line "
+                                 f"{firing.line}; the derivative cannot be taken there")
+            figures.append(r)
+        for figure in out:
+            out[figure][key] = (getattr(figures[0], figure) - getattr(figures[1], figure)) / (2 * h)
+

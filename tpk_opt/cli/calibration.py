@@ -1,0 +1,142 @@
+"""The calibrate command: fit the model to test firings, with the fit's uncertainty."""
+from tpk_opt.core.errors import InputError
+
+from ._common import (
+    EXIT_OK,
+    EXIT_SOLVER,
+    emit,
+    flag_error,
+    launcher,
+    log,
+    output_path,
+    plot_directory,
+    progress,
+    save_plots,
+    write_output,
+)
+from .sizing import parse_bounds
+
+_FLAGS = {"path": "--data", "data": "--data", "--fit": "--fit", "--bounds": "--bounds", "--compare": "--compare",
+          "--uncertainty-out": "--uncertainty-out"}
+
+
+def calibration_text(result):
+    """The fit as text: each key with its standard error and interval, then the fit's quality."""
+    lines = [f"calibrate: {result.status}: {result.message}"]
+    for key, value in result.fitted.items():
+        se, ci, how = result.standard_errors[key], result.ci95[key], result.ci95_method[key]
+        line = f"  {key:<26} = {value:<12.6g}"
+        if se is not None:
+            line += f" s.e. {se:<10.3g} 95 % [{ci[0]:.6g}, {ci[1]:.6g}] ({how})"
+        elif key in result.binding:
+            line += " at a bound of the search"
+        lines.append(line)
+    if result.correlation is not None and len(result.fitted) > 1:
+        keys = list(result.fitted)
+        pairs = [f"{keys[i]}/{keys[j]} {result.correlation[i][j]:+.3f}"
+                 for i in range(len(keys)) for j in range(i + 1, len(keys))]
+        lines.append("  correlation: " + ", ".join(pairs))
+    weights = {"relative": "relative errors", "std": "standard errors", "mixed": "standard and relative errors"}
+    lines.append(f"chi2 = {result.chi2:.6g} over {result.dof} degrees of freedom "
+                 f"(residuals in {weights[result.weights]})")
+    lines.append(f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
+    if "air_temperature_k" not in result.fitted:
+        lines.append(f"air_temperature_k = {result.air_temperature_k:.6g} (fixed)")
+    return "\n".join(lines)
+
+
+def comparison_text(fits):
+    lines = [f"{'variant':<14} {'keys':>4} {'chi2':>12} {'dof':>4} {'AIC':>10} {'BIC':>10} {'LOO rms':>9}  status"]
+    for f in fits:
+        loo = "-" if f.loo_rms is None else f"{f.loo_rms:.4g}"
+        lines.append(f"{f.name:<14} {len(f.keys):>4} {f.chi2:>12.6g} {f.dof:>4} {f.aic:>10.4g} {f.bic:>10.4g} "
+                     f"{loo:>9}  {f.status}")
+    return "\n".join(lines)
+
+
+def cmd_calibrate(args):
+    from tpk_opt.calibration.calibrate import calibrate, table1_firings
+    from tpk_opt.calibration.firings import read_firings
+
+    la = launcher(args)
+    config_out = output_path(args, "--config-out", args.config_out)
+    box_out = output_path(args, "--uncertainty-out", args.uncertainty_out)
+    plot_directory(args)
+    bounds = parse_bounds(args)
+    try:
+        firings = read_firings(args.data, la.sea) if args.data else table1_firings()
+        if args.compare:
+            return _compare(args, la, firings, bounds)
+        result = calibrate(la, firings, args.fit, bounds, progress=progress(args))
+    except InputError as exc:
+        raise flag_error(args, exc, _FLAGS) from None
+    source = args.data or "the thesis's Table 1"
+    if result.success:
+        _write_configurations(args, result, source, config_out, box_out)
+    elif config_out or box_out:
+        log(args, "calibrate: no configuration written (the fit failed)")
+    save_plots(args, lambda: _figures(result))
+    emit(args, result.to_dict(), calibration_text(result))
+    if not result.success:
+        log(args, f"calibrate: {result.status}: {result.message}")
+        return EXIT_SOLVER
+    return EXIT_OK
+
+
+def _write_configurations(args, result, source, config_out, box_out):
+    from tpk_opt.calibration.supported_box import configuration_text, supported_configuration
+
+    if box_out is not None:  # checked first: a refusal writes neither file
+        try:
+            supported, notes = supported_configuration(result)
+        except InputError as exc:
+            raise flag_error(args, exc, _FLAGS) from None
+    if config_out is not None:
+        write_output(args, config_out, configuration_text(result.launcher, [], source),
+                     "the fitted configuration", "--config-out")
+    if box_out is not None:
+        write_output(args, box_out, configuration_text(supported, notes, source),
+                     "the fitted configuration with the tolerances it supports", "--uncertainty-out")
+
+
+def _figures(result):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from tpk_opt.deliverables.calibration_plots import plot_calibration
+
+    return plot_calibration(result.rows)
+
+
+def _compare(args, la, firings, bounds):
+    from tpk_opt.calibration.calibrate import DEFAULT_KEYS
+    from tpk_opt.calibration.compare import compare, parse_variants
+
+    fits = compare(la, firings, args.fit or DEFAULT_KEYS, parse_variants(args.compare), bounds, progress(args))
+    emit(args, {"variants": [f.to_dict() for f in fits]}, comparison_text(fits))
+    return EXIT_OK
+
+
+def add_parser(sub, parents):
+    """The ``calibrate`` subcommand."""
+    from tpk_opt.calibration.calibrate import FITTABLE
+
+    p = sub.add_parser("calibrate", parents=parents,
+                       help="fit launcher values to test firings (default: A_max and L to the thesis's Table 1)")
+    p.add_argument("--data", metavar="FIRINGS.csv",
+                   help="the firings: pressure_bar or depth_m, optional [launcher] keys and valve setting per firing, "
+                        "measured exit_speed_mps/peak_overload_g/peak_pressure_bar/exit_time_s with optional "
+                        "<name>_std and shots, exited (default: the thesis's Table 1)")
+    p.add_argument("--fit", action="append", metavar="KEY",
+                   help="a key to fit (repeatable; default valve_area_max_mm2 and stroke_m): " + ", ".join(FITTABLE))
+    p.add_argument("--bounds", action="append", metavar="KEY=LO:HI",
+                   help="search bounds of a fitted key in its unit (default a factor 3 either side of the "
+                        "configured value)")
+    p.add_argument("--compare", metavar="VARIANTS",
+                   help="fit each model variant (comma-separated: ideal, real-air, friction, opening-time) and "
+                        "print chi2, AIC, BIC and the leave-one-out error")
+    p.add_argument("--config-out", metavar="F.toml", help="write the fitted configuration")
+    p.add_argument("--uncertainty-out", metavar="F.toml",
+                   help="write the fitted configuration with the [tolerances]/[uncertainty] the fit supports")
+    p.set_defaults(func=cmd_calibrate)
+    return p
