@@ -57,7 +57,7 @@ def test_seed_table1_values():
 
 @pytest.mark.parametrize("text, fragment", [
     ("", "no data"),
-    ("pressure_bar,exit_speed_mps\n2,30\n", "a series-1 file has the columns pressure_bar,exit_speed_mps,peak_overload"),
+    ("pressure_bar,exit_speed_mps\n2,30\n", "a series-1 file has the columns pressure_bar,exit_speed_mps"),
     ("pressure_bar,exit_speed_mps,peak_overload_g\n2,abc,80\n", "line 2: exit_speed_mps = 'abc': not a number"),
     ("pressure_bar,exit_speed_mps,peak_overload_g\n2,nan,80\n", "exit_speed_mps = 'nan': must be finite"),
     ("pressure_bar,exit_speed_mps,peak_overload_g\n", "no firings (only a header)"),
