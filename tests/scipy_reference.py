@@ -5,6 +5,10 @@ Written from the brief without importing tpk_opt's physics, so that the tests
 ``solve_ivp`` (DOP853, tight tolerances) with terminal events for the exit
 (x = L) and for the vehicle stopping (v = 0 while moving back), and an event on
 dP2/dt = 0 for the exact peak of the chamber pressure (hence of the overload).
+
+The main valve's opening ramp (``opening_time`` > 0): the flow area is
+``min(area, area_max t / opening_time)``; the integration is split at the corner
+``t = opening_time area / area_max`` so that DOP853 never steps across it.
 """
 import math
 from dataclasses import dataclass
@@ -35,6 +39,8 @@ class Plain:
     h_wall: float = 0.0
     a1_wall: float = 0.0
     a2_wall: float = 0.0
+    area_max: float = 46.9351e-6
+    opening_time: float = 0.0
 
     @classmethod
     def from_launcher(cls, la, pressure_bar, area_mm2):
@@ -42,10 +48,20 @@ class Plain:
                    la.chamber_volume_m3, la.stroke_m, area_mm2 * 1e-6, la.air_temperature_k,
                    la.discharge_coefficient, la.gamma, la.gas_constant_j_kg_k, pressure_bar * 1e5,
                    la.friction_force_n, la.wall_heat_transfer_w_m2_k, la.cylinder_wall_area_m2,
-                   la.chamber_wall_area_m2)
+                   la.chamber_wall_area_m2, la.valve_area_max_mm2 * 1e-6, la.opening_time_s)
+
+    def corner_time(self):
+        """Time [s] the ramp reaches the ball valve's area (0: no ramp)."""
+        return self.opening_time * min(self.area / self.area_max, 1.0)
+
+    def flow_area(self, t):
+        """The flow area [m^2] at time ``t`` [s] since ignition."""
+        if self.opening_time > 0 and t < self.opening_time:
+            return min(self.area, self.area_max * t / self.opening_time)
+        return self.area
 
 
-def _parts(q, y):
+def _parts(q, y, t=math.inf):
     g, r = q.gamma, q.r
     cv = r / (g - 1)
     fp = math.pi * q.d ** 2 / 4
@@ -59,7 +75,7 @@ def _parts(q, y):
         psi = math.sqrt(g * (2 / (g + 1)) ** ((g + 1) / (g - 1)))
     else:
         psi = math.sqrt(max(2 * g / (g - 1) * (beta ** (2 / g) - beta ** ((g + 1) / g)), 0.0))
-    mdot = q.mu * q.area * p1 * psi / math.sqrt(r * t1)
+    mdot = q.mu * q.flow_area(t) * p1 * psi / math.sqrt(r * t1)
     # Coulomb friction: the vehicle moves only once the pressure force exceeds it (it never moves
     # back in these launches: it stops, and the stop event ends the run)
     acc = ((p2 - q.p_out) * fp - q.friction) / q.m
@@ -74,12 +90,12 @@ def _parts(q, y):
 
 
 def rhs(t, y, q):
-    return _parts(q, y)[0]
+    return _parts(q, y, t)[0]
 
 
 def chamber_pressure_rate(t, y, q):
     """dP2/dt [Pa/s] (zero at the peak of P2, i.e. of the overload)."""
-    f, _, p2, v2, fp = _parts(q, y)
+    f, _, p2, v2, fp = _parts(q, y, t)
     return (q.r * (f[2] * y[3] + y[2] * f[3]) - p2 * fp * y[5]) / v2
 
 
@@ -98,10 +114,21 @@ def launch(q, t_max=60.0, rtol=1e-12, atol=None):
     stop.terminal, stop.direction = True, -1
     peak = chamber_pressure_rate
     peak.terminal, peak.direction = False, -1
-    sol = solve_ivp(rhs, (0.0, t_max), y0, method="DOP853", args=(q,), rtol=rtol,
-                    atol=scale * 1e-13 if atol is None else atol,
-                    events=[exit_, stop, peak], dense_output=False)
-    candidates = [overload_g(y, q) for y in sol.y_events[2]] + [overload_g(sol.y[:, -1], q)]
+    corner = q.corner_time()
+    bounds = [0.0, corner, t_max] if 0.0 < corner < t_max else [0.0, t_max]
+    pieces = []
+    for t_a, t_b in zip(bounds[:-1], bounds[1:]):
+        sol = solve_ivp(rhs, (t_a, t_b), y0, method="DOP853", args=(q,), rtol=rtol,
+                        atol=scale * 1e-13 if atol is None else atol,
+                        events=[exit_, stop, peak], dense_output=False)
+        pieces.append(sol)
+        if sol.status == 1:  # a terminal event
+            break
+        y0 = sol.y[:, -1]
+    sol.y = np.hstack([s.y for s in pieces])
+    sol.t = np.concatenate([s.t for s in pieces])
+    peaks = [y for s in pieces for y in s.y_events[2]]
+    candidates = [overload_g(y, q) for y in peaks] + [overload_g(sol.y[:, -1], q)]
     out = {"peak_overload": max(candidates), "sol": sol}
     if sol.t_events[0].size:
         out.update(status="ok", exit_speed=sol.y_events[0][0][5], exit_time=sol.t_events[0][0])

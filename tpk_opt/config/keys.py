@@ -11,7 +11,7 @@ from tpk_opt.core.errors import ConfigError
 
 #: The launcher values with a tolerance (``[tolerances]``) and a law (``[uncertainty]``).
 UNCERTAIN_KEYS = ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
-                  "friction_force_n")
+                  "friction_force_n", "opening_time_s")
 #: TOML section -> keys, in the order they are written.
 SECTIONS = {
     "launcher": (
@@ -23,13 +23,20 @@ SECTIONS = {
     "gas": ("equation_of_state", "gamma", "gas_constant_j_kg_k"),
     "mission": ("target_speed_mps", "max_overload_g"),
     "sea": ("water_density_kg_m3", "surface_pressure_bar"),
-    "valve": ("characteristic", "closing_angle_deg"),
+    "valve": ("characteristic", "closing_angle_deg", "opening_time_s"),
     "motor": ("step_angle_deg", "microsteps", "gear_ratio"),
     "tolerances": UNCERTAIN_KEYS + ("motor_steps",),
     "uncertainty": UNCERTAIN_KEYS,
 }
+#: Keys added after tables were first written, with the value their absence means (a table's
+#: ``meta.config`` without them was built with that value; at that value a table does not record
+#: them, and the tolerance box and Monte Carlo leave them out): ``(section, key) -> value``.
+ADDED_KEYS = {("valve", "opening_time_s"): 0.0, ("tolerances", "opening_time_s"): 0.0,
+              ("uncertainty", "opening_time_s"): 0.0}
 #: Sections whose keys repeat other sections' names: field = prefix + key.
 SECTION_PREFIX = {"tolerances": "tolerance_", "uncertainty": "uncertainty_"}
+#: The launcher values among :data:`ADDED_KEYS` (not a tolerance or a law) -> the value their absence means.
+ADDED_VALUES = {key: value for (sec, key), value in ADDED_KEYS.items() if sec not in SECTION_PREFIX}
 
 POSITIVE_KEYS = {
     "caliber_m", "vehicle_mass_kg", "cylinder_volume_m3", "cylinder_pressure_bar",
@@ -52,11 +59,18 @@ PLAUSIBLE_RANGES = {
     "water_density_kg_m3": (500.0, 2000.0), "surface_pressure_bar": (0.0, 10.0), "step_angle_deg": (0.0, 90.0),
     "microsteps": (0.0, 1024.0), "gear_ratio": (0.0, 1e4), "tolerance_motor_steps": (-1.0, 1000.0),
     "friction_force_n": (-1.0, 1e8), "wall_heat_transfer_w_m2_k": (-1.0, 1e5), "cylinder_wall_area_m2": (-1.0, 1e4),
-    "chamber_wall_area_m2": (-1.0, 1e4),
+    "chamber_wall_area_m2": (-1.0, 1e4), "opening_time_s": (-1.0, 1.0),
 }
 NON_NEGATIVE_KEYS = {SECTION_PREFIX[s] + k for s in ("tolerances", "uncertainty") for k in SECTIONS[s]} | {
-    "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2"}
+    "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2", "opening_time_s"}
 WHOLE_KEYS = {"microsteps", "tolerance_motor_steps"}
+
+
+def without_unset_added_keys(sections):
+    """A ``{section: {key: value}}`` mapping without the :data:`ADDED_KEYS` at the value their absence
+    means (what a table records: a seed-model table stays as it was written before them)."""
+    return {sec: {k: v for k, v in body.items() if ADDED_KEYS.get((sec, k), object()) != v}
+            for sec, body in sections.items()}
 
 
 def qualified_key(name):

@@ -50,6 +50,8 @@ USER_PARAMETERS = {
     "air_temperature_k": UserParameter("air_temperature_k", 1.0),
     "cylinder_pressure_bar": UserParameter("cylinder_pressure_pa", PA_PER_BAR),
     "friction_force_n": UserParameter("friction_force_n", 1.0),
+    "valve_area_max_mm2": UserParameter("valve_area_max_m2", 1e-6),
+    "opening_time_s": UserParameter("opening_time_s", 1.0),
     "stroke_m": UserParameter(None, 1.0),
 }
 
@@ -110,6 +112,9 @@ class Launcher:
         measured ``angle_deg,area_mm2`` CSV (relative to the TOML file).
     closing_angle_deg : float
         Ball rotation from fully open to closed of the geometric model [deg], in (0, 90).
+    opening_time_s : float
+        Opening time of the main valve (in series with the ball valve) [s], in [0, 1]: the flow area is
+        ``min(A, A_max t / opening_time_s)`` until then (0: the seed's instant opening).
     step_angle_deg : float
         Stepper motor full-step angle [deg].
     microsteps : int
@@ -117,14 +122,15 @@ class Launcher:
     gear_ratio : float
         Motor turns per ball turn [-].
     tolerance_air_temperature_k, tolerance_cylinder_pressure_bar, tolerance_vehicle_mass_kg,
-    tolerance_discharge_coefficient, tolerance_friction_force_n, tolerance_motor_steps : float
-        Symmetric deltas of the ``[tolerances]`` section (K, bar, kg, -, N, steps)
+    tolerance_discharge_coefficient, tolerance_friction_force_n, tolerance_opening_time_s,
+    tolerance_motor_steps : float
+        Symmetric deltas of the ``[tolerances]`` section (K, bar, kg, -, N, s, steps)
         spanning the box of launchers a robust setting must keep safe.
     uncertainty_air_temperature_k, uncertainty_cylinder_pressure_bar, uncertainty_vehicle_mass_kg,
-    uncertainty_discharge_coefficient, uncertainty_friction_force_n : float
+    uncertainty_discharge_coefficient, uncertainty_friction_force_n, uncertainty_opening_time_s : float
         The ``[uncertainty]`` section: what Monte Carlo and reliability draw. 0 (the default): uniform
         over the tolerance box; a positive value: a normal distribution about the nominal value with
-        this standard deviation (K, bar, kg, -, N), which must keep 6 of them inside the valid range.
+        this standard deviation (K, bar, kg, -, N, s), which must keep 6 of them inside the valid range.
     """
 
     caliber_m: float
@@ -163,9 +169,12 @@ class Launcher:
     uncertainty_vehicle_mass_kg: float = 0.0
     uncertainty_discharge_coefficient: float = 0.0
     uncertainty_friction_force_n: float = 0.0
+    opening_time_s: float = 0.0
+    tolerance_opening_time_s: float = 0.0
+    uncertainty_opening_time_s: float = 0.0
 
     def __post_init__(self):
-        for name in _field_names():
+        for name in (f.name for f in dataclasses.fields(self)):
             value = getattr(self, name)
             key = qualified_key(name)
             if name in STRING_KEYS:
@@ -182,7 +191,8 @@ class Launcher:
                 raise ConfigError(f"{key} = {value!r}: must be >= 0")
             low, high = PLAUSIBLE_RANGES.get(name, (-math.inf, math.inf))
             if not low < value <= high:
-                raise ConfigError(f"{key} = {value!r}: outside the plausible range ({low:g}, {high:g}]")
+                shown = f"[0, {high:g}]" if name in NON_NEGATIVE_KEYS and low < 0 else f"({low:g}, {high:g}]"
+                raise ConfigError(f"{key} = {value!r}: outside the plausible range {shown}")
             if name in WHOLE_KEYS:
                 if value != int(value):
                     raise ConfigError(f"{key} = {value!r}: must be a whole number")
@@ -210,13 +220,14 @@ class Launcher:
     def _uncertain_ranges(self):
         """``key -> (low, high)``: the values a toleranced parameter can take (``high`` None: unbounded)."""
         return {"air_temperature_k": (0.0, None), "cylinder_pressure_bar": (self.surface_pressure_bar, None),
-                "vehicle_mass_kg": (0.0, None), "discharge_coefficient": (0.0, 1.0), "friction_force_n": (0.0, None)}
+                "vehicle_mass_kg": (0.0, None), "discharge_coefficient": (0.0, 1.0), "friction_force_n": (0.0, None),
+                "opening_time_s": (0.0, 1.0)}
 
     def _validate_tolerances(self):
         for key, (low, high) in self._uncertain_ranges().items():
             nominal, delta = getattr(self, key), self.tolerance(key)
-            # friction may be 0 at the box's edge; the others must stay strictly inside
-            below = nominal - delta < low if key == "friction_force_n" else nominal - delta <= low
+            edge = key in ("friction_force_n", "opening_time_s")  # may be 0 at the box's edge, the others not
+            below = nominal - delta < low if edge else nominal - delta <= low
             if below or (high is not None and nominal + delta > high):
                 bounds = f"({low}, {high}]" if high is not None else f"> {low}"
                 raise ConfigError(f"tolerances.{key} = {delta!r}: the box {nominal - delta:g} ... "
@@ -385,6 +396,3 @@ def _uncertain(key, section):
         raise KeyError(f"{key!r} is no key of [{section}] ({', '.join(SECTIONS[section])})")
     return key
 
-
-def _field_names():
-    return [f.name for f in dataclasses.fields(Launcher)]

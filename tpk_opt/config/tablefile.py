@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tpk_opt.config.environment import depth_to_pressure_bar
-from tpk_opt.config.keys import PLAUSIBLE_RANGES
+from tpk_opt.config.keys import PLAUSIBLE_RANGES, without_unset_added_keys
 from tpk_opt.core.errors import TableError
 from tpk_opt.core.outfile import write_file
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, parse_status
@@ -192,7 +192,7 @@ def table_meta(launcher, grid=None, method=None):
     meta = {
         "tool": "tpk_opt", "tool_version": __version__, "casadi_version": casadi.__version__,
         "format_version": FORMAT_VERSION,
-        "config": launcher.to_dict(),
+        "config": without_unset_added_keys(launcher.to_dict()),
         "limits": {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,
                    "speed_tolerance_mps": SPEED_TOLERANCE_MPS},
         "motor": {"deg_per_step": motor.deg_per_step, "max_steps": launcher.max_motor_steps},

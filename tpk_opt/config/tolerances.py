@@ -2,13 +2,14 @@
 
 ``[tolerances]`` holds symmetric deltas of the cylinder air temperature, the
 cylinder charge, the vehicle mass, the discharge coefficient and the friction
-force (a corner per sign of each non-zero delta: 16 for the defaults, whose
-friction is known exactly), and of the motor steps. Pure functions of a :class:`~tpk_opt.config.params.Launcher`.
+force and the main valve's opening time (a corner per sign of each non-zero delta: 16 for the
+defaults, whose friction and opening time are known exactly), and of the motor steps. Pure
+functions of a :class:`~tpk_opt.config.params.Launcher`.
 """
 import itertools
 from typing import NamedTuple
 
-from tpk_opt.config.keys import UNCERTAIN_KEYS
+from tpk_opt.config.keys import ADDED_KEYS, UNCERTAIN_KEYS
 from tpk_opt.config.params import USER_PARAMETERS
 
 
@@ -23,6 +24,15 @@ class Toleranced(NamedTuple):
 
 #: The toleranced parameters, in the order of their corners.
 TOLERANCED = tuple(Toleranced(name, *USER_PARAMETERS[name]) for name in UNCERTAIN_KEYS)
+
+
+def toleranced(launcher):
+    """The toleranced parameters of a launcher: :data:`TOLERANCED` but a key added after the seed's
+    (:data:`~tpk_opt.config.keys.ADDED_KEYS`: the opening time) whose delta and standard deviation are
+    0 (it then takes the launcher's value everywhere, and the corners, the draws of a seed and
+    their order are those from before the key)."""
+    return tuple(t for t in TOLERANCED if ("tolerances", t.key) not in ADDED_KEYS
+                 or launcher.tolerance(t.key) > 0 or launcher.uncertainty(t.key) > 0)
 
 
 def corners(launcher, air_temperature_k=None):
@@ -42,9 +52,10 @@ def corners(launcher, air_temperature_k=None):
     """
     nominal = {"air_temperature_k": launcher.air_temperature_k if air_temperature_k is None else air_temperature_k}
     out = []
-    for signs in itertools.product((-1.0, 1.0), repeat=len(TOLERANCED)):
+    axes = toleranced(launcher)
+    for signs in itertools.product((-1.0, 1.0), repeat=len(axes)):
         corner = {}
-        for sign, (field, si, factor) in zip(signs, TOLERANCED):
+        for sign, (field, si, factor) in zip(signs, axes):
             centre = nominal.get(field, getattr(launcher, field))
             corner[si] = (centre + sign * launcher.tolerance(field)) * factor
         if corner not in out:
@@ -68,7 +79,7 @@ def distributions(launcher):
         ``[uncertainty]`` gives the parameter a standard deviation.
     """
     out = {}
-    for field, _, _ in TOLERANCED:
+    for field, _, _ in toleranced(launcher):
         std, nominal, delta = launcher.uncertainty(field), getattr(launcher, field), launcher.tolerance(field)
         out[field] = ("normal", nominal, std) if std > 0 else ("uniform", nominal, delta)
     return out

@@ -66,6 +66,14 @@ def log(x):
     return ca.log(x) if is_symbolic(x) else np.log(x)
 
 
+def exp(x):
+    return ca.exp(x) if is_symbolic(x) else np.exp(x)
+
+
+def fabs(x):
+    return ca.fabs(x) if is_symbolic(x) else np.abs(x)
+
+
 def fmax(a, b):
     return ca.fmax(a, b) if is_symbolic(a, b) else np.fmax(a, b)
 

@@ -15,6 +15,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from tpk_opt.config.keys import ADDED_KEYS
 from tpk_opt.config.params import Launcher
 from tpk_opt.config.tablefile import FORMAT_VERSION, INTERPOLATION, valve_meta
 from tpk_opt.core.errors import ConfigError, TableError
@@ -90,6 +91,9 @@ def meta_differences(meta, launcher, robust=False):
     if isinstance(table_config.get("valve"), dict):
         table_config["valve"].pop("characteristic", None)
     table_config.pop("uncertainty", None)
+    # a key added after the table's format (the main valve's opening time) is recorded only where it is
+    # not at the value its absence means
+    _with_added_keys(table_config)
     out = _compare("meta.config.", table_config, config)
     out += _compare("meta.valve.", meta["valve"], valve_meta(launcher))
     out += _compare("meta.limits.", {k: meta["limits"].get(k, "<missing>") for k in
@@ -101,8 +105,18 @@ def meta_differences(meta, launcher, robust=False):
         out.append(f"meta.interpolation: the table assumes {meta.get('interpolation')!r}; the gate checks "
                    f"{INTERPOLATION!r}")
     if robust and "tolerances" in meta:
-        out += _compare("meta.tolerances.", meta["tolerances"], config["tolerances"])
+        tolerances = dict(meta["tolerances"]) if isinstance(meta["tolerances"], dict) else meta["tolerances"]
+        _with_added_keys({"tolerances": tolerances})
+        out += _compare("meta.tolerances.", tolerances, config["tolerances"])
     return out
+
+
+def _with_added_keys(sections):
+    """Fill in, in place, the :data:`~tpk_opt.config.keys.ADDED_KEYS` a table's sections do not record
+    (their absence means that value)."""
+    for (sec, key), value in ADDED_KEYS.items():
+        if isinstance(sections.get(sec), dict):
+            sections[sec].setdefault(key, value)
 
 
 def grid_differences(meta, rows):

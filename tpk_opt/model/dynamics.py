@@ -1,11 +1,12 @@
 """The zero-dimensional launch model and its CasADi functions (equations: ``docs/model.md``).
 
-States ``s = [m1, T1, m2, T2, x, v, Q]`` (:data:`STATE`): gas mass [kg] and
+States ``s = [m1, T1, m2, T2, x, v, Q, t]`` (:data:`STATE`): gas mass [kg] and
 temperature [K] in the cylinder (1) and the expansion chamber (2), travel [m]
-and speed [m/s] of the vehicle, and the energy the system has exchanged so far
+and speed [m/s] of the vehicle, the energy the system has exchanged so far
 [J] (heat from the walls minus friction work; 0 in the seed's adiabatic,
-frictionless model). The operating and uncertain parameters form the vector
-``p = [P_out, A, mu, m, T0, P10, F_f]`` (:data:`PARAM`), so one set of CasADi
+frictionless model) and the time since ignition [s] (``dt/dt = 1``: the main valve's
+opening ramp, :func:`flow_area`). The operating and uncertain parameters form the vector
+``p = [P_out, A, mu, m, T0, P10, F_f, A_max, t_open]`` (:data:`PARAM`), so one set of CasADi
 functions, built once per :class:`~tpk_opt.config.params.Geometry` (and state
 scaling), serves every depth, valve setting and tolerance corner. The
 geometry, the gas (:mod:`tpk_opt.gas.thermo`: ideal or real-gas air) and the wall
@@ -20,7 +21,10 @@ The balances hold for any equation of state ``p(rho, T)``, ``u(rho, T)``:
 * ``du = c_v dT + (du/drho)_T drho``, with ``drho1/dt = -mdot/V1`` and
   ``drho2/dt = (mdot - rho2 F_p v)/V2``;
 * walls at the initial air temperature: ``Q_i = h_w A_i (T0 - T_i)``, the
-  chamber's wall ``A2 = A20 + pi d x``.
+  chamber's wall ``A2 = A20 + pi d x``;
+* the main valve opens in ``t_open`` (0: instantly): the flow area is
+  ``min(A, A_max t / t_open)`` (:func:`flow_area`; the design path's smooth form with
+  ``smoothing`` > 0).
 """
 import functools
 import math
@@ -33,12 +37,15 @@ from tpk_opt.core.errors import InputError
 from tpk_opt.gas import dilute_air, isentrope_series
 
 #: Names of the state components, in order.
-STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps", "exchanged_j")
+STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps", "exchanged_j", "t_s")
 #: Names of the parameter vector components, in order (SI units).
 PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_mass_kg",
-              "air_temperature_k", "cylinder_pressure_pa", "friction_force_n")
+              "air_temperature_k", "cylinder_pressure_pa", "friction_force_n", "valve_area_max_m2",
+              "opening_time_s")
 #: Named positions of the state and parameter vectors (``STATE.x_m``, ``PARAM.area_m2``).
 STATE, PARAM = bk.NamedIndex(STATES), bk.NamedIndex(PARAMETERS)
+#: Positions of the physical states: every state but the time since ignition (the last state).
+PHYSICAL = tuple(range(len(STATES) - 1))
 
 
 def parameter_vector(launcher, pressure_out_pa, area_m2, /, **overrides):
@@ -62,6 +69,8 @@ def parameter_vector(launcher, pressure_out_pa, area_m2, /, **overrides):
         "air_temperature_k": launcher.air_temperature_k,
         "cylinder_pressure_pa": launcher.cylinder_pressure_pa,
         "friction_force_n": launcher.friction_force_n,
+        "valve_area_max_m2": launcher.valve_area_max_m2,
+        "opening_time_s": launcher.opening_time_s,
     }
     inputs = {"pressure_out_pa", "area_m2"} & set(overrides)
     if inputs:
@@ -81,7 +90,7 @@ def initial_state(geometry, p):
     eos = geometry.gas.model()
     m1 = eos.density(p10, t0) * geometry.cylinder_volume_m3
     m2 = eos.density(p_out, t0) * geometry.chamber_volume_m3
-    return [m1, t0, m2, t0, 0.0 * t0, 0.0 * t0, 0.0 * t0]
+    return [m1, t0, m2, t0, 0.0 * t0, 0.0 * t0, 0.0 * t0, 0.0 * t0]
 
 
 def chamber_volume(geometry, x):
@@ -102,13 +111,59 @@ def pressures(geometry, s):
     return eos.pressure(rho1, s[STATE.t1_k]), eos.pressure(rho2, s[STATE.t2_k])
 
 
-def mass_flow(geometry, s, p, p2=None):
-    """Valve mass flow cylinder -> chamber [kg/s]: ``mu A`` times the gas's mass flux (to the chamber
-    pressure ``p2`` [Pa], computed from the state unless the caller has it)."""
+#: Width of the design path's smooth opening ramp's corner, as a fraction of the time the ramp takes
+#: to reach the ball valve's area (:func:`flow_area`, :func:`smooth_corner`; its effect on the figures,
+#: measured in ``docs/model.md``, is below 2e-6 m/s and 1e-4 g).
+RAMP_SMOOTHING = 0.02
+
+
+def flow_area(s, p, smoothing=0.0):
+    """The valve's flow area [m^2] at the time since ignition ``t = s[STATE.t_s]`` [s].
+
+    The main valve, in series with the ball valve, opens linearly in ``t_open =
+    p[PARAM.opening_time_s]`` [s]: the area is ``min(A, A_max t / t_open)`` (``A`` the ball valve's
+    area ``p[PARAM.area_m2]``, ``A_max = p[PARAM.valve_area_max_m2]`` [m^2], ``A <= A_max``), so the
+    ball valve's own area is reached at ``t_open A / A_max``; ``t_open = 0`` is an instant opening
+    (exactly ``A``, no division). ``smoothing`` > 0 (the design path, whose NLP needs derivatives)
+    replaces the min by ``A smooth_corner(A_max t / (t_open A), smoothing)`` (:func:`smooth_corner`).
+    """
+    a_ball, t_open = p[PARAM.area_m2], p[PARAM.opening_time_s]
+    ramping = t_open > 0.0
+    ramp = p[PARAM.valve_area_max_m2] * s[STATE.t_s] / bk.where(ramping, t_open, 1.0)
+    if smoothing > 0.0:
+        opened = a_ball * smooth_corner(ramp / a_ball, smoothing)
+    else:
+        opened = bk.fmin(a_ball, ramp)
+    return bk.where(ramping, opened, a_ball)
+
+
+def smooth_corner(rho, width):
+    """``min(1, rho)`` for ``rho >= 0`` with its corner smoothed over ``width`` [-] and no net bias.
+
+    The softplus form ``1 - w ln(1 + exp((1 - rho)/w))`` lies below the corner by
+    ``w ln(1 + exp(-|rho - 1|/w))`` (symmetric about ``rho = 1``, integral ``pi^2 w^2 / 6``); a bump
+    ``(pi^2 w / 12) sech^2((rho - 1)/w)`` of the same integral and symmetry gives that back, so the
+    smoothed ramp's area-time integral and its first moment about the corner are the exact ramp's.
+    The result is 0 at ``rho = 0`` and tends to 1 exponentially (within ``1e-9`` beyond ``rho - 1 > 21 w``).
+    """
+    w = width
+
+    def shape(r):
+        z = (r - 1.0) / w
+        e = bk.exp(-2.0 * bk.fabs(z))  # sech^2 z = 4 e / (1 + e)^2, finite with its derivatives for any z
+        return 1.0 - w * bk.log(1.0 + bk.exp(-z)) + math.pi ** 2 * w / 3.0 * e / ((1.0 + e) * (1.0 + e))
+
+    return shape(rho) - shape(0.0) * bk.exp(-rho / w)
+
+
+def mass_flow(geometry, s, p, p2=None, smoothing=0.0):
+    """Valve mass flow cylinder -> chamber [kg/s]: ``mu`` times the flow area (:func:`flow_area`)
+    times the gas's mass flux (to the chamber pressure ``p2`` [Pa], computed from the state unless
+    the caller has it)."""
     rho1, _ = densities(geometry, s)
     if p2 is None:
         _, p2 = pressures(geometry, s)
-    return (p[PARAM.discharge_coefficient] * p[PARAM.area_m2]
+    return (p[PARAM.discharge_coefficient] * flow_area(s, p, smoothing)
             * geometry.gas.model().mass_flux(rho1, s[STATE.t1_k], p2))
 
 
@@ -138,14 +193,15 @@ def wall_heat(geometry, s, p):
             h_w * area2 * (t_wall - s[STATE.t2_k]))
 
 
-def rhs(geometry, s, p):
-    """Time derivative of the state ``ds/dt`` (list of 7 expressions)."""
+def rhs(geometry, s, p, smoothing=0.0):
+    """Time derivative of the state ``ds/dt`` (list of 8 expressions; ``smoothing``: the opening
+    ramp's, :func:`flow_area`)."""
     eos = geometry.gas.model()
     m1, t1 = s[STATE.m1_kg], s[STATE.t1_k]
     rho1, rho2 = densities(geometry, s)
     p1, _, h1, cv1, du_drho1 = eos.properties(rho1, t1)
     chamber = eos.properties(rho2, s[STATE.t2_k])
-    mdot = mass_flow(geometry, s, p, chamber[0])
+    mdot = mass_flow(geometry, s, p, chamber[0], smoothing)
     heat = wall_heat(geometry, s, p)
     drho1 = -mdot / geometry.cylinder_volume_m3
     dt1 = ((-mdot * p1 / rho1 + heat[0]) / m1 - du_drho1 * drho1) / cv1
@@ -163,10 +219,10 @@ def _balances(geometry, s, p, mdot, h1, dt1, chamber, heat):
     drho2 = (mdot - rho2 * area * v) / chamber_volume(geometry, s[STATE.x_m])
     dt2 = ((mdot * (h1 - u2) - p2 * area * v + q2) / m2 - du_drho2 * drho2) / cv2
     exchanged = q1 + q2 - p[PARAM.friction_force_n] * v  # the friction force of acceleration()
-    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p, p2), exchanged]
+    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p, p2), exchanged, 1.0 + 0.0 * v]
 
 
-def series_rhs(geometry, s, p, c):
+def series_rhs(geometry, s, p, c, smoothing=0.0):
     """``ds/dt`` of an adiabatic real-gas launch with the cylinder and valve on the isentrope series
     ``c`` (:func:`tpk_opt.gas.isentrope_series.series` of the row's charge) and the chamber on the
     low-density fit (:mod:`tpk_opt.gas.dilute_air`); NaN outside their domains (a charge outside the
@@ -174,7 +230,7 @@ def series_rhs(geometry, s, p, c):
     rho1, rho2 = densities(geometry, s)
     chamber = dilute_air.properties(rho2, s[STATE.t2_k])
     _, h1, g1, flux = isentrope_series.cylinder(c, rho1, chamber[0])
-    mdot = p[PARAM.discharge_coefficient] * p[PARAM.area_m2] * flux
+    mdot = p[PARAM.discharge_coefficient] * flow_area(s, p, smoothing) * flux
     dt1 = -g1 * s[STATE.t1_k] * mdot / s[STATE.m1_kg]  # d ln T = G d ln rho on the isentrope
     inside = isentrope_series.inside(c, rho1) * dilute_air.inside(rho2, s[STATE.t2_k])
     heat = wall_heat(geometry, s, p)  # zero: on_series launchers are adiabatic
@@ -199,16 +255,20 @@ def cylinder_entropy(geometry, s):
     return geometry.gas.model().entropy(rho1, s[STATE.t1_k])
 
 
+#: Scale of the time since ignition inside the integrators [s].
+TIME_SCALE_S = 0.1
+
+
 def state_scale(geometry, cylinder_pressure_pa, air_temperature_k, stroke_m):
     """Scales that make the states of order one inside the integrators (tuple, SI).
 
     The cylinder's charge mass, the chamber's share of it, the temperature, the
-    stroke, 10 m/s and the charge's ``P10 V1`` [J].
+    stroke, 10 m/s, the charge's ``P10 V1`` [J] and :data:`TIME_SCALE_S`.
     """
     m_ref = geometry.gas.model().density(cylinder_pressure_pa, air_temperature_k) * geometry.cylinder_volume_m3
     m2_ref = m_ref * geometry.chamber_volume_m3 / geometry.cylinder_volume_m3
     return (m_ref, air_temperature_k, m2_ref, air_temperature_k, stroke_m, 10.0,
-            cylinder_pressure_pa * geometry.cylinder_volume_m3)
+            cylinder_pressure_pa * geometry.cylinder_volume_m3, TIME_SCALE_S)
 
 
 class LaunchModel:
@@ -217,6 +277,8 @@ class LaunchModel:
     With ``series`` (the design path's model of an adiabatic real-gas launcher, :func:`series_rhs`)
     the functions' ``p`` is ``[p; c]``, ``c`` the charge's isentrope series, and there is no
     :attr:`outputs` (the simulation and the gate use the exact model).
+    With ``smoothing`` > 0 (the design path) the main valve's opening ramp is the smooth form of
+    :func:`flow_area`; 0 (the simulation, the gate) is the exact ``min``.
 
     Attributes
     ----------
@@ -234,17 +296,18 @@ class LaunchModel:
     OUTPUTS = ("p1_pa", "p2_pa", "mass_flow_kg_s", "acceleration_mps2", "overload_g",
                "overload_rate_g_s", "overload_curvature_g_s2", "energy_j")
 
-    def __init__(self, geometry, scale, series=False):
+    def __init__(self, geometry, scale, series=False, smoothing=0.0):
         self.geometry, self.scale, self.series = geometry, tuple(scale), bool(series)
+        self.smoothing = float(smoothing)
         s = ca.SX.sym("s", len(STATES))
         # the parameter vector the functions take: ``p``, then (on the series) ``c``
         p_ext = ca.SX.sym("p", len(PARAMETERS) + (isentrope_series.SIZE if series else 0))
         p = p_ext[:len(PARAMETERS)]
         if series:
-            f = ca.vertcat(*series_rhs(geometry, s, p, p_ext[len(PARAMETERS):]))
+            f = ca.vertcat(*series_rhs(geometry, s, p, p_ext[len(PARAMETERS):], smoothing))
             acc = f[STATE.v_mps]
         else:
-            f = ca.vertcat(*rhs(geometry, s, p))
+            f = ca.vertcat(*rhs(geometry, s, p, smoothing))
             acc = acceleration(geometry, s, p)
         n = acc / STANDARD_GRAVITY
         ndot = ca.jtimes(n, s, f)
@@ -255,7 +318,7 @@ class LaunchModel:
             p1, p2 = pressures(geometry, s)
             self.outputs = ca.Function(
                 "outputs", [s, p],
-                [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot, energy(geometry, s, p)],
+                [p1, p2, mass_flow(geometry, s, p, smoothing=smoothing), acc, n, ndot, nddot, energy(geometry, s, p)],
                 ["s", "p"], list(self.OUTPUTS))
         #: ``(s, p) -> (n, dn/dt)`` alone: what the design path needs at its grid points (for the real
         #: gas far cheaper than :attr:`outputs`, whose second derivative it would otherwise evaluate).
@@ -283,10 +346,11 @@ class LaunchModel:
 
 
 @functools.lru_cache(maxsize=16)
-def model_of(geometry, scale, series=False):
+def model_of(geometry, scale, series=False, smoothing=0.0):
     """The (memoised) :class:`LaunchModel` of a geometry and state scaling (``series``: the design
-    path's isentrope-series model of an adiabatic real-gas launcher, :func:`series_rhs`)."""
-    return LaunchModel(geometry, scale, series)
+    path's isentrope-series model of an adiabatic real-gas launcher, :func:`series_rhs`;
+    ``smoothing``: the opening ramp's, :func:`flow_area`)."""
+    return LaunchModel(geometry, scale, series, smoothing)
 
 
 def launch_model(launcher):

@@ -6,7 +6,10 @@ an input; the valve's flow area is the configured characteristic at
 ``theta`` (:mod:`tpk_opt.config.valve`), so the ``area_m2`` entry of the parameter
 vector is not used. A schedule that holds the angle reproduces the fixed
 setting exactly. Built once per geometry and valve (:func:`scheduled_model`);
-used by the schedule optimiser and by its adaptive re-simulation alike.
+used by the schedule optimiser and by its adaptive re-simulation alike. The main
+valve's opening ramp limits the flow area as in the fixed-setting launch
+(:func:`~tpk_opt.model.dynamics.flow_area`: the time since ignition is a state), in its
+smooth form in the optimiser (``smoothing``).
 """
 import functools
 
@@ -56,7 +59,7 @@ class ScheduledModel:
         ``(p, theta0) -> s(0)``.
     """
 
-    def __init__(self, geometry, valve):
+    def __init__(self, geometry, valve, smoothing=0.0):
         self.geometry, self.valve = geometry, valve
         s = ca.SX.sym("s", len(SCHEDULE_STATES))
         p = ca.SX.sym("p", len(PARAMETERS))
@@ -65,15 +68,15 @@ class ScheduledModel:
         launch = s[:len(STATES)]
         area_mm2 = valve.area_mm2(s[SSTATE.angle_deg])
         p_eff = _with_area(p, area_mm2 * 1e-6)
-        f = ca.vertcat(*rhs(geometry, launch, p_eff), rate)
+        f = ca.vertcat(*rhs(geometry, launch, p_eff, smoothing), rate)
         n = acceleration(geometry, launch, p_eff) / STANDARD_GRAVITY
         ndot = ca.jtimes(n, s, f)
         nddot = ca.jtimes(ndot, s, f)
         self.ode = ca.Function("ode_scheduled", [s, p, rate], [f])
         self.overload = ca.Function("overload_scheduled", [s, p, rate], [n, ndot])
         self.outputs = ca.Function("outputs_scheduled", [s, p, rate],
-                                   [pressures(geometry, launch)[1], mass_flow(geometry, launch, p_eff), area_mm2, n,
-                                    ndot, nddot, energy(geometry, launch, p_eff)])
+                                   [pressures(geometry, launch)[1], mass_flow(geometry, launch, p_eff, None, smoothing),
+                                    area_mm2, n, ndot, nddot, energy(geometry, launch, p_eff)])
         p0 = _with_area(p, valve.area_mm2(theta0) * 1e-6)
         self.initial = ca.Function("initial_scheduled", [p, theta0],
                                    [ca.vertcat(*initial_state(geometry, p0), theta0)])
@@ -89,9 +92,10 @@ class ScheduledModel:
 
 
 @functools.lru_cache(maxsize=8)
-def scheduled_model(geometry, valve):
-    """The (memoised) :class:`ScheduledModel` of a geometry and a valve characteristic."""
-    return ScheduledModel(geometry, valve)
+def scheduled_model(geometry, valve, smoothing=0.0):
+    """The (memoised) :class:`ScheduledModel` of a geometry and a valve characteristic (``smoothing``:
+    the opening ramp's, :func:`~tpk_opt.model.dynamics.flow_area`; 0 the exact one)."""
+    return ScheduledModel(geometry, valve, smoothing)
 
 
 def constant_acceleration_bound_g(target_speed_mps, stroke_m):

@@ -22,13 +22,13 @@ import re
 import threading
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.params import Launcher
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model.dynamics import PARAM, STATE, STATES, launch_model, parameter_vector
+from tpk_opt.model.integrators import TimedIntegrator
 
 #: Number of output samples of a launch's time histories.
 N_SAMPLES = 400
@@ -160,11 +160,9 @@ def _integrators(launcher, method="adams"):
 
 def _build_integrators(launcher, options):
     model = launch_model(launcher)
-    y, q, f = model.scaled_dae()
-    dae = {"x": y, "p": q, "ode": f}
-    grid = list(np.linspace(0.0, 1.0, N_SAMPLES + 1)[1:])
-    return (ca.integrator("launch_grid", "cvodes", dae, 0.0, grid, options),
-            ca.integrator("launch_step", "cvodes", dae, 0.0, 1.0, options))
+    grid = np.linspace(0.0, 1.0, N_SAMPLES + 1)[1:]
+    return (TimedIntegrator(model, "launch_grid", grid, options),
+            TimedIntegrator(model, "launch_step", [1.0], options))
 
 
 def validate_operating_point(launcher, pressure_bar, area_mm2):

@@ -5,7 +5,11 @@ launch time ``T`` as inputs and the row's operating and uncertain quantities as 
 parameters (:class:`RowParameters`)::
 
     w   = [a, T / T_REF_S]
-    par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f]   (SI units, :data:`ROW`)
+    par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f, t_open]   (SI units, :data:`ROW`)
+
+The main valve's opening ramp (``t_open`` > 0) is the smooth form of width
+:data:`~tpk_opt.model.dynamics.RAMP_SMOOTHING` (:func:`~tpk_opt.model.dynamics.flow_area`):
+the NLP's derivatives need it, and its effect is measured in ``docs/model.md``.
 
 On the isentrope series (adiabatic real-gas air, :func:`tpk_opt.model.dynamics.series_rhs`)
 ``par`` is extended by the charge's series, which :class:`tpk_opt.optimiser.shooting.Shooter`
@@ -21,7 +25,7 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.backend import NamedIndex
 from tpk_opt.gas import isentrope_series
-from tpk_opt.model.dynamics import PARAM, STATE, model_of, parameter_vector, state_scale
+from tpk_opt.model.dynamics import PARAM, PHYSICAL, RAMP_SMOOTHING, STATE, model_of, parameter_vector, state_scale
 from tpk_opt.optimiser.discretisation import N_INTERVALS, T_REF_S, rk4_states, rk4_step, time_grid
 
 #: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
@@ -42,6 +46,7 @@ class RowParameters:
     cylinder_pressure_pa: float
     stroke_m: float
     friction_force_n: float = 0.0
+    opening_time_s: float = 0.0
 
     @classmethod
     def of(cls, launcher, pressure_bar, target_speed_mps=None, max_overload_g=None, stroke_m=None, **physics):
@@ -56,7 +61,7 @@ class RowParameters:
                    float(launcher.max_overload_g if max_overload_g is None else max_overload_g),
                    p[PARAM.discharge_coefficient], p[PARAM.vehicle_mass_kg], p[PARAM.air_temperature_k],
                    p[PARAM.cylinder_pressure_pa], float(launcher.stroke_m if stroke_m is None else stroke_m),
-                   p[PARAM.friction_force_n])
+                   p[PARAM.friction_force_n], p[PARAM.opening_time_s])
 
     def vector(self):
         """The values in the graph's order (list)."""
@@ -66,7 +71,7 @@ class RowParameters:
 #: The model parameters a row carries and an override may set (SI names of
 #: :data:`tpk_opt.model.dynamics.PARAMETERS`; the pressure and the area are a row's inputs).
 ROW_PHYSICS = ("discharge_coefficient", "vehicle_mass_kg", "air_temperature_k", "cylinder_pressure_pa",
-               "friction_force_n")
+               "friction_force_n", "opening_time_s")
 
 #: Named positions of a row's parameter vector (``ROW.stroke_m``).
 ROW = NamedIndex(f.name for f in dataclasses.fields(RowParameters))
@@ -86,13 +91,13 @@ def row_inputs(geometry, valve_area_max_m2=None, series=False, compiled=False):
     area_max = geometry.valve_area_max_m2 if valve_area_max_m2 is None else valve_area_max_m2
     p = ca.vertcat(par[ROW.pressure_out_pa], w[0] * area_max, par[ROW.discharge_coefficient],
                    par[ROW.vehicle_mass_kg], par[ROW.air_temperature_k], par[ROW.cylinder_pressure_pa],
-                   par[ROW.friction_force_n])
+                   par[ROW.friction_force_n], area_max, par[ROW.opening_time_s])
     return w, par, p, ca.vertcat(p, w[1] * T_REF_S)
 
 
 def _scaled_model(geometry, series=False):
     """``(model, ode, scale)``: the scaled model of a geometry, its right-hand side and state scale."""
-    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE), series)
+    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE), series, RAMP_SMOOTHING)
     y, q, f = model.scaled_dae()
     return model, ca.Function("ode_scaled", [y, q], [f]), ca.DM(model.scale)
 
@@ -113,12 +118,13 @@ def _extended_inputs(geometry, series, compiled=False):
 @functools.lru_cache(maxsize=8)
 def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False, compiled=False):
     """``(w, par, states, n, ndot)`` graph of the RK4 shooting (built once per geometry and grid;
+    ``states``: the physical states, :data:`~tpk_opt.model.dynamics.PHYSICAL`, at the grid points;
     ``series``: on the isentrope-series model, ``par`` then extended by the series, see
     :class:`Shooter`; ``compiled``: the form the compiled cache stores, see
     :meth:`~tpk_opt.gas.thermo.GasChoice.symbol_type`)."""
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series, compiled)
     states, n, ndot = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, p_ext, n_intervals)
-    return w, par, states, n, ndot
+    return w, par, states[list(PHYSICAL), :], n, ndot
 
 
 def rk4_launch(ode, y0, q, scale, overload, p_overload, n_intervals=N_INTERVALS):
@@ -135,14 +141,15 @@ def rk4_launch(ode, y0, q, scale, overload, p_overload, n_intervals=N_INTERVALS)
 
 @functools.lru_cache(maxsize=8)
 def partial_step_function(geometry, series=False):
-    """``(y, h, w, par) -> (n, dn/dt, d(dn/dt)/dh)``: the overload after one RK4 step of size ``h``
-    (a fraction of the launch time) from the unscaled state ``y``: the design path's own solution
-    between its grid points, on which the peak overload is found."""
+    """``(y, t, h, w, par) -> (n, dn/dt, d(dn/dt)/dh)``: the overload after one RK4 step of size ``h``
+    (a fraction of the launch time) from the unscaled physical state ``y`` at the time ``t`` [s] since
+    ignition: the design path's own solution between its grid points, on which the peak overload is
+    found."""
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series)
-    y = geometry.gas.symbol_type(series).sym("y", len(STATE))
-    h = geometry.gas.symbol_type(series).sym("h")
-    n, ndot = model.overload(rk4_step(ode, y / scale, h, q_val) * scale, p_ext)
-    return ca.Function("tpk_partial_step", [y, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
+    y = geometry.gas.symbol_type(series).sym("y", len(PHYSICAL))
+    t, h = geometry.gas.symbol_type(series).sym("t"), geometry.gas.symbol_type(series).sym("h")
+    n, ndot = model.overload(rk4_step(ode, ca.vertcat(y, t) / scale, h, q_val) * scale, p_ext)
+    return ca.Function("tpk_partial_step", [y, t, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
 
 
 def batch_functions(graph):

@@ -7,7 +7,7 @@ the valve opening ``a = A/A_max`` and the launch time ``T`` as inputs and the
 operating and uncertain quantities as the row's parameters (:class:`RowParameters`)::
 
     w   = [a, T / T_REF_S]
-    par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f]   (SI units, :data:`ROW`)
+    par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f, t_open]   (SI units, :data:`ROW`)
 
 Figures between the grid points are recovered exactly enough for a table:
 the exit by Newton's method on ``x(T) = L`` (``dx/dT = v``), the peak overload
@@ -32,7 +32,7 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
 from tpk_opt.core.backend import call_arrays
 from tpk_opt.gas import isentrope_series
-from tpk_opt.model.dynamics import STATE
+from tpk_opt.model.dynamics import PHYSICAL, STATE
 from tpk_opt.optimiser import cache
 from tpk_opt.optimiser.discretisation import (
     N_INTERVALS,
@@ -235,7 +235,7 @@ class Shooter:
         w = np.vstack([openings, taus])
         states, n, ndot = self._call("shoot", w, par)
         count, nodes = w.shape[1], len(self.tau)
-        states = states.reshape(len(STATE), count, nodes).transpose(0, 2, 1)
+        states = states.reshape(len(PHYSICAL), count, nodes).transpose(0, 2, 1)
         n = n.reshape(count, nodes).T
         ndot = ndot.reshape(count, nodes).T
         times = self.tau[:, None] * taus[None, :] * T_REF_S
@@ -301,9 +301,10 @@ class Shooter:
         starts, fractions = starts[rows], fractions[rows]
         widths = self.tau[starts + 1] - self.tau[starts]
         y, w = states[:, starts, rows], np.vstack([openings[rows], taus[rows]])
+        t_start = self.tau[starts] * taus[rows] * T_REF_S
 
         def step(h):
-            return [v.ravel() for v in self._call("partial_step", y, h, w, par[:, rows])]
+            return [v.ravel() for v in self._call("partial_step", y, t_start, h, w, par[:, rows])]
 
         h = fractions * widths
         for _ in range(PEAK_NEWTON_ITER):

@@ -22,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
+from tpk_opt.config.keys import without_unset_added_keys
 from tpk_opt.config.params import Launcher
 from tpk_opt.config.tablefile import ALL_COLUMNS, MM_PER_M, Table, round_temperature_k, table_meta
 from tpk_opt.core.errors import ConfigError, InputError
@@ -163,7 +164,7 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
                       METHOD)
     meta["robust"] = bool(robust)
     if robust:
-        meta["tolerances"] = launcher.to_dict()["tolerances"]
+        meta["tolerances"] = without_unset_added_keys(launcher.to_dict())["tolerances"]
     if progress:
         counts = {}
         for r in rows:

@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
-from tpk_opt.model.dynamics import PARAMETERS, STATES
+from tpk_opt.model.dynamics import PARAMETERS, RAMP_SMOOTHING, STATES
 from tpk_opt.model.schedule_model import SSTATE, scheduled_model
 from tpk_opt.optimiser.discretisation import T_REF_S, hermite_midpoints, rk4_states
 
@@ -46,7 +46,7 @@ def segment_function(geometry, valve, scale, steps=STEPS_PER_SEGMENT):
     """``(y, th0, th1, dt, p) -> (y_end, n at the constraint points, v at the RK4 nodes)``: one schedule
     segment of ``dt`` seconds from the scaled launch state ``y``, the angle moving linearly from ``th0``
     to ``th1`` [deg]."""
-    model = scheduled_model(geometry, valve)
+    model = scheduled_model(geometry, valve, RAMP_SMOOTHING)  # the design path's smooth opening ramp
     y, th0, th1, dt = ca.SX.sym("y", N_LAUNCH), ca.SX.sym("th0"), ca.SX.sym("th1"), ca.SX.sym("dt")
     p = ca.SX.sym("p", len(PARAMETERS))
     scale_all = ca.DM(scale)

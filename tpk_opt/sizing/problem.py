@@ -36,7 +36,16 @@ from tpk_opt.core.backend import NamedIndex
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import safe_limit_g
 from tpk_opt.gas.thermo import stored_air_kg
-from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs, state_scale
+from tpk_opt.model.dynamics import (
+    PARAMETERS,
+    RAMP_SMOOTHING,
+    STATE,
+    STATES,
+    acceleration,
+    initial_state,
+    rhs,
+    state_scale,
+)
 from tpk_opt.optimiser.discretisation import N_INTERVALS, overload_points
 from tpk_opt.optimiser.graph import ROW, SCALE_REFERENCE, columns, rk4_launch, row_inputs
 from tpk_opt.optimiser.setting import MIN_OPENING
@@ -73,7 +82,7 @@ def _sized_scenario(geometry, n_intervals):
     # the geometry with its two volumes the size's symbols (every other value its own)
     sized = dataclasses.replace(geometry, cylinder_volume_m3=size[SIZE.cylinder_volume_m3],
                                 chamber_volume_m3=size[SIZE.chamber_volume_m3])
-    f = ca.vertcat(*rhs(sized, s, p))
+    f = ca.vertcat(*rhs(sized, s, p, RAMP_SMOOTHING))  # the design path's opening ramp
     n = acceleration(sized, s, p) / STANDARD_GRAVITY
     ode = ca.Function("ode_sized", [s, p_size], [f])
     overload = ca.Function("overload_sized", [s, p_size], [n, ca.jtimes(n, s, f)])

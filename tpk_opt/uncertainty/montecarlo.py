@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tpk_opt.config.keys import ADDED_VALUES
 from tpk_opt.config.params import Launcher
 from tpk_opt.config.tolerances import TOLERANCED, distributions
 from tpk_opt.core.errors import InputError
@@ -88,8 +89,12 @@ def draw(launcher, motor_steps, samples, seed):
     """The sampled parameters: dict of arrays (config field names) plus ``motor_steps``
     (:func:`tpk_opt.config.tolerances.distributions` gives each parameter's law)."""
     rng = np.random.default_rng(seed)
-    out = {}
-    for fieldname, (law, nominal, width) in distributions(launcher).items():
+    out, laws = {}, distributions(launcher)
+    for fieldname, _, _ in TOLERANCED:
+        if fieldname not in laws:  # an added key without a tolerance: its value, no draw (a seed draws as before)
+            out[fieldname] = np.full(samples, float(getattr(launcher, fieldname)))
+            continue
+        law, nominal, width = laws[fieldname]
         out[fieldname] = (rng.normal(nominal, width, samples) if law == "normal" else
                           rng.uniform(nominal - width, nominal + width, samples))
     tol = launcher.tolerance_motor_steps
@@ -160,12 +165,16 @@ def wilson_interval(fraction, samples, z=Z95):
 
 
 def samples_csv(result):
-    """Every sample of a run as CSV text (:data:`SAMPLE_COLUMNS`; an empty exit speed: no exit)."""
-    cols = [result.parameters[c] for c in SAMPLE_COLUMNS[:-2]] + [result.exit_speeds_mps, result.peak_overloads_g]
-    lines = [",".join(SAMPLE_COLUMNS)]
+    """Every sample of a run as CSV text (:data:`SAMPLE_COLUMNS`, but an added key, the opening time, that is
+    0 in every sample: the file is as before it; an empty exit speed: no exit)."""
+    names = [c for c in SAMPLE_COLUMNS if c not in ADDED_VALUES
+             or np.any(np.asarray(result.parameters[c]) != ADDED_VALUES[c])]
+    cols = [result.parameters[c] for c in names[:-2]] + [result.exit_speeds_mps, result.peak_overloads_g]
+    lines = [",".join(names)]
+    steps = names.index("motor_steps")
     for row in zip(*cols):
         lines.append(",".join("" if isinstance(v, float) and math.isnan(v) else
-                              (str(int(v)) if k == 5 else f"{float(v):.10g}") for k, v in enumerate(row)))
+                              (str(int(v)) if k == steps else f"{float(v):.10g}") for k, v in enumerate(row)))
     return "\n".join(lines) + "\n"
 
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tpk_opt.config.params import USER_PARAMETERS
-from tpk_opt.config.tolerances import TOLERANCED, distributions
+from tpk_opt.config.tolerances import TOLERANCED, distributions, toleranced
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model.sensitivity import launch_sensitivities
 from tpk_opt.uncertainty.montecarlo import Z95, batch_figures
@@ -102,7 +102,7 @@ class _Space:
     def __init__(self, launcher):
         self.launcher = launcher
         laws = distributions(launcher)
-        self.fields = [(f, si, factor) for f, si, factor in TOLERANCED if laws[f][2] > 0]
+        self.fields = [(f, si, factor) for f, si, factor in toleranced(launcher) if laws[f][2] > 0]
         if not self.fields:
             raise InputError("launcher: nothing is uncertain (every [tolerances] delta and [uncertainty] standard "
                              "deviation is 0)")
