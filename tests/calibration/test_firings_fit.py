@@ -173,3 +173,44 @@ def test_the_95_percent_intervals_cover_the_truth_in_about_95_percent_of_campaig
         hits += [fit.ci95[k][0] <= v <= fit.ci95[k][1] for k, v in TRUTH.items()]
     # 60 campaigns: the binomial standard deviation of a 95 % coverage is 2.8 %
     assert np.all(hits / runs >= 0.87) and np.all(hits / runs <= 1.0)
+
+
+def _noisy(firings, seed):
+    rng = np.random.default_rng(seed)
+    return [dataclasses.replace(f, measured={k: Measurement(m.value + rng.normal(0, m.std / np.sqrt(m.shots)),
+                                                             m.std, m.shots) for k, m in f.measured.items()})
+            for f in firings]
+
+
+def test_compare_prefers_the_physics_that_made_the_data(launcher):
+    from tpk_opt.calibration.compare import compare
+
+    ideal, friction = compare(launcher, _noisy(campaign(launcher), 3), ["valve_area_max_mm2"], ["ideal", "friction"])
+    assert friction.keys == ("valve_area_max_mm2", "friction_force_n")
+    assert friction.aic < ideal.aic - 2 and friction.bic < ideal.bic - 2 and friction.loo_rms < ideal.loo_rms
+    # chi2 with the standard errors: about its degrees of freedom for the true physics, far above for the other
+    assert friction.chi2 < 3 * friction.dof < ideal.chi2
+
+
+def test_cli_plot_writes_one_figure_per_measured_quantity(capsys, tmp_path, launcher):
+    data = _write(tmp_path, campaign(launcher))
+    code, _, err = run(capsys, "calibrate", "--data", str(data), "--fit", "valve_area_max_mm2", "--fit",
+                       "friction_force_n", "--plot", str(tmp_path / "figs"), "-q")
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == [
+        "calibration_exit_speed_mps.png", "calibration_peak_pressure_bar.png"]
+
+
+@pytest.mark.slow
+def test_the_one_step_leave_one_out_agrees_with_refitting(launcher):
+    from tpk_opt.calibration.compare import leave_one_out
+    from tpk_opt.calibration.residuals import FitProblem
+
+    firings, keys = _noisy(campaign(launcher), 3), list(TRUTH)
+    fit = calibrate(launcher, firings, keys)
+    refits = []
+    for i in range(len(firings)):
+        rest = calibrate(fit.launcher, firings[:i] + firings[i + 1:], keys, scan=False, intervals=False)
+        refits += list(FitProblem(rest.launcher, [firings[i]], ()).evaluate([], jacobian=False).residuals)
+    brute = float(np.sqrt(np.mean(np.square(refits))))
+    assert leave_one_out(launcher, firings, keys, fit.bounds, fit.fitted) == pytest.approx(brute, rel=1e-3)

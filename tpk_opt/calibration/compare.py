@@ -6,8 +6,10 @@ Each variant fits the same firings; the figures of merit are
 * AIC and BIC: with a standard deviation for every measurement the Gaussian likelihood's
   ``chi2 + 2k`` and ``chi2 + k ln n``; otherwise, with the variance estimated from the fit,
   ``n ln(chi2/n) + 2k`` and ``n ln(chi2/n) + k ln n`` (``k`` fitted keys, ``n`` residuals);
-* the leave-one-out prediction error: each measured firing left out in turn, the others fitted
-  (from the whole fit, without the scan), the left-out firing's residuals predicted; their rms.
+* the leave-one-out prediction error: each measured firing left out in turn, the others fitted and
+  the left-out firing's residuals predicted by the model at that fit; their rms. The fit without a
+  firing is one Gauss-Newton step from the whole fit on the exact Jacobian (exact for a model linear
+  in its keys, and the first-order jackknife otherwise); the prediction is a full simulation.
 
 A lower AIC, BIC or leave-one-out error is the better supported variant; a difference of 2 in AIC
 or BIC is the usual threshold of a meaningful one.
@@ -66,18 +68,24 @@ def information_criteria(chi2, n, k, weighted):
     return base + 2 * k, base + k * math.log(n)
 
 
-def leave_one_out(launcher, firings, keys, bounds, fitted):
-    """rms of the left-out firings' predicted residuals (None with fewer than 3 measured firings)."""
-    measured = [i for i, f in enumerate(firings) if f.measured]
-    if len(measured) < 3:
+def leave_one_out(launcher, firings, keys, bounds, fitted, held=()):
+    """rms of the left-out firings' predicted residuals (None with fewer than 3 measured firings);
+    ``held``: keys at a bound of the fit, held there."""
+    if len([f for f in firings if f.measured]) < 3:
         return None
-    start = launcher.replace(**fitted)
+    problem = FitProblem(launcher, firings, keys)
+    theta = np.array([fitted[k] for k in keys])
+    ev = problem.evaluate(theta)
+    lo, hi = np.array([bounds[k] for k in keys], float).T
+    moving = np.array([k not in held for k in keys])
     predicted = []
-    for i in measured:
-        rest = firings[:i] + firings[i + 1:]
-        fit = calibrate(start, rest, keys, bounds, scan=False, intervals=False)
-        ev = FitProblem(fit.launcher, [firings[i]], ()).evaluate([], jacobian=False)
-        predicted += list(ev.residuals) if not ev.violations else [math.inf]
+    for i in sorted(set(ev.owners.tolist())):
+        keep = ev.owners != i
+        step = np.zeros(len(keys))
+        step[moving] = np.linalg.lstsq(ev.jacobian[keep][:, moving], -ev.residuals[keep], rcond=None)[0]
+        without = dict(zip(keys, np.clip(theta + step, lo, hi)))
+        left = FitProblem(launcher.replace(**without), [firings[i]], ()).evaluate([], jacobian=False)
+        predicted += list(left.residuals) if not left.violations else [math.inf]
     return float(math.sqrt(np.mean(np.square(predicted))))
 
 
@@ -94,6 +102,6 @@ def compare(launcher, firings, keys, variants, bounds=None, progress=None):
         fit = calibrate(la, firings, fit_keys, bounds, intervals=False)
         n = len([1 for r in fit.rows for k in r if k.startswith("residual_")])
         aic, bic = information_criteria(fit.chi2, n, len(fit_keys), weighted)
-        loo = leave_one_out(la, firings, fit_keys, bounds, fit.fitted) if fit.success else None
+        loo = leave_one_out(la, firings, fit_keys, fit.bounds, fit.fitted, fit.binding) if fit.success else None
         out.append(VariantFit(name, fit_keys, fit.chi2, fit.dof, aic, bic, loo, fit.status, fit.fitted))
     return out

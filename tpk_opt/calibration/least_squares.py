@@ -137,9 +137,13 @@ def levenberg_marquardt(problem, start, bounds, max_iterations=50, tol=1e-8, pro
     lam, rel, it, message, blocked = 1e-3, math.inf, 0, "", []
     for it in range(1, max_iterations + 1):
         jac = ev.jacobian * scale
-        jac[:, ~free] = 0.0
+        # a key at a bound that the descent would push across is held for this step (active set)
+        g_full = jac.T @ ev.residuals
+        held = ~free | (np.isclose(theta, lo, rtol=1e-12, atol=0) & (g_full > 0)) | (
+            np.isclose(theta, hi, rtol=1e-12, atol=0) & (g_full < 0))
+        jac[:, held] = 0.0
         jtj, grad = jac.T @ jac, jac.T @ ev.residuals
-        d = np.where(free, np.maximum(np.diag(jtj), 1e-300), 1.0)
+        d = np.where(~held, np.maximum(np.diag(jtj), 1e-300), 1.0)
         step = -np.linalg.solve(jtj + lam * np.diag(d), grad) * scale
         trial = np.clip(theta + step, lo, hi)
         if np.all(trial == theta):  # the projected step is zero: every free key is held at a bound

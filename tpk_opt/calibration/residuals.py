@@ -50,6 +50,8 @@ class Evaluation:
         measured firing that does not exit in the model).
     relative_errors : ndarray
         ``model / measured - 1`` of every measured figure [-].
+    owners : ndarray
+        The firing (its position in the problem's list) of every residual.
     """
 
     residuals: np.ndarray
@@ -57,6 +59,7 @@ class Evaluation:
     rows: list
     violations: list
     relative_errors: np.ndarray
+    owners: np.ndarray = None
 
     @property
     def cost(self):
@@ -115,8 +118,8 @@ class FitProblem:
     def evaluate(self, values, jacobian=True):
         """Residuals (and their Jacobian) with the fitted keys at ``values`` (a sequence in key order)."""
         theta = dict(zip(self.keys, (float(v) for v in values)))
-        res, rel, jac, rows, violations = [], [], [], [], []
-        for f in self.firings:
+        res, rel, jac, rows, violations, owners = [], [], [], [], [], []
+        for index, f in enumerate(self.firings):
             la, physics = self._launcher(f, theta), self._physics(f, theta)
             area = self._area(la, f)
             result = simulate(la, f.pressure_bar, area, **physics)
@@ -137,6 +140,7 @@ class FitProblem:
                 model = getattr(result, figure)
                 r = (model - m.value) / m.scale()
                 res.append(r)
+                owners.append(index)
                 rel.append(model / m.value - 1.0)
                 row.update({figure: m.value, f"model_{figure}": model, f"residual_{figure}": r})
                 if m.std is not None:
@@ -144,7 +148,7 @@ class FitProblem:
                 if jacobian:
                     jac.append([derivs[figure][k] / m.scale() for k in self.keys])
         jac = np.array(jac, float).reshape(len(res), len(self.keys)) if jacobian else None
-        return Evaluation(np.array(res, float), jac, rows, violations, np.array(rel, float))
+        return Evaluation(np.array(res, float), jac, rows, violations, np.array(rel, float), np.array(owners, int))
 
     def _derivatives(self, firing, theta, launcher, area, physics, result):
         """``figure -> {key: d figure / d key}`` at one firing."""
