@@ -41,3 +41,14 @@ def test_2d_table_check_and_bad_grid(capsys, launcher, table_2d, tmp_path):
     path.write_text("\n".join(lines[:-1]) + "\n")  # drop one grid point
     code, _, err = run(capsys, "check", path)
     assert code == 2 and "needs every depth at the same air temperatures" in err
+
+
+def test_a_table_with_friction_states_the_chamber_pressure_that_carries_it(launcher):
+    # P2 at the peak overload carries the vehicle's load and the friction: P_out + (n m g + F_f) / F_p
+    # (the design path once left the friction out, 0.49 bar low at 600 N, and its table failed the gate)
+    la = launcher.replace(friction_force_n=600.0)
+    table = build_table(la, pressures_bar=[9.0, 10.0], refine=False)
+    for row in table.rows:
+        exact = simulate(la, row["pressure_bar"], row["area_mm2"])
+        assert row["peak_pressure_bar"] == pytest.approx(exact.peak_pressure_bar, abs=0.01)
+    assert check_table(table, la).passed

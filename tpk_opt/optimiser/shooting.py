@@ -267,9 +267,11 @@ class Shooter:
         return self.report(exits, states[STATE.v_mps, -1, :], taus * T_REF_S, n_pk, t_pk, par)
 
     def report(self, exits, exit_speed_mps, exit_time_s, peak_overload_g, peak_time_s, par):
-        """The figures dict of :meth:`figures` from its arrays (the peak pressure is the piston's
-        load at the peak overload; every figure but the peak overload NaN where ``exits`` is False)."""
-        force = peak_overload_g * par[ROW.vehicle_mass_kg] * STANDARD_GRAVITY / self.geometry.piston_area_m2
+        """The figures dict of :meth:`figures` from its arrays (the peak pressure is the chamber pressure
+        that carries the vehicle's load and the friction at the peak overload, ``P_out + (n m g + F_f) /
+        F_p``; every figure but the peak overload NaN where ``exits`` is False)."""
+        force = (peak_overload_g * par[ROW.vehicle_mass_kg] * STANDARD_GRAVITY
+                 + par[ROW.friction_force_n]) / self.geometry.piston_area_m2
 
         def where_exits(values):
             return np.where(exits, values, np.nan)
