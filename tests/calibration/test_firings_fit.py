@@ -214,3 +214,19 @@ def test_the_one_step_leave_one_out_agrees_with_refitting(launcher):
         refits += list(FitProblem(rest.launcher, [firings[i]], ()).evaluate([], jacobian=False).residuals)
     brute = float(np.sqrt(np.mean(np.square(refits))))
     assert leave_one_out(launcher, firings, keys, fit.bounds, fit.fitted) == pytest.approx(brute, rel=1e-3)
+
+
+def test_exact_firings_recover_the_main_valves_opening_time(launcher):
+    truth = {"valve_area_max_mm2": 52.0, "opening_time_s": 0.01}
+    fit = calibrate(launcher, campaign(launcher, truth), list(truth))
+    assert fit.success and fit.derivatives["opening_time_s"] == "exact"
+    for key, value in truth.items():
+        assert fit.fitted[key] == pytest.approx(value, rel=1e-4)
+
+
+def test_a_key_the_firings_do_not_see_is_reported(launcher):
+    # the chamber's wall area matters only with wall heat transfer, which is off
+    fit = calibrate(launcher.replace(**TRUTH), campaign(launcher), ["valve_area_max_mm2", "chamber_wall_area_m2"],
+                    scan=False)
+    assert fit.status == "not-identifiable"
+    assert "chamber_wall_area_m2 x (1 + 1 e)" in fit.message or "chamber_wall_area_m2 x (1 - 1 e)" in fit.message

@@ -220,7 +220,8 @@ def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iteratio
     values = sol.values
     free = [i for i, k in enumerate(keys) if k not in sol.binding]
     dof = len(ev.residuals) - len(free)
-    null, _ = stats.null_direction(ev.jacobian[:, free], values[free]) if free else (None, 1.0)
+    scales = stats.key_scales(values[free], [box[i] for i in free])
+    null, _ = stats.null_direction(ev.jacobian[:, free], scales) if free else (None, 1.0)
     se = {k: None for k in keys}
     ci = {k: [float(v), float(v)] if k in sol.binding else None for k, v in zip(keys, values)}
     method = {k: "bound" if k in sol.binding else None for k in keys}
@@ -236,7 +237,7 @@ def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iteratio
         for i in free:
             ci[keys[i]], method[keys[i]] = ends[i], methods[i]
         corr = _embed(stats.correlation(cov), free, len(keys), diagonal=1.0).tolist()
-    status, message = _status(sol, null, dof, keys, free)
+    status, message = _status(sol, null, dof, keys, free, values, scales)
     fitted = dict(zip(keys, (float(v) for v in values)))
     weights = {m.std is None for f in firings for m in f.measured.values()}
     rel = ev.relative_errors
@@ -269,14 +270,14 @@ def _free_intervals(values, box, cov, dof, free):
     return full, ["fisher"] * len(values)
 
 
-def _status(sol, null, dof, keys, free):
+def _status(sol, null, dof, keys, free, values, scales):
     ev = sol.evaluation
     if ev.violations:
         return "outcome-violated", "the fit contradicts firing outcomes: " + "; ".join(ev.violations)
     if not sol.converged:
         return "not-converged", sol.message
     if null is not None:
-        return "not-identifiable", stats.describe_null([keys[i] for i in free], null)
+        return "not-identifiable", stats.describe_null([keys[i] for i in free], null, values[free], scales)
     text = sol.message
     if sol.binding:
         text += "; held at a bound: " + ", ".join(sol.binding)

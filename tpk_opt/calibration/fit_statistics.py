@@ -70,31 +70,47 @@ def student_t_quantile(q, dof):
     return 0.5 * (lo + hi)
 
 
-def null_direction(jacobian, values):
-    """The unidentified combination, or None: the right singular vector of ``J diag(k)`` (the
-    Jacobian in relative units) whose singular value is below :data:`RANK_TOL` times the largest.
+def null_direction(jacobian, scales):
+    """The unidentified combination, or None: the right singular vector of ``J diag(scales)`` whose
+    singular value is below :data:`RANK_TOL` times the largest.
 
-    Returns ``(direction, ratio)``: ``d ln k`` components of unit norm, and the singular value ratio.
+    ``scales`` are the keys' typical changes: their values, or a tenth of the search range for a key
+    near zero (whose relative change means nothing). Returns ``(direction, ratio)``: the change of the
+    keys in units of their scales, of unit norm (None when identified), and the singular value ratio.
     """
-    rel = jacobian * np.where(np.asarray(values) != 0, np.abs(values), 1.0)
+    rel = jacobian * np.asarray(scales, float)
     if rel.shape[0] == 0 or not np.any(rel):
         return np.ones(rel.shape[1]) / math.sqrt(rel.shape[1]), 0.0
     _, sv, vt = np.linalg.svd(rel, full_matrices=False)
     if len(sv) < rel.shape[1]:  # fewer residuals than keys
-        return vt[-1] if len(sv) else np.ones(rel.shape[1]), 0.0
+        return vt[-1], 0.0
     ratio = float(sv[-1] / sv[0])
     return (vt[-1], ratio) if ratio < RANK_TOL else (None, ratio)
 
 
-def describe_null(keys, direction):
+def key_scales(values, bounds):
+    """The typical change of each key: its value, or a tenth of its search range if that is larger."""
+    return np.array([max(abs(v), (hi - lo) / 10) for v, (lo, hi) in zip(values, bounds)])
+
+
+def describe_null(keys, direction, values, scales):
     """One line: which change of the keys the data cannot see, and what they do identify."""
     d = direction / np.max(np.abs(direction))
-    moves = " with ".join(f"{k} x (1 {'+' if c >= 0 else '-'} {abs(c):.3g} e)" for k, c in zip(keys, d)
-                          if abs(c) > 1e-3)
-    text = f"the data cannot tell {moves} (any small e) from the fit"
-    if len(keys) == 2 and all(abs(c) > 1e-3 for c in d):
+    moves = []
+    for k, c, v, sc in zip(keys, d, values, scales):
+        if abs(c) <= 1e-3:
+            continue
+        if sc == abs(v):
+            moves.append(f"{k} x (1 {'+' if c >= 0 else '-'} {abs(c):.3g} e)")
+        else:  # a key near zero: an absolute change
+            moves.append(f"{k} {'+' if c >= 0 else '-'} {abs(c) * sc:.3g} e")
+    text = f"the data cannot tell {' with '.join(moves)} (any small e) from the fit"
+    relative = [abs(v) == sc for v, sc in zip(values, scales)]
+    if len(keys) == 2 and all(abs(c) > 1e-3 for c in d) and all(relative):
         exponent = -d[0] / d[1]  # k0 * k1^x is constant along the direction
         text += f"; they identify only {keys[0]} * {keys[1]}^{exponent:.3g}"
+    elif len(moves) == 1:
+        text += "; the firings do not depend on it"
     return text
 
 

@@ -11,9 +11,10 @@ import numpy as np
 from tpk_opt.calibration.fit_statistics import LINEARITY_TOL, fisher_intervals
 from tpk_opt.calibration.least_squares import _safe, levenberg_marquardt
 
-#: Rise of the misfit below which the adaptive simulation's own error (relative 1e-10 per figure)
-#: cannot tell a linear model from another: the Fisher interval stands (it is that narrow) [-].
-NOISE_FLOOR = 1e-14
+#: Mean squared residual below which the data are the model's own to the simulation's precision
+#: (residuals of 1e-6 standard errors): no rise of the misfit can test linearity there, and the
+#: Fisher interval, that narrow, stands [-].
+NOISE_FLOOR = 1e-12
 #: Relative accuracy of a profile interval's end, as a fraction of its Fisher half-width [-].
 PROFILE_TOL = 1e-3
 
@@ -41,14 +42,15 @@ def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95):
     """
     fisher, t = fisher_intervals(values, cov, dof, level)
     rise = t * t * cost / dof
+    exact = cost / (dof + len(values)) < NOISE_FLOOR
     intervals, methods = [], []
     for i in range(len(values)):
         se = math.sqrt(cov[i, i])
         ends, method = [], "fisher"
         for side, sign in ((0, -1.0), (1, 1.0)):
             move = sign * t * cov[:, i] / se  # k_i by t s.e., the others to their linearised optimum
-            seen = math.nan if rise < NOISE_FLOOR else _misfit(problem, values + move) - cost
-            if rise < NOISE_FLOOR or abs(seen / rise - 1.0) <= LINEARITY_TOL:
+            seen = math.nan if exact else _misfit(problem, values + move) - cost
+            if exact or abs(seen / rise - 1.0) <= LINEARITY_TOL:
                 ends.append(fisher[i][side])
                 continue
             method = "profile"

@@ -40,8 +40,8 @@ def calibration_text(result):
     lines.append(f"chi2 = {result.chi2:.6g} over {result.dof} degrees of freedom "
                  f"(residuals in {weights[result.weights]})")
     lines.append(f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
-    if "air_temperature_k" not in result.fitted:
-        lines.append(f"air_temperature_k = {result.air_temperature_k:.6g} (fixed)")
+    if "air_temperature_k" not in result.fitted and not any("air_temperature_k" in r for r in result.rows):
+        lines.append(f"air_temperature_k = {result.air_temperature_k:.6g} (fixed: the firings do not give it)")
     return "\n".join(lines)
 
 
