@@ -62,3 +62,15 @@ def test_a_table_without_the_key_was_built_with_an_instant_opening(launcher, tmp
     assert "meta.config.valve.opening_time_s: table 0.0, configuration 0.005" in ramp.problems
     assert json.dumps(table.meta["config"]["valve"]) == json.dumps(
         {k: v for k, v in launcher.to_dict()["valve"].items() if k != "opening_time_s"})
+
+
+@pytest.mark.slow
+def test_overload_limited_ramp_rows_pass_the_gate(launcher):
+    """Rows held at the limit (45 g) with a 0.02 s ramp: the design path's peaks, its RK4 steps split
+    at the ramp's corner, are within the builder's 0.01 g margin of CVODES's, so every
+    overload-limited claim holds (with steps across the corner, 0.02 g off, three of them failed)."""
+    la = launcher.replace(opening_time_s=0.02, max_overload_g=45.0)
+    table = build_table(la, pressures_bar=[7.0, 8.0, 9.0, 10.0], refine=False)
+    assert {r["status"] for r in table.rows} == {"overload-limited"}
+    report = check_table(table, la)
+    assert report.passed, report.violations()

@@ -1,5 +1,6 @@
-"""The design path with the main valve's opening ramp: its smooth corner, and its figures against
-the adaptive simulation of the exact ramp (numbers in docs/model.md)."""
+"""The design path with the main valve's opening ramp: RK4 steps split at the ramp's corner against
+the adaptive simulation of the exact ramp, and the smooth corner of the schedule's NLP (numbers in
+docs/model.md)."""
 import casadi as ca
 import numpy as np
 import pytest
@@ -12,8 +13,9 @@ from tpk_opt.sizing.problem import sized_scenario
 
 
 def test_the_smooth_corner_is_the_ramp_without_bias():
-    """0 at the start, 1 beyond the corner, within w ln 2 of min(1, rho), and the same integral and
-    first moment about the corner as the exact ramp (so its effect on a launch is of third order)."""
+    """The schedule's smooth ramp: 0 at the start, 1 beyond the corner, within w ln 2 of min(1, rho),
+    and the same integral and first moment about the corner as the exact ramp (so its effect on a
+    launch is of third order)."""
     w = RAMP_SMOOTHING
     rho = np.linspace(0.0, 1.0 + 60 * w, 600001)
     d = smooth_corner(rho, w) - np.minimum(1.0, rho)
@@ -26,11 +28,13 @@ def test_the_smooth_corner_is_the_ramp_without_bias():
     assert all(np.isfinite(float(grad(r))) for r in (0.0, 1.0, 1e3, 1e6))
 
 
-@pytest.mark.parametrize("opening_time_s, speed_tol, peak_tol", [(0.005, 1e-3, 0.015), (0.02, 2e-3, 0.035)])
-def test_table_rows_follow_the_adaptive_ramp(launcher, opening_time_s, speed_tol, peak_tol):
-    """Rows at whole steps on the RK4 design path against CVODES on the exact ramp (measured at worst
-    3.1e-4 m/s, 8.2e-3 g at 0.005 s and 1.2e-3 m/s, 2.3e-2 g at 0.02 s: the grid does not resolve the
-    corner; the smoothing itself moves the figures by under 2e-6 m/s and 1e-4 g)."""
+@pytest.mark.parametrize("opening_time_s", [0.005, 0.02])
+def test_table_rows_follow_the_adaptive_ramp(launcher, opening_time_s):
+    """Rows at whole steps on the RK4 design path (its steps split at the corner) against CVODES on the
+    exact ramp: measured at worst 3.7e-5 m/s, 1.4e-5 g at 0.005 s and 5.5e-5 m/s, 8.3e-5 g at 0.02 s
+    (steps across the corner were 1.2e-3 m/s and 2.3e-2 g off at 0.02 s, more than the builder's
+    0.01 g margin)."""
+    speed_tol, peak_tol = 2e-4, 3e-4
     la = launcher.replace(opening_time_s=opening_time_s)
     table = build_table(la, pressures_bar=[2.0, 6.0, 10.0, 11.0], refine=False)
     for row in table.rows:

@@ -38,6 +38,10 @@ class Geometry:
     wall_heat_transfer_w_m2_k: float = 0.0
     cylinder_wall_area_m2: float = 0.0
     chamber_wall_area_m2: float = 0.0
+    #: The main valve opens in finite time somewhere in the launcher's box (its opening time, its
+    #: tolerance or its standard deviation > 0): the design path then splits its RK4 steps at the
+    #: ramp's corner (:func:`tpk_opt.optimiser.graph.ramp_corner`).
+    opening_ramp: bool = False
 
     @property
     def gas(self):

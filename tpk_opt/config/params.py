@@ -306,7 +306,8 @@ class Launcher:
     @property
     def geometry(self):
         """The :class:`Geometry`: what the model's equations are built from."""
-        return Geometry(**{k: getattr(self, k) for k in GEOMETRY_FIELDS})
+        ramp = max(self.opening_time_s, self.tolerance_opening_time_s, self.uncertainty_opening_time_s) > 0
+        return Geometry(**{k: getattr(self, k) for k in GEOMETRY_FIELDS}, opening_ramp=ramp)
 
     @property
     def sea(self):

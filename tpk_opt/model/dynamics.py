@@ -111,9 +111,10 @@ def pressures(geometry, s):
     return eos.pressure(rho1, s[STATE.t1_k]), eos.pressure(rho2, s[STATE.t2_k])
 
 
-#: Width of the design path's smooth opening ramp's corner, as a fraction of the time the ramp takes
-#: to reach the ball valve's area (:func:`flow_area`, :func:`smooth_corner`; its effect on the figures,
-#: measured in ``docs/model.md``, is below 2e-6 m/s and 1e-4 g).
+#: Width of the smooth opening ramp's corner where an NLP cannot step onto the corner (the valve
+#: schedule's, whose corner moves with the ball), as a fraction of the time the ramp takes to reach the
+#: ball valve's area (:func:`flow_area`, :func:`smooth_corner`; its own effect on a launch, measured in
+#: ``docs/model.md``, is below 2e-6 m/s and 1e-4 g). The design path splits its steps at the corner instead.
 RAMP_SMOOTHING = 0.02
 
 
@@ -124,7 +125,7 @@ def flow_area(s, p, smoothing=0.0):
     p[PARAM.opening_time_s]`` [s]: the area is ``min(A, A_max t / t_open)`` (``A`` the ball valve's
     area ``p[PARAM.area_m2]``, ``A_max = p[PARAM.valve_area_max_m2]`` [m^2], ``A <= A_max``), so the
     ball valve's own area is reached at ``t_open A / A_max``; ``t_open = 0`` is an instant opening
-    (exactly ``A``, no division). ``smoothing`` > 0 (the design path, whose NLP needs derivatives)
+    (exactly ``A``, no division). ``smoothing`` > 0 (the schedule's NLP, which needs derivatives)
     replaces the min by ``A smooth_corner(A_max t / (t_open A), smoothing)`` (:func:`smooth_corner`).
     """
     a_ball, t_open = p[PARAM.area_m2], p[PARAM.opening_time_s]
@@ -277,8 +278,8 @@ class LaunchModel:
     With ``series`` (the design path's model of an adiabatic real-gas launcher, :func:`series_rhs`)
     the functions' ``p`` is ``[p; c]``, ``c`` the charge's isentrope series, and there is no
     :attr:`outputs` (the simulation and the gate use the exact model).
-    With ``smoothing`` > 0 (the design path) the main valve's opening ramp is the smooth form of
-    :func:`flow_area`; 0 (the simulation, the gate) is the exact ``min``.
+    With ``smoothing`` > 0 the main valve's opening ramp is the smooth form of :func:`flow_area`; 0 (the
+    simulation, the gate, the design path, which splits its steps at the corner) is the exact ``min``.
 
     Attributes
     ----------

@@ -9,7 +9,8 @@ setting exactly. Built once per geometry and valve (:func:`scheduled_model`);
 used by the schedule optimiser and by its adaptive re-simulation alike. The main
 valve's opening ramp limits the flow area as in the fixed-setting launch
 (:func:`~tpk_opt.model.dynamics.flow_area`: the time since ignition is a state), in its
-smooth form in the optimiser (``smoothing``).
+smooth form in the optimiser (``smoothing``: the ramp's corner moves with the ball, so the RK4
+steps cannot be split at it as the design path's are).
 """
 import functools
 

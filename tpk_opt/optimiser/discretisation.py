@@ -24,8 +24,17 @@ def time_grid(n_intervals=N_INTERVALS):
 TAU = time_grid()
 
 
-def rk4_step(ode, y, h, q):
-    """One classical Runge-Kutta step of ``dy/dtau = ode(y, q)`` of size ``h``."""
+def rk4_step(ode, y, h, q, corner=None):
+    """One classical Runge-Kutta step of ``dy/dtau = ode(y, q)`` of size ``h``.
+
+    ``corner``: where the right-hand side has a corner, relative to the step's start (in the units of
+    ``h``; the main valve's opening ramp): the step is two steps, to the corner and on from it, so
+    that neither crosses it. A corner outside the step makes one of them of size 0 (the identity),
+    the other the plain step.
+    """
+    if corner is not None:
+        to_corner = ca.fmin(ca.fmax(corner, 0.0), h)
+        return rk4_step(ode, rk4_step(ode, y, to_corner, q), h - to_corner, q)
     k1 = ode(y, q)
     k2 = ode(y + h / 2 * k1, q)
     k3 = ode(y + h / 2 * k2, q)
@@ -33,13 +42,15 @@ def rk4_step(ode, y, h, q):
     return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def rk4_states(ode, y0, q, scale, grid):
+def rk4_states(ode, y0, q, scale, grid, corner=None):
     """States (unscaled) at the grid points of RK4 steps of ``dy/dtau = ode(y, q)`` from ``y0``
-    (unscaled; the steps run on ``y / scale``), one column per point of ``grid``."""
+    (unscaled; the steps run on ``y / scale``), one column per point of ``grid`` (``corner``: where
+    the right-hand side has a corner, in the units of ``grid``, see :func:`rk4_step`)."""
     yk = y0 / scale
     nodes = [yk]
     for k in range(len(grid) - 1):
-        yk = rk4_step(ode, yk, float(grid[k + 1] - grid[k]), q)
+        at = None if corner is None else corner - float(grid[k])
+        yk = rk4_step(ode, yk, float(grid[k + 1] - grid[k]), q, at)
         nodes.append(yk)
     return ca.horzcat(*nodes) * ca.repmat(scale, 1, len(grid))
 

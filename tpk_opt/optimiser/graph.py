@@ -7,9 +7,12 @@ parameters (:class:`RowParameters`)::
     w   = [a, T / T_REF_S]
     par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f, t_open]   (SI units, :data:`ROW`)
 
-The main valve's opening ramp (``t_open`` > 0) is the smooth form of width
-:data:`~tpk_opt.model.dynamics.RAMP_SMOOTHING` (:func:`~tpk_opt.model.dynamics.flow_area`):
-the NLP's derivatives need it, and its effect is measured in ``docs/model.md``.
+The main valve's opening ramp (``t_open`` > 0, :func:`~tpk_opt.model.dynamics.flow_area`) has a
+corner where it reaches the ball valve's area, at ``t_c = t_open a`` (``a <= 1``). On a geometry
+with the ramp (:attr:`~tpk_opt.config.geometry.Geometry.opening_ramp`) every RK4 step is split at
+``t_c`` (:func:`~tpk_opt.optimiser.discretisation.rk4_step`): the steps never cross the corner, so
+the figures keep RK4's accuracy and are smooth in ``a`` and ``T`` (the NLP's derivatives exist)
+without smoothing the ramp; ``docs/model.md`` gives the measured effect.
 
 On the isentrope series (adiabatic real-gas air, :func:`tpk_opt.model.dynamics.series_rhs`)
 ``par`` is extended by the charge's series, which :class:`tpk_opt.optimiser.shooting.Shooter`
@@ -25,7 +28,7 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.backend import NamedIndex
 from tpk_opt.gas import isentrope_series
-from tpk_opt.model.dynamics import PARAM, PHYSICAL, RAMP_SMOOTHING, STATE, model_of, parameter_vector, state_scale
+from tpk_opt.model.dynamics import PARAM, PHYSICAL, STATE, model_of, parameter_vector, state_scale
 from tpk_opt.optimiser.discretisation import N_INTERVALS, T_REF_S, rk4_states, rk4_step, time_grid
 
 #: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
@@ -97,7 +100,7 @@ def row_inputs(geometry, valve_area_max_m2=None, series=False, compiled=False):
 
 def _scaled_model(geometry, series=False):
     """``(model, ode, scale)``: the scaled model of a geometry, its right-hand side and state scale."""
-    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE), series, RAMP_SMOOTHING)
+    model = model_of(geometry, state_scale(geometry, *SCALE_REFERENCE), series)
     y, q, f = model.scaled_dae()
     return model, ca.Function("ode_scaled", [y, q], [f]), ca.DM(model.scale)
 
@@ -123,17 +126,27 @@ def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False, compiled=Fal
     :class:`Shooter`; ``compiled``: the form the compiled cache stores, see
     :meth:`~tpk_opt.gas.thermo.GasChoice.symbol_type`)."""
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series, compiled)
-    states, n, ndot = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, p_ext, n_intervals)
+    states, n, ndot = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, p_ext, n_intervals,
+                                 ramp_corner(geometry, w, p))
     return w, par, states[list(PHYSICAL), :], n, ndot
 
 
-def rk4_launch(ode, y0, q, scale, overload, p_overload, n_intervals=N_INTERVALS):
+def ramp_corner(geometry, w, p):
+    """Where the opening ramp reaches the ball valve's area, as a fraction of the launch time
+    ``t_open a / T`` (0 for an instant opening), or ``None`` on a geometry without the ramp."""
+    if not geometry.opening_ramp:
+        return None
+    t_open = p[PARAM.opening_time_s]
+    return ca.if_else(t_open > 0.0, t_open * ca.fmin(w[0], 1.0) / (w[1] * T_REF_S), 0.0)
+
+
+def rk4_launch(ode, y0, q, scale, overload, p_overload, n_intervals=N_INTERVALS, corner=None):
     """``(states, n, ndot)``: the design path's launch on its grid, the one RK4 integration of the
     shooting graph and the sizing scenario: RK4 steps of the scaled ``ode(y, q)`` from ``y0``
-    (unscaled; the steps run on ``y / scale``) and ``overload(states, p_overload)`` at every point
-    of the grid of ``n_intervals`` steps."""
+    (unscaled; the steps run on ``y / scale``; split at ``corner``, :func:`ramp_corner`) and
+    ``overload(states, p_overload)`` at every point of the grid of ``n_intervals`` steps."""
     grid = time_grid(n_intervals)
-    states = rk4_states(ode, y0, q, scale, grid)
+    states = rk4_states(ode, y0, q, scale, grid, corner)
     nodes = len(grid)
     n, ndot = overload.map(nodes)(states, ca.repmat(p_overload, 1, nodes))
     return states, n, ndot
@@ -148,7 +161,10 @@ def partial_step_function(geometry, series=False):
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series)
     y = geometry.gas.symbol_type(series).sym("y", len(PHYSICAL))
     t, h = geometry.gas.symbol_type(series).sym("t"), geometry.gas.symbol_type(series).sym("h")
-    n, ndot = model.overload(rk4_step(ode, ca.vertcat(y, t) / scale, h, q_val) * scale, p_ext)
+    corner = ramp_corner(geometry, w, p)
+    if corner is not None:  # relative to the step's start, a fraction of the launch time
+        corner = corner - t / (w[1] * T_REF_S)
+    n, ndot = model.overload(rk4_step(ode, ca.vertcat(y, t) / scale, h, q_val, corner) * scale, p_ext)
     return ca.Function("tpk_partial_step", [y, t, h, w, par], [n, ndot, ca.jacobian(ndot, h)])
 
 

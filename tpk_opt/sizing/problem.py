@@ -36,18 +36,9 @@ from tpk_opt.core.backend import NamedIndex
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import safe_limit_g
 from tpk_opt.gas.thermo import stored_air_kg
-from tpk_opt.model.dynamics import (
-    PARAMETERS,
-    RAMP_SMOOTHING,
-    STATE,
-    STATES,
-    acceleration,
-    initial_state,
-    rhs,
-    state_scale,
-)
+from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs, state_scale
 from tpk_opt.optimiser.discretisation import N_INTERVALS, overload_points
-from tpk_opt.optimiser.graph import ROW, SCALE_REFERENCE, columns, rk4_launch, row_inputs
+from tpk_opt.optimiser.graph import ROW, SCALE_REFERENCE, columns, ramp_corner, rk4_launch, row_inputs
 from tpk_opt.optimiser.setting import MIN_OPENING
 
 #: The launcher values a design may change (configuration keys, user units).
@@ -82,7 +73,7 @@ def _sized_scenario(geometry, n_intervals):
     # the geometry with its two volumes the size's symbols (every other value its own)
     sized = dataclasses.replace(geometry, cylinder_volume_m3=size[SIZE.cylinder_volume_m3],
                                 chamber_volume_m3=size[SIZE.chamber_volume_m3])
-    f = ca.vertcat(*rhs(sized, s, p, RAMP_SMOOTHING))  # the design path's opening ramp
+    f = ca.vertcat(*rhs(sized, s, p))
     n = acceleration(sized, s, p) / STANDARD_GRAVITY
     ode = ca.Function("ode_sized", [s, p_size], [f])
     overload = ca.Function("overload_sized", [s, p_size], [n, ca.jtimes(n, s, f)])
@@ -100,7 +91,7 @@ def _sized_scenario(geometry, n_intervals):
     w, par, p_row, q_row = row_inputs(geometry, size_in[SIZE.valve_area_max_m2])
     p_sized = ca.vertcat(p_row, size_in)
     states, n_grid, ndot = rk4_launch(scaled, initial(p_sized), ca.vertcat(q_row, size_in), scale_of(size_in),
-                                      overload, p_sized, n_intervals)
+                                      overload, p_sized, n_intervals, ramp_corner(geometry, w, p_row))
     return ca.Function("tpk_sized_scenario", [w, par, size_in],
                        [states[STATE.x_m, -1], states[STATE.v_mps, -1], overload_points(n_grid, ndot, w[1])],
                        ["w", "par", "size"], ["x_end_m", "v_end_mps", "overload_g"])
