@@ -66,7 +66,7 @@ def readme_commands(text=None):
 
 COMMANDS = readme_commands()
 #: Files the lines read that come with the repository.
-SHIPPED = {"tables/default.csv", "examples/launcher.toml", "examples/firings.csv"}
+SHIPPED = {"tables/default.csv", "examples/launcher.toml", "examples/firings.csv", "examples/test_firings.csv"}
 
 
 def _reads(argv):

@@ -55,7 +55,9 @@ def regularized_beta(a, b, x):
 
 def student_t_cdf(t, dof):
     """Student's t distribution function with ``dof`` degrees of freedom [-]."""
-    tail = 0.5 * regularized_beta(dof / 2.0, 0.5, dof / (dof + t * t))
+    # I_x(dof/2, 1/2) at x = dof/(dof+t^2), written as 1 - I_y(1/2, dof/2) at y = t^2/(dof+t^2): exact
+    # near t = 0, where x rounds to 1
+    tail = 0.5 * (1.0 - regularized_beta(0.5, dof / 2.0, t * t / (dof + t * t)))
     return 1.0 - tail if t >= 0 else tail
 
 

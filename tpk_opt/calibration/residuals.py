@@ -9,7 +9,9 @@ and the stroke; the full-open area ``valve_area_max_mm2`` moves the area of ever
 valve is fully open or set by angle or motor steps (the geometric characteristic scales with it).
 The geometry's other keys (volumes, caliber, wall areas and heat transfer) enter the CasADi
 functions as constants: their derivatives are central differences of the adaptive simulation with
-a relative step of :data:`GEOMETRY_STEP` (error about 1e-6 relative), and the result says so.
+a relative step of :data:`GEOMETRY_STEP` (error about 1e-6 relative), and the result says so. At
+an instant opening (``opening_time_s = 0``, where the model switches its ramp off) the opening
+time's derivative is a forward difference of :data:`OPENING_STEP_S`.
 """
 from dataclasses import dataclass
 
@@ -22,6 +24,8 @@ from tpk_opt.model.simulate import simulate
 
 #: Relative step of the central differences for geometry keys [-].
 GEOMETRY_STEP = 1e-5
+#: Step of the one-sided difference in the opening time at an instant opening [s].
+OPENING_STEP_S = 1e-5
 #: Keys of the model's parameter vector (fitted or per firing, they reuse the CasADi functions); the
 #: full-open area is not among them: it sets the area of a fully open firing, so it changes the launcher.
 PHYSICS_KEYS = {name: spec for name, spec in USER_PARAMETERS.items()
@@ -168,14 +172,20 @@ class FitProblem:
                                                      + out[figure].get("valve_area_max_mm2", 0.0))
         for key in self.keys:
             if key not in exact_keys():
-                self._central_difference(firing, theta, key, out)
+                self._difference(firing, theta, key, out)
+            elif key == "opening_time_s" and theta[key] == 0.0:
+                # at an instant opening the model's ramp is switched off (its exact derivative is the
+                # switch's, 0): the derivative that matters at this bound is the one-sided one
+                self._difference(firing, theta, key, out, result, OPENING_STEP_S)
         return out
 
-    def _central_difference(self, firing, theta, key, out):
+    def _difference(self, firing, theta, key, out, base=None, step=None):
+        """Central differences of the figures in ``key`` (or, with the launch ``base`` at ``theta``, a
+        forward difference of ``step``) into ``out``."""
         value = theta[key]
-        h = GEOMETRY_STEP * max(abs(value), 1e-12)
+        h = step or GEOMETRY_STEP * max(abs(value), 1e-12)
         figures = []
-        for sign in (1, -1):
+        for sign in (1,) if base is not None else (1, -1):
             shifted = {**theta, key: value + sign * h}
             la = self._launcher(firing, shifted)
             r = simulate(la, firing.pressure_bar, self._area(la, firing), **self._physics(firing, shifted))
@@ -183,6 +193,9 @@ class FitProblem:
                 raise InputError(f"--fit {key}: a step of {h:.3g} from {value:.6g} stops the launch at line "
                                  f"{firing.line}; the derivative cannot be taken there")
             figures.append(r)
+        if base is not None:
+            figures.append(base)
+        span = h if base is not None else 2 * h
         for figure in out:
-            out[figure][key] = (getattr(figures[0], figure) - getattr(figures[1], figure)) / (2 * h)
+            out[figure][key] = (getattr(figures[0], figure) - getattr(figures[1], figure)) / span
 
