@@ -23,8 +23,8 @@ The balances hold for any equation of state ``p(rho, T)``, ``u(rho, T)``:
 * walls at the initial air temperature: ``Q_i = h_w A_i (T0 - T_i)``, the
   chamber's wall ``A2 = A20 + pi d x``;
 * the main valve opens in ``t_open`` (0: instantly): the flow area is
-  ``min(A, A_max t / t_open)`` (:func:`flow_area`; the design path's smooth form with
-  ``smoothing`` > 0).
+  ``min(A, A_max t / t_open)`` (:func:`flow_area`; a smooth form with ``smoothing`` > 0 for the
+  valve schedule's NLP).
 """
 import functools
 import math
@@ -36,7 +36,7 @@ from tpk_opt.core import backend as bk
 from tpk_opt.core.errors import InputError
 from tpk_opt.gas import dilute_air, isentrope_series
 
-#: Names of the state components, in order.
+#: Names of the state components, in order (the time since ignition last).
 STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps", "exchanged_j", "t_s")
 #: Names of the parameter vector components, in order (SI units).
 PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_mass_kg",
@@ -45,7 +45,7 @@ PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_ma
 #: Named positions of the state and parameter vectors (``STATE.x_m``, ``PARAM.area_m2``).
 STATE, PARAM = bk.NamedIndex(STATES), bk.NamedIndex(PARAMETERS)
 #: Positions of the physical states: every state but the time since ignition (the last state).
-PHYSICAL = tuple(range(len(STATES) - 1))
+PHYSICAL = tuple(i for i in range(len(STATES)) if i != STATE.t_s)
 
 
 def parameter_vector(launcher, pressure_out_pa, area_m2, /, **overrides):
@@ -220,10 +220,11 @@ def _balances(geometry, s, p, mdot, h1, dt1, chamber, heat):
     drho2 = (mdot - rho2 * area * v) / chamber_volume(geometry, s[STATE.x_m])
     dt2 = ((mdot * (h1 - u2) - p2 * area * v + q2) / m2 - du_drho2 * drho2) / cv2
     exchanged = q1 + q2 - p[PARAM.friction_force_n] * v  # the friction force of acceleration()
-    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p, p2), exchanged, 1.0 + 0.0 * v]
+    clock = 1.0 + 0.0 * v  # dt/dt, an expression of the state's kind
+    return [-mdot, dt1, mdot, dt2, v, acceleration(geometry, s, p, p2), exchanged, clock]
 
 
-def series_rhs(geometry, s, p, c, smoothing=0.0):
+def series_rhs(geometry, s, p, c):
     """``ds/dt`` of an adiabatic real-gas launch with the cylinder and valve on the isentrope series
     ``c`` (:func:`tpk_opt.gas.isentrope_series.series` of the row's charge) and the chamber on the
     low-density fit (:mod:`tpk_opt.gas.dilute_air`); NaN outside their domains (a charge outside the
@@ -231,7 +232,7 @@ def series_rhs(geometry, s, p, c, smoothing=0.0):
     rho1, rho2 = densities(geometry, s)
     chamber = dilute_air.properties(rho2, s[STATE.t2_k])
     _, h1, g1, flux = isentrope_series.cylinder(c, rho1, chamber[0])
-    mdot = p[PARAM.discharge_coefficient] * flow_area(s, p, smoothing) * flux
+    mdot = p[PARAM.discharge_coefficient] * flow_area(s, p) * flux
     dt1 = -g1 * s[STATE.t1_k] * mdot / s[STATE.m1_kg]  # d ln T = G d ln rho on the isentrope
     inside = isentrope_series.inside(c, rho1) * dilute_air.inside(rho2, s[STATE.t2_k])
     heat = wall_heat(geometry, s, p)  # zero: on_series launchers are adiabatic
@@ -278,8 +279,8 @@ class LaunchModel:
     With ``series`` (the design path's model of an adiabatic real-gas launcher, :func:`series_rhs`)
     the functions' ``p`` is ``[p; c]``, ``c`` the charge's isentrope series, and there is no
     :attr:`outputs` (the simulation and the gate use the exact model).
-    With ``smoothing`` > 0 the main valve's opening ramp is the smooth form of :func:`flow_area`; 0 (the
-    simulation, the gate, the design path, which splits its steps at the corner) is the exact ``min``.
+    The main valve's opening ramp is the exact ``min`` of :func:`flow_area` (the design path splits its
+    RK4 steps at the ramp's corner).
 
     Attributes
     ----------
@@ -297,18 +298,17 @@ class LaunchModel:
     OUTPUTS = ("p1_pa", "p2_pa", "mass_flow_kg_s", "acceleration_mps2", "overload_g",
                "overload_rate_g_s", "overload_curvature_g_s2", "energy_j")
 
-    def __init__(self, geometry, scale, series=False, smoothing=0.0):
+    def __init__(self, geometry, scale, series=False):
         self.geometry, self.scale, self.series = geometry, tuple(scale), bool(series)
-        self.smoothing = float(smoothing)
         s = ca.SX.sym("s", len(STATES))
         # the parameter vector the functions take: ``p``, then (on the series) ``c``
         p_ext = ca.SX.sym("p", len(PARAMETERS) + (isentrope_series.SIZE if series else 0))
         p = p_ext[:len(PARAMETERS)]
         if series:
-            f = ca.vertcat(*series_rhs(geometry, s, p, p_ext[len(PARAMETERS):], smoothing))
+            f = ca.vertcat(*series_rhs(geometry, s, p, p_ext[len(PARAMETERS):]))
             acc = f[STATE.v_mps]
         else:
-            f = ca.vertcat(*rhs(geometry, s, p, smoothing))
+            f = ca.vertcat(*rhs(geometry, s, p))
             acc = acceleration(geometry, s, p)
         n = acc / STANDARD_GRAVITY
         ndot = ca.jtimes(n, s, f)
@@ -319,7 +319,7 @@ class LaunchModel:
             p1, p2 = pressures(geometry, s)
             self.outputs = ca.Function(
                 "outputs", [s, p],
-                [p1, p2, mass_flow(geometry, s, p, smoothing=smoothing), acc, n, ndot, nddot, energy(geometry, s, p)],
+                [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot, energy(geometry, s, p)],
                 ["s", "p"], list(self.OUTPUTS))
         #: ``(s, p) -> (n, dn/dt)`` alone: what the design path needs at its grid points (for the real
         #: gas far cheaper than :attr:`outputs`, whose second derivative it would otherwise evaluate).
@@ -347,11 +347,10 @@ class LaunchModel:
 
 
 @functools.lru_cache(maxsize=16)
-def model_of(geometry, scale, series=False, smoothing=0.0):
+def model_of(geometry, scale, series=False):
     """The (memoised) :class:`LaunchModel` of a geometry and state scaling (``series``: the design
-    path's isentrope-series model of an adiabatic real-gas launcher, :func:`series_rhs`;
-    ``smoothing``: the opening ramp's, :func:`flow_area`)."""
-    return LaunchModel(geometry, scale, series, smoothing)
+    path's isentrope-series model of an adiabatic real-gas launcher, :func:`series_rhs`)."""
+    return LaunchModel(geometry, scale, series)
 
 
 def launch_model(launcher):

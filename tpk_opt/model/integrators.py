@@ -10,10 +10,10 @@ opening is integrated exactly as before, bit for bit.
 import casadi as ca
 import numpy as np
 
-from tpk_opt.model.dynamics import STATE, STATES
+from tpk_opt.model.dynamics import PHYSICAL, STATE, STATES
 
 #: The states CVODES integrates (all but the time since ignition), in order.
-_KEEP = [i for i in range(len(STATES)) if i != STATE.t_s]
+_KEEP = list(PHYSICAL)
 
 
 class TimedIntegrator:
