@@ -236,7 +236,9 @@ def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iteratio
             se[keys[i]] = float(math.sqrt(cov[j, j]))
         for i in free:
             ci[keys[i]], method[keys[i]] = ends[i], methods[i]
-        corr = _embed(stats.correlation(cov), free, len(keys), diagonal=1.0).tolist()
+        # the correlations do not depend on the residual variance (which is 0 for the model's own data)
+        shape = np.linalg.inv(ev.jacobian[:, free].T @ ev.jacobian[:, free])
+        corr = _embed(stats.correlation(shape), free, len(keys), diagonal=1.0).tolist()
     status, message = _status(sol, null, dof, keys, free, values, scales)
     fitted = dict(zip(keys, (float(v) for v in values)))
     weights = {m.std is None for f in firings for m in f.measured.values()}

@@ -109,6 +109,13 @@ def known_columns():
     return list(_OPERATING) + list(LAUNCHER_COLUMNS) + list(VALVE_COLUMNS) + figures + list(_OTHER)
 
 
+def read_candidates(path, sea=(1025.0, 1.01325)):
+    """Read candidate firings for a plan: a firings file whose measured columns may be absent or
+    empty (they are ignored)."""
+    text = read_text(path, "path", InputError)
+    return parse_firings(text.splitlines(), str(path), sea, candidates=True)
+
+
 def read_firings(path, sea=(1025.0, 1.01325)):
     """Read a firings file.
 
@@ -131,22 +138,23 @@ def read_firings(path, sea=(1025.0, 1.01325)):
     return parse_firings(text.splitlines(), str(path), sea)
 
 
-def parse_firings(lines, source, sea=(1025.0, 1.01325)):
-    """:func:`read_firings` of the file's lines (``source`` names it in messages)."""
+def parse_firings(lines, source, sea=(1025.0, 1.01325), candidates=False):
+    """:func:`read_firings` of the file's lines (``source`` names it in messages; ``candidates``:
+    no measurement needed)."""
     numbered = [(i, ln) for i, ln in enumerate(lines, 1) if ln.strip() and not ln.lstrip().startswith("#")]
     if not numbered:
         raise InputError(f"path = {source!r}: no data (empty file)")
     records = list(csv.reader([ln for _, ln in numbered]))
     header = [h.strip() for h in records[0]]
-    _check_header(header, source)
-    firings = [_firing(dict(zip(header, (c.strip() for c in rec))), lineno, rec, header, source, sea)
+    _check_header(header, source, candidates)
+    firings = [_firing(dict(zip(header, (c.strip() for c in rec))), lineno, rec, header, source, sea, candidates)
                for (lineno, _), rec in zip(numbered[1:], records[1:])]
     if not firings:
         raise InputError(f"path = {source!r}: no firings (only a header)")
     return firings
 
 
-def _check_header(header, source):
+def _check_header(header, source, candidates=False):
     known = known_columns()
     for name in header:
         if name not in known:
@@ -168,7 +176,7 @@ def _check_header(header, source):
     for name in header:
         if name.endswith("_std") and name[:-4] not in header:
             raise InputError(f"path = {source!r}: column {name!r} without column {name[:-4]!r}")
-    if not any(c in header for c in list(MEASURABLE) + ["exited"]):
+    if not candidates and not any(c in header for c in list(MEASURABLE) + ["exited"]):
         raise InputError(f"path = {source!r}: no measured column (one of {', '.join(MEASURABLE)}, or exited)")
 
 
@@ -191,7 +199,7 @@ def _number(cells, name, lineno, source, low, high, whole=False):
     return value
 
 
-def _firing(cells, lineno, record, header, source, sea):
+def _firing(cells, lineno, record, header, source, sea, candidates=False):
     if len(record) != len(header):
         raise InputError(f"path = {source!r}: line {lineno}: {len(record)} cells for {len(header)} columns")
     where = f"path = {source!r}: line {lineno}"
@@ -219,15 +227,41 @@ def _firing(cells, lineno, record, header, source, sea):
     for fig, (low, high) in MEASURABLE.items():
         v = _number(cells, fig, lineno, source, low, high)
         std = _number(cells, fig + "_std", lineno, source, 0.0, high)
-        if v is None and std is not None:
+        if v is None and std is not None and not candidates:
             raise InputError(f"{where}: {fig}_std given without {fig}")
         if v is not None:
             measured[fig] = Measurement(v, std, shots)
+        elif candidates and std is not None:  # a plan's cell to fill in: the std it assumed
+            measured[fig] = Measurement(math.nan, std, shots)
     exited = _number(cells, "exited", lineno, source, -1e-300, 1.0, whole=True)
     exited = None if exited is None else int(exited)
     if exited == 0 and measured:
         raise InputError(f"{where}: exited = 0 (the vehicle stayed in the tube) but {next(iter(measured))} "
                          "is measured")
-    if not measured and exited is None:
+    if not measured and exited is None and not candidates:
         raise InputError(f"{where}: no measurement (every measured cell is empty and exited is not given)")
     return Firing(lineno, pressure, depth, values, valve, measured, exited)
+
+
+def firings_text(firings, header_comment=""):
+    """Firings as a firings file (measured cells empty where the value is NaN: a plan to be filled)."""
+    depth = any(f.depth_m is not None for f in firings)
+    keys = [k for k in LAUNCHER_COLUMNS if any(k in f.launcher_values for f in firings)]
+    valves = sorted({f.valve[0] for f in firings if f.valve is not None})
+    figures = [m for m in MEASURABLE if any(m in f.measured for f in firings)]
+    cols = ["depth_m" if depth else "pressure_bar"] + keys + valves
+    cols += [c for m in figures for c in (m, m + "_std")] + ["shots", "exited"]
+    lines = [f"# {line}" for line in header_comment.splitlines()] + [",".join(cols)]
+
+    def cell(value):
+        return "" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.12g}"
+
+    for f in firings:
+        row = [cell(f.depth_m if depth else f.pressure_bar)] + [cell(f.launcher_values.get(k)) for k in keys]
+        row += [cell(f.valve[1] if f.valve is not None and f.valve[0] == v else None) for v in valves]
+        for m in figures:
+            meas = f.measured.get(m)
+            row += [cell(meas.value if meas else None), cell(meas.std if meas else None)]
+        row += [cell(max((m.shots for m in f.measured.values()), default=1)), cell(f.exited)]
+        lines.append(",".join(row))
+    return "\n".join(lines) + "\n"

@@ -1,6 +1,7 @@
 """The calibrate command: fit the model to test firings, with the fit's uncertainty."""
 from tpk_opt.core.errors import InputError
 
+from . import planning
 from ._common import (
     EXIT_OK,
     EXIT_SOLVER,
@@ -63,6 +64,12 @@ def cmd_calibrate(args):
     box_out = output_path(args, "--uncertainty-out", args.uncertainty_out)
     plot_directory(args)
     bounds = parse_bounds(args)
+    if args.plan is not None:
+        try:
+            data = read_firings(args.data, la.sea) if args.data else None
+        except InputError as exc:
+            raise flag_error(args, exc, _FLAGS) from None
+        return planning.cmd_plan(args, la, data)
     try:
         firings = read_firings(args.data, la.sea) if args.data else table1_firings()
         if args.compare:
@@ -138,5 +145,6 @@ def add_parser(sub, parents):
     p.add_argument("--config-out", metavar="F.toml", help="write the fitted configuration")
     p.add_argument("--uncertainty-out", metavar="F.toml",
                    help="write the fitted configuration with the [tolerances]/[uncertainty] the fit supports")
+    planning.add_arguments(p)
     p.set_defaults(func=cmd_calibrate)
     return p

@@ -1,0 +1,138 @@
+"""Test planning: the campaign that pins the fitted keys down best, checked against brute force and
+against the spread of fits to simulated noisy campaigns."""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from conftest import run_cli as run
+
+from tpk_opt import InputError, simulate
+from tpk_opt.calibration.calibrate import calibrate
+from tpk_opt.calibration.firings import Firing, Measurement, read_candidates
+from tpk_opt.calibration.plan import grid_candidates, plan_firings
+
+KEYS = ["valve_area_max_mm2", "stroke_m"]
+STD = 0.1  # [m/s], one chronograph shot
+
+
+@pytest.fixture(scope="module")
+def candidates(launcher):
+    return grid_candidates(launcher, pressures_bar=np.arange(2.0, 12.0, 1.0), motor_steps=[0, 1000, 2000])
+
+
+@pytest.fixture(scope="module")
+def plan(launcher, candidates):
+    return plan_firings(launcher, candidates, KEYS, 6, std={"exit_speed_mps": STD})
+
+
+def test_the_plan_pins_the_keys_down_better_than_an_even_spread(plan):
+    assert plan.criterion < plan.even_criterion
+    for key in KEYS:
+        assert plan.standard_errors[key] < plan.even_standard_errors[key]
+    # the table's steps move less too, at every depth the table sets
+    moving = [(a, b) for a, b in zip(plan.step_errors, plan.even_step_errors) if a["status"] == "ok"]
+    assert moving and all(a["steps_se"] < b["steps_se"] for a, b in moving)
+
+
+def _speed(launcher, firing, **change):
+    la = launcher.replace(**firing.launcher_values, **change)
+    area = la.valve_area_max_mm2 if firing.valve is None else float(la.area_at_steps_mm2(firing.valve[1]))
+    return simulate(la, firing.pressure_bar, area).exit_speed_mps
+
+
+def test_the_next_firing_is_the_one_a_brute_force_search_picks(launcher, candidates):
+    # two firings made already; the plan's next one must maximise det(F0 + F_c) over the candidates,
+    # each information computed here by central differences of the adaptive simulation
+    data = [Firing(1, 2.0, measured={"exit_speed_mps": Measurement(32.4, STD)}),
+            Firing(2, 3.0, measured={"exit_speed_mps": Measurement(31.1, STD)})]
+    steps = {"valve_area_max_mm2": 1e-3, "stroke_m": 1e-5}
+
+    def row(firing):
+        return np.array([(_speed(launcher, firing, **{k: getattr(launcher, k) + h})
+                          - _speed(launcher, firing, **{k: getattr(launcher, k) - h})) / (2 * h) / STD
+                         for k, h in steps.items()])
+
+    f0 = sum(np.outer(r, r) for r in map(row, data))
+    scores = [np.linalg.slogdet(f0 + np.outer(r, r))[1] for r in map(row, candidates)]
+    best = candidates[int(np.argmax(scores))]
+    nxt = plan_firings(launcher, candidates, KEYS, 1, std={"exit_speed_mps": STD}, data=data).firings[0]
+    assert (nxt.pressure_bar, nxt.valve) == (best.pressure_bar, best.valve)
+    assert sorted(scores)[-1] > sorted(scores)[-2]  # a unique best: the comparison means something
+
+
+def test_bad_plans_are_one_line_errors(launcher, candidates):
+    with pytest.raises(InputError, match="1 firing"):
+        plan_firings(launcher, candidates, KEYS, 1)
+    with pytest.raises(InputError, match="--plan 0"):
+        plan_firings(launcher, candidates, KEYS, 0)
+
+
+def test_cli_writes_a_plan_to_fill_in_and_the_filled_plan_calibrates(capsys, tmp_path, launcher):
+    out = tmp_path / "plan.csv"
+    code, text, err = run(capsys, "calibrate", "--plan", "4", "--valve-steps", "0:2000:1000", "--measure",
+                          "exit_speed_mps,peak_pressure_bar", "--std", "peak_pressure_bar=0.3", "-o", str(out),
+                          "--json", "-q")
+    assert code == 0, err
+    data = json.loads(text)
+    assert len(data["firings"]) == 4 and set(data["standard_errors"]) == set(KEYS)
+    planned = read_candidates(out)
+    assert [f.pressure_bar for f in planned] == [f["pressure_bar"] for f in data["firings"]]
+    # fill the plan with the model's own figures: the fit recovers the configured values
+    lines = out.read_text().splitlines()
+    header = lines[2].split(",")
+    filled = lines[:3]
+    for f, line in zip(planned, lines[3:]):
+        cells = line.split(",")
+        steps = f.valve[1] if f.valve else 0
+        r = simulate(launcher, f.pressure_bar, float(launcher.area_at_steps_mm2(steps)))
+        cells[header.index("exit_speed_mps")] = repr(r.exit_speed_mps)
+        cells[header.index("peak_pressure_bar")] = repr(r.peak_pressure_bar)
+        filled.append(",".join(cells))
+    out.write_text("\n".join(filled) + "\n")
+    code, text, err = run(capsys, "calibrate", "--data", str(out), "--json", "-q")
+    assert code == 0, err
+    assert json.loads(text)["fitted"]["stroke_m"] == pytest.approx(launcher.stroke_m, rel=1e-6)
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--plan", "3", "--std", "speed=0.1"], "argument --std: expected NAME=VALUE"),
+    (["--plan", "3", "--measure", "speed"], "argument --measure: 'speed' is not one of"),
+    (["--plan", "3", "--candidates", "x.csv", "--charges", "200:220:10"], "--candidates: not allowed with a grid"),
+    (["--plan", "3", "--fit", "strok_m"], "argument --fit: strok_m: not a numeric"),
+])
+def test_cli_bad_plan_requests(capsys, argv, fragment):
+    code, _, err = run(capsys, "calibrate", *argv, "-q")
+    assert code == 2 and fragment in err, err
+
+
+@pytest.mark.slow
+def test_a_robust_plan_has_the_best_worst_corner(launcher, candidates, plan):
+    from tpk_opt.calibration.plan import _score, candidate_information, corner_launchers, data_information
+
+    robust = plan_firings(launcher, candidates, KEYS, 6, std={"exit_speed_mps": STD}, robust="worst")
+    corners = corner_launchers(launcher)
+    infos = [candidate_information(la, candidates, KEYS, ("exit_speed_mps",), {"exit_speed_mps": STD})[0]
+             for la in corners]
+    bases = [data_information(la, [], KEYS) for la in corners]
+    weights = [np.zeros((2, 2))] * len(corners)
+    worst_of_nominal = _score("d", infos, bases, plan.picked, weights, 0.0, "worst")
+    assert robust.criterion <= worst_of_nominal + 1e-9
+
+
+@pytest.mark.slow
+def test_predicted_standard_errors_match_the_spread_of_simulated_campaigns(launcher, plan):
+    # 100 campaigns of the planned firings, speeds with noise of the stated standard deviation (the
+    # sample standard deviation of 100 draws is within 7 % of the true one at one sigma)
+    rng = np.random.default_rng(5)
+    exact = [dataclasses.replace(f, measured={"exit_speed_mps": Measurement(
+        _speed(launcher, f), STD)}) for f in plan.firings]
+    fits = []
+    for _ in range(100):
+        noisy = [dataclasses.replace(f, measured={"exit_speed_mps": Measurement(
+            f.measured["exit_speed_mps"].value + rng.normal(0, STD), STD)}) for f in exact]
+        fit = calibrate(launcher, noisy, KEYS, scan=False, intervals=False)
+        fits.append([fit.fitted[k] for k in KEYS])
+    spread = np.std(fits, axis=0, ddof=1)
+    for key, s in zip(KEYS, spread):
+        assert s == pytest.approx(plan.standard_errors[key], rel=0.2)
