@@ -11,6 +11,7 @@ from ._common import (
     log,
     output_path,
     plot_directory,
+    plotting,
     progress,
     save_plots,
     write_output,
@@ -82,7 +83,7 @@ def cmd_calibrate(args):
         _write_configurations(args, result, source, config_out, box_out)
     elif config_out or box_out:
         log(args, "calibrate: no configuration written (the fit failed)")
-    save_plots(args, lambda: _figures(result))
+    save_plots(args, lambda: plotting().calibration_figures(result.rows))
     emit(args, result.to_dict(), calibration_text(result))
     if not result.success:
         log(args, f"calibrate: {result.status}: {result.message}")
@@ -104,15 +105,6 @@ def _write_configurations(args, result, source, config_out, box_out):
     if box_out is not None:
         write_output(args, box_out, configuration_text(supported, notes, source),
                      "the fitted configuration with the tolerances it supports", "--uncertainty-out")
-
-
-def _figures(result):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from tpk_opt.deliverables.calibration_plots import plot_calibration
-
-    return plot_calibration(result.rows)
 
 
 def _compare(args, la, firings, bounds):

@@ -62,3 +62,11 @@ def schedule_figures(results):
     if len(results) > 1:
         return {"schedule_tradeoff": plot_schedule_tradeoff(results)[0]}
     return {"schedule": plot_schedule(results[0])[0]}
+
+
+def calibration_figures(rows):
+    """``{"calibration_<figure>": fig}`` of ``tpk-opt calibrate --plot``: model against measured, and
+    the residuals, per measured figure (:func:`tpk_opt.deliverables.calibration_plots.plot_calibration`)."""
+    from tpk_opt.deliverables.calibration_plots import plot_calibration
+
+    return plot_calibration(rows)
