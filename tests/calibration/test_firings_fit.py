@@ -230,3 +230,43 @@ def test_a_key_the_firings_do_not_see_is_reported(launcher):
                     scan=False)
     assert fit.status == "not-identifiable"
     assert "chamber_wall_area_m2 x (1 + 1 e)" in fit.message or "chamber_wall_area_m2 x (1 - 1 e)" in fit.message
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("pressure_bar,discharge_coefficient,exit_speed_mps\n3,1.5,20\n",
+     "firing at line 2: launcher.discharge_coefficient = 1.5"),
+    ("pressure_bar,cylinder_pressure_bar,exit_speed_mps\n50,20,20\n",
+     "firing at line 2: pressure_bar = 50 is not below"),
+    ("pressure_bar,angle_deg,exit_speed_mps\n5,90,20\n",
+     "firing at line 2: angle_deg = 90 is outside the valve's range"),
+    ("pressure_bar,exit_speed_mps,exit_speed_mps_std\n5,20,1e-300\n", "exit_speed_mps_std = 1e-300 is below 1e-06"),
+])
+def test_cli_firings_the_launcher_cannot_make_are_refused(capsys, tmp_path, text, fragment):
+    data = tmp_path / "f.csv"
+    data.write_text(text)
+    code, _, err = run(capsys, "calibrate", "--data", str(data), "-q")
+    assert code == 2 and fragment in err and err.count("\n") == 1, err
+
+
+def test_cli_refuses_a_fifo_and_an_output_that_is_the_data(capsys, tmp_path):
+    import os
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    code, _, err = run(capsys, "calibrate", "--data", str(fifo), "-q")
+    assert code == 2 and "not a regular file" in err
+    data = _write(tmp_path, campaign(Launcher.default()))
+    code, _, err = run(capsys, "calibrate", "--data", str(data), "--config-out", str(data), "-q")
+    assert code == 2 and "is also --data" in err
+
+
+def test_a_fit_that_interpolates_its_firings_keeps_the_stated_errors(launcher):
+    # two firings, one key, the model's own speeds: s^2 = 0, but with stated standard deviations the
+    # standard error is never below what they imply: (J^T J)^-1/2
+    exact = campaign(launcher, {"valve_area_max_mm2": 52.0})[:2]
+    fit = calibrate(launcher, exact, ["valve_area_max_mm2"], scan=False)
+    from tpk_opt.calibration.residuals import FitProblem
+
+    jac = FitProblem(launcher, exact, ["valve_area_max_mm2"]).evaluate([52.0]).jacobian
+    assert fit.chi2 < 1e-12
+    assert fit.standard_errors["valve_area_max_mm2"] == pytest.approx(float(np.sqrt(1 / (jac.T @ jac))[0, 0]), rel=1e-3)

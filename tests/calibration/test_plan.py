@@ -136,3 +136,31 @@ def test_predicted_standard_errors_match_the_spread_of_simulated_campaigns(launc
     spread = np.std(fits, axis=0, ddof=1)
     for key, s in zip(KEYS, spread):
         assert s == pytest.approx(plan.standard_errors[key], rel=0.2)
+
+
+def test_a_plan_that_cannot_identify_its_keys_is_no_result(capsys, tmp_path):
+    # fully open, the flow sees mu*A only: no firings of the grid separate them
+    out = tmp_path / "p.csv"
+    code, text, err = run(capsys, "calibrate", "--plan", "2", "--fit", "valve_area_max_mm2", "--fit",
+                          "discharge_coefficient", "--json", "-o", str(out), "-q")
+    assert code == 3 and not out.exists(), err
+    data = json.loads(text)  # strict JSON: an infinite criterion is null
+    assert data["status"] == "not-identifiable" and data["standard_errors"]["discharge_coefficient"] is None
+    assert all(r["steps_se"] is None for r in data["step_errors"] if r["status"] == "ok")
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--plan", "3", "--charges", "0:10:5"], "argument --charges: 0: a charge must be above"),
+    (["--plan", "3", "--valve-steps", "0:100000:50000"], "argument --valve-steps: 50000: a setting is a whole"),
+    (["--plan", "3", "--valve-steps", "0.5:10:1"], "argument --valve-steps: 0.5: a setting is a whole"),
+    (["--plan", "3", "--config-out", "c.toml"], "argument --config-out: not allowed with --plan"),
+    (["--plan", "3", "--compare", "ideal"], "argument --compare: not allowed with --plan"),
+    (["-o", "x.csv"], "argument -o: only with --plan"),
+    (["--criterion", "table"], "argument --criterion: only with --plan"),
+    (["--compare", ""], "argument --compare"),
+    (["--compare", "friction", "--plot", "figs"], "argument --plot: not allowed with --compare"),
+    (["--plan", "3", "--measure", ""], "argument --measure"),
+])
+def test_cli_flags_that_would_be_ignored_or_cannot_be_served_are_refused(capsys, tmp_path, argv, fragment):
+    code, _, err = run(capsys, "calibrate", *argv, "-q")
+    assert code == 2 and fragment in err and err.count("\n") == 1, err

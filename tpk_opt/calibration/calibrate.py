@@ -24,7 +24,7 @@ from tpk_opt.calibration.least_squares import default_bounds, solve
 from tpk_opt.calibration.residuals import FitProblem, exact_keys
 from tpk_opt.config.keys import PLAUSIBLE_RANGES, POSITIVE_KEYS, SECTIONS
 from tpk_opt.config.params import DATA_DIR, Launcher
-from tpk_opt.core.errors import InputError
+from tpk_opt.core.errors import ConfigError, InputError
 
 #: The keys fitted when none are named: the seed's unknowns.
 DEFAULT_KEYS = ("valve_area_max_mm2", "stroke_m")
@@ -226,10 +226,14 @@ def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iteratio
     ci = {k: [float(v), float(v)] if k in sol.binding else None for k, v in zip(keys, values)}
     method = {k: "bound" if k in sol.binding else None for k in keys}
     corr = None
-    if null is None and free and dof > 0 and not ev.violations:
-        cov = stats.covariance(ev.jacobian[:, free], ev.cost, dof)
+    weights = {m.std is None for f in firings for m in f.measured.values()}
+    if null is None and free and dof > 0 and not ev.violations and sol.converged:
+        # with stated standard deviations the errors are never below what they imply (s^2 >= 1): a
+        # fit that interpolates its firings exactly (s^2 = 0) does not know its keys exactly
+        variance = max(1.0, ev.cost / dof) if weights == {False} else ev.cost / dof
+        cov = stats.covariance(ev.jacobian[:, free], variance * dof, dof)
         if len(free) == len(keys) and intervals:
-            ends, methods = confidence_intervals(problem, values, box, cov, ev.cost, dof)
+            ends, methods = confidence_intervals(problem, values, box, cov, ev.cost, dof, variance=variance)
         else:
             ends, methods = _free_intervals(values, box, cov, dof, free)
         for j, i in enumerate(free):
@@ -241,16 +245,43 @@ def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iteratio
         corr = _embed(stats.correlation(shape), free, len(keys), diagonal=1.0).tolist()
     status, message = _status(sol, null, dof, keys, free, values, scales)
     fitted = dict(zip(keys, (float(v) for v in values)))
-    weights = {m.std is None for f in firings for m in f.measured.values()}
     rel = ev.relative_errors
+    fitted_launcher, cut = with_fitted(launcher, fitted)
+    if cut:
+        message += "; " + cut
     return CalibrationResult(
         fitted=fitted, standard_errors=se, ci95=ci, ci95_method=method, correlation=corr, chi2=ev.cost, dof=dof,
-        rms_rel_err=float(math.sqrt(np.mean(rel ** 2))) if len(rel) else math.nan,
-        max_rel_err=float(np.max(np.abs(rel))) if len(rel) else math.nan, rows=ev.rows, status=status,
-        message=message, iterations=sol.iterations, launcher=launcher.replace(**fitted),
+        rms_rel_err=float(math.sqrt(np.mean(rel ** 2))) if len(rel) else None,
+        max_rel_err=float(np.max(np.abs(rel))) if len(rel) else None, rows=ev.rows, status=status,
+        message=message, iterations=sol.iterations, launcher=fitted_launcher,
         bounds={k: list(b) for k, b in zip(keys, box)}, binding=list(sol.binding),
         weights="relative" if weights == {True} else ("std" if weights == {False} else "mixed"),
         derivatives={k: "exact" if k in exact_keys() else "central difference" for k in keys})
+
+
+def with_fitted(launcher, fitted):
+    """``(launcher, note)``: the launcher with the fitted values; where a fitted value moves a
+    tolerance box out of its key's valid range (a discharge coefficient of 0.99 +- 0.02), the box's
+    half-width is cut to fit and the note says so."""
+    try:
+        return launcher.replace(**fitted), ""
+    except ConfigError:
+        pass
+    ranges = launcher._uncertain_ranges()
+    changes, notes = dict(fitted), []
+    for key, value in fitted.items():
+        if key not in ranges:
+            continue
+        low, high = ranges[key]
+        room = min(value - low, (high - value) if high is not None else math.inf) * (1 - 1e-9)
+        if launcher.tolerance(key) > room:
+            changes[f"tolerance_{key}"] = max(room, 0.0)
+            notes.append(f"tolerances.{key} cut from {launcher.tolerance(key):g} to {max(room, 0.0):.4g} "
+                         "to stay in its valid range")
+        if launcher.uncertainty(key) > room / 6:
+            changes[f"uncertainty_{key}"] = max(room / 6, 0.0)
+            notes.append(f"uncertainty.{key} cut to {max(room / 6, 0.0):.4g}")
+    return launcher.replace(**changes), "; ".join(notes)
 
 
 def _embed(matrix, free, n, diagonal=0.0):

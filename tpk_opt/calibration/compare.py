@@ -69,7 +69,8 @@ def information_criteria(chi2, n, k, weighted):
 
 
 def leave_one_out(launcher, firings, keys, bounds, fitted, held=()):
-    """rms of the left-out firings' predicted residuals (None with fewer than 3 measured firings);
+    """rms of the left-out firings' predicted residuals (None with fewer than 3 measured firings, or
+    where a left-out firing's vehicle does not leave the tube at the fit without it);
     ``held``: keys at a bound of the fit, held there."""
     if len([f for f in firings if f.measured]) < 3:
         return None
@@ -85,7 +86,9 @@ def leave_one_out(launcher, firings, keys, bounds, fitted, held=()):
         step[moving] = np.linalg.lstsq(ev.jacobian[keep][:, moving], -ev.residuals[keep], rcond=None)[0]
         without = dict(zip(keys, np.clip(theta + step, lo, hi)))
         left = FitProblem(launcher.replace(**without), [firings[i]], ()).evaluate([], jacobian=False)
-        predicted += list(left.residuals) if not left.violations else [math.inf]
+        if left.violations:  # the left-out firing does not exit at the fit without it: no prediction
+            return None
+        predicted += list(left.residuals)
     return float(math.sqrt(np.mean(np.square(predicted))))
 
 
@@ -102,6 +105,9 @@ def compare(launcher, firings, keys, variants, bounds=None, progress=None):
         fit = calibrate(la, firings, fit_keys, bounds, intervals=False)
         n = len([1 for r in fit.rows for k in r if k.startswith("residual_")])
         aic, bic = information_criteria(fit.chi2, n, len(fit_keys), weighted)
-        loo = leave_one_out(la, firings, fit_keys, fit.bounds, fit.fitted, fit.binding) if fit.success else None
+        try:
+            loo = leave_one_out(la, firings, fit_keys, fit.bounds, fit.fitted, fit.binding) if fit.success else None
+        except InputError:  # the one-step fit without a firing is a launcher the model cannot simulate
+            loo = None
         out.append(VariantFit(name, fit_keys, fit.chi2, fit.dof, aic, bic, loo, fit.status, fit.fitted))
     return out

@@ -35,6 +35,10 @@ VALVE_COLUMNS = ("area_mm2", "angle_deg", "motor_steps")
 LAUNCHER_COLUMNS = SECTIONS["launcher"]
 _OPERATING = {"pressure_bar": (0.0, 1100.0), "depth_m": (0.0, 11000.0)}
 _OTHER = ("shots", "exited")
+#: Most firings a file may hold (a campaign is dozens; a larger file is not a campaign) [-].
+MAX_FIRINGS = 10_000
+#: Smallest standard deviation relative to its measurement: no instrument resolves finer [-].
+MIN_RELATIVE_STD = 1e-6
 
 
 @dataclass(frozen=True)
@@ -144,6 +148,8 @@ def parse_firings(lines, source, sea=(1025.0, 1.01325), candidates=False):
     numbered = [(i, ln) for i, ln in enumerate(lines, 1) if ln.strip() and not ln.lstrip().startswith("#")]
     if not numbered:
         raise InputError(f"path = {source!r}: no data (empty file)")
+    if len(numbered) - 1 > MAX_FIRINGS:
+        raise InputError(f"path = {source!r}: {len(numbered) - 1} rows; at most {MAX_FIRINGS} firings")
     records = list(csv.reader([ln for _, ln in numbered]))
     header = [h.strip() for h in records[0]]
     _check_header(header, source, candidates)
@@ -229,6 +235,9 @@ def _firing(cells, lineno, record, header, source, sea, candidates=False):
         std = _number(cells, fig + "_std", lineno, source, 0.0, high)
         if v is None and std is not None and not candidates:
             raise InputError(f"{where}: {fig}_std given without {fig}")
+        if v is not None and std is not None and std < MIN_RELATIVE_STD * abs(v):
+            raise InputError(f"{where}: {fig}_std = {std:g} is below {MIN_RELATIVE_STD:g} of the measurement "
+                             "(no instrument resolves that finely)")
         if v is not None:
             measured[fig] = Measurement(v, std, shots)
         elif candidates and std is not None:  # a plan's cell to fill in: the std it assumed

@@ -24,7 +24,7 @@ def _misfit(problem, values):
     return math.inf if ev is None or ev.violations else ev.cost
 
 
-def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95):
+def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95, variance=None):
     """``(intervals, methods)``: per key ``[lo, hi]`` and ``"fisher"`` or ``"profile"`` (per end:
     ``"profile"`` if either end needed it).
 
@@ -39,17 +39,21 @@ def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95):
         The fit's covariance.
     cost, dof : float, int
         The misfit at the fit and its degrees of freedom.
+    variance : float, optional
+        The residual variance the covariance was scaled by (default ``cost / dof``).
     """
     fisher, t = fisher_intervals(values, cov, dof, level)
-    rise = t * t * cost / dof
-    exact = cost / (dof + len(values)) < NOISE_FLOOR
+    variance = cost / dof if variance is None else variance
+    rise = t * t * variance
+    exact = cost / (dof + len(values)) < NOISE_FLOOR and variance == cost / dof
     intervals, methods = [], []
     for i in range(len(values)):
         se = math.sqrt(cov[i, i])
         ends, method = [], "fisher"
         for side, sign in ((0, -1.0), (1, 1.0)):
             move = sign * t * cov[:, i] / se  # k_i by t s.e., the others to their linearised optimum
-            seen = math.nan if exact else _misfit(problem, values + move) - cost
+            ends_at = np.clip(values + move, *np.array(bounds, float).T)
+            seen = math.nan if exact else _misfit(problem, ends_at) - cost
             if exact or abs(seen / rise - 1.0) <= LINEARITY_TOL:
                 ends.append(fisher[i][side])
                 continue

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tpk_opt.core.errors import InputError
+from tpk_opt.core.errors import ConfigError, InputError
 
 #: Default bounds of a key whose configured value is 0 (no factor of it can bound the search).
 ZERO_START_BOUNDS = {"friction_force_n": (0.0, 5000.0), "opening_time_s": (0.0, 0.05),
@@ -91,6 +91,7 @@ def solve(problem, start, bounds, max_iterations=50, tol=1e-8, progress=None, sc
     is kept only if no start is free of them.
     """
     starts = [np.clip(np.asarray(start, float), *np.array(bounds, float).T)]
+    base = _safe(problem, starts[0], jacobian=False)
     if scan:
         scored = []
         for point in scan_points(bounds):
@@ -98,9 +99,10 @@ def solve(problem, start, bounds, max_iterations=50, tol=1e-8, progress=None, sc
             if _feasible(ev):
                 scored.append((ev.cost, tuple(point)))
         scored.sort()
-        base = _safe(problem, starts[0], jacobian=False)
         if scored and (not _feasible(base) or scored[0][0] < base.cost):
             starts.append(np.array(scored[0][1]))
+    if base is None and len(starts) > 1:  # the configured values cannot be simulated: the scan's best
+        starts = starts[1:]
         if progress:
             progress(f"calibrate: scan of {len(scan_points(bounds))} points, {len(starts)} start(s)")
     best = None
@@ -117,7 +119,7 @@ def _safe(problem, values, jacobian=True):
     """An evaluation, or None where the launch cannot be simulated or the configuration refuses it."""
     try:
         return problem.evaluate(values, jacobian)
-    except InputError:
+    except (InputError, ConfigError):
         return None
 
 
@@ -128,9 +130,11 @@ def levenberg_marquardt(problem, start, bounds, max_iterations=50, tol=1e-8, pro
     scale = np.maximum(np.abs(np.asarray(start, float)), (hi - lo) / 10)
     scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
     theta = np.asarray(start, float)
-    ev = _safe(problem, theta)
-    if ev is None:
-        raise InputError("calibration start point: a launch of the firings cannot be simulated")
+    try:
+        ev = problem.evaluate(theta)
+    except (InputError, ConfigError) as exc:
+        raise InputError(f"calibration start point ({', '.join(f'{k} = {v:.6g}' for k, v in zip(problem.keys, theta))})"
+                         f": {exc}") from None
     free = np.ones(len(theta), bool)
     if fixed is not None:
         free[fixed] = False

@@ -72,20 +72,32 @@ class PlanResult:
     even_criterion: float
     criterion_name: str
     message: str
+    status: str = "ok"
+
+    @property
+    def success(self):
+        """True when the planned firings identify every key."""
+        return self.status == "ok"
 
     def to_dict(self):
         return {"firings": [f.inputs() for f in self.firings], "standard_errors": self.standard_errors,
                 "even_standard_errors": self.even_standard_errors, "correlation": self.correlation,
                 "step_errors": self.step_errors, "even_step_errors": self.even_step_errors,
-                "criterion": self.criterion_name, "criterion_value": self.criterion,
-                "even_criterion_value": self.even_criterion, "message": self.message}
+                "criterion": self.criterion_name, "criterion_value": _finite(self.criterion),
+                "even_criterion_value": _finite(self.even_criterion), "status": self.status,
+                "message": self.message}
+
+
+def _finite(value):
+    """A JSON number, or None where the criterion is infinite (the information is singular)."""
+    return float(value) if math.isfinite(value) else None
 
 
 def candidate_information(launcher, candidates, keys, measure, std):
     """``(infos, kept)``: per candidate that exits the ``(k, k)`` information, and the candidates kept."""
     firings = [Firing(c.line, c.pressure_bar, c.depth_m, c.launcher_values, c.valve,
                       {f: Measurement(1.0, std[f]) for f in measure}) for c in candidates]
-    ev = FitProblem(launcher, firings, keys).evaluate([getattr(launcher, k) for k in keys])
+    ev = FitProblem(launcher, firings, keys, "candidate").evaluate([getattr(launcher, k) for k in keys])
     infos, kept = [], []
     for i, c in enumerate(candidates):
         rows = ev.owners == i
@@ -175,24 +187,29 @@ def even_spread(m, n):
     return [int(round(x)) for x in np.linspace(0, m - 1, n)] if n > 1 else [m // 2]
 
 
-def predicted(info, keys):
+def _inverse(info, scales):
+    """``info^-1``, or None where the information does not identify every key (the scaled matrix's
+    condition number beyond 1e12)."""
+    d = np.diag(scales)
+    scaled = d @ info @ d
+    if not np.all(np.isfinite(scaled)) or np.linalg.cond(scaled) > 1e12:
+        return None
+    return d @ np.linalg.inv(scaled) @ d
+
+
+def predicted(info, keys, scales):
     """``(standard errors, correlation)`` of the keys from an information matrix (None where singular)."""
-    try:
-        cov = np.linalg.inv(info)
-    except np.linalg.LinAlgError:
-        return {k: None for k in keys}, None
-    if np.any(np.diag(cov) <= 0) or np.linalg.cond(info) > 1e14:
+    cov = _inverse(info, scales)
+    if cov is None or np.any(np.diag(cov) <= 0):
         return {k: None for k in keys}, None
     se = np.sqrt(np.diag(cov))
     return dict(zip(keys, (float(v) for v in se))), (cov / np.outer(se, se)).tolist()
 
 
-def step_errors(gradients, info):
-    """Per table row the predicted s.e. of its motor steps under the information ``info``."""
-    try:
-        cov = np.linalg.inv(info)
-    except np.linalg.LinAlgError:
-        cov = None
+def step_errors(gradients, info, scales):
+    """Per table row the predicted s.e. of its motor steps under the information ``info`` (None where
+    the information does not identify the keys and the row moves with them)."""
+    cov = _inverse(info, scales)
     out = []
     for row, g in gradients:
         se = 0.0 if g is None else (None if cov is None else float(math.sqrt(max(g @ cov @ g, 0.0))))
@@ -218,6 +235,17 @@ def grid_candidates(launcher, pressures_bar=None, depths_m=None, charges_bar=Non
 
     depths, pressures = operating_points(launcher, pressures_bar, depths_m)
     given_depths = depths_m is not None
+    if charges_bar is not None:
+        low = float(np.max(pressures))
+        bad = [c for c in charges_bar if not low < c <= 2000.0]
+        if bad:
+            raise InputError(f"charges {bad[0]:g}: a charge must be above every candidate's outboard pressure "
+                             f"({low:g} bar) and at most 2000 bar")
+    if motor_steps is not None:
+        bad = [s for s in motor_steps if s != int(s) or not 0 <= s <= launcher.max_motor_steps]
+        if bad:
+            raise InputError(f"valve_steps {bad[0]:g}: a setting is a whole number of motor steps in 0 ... "
+                             f"{launcher.max_motor_steps} (closed)")
     out = []
     for (d, p), charge, steps in itertools.product(zip(depths, pressures), charges_bar if charges_bar is not None
                                                    else [None], motor_steps if motor_steps is not None else [None]):
@@ -298,8 +326,9 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
     even_value = _score(criterion, infos, bases, even, weights, 0.0, robust or "worst")
     nominal_info, nominal_base = infos[0], bases[0]
     grads = step_gradients(launcher, table, keys)
-    se, corr = predicted(nominal_base + nominal_info[picked].sum(axis=0), keys)
-    even_se, _ = predicted(nominal_base + nominal_info[even].sum(axis=0), keys)
+    scales = np.array([abs(getattr(launcher, k)) or 1.0 for k in keys])
+    se, corr = predicted(nominal_base + nominal_info[picked].sum(axis=0), keys, scales)
+    even_se, _ = predicted(nominal_base + nominal_info[even].sum(axis=0), keys, scales)
     planned = [Firing(i + 1, kept[c].pressure_bar, kept[c].depth_m, kept[c].launcher_values, kept[c].valve,
                       {f: Measurement(math.nan, std[f]) for f in measure}) for i, c in enumerate(picked)]
     dropped = len(candidates) - len(kept)
@@ -308,6 +337,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
                + "; locally optimal at the configured values"
                + (f", over the tolerance box ({robust})" if robust else ""))
     return PlanResult(planned, picked, se, even_se, corr,
-                      step_errors(grads, nominal_base + nominal_info[picked].sum(axis=0)),
-                      step_errors(grads, nominal_base + nominal_info[even].sum(axis=0)),
-                      float(value), float(even_value), criterion, message)
+                      step_errors(grads, nominal_base + nominal_info[picked].sum(axis=0), scales),
+                      step_errors(grads, nominal_base + nominal_info[even].sum(axis=0), scales),
+                      float(value), float(even_value), criterion, message,
+                      "ok" if all(v is not None for v in se.values()) else "not-identifiable")

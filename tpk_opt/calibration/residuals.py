@@ -9,21 +9,26 @@ and the stroke; the full-open area ``valve_area_max_mm2`` moves the area of ever
 valve is fully open or set by angle or motor steps (the geometric characteristic scales with it).
 The geometry's other keys (volumes, caliber, wall areas and heat transfer) enter the CasADi
 functions as constants: their derivatives are central differences of the adaptive simulation with
-a relative step of :data:`GEOMETRY_STEP` (error about 1e-6 relative), and the result says so. At
+a relative step of :data:`GEOMETRY_STEP` (error about 1e-6 relative; forward differences where the step
+would cross 0, of :data:`ZERO_STEP` at 0), and the result says so. At
 an instant opening (``opening_time_s = 0``, where the model switches its ramp off) the opening
 time's derivative is a forward difference of :data:`OPENING_STEP_S`.
 """
+import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from tpk_opt.config.params import USER_PARAMETERS
-from tpk_opt.core.errors import ConfigError, InputError
+from tpk_opt.core.errors import ConfigError, InputError, SolverError
 from tpk_opt.model.sensitivity import figure_derivatives
 from tpk_opt.model.simulate import simulate
 
 #: Relative step of the central differences for geometry keys [-].
 GEOMETRY_STEP = 1e-5
+#: Step of the forward difference of a geometry key at 0 (a wall heat transfer switched off) [its unit].
+ZERO_STEP = 1e-3
 #: Step of the one-sided difference in the opening time at an instant opening [s].
 OPENING_STEP_S = 1e-5
 #: Keys of the model's parameter vector (fitted or per firing, they reuse the CasADi functions); the
@@ -83,22 +88,43 @@ class FitProblem:
         The fitted ``[launcher]`` keys.
     """
 
-    def __init__(self, launcher, firings, keys):
-        self.launcher, self.firings, self.keys = launcher, list(firings), tuple(keys)
+    def __init__(self, launcher, firings, keys, label="firing"):
+        self.launcher, self.firings, self.keys, self.label = launcher, list(firings), tuple(keys), label
+        # the fit moves values about: the tolerance box (which must stay in each key's range) is not
+        # the fit's business, so the launchers it simulates carry none
+        boxes = [f for f in dataclasses.fields(launcher) if f.name.startswith(("tolerance_", "uncertainty_"))]
+        self._free = launcher.replace(**{f.name: 0 for f in boxes})
         for f in self.firings:
             both = sorted(set(f.launcher_values) & set(self.keys))
             if both:
                 raise InputError(f"--fit {both[0]}: the firings file sets it per firing (line {f.line}); "
                                  "a key is fitted or given, not both")
-            try:
-                self._launcher(f, {})
-            except ConfigError as exc:
-                raise InputError(f"firing at line {f.line}: {exc}") from None
+            self._validate(f)
+
+    def _validate(self, f):
+        """One-line errors for a firing the launcher cannot make (naming its line)."""
+        where = f"{self.label} at line {f.line}"
+        try:
+            la = self._free.replace(**f.launcher_values)
+        except ConfigError as exc:
+            raise InputError(f"{where}: {exc}") from None
+        if f.pressure_bar >= la.cylinder_pressure_bar:
+            raise InputError(f"{where}: pressure_bar = {f.pressure_bar:g} is not below the charge "
+                             f"cylinder_pressure_bar = {la.cylinder_pressure_bar:g}")
+        if f.valve is None:
+            return
+        column, value = f.valve
+        top = {"angle_deg": la.valve.closing_angle_deg, "motor_steps": la.max_motor_steps,
+               "area_mm2": la.valve_area_max_mm2 if "valve_area_max_mm2" not in self.keys else math.inf}[column]
+        inside = {"angle_deg": 0 <= value < top, "motor_steps": 0 <= value <= top, "area_mm2": 0 < value <= top}
+        if not inside[column]:
+            raise InputError(f"{where}: {column} = {value:g} is outside the valve's range (0 ... {top:g}"
+                             + (", open" if column == "area_mm2" else ", closed at the end") + ")")
 
     def _launcher(self, firing, theta):
         """The firing's launcher (fitted and per-firing keys that the parameter vector does not hold)."""
         changes = {k: v for k, v in {**theta, **firing.launcher_values}.items() if k not in PHYSICS_KEYS}
-        return self.launcher.replace(**changes) if changes else self.launcher
+        return self._free.replace(**changes) if changes else self._free
 
     def _physics(self, firing, theta):
         """The SI overrides of the parameter vector: fitted and per-firing keys it holds."""
@@ -126,7 +152,10 @@ class FitProblem:
         for index, f in enumerate(self.firings):
             la, physics = self._launcher(f, theta), self._physics(f, theta)
             area = self._area(la, f)
-            result = simulate(la, f.pressure_bar, area, **physics)
+            try:
+                result = simulate(la, f.pressure_bar, area, **physics)
+            except (InputError, SolverError) as exc:
+                raise InputError(f"{self.label} at line {f.line}: {exc}") from None
             row = {**f.inputs(), "area_mm2": area, "exited": f.exited, "model_status": result.status}
             rows.append(row)
             if f.exited == 0 and result.success:
@@ -172,7 +201,9 @@ class FitProblem:
                                                      + out[figure].get("valve_area_max_mm2", 0.0))
         for key in self.keys:
             if key not in exact_keys():
-                self._difference(firing, theta, key, out)
+                near_zero = theta[key] - GEOMETRY_STEP * max(abs(theta[key]), 1e-12) < 0
+                self._difference(firing, theta, key, out, result if near_zero else None,
+                                 ZERO_STEP if theta[key] == 0 else None)
             elif key == "opening_time_s" and theta[key] == 0.0:
                 # at an instant opening the model's ramp is switched off (its exact derivative is the
                 # switch's, 0): the derivative that matters at this bound is the one-sided one

@@ -58,13 +58,15 @@ def supported_configuration(result):
         elif key == "valve_area_max_mm2" and "discharge_coefficient" not in result.fitted:
             mu, rel_half, rel_se = la.discharge_coefficient, half / result.fitted[key], se / result.fitted[key]
             tol = math.hypot(la.tolerance("discharge_coefficient"), mu * rel_half)
-            changes["tolerance_discharge_coefficient"] = _inside(la, "discharge_coefficient", tol)
+            width = changes["tolerance_discharge_coefficient"] = _inside(la, "discharge_coefficient", tol)
             sd = la.uncertainty("discharge_coefficient")
             if sd > 0:
                 changes["uncertainty_discharge_coefficient"] = math.hypot(sd, mu * rel_se)
             notes.append(f"valve_area_max_mm2: s.e. {se:.4g} mm2 ({rel_se:.3%}); the flow sees mu*A only, so its "
-                         f"95 % half-width ({rel_half:.3%}) widens tolerances.discharge_coefficient to "
-                         f"{changes['tolerance_discharge_coefficient']:.4g}")
+                         f"95 % half-width ({rel_half:.3%}) widens tolerances.discharge_coefficient to {width:.4g}"
+                         + ("" if width == tol else f" (+-{tol:.4g}, cut to stay in the valid range: the box "
+                                                    "understates the area's uncertainty)")
+                         + ("" if sd > 0 else "; uncertainty.discharge_coefficient stays 0: uniform over the box"))
         else:
             notes.append(f"{key}: s.e. {se:.4g}: no axis in the tolerance box, fixed at the fit")
     return la.replace(**changes), notes

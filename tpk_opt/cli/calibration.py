@@ -5,6 +5,7 @@ from . import planning
 from ._common import (
     EXIT_OK,
     EXIT_SOLVER,
+    UsageError,
     emit,
     flag_error,
     launcher,
@@ -60,6 +61,7 @@ def cmd_calibrate(args):
     from tpk_opt.calibration.calibrate import calibrate, table1_firings
     from tpk_opt.calibration.firings import read_firings
 
+    _check_flags(args)
     la = launcher(args)
     config_out = output_path(args, "--config-out", args.config_out)
     box_out = output_path(args, "--uncertainty-out", args.uncertainty_out)
@@ -73,7 +75,7 @@ def cmd_calibrate(args):
         return planning.cmd_plan(args, la, data)
     try:
         firings = read_firings(args.data, la.sea) if args.data else table1_firings()
-        if args.compare:
+        if args.compare is not None:
             return _compare(args, la, firings, bounds)
         result = calibrate(la, firings, args.fit, bounds, progress=progress(args))
     except InputError as exc:
@@ -89,6 +91,42 @@ def cmd_calibrate(args):
         log(args, f"calibrate: {result.status}: {result.message}")
         return EXIT_SOLVER
     return EXIT_OK
+
+
+#: Flags of the plan, the fit's outputs and --compare: which go together (dest -> flag).
+_PLAN_ONLY = {"candidates": "--candidates", "pressures": "--pressures", "depths": "--depths", "charges": "--charges",
+              "valve_steps": "--valve-steps", "measure": "--measure", "std": "--std", "robust": "--robust",
+              "output": "-o"}
+_FIT_ONLY = {"config_out": "--config-out", "uncertainty_out": "--uncertainty-out", "plot": "--plot"}
+
+
+def _check_flags(args):
+    """Flags that would be ignored are refused: a usage error naming them."""
+    given = {dest: flag for dest, flag in {**_PLAN_ONLY, **_FIT_ONLY, "compare": "--compare",
+                                           "bounds": "--bounds"}.items() if getattr(args, dest, None) is not None}
+    if args.criterion != "d":
+        given["criterion"] = "--criterion"
+    if args.plan is not None:
+        extra = [flag for dest, flag in given.items() if dest not in _PLAN_ONLY and dest != "criterion"]
+        if extra:
+            raise UsageError(f"{args.prog}: argument {extra[0]}: not allowed with --plan")
+        return
+    extra = [flag for dest, flag in given.items() if dest in _PLAN_ONLY or dest == "criterion"]
+    if extra:
+        raise UsageError(f"{args.prog}: argument {extra[0]}: only with --plan")
+    if args.compare is not None:
+        extra = [flag for dest, flag in given.items() if dest in _FIT_ONLY]
+        if extra:
+            raise UsageError(f"{args.prog}: argument {extra[0]}: not allowed with --compare (it writes nothing)")
+    paths = [(flag, getattr(args, dest)) for dest, flag in (("config_out", "--config-out"),
+                                                            ("uncertainty_out", "--uncertainty-out"))
+             if getattr(args, dest)]
+    import os
+
+    for flag, path in paths:
+        for other_flag, other in [("--data", args.data)] + [p for p in paths if p[0] != flag]:
+            if other and os.path.abspath(other) == os.path.abspath(path):
+                raise UsageError(f"{args.prog}: argument {flag}: {path!r} is also {other_flag}")
 
 
 def _write_configurations(args, result, source, config_out, box_out):
@@ -113,6 +151,10 @@ def _compare(args, la, firings, bounds):
 
     fits = compare(la, firings, args.fit or DEFAULT_KEYS, parse_variants(args.compare), bounds, progress(args))
     emit(args, {"variants": [f.to_dict() for f in fits]}, comparison_text(fits))
+    failed = [f"{f.name} ({f.status})" for f in fits if f.status != "ok"]
+    if failed:
+        log(args, "calibrate --compare: not every variant fitted: " + ", ".join(failed))
+        return EXIT_SOLVER
     return EXIT_OK
 
 

@@ -32,7 +32,8 @@ def parse_std(args):
 def parse_measure(args):
     from tpk_opt.calibration.firings import MEASURABLE
 
-    names = [n.strip() for n in (args.measure or "exit_speed_mps").split(",") if n.strip()]
+    text = args.measure if args.measure is not None else "exit_speed_mps"
+    names = [n.strip() for n in text.split(",") if n.strip()]
     bad = [n for n in names if n not in MEASURABLE]
     if bad or not names:
         raise UsageError(f"{args.prog}: argument --measure: {bad[0] if bad else '(none)'!r} is not one of "
@@ -59,7 +60,7 @@ def _candidates(args, la):
 
 
 def plan_text(result, keys):
-    lines = [f"calibrate --plan: {result.message}", "planned firings:"]
+    lines = [f"calibrate --plan: {result.status}: {result.message}", "planned firings:"]
     for f in result.firings:
         where = f"{f.depth_m:g} m" if f.depth_m is not None else f"{f.pressure_bar:g} bar"
         valve = "fully open" if f.valve is None else f"{f.valve[0]} {f.valve[1]:g}"
@@ -84,6 +85,8 @@ def cmd_plan(args, la, data):
     from tpk_opt.calibration.firings import firings_text
     from tpk_opt.calibration.plan import plan_firings
 
+    from ._common import EXIT_SOLVER
+
     out = output_path(args, "-o", args.output)
     measure, std = parse_measure(args), parse_std(args)
     try:
@@ -93,6 +96,12 @@ def cmd_plan(args, la, data):
                               args.robust, progress=progress(args))
     except InputError as exc:
         raise flag_error(args, exc, _FLAGS) from None
+    if not result.success:
+        emit(args, result.to_dict(), plan_text(result, keys))
+        log(args, f"calibrate --plan: {result.status}: the planned firings do not identify "
+                  + ", ".join(k for k, v in result.standard_errors.items() if v is None)
+                  + " (plan more firings, measure more figures, or widen the candidates); nothing written")
+        return EXIT_SOLVER
     if out is not None:
         head = (f"Test plan (tpk-opt calibrate --plan {args.plan}): {result.message}.\n"
                 "Fill in the measured cells (mean of the shots) and calibrate with --data this file.")
