@@ -7,7 +7,7 @@ from tpk_opt import InputError, calibrate, read_series1_csv, series1, thesis_tab
 @pytest.fixture(scope="module")
 def fit(launcher):
     start = launcher.replace(valve_area_max_mm2=40.0, stroke_m=0.8)
-    return calibrate(start)
+    return calibrate(start, intervals=False)  # the intervals: test_fit_statistics, test_firings_fit
 
 
 def test_calibration_reproduces_the_embedded_defaults(launcher, fit):

@@ -218,7 +218,7 @@ def test_the_one_step_leave_one_out_agrees_with_refitting(launcher):
 
 def test_exact_firings_recover_the_main_valves_opening_time(launcher):
     truth = {"valve_area_max_mm2": 52.0, "opening_time_s": 0.01}
-    fit = calibrate(launcher, campaign(launcher, truth), list(truth))
+    fit = calibrate(launcher, campaign(launcher, truth), list(truth), intervals=False)
     assert fit.success and fit.derivatives["opening_time_s"] == "exact"
     for key, value in truth.items():
         assert fit.fitted[key] == pytest.approx(value, rel=1e-4)

@@ -7,6 +7,7 @@ from conftest import run_cli as run
 from tpk_opt import build_table, check_table
 
 
+@pytest.mark.slow  # 10 s: every corner of every row and midpoint by scipy; the gate's own robust tests stay default
 def test_robust_table_safe_at_every_corner_by_independent_resimulation(launcher, robust_table):
     # check_table(robust=True) re-simulates with CVODES (not the table's RK4 discretisation)
     # at all 16 corners and at steps -1, 0, +1 for every row and midpoint
