@@ -270,3 +270,19 @@ def test_a_fit_that_interpolates_its_firings_keeps_the_stated_errors(launcher):
     jac = FitProblem(launcher, exact, ["valve_area_max_mm2"]).evaluate([52.0]).jacobian
     assert fit.chi2 < 1e-12
     assert fit.standard_errors["valve_area_max_mm2"] == pytest.approx(float(np.sqrt(1 / (jac.T @ jac))[0, 0]), rel=1e-3)
+
+
+@pytest.mark.slow
+def test_the_box_the_firings_support_builds_a_robust_table_that_passes_the_gate(capsys, tmp_path):
+    # examples/test_firings.csv -> the fitted configuration with its box -> table --robust -> check --robust
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "test_firings.csv"
+    box, table = tmp_path / "box.toml", tmp_path / "t.csv"
+    code, _, err = run(capsys, "calibrate", "--data", str(example), "--fit", "valve_area_max_mm2", "--fit",
+                       "friction_force_n", "--uncertainty-out", str(box), "-q")
+    assert code == 0, err
+    assert Launcher.from_toml(box).tolerance("friction_force_n") > 50  # the fit's interval, not the default 0
+    assert run(capsys, "table", "--robust", "--config", str(box), "-o", str(table), "-q")[0] == 0
+    code, out, err = run(capsys, "check", str(table), "--robust", "--config", str(box), "-q")
+    assert code == 0 and "PASS" in out, out + err
