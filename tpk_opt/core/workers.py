@@ -14,12 +14,15 @@
 import contextlib
 import ctypes
 import ctypes.util
+import os
 import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
 #: Seconds a terminated worker has to exit before it is killed.
 GRACE_S = 5.0
+#: Rounds of stopping workers at most (a round also catches a worker started during the one before).
+MAX_ROUNDS = 5
 _PR_SET_PDEATHSIG = 1
 
 
@@ -34,18 +37,56 @@ def _worker_setup():
             pass
 
 
+class _Pool(ProcessPoolExecutor):
+    """A process pool that remembers every worker it ever started (the executor replaces a worker
+    that dies, and forgets its process table at shutdown: :func:`terminate` must see them all)."""
+
+    def __init__(self, *args, **kwargs):
+        self.started = []
+        super().__init__(*args, **kwargs)
+
+    def _spawn_process(self):
+        super()._spawn_process()
+        self.started.extend(p for p in self._processes.values() if p not in self.started)
+
+
+def _workers(pool):
+    table = getattr(pool, "_processes", None) or {}
+    return list(dict.fromkeys(list(getattr(pool, "started", [])) + list(table.values())))
+
+
+def _gone(process):
+    """True when no process of that pid exists any more (it ended and was reaped, maybe by the
+    executor's own thread: then ``is_alive()`` may still say True until that thread records it)."""
+    try:
+        os.kill(process.pid, 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, TypeError):
+        return False
+    return False
+
+
 def terminate(pool):
-    """Stop ``pool``'s worker processes now (queued work is cancelled, running work is lost)."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
+    """Stop ``pool``'s worker processes now (queued work is cancelled, running work is lost): every
+    worker it started, including any that replaced one ended meanwhile (rounds until none is alive),
+    then wait for the executor's own thread, which reaps workers too, to finish."""
+    known = _workers(pool)
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
-    for p in processes:
-        if p.is_alive():
+    for _ in range(MAX_ROUNDS):
+        alive = [p for p in dict.fromkeys(known + _workers(pool)) if p.is_alive() and not _gone(p)]
+        if not alive:
+            break
+        for p in alive:
             p.terminate()
-    for p in processes:
-        p.join(GRACE_S)
-        if p.is_alive():
-            p.kill()
+        for p in alive:
             p.join(GRACE_S)
+            if p.is_alive() and not _gone(p):
+                p.kill()
+                p.join(GRACE_S)
+    if manager is not None and manager.is_alive():
+        manager.join(GRACE_S)
 
 
 @contextlib.contextmanager
@@ -61,7 +102,7 @@ def process_pool(max_workers=None):
     ------
     concurrent.futures.ProcessPoolExecutor
     """
-    pool = ProcessPoolExecutor(max_workers=max_workers, initializer=_worker_setup)
+    pool = _Pool(max_workers=max_workers, initializer=_worker_setup)
     try:
         yield pool
     except BaseException:
