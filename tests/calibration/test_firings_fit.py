@@ -283,6 +283,8 @@ def test_the_box_the_firings_support_builds_a_robust_table_that_passes_the_gate(
                        "friction_force_n", "--uncertainty-out", str(box), "-q")
     assert code == 0, err
     assert Launcher.from_toml(box).tolerance("friction_force_n") > 50  # the fit's interval, not the default 0
-    assert run(capsys, "table", "--robust", "--config", str(box), "-o", str(table), "-q")[0] == 0
+    code, _, err = run(capsys, "table", "--robust", "--pressures", "5:11:6", "--config", str(box), "-o", str(table),
+                       "-q")
+    assert code == 0, err
     code, out, err = run(capsys, "check", str(table), "--robust", "--config", str(box), "-q")
     assert code == 0 and "PASS" in out, out + err
