@@ -20,45 +20,67 @@ valve_of, motor_of  the configured ball valve and stepper motor
 montecarlo          launches drawn from the [tolerances] box -> MonteCarloResult (with standard errors)
 reliability         probabilities over the limit / below a speed: FORM + importance sampling -> ReliabilityResult
 depth_to_pressure_bar, pressure_to_depth_m   hydrostatics
-plotting            figures (``tpk_opt.plotting``, the module tpk_opt.deliverables.plotting; matplotlib,
-                    imported on first use)
+plotting            figures (``tpk_opt.plotting``, the module tpk_opt.deliverables.plotting; matplotlib)
+
+Every name is imported from its owner on first use (``import tpk_opt`` costs no more than the
+errors and the status vocabulary; ``from tpk_opt import calibrate`` imports the calibration room then).
 """
-from tpk_opt.calibration.calibrate import CalibrationResult, calibrate, read_series1_csv, seed_table1, thesis_table1
-from tpk_opt.calibration.series import series1, series1_launches
-from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
-from tpk_opt.config.params import Launcher
-from tpk_opt.config.tablefile import Table, read_table
-from tpk_opt.config.valve import motor_of, valve_of
 from tpk_opt.core.errors import ConfigError, InputError, SolverError, TableError, TpkError
 from tpk_opt.core.status import Status
-from tpk_opt.gate.check import CheckReport, check_table
-from tpk_opt.gate.pinned_config import table_launcher
-from tpk_opt.model.schedule_sim import ScheduledLaunch, simulate_schedule
-from tpk_opt.model.sensitivity import launch_sensitivities
-from tpk_opt.model.simulate import LaunchResult, simulate
-from tpk_opt.optimiser.optimize import optimize
-from tpk_opt.optimiser.setting import ValveSetting
-from tpk_opt.optimiser.table import build_table
-from tpk_opt.scheduling.valve_schedule import ScheduleResult, rate_tradeoff, schedule
-from tpk_opt.sizing.launcher_design import design, tradeoff
-from tpk_opt.sizing.outcome import DesignResult
-from tpk_opt.uncertainty.montecarlo import MonteCarloResult, montecarlo
-from tpk_opt.uncertainty.reliability import ReliabilityResult, reliability
 
-from ._version import __version__
-
-#: Former name of :func:`launch_sensitivities` (kept for existing scripts).
-figure_sensitivities = launch_sensitivities
-
+#: Public name -> the module that owns it (imported on first use, then kept in this module).
+_LAZY = {
+    **dict.fromkeys(("CalibrationResult", "calibrate", "read_series1_csv", "seed_table1", "thesis_table1"),
+                    "tpk_opt.calibration.calibrate"),
+    **dict.fromkeys(("series1", "series1_launches"), "tpk_opt.calibration.series"),
+    **dict.fromkeys(("depth_to_pressure_bar", "pressure_to_depth_m"), "tpk_opt.config.environment"),
+    "Launcher": "tpk_opt.config.params",
+    **dict.fromkeys(("Table", "read_table"), "tpk_opt.config.tablefile"),
+    **dict.fromkeys(("motor_of", "valve_of"), "tpk_opt.config.valve"),
+    **dict.fromkeys(("CheckReport", "check_table"), "tpk_opt.gate.check"),
+    "table_launcher": "tpk_opt.gate.pinned_config",
+    **dict.fromkeys(("ScheduledLaunch", "simulate_schedule"), "tpk_opt.model.schedule_sim"),
+    "launch_sensitivities": "tpk_opt.model.sensitivity",
+    **dict.fromkeys(("LaunchResult", "simulate"), "tpk_opt.model.simulate"),
+    "optimize": "tpk_opt.optimiser.optimize",
+    "ValveSetting": "tpk_opt.optimiser.setting",
+    "build_table": "tpk_opt.optimiser.table",
+    **dict.fromkeys(("ScheduleResult", "rate_tradeoff", "schedule"), "tpk_opt.scheduling.valve_schedule"),
+    **dict.fromkeys(("design", "tradeoff"), "tpk_opt.sizing.launcher_design"),
+    "DesignResult": "tpk_opt.sizing.outcome",
+    **dict.fromkeys(("MonteCarloResult", "montecarlo"), "tpk_opt.uncertainty.montecarlo"),
+    **dict.fromkeys(("ReliabilityResult", "reliability"), "tpk_opt.uncertainty.reliability"),
+    "__version__": "tpk_opt._version",
+}
+#: The rooms an eager ``import tpk_opt`` used to leave as attributes (``tpk_opt.gate`` keeps working).
+_ROOMS = ("calibration", "config", "gas", "gate", "model", "optimiser", "scheduling", "sizing", "uncertainty",
+          "_version")
+#: Former names (kept for existing scripts) -> (owner, name there).
+_ALIASES = {"figure_sensitivities": ("tpk_opt.model.sensitivity", "launch_sensitivities")}
 
 
 def __getattr__(name):
-    """``tpk_opt.plotting``: the figures module, imported on first use (matplotlib is slow to import)."""
-    if name == "plotting":
-        from tpk_opt.deliverables import plotting
+    """A public name, imported from its owner on first use; ``tpk_opt.plotting``, the figures module
+    (matplotlib is slow to import)."""
+    import importlib
 
-        return plotting
-    raise AttributeError(f"module 'tpk_opt' has no attribute {name!r}")
+    if name == "plotting":
+        return importlib.import_module("tpk_opt.deliverables.plotting")
+    if name in _ROOMS:
+        return importlib.import_module(f"tpk_opt.{name}")
+    if name in _LAZY:
+        module, attribute = _LAZY[name], name
+    elif name in _ALIASES:
+        module, attribute = _ALIASES[name]
+    else:
+        raise AttributeError(f"module 'tpk_opt' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted((set(globals()) - {"_LAZY", "_ROOMS", "_ALIASES"}) | set(_LAZY) | set(_ALIASES) | set(_ROOMS))
 
 
 __all__ = [

@@ -15,10 +15,9 @@ import sys
 import threading
 import warnings
 
-from tpk_opt._version import __version__
 from tpk_opt.core.errors import SolverError, TpkError
 
-from . import calibration, deliver, launch, schedule, sizing, tables
+from . import calibration, schedule, sizing
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
 
 #: Exit code when stdout is closed early (128 + SIGPIPE, as a shell reports it).
@@ -30,8 +29,49 @@ EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
 class Parser(argparse.ArgumentParser):
     """argparse with one-line errors and exit code 2."""
 
+    #: Adds this parser's own arguments when it is first used (a subcommand whose choices and help
+    #: need a heavy room imported: a fresh process pays for it only when it runs that command).
+    deferred = None
+
     def error(self, message):
         raise UsageError(f"{self.prog}: {message}")
+
+    def fill(self):
+        fill, self.deferred = self.deferred, None
+        if fill is not None:
+            fill(self)
+        return self
+
+    def parse_known_args(self, args=None, namespace=None):
+        return super(Parser, self.fill()).parse_known_args(args, namespace)
+
+    def format_usage(self):
+        return super(Parser, self.fill()).format_usage()
+
+    def format_help(self):
+        return super(Parser, self.fill()).format_help()
+
+
+def _command(module, name):
+    """The command ``name`` of ``tpk_opt.cli.<module>``, imported when it runs (a fresh process pays
+    only for the command it runs)."""
+    def run(args):
+        import importlib
+
+        return getattr(importlib.import_module(f"tpk_opt.cli.{module}"), name)(args)
+
+    run.__name__ = run.__qualname__ = name
+    return run
+
+
+class _Version(argparse.Action):
+    """``--version``: the version read only when asked for."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from tpk_opt._version import __version__
+
+        parser._print_message(f"tpk-opt {__version__}\n", sys.stdout)
+        parser.exit()
 
 
 def build_parser():
@@ -42,7 +82,8 @@ def build_parser():
     common.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
 
     parser = Parser(prog="tpk-opt", description="Ball-valve settings for a compressed-air launcher, per depth.")
-    parser.add_argument("--version", action="version", version=f"tpk-opt {__version__}")
+    parser.add_argument("--version", action=_Version, nargs=0, default=argparse.SUPPRESS,
+                        help="show program's version number and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     plot = argparse.ArgumentParser(add_help=False)
@@ -55,13 +96,13 @@ def build_parser():
     setting = p.add_mutually_exclusive_group()
     setting.add_argument("--area-mm2", type=finite, metavar="A", help="valve flow area [mm2] (default fully open)")
     setting.add_argument("--angle-deg", type=finite, metavar="D", help="ball rotation from fully open [deg]")
-    p.set_defaults(func=launch.cmd_simulate)
+    p.set_defaults(func=_command("launch", "cmd_simulate"))
 
     p = sub.add_parser("optimize", parents=[common], help="one series-2 solve: the valve setting at one depth")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--pressure", type=finite, metavar="BAR", help="outboard absolute pressure [bar]")
     where.add_argument("--depth", type=finite, metavar="M", help="carrier depth [m]")
-    p.set_defaults(func=launch.cmd_optimize)
+    p.set_defaults(func=_command("launch", "cmd_optimize"))
 
     p = sub.add_parser("table", parents=[common, plot], help="the valve-angle lookup table (default 2:11:1 bar)")
     grid = p.add_mutually_exclusive_group()
@@ -77,7 +118,7 @@ def build_parser():
                    help="add exact d(exit speed)/d(p) and d(peak overload)/d(p) to each row (JSON only)")
     p.add_argument("--no-refine", action="store_true",
                    help="write exactly the requested grid (no rows inserted where interpolation would miss)")
-    p.set_defaults(func=tables.cmd_table)
+    p.set_defaults(func=_command("tables", "cmd_table"))
 
     p = sub.add_parser("check", parents=[common], help="verify a table by re-simulation; exit 1 on any violation")
     p.add_argument("file", metavar="FILE", help="a table written by tpk-opt table (csv or json)")
@@ -94,7 +135,7 @@ def build_parser():
     p.add_argument("--trust-table-config", action="store_true",
                    help="take the configuration from the table's own metadata instead of --config (said in "
                         "the output)")
-    p.set_defaults(func=tables.cmd_check)
+    p.set_defaults(func=_command("tables", "cmd_check"))
 
     p = sub.add_parser("export", parents=[common], help="the table for the carrier's firmware: a C99 header or JSON")
     p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
@@ -102,7 +143,7 @@ def build_parser():
     p.add_argument("-o", "--output", metavar="FILE", help="write to FILE (default: stdout)")
     p.add_argument("--self-test", action="store_true",
                    help="compile the header and compare tpk_motor_steps with tpk_opt's rule at every millimetre")
-    p.set_defaults(func=deliver.cmd_export)
+    p.set_defaults(func=_command("deliver", "cmd_export"))
 
     p = sub.add_parser("report", parents=[common], help="one self-contained HTML file for the design review")
     p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
@@ -110,13 +151,13 @@ def build_parser():
     p.add_argument("--robust", action="store_true", help="check every point at the tolerance corners too")
     p.add_argument("--trust-table-config", action="store_true",
                    help="take the configuration from the table's own metadata instead of --config")
-    p.set_defaults(func=deliver.cmd_report)
+    p.set_defaults(func=_command("deliver", "cmd_report"))
 
     p = sub.add_parser("cache", parents=[common], help="the compiled cache: build, info, clear")
     p.add_argument("action", choices=("build", "info", "clear"),
                    help="build: compile the configured launcher's functions; info: location and entries; "
                         "clear: remove the cache's own entries (nothing else in its directory)")
-    p.set_defaults(func=tables.cmd_cache)
+    p.set_defaults(func=_command("tables", "cmd_cache"))
 
     p = sub.add_parser("montecarlo", parents=[common, plot],
                        help="launches drawn from the tolerance box at one setting")
@@ -135,7 +176,7 @@ def build_parser():
     p.add_argument("--samples-out", metavar="FILE.csv",
                    help="write every sample's parameters (configuration key names, motor_steps, area_mm2) and "
                         "figures (exit_speed_mps, peak_overload_g)")
-    p.set_defaults(func=launch.cmd_montecarlo)
+    p.set_defaults(func=_command("launch", "cmd_montecarlo"))
 
     p = sub.add_parser("reliability", parents=[common],
                        help="probability of a launch over the limit (and below a speed): FORM and importance sampling")
@@ -147,11 +188,11 @@ def build_parser():
     p.add_argument("--samples", type=int, default=4000, metavar="N",
                    help="importance samples per motor step error (default 4000)")
     p.add_argument("--seed", type=int, default=0, help="random-number seed, >= 0 (default 0)")
-    p.set_defaults(func=launch.cmd_reliability)
+    p.set_defaults(func=_command("launch", "cmd_reliability"))
 
     p = sub.add_parser("series1", parents=[common, plot],
                        help="series 1 (valve fully open) beside the thesis's Table 1")
-    p.set_defaults(func=launch.cmd_series1)
+    p.set_defaults(func=_command("launch", "cmd_series1"))
 
     calibration.add_parser(sub, [common, plot])
 
@@ -172,13 +213,15 @@ def _warning_printer(args):
 _NEGATIVE = re.compile(r"^-\.?\d")
 
 
-def _value_flags(parser):
-    """The option strings of ``parser`` and its subcommands that take exactly one value."""
+def _value_flags(parser, argv):
+    """The option strings of ``parser`` and its subcommands that take exactly one value (of a deferred
+    subcommand only when ``argv`` names it)."""
     out = set()
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
-            for sub in action.choices.values():
-                out |= _value_flags(sub)
+            for name, sub in action.choices.items():
+                if getattr(sub, "deferred", None) is None or name in argv:
+                    out |= _value_flags(sub.fill(), argv)
         elif action.option_strings and action.nargs is None and isinstance(
                 action, (argparse._StoreAction, argparse._AppendAction)):
             out.update(action.option_strings)
@@ -188,7 +231,7 @@ def _value_flags(parser):
 def join_negative_values(parser, argv):
     """``--depths -10:10:5`` as ``--depths=-10:10:5``: argparse takes a value that starts with a minus
     sign and is not a plain number for a flag, so the value's own check never saw it."""
-    flags, out, i = _value_flags(parser), [], 0
+    flags, out, i = _value_flags(parser, argv), [], 0
     while i < len(argv):
         token = argv[i]
         if token in flags and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):

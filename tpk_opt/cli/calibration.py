@@ -159,11 +159,17 @@ def _compare(args, la, firings, bounds):
 
 
 def add_parser(sub, parents):
-    """The ``calibrate`` subcommand."""
-    from tpk_opt.calibration.calibrate import FITTABLE
-
+    """The ``calibrate`` subcommand (its arguments added when it is used: they name the calibration
+    room's keys)."""
     p = sub.add_parser("calibrate", parents=parents,
                        help="fit launcher values to test firings (default: A_max and L to the thesis's Table 1)")
+    p.deferred = _add_arguments
+    return p
+
+
+def _add_arguments(p):
+    from tpk_opt.calibration.calibrate import FITTABLE
+
     p.add_argument("--data", metavar="FIRINGS.csv",
                    help="the firings: pressure_bar or depth_m, optional [launcher] keys and valve setting per firing, "
                         "measured exit_speed_mps/peak_overload_g/peak_pressure_bar/exit_time_s with optional "

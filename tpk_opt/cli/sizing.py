@@ -95,12 +95,17 @@ def cmd_design(args):
 
 
 def add_parser(sub, parents):
-    """The ``design`` subcommand."""
+    """The ``design`` subcommand (its arguments added when it is used: they name the sizing room's keys)."""
+    p = sub.add_parser("design", parents=parents,
+                       help="size the launcher so that every depth of the range reaches the target under the limit")
+    p.deferred = _add_arguments
+    return p
+
+
+def _add_arguments(p):
     from tpk_opt.sizing.outcome import OBJECTIVES
     from tpk_opt.sizing.problem import DESIGN_KEYS
 
-    p = sub.add_parser("design", parents=parents,
-                       help="size the launcher so that every depth of the range reaches the target under the limit")
     p.add_argument("--free", action="append", required=True, choices=DESIGN_KEYS, metavar="KEY",
                    help="a launcher value the design may change (repeatable): " + ", ".join(DESIGN_KEYS))
     p.add_argument("--minimize", required=True, choices=tuple(OBJECTIVES), metavar="OBJECTIVE",
