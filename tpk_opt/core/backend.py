@@ -4,6 +4,8 @@ The physics modules call these instead of ``numpy`` or ``casadi`` directly, so
 that one formula serves plain numbers (``float`` / ``ndarray`` in, same out)
 and CasADi graphs (``SX`` / ``MX`` / ``DM`` in, CasADi out).
 """
+import functools
+
 import casadi as ca
 import numpy as np
 
@@ -48,6 +50,36 @@ def call_arrays(function, *args):
     if buffer.ret():
         raise RuntimeError(f"evaluating {function.name()} failed (return code {buffer.ret()})")
     return [a.reshape(function.size_out(i), order="F") for i, a in enumerate(out)]
+
+
+#: Column counts of the mapped functions :func:`call_columns` builds (each once per function, not
+#: once per number of columns: a launch's sample count differs from launch to launch).
+COLUMN_CHUNKS = (1024, 256, 64, 16)
+
+
+@functools.lru_cache(maxsize=256)
+def _mapped(function, count, n_shared):
+    return function.map(f"{function.name()}_map{count}", "serial", count, list(range(1, 1 + n_shared)), [])
+
+
+def call_columns(function, columns, *shared):
+    """``function`` on every column of ``columns`` (its first input), the ``shared`` inputs the same
+    for every column: a list of its outputs, each with one column per column of ``columns``.
+
+    The columns go through maps of :data:`COLUMN_CHUNKS` columns (built once each; the last chunk
+    padded with copies of the last column, which are dropped): the same per-column evaluation as
+    ``function.map(n)``, without building a map for every ``n``.
+    """
+    columns = np.asarray(columns, float)
+    count, start, parts = columns.shape[1], 0, []
+    while start < count:
+        size = next((c for c in COLUMN_CHUNKS if c <= count - start), COLUMN_CHUNKS[-1])
+        block = columns[:, start:start + size]
+        if block.shape[1] < size:
+            block = np.hstack([block, np.repeat(block[:, -1:], size - block.shape[1], axis=1)])
+        parts.append(call_arrays(_mapped(function, size, len(shared)), block, *shared))
+        start += size
+    return [np.hstack(blocks)[:, :count] for blocks in zip(*parts)]
 
 
 _CASADI_TYPES = (ca.SX, ca.MX, ca.DM)

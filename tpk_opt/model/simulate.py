@@ -16,7 +16,6 @@ CVODES runs Adams-Moulton with functional iteration at ``rtol = 1e-10`` and
 ``atol = 1e-12`` on states scaled to order one.
 """
 import dataclasses
-import functools
 import math
 import re
 import threading
@@ -26,6 +25,7 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.params import Launcher
+from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model.dynamics import PARAM, STATE, STATES, launch_model, parameter_vector
 from tpk_opt.model.integrators import TimedIntegrator
@@ -137,11 +137,6 @@ class LaunchResult:
 
 
 _THREAD = threading.local()
-
-
-@functools.lru_cache(maxsize=64)
-def _mapped_outputs(model, count):
-    return model.outputs.map(count)
 
 
 def _integrators(launcher, method="adams"):
@@ -384,7 +379,7 @@ def _simulate(run, pressure_bar, area_mm2):
 
 def _histories(run, ts, ys):
     s = ys * run.scale[:, None]
-    out = _mapped_outputs(run.model, s.shape[1])(s, run.p)
+    out = call_columns(run.model.outputs, s, np.asarray(run.p, float))
     vals = {name: np.asarray(o).ravel() for name, o in zip(run.model.OUTPUTS, out)}
     return {
         "time_s": ts, **{name: s[i] for i, name in enumerate(STATES) if name in HISTORIES},
