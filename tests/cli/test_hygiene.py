@@ -317,3 +317,33 @@ def test_a_signal_stops_a_long_check_inside_the_integrator(tmp_path, sig, code, 
         proc.kill()
         pytest.fail("the check went on after the signal")
     assert proc.returncode == code and f"tpk-opt: {word}" in err and "Traceback" not in err
+
+
+def test_the_commands_repeated_signal_waits_for_the_workers_cleanup():
+    # the CLI raises its signal's exception again every 50 ms until the command unwinds; landing inside
+    # the pool's cleanup it once cut it short and left workers running (montecarlo hung after SIGTERM).
+    # Here it is raised every millisecond: the cleanup still ends every worker, and then it arrives.
+    import signal as sig
+
+    from tpk_opt import cli
+    from tpk_opt.core.workers import process_pool
+
+    previous = sig.signal(sig.SIGALRM, cli._repeat)
+    cli._pending[:] = [cli.Terminated]
+    workers = []
+    try:
+        with pytest.raises(cli.Terminated):
+            with process_pool(2) as pool:
+                pool.submit(time.sleep, 30)
+                pool.submit(time.sleep, 30)
+                start = time.monotonic()
+                while len(pool._processes) < 2 and time.monotonic() - start < 20:
+                    time.sleep(0.01)
+                workers = list(pool._processes.values())
+                sig.setitimer(sig.ITIMER_REAL, 0.001, 0.001)
+                time.sleep(1)  # the repeated signal arrives here and unwinds the block
+    finally:
+        sig.setitimer(sig.ITIMER_REAL, 0)
+        cli._pending.clear()
+        sig.signal(sig.SIGALRM, previous)
+    assert len(workers) == 2 and not any(p.is_alive() for p in workers)

@@ -259,15 +259,20 @@ _received = []
 
 
 def _repeat(signum, frame):
-    if _pending:
+    from tpk_opt.core.workers import cleaning
+
+    if _pending and not cleaning():  # a cleanup in progress is the unwinding: let it finish
         raise _pending[0]()
 
 
 def _raise(exc_type):
+    from tpk_opt.core.workers import cleaning
+
     _pending[:] = _received[:] = [exc_type]
     signal.signal(signal.SIGALRM, _repeat)
     signal.setitimer(signal.ITIMER_REAL, REPEAT_S, REPEAT_S)
-    raise exc_type()
+    if not cleaning():  # a second signal during the cleanup: the repeat raises once it is done
+        raise exc_type()
 
 
 def _raise_terminated(signum, frame):

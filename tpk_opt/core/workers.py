@@ -55,6 +55,27 @@ def _workers(pool):
     return list(dict.fromkeys(list(getattr(pool, "started", [])) + list(table.values())))
 
 
+#: Depth of :func:`unwinding` blocks in progress (a signal handler asks :func:`cleaning`).
+_CLEANING = [0]
+
+
+@contextlib.contextmanager
+def unwinding():
+    """Mark a cleanup in progress: a signal handler that re-raises its exception until the command
+    unwinds (the ``tpk-opt`` command's) waits while :func:`cleaning` is True, so the cleanup that
+    *is* the unwinding (stopping the workers) is not cut short and leaves none running."""
+    _CLEANING[0] += 1
+    try:
+        yield
+    finally:
+        _CLEANING[0] -= 1
+
+
+def cleaning():
+    """True while a cleanup marked by :func:`unwinding` runs."""
+    return _CLEANING[0] > 0
+
+
 def _gone(process):
     """True when no process of that pid exists any more (it ended and was reaped, maybe by the
     executor's own thread: then ``is_alive()`` may still say True until that thread records it)."""
@@ -71,6 +92,11 @@ def terminate(pool):
     """Stop ``pool``'s worker processes now (queued work is cancelled, running work is lost): every
     worker it started, including any that replaced one ended meanwhile (rounds until none is alive),
     then wait for the executor's own thread, which reaps workers too, to finish."""
+    with unwinding():
+        _stop(pool)
+
+
+def _stop(pool):
     known = _workers(pool)
     manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
@@ -106,6 +132,11 @@ def process_pool(max_workers=None):
     try:
         yield pool
     except BaseException:
-        terminate(pool)
+        for _ in range(MAX_ROUNDS):
+            try:
+                terminate(pool)
+                break
+            except BaseException:  # noqa: BLE001 - a repeated signal landed before the cleanup was marked
+                continue
         raise
     pool.shutdown()
