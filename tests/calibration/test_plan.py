@@ -164,3 +164,19 @@ def test_a_plan_that_cannot_identify_its_keys_is_no_result(capsys, tmp_path):
 def test_cli_flags_that_would_be_ignored_or_cannot_be_served_are_refused(capsys, tmp_path, argv, fragment):
     code, _, err = run(capsys, "calibrate", *argv, "-q")
     assert code == 2 and fragment in err and err.count("\n") == 1, err
+
+
+def test_the_tables_step_gradients_match_tables_rebuilt_with_the_key_moved(launcher):
+    # the table criterion's d steps / d key (implicit function theorem at each row) against the rows'
+    # continuous optima of two tables built with A_max moved by +-0.5 mm2 (central difference)
+    from tpk_opt.calibration.plan import step_gradients
+    from tpk_opt.optimiser.table import build_table
+
+    pressures = [3.0, 6.0, 9.0]
+    grads = step_gradients(launcher, build_table(launcher, pressures_bar=pressures, refine=False), KEYS)
+    moved = [launcher.replace(valve_area_max_mm2=launcher.valve_area_max_mm2 + d) for d in (0.5, -0.5)]
+    plus, minus = (build_table(la, pressures_bar=pressures, refine=False).rows for la in moved)
+    for (row, g), up, down in zip(grads, plus, minus):
+        fd = (float(moved[0].steps_at_area(up["optimal_area_mm2"]))
+              - float(moved[1].steps_at_area(down["optimal_area_mm2"]))) / 1.0
+        assert g[0] == pytest.approx(fd, rel=1e-3), row["pressure_bar"]
