@@ -193,3 +193,13 @@ def test_the_plotted_launches_of_a_2d_table_are_at_each_rows_temperature():
     table = build_table(la, pressures_bar=[2.0], temperatures_k=[278.15, 308.15], refine=False)
     for row, launch in zip(table.rows, _row_launches(la, table)):
         assert launch.exit_speed_mps == pytest.approx(row["exit_speed_mps"], abs=1e-3)
+
+
+@pytest.mark.parametrize("target, fragment", [
+    ("afile", "is a file, not a directory"),
+    ("afile/sub", "cannot create"),
+])
+def test_plot_onto_a_file_or_under_one_is_refused_before_any_work(capsys, tmp_path, target, fragment):
+    (tmp_path / "afile").write_text("x")
+    code, _, err = run(capsys, "simulate", "--pressure", "5", "--plot", str(tmp_path / target))
+    assert code == 2 and fragment in err and "permission" not in err, err

@@ -140,6 +140,8 @@ def plot_directory(args):
     probe = path
     while not probe.exists() and probe.parent != probe:
         probe = probe.parent
+    if probe != path and not probe.is_dir():
+        raise UsageError(f"{args.prog}: argument --plot: cannot create {value!r}: {str(probe)!r} is a file")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise UsageError(f"{args.prog}: argument --plot: cannot write in {str(probe)!r} (permission denied)")
     return path
