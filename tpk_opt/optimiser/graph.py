@@ -68,7 +68,7 @@ class RowParameters:
 
     def vector(self):
         """The values in the graph's order (list)."""
-        return [float(v) for v in dataclasses.astuple(self)]
+        return [float(getattr(self, name)) for name in ROW]  # (dataclasses.astuple deep-copies: 40 us a row)
 
 
 #: The model parameters a row carries and an override may set (SI names of
