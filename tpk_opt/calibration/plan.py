@@ -13,7 +13,8 @@ Criteria (smaller is better):
 * ``table``: ``sum_d g_d^T F^-1 g_d``, the predicted variance of the lookup table's motor steps summed
   over its depths, with ``g_d = d steps_d / d k`` by the implicit function theorem at each row: a
   row on the target speed keeps ``v(s, k) = v*`` (``g = -(dv/dk) / (dv/ds)``), a row at the overload
-  limit keeps ``n(s, k) = n_max``; a fully open row does not move.
+  limit keeps ``n(s, k) = n_max`` (a robust-limited row, held by its worst corner, is taken at the
+  nominal overload's gradient: the same direction, an approximation); a fully open row does not move.
 
 The design is locally optimal: the sensitivities are taken at the configured values (calibrate
 first and plan with the fitted configuration). ``robust`` takes the criterion at every corner of
