@@ -6,9 +6,11 @@ usage: python benchmarks/bench.py [--repeats N] [--quick] [--write-results [FILE
 2. the default 10-row table: build_table vs solve_ivp + brentq per depth, both
    with the compiled functions (warm) and in CasADi's virtual machine (cold)
 3. a fine table, depths 10...98 m every metre (89 rows), the same ways
-4. `tpk-opt table --depths 10:98:1` as a fresh process, cold (virtual machine)
-   and warm (compiled cache), vs the baseline script as a fresh process (both
-   with Python's bytecode cache, as installed).
+4. fresh processes, interleaved, each beside the import floor
+   (`python -c "import casadi, numpy"`): `import tpk_opt`, `tpk-opt check
+   tables/default.csv`, `tpk-opt table --depths 10:98:1` (refined and
+   `--no-refine`) cold (virtual machine) and warm (compiled cache), and the
+   baseline script (all with Python's bytecode cache, as installed).
 The tables are built for exactly the requested grid (``refine=False``, as the
 baseline does); the refinement's extra cost is reported beside them. Every
 figure is a median of several runs, printed with its ratio to the baseline;
@@ -88,6 +90,41 @@ def fresh_process(cmd, env):
     return time.perf_counter() - t
 
 
+#: The fresh-process rows of section 4: name -> (command after the interpreter, compiled cache on).
+def fresh_commands():
+    table = ["-m", "tpk_opt.cli", "table", "--depths", "10:98:1", "-q", "-o", str(CACHE_DIR / "bench_table.csv")]
+    return {
+        "floor": (["-c", "import casadi, numpy"], False),
+        "import_tpk_opt": (["-c", "import tpk_opt"], False),
+        "check_default": (["-m", "tpk_opt.cli", "check", str(HERE.parent / "tables" / "default.csv"), "-q"], False),
+        "table_cold": (table, False),
+        "table_warm": (table, True),
+        "table_no_refine_cold": (table + ["--no-refine"], False),
+        "table_no_refine_warm": (table + ["--no-refine"], True),
+        "scipy_script": ([str(HERE / "scipy_baseline.py"), "--depths", "10:98:1"], False),
+    }
+
+
+def fresh_rows(runs):
+    """Every command of :func:`fresh_commands` as a fresh process, ``runs`` times, interleaved (drift
+    of the machine hits all alike): medians [s] and their ratios to the floor (``import casadi, numpy``).
+    As after a normal install: Python's bytecode cache on (this machine sets PYTHONDONTWRITEBYTECODE,
+    which would recompile every module at each start)."""
+    base_env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    envs = {True: {**base_env, "TPK_OPT_CACHE": str(CACHE_DIR)}, False: {**base_env, "TPK_OPT_CACHE": "off"}}
+    commands = {name: ([sys.executable, *cmd], envs[warm]) for name, (cmd, warm) in fresh_commands().items()}
+    for cmd, env in commands.values():  # writes the bytecode caches once
+        fresh_process(cmd, env)
+    times = {name: [] for name in commands}
+    for _ in range(runs):
+        for name, (cmd, env) in commands.items():
+            times[name].append(fresh_process(cmd, env))
+    seconds = {name: statistics.median(t) for name, t in times.items()}
+    return {"runs": runs, "seconds": seconds,
+            "ratio_to_floor": {name: t / seconds["floor"] for name, t in seconds.items()},
+            "scipy_over_table_warm": seconds["scipy_script"] / seconds["table_warm"]}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
@@ -142,25 +179,16 @@ def main(argv=None):
 
     # 4. end to end, fresh processes
     if not args.quick:
-        exe = [sys.executable, "-m", "tpk_opt.cli", "table", "--depths", "10:98:1", "--no-refine", "-q", "-o",
-               str(CACHE_DIR / "bench_table.csv")]
-        base_cmd = [sys.executable, str(HERE / "scipy_baseline.py"), "--depths", "10:98:1"]
-        # as after a normal install: Python's bytecode cache on (this machine sets
-        # PYTHONDONTWRITEBYTECODE, which would recompile every module of both at each start)
-        base_env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-        env_warm = {**base_env, "TPK_OPT_CACHE": str(CACHE_DIR)}
-        env_cold = {**base_env, "TPK_OPT_CACHE": "off"}
-        for cmd, env in ((exe, env_warm), (base_cmd, base_env)):  # writes the bytecode caches once
-            fresh_process(cmd, env)
-        runs = max(rep, 5)
-        times = {"cold": [], "warm": [], "base": []}
-        for _ in range(runs):  # interleaved, so that drift of the machine hits all three alike
-            times["cold"].append(fresh_process(exe, env_cold))
-            times["warm"].append(fresh_process(exe, env_warm))
-            times["base"].append(fresh_process(base_cmd, base_env))
-        cold, warm, base = (statistics.median(times[k]) for k in ("cold", "warm", "base"))
-        results["end_to_end_89"] = {"tpk_cold_s": cold, "tpk_warm_s": warm, "scipy_s": base,
-                                    "speedup_cold": base / cold, "speedup_warm": base / warm}
+        results["fresh_process"] = fresh_rows(max(rep, 5))
+        f = results["fresh_process"]["seconds"]
+        results["end_to_end_89"] = {"tpk_cold_s": f["table_no_refine_cold"], "tpk_warm_s": f["table_no_refine_warm"],
+                                    "scipy_s": f["scipy_script"],
+                                    "speedup_cold": f["scipy_script"] / f["table_no_refine_cold"],
+                                    "speedup_warm": f["scipy_script"] / f["table_no_refine_warm"]}
+        # the floor of the refined table: the import floor plus the in-process numerics (warm, refined)
+        floor_numerics = f["floor"] + results["table_89"]["tpk_refined_s"]
+        results["fresh_process"]["floor_plus_numerics_s"] = floor_numerics
+        results["fresh_process"]["table_warm_vs_floor_plus_numerics"] = f["table_warm"] / floor_numerics
 
     report(results)
     if args.write_results:
@@ -187,6 +215,19 @@ def report(res):
               f"{t['speedup_cold']:8.1f}x")
         print(f"{'   warm, per row':<34}{t['tpk_ms_per_row']:10.2f}ms{t['scipy_ms_per_row']:10.2f}ms")
         print(f"{'   warm, refined table':<34}{t['tpk_refined_s']:11.3f}s")
+    if "fresh_process" in res:
+        f = res["fresh_process"]
+        print(f"\n4. fresh processes (median of {f['runs']}, interleaved)   time   x floor")
+        labels = {"floor": "python -c 'import casadi, numpy'", "import_tpk_opt": "python -c 'import tpk_opt'",
+                  "check_default": "tpk-opt check tables/default.csv",
+                  "table_cold": "tpk-opt table --depths 10:98:1", "table_warm": "   with the compiled cache",
+                  "table_no_refine_cold": "   --no-refine", "table_no_refine_warm": "   --no-refine, compiled cache",
+                  "scipy_script": "scipy script, 89 rows"}
+        for name, label in labels.items():
+            print(f"   {label:<40}{f['seconds'][name]:7.3f}s{f['ratio_to_floor'][name]:7.2f}x")
+        print(f"   scipy script / table with the compiled cache: {f['scipy_over_table_warm']:.1f}x; the table with the "
+              f"cache / (floor + in-process refined table {f['floor_plus_numerics_s']:.3f} s): "
+              f"{f['table_warm_vs_floor_plus_numerics']:.2f}x")
     if "end_to_end_89" in res:
         e = res["end_to_end_89"]
         print(f"{'4. CLI 89 rows, cold':<34}{e['tpk_cold_s']:11.3f}s{e['scipy_s']:11.3f}s{e['speedup_cold']:8.1f}x")
