@@ -155,7 +155,8 @@ def build_parser():
 
     p = sub.add_parser("cache", parents=[common], help="the compiled cache: build, info, clear")
     p.add_argument("action", choices=("build", "info", "clear"),
-                   help="build: compile the configured launcher's functions; info: location and entries; "
+                   help="build: compile the configured launcher's functions (and store what a fresh process needs "
+                        "to load them without building them); info: location and entries; "
                         "clear: remove the cache's own entries (nothing else in its directory)")
     p.set_defaults(func=_command("tables", "cmd_cache"))
 

@@ -166,7 +166,8 @@ def cmd_cache(args):
             geo = ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}"
                             for k, v in (e["geometry"] or {}).items())
             size = "?" if e["size_bytes"] is None else f"{e['size_bytes'] / 1e6:.1f} MB"
-            lines.append(f"  {e['key']}  {size}  {'valid' if e['valid'] else 'CORRUPT'}  {geo}")
+            lines.append(f"  {e['key']}  {e.get('kind', 'compiled'):<10}  {size}  "
+                         f"{'valid' if e['valid'] else 'CORRUPT'}  {geo}")
         emit(args, info, "\n".join(lines))
     else:
         from tpk_opt.optimiser.cache_clear import clear

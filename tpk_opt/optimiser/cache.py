@@ -23,6 +23,11 @@ Writes are atomic (a temporary directory renamed into place) under a lock that
 is released on every path; a lock older than :data:`STALE_LOCK_S` or whose
 process is gone is taken over.
 
+``tpk-opt cache build`` also stores, under a key that needs nothing built (tpk_opt's source,
+CasADi, numpy, the geometry), the library's key and the small functions that are never compiled
+(:mod:`tpk_opt.optimiser.function_store`): a fresh process then finds the library without building
+and serialising the functions (:func:`load_key`).
+
 Location: ``$TPK_OPT_CACHE`` (``off`` disables the cache), else
 ``$XDG_CACHE_HOME/tpk_opt``, else ``$HOME/.cache/tpk_opt``.
 """
@@ -44,6 +49,8 @@ from tpk_opt.core.errors import TpkError
 #: Compiler flags of every library (part of the key).
 FLAGS = ("-O1", "-shared", "-fPIC")
 LIBRARY = "functions.so"
+#: The file of an entry of serialised functions (:mod:`tpk_opt.optimiser.function_store`).
+SERIALISED = "functions.casadi"
 METADATA = "entry.json"
 #: A build lock older than this [s] is stale (its builder was killed).
 STALE_LOCK_S = 300.0
@@ -173,7 +180,21 @@ def load(functions, geometry=None):
     if callable(functions):
         functions = functions()
     inputs = key_inputs(functions)
-    entry = root / key(functions, inputs)
+    return _load_entry(root / key(functions, inputs), inputs, [f.name() for f in functions])
+
+
+def load_key(names, entry_key):
+    """The compiled functions ``names`` of the entry ``entry_key`` (a key :func:`key` gave when the
+    functions were stored, :mod:`tpk_opt.optimiser.function_store`), verified as :func:`load` does,
+    else ``None``: the functions need not be built or serialised."""
+    root = directory()
+    if root is None or compiler() is None or not entry_key or _usable_directory(root) is None:
+        return None
+    inputs = {**key_inputs([]), "functions": list(names)}
+    return _load_entry(root / entry_key, inputs, names)
+
+
+def _load_entry(entry, inputs, names):
     if not entry.exists():
         return None
     lib = entry / LIBRARY
@@ -186,7 +207,7 @@ def load(functions, geometry=None):
             _warn(f"compiled cache entry {entry} is corrupt (size or SHA-256 differs from its metadata; "
                   "`tpk-opt cache build` rebuilds it)")
             return None
-        return [ca.external(f.name(), str(lib)) for f in functions]
+        return [ca.external(name, str(lib)) for name in names]
     except (OSError, ValueError, KeyError, TypeError, RuntimeError) as exc:
         _warn(f"compiled cache entry {entry} cannot be used ({str(exc).splitlines()[0] if str(exc) else exc!r})")
         return None
@@ -308,9 +329,11 @@ def info():
     for entry in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
         try:
             meta = json.loads((entry / METADATA).read_text())
-            lib = entry / LIBRARY
+            serialised = not (entry / LIBRARY).exists() and (entry / SERIALISED).exists()
+            lib = entry / (SERIALISED if serialised else LIBRARY)
             valid = lib.is_file() and lib.stat().st_size == meta["size"] and _sha256(lib) == meta["sha256"]
-            out["entries"].append({"key": entry.name, "size_bytes": meta["size"], "valid": valid,
+            out["entries"].append({"key": entry.name, "kind": "serialised" if serialised else "compiled",
+                                   "size_bytes": meta["size"], "valid": valid,
                                    "geometry": meta.get("geometry"), "created": meta.get("created"),
                                    "compiler_version": meta.get("compiler_version")})
         except (OSError, ValueError, KeyError, TypeError):

@@ -7,10 +7,11 @@ running build) is left where it is and reported.
 import json
 import re
 
-from tpk_opt.optimiser.cache import LIBRARY, METADATA, directory, lock_is_stale
+from tpk_opt.optimiser.cache import LIBRARY, METADATA, SERIALISED, directory, lock_is_stale
 
-#: What an entry directory may hold (``functions.c`` only while it is being built).
-ENTRY_FILES = frozenset((LIBRARY, METADATA, "functions.c"))
+#: What an entry directory may hold (``functions.c`` only while it is being built; the serialised
+#: functions' entries hold ``functions.casadi``).
+ENTRY_FILES = frozenset((LIBRARY, METADATA, "functions.c", SERIALISED))
 _KEY = re.compile(r"^[0-9a-f]{24}$")
 _BUILD_DIR = re.compile(r"^\.([0-9a-f]{24})\.[A-Za-z0-9_]+$")
 _LOCK = re.compile(r"^([0-9a-f]{24})\.lock$")

@@ -33,7 +33,7 @@ from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
 from tpk_opt.core.backend import call_arrays
 from tpk_opt.gas import isentrope_series
 from tpk_opt.model.dynamics import PHYSICAL, STATE
-from tpk_opt.optimiser import cache
+from tpk_opt.optimiser import cache, function_store
 from tpk_opt.optimiser.discretisation import (
     N_INTERVALS,
     T_REF_S,
@@ -85,14 +85,24 @@ class Shooter:
         self.tau = time_grid(n_intervals)
         self._exact = Shooter(geometry, use_cache, n_intervals, series=False) if self.series else None
         self._n_intervals = n_intervals
-        self.shoot, self.newton, self.exit = batch_functions(shooting_graph(geometry, n_intervals, self.series))
-        #: The overload along a partial step (the peak between grid points); small, never cached.
-        self.partial_step = partial_step_function(geometry, self.series)
         self._maps = {}
         #: The charges' isentrope series by ``(P10, T0)`` (computed once per charge).
         self._series = {}
-        self._series_function = isentrope_series.series_function() if self.series else None
-        compiled = cache.load(lambda: self.functions, geometry.to_dict()) if use_cache else None
+        stored = function_store.load(geometry, n_intervals, self.series) if use_cache else None
+        compiled = None if stored is None else cache.load_key(stored[1].get("compiled_names") or [],
+                                                              stored[1].get("compiled_key"))
+        #: True when the compiled functions were found through ``tpk-opt cache build``'s stored entry
+        #: (nothing built or serialised for the key).
+        self.loaded = compiled is not None
+        if compiled is None:
+            self.shoot, self.newton, self.exit = batch_functions(shooting_graph(geometry, n_intervals, self.series))
+            #: The overload along a partial step (the peak between grid points); never compiled.
+            self.partial_step = partial_step_function(geometry, self.series)
+            self._series_function = isentrope_series.series_function() if self.series else None
+            if use_cache and stored is None:
+                compiled = cache.load(lambda: self.functions, geometry.to_dict())
+        else:
+            self.partial_step = stored[0][0]
         #: True when the functions run as compiled C from the on-disk cache.
         self.compiled = compiled is not None and (self._exact is None or self._exact.compiled)
         if compiled is not None:
@@ -109,6 +119,16 @@ class Shooter:
             return [self.shoot, self.newton, self.exit]
         graph = shooting_graph(self.geometry, self._n_intervals, True, compiled=True)
         return batch_functions(graph) + [self._series_function]
+
+    def store(self):
+        """Store the key of the compiled library of :attr:`functions` and the (small, never compiled)
+        partial step, serialised, under a key that needs nothing built (``tpk-opt cache build``); the
+        exact model's too on the series. Returns the entry."""
+        if self._exact is not None:
+            self._exact.store()
+        return function_store.save(self.geometry, self._n_intervals, self.series, [self.partial_step],
+                                   {"compiled_key": cache.key(self.functions),
+                                    "compiled_names": [f.name() for f in self.functions]})
 
     def _mapped(self, which, count):
         """The function ``which`` mapped over ``count`` rows (built once per count)."""
@@ -353,6 +373,10 @@ def compile_batch_functions(launcher, progress=None):
     if shooter.series:  # the exact model's functions too: the rows outside the series run on them
         cache.build(shooter._exact.functions, geometry=geometry.to_dict(), progress=progress)
     entry = cache.build(shooter.functions, geometry=geometry.to_dict(), progress=progress)
+    try:
+        shooter.store()
+    except OSError as exc:
+        raise cache.CacheError(f"cannot write the compiled cache {cache.directory()} ({exc.strerror or exc})") from None
     shooter_of.cache_clear()
     return entry
 
