@@ -328,9 +328,15 @@ def test_the_commands_repeated_signal_waits_for_the_workers_cleanup():
     from tpk_opt import cli
     from tpk_opt.core.workers import process_pool
 
-    previous = sig.signal(sig.SIGALRM, cli._repeat)
-    cli._pending[:] = [cli.Terminated]
     workers = []
+
+    def repeat(signum, frame):  # the CLI's repeat, until the workers are gone (then the test runs on)
+        if workers and not any(p.is_alive() for p in workers):
+            return
+        cli._repeat(signum, frame)
+
+    previous = sig.signal(sig.SIGALRM, repeat)
+    cli._pending[:] = [cli.Terminated]
     try:
         with pytest.raises(cli.Terminated):
             with process_pool(2) as pool:
@@ -343,7 +349,7 @@ def test_the_commands_repeated_signal_waits_for_the_workers_cleanup():
                 sig.setitimer(sig.ITIMER_REAL, 0.001, 0.001)
                 time.sleep(1)  # the repeated signal arrives here and unwinds the block
     finally:
-        sig.setitimer(sig.ITIMER_REAL, 0)
         cli._pending.clear()
+        sig.setitimer(sig.ITIMER_REAL, 0)
         sig.signal(sig.SIGALRM, previous)
     assert len(workers) == 2 and not any(p.is_alive() for p in workers)
