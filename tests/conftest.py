@@ -35,10 +35,3 @@ def robust_table(launcher):
     """The robust default table (2:11:1 bar, refined)."""
     return build_table(launcher, robust=True)
 
-
-@pytest.fixture(scope="session")
-def table1_fit(launcher):
-    """The default calibration: A_max and L fitted to the thesis's Table 1."""
-    from tpk_opt.calibration.calibrate import calibrate
-
-    return calibrate(launcher)

@@ -7,7 +7,7 @@ from tpk_opt import InputError, calibrate, read_series1_csv, series1, thesis_tab
 @pytest.fixture(scope="module")
 def fit(launcher):
     start = launcher.replace(valve_area_max_mm2=40.0, stroke_m=0.8)
-    return calibrate(start, intervals=False)  # the intervals: test_fit_statistics, test_firings_fit
+    return calibrate(start)
 
 
 def test_calibration_reproduces_the_embedded_defaults(launcher, fit):
@@ -68,3 +68,25 @@ def test_bad_data_file(tmp_path, text, fragment):
     with pytest.raises(InputError) as exc:
         read_series1_csv(path)
     assert fragment in str(exc.value)
+
+
+def test_a_profile_end_is_where_the_profile_misfit_has_risen_by_t2_s2(launcher, fit):
+    # Table 1's stroke has a profile interval: at its profile end(s) the misfit, refitted over A_max with the
+    # stroke held, is S_min + t^2 s^2 (checked by an independent refit, not the interval's own search)
+    from tpk_opt.calibration.calibrate import table1_firings
+    from tpk_opt.calibration.fit_statistics import student_t_quantile
+    from tpk_opt.calibration.least_squares import levenberg_marquardt
+    from tpk_opt.calibration.residuals import FitProblem
+
+    assert fit.ci95_method["stroke_m"] == "profile"
+    t = student_t_quantile(0.975, fit.dof)
+    target = fit.chi2 * (1 + t * t / fit.dof)
+    problem = FitProblem(launcher, table1_firings(), ("valve_area_max_mm2", "stroke_m"))
+    bounds = [tuple(fit.bounds[k]) for k in problem.keys]
+    fisher = [fit.stroke_m + sign * t * fit.standard_errors["stroke_m"] for sign in (-1, 1)]
+    profile_ends = [end for end, f in zip(fit.ci95["stroke_m"], fisher) if abs(end - f) > 1e-9]
+    assert profile_ends  # at least one end moved off the Fisher interval
+    for end in profile_ends:
+        held = levenberg_marquardt(problem, np.array([fit.fitted["valve_area_max_mm2"], end]), bounds,
+                                   tol=1e-10, fixed=1)
+        assert held.evaluation.cost == pytest.approx(target, rel=2e-3)

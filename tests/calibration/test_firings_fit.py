@@ -73,6 +73,7 @@ def test_a_pair_the_flow_cannot_separate_is_reported(launcher):
     assert product == pytest.approx(52.0 * launcher.discharge_coefficient, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_geometry_keys_fit_by_central_differences(launcher):
     truth = {"chamber_volume_m3": 0.003}
     start = launcher.replace(**TRUTH)
@@ -182,6 +183,7 @@ def _noisy(firings, seed):
             for f in firings]
 
 
+@pytest.mark.slow  # kept out of the 2-minute default loop; --compare's and --plot's flags are tested there
 def test_compare_prefers_the_physics_that_made_the_data(launcher):
     from tpk_opt.calibration.compare import compare
 
@@ -192,6 +194,7 @@ def test_compare_prefers_the_physics_that_made_the_data(launcher):
     assert friction.chi2 < 3 * friction.dof < ideal.chi2
 
 
+@pytest.mark.slow  # kept out of the 2-minute default loop; --compare's and --plot's flags are tested there
 def test_cli_plot_writes_one_figure_per_measured_quantity(capsys, tmp_path, launcher):
     data = _write(tmp_path, campaign(launcher))
     code, _, err = run(capsys, "calibrate", "--data", str(data), "--fit", "valve_area_max_mm2", "--fit",
@@ -216,6 +219,7 @@ def test_the_one_step_leave_one_out_agrees_with_refitting(launcher):
     assert leave_one_out(launcher, firings, keys, fit.bounds, fit.fitted) == pytest.approx(brute, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_exact_firings_recover_the_main_valves_opening_time(launcher):
     truth = {"valve_area_max_mm2": 52.0, "opening_time_s": 0.01}
     fit = calibrate(launcher, campaign(launcher, truth), list(truth), intervals=False)
