@@ -12,14 +12,8 @@ STEPS = {"area_mm2": 1e-3, "stroke_m": 1e-5, "air_temperature_k": 1e-3, "vehicle
          "cylinder_pressure_bar": 1e-3, "discharge_coefficient": 1e-6, "pressure_bar": 1e-4}
 
 
-def _figures(launcher, name, delta, pressure=6.0, area=30.0):
-    if name == "area_mm2":
-        area += delta
-    elif name == "pressure_bar":
-        pressure += delta
-    else:
-        launcher = launcher.replace(**{name: getattr(launcher, name) + delta})
-    r = simulate(launcher, pressure, area)
+def _figures(launcher, name, delta):
+    r = _launch(launcher, name, delta)
     return r.exit_speed_mps, r.peak_overload_g
 
 

@@ -267,20 +267,20 @@ def with_fitted(launcher, fitted):
         return launcher.replace(**fitted), ""
     except ConfigError:
         pass
-    ranges = launcher._uncertain_ranges()
+    from tpk_opt.calibration.supported_box import box_room
+
     changes, notes = dict(fitted), []
     for key, value in fitted.items():
-        if key not in ranges:
+        if key not in launcher._uncertain_ranges():
             continue
-        low, high = ranges[key]
-        room = min(value - low, (high - value) if high is not None else math.inf) * (1 - 1e-9)
+        room = box_room(launcher, key, value)
         if launcher.tolerance(key) > room:
-            changes[f"tolerance_{key}"] = max(room, 0.0)
-            notes.append(f"tolerances.{key} cut from {launcher.tolerance(key):g} to {max(room, 0.0):.4g} "
+            changes[f"tolerance_{key}"] = room
+            notes.append(f"tolerances.{key} cut from {launcher.tolerance(key):g} to {room:.4g} "
                          "to stay in its valid range")
         if launcher.uncertainty(key) > room / 6:
-            changes[f"uncertainty_{key}"] = max(room / 6, 0.0)
-            notes.append(f"uncertainty.{key} cut to {max(room / 6, 0.0):.4g}")
+            changes[f"uncertainty_{key}"] = room / 6
+            notes.append(f"uncertainty.{key} cut to {room / 6:.4g}")
     return launcher.replace(**changes), "; ".join(notes)
 
 

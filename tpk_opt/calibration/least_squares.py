@@ -93,8 +93,8 @@ def solve(problem, start, bounds, max_iterations=50, tol=1e-8, progress=None, sc
     starts = [np.clip(np.asarray(start, float), *np.array(bounds, float).T)]
     base = _safe(problem, starts[0], jacobian=False)
     if scan:
-        scored = []
-        for point in scan_points(bounds):
+        points, scored = scan_points(bounds), []
+        for point in points:
             ev = _safe(problem, point, jacobian=False)
             if _feasible(ev):
                 scored.append((ev.cost, tuple(point)))
@@ -103,8 +103,8 @@ def solve(problem, start, bounds, max_iterations=50, tol=1e-8, progress=None, sc
             starts.append(np.array(scored[0][1]))
     if base is None and len(starts) > 1:  # the configured values cannot be simulated: the scan's best
         starts = starts[1:]
-        if progress:
-            progress(f"calibrate: scan of {len(scan_points(bounds))} points, {len(starts)} start(s)")
+    if scan and progress:
+        progress(f"calibrate: scan of {len(points)} points, {len(starts)} start(s)")
     best = None
     for point in starts:
         sol = levenberg_marquardt(problem, point, bounds, max_iterations, tol, progress)

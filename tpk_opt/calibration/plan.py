@@ -306,7 +306,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
     if table is None:
         table = build_table(launcher, refine=False)
     points = corner_launchers(launcher) if robust else [launcher]
-    infos, bases, weights, kept = [], [], [], None
+    infos, bases, weights, gradients, kept = [], [], [], [], None
     for i, la in enumerate(points):
         if progress and robust:
             progress(f"calibrate --plan: information at corner {i + 1}/{len(points)}")
@@ -317,6 +317,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
             raise InputError("--robust: a candidate leaves the tube at some corners of the box and not at others; "
                              "remove the candidates near the launcher's reach")
         grads = step_gradients(la, table, keys)
+        gradients.append(grads)
         infos.append(info)
         bases.append(data_information(la, list(data), keys))
         weights.append(sum((np.outer(g, g) for _, g in grads if g is not None), np.zeros((len(keys), len(keys)))))
@@ -326,7 +327,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
     even = even_spread(len(kept), n)
     even_value = _score(criterion, infos, bases, even, weights, 0.0, robust or "worst")
     nominal_info, nominal_base = infos[0], bases[0]
-    grads = step_gradients(launcher, table, keys)
+    grads = gradients[0] if not robust else step_gradients(launcher, table, keys)  # the corners' are not nominal
     scales = np.array([abs(getattr(launcher, k)) or 1.0 for k in keys])
     se, corr = predicted(nominal_base + nominal_info[picked].sum(axis=0), keys, scales)
     even_se, _ = predicted(nominal_base + nominal_info[even].sum(axis=0), keys, scales)

@@ -145,17 +145,22 @@ class FitProblem:
             return float(launcher.area_at_angle_mm2(value))
         return float(launcher.area_at_steps_mm2(value))
 
+    def _simulate(self, firing, theta):
+        """``(launcher, physics, area, launch)`` of a firing with the keys at ``theta``; a launch the
+        model refuses or cannot integrate is an InputError naming the firing's line."""
+        la, physics = self._launcher(firing, theta), self._physics(firing, theta)
+        area = self._area(la, firing)
+        try:
+            return la, physics, area, simulate(la, firing.pressure_bar, area, **physics)
+        except (InputError, SolverError) as exc:
+            raise InputError(f"{self.label} at line {firing.line}: {exc}") from None
+
     def evaluate(self, values, jacobian=True):
         """Residuals (and their Jacobian) with the fitted keys at ``values`` (a sequence in key order)."""
         theta = dict(zip(self.keys, (float(v) for v in values)))
         res, rel, jac, rows, violations, owners = [], [], [], [], [], []
         for index, f in enumerate(self.firings):
-            la, physics = self._launcher(f, theta), self._physics(f, theta)
-            area = self._area(la, f)
-            try:
-                result = simulate(la, f.pressure_bar, area, **physics)
-            except (InputError, SolverError) as exc:
-                raise InputError(f"{self.label} at line {f.line}: {exc}") from None
+            la, physics, area, result = self._simulate(f, theta)
             row = {**f.inputs(), "area_mm2": area, "exited": f.exited, "model_status": result.status}
             rows.append(row)
             if f.exited == 0 and result.success:
@@ -217,9 +222,7 @@ class FitProblem:
         h = step or GEOMETRY_STEP * max(abs(value), 1e-12)
         figures = []
         for sign in (1,) if base is not None else (1, -1):
-            shifted = {**theta, key: value + sign * h}
-            la = self._launcher(firing, shifted)
-            r = simulate(la, firing.pressure_bar, self._area(la, firing), **self._physics(firing, shifted))
+            r = self._simulate(firing, {**theta, key: value + sign * h})[3]
             if not r.success:
                 raise InputError(f"--fit {key}: a step of {h:.3g} from {value:.6g} stops the launch at line "
                                  f"{firing.line}; the derivative cannot be taken there")

@@ -21,14 +21,20 @@ def _half_width(result, key):
     return max(value - lo, hi - value)
 
 
-def _inside(launcher, key, half):
-    """The largest half-width not above ``half`` whose box stays in the key's valid range."""
+def box_room(launcher, key, value=None):
+    """The largest half-width of the key's tolerance box at ``value`` (default the launcher's) that
+    stays in its valid range (friction's box may touch 0, the others stay strictly inside)."""
     low, high = launcher._uncertain_ranges()[key]
-    value = getattr(launcher, key)
+    value = getattr(launcher, key) if value is None else value
     room = value - low if key == "friction_force_n" else (value - low) * (1 - 1e-9)
     if high is not None:
         room = min(room, high - value)
-    return min(half, room)
+    return max(room, 0.0)
+
+
+def _inside(launcher, key, half):
+    """The largest half-width not above ``half`` whose box stays in the key's valid range."""
+    return min(half, box_room(launcher, key))
 
 
 def supported_configuration(result):
