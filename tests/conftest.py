@@ -35,3 +35,46 @@ def robust_table(launcher):
     """The robust default table (2:11:1 bar, refined)."""
     return build_table(launcher, robust=True)
 
+
+
+#: A small table through the CLI: what the compiled-cache tests run (test_cache, test_function_store).
+CACHE_TABLE = ["table", "--pressures", "4:6:1", "--no-refine", "-q"]
+
+
+@pytest.fixture
+def fresh_shooters():
+    """No design-path shooter of an earlier test (each cache state builds or loads its own)."""
+    from tpk_opt.optimiser.shooting import shooter_of
+
+    shooter_of.cache_clear()
+    yield
+    shooter_of.cache_clear()
+
+
+@pytest.fixture(scope="module")
+def reference_output():
+    """What the cache tests' table prints with the cache off (every cache state must reproduce it)."""
+    import os
+    from contextlib import redirect_stdout
+    from io import StringIO
+
+    from tpk_opt.cli import main
+    from tpk_opt.optimiser.shooting import shooter_of
+
+    os.environ["TPK_OPT_CACHE"] = "off"
+    shooter_of.cache_clear()
+    buf = StringIO()
+    with redirect_stdout(buf):
+        assert main(CACHE_TABLE) == 0
+    return buf.getvalue()
+
+
+def run_cache_table(capsys):
+    """The cache tests' table by the CLI with fresh shooters: ``(code, stdout, stderr lines)``."""
+    from tpk_opt.cli import main
+    from tpk_opt.optimiser.shooting import shooter_of
+
+    shooter_of.cache_clear()
+    code = main(CACHE_TABLE)
+    out, err = capsys.readouterr()
+    return code, out, [ln for ln in err.splitlines() if ln.strip()]

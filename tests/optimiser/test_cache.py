@@ -5,6 +5,8 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import CACHE_TABLE as TABLE
+from conftest import run_cache_table as run_table
 
 from tpk_opt.cli import main
 from tpk_opt.model.dynamics import model_of
@@ -12,38 +14,11 @@ from tpk_opt.optimiser import cache
 from tpk_opt.optimiser.graph import RowParameters, columns, shooting_graph
 from tpk_opt.optimiser.shooting import Shooter, compile_batch_functions, shooter_of
 
-TABLE = ["table", "--pressures", "4:6:1", "--no-refine", "-q"]
+pytestmark = pytest.mark.usefixtures("fresh_shooters")
 
 
 def functions(launcher):
     return Shooter(launcher.geometry, use_cache=False).functions
-
-
-@pytest.fixture(autouse=True)
-def fresh_shooters():
-    shooter_of.cache_clear()
-    yield
-    shooter_of.cache_clear()
-
-
-@pytest.fixture(scope="module")
-def reference_output():
-    """What `table` prints with the cache off (the output every cache state must reproduce)."""
-    os.environ["TPK_OPT_CACHE"] = "off"
-    shooter_of.cache_clear()
-    from contextlib import redirect_stdout
-    from io import StringIO
-    buf = StringIO()
-    with redirect_stdout(buf):
-        assert main(TABLE) == 0
-    return buf.getvalue()
-
-
-def run_table(capsys):
-    shooter_of.cache_clear()
-    code = main(TABLE)
-    out, err = capsys.readouterr()
-    return code, out, [ln for ln in err.splitlines() if ln.strip()]
 
 
 def fake_entry(root, launcher, content=b"\x7fELF not really a library", **meta_changes):

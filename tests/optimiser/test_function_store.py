@@ -6,39 +6,14 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import run_cache_table as run_table
 
 from tpk_opt.cli import main
 from tpk_opt.optimiser import cache, function_store
 from tpk_opt.optimiser.graph import RowParameters, columns
-from tpk_opt.optimiser.shooting import Shooter, compile_batch_functions, shooter_of
+from tpk_opt.optimiser.shooting import Shooter, compile_batch_functions
 
-TABLE = ["table", "--pressures", "4:6:1", "--no-refine", "-q"]
-
-
-@pytest.fixture(autouse=True)
-def fresh_shooters():
-    shooter_of.cache_clear()
-    yield
-    shooter_of.cache_clear()
-
-
-@pytest.fixture(scope="module")
-def reference_output():
-    os.environ["TPK_OPT_CACHE"] = "off"
-    shooter_of.cache_clear()
-    from contextlib import redirect_stdout
-    from io import StringIO
-    buf = StringIO()
-    with redirect_stdout(buf):
-        assert main(TABLE) == 0
-    return buf.getvalue()
-
-
-def run_table(capsys):
-    shooter_of.cache_clear()
-    code = main(TABLE)
-    out, err = capsys.readouterr()
-    return code, out, [ln for ln in err.splitlines() if ln.strip()]
+pytestmark = pytest.mark.usefixtures("fresh_shooters")
 
 
 @pytest.fixture
