@@ -319,6 +319,28 @@ def test_a_signal_stops_a_long_check_inside_the_integrator(tmp_path, sig, code, 
     assert proc.returncode == code and f"tpk-opt: {word}" in err and "Traceback" not in err
 
 
+def _blocked_signals_at_start(path):
+    path.write_text(" ".join(str(int(s)) for s in sorted(signal.pthread_sigmask(signal.SIG_BLOCK, []))))
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="needs POSIX signal masks")
+def test_a_worker_holds_the_stop_signals_until_its_own_handlers_are_set(tmp_path):
+    # a forked worker inherits the command's SIGTERM handler, which raises: a SIGTERM from the pool's
+    # stop that landed before the worker's setup printed a traceback from the worker (CI, once).
+    from concurrent.futures import wait
+
+    from tpk_opt.core import workers
+
+    record = tmp_path / "mask"
+    with workers._Pool(max_workers=1, initializer=_blocked_signals_at_start, initargs=(record,)) as pool:
+        wait([pool.submit(int, 1)])
+    held = {int(signal.SIGINT), int(signal.SIGTERM)}
+    assert held <= set(map(int, record.read_text().split()))
+    with workers.process_pool(1) as pool:  # and the worker's own setup releases them
+        assert not held & set(map(int, pool.submit(signal.pthread_sigmask, signal.SIG_BLOCK, []).result()))
+    assert not held & set(map(int, signal.pthread_sigmask(signal.SIG_BLOCK, [])))  # the parent's mask is back
+
+
 def test_the_commands_repeated_signal_waits_for_the_workers_cleanup():
     # the CLI raises its signal's exception again every 50 ms until the command unwinds; landing inside
     # the pool's cleanup it once cut it short and left workers running (montecarlo hung after SIGTERM).

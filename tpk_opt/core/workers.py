@@ -26,9 +26,18 @@ MAX_ROUNDS = 5
 _PR_SET_PDEATHSIG = 1
 
 
+#: Signals held back while a worker starts: a forked worker inherits the parent's handlers (the
+#: command's raise an exception, and a traceback in a worker that is being stopped), and keeps them
+#: until :func:`_worker_setup` has replaced them; blocked, a signal waits for the worker's own.
+_HELD = (signal.SIGINT, signal.SIGTERM)
+_CAN_HOLD = hasattr(signal, "pthread_sigmask")
+
+
 def _worker_setup():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a forked worker inherits the parent's handler
+    if _CAN_HOLD:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)  # the worker starts with them blocked
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
@@ -46,7 +55,14 @@ class _Pool(ProcessPoolExecutor):
         super().__init__(*args, **kwargs)
 
     def _spawn_process(self):
-        super()._spawn_process()
+        if not _CAN_HOLD:
+            super()._spawn_process()
+        else:  # the worker inherits the blocked mask: no signal reaches it before its own handlers
+            previous = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+            try:
+                super()._spawn_process()
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, previous)
         self.started.extend(p for p in self._processes.values() if p not in self.started)
 
 
