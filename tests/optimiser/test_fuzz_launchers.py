@@ -1,7 +1,7 @@
 """Fuzzing: valid but unusual launchers (and model variants) through simulate, optimize and a 3-row table.
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
-traceback of another kind), with mass and energy conserved. 16 seeded cases of the seed model
+traceback of another kind), with mass and energy conserved. 8 seeded cases of the seed model
 run by default; the slow job runs 36 more with the model variants (friction, wall heat),
 half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many), and 1 of real-gas air
 (``TPK_OPT_FUZZ_REAL_AIR_CASES``); 160 and 4 passed in one run;
@@ -108,8 +108,10 @@ def _regressions():
     return json.loads(REGRESSIONS.read_text()) if REGRESSIONS.exists() else []
 
 
-#: Fuzzed launchers of the default run (the seed model, tables exactly as requested: about 1 s each).
-DEFAULT_CASES = 16
+#: Fuzzed launchers of the default run (the seed model, tables exactly as requested: 1-12 s each since
+#: the builder confirms every row that misses the target with adaptive launches, which extreme
+#: launchers make slow; the slow job goes on from here).
+DEFAULT_CASES = 8
 
 
 @pytest.mark.parametrize("seed", range(DEFAULT_CASES))

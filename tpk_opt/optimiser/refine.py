@@ -28,6 +28,7 @@ import numpy as np
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, round_depth_m
 from tpk_opt.core.status import Status, safe_limit_g
+from tpk_opt.optimiser.confirm import is_slow
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.graph import columns as parameter_columns
@@ -53,7 +54,7 @@ MIN_INTERVAL_M = 0.002
 #: How close to the target the open valve's speed is at an inserted saturation depth [m/s] (from
 #: above: the row still reaches the target).
 SATURATION_TOL_MPS = 1e-7
-_MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
+MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
 
 
 def midpoint_m(a, b):
@@ -107,7 +108,7 @@ def saturation_depths(variants, columns):
     found = []
     for j, la in enumerate(variants):
         pairs = [(a, b) for a, b in zip(depths, depths[1:])
-                 if columns[a][j][1]["status"] in _MEETS_TARGET and columns[b][j][1]["status"] == Status.VALVE_LIMITED]
+                 if columns[a][j][1]["status"] in MEETS_TARGET and columns[b][j][1]["status"] == Status.VALVE_LIMITED]
         if not pairs:
             continue
         shooter = shooter_of(la.geometry)
@@ -129,7 +130,11 @@ def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_targe
     interpolates there is ``ok``. It fails over the limit (at the worst corner when ``robust``),
     off the target by more than ``tol`` where it claims the target or its own row meets it, and
     otherwise slower than its own row by more than ``tol``; a point that does not exit fails unless
-    nothing exits there even fully open."""
+    nothing exits there even fully open. A point whose own best is ``closure-limited`` (over the
+    limit at every step count) is not one a row could make pass: it does not fail here (the gate
+    fails it whatever the table states)."""
+    if row["status"] == Status.CLOSURE_LIMITED:  # no setting is safe here: no row can make it pass
+        return False
     worst = shot.peak_overload_g if shot is not None else None
     if robust and shot is not None:
         shot, worst, _, _ = robust_results(la, setting, steps, row.get("air_temperature_k"))
@@ -138,7 +143,7 @@ def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_targe
     if worst > safe_limit_g(setting.max_overload_g):
         return True
     v, v_t = shot.exit_speed_mps, setting.target_speed_mps
-    if claims_target or row["status"] in _MEETS_TARGET:
+    if claims_target or row["status"] in MEETS_TARGET:
         return abs(v - v_t) > tol
     return row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol
 
@@ -156,7 +161,8 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
             steps = carrier_steps(depth_mm(m), depth_mm(a), columns[a][j][1]["motor_steps"], depth_mm(b),
                                   columns[b][j][1]["motor_steps"])
             jobs.append((a, b, m, setting, row, steps))
-        shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs])
+        shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs],
+                         fine=[is_slow(row, la.target_speed_mps) for *_, row, _ in jobs])
         for (a, b, m, setting, row, steps), shot in zip(jobs, shots):
             both_ok = all(columns[d][j][1]["status"] == Status.OK for d in (a, b))
             if interpolated_point_fails(la, setting, row, steps, shot, robust, both_ok, tol):

@@ -23,6 +23,7 @@ import dataclasses
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, round_depth_m, temperature_dk
 from tpk_opt.core.status import Status
+from tpk_opt.optimiser.confirm import is_slow
 from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.refine import (
     MIN_INTERVAL_M,
@@ -83,7 +84,8 @@ def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=RE
         jobs = [(p, *best[p[1]][0], False) for p in judged
                 if best[p[1]][0][1]["status"] not in (Status.SOLVER_FAILED, Status.NO_EXIT)]
         jobs += [(p, _setting_at(la, p), {"status": Status.OK}, True) for p in claims]
-        shots = evaluate(la, [s for _, s, _, _ in jobs], [p[3] for p, *_ in jobs])
+        shots = evaluate(la, [s for _, s, _, _ in jobs], [p[3] for p, *_ in jobs],
+                         fine=[is_slow(row, la.target_speed_mps) for _, _, row, _ in jobs])
         for (p, setting, row, claims_target), shot in zip(jobs, shots):
             if interpolated_point_fails(la, setting, row, p[3], shot, robust, claims_target, tol):
                 bad.append(p[:3])

@@ -3,16 +3,18 @@
 :func:`quantise` rounds each setting to whole motor steps on the safe side and
 evaluates the rounded settings, all rows in one batch (:func:`evaluate`).
 """
+import bisect
 import dataclasses
 import math
 
 import numpy as np
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
-from tpk_opt.model.simulate import simulate
+from tpk_opt.optimiser.confirm import AdaptiveLaunches, confirm_rows, is_slow
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import RowParameters, columns
 from tpk_opt.optimiser.shooting import shooter_of
+from tpk_opt.optimiser.step_scan import miss_mps, status_of, stride_scan
 
 
 def setting_row(setting, steps, area, angle, shot, status):
@@ -86,14 +88,12 @@ def quantise(launcher, settings):
         angle, area = launcher.setting_at_steps(steps)
         rows.append(setting_row(s, steps, area, angle, shot, status))
     rows = _best_by_scan(launcher, settings, rows)
+    rows = confirm_rows(launcher, settings, rows, row_of=lambda s: _row_of(launcher, s),
+                        scan=lambda s: fine_ranking(launcher, s, top),
+                        row_at=lambda s, steps, shot, status: _row_at(launcher, s, steps, shot, status))
     return rows[0] if single else rows
 
 
-#: Strides of the scan of every row that misses the target [steps], coarse to fine: each level
-#: scans, at its stride, the ranges the previous level found promising.
-SCAN_STRIDES = (64, 8, 1)
-#: The coarsest level has at least this many step counts (a motor of few steps is scanned finer).
-SCAN_POINTS = 32
 #: Statuses a scan leaves alone: nothing exits, nothing was solved, or the target is met.
 _SETTLED = (Status.NO_EXIT, Status.SOLVER_FAILED, Status.OK)
 
@@ -106,32 +106,38 @@ def _best_by_scan(launcher, settings, rows):
     neighbourhood of the continuous optimum is not enough: every 64th step count
     is evaluated (all such rows in one batch), then every 8th and finally every
     step count around each local best and across each change between safe and
-    unsafe (:data:`SCAN_STRIDES`). A row that the scan improves by more than the
+    unsafe (:func:`tpk_opt.optimiser.step_scan.stride_scan`). A row that the scan improves by more than the
     status tolerance gets that setting, ``overload-limited`` where one step
     more open is over the limit, else ``speed-limited`` (``ok`` or
     ``quantisation-limited`` if it reaches the target): the gate judges every
     row against the best safe setting it finds itself. A row without figures (the
-    most closed step does not exit) gets any safe setting the scan finds.
+    most closed step does not exit) gets any safe setting the scan finds. The scan
+    runs on the fine grid for slow rows (``evaluate(..., fine=...)``,
+    :func:`tpk_opt.optimiser.confirm.is_slow`); its own step count is one of the scanned.
     """
     top = launcher.max_motor_steps - 1
     live = [i for i, r in enumerate(rows) if r["status"] not in _SETTLED and (
         r["exit_speed_mps"] is None or abs(r["exit_speed_mps"] - settings[i].target_speed_mps) > SPEED_TOLERANCE_MPS)]
     if not live:
         return rows
-    # a motor of few steps: the coarse grid keeps at least SCAN_POINTS step counts
-    strides = sorted({min(s, max(1, (top + 1) // SCAN_POINTS)) for s in SCAN_STRIDES}, reverse=True)
-    scanned = {i: {} for i in live}
-    todo = {i: list(range(0, top + 1, strides[0])) + [top] for i in live}
-    for level in range(len(strides)):
-        for i, found in _scan(launcher, settings, live, todo).items():
-            scanned[i].update(found)
-        if level + 1 < len(strides):
-            nxt = strides[level + 1]
-            todo = {i: sorted({k for a, b in _promising(scanned[i]) for k in range(a, b + 1, nxt)} - set(scanned[i]))
-                    for i in live}
+    slow = {i: is_slow(rows[i], settings[i].target_speed_mps) for i in live}
+
+    def evaluate_many(todo):
+        owner = [i for i in live for _ in todo[i]]
+        steps = [k for i in live for k in todo[i]]
+        shots = evaluate(launcher, [settings[i] for i in owner], steps, fine=[slow[i] for i in owner])
+        out = {i: {} for i in live}
+        for i, k, shot in zip(owner, steps, shots):
+            out[i][k] = (miss_mps(shot, settings[i].target_speed_mps, settings[i].max_overload_g), shot)
+        return out
+
+    scanned = stride_scan(evaluate_many, live, top, include={i: [rows[i]["motor_steps"]] for i in live})
     found = {i: _verified_best(launcher, settings[i], rows[i], scanned[i]) for i in live}
     out = list(rows)
     for i in live:
+        if all(shot is None for _, shot in scanned[i].values()):  # no scanned step exits on the fine grid
+            out[i] = setting_row(settings[i], 0, launcher.valve_area_max_mm2, 0.0, None, Status.NO_EXIT)
+            continue
         if found[i] is None:
             if rows[i]["exit_speed_mps"] is None:  # nothing safe, and the most closed step does not exit
                 out[i] = _most_closed_exiting(launcher, settings[i], scanned[i], rows[i])
@@ -140,13 +146,19 @@ def _best_by_scan(launcher, settings, rows):
         s, row = settings[i], rows[i]
         if row["exit_speed_mps"] is None or (
                 miss < abs(row["exit_speed_mps"] - s.target_speed_mps) - SPEED_TOLERANCE_MPS):
-            more_open = scanned[i].get(steps - 1, (None, None))
-            status = Status.OK if miss <= SPEED_TOLERANCE_MPS else (
-                Status.QUANTISATION_LIMITED if shot.exit_speed_mps >= s.target_speed_mps else
-                Status.OVERLOAD_LIMITED if steps > 0 and more_open[1] is not None and more_open[0] is None else
-                Status.SPEED_LIMITED)
-            out[i] = _row_at(launcher, s, steps, shot, status)
+            out[i] = _row_at(launcher, s, steps, shot, status_of(miss, shot, s.target_speed_mps, steps, scanned[i]))
     return out
+
+
+def fine_ranking(launcher, setting, top):
+    """``[(miss, steps)]`` of the safe step counts of a scan of ``setting`` on the fine grid
+    (:func:`tpk_opt.optimiser.step_scan.stride_scan`), nearest the target first."""
+    def evaluate_many(todo):
+        shots = evaluate(launcher, [setting] * len(todo[0]), todo[0], fine=True)
+        return {0: {k: (miss_mps(shot, setting.target_speed_mps, setting.max_overload_g), shot)
+                    for k, shot in zip(todo[0], shots)}}
+
+    return sorted((m, k) for k, (m, _) in stride_scan(evaluate_many, [0], top)[0].items() if m is not None)
 
 
 def _row_at(launcher, setting, steps, shot, status):
@@ -157,28 +169,31 @@ def _row_at(launcher, setting, steps, shot, status):
 
 #: Candidates of a scan checked by the adaptive simulation at most, best first.
 VERIFIED_CANDIDATES = 5
-#: A candidate's design-path figures must agree with the adaptive simulation within these (half the
-#: gate's stated-figure tolerances, :mod:`tpk_opt.gate.claims`) [m/s], [g].
-AGREE_SPEED_MPS, AGREE_OVERLOAD_G = 0.005, 0.025
+#: A candidate's fine-grid speed must agree with the adaptive launch's within this [m/s] (half the
+#: 0.1 m/s by which the gate lets a row be slower than the best safe setting it finds).
+VERIFY_SPEED_MPS = 0.05
 
 
 def _verified_best(launcher, setting, row, scanned):
-    """``(miss, steps, shot)`` of the safe scanned step closest to the target whose design-path figures
-    the adaptive simulation confirms, or ``None``.
+    """``(miss, steps, launch)`` of the safe scanned step closest to the target that the adaptive
+    launch confirms (it exits under the limit, at a speed within :data:`VERIFY_SPEED_MPS` of the
+    scan's), with the adaptive launch's figures; or ``None``.
 
     Far from the target (a slow launch that stalls on its stops and re-accelerates) the fixed RK4
     grid of the design path can be off by more than the gate's tolerances, even on whether the
     vehicle exits; a row moves only to a setting the adaptive launch confirms, trying the
     :data:`VERIFIED_CANDIDATES` best ones.
     """
-    own = row["exit_speed_mps"]
-    worth = math.inf if own is None else abs(own - setting.target_speed_mps) - SPEED_TOLERANCE_MPS
+    own = scanned.get(row["motor_steps"], (None, None))[1] if row["exit_speed_mps"] is not None else None
+    own_speed = row["exit_speed_mps"] if own is None else own.exit_speed_mps
+    worth = math.inf if own_speed is None else abs(own_speed - setting.target_speed_mps) - SPEED_TOLERANCE_MPS
     ranked = sorted((m, k, shot) for k, (m, shot) in scanned.items() if m is not None and m < worth)
-    for miss, k, shot in ranked[:VERIFIED_CANDIDATES]:
-        res = simulate(launcher, setting.pressure_bar, float(launcher.area_at_steps_mm2(k)))
-        if (res.success and abs(res.exit_speed_mps - shot.exit_speed_mps) <= AGREE_SPEED_MPS
-                and abs(res.peak_overload_g - shot.peak_overload_g) <= AGREE_OVERLOAD_G):
-            return miss, k, shot
+    launches = AdaptiveLaunches(launcher, setting, _row_of(launcher, setting))
+    for _, k, shot in ranked[:VERIFIED_CANDIDATES]:
+        res = launches.shot(k)
+        miss = miss_mps(res, setting.target_speed_mps, setting.max_overload_g)
+        if miss is not None and abs(res.exit_speed_mps - shot.exit_speed_mps) <= VERIFY_SPEED_MPS:
+            return miss, k, res
     return None
 
 
@@ -194,37 +209,12 @@ def _most_closed_exiting(launcher, setting, scanned, row):
     shot = scanned[lo][1]
     while hi is not None and hi - lo > 1:
         mid = (lo + hi) // 2
-        trial = evaluate(launcher, [setting], [mid])[0]
+        trial = evaluate(launcher, [setting], [mid], fine=True)[0]  # a row without figures is slow
         lo, hi, shot = (mid, hi, trial) if trial is not None else (lo, mid, shot)
     return _row_at(launcher, setting, lo, shot, Status.CLOSURE_LIMITED)
 
 
-def _scan(launcher, settings, live, candidates):
-    """``{i: {steps: (miss or None if unsafe, shot)}}`` of every candidate step count, in one batch."""
-    owner = [i for i in live for _ in candidates[i]]
-    steps = [k for i in live for k in candidates[i]]
-    out = {i: {} for i in live}
-    for i, k, shot in zip(owner, steps, evaluate(launcher, [settings[i] for i in owner], steps)):
-        s = settings[i]
-        safe = shot is not None and shot.peak_overload_g <= safe_limit_g(s.max_overload_g)
-        out[i][k] = (abs(shot.exit_speed_mps - s.target_speed_mps) if safe else None, shot)
-    return out
-
-
-def _promising(scanned):
-    """Step ranges to scan step by step: around every local best of the coarse scan and across every
-    change between safe and unsafe (where the best safe setting sits when the overload binds)."""
-    keys = sorted(scanned)
-    miss = [scanned[k][0] for k in keys]  # None where unsafe
-    out = []
-    for j, k in enumerate(keys):
-        left, right = (miss[j - 1] if j else None), (miss[j + 1] if j + 1 < len(keys) else None)
-        if miss[j] is not None and all(m is None or miss[j] <= m for m in (left, right)):
-            out.append((keys[max(j - 1, 0)], keys[min(j + 1, len(keys) - 1)]))  # a local best
-        if j + 1 < len(keys) and (miss[j] is None) != (right is None):
-            out.append((k, keys[j + 1]))  # the overload crosses the limit here
-    return out
-def evaluate(launcher, settings, steps, physics=None):
+def evaluate(launcher, settings, steps, physics=None, fine=False):
     """ShotResult of settings at whole step counts, all in one batch.
 
     Parameters
@@ -236,15 +226,56 @@ def evaluate(launcher, settings, steps, physics=None):
     physics : list of dict, optional
         Per evaluation, overrides of the physics parameters (SI names of
         :data:`tpk_opt.model.dynamics.PARAMETERS`), e.g. a tolerance corner.
+    fine : bool or list of bool
+        On the fine grid (:data:`tpk_opt.optimiser.shooting.FINE_INTERVALS`): for settings far below
+        the target, whose slow launches the default grid does not resolve (all, or per evaluation).
     """
     if not steps:
         return []
-    shooter = shooter_of(launcher.geometry)
+    if not isinstance(fine, bool):
+        physics = physics or [{}] * len(steps)
+        out = [None] * len(steps)
+        for grid in (False, True):
+            which = [j for j, f in enumerate(fine) if bool(f) == grid]
+            for j, shot in zip(which, evaluate(launcher, [settings[j] for j in which], [steps[j] for j in which],
+                                               [physics[j] for j in which], grid)):
+                out[j] = shot
+        return out
+    shooter = shooter_of(launcher.geometry, fine)
     openings = launcher.opening_at_area(np.atleast_1d(launcher.area_at_steps_mm2(np.array(steps))))
     physics = physics or [{}] * len(steps)
     par = columns([dataclasses.replace(_row_of(launcher, s), **ph) for s, ph in zip(settings, physics)])
     taus = np.array([s.nlp_exit_time_s / T_REF_S for s in settings])
-    return shooter.shots(openings, taus, par)
+    shots = shooter.shots(openings, taus, par)
+    if fine:  # slow launches: a setting's exit time can be far from its solution's; start again from the
+        retry = _retry_times(settings, physics, steps, shots)  # nearest exit of the same setting
+        if retry:
+            which = list(retry)
+            for j, shot in zip(which, shooter.shots(openings[which], np.array([retry[j] for j in which]),
+                                                     par[:, which])):
+                shots[j] = shot
+    return shots
+
+
+def _retry_times(settings, physics, steps, shots):
+    """``{j: launch time guess [T_REF_S]}`` for the evaluations without an exit: the exit time of
+    the nearest step count of the same setting (and physics) that exits, where it differs from the
+    setting's own guess by over 10 %."""
+    groups = {}
+    for j in range(len(shots)):
+        groups.setdefault((id(settings[j]), tuple(sorted(physics[j].items()))), []).append(j)
+    out = {}
+    for members in groups.values():
+        exits = sorted((steps[j], shots[j].exit_time_s) for j in members if shots[j] is not None)
+        if not exits:
+            continue
+        at = [k for k, _ in exits]
+        for j in (j for j in members if shots[j] is None):
+            i = bisect.bisect_left(at, steps[j])
+            near = min(exits[max(i - 1, 0):i + 1], key=lambda e: abs(e[0] - steps[j]))
+            if abs(near[1] - settings[j].nlp_exit_time_s) > 0.1 * settings[j].nlp_exit_time_s:
+                out[j] = near[1] / T_REF_S
+    return out
 
 
 def _row_of(launcher, setting):

@@ -341,11 +341,19 @@ class Shooter:
         return t_pk, n_pk
 
 
+#: RK4 intervals of the fine design path: rows far below the target, whose slow launch nearly comes
+#: to rest and re-accelerates, where the exit speed is not monotone in the opening and the default
+#: grid's error reaches 0.2-0.5 m/s (360 m of the default launcher, 0 ... 1000 steps: 0.02 m/s with
+#: 64 intervals, 0.001 m/s with 128 at twice the cost; the gate allows 0.1 m/s from the best setting).
+FINE_INTERVALS = 2 * N_INTERVALS
+
+
 @functools.lru_cache(maxsize=8)
-def shooter_of(geometry):
+def shooter_of(geometry, fine=False):
     """The (memoised) :class:`Shooter` of a geometry: compiled C if the on-disk cache holds a
-    verified entry for its functions, else CasADi's virtual machine."""
-    return Shooter(geometry)
+    verified entry for its functions, else CasADi's virtual machine; ``fine``: on
+    :data:`FINE_INTERVALS` intervals."""
+    return Shooter(geometry, n_intervals=FINE_INTERVALS) if fine else Shooter(geometry)
 
 
 def compile_batch_functions(launcher, progress=None):

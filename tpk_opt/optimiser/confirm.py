@@ -1,0 +1,200 @@
+"""The builder's adaptive confirmation of the rows the design path may get wrong.
+
+The design path's fixed grid of RK4 steps (:mod:`tpk_opt.optimiser.discretisation`) is accurate
+where the vehicle reaches the target speed; the slow rows that miss it are scanned on a grid twice as
+fine (:func:`tpk_opt.optimiser.rows.evaluate`, ``fine``). A slow launch far below the target (a
+deep row, where the vehicle nearly comes to rest before the muzzle and the outcome turns on whether
+its speed touches zero) can still be off by more than a stated figure may be, and even wrong on
+whether the vehicle leaves the tube: at 450 m the default launcher's open valve exits at 0.86 m/s
+on the default grid, while the adaptive launch stops at 0.895 m of its 1.029 m stroke.
+
+:func:`confirm_rows` simulates every slow row (:func:`is_slow`) that misses the target adaptively
+(:func:`tpk_opt.model.simulate.simulate`, the launch ``tpk-opt check`` re-simulates), at its own
+step count. A row whose figures agree within half the gate's stated-figure tolerances keeps them.
+A row that disagrees only in its figures (both launches exit, the adaptive one under the limit,
+or over it at a ``closure-limited`` row, which is over it anyway) states the adaptive figures: its
+step count was chosen on the fine grid. Any other row (the two
+disagree on the exit, or the adaptive launch is over the limit) is set again from a bounded number of
+adaptive launches (the fine grid's :data:`VERIFIED` best step counts and :data:`PROBES` spread over
+the range), and states its adaptive figures. A row whose own adaptive launch the integrator cannot
+follow is ``solver-failed``: nothing the gate could re-simulate is stated.
+"""
+from tpk_opt.core.errors import SolverError
+from tpk_opt.core.status import Status, safe_limit_g
+from tpk_opt.model.simulate import simulate
+from tpk_opt.optimiser.graph import ROW_PHYSICS
+from tpk_opt.optimiser.step_scan import miss_mps, status_of
+
+#: Half the gate's stated-figure tolerances (:mod:`tpk_opt.gate.claims`): a row whose design-path
+#: figures are within these of its adaptive launch keeps them [m/s], [g], [bar], [s].
+AGREE = {"exit_speed_mps": 0.005, "peak_overload_g": 0.025, "peak_pressure_bar": 0.025, "exit_time_s": 5e-5}
+#: The fine grid's best safe step counts a row set again launches adaptively (adaptive launches cost
+#: 10-600 ms each, the design path's batch microseconds: a bounded number of them, not a scan).
+VERIFIED = 5
+#: Step counts spread evenly over the range launched adaptively too where a row is set again.
+PROBES = 17
+#: A row is slow when the vehicle leaves the tube at under this fraction of the target speed, or
+#: does not leave it: the open valve cannot drive it, the vehicle decelerates before the muzzle and
+#: may come to rest, where the default grid errs (on the default launcher, 0.2-0.5 m/s at 360 m,
+#: 3-9 m/s; an exit that is none at 450 m). Faster rows (at the target, or just short of it fully
+#: open) are the launches the default grid resolves, and are left as they are.
+SLOW_FRACTION = 0.75
+
+
+def is_slow(row, target_mps):
+    """Whether a row's launch is slow (:data:`SLOW_FRACTION`): confirmed, and scanned on the fine grid
+    (a row that meets the target is not)."""
+    if row.get("status") in (Status.OK, Status.QUANTISATION_LIMITED):
+        return False
+    speed = row.get("exit_speed_mps")
+    return speed is None or speed < SLOW_FRACTION * target_mps
+
+
+#: Statuses confirmed (of slow rows): every row that does not meet the target (an ``ok`` row's launch is the fast
+#: one the grid resolves; a ``solver-failed`` row has no figures).
+CONFIRMED = (Status.VALVE_LIMITED, Status.SPEED_LIMITED, Status.OVERLOAD_LIMITED, Status.CLOSURE_LIMITED,
+             Status.NO_EXIT)
+
+
+class AdaptiveLaunches:
+    """Memoised adaptive launches of one setting by whole motor steps (calling it: the launch, or
+    ``None`` where the integrator cannot follow it; :meth:`shot`: ``None`` also where the vehicle
+    does not leave the tube). A launch the integrator cannot follow is never a safe setting."""
+
+    def __init__(self, launcher, setting, row_parameters):
+        self.launcher, self.setting = launcher, setting
+        self.physics = {name: getattr(row_parameters, name) for name in ROW_PHYSICS}
+        self.launches = {}
+        known = getattr(setting, "launch", None)  # the setting's own adaptive launch, if it has one
+        if known is not None:  # simulated under the row the setting was solved under
+            for k in {0, launcher.max_motor_steps - 1}:
+                if abs(float(launcher.area_at_steps_mm2(k)) - known.area_mm2) <= 1e-9 * max(known.area_mm2, 1.0):
+                    self.launches[k] = known
+
+    def __call__(self, steps):
+        if steps not in self.launches:
+            area = float(self.launcher.area_at_steps_mm2(steps))
+            try:
+                self.launches[steps] = simulate(self.launcher, self.setting.pressure_bar, area, **self.physics)
+            except SolverError:
+                self.launches[steps] = None
+        return self.launches[steps]
+
+    def shot(self, steps):
+        """The launch at ``steps`` if the vehicle leaves the tube, else ``None``."""
+        launch = self(steps)
+        return launch if launch is not None and launch.success else None
+
+    def shots(self, steps):
+        """:meth:`shot` of every step count of a list."""
+        return [self.shot(k) for k in steps]
+
+
+def agrees(row, launch):
+    """Whether a row's stated figures are its adaptive launch's within :data:`AGREE`."""
+    if launch is None:
+        return False
+    if row["exit_speed_mps"] is None or not launch.success:
+        return row["exit_speed_mps"] is None and not launch.success and (
+            row["peak_overload_g"] is None or launch.peak_overload_g is None
+            or abs(row["peak_overload_g"] - launch.peak_overload_g) <= AGREE["peak_overload_g"])
+    return all(abs(row[name] - getattr(launch, name)) <= tol for name, tol in AGREE.items())
+
+
+def confirm_rows(launcher, settings, rows, row_of, scan, row_at, progress=None):
+    """Rows whose figures the adaptive launch confirms, found again where it does not.
+
+    Parameters
+    ----------
+    launcher : Launcher
+    settings : list of ValveSetting
+    rows : list of dict
+        The design path's rows (COLUMNS without ``depth_m``), one per setting.
+    row_of : callable
+        ``setting -> RowParameters`` the setting was solved under (its overrides).
+    scan : callable
+        ``setting -> [(miss, steps)]``: the safe step counts of a scan on the fine grid, nearest the
+        target first (:func:`tpk_opt.optimiser.rows.fine_ranking`).
+    row_at : callable
+        ``(setting, steps, shot, status) -> row``.
+    progress : callable, optional
+        Called with a line per row set again.
+
+    Returns
+    -------
+    list of dict
+    """
+    out = list(rows)
+    for i, (s, row) in enumerate(zip(settings, rows)):
+        if row["status"] not in CONFIRMED or not is_slow(row, s.target_speed_mps):
+            continue
+        launches = AdaptiveLaunches(launcher, s, row_of(s))
+        launch = launches(row["motor_steps"])
+        if agrees(row, launch):
+            if row["status"] == Status.NO_EXIT:  # the peaks of the launch that does not exit
+                out[i] = dict(row, peak_overload_g=launch.peak_overload_g, peak_pressure_bar=launch.peak_pressure_bar)
+            continue
+        if launch is None:  # the integrator cannot follow the row's own launch: the row cannot be stated
+            out[i] = row_at(s, launcher.max_motor_steps - 1, None, Status.SOLVER_FAILED)
+        elif launch.success and row["exit_speed_mps"] is not None and (
+                launch.peak_overload_g <= safe_limit_g(s.max_overload_g) or row["status"] == Status.CLOSURE_LIMITED):
+            out[i] = row_at(s, row["motor_steps"], launch, row["status"])
+        elif row["status"] == Status.CLOSURE_LIMITED:  # over the limit wherever it exits: the gate fails it
+            out[i] = _open_valve_row(launcher, s, launches, row_at)  # whatever it states; stated honestly
+        else:
+            out[i] = _rescanned(launcher, s, launches, scan, row_at, progress, "disagrees with the design path")
+    return out
+
+
+def _rescanned(launcher, setting, launches, scan, row_at, progress, why):
+    """The row of ``setting`` from adaptive launches (``why``: for the progress line): at the
+    :data:`VERIFIED` best safe step counts of the fine grid's scan and at :data:`PROBES` step counts
+    spread over the range; the safe one nearest the target, with its adaptive figures."""
+    if progress is not None:
+        progress(f"{setting.pressure_bar:.2f} bar: an adaptive launch {why}; setting it again from adaptive launches")
+    top = launcher.max_motor_steps - 1
+    ranked = scan(setting)
+    for k in [k for _, k in ranked[:VERIFIED]] + [round(j * top / (PROBES - 1)) for j in range(PROBES)]:
+        launches(k)
+    judged = {k: (miss_mps(launches.shot(k), setting.target_speed_mps, setting.max_overload_g), launches.shot(k))
+              for k in launches.launches}
+    safe = [(miss, k) for k, (miss, _) in judged.items() if miss is not None]
+    if not safe:  # nothing safe exits: no exit fully open, or the most closed exiting step
+        return _without_safe_setting(launcher, setting, launches, row_at)
+    miss, k = min(safe)
+    return row_at(setting, k, judged[k][1], status_of(miss, judged[k][1], setting.target_speed_mps, k, judged))
+
+
+def _open_valve_row(launcher, setting, launches, row_at):
+    """A ``closure-limited`` row whose step count does not exit: at the open valve, with its adaptive
+    figures (``no-exit`` if it does not exit either; the most closed step count that exits is not
+    searched for: no setting is safe there, and the gate fails the row whatever it states)."""
+    launch = launches(0)
+    if launch is None:
+        return row_at(setting, launcher.max_motor_steps - 1, None, Status.SOLVER_FAILED)
+    if launch.success:
+        return row_at(setting, 0, launch, Status.CLOSURE_LIMITED)
+    row = row_at(setting, 0, None, Status.NO_EXIT)
+    row["peak_overload_g"], row["peak_pressure_bar"] = launch.peak_overload_g, launch.peak_pressure_bar
+    return row
+
+
+def _without_safe_setting(launcher, setting, launches, row_at):
+    """The row of a setting with no safe step count that exits: ``no-exit`` fully open if nothing
+    exits there, else ``closure-limited`` at the most closed step count that still exits (bisection:
+    the open valve exits and the most closed step does not, or it would be safe)."""
+    top = launcher.max_motor_steps - 1
+    open_launch = launches(0)
+    if open_launch is None:  # the integrator cannot follow the open valve's launch: nothing to state
+        return row_at(setting, top, None, Status.SOLVER_FAILED)
+    if not open_launch.success:
+        row = row_at(setting, 0, None, Status.NO_EXIT)
+        row["peak_overload_g"], row["peak_pressure_bar"] = open_launch.peak_overload_g, open_launch.peak_pressure_bar
+        return row
+    lo, hi = 0, top
+    if launches.shot(top) is not None:
+        return row_at(setting, top, launches.shot(top), Status.CLOSURE_LIMITED)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if launches.shot(mid) is not None else (lo, mid)
+    return row_at(setting, lo, launches.shot(lo), Status.CLOSURE_LIMITED)

@@ -1,0 +1,79 @@
+"""A coarse-to-fine scan of a setting's whole step range, for the safe step count closest to the target.
+
+Where the target is out of reach the exit speed need not be monotone in the opening (a slow launch
+stalls on its stops and re-accelerates), so the neighbourhood of the continuous optimum is not
+enough: :func:`stride_scan` evaluates every 64th step count, then every 8th and finally every step
+count around each local best and across each change between safe and unsafe
+(:data:`SCAN_STRIDES`), on the design path's batch launches (:mod:`tpk_opt.optimiser.rows`).
+"""
+
+from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
+
+#: Strides of the scan of every row that misses the target [steps], coarse to fine: each level
+#: scans, at its stride, the ranges the previous level found promising.
+SCAN_STRIDES = (64, 8, 1)
+#: The coarsest level has at least this many step counts (a motor of few steps is scanned finer).
+SCAN_POINTS = 32
+#: The scanned step counts nearest the target scanned around at the next stride too, local bests or
+#: not (at 312 m the default launcher's speed peaks 0.12 m/s higher between two coarse samples than
+#: at the best of them).
+NEAR_BEST = 4
+
+
+def stride_scan(evaluate_many, keys, top, include=None):
+    """``{key: {steps: (miss or None, shot)}}``: a coarse-to-fine scan of the step range 0 ... ``top``
+    for each key, at the strides of :data:`SCAN_STRIDES` (each level around the previous level's local
+    bests and safe/unsafe changes, :func:`_promising`; ``include``: ``{key: [steps]}`` added to the
+    coarsest level); ``evaluate_many({key: [steps]})`` returns ``{key: {steps: (miss or None where
+    unsafe, shot)}}``."""
+    # a motor of few steps: the coarse grid keeps at least SCAN_POINTS step counts
+    strides = sorted({min(s, max(1, (top + 1) // SCAN_POINTS)) for s in SCAN_STRIDES}, reverse=True)
+    scanned = {i: {} for i in keys}
+    todo = {i: sorted(set(range(0, top + 1, strides[0])) | {top} | set((include or {}).get(i, ()))) for i in keys}
+    for level in range(len(strides)):
+        for i, found in evaluate_many(todo).items():
+            scanned[i].update(found)
+        if level + 1 < len(strides):
+            nxt = strides[level + 1]
+            todo = {i: sorted({k for a, b in _promising(scanned[i]) for k in range(a, b + 1, nxt)}
+                              - set(scanned[i])) for i in keys}
+    return scanned
+
+
+def miss_mps(shot, target_mps, limit_g):
+    """A shot's distance from the target [m/s], ``None`` where it does not exit or is over the limit."""
+    if shot is None or shot.peak_overload_g > safe_limit_g(limit_g):
+        return None
+    return abs(shot.exit_speed_mps - target_mps)
+
+
+def status_of(miss, shot, target_mps, steps, scanned):
+    """The status of the best safe setting of a scan: ``steps`` with ``shot`` (``miss`` from the
+    target); ``overload-limited`` where one step more open exits over the limit (``scanned``:
+    ``{steps: (miss or None, shot)}``)."""
+    if miss <= SPEED_TOLERANCE_MPS:
+        return Status.OK
+    if shot.exit_speed_mps >= target_mps:
+        return Status.QUANTISATION_LIMITED
+    more_open = scanned.get(steps - 1, (None, None))
+    return Status.OVERLOAD_LIMITED if steps > 0 and more_open[1] is not None and more_open[0] is None else (
+        Status.SPEED_LIMITED)
+
+
+def _promising(scanned):
+    """Step ranges to scan step by step: around every local best of the coarse scan and across every
+    change between safe and unsafe (where the best safe setting sits when the overload binds), and around
+    the :data:`NEAR_BEST` step counts nearest the target."""
+    keys = sorted(scanned)
+    miss = [scanned[k][0] for k in keys]  # None where unsafe
+    out = []
+    for j, k in enumerate(keys):
+        left, right = (miss[j - 1] if j else None), (miss[j + 1] if j + 1 < len(keys) else None)
+        if miss[j] is not None and all(m is None or miss[j] <= m for m in (left, right)):
+            out.append((keys[max(j - 1, 0)], keys[min(j + 1, len(keys) - 1)]))  # a local best
+        if j + 1 < len(keys) and (miss[j] is None) != (right is None):
+            out.append((k, keys[j + 1]))  # the overload crosses the limit here
+    nearest = sorted((m, j) for j, m in enumerate(miss) if m is not None)[:NEAR_BEST]
+    # a jagged speed (a launch that stalls and re-accelerates) can peak between samples
+    out += [(keys[max(j - 1, 0)], keys[min(j + 1, len(keys) - 1)]) for _, j in nearest]
+    return out
