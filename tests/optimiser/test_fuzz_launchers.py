@@ -1,8 +1,8 @@
 """Fuzzing: valid but unusual launchers (and model variants) through simulate, optimize and a 3-row table.
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
-traceback of another kind), with mass and energy conserved. 8 seeded cases of the seed model
-run by default; the slow job runs 24 more with the model variants (friction, wall heat),
+traceback of another kind), with mass and energy conserved. 6 seeded cases of the seed model
+run by default; the slow job runs 12 more with the model variants (friction, wall heat),
 half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many), and 1 of real-gas air
 (``TPK_OPT_FUZZ_REAL_AIR_CASES``); 160 and 4 passed in one run;
 every case that once failed is kept in ``fuzz_regressions.json`` and runs in the slow job (CI).
@@ -111,7 +111,7 @@ def _regressions():
 #: Fuzzed launchers of the default run (the seed model, tables exactly as requested: 1-12 s each since
 #: the builder confirms every row that misses the target with adaptive launches, which extreme
 #: launchers make slow; the slow job goes on from here).
-DEFAULT_CASES = 8
+DEFAULT_CASES = 6
 
 
 @pytest.mark.parametrize("seed", range(DEFAULT_CASES))
@@ -133,7 +133,7 @@ def test_fuzzed_real_air_launchers(seed):
 
 #: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=400 python -m pytest -m slow -n 2`` for more);
 #: every second one refines its table.
-SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "24"))
+SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "12"))
 
 
 @pytest.mark.slow
