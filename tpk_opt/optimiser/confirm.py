@@ -85,10 +85,6 @@ class AdaptiveLaunches:
         launch = self(steps)
         return launch if launch is not None and launch.success else None
 
-    def shots(self, steps):
-        """:meth:`shot` of every step count of a list."""
-        return [self.shot(k) for k in steps]
-
 
 def agrees(row, launch):
     """Whether a row's stated figures are its adaptive launch's within :data:`AGREE`."""
@@ -101,7 +97,7 @@ def agrees(row, launch):
     return all(abs(row[name] - getattr(launch, name)) <= tol for name, tol in AGREE.items())
 
 
-def confirm_rows(launcher, settings, rows, row_of, scan, row_at, progress=None):
+def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
     """Rows whose figures the adaptive launch confirms, found again where it does not.
 
     Parameters
@@ -117,8 +113,6 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at, progress=None):
         target first (:func:`tpk_opt.optimiser.rows.fine_ranking`).
     row_at : callable
         ``(setting, steps, shot, status) -> row``.
-    progress : callable, optional
-        Called with a line per row set again.
 
     Returns
     -------
@@ -140,18 +134,16 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at, progress=None):
                 launch.peak_overload_g <= safe_limit_g(s.max_overload_g) or row["status"] == Status.CLOSURE_LIMITED):
             out[i] = row_at(s, row["motor_steps"], launch, row["status"])
         elif row["status"] == Status.CLOSURE_LIMITED:  # over the limit wherever it exits: the gate fails it
-            out[i] = _open_valve_row(launcher, s, launches, row_at)  # whatever it states; stated honestly
+            out[i] = _without_safe_setting(launcher, s, launches, row_at, most_closed=False)
         else:
-            out[i] = _rescanned(launcher, s, launches, scan, row_at, progress, "disagrees with the design path")
+            out[i] = _rescanned(launcher, s, launches, scan, row_at)
     return out
 
 
-def _rescanned(launcher, setting, launches, scan, row_at, progress, why):
-    """The row of ``setting`` from adaptive launches (``why``: for the progress line): at the
+def _rescanned(launcher, setting, launches, scan, row_at):
+    """The row of ``setting`` from adaptive launches: at the
     :data:`VERIFIED` best safe step counts of the fine grid's scan and at :data:`PROBES` step counts
     spread over the range; the safe one nearest the target, with its adaptive figures."""
-    if progress is not None:
-        progress(f"{setting.pressure_bar:.2f} bar: an adaptive launch {why}; setting it again from adaptive launches")
     top = launcher.max_motor_steps - 1
     ranked = scan(setting)
     for k in [k for _, k in ranked[:VERIFIED]] + [round(j * top / (PROBES - 1)) for j in range(PROBES)]:
@@ -165,32 +157,23 @@ def _rescanned(launcher, setting, launches, scan, row_at, progress, why):
     return row_at(setting, k, judged[k][1], status_of(miss, judged[k][1], setting.target_speed_mps, k, judged))
 
 
-def _open_valve_row(launcher, setting, launches, row_at):
-    """A ``closure-limited`` row whose step count does not exit: at the open valve, with its adaptive
-    figures (``no-exit`` if it does not exit either; the most closed step count that exits is not
-    searched for: no setting is safe there, and the gate fails the row whatever it states)."""
-    launch = launches(0)
-    if launch is None:
-        return row_at(setting, launcher.max_motor_steps - 1, None, Status.SOLVER_FAILED)
-    if launch.success:
-        return row_at(setting, 0, launch, Status.CLOSURE_LIMITED)
-    row = row_at(setting, 0, None, Status.NO_EXIT)
-    row["peak_overload_g"], row["peak_pressure_bar"] = launch.peak_overload_g, launch.peak_pressure_bar
-    return row
-
-
-def _without_safe_setting(launcher, setting, launches, row_at):
+def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True):
     """The row of a setting with no safe step count that exits: ``no-exit`` fully open if nothing
     exits there, else ``closure-limited`` at the most closed step count that still exits (bisection:
-    the open valve exits and the most closed step does not, or it would be safe)."""
+    the open valve exits and the most closed step does not, or it would be safe), or with
+    ``most_closed`` False at the open valve (a ``closure-limited`` row whose step count does not
+    exit: no setting is safe there, and the gate fails the row whatever it states); ``solver-failed``
+    where the integrator cannot follow the open valve's launch."""
     top = launcher.max_motor_steps - 1
     open_launch = launches(0)
-    if open_launch is None:  # the integrator cannot follow the open valve's launch: nothing to state
+    if open_launch is None:  # nothing to state
         return row_at(setting, top, None, Status.SOLVER_FAILED)
     if not open_launch.success:
         row = row_at(setting, 0, None, Status.NO_EXIT)
         row["peak_overload_g"], row["peak_pressure_bar"] = open_launch.peak_overload_g, open_launch.peak_pressure_bar
         return row
+    if not most_closed:
+        return row_at(setting, 0, open_launch, Status.CLOSURE_LIMITED)
     lo, hi = 0, top
     if launches.shot(top) is not None:
         return row_at(setting, top, launches.shot(top), Status.CLOSURE_LIMITED)
