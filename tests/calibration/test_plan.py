@@ -35,6 +35,57 @@ def test_the_plan_pins_the_keys_down_better_than_an_even_spread(plan):
     assert moving and all(a["steps_se"] < b["steps_se"] for a, b in moving)
 
 
+def test_the_plan_reports_the_correlations_of_both_designs(plan):
+    from tpk_opt.cli.planning import plan_text
+
+    for corr in (plan.correlation, plan.even_correlation):
+        assert np.allclose(corr, np.transpose(corr)) and np.allclose(np.diag(corr), 1.0)
+    assert plan.to_dict()["even_correlation"] == plan.even_correlation
+    line = next(x for x in plan_text(plan, KEYS).splitlines() if "valve_area_max_mm2 ~ stroke_m" in x)
+    assert line.split()[-2:] == [f"{c[0][1]:+.3f}" for c in (plan.correlation, plan.even_correlation)]
+
+
+def test_an_instant_opening_carries_no_information_about_the_opening_time(launcher):
+    # v(T) - v(0) grows as T^2: the one-sided slope over T is proportional to T, its limit at 0 is 0
+    slopes = [(simulate(launcher.replace(opening_time_s=t), 2.0, launcher.valve_area_max_mm2).exit_speed_mps
+               - simulate(launcher, 2.0, launcher.valve_area_max_mm2).exit_speed_mps) / t for t in (1e-4, 1e-3)]
+    assert slopes[0] / slopes[1] == pytest.approx(0.1, rel=0.05)
+    with pytest.raises(InputError, match="instant opening"):
+        plan_firings(launcher, [], ["valve_area_max_mm2", "opening_time_s"], 3)
+
+
+@pytest.mark.parametrize("criterion", ["d", "table"])
+@pytest.mark.parametrize("how", ["worst", "average"])
+def test_the_next_firing_minimises_the_criterion_over_the_corners(criterion, how):
+    # random informations at three corners: with firings already made, choose's one firing is the brute
+    # force's best candidate, for either criterion and either robust rule
+    from tpk_opt.calibration.plan import _criterion, choose
+
+    rng = np.random.default_rng(3)
+    rows = rng.normal(size=(3, 12, 2, 3))  # corner, candidate, two measured figures, three keys
+    infos = [np.einsum("cfi,cfj->cij", r, r) for r in rows]
+    bases = [np.eye(3) * 0.1 + np.outer(v, v) for v in rng.normal(size=(3, 3))]
+    weights = [np.outer(g, g) + np.outer(h, h) for g, h in rng.normal(size=(3, 2, 3))]
+    scores = [[_criterion(criterion, b + i[c], w) for i, b, w in zip(infos, bases, weights)] for c in range(12)]
+    scores = [max(s) if how == "worst" else np.mean(s) for s in scores]
+    picked, _ = choose(infos, bases, weights, 1, criterion, how)
+    assert picked == [int(np.argmin(scores))] and sorted(scores)[0] < sorted(scores)[1]
+
+
+@pytest.mark.parametrize("flag", ["--data", "--candidates", "--config"])
+def test_cli_the_plan_never_overwrites_its_inputs(capsys, tmp_path, flag):
+    from pathlib import Path
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    source = examples / {"--data": "test_firings.csv", "--candidates": "test_firings.csv",
+                         "--config": "launcher.toml"}[flag]
+    path = tmp_path / "input"
+    path.write_bytes(source.read_bytes())
+    code, _, err = run(capsys, "calibrate", "--plan", "3", flag, str(path), "-o", str(path), "-q")
+    assert code == 2 and "argument -o:" in err and f"is also {flag}" in err and err.count("\n") == 1, err
+    assert path.read_bytes() == source.read_bytes()
+
+
 def _speed(launcher, firing, **change):
     la = launcher.replace(**firing.launcher_values, **change)
     area = la.valve_area_max_mm2 if firing.valve is None else float(la.area_at_steps_mm2(firing.valve[1]))
@@ -160,6 +211,7 @@ def test_a_plan_that_cannot_identify_its_keys_is_no_result(capsys, tmp_path):
     (["--compare", ""], "argument --compare"),
     (["--compare", "friction", "--plot", "figs"], "argument --plot: not allowed with --compare"),
     (["--plan", "3", "--measure", ""], "argument --measure"),
+    (["--plan", "3", "--fit", "opening_time_s"], "argument --fit: opening_time_s: at an instant opening"),
 ])
 def test_cli_flags_that_would_be_ignored_or_cannot_be_served_are_refused(capsys, tmp_path, argv, fragment):
     code, _, err = run(capsys, "calibrate", *argv, "-q")

@@ -54,7 +54,8 @@ class PlanResult:
         Their candidates' positions.
     standard_errors, even_standard_errors : dict
         Predicted ``key -> s.e.`` of the plan and of the even spread [key units] (None: not identified).
-    correlation : list of list or None
+    correlation, even_correlation : list of list or None
+        Predicted correlations of the keys, of the plan and of the even spread (None: not identified).
     step_errors, even_step_errors : list of dict
         Per table depth: ``depth_m``, ``pressure_bar``, ``motor_steps`` and the predicted s.e. of the
         steps [steps].
@@ -67,6 +68,7 @@ class PlanResult:
     standard_errors: dict
     even_standard_errors: dict
     correlation: list | None
+    even_correlation: list | None
     step_errors: list
     even_step_errors: list
     criterion: float
@@ -83,6 +85,7 @@ class PlanResult:
     def to_dict(self):
         return {"firings": [f.inputs() for f in self.firings], "standard_errors": self.standard_errors,
                 "even_standard_errors": self.even_standard_errors, "correlation": self.correlation,
+                "even_correlation": self.even_correlation,
                 "step_errors": self.step_errors, "even_step_errors": self.even_step_errors,
                 "criterion": self.criterion_name, "criterion_value": _finite(self.criterion),
                 "even_criterion_value": _finite(self.even_criterion), "status": self.status,
@@ -301,6 +304,11 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
 
     std = {**DEFAULT_STD, **(std or {})}
     validate_plan(n, keys, measure, data)
+    if "opening_time_s" in keys and launcher.opening_time_s == 0:
+        # the ramp's effect grows with its square (v(T) - v(0) ~ -k T^2): the one-sided derivative is 0
+        raise InputError("--fit opening_time_s: at an instant opening (opening_time_s = 0) the figures change "
+                         "with its square, so no firing carries first-order information about it; plan at the "
+                         "opening time you expect (--config with [valve] opening_time_s > 0)")
     if criterion not in ("d", "table"):
         raise InputError(f"--criterion {criterion!r}: must be d or table")
     if table is None:
@@ -330,7 +338,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
     grads = gradients[0] if not robust else step_gradients(launcher, table, keys)  # the corners' are not nominal
     scales = np.array([abs(getattr(launcher, k)) or 1.0 for k in keys])
     se, corr = predicted(nominal_base + nominal_info[picked].sum(axis=0), keys, scales)
-    even_se, _ = predicted(nominal_base + nominal_info[even].sum(axis=0), keys, scales)
+    even_se, even_corr = predicted(nominal_base + nominal_info[even].sum(axis=0), keys, scales)
     planned = [Firing(i + 1, kept[c].pressure_bar, kept[c].depth_m, kept[c].launcher_values, kept[c].valve,
                       {f: Measurement(math.nan, std[f]) for f in measure}) for i, c in enumerate(picked)]
     dropped = len(candidates) - len(kept)
@@ -338,7 +346,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
                + (f" ({dropped} that do not exit left out)" if dropped else "")
                + "; locally optimal at the configured values"
                + (f", over the tolerance box ({robust})" if robust else ""))
-    return PlanResult(planned, picked, se, even_se, corr,
+    return PlanResult(planned, picked, se, even_se, corr, even_corr,
                       step_errors(grads, nominal_base + nominal_info[picked].sum(axis=0), scales),
                       step_errors(grads, nominal_base + nominal_info[even].sum(axis=0), scales),
                       float(value), float(even_value), criterion, message,

@@ -110,6 +110,8 @@ def _check_flags(args):
         extra = [flag for dest, flag in given.items() if dest not in _PLAN_ONLY and dest != "criterion"]
         if extra:
             raise UsageError(f"{args.prog}: argument {extra[0]}: not allowed with --plan")
+        _refuse_overwrite(args, [("-o", args.output)],
+                          [("--data", args.data), ("--candidates", args.candidates), ("--config", args.config)])
         return
     extra = [flag for dest, flag in given.items() if dest in _PLAN_ONLY or dest == "criterion"]
     if extra:
@@ -118,13 +120,17 @@ def _check_flags(args):
         extra = [flag for dest, flag in given.items() if dest in _FIT_ONLY]
         if extra:
             raise UsageError(f"{args.prog}: argument {extra[0]}: not allowed with --compare (it writes nothing)")
-    paths = [(flag, getattr(args, dest)) for dest, flag in (("config_out", "--config-out"),
-                                                            ("uncertainty_out", "--uncertainty-out"))
-             if getattr(args, dest)]
+    _refuse_overwrite(args, [("--config-out", args.config_out), ("--uncertainty-out", args.uncertainty_out)],
+                      [("--data", args.data)])
+
+
+def _refuse_overwrite(args, outputs, inputs):
+    """A usage error for an output (flag, path) that is also one of the ``inputs`` or another output."""
     import os
 
+    paths = [(flag, path) for flag, path in outputs if path]
     for flag, path in paths:
-        for other_flag, other in [("--data", args.data)] + [p for p in paths if p[0] != flag]:
+        for other_flag, other in inputs + [p for p in paths if p[0] != flag]:
             if other and os.path.abspath(other) == os.path.abspath(path):
                 raise UsageError(f"{args.prog}: argument {flag}: {path!r} is also {other_flag}")
 

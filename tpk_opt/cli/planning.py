@@ -70,6 +70,13 @@ def plan_text(result, keys):
     for k in keys:
         a, b = result.standard_errors[k], result.even_standard_errors[k]
         lines.append(f"  {k:<24} {'-' if a is None else f'{a:.4g}':>12} {'-' if b is None else f'{b:.4g}':>12}")
+    pairs = [(i, j, f"{keys[i]} ~ {keys[j]}") for i in range(len(keys)) for j in range(i + 1, len(keys))]
+    width = max([24] + [len(name) for *_, name in pairs])
+    if pairs:
+        lines.append(f"{'predicted correlation':<{width + 2}} {'plan':>12} {'even spread':>12}")
+    for i, j, name in pairs:
+        a, b = (("-" if c is None else f"{c[i][j]:+.3f}") for c in (result.correlation, result.even_correlation))
+        lines.append(f"  {name:<{width}} {a:>12} {b:>12}")
     lines.append(f"{'table motor steps s.e.':<26} {'plan':>12} {'even spread':>12}")
     for a, b in zip(result.step_errors, result.even_step_errors):
         at = f"{a['depth_m']:.1f} m" if a["depth_m"] is not None else f"{a['pressure_bar']:.3g} bar"
