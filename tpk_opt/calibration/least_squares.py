@@ -161,9 +161,11 @@ def levenberg_marquardt(problem, start, bounds, max_iterations=50, tol=1e-8, pro
         new = _safe(problem, trial, jacobian=False)
         if new is not None and not _feasible(new) and _feasible(ev) and new.cost <= ev.cost:
             blocked = new.violations  # a better misfit, but across a firing's outcome
-        if new is not None and (_feasible(new) or not _feasible(ev)) and new.cost <= ev.cost:
+        better = new is not None and (_feasible(new) or not _feasible(ev)) and new.cost <= ev.cost
+        full = _safe(problem, trial) if better else None  # None: its sensitivities cannot be integrated
+        if full is not None:
             rel = float(np.max(np.abs(trial - theta) / scale))
-            theta, ev = trial, _safe(problem, trial)
+            theta, ev = trial, full
             lam, blocked = max(lam / 10, 1e-9), []
             if progress:
                 progress(f"calibrate: iteration {it}: " + ", ".join(

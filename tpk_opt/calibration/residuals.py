@@ -16,6 +16,7 @@ time's derivative is a forward difference of :data:`OPENING_STEP_S`.
 """
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -194,8 +195,13 @@ class FitProblem:
         full_open = "valve_area_max_mm2" in self.keys
         if full_open:
             names += ["area_mm2"] + (["valve_area_max_mm2"] if "valve_area_max_mm2" in USER_PARAMETERS else [])
-        _, d = figure_derivatives(launcher, firing.pressure_bar, area, tuple(dict.fromkeys(names)), result,
-                                  **physics)
+        try:
+            _, d = figure_derivatives(launcher, firing.pressure_bar, area, tuple(dict.fromkeys(names)), result,
+                                      **physics)
+        except RuntimeError as exc:  # CVODES failed on the sensitivities (at rare horizons; the launch ran)
+            code = re.search(r'CVode returned "(\w+)"', str(exc))
+            raise InputError(f"{self.label} at line {firing.line}: CVODES failed on the sensitivities "
+                             f"({code.group(1) if code else 'no return code'})") from None
         out = {figure: dict(values) for figure, values in d.items()}
         if full_open:  # the area follows A_max unless the firing gives the area itself
             follows = firing.valve is None or firing.valve[0] != "area_mm2"
