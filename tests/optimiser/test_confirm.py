@@ -113,3 +113,88 @@ class _Setting:
     target_speed_mps: float
     max_overload_g: float
     row: object
+
+
+@pytest.mark.slow
+def test_a_no_exit_row_whose_open_valve_is_over_the_limit_is_at_the_most_open_step_under_it(launcher):
+    """At 450 m nothing gets the default vehicle out (the adaptive launch stops at 0.895 m of the
+    stroke), and fully open its peak is 44.8 g: under a 30 g limit the no-exit row is where firing
+    anyway stays under the limit, and the gate holds it to the most open such step."""
+    from tpk_opt.config.tablefile import Table
+    from tpk_opt.gate.check import check_table as gate
+
+    strict = launcher.replace(max_overload_g=30.0)
+    table = build_table(strict, depths_m=[450.0], refine=False)
+    (row,) = table.rows
+    p, k = row["pressure_bar"], row["motor_steps"]
+    fully_open, at_row, more_open = (simulate(strict, p, float(strict.area_at_steps_mm2(s))) for s in (0, k, k - 1))
+    assert row["status"] == Status.NO_EXIT and not fully_open.success and fully_open.peak_overload_g > 30.0
+    assert not at_row.success and at_row.peak_overload_g <= 30.0 - 0.01 < more_open.peak_overload_g
+    assert row["peak_overload_g"] == pytest.approx(at_row.peak_overload_g, abs=1e-9)
+    assert gate(table, strict).passed
+    for steps, message in ((k + 3, "one step more open"), (0, "peak overload")):
+        tampered = dict(row, motor_steps=steps, area_mm2=float(strict.area_at_steps_mm2(steps)),
+                        angle_deg=float(strict.angle_at_steps_deg(steps)))
+        launch = simulate(strict, p, tampered["area_mm2"])
+        tampered["peak_overload_g"], tampered["peak_pressure_bar"] = launch.peak_overload_g, launch.peak_pressure_bar
+        report = gate(Table(table.meta, [tampered]), strict)
+        assert not report.passed and any(message in v for v in report.points[0].violations), report.points[0]
+
+
+class _Launches:
+    """Adaptive launches by step count, given as ``{steps: (exit speed or None, peak)}`` (the climb's
+    logic on figures written out; its physics is the fuzz's, in the slow job)."""
+
+    def __init__(self, figures):
+        self.figures, self.asked = figures, []
+
+    def shot(self, steps):
+        self.asked.append(steps)
+        speed, peak = self.figures[steps]
+        return None if speed is None else dataclasses.make_dataclass("Shot", ["exit_speed_mps", "peak_overload_g"])(
+            speed, peak)
+
+
+def _row_at(setting, steps, shot, status):
+    return {"motor_steps": steps, "status": status, "exit_speed_mps": shot.exit_speed_mps}
+
+
+def test_a_row_is_settled_on_its_adaptive_neighbours(launcher):
+    """A fuzzed launcher's row said overload-limited at 444 steps, but the adaptive launch at 443 was
+    under the limit (10 g of 18 g): the design path had no exit there. Settled on adaptive launches,
+    the row climbs to the safe neighbour nearer the target and takes the status they support."""
+    from types import SimpleNamespace
+    setting = SimpleNamespace(target_speed_mps=5.0, max_overload_g=18.0)
+    speeds = {k: 2.0 + 0.01 * (450 - k) for k in range(430, 460)}  # faster as the valve opens
+    figures = {k: (v, 10.0) for k, v in speeds.items()}
+    figures[439] = (2.11, 18.5)  # over the limit one step more open than 440
+    row = confirm._settled(launcher, setting, _Launches(figures), 444, _row_at)
+    assert (row["motor_steps"], row["status"]) == (440, Status.OVERLOAD_LIMITED)
+    figures[439] = (None, 12.0)  # 439 does not exit: nothing says the overload binds at 440
+    row = confirm._settled(launcher, setting, _Launches(figures), 444, _row_at)
+    assert (row["motor_steps"], row["status"]) == (440, Status.SPEED_LIMITED)
+    figures = {k: (5.0 + 0.01 * (450 - k), 10.0) for k in range(430, 460)}  # the target at 450 steps
+    row = confirm._settled(launcher, setting, _Launches(figures), 444, _row_at)
+    assert (row["motor_steps"], row["status"]) == (450, Status.OK)
+    # another fuzzed row (adaptive launches): the target 10.4076 m/s lies between 5304 and 5305 steps,
+    # so the row is quantisation-limited, not speed-limited (the gate: "5304 steps is safe and faster")
+    setting = SimpleNamespace(target_speed_mps=10.40762338830493, max_overload_g=6.749605641221)
+    figures = {5303: (10.851948664009136, 1.46), 5304: (10.615696937530718, 1.40), 5305: (10.37408148544683, 1.35),
+               5306: (10.12672637158306, 1.29)}
+    row = confirm._settled(launcher, setting, _Launches(figures), 5305, _row_at)
+    assert (row["motor_steps"], row["status"]) == (5305, Status.QUANTISATION_LIMITED)
+
+
+def test_a_throttled_launch_is_confirmed_whatever_its_speed(launcher):
+    """The default launcher's rows that meet the target take 5-7 natural times; a row 57 natural times
+    long (a fuzzed launcher's, nearly closed) is confirmed, and one without an exit is not throttled."""
+    from types import SimpleNamespace
+
+    from tpk_opt.model.simulate import natural_launch_time_s
+    setting = SimpleNamespace(pressure_bar=2.0, target_speed_mps=18.9, max_overload_g=70.0, row=None)
+    natural = natural_launch_time_s(launcher, 2e5)
+    row = {"status": Status.OK, "exit_speed_mps": 18.9, "exit_time_s": 6.0 * natural}
+    assert not confirm.is_throttled(launcher, setting, row) and not confirm.needs_confirmation(launcher, setting, row)
+    row["exit_time_s"] = 57.0 * natural
+    assert confirm.is_throttled(launcher, setting, row) and confirm.needs_confirmation(launcher, setting, row)
+    assert not confirm.is_throttled(launcher, setting, dict(row, exit_time_s=None))

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tpk_opt import Launcher, TpkError, build_table, optimize, simulate
+from tpk_opt import Launcher, TpkError, build_table, check_table, optimize, simulate
 from tpk_opt.core.status import Status
 
 REGRESSIONS = Path(__file__).parent / "fuzz_regressions.json"
@@ -72,9 +72,65 @@ def _one_line(exc):
     return isinstance(exc, TpkError) and "\n" not in str(exc) and str(exc)
 
 
+def gated_rows(table, la):
+    """The gate's verdict on every row of ``table`` (a list of violation lists, one per row): its
+    stated figures and what its status claims, verified by the gate's own re-simulation
+    (:mod:`tpk_opt.gate.claims`), and its peak overload against the limit.
+
+    The gate's search for a better safe setting is left out (about 20 adaptive launches a point,
+    and one launch of a fuzzed launcher takes up to a minute: ``TPK_OPT_FUZZ_GATE=full`` runs
+    ``check_table`` itself on every case instead).
+    """
+    from tpk_opt.config.tablefile import validate
+    from tpk_opt.gate.check import Resimulator, _RowContext
+    from tpk_opt.gate.claims import stated_figure_violations, status_violations
+    from tpk_opt.gate.points import check_points
+
+    sim = Resimulator(la, la.max_overload_g, robust=False)
+    out = []
+    for spec in check_points(validate(table, la), la.sea):
+        if spec["kind"] != "row":
+            continue
+        row, launch = spec["row"], sim.launch(spec["pressure"], spec["steps"], spec["temp"])
+        found = stated_figure_violations(row, launch) + status_violations(row, launch, _RowContext(sim, spec))
+        if launch is not None and launch.peak_overload_g > la.max_overload_g:
+            found.append(f"peak overload {launch.peak_overload_g:.3f} g exceeds the limit {la.max_overload_g:g} g")
+        out.append(found)
+    return out
+
+
+def _unservable(row, la):
+    """Whether a row states that no setting is safe there (the gate fails it on the limit, honestly):
+    ``closure-limited``, or ``no-exit`` at the most closed step that opens."""
+    return row["status"] == Status.CLOSURE_LIMITED or (
+        row["status"] == Status.NO_EXIT and row["motor_steps"] == la.max_motor_steps - 1)
+
+
+def assert_gate_agrees(table, la, refine):
+    """Every row's claims hold in the gate's re-simulation (a row that says no setting is safe fails on
+    the limit alone); with ``TPK_OPT_FUZZ_GATE=full`` the whole ``check_table``, whose midpoints
+    must pass too where the table was refined."""
+    if os.environ.get("TPK_OPT_FUZZ_GATE") == "full":
+        report = check_table(table, la)
+        assert not report.problems, report.problems
+        for p in report.points:
+            row = next((r for r in table.rows if p.kind == "row" and r["depth_m"] == p.depth_m), None)
+            excused = row is not None and (_unservable(row, la) or row["status"] == Status.SOLVER_FAILED)
+            if p.kind == "row" or refine:
+                assert p.passed or excused, (p.kind, p.depth_m, p.violations)
+        return
+    for row, found in zip(table.rows, gated_rows(table, la)):
+        if row["status"] == Status.SOLVER_FAILED:  # states no figures; the gate always fails it
+            assert any(v.startswith("status solver-failed") for v in found), found
+            continue
+        if _unservable(row, la):
+            found = [v for v in found if not v.startswith("peak overload")]
+        assert not found, (row["depth_m"], row["status"], found)
+
+
 def run_case(config, refine=True):
-    """simulate at two depths, optimize at one, a 3-row table (refined unless ``refine`` is False);
-    returns what happened (for messages)."""
+    """simulate at two depths, optimize at one, a 3-row table (refined unless ``refine`` is False),
+    gated (:func:`assert_gate_agrees`); returns what happened (for messages)."""
     la = Launcher.from_dict(config, source="fuzz case")
     top = la.cylinder_pressure_bar
     pressures = [p for p in (1.5, 0.3 * top, 0.7 * top) if 1.05 < p < top]
@@ -101,6 +157,8 @@ def run_case(config, refine=True):
         done.append("table: " + ", ".join(str(r["status"]) for r in t.rows))
     except TpkError as exc:
         assert _one_line(exc), exc
+        return done
+    assert_gate_agrees(t, la, refine)
     return done
 
 
@@ -110,11 +168,14 @@ def _regressions():
 
 #: Fuzzed launchers of the default run (the seed model, tables exactly as requested: 1-12 s each since
 #: the builder confirms every row that misses the target with adaptive launches, which extreme
-#: launchers make slow; the slow job goes on from here).
-DEFAULT_CASES = 6
+#: launchers make slow). Seeds 0 and 1 run in the slow job: one adaptive launch of theirs takes up to
+#: a minute, and gating their rows 10-40 s.
+DEFAULT_SEEDS = range(2, 6)
+#: Seeds of the seed model that the slow job runs (see DEFAULT_SEEDS).
+SLOW_SEED_MODEL_SEEDS = (0, 1)
 
 
-@pytest.mark.parametrize("seed", range(DEFAULT_CASES))
+@pytest.mark.parametrize("seed", DEFAULT_SEEDS)
 def test_fuzzed_launchers(seed):
     """The default run's cases: the seed model, unrefined tables (a variant can make one case cost
     a minute: a wall-heated launch that never exits runs to its time limit); the slow job draws the
@@ -137,7 +198,13 @@ SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "12"))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(DEFAULT_CASES, DEFAULT_CASES + SLOW_CASES))
+@pytest.mark.parametrize("seed", SLOW_SEED_MODEL_SEEDS)
+def test_fuzzed_launchers_of_slow_launches(seed):
+    run_case(random_launcher(seed, variants=False), refine=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(6, 6 + SLOW_CASES))
 def test_fuzzed_launchers_many(seed):
     run_case(random_launcher(seed), refine=seed % 2 == 0)
 

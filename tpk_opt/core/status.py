@@ -23,7 +23,8 @@ class Status(enum.StrEnum):
     QUANTISATION_LIMITED = "quantisation-limited"
     #: No safe opening reaches the target, and the fastest safe one is none of the above.
     SPEED_LIMITED = "speed-limited"
-    #: Even the fully open valve does not get the vehicle out of the tube.
+    #: Even the fully open valve does not get the vehicle out of the tube: the row is at the open
+    #: valve, or where that is over the overload limit at the most open step under it.
     NO_EXIT = "no-exit"
     #: Closed beyond the nominal optimum so that every tolerance corner stays under the limit.
     ROBUST_LIMITED = "robust-limited"

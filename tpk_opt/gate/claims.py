@@ -17,7 +17,9 @@ A status is verified by what it claims (:class:`tpk_opt.core.status.Status`):
                        and still too fast or over the limit
 ``quantisation-limited`` no neighbouring safe step is closer to the target
 ``speed-limited``      short of the target, and no neighbouring safe step is faster
-``no-exit``            fully open and the vehicle does not leave the tube
+``no-exit``            the vehicle does not leave the tube, not even fully open; the row at the
+                       open valve, or where that is over the limit at a more closed step whose
+                       next more open step exceeds the limit less the builder's margin
 ``robust-limited``     short of the target, and one step more open is not safe at every
                        tolerance corner (checked with the corners)
 ``robust-infeasible``  judged by the corner check (over the limit at some corner)
@@ -90,8 +92,8 @@ def status_violations(row, launch, ctx):
     if status == Status.SOLVER_FAILED:
         return ["status solver-failed: the table's builder could not solve this row; it is no setting to use"]
     if status == Status.NO_EXIT:
-        out = [] if steps == 0 else [f"status no-exit claims the open valve, but the row is at {steps} steps"]
-        return out + (["status no-exit, but the re-simulated vehicle leaves the tube"] if exits else [])
+        return (["status no-exit, but the re-simulated vehicle leaves the tube"] if exits else []) + (
+            _no_exit_step_violations(steps, ctx) if steps > 0 else [])
     if not exits:
         return [f"status {status}, but the re-simulated vehicle does not leave the tube"]
     miss = v - ctx.v_t
@@ -130,6 +132,21 @@ def status_violations(row, launch, ctx):
                             f"tolerance corner ({worst:.3f} g)"]
         return short
     return []
+
+
+def _no_exit_step_violations(steps, ctx):
+    """A ``no-exit`` row more closed than the open valve: the open valve must not get the vehicle
+    out either, and one step more open must be over the limit (less the builder's margin)."""
+    out = []
+    fully_open = ctx.launch_at(0)
+    if fully_open is not None and fully_open.success:
+        out.append(f"status no-exit claims that not even the open valve gets the vehicle out, but at 0 steps it "
+                   f"leaves the tube at {fully_open.exit_speed_mps:.4f} m/s")
+    more_open = ctx.launch_at(steps - 1)
+    if more_open is not None and more_open.peak_overload_g <= ctx.n_max - OVERLOAD_MARGIN_G:
+        out.append(f"status no-exit at {steps} steps claims the most open step under the {ctx.n_max:g} g limit, but "
+                   f"one step more open ({steps - 1} steps) is still under it ({more_open.peak_overload_g:.3f} g)")
+    return out
 
 
 def _neighbour_violations(status, steps, v, ctx):

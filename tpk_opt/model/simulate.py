@@ -208,11 +208,7 @@ class _Launch:
 
     def horizon_guess(self):
         """Time to the stroke under the full initial pressure difference, x5 [s]."""
-        la = self.launcher
-        dp = la.cylinder_pressure_pa * la.cylinder_volume_m3 / (
-            la.cylinder_volume_m3 + la.chamber_volume_m3) - self.p[PARAM.pressure_out_pa]
-        acc = max(dp, 1e3) * la.piston_area_m2 / self.p[PARAM.vehicle_mass_kg]
-        return 5.0 * math.sqrt(2.0 * la.stroke_m / acc)
+        return 5.0 * natural_launch_time_s(self.launcher, self.p[PARAM.pressure_out_pa], self.p[PARAM.vehicle_mass_kg])
 
     def find_exit(self):
         """``(t_exit, y_exit)`` at travel = stroke, or ``(None, (t_stop, y))``.
@@ -335,6 +331,18 @@ def _cvodes_failure(exc):
     """One line from a CasADi integrator error: CVODES's return code where it has one."""
     code = re.search(r'CVode returned "(\w+)"', str(exc))
     return code.group(1) if code else (str(exc).strip().splitlines() or ["failed"])[-1][:200]
+
+
+def natural_launch_time_s(launcher, pressure_out_pa, vehicle_mass_kg=None):
+    """A launch's natural time scale [s]: the time to the stroke under the full initial pressure
+    difference (the charge shared with the chamber, less the outboard pressure ``pressure_out_pa``
+    [Pa], at least 1 kPa) held constant, ``sqrt(2 L / a0)``; ``vehicle_mass_kg`` [kg] defaults to
+    the launcher's."""
+    la = launcher
+    dp = la.cylinder_pressure_pa * la.cylinder_volume_m3 / (la.cylinder_volume_m3 + la.chamber_volume_m3) - (
+        pressure_out_pa)
+    mass = la.vehicle_mass_kg if vehicle_mass_kg is None else vehicle_mass_kg
+    return math.sqrt(2.0 * la.stroke_m / (max(dp, 1e3) * la.piston_area_m2 / mass))
 
 
 def drift_residuals(mass_kg, energy_j):

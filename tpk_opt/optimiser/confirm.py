@@ -19,10 +19,12 @@ adaptive launches (the fine grid's :data:`VERIFIED` best step counts and :data:`
 the range), and states its adaptive figures. A row whose own adaptive launch the integrator cannot
 follow is ``solver-failed``: nothing the gate could re-simulate is stated.
 """
+import math
+
 from tpk_opt.core.errors import SolverError
 from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.model.simulate import simulate
-from tpk_opt.optimiser.graph import ROW_PHYSICS
+from tpk_opt.model.simulate import natural_launch_time_s, simulate
+from tpk_opt.optimiser.graph import ROW_PHYSICS, RowParameters
 from tpk_opt.optimiser.step_scan import miss_mps, status_of
 
 #: Half the gate's stated-figure tolerances (:mod:`tpk_opt.gate.claims`): a row whose design-path
@@ -39,6 +41,32 @@ PROBES = 17
 #: 3-9 m/s; an exit that is none at 450 m). Faster rows (at the target, or just short of it fully
 #: open) are the launches the default grid resolves, and are left as they are.
 SLOW_FRACTION = 0.75
+
+
+#: A launch that takes longer than this many natural times (:func:`~tpk_opt.model.simulate.natural_launch_time_s`)
+#: is throttled (a nearly closed valve fills the chamber slowly): the design path's 32 intervals are
+#: long against its filling, and its rows are confirmed whatever their speed. The default launcher's
+#: rows that meet the target take 5-7 natural times (there the grid is within 3e-5 m/s of CVODES);
+#: a fuzzed launcher's row at 57 stated its exit time 4.8e-4 s off (the gate allows 1e-4 s).
+THROTTLED_LAUNCHES = 20.0
+
+
+def is_throttled(launcher, setting, row):
+    """Whether a row's launch is throttled (:data:`THROTTLED_LAUNCHES`)."""
+    if row.get("exit_time_s") is None:
+        return False
+    mass = row_parameters_of(launcher, setting).vehicle_mass_kg
+    return row["exit_time_s"] > THROTTLED_LAUNCHES * natural_launch_time_s(launcher, setting.pressure_bar * 1e5, mass)
+
+
+def needs_confirmation(launcher, setting, row):
+    """Whether the builder confirms a row adaptively: a slow row that misses the target
+    (:func:`is_slow`), a throttled one (:func:`is_throttled`), and one whose status is a claim about
+    its neighbouring step counts (:data:`NEIGHBOUR_CLAIMS`: a fuzzed row's neighbour was 0.24 m/s
+    faster in the adaptive launch than the design path said)."""
+    return row["status"] in NEIGHBOUR_CLAIMS or (row["status"] in CONFIRMED and is_slow(
+        row, setting.target_speed_mps)) or (row["status"] != Status.SOLVER_FAILED and is_throttled(
+            launcher, setting, row))
 
 
 def is_slow(row, target_mps):
@@ -120,16 +148,24 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
     """
     out = list(rows)
     for i, (s, row) in enumerate(zip(settings, rows)):
-        if row["status"] not in CONFIRMED or not is_slow(row, s.target_speed_mps):
+        if not needs_confirmation(launcher, s, row):
             continue
         launches = AdaptiveLaunches(launcher, s, row_of(s))
         launch = launches(row["motor_steps"])
         if agrees(row, launch):
             if row["status"] == Status.NO_EXIT:  # the peaks of the launch that does not exit
-                out[i] = dict(row, peak_overload_g=launch.peak_overload_g, peak_pressure_bar=launch.peak_pressure_bar)
+                out[i] = no_exit_row(launcher, s, launches, row_at)
+            elif row["status"] in NEIGHBOUR_CLAIMS and miss_mps(
+                    launches.shot(row["motor_steps"]), s.target_speed_mps, s.max_overload_g) is not None:
+                settled = _settled(launcher, s, launches, row["motor_steps"], row_at)
+                if (settled["motor_steps"], settled["status"]) != (row["motor_steps"], row["status"]):
+                    out[i] = settled
             continue
         if launch is None:  # the integrator cannot follow the row's own launch: the row cannot be stated
             out[i] = row_at(s, launcher.max_motor_steps - 1, None, Status.SOLVER_FAILED)
+        elif launch.success and row["exit_speed_mps"] is not None and row["status"] in SETTLED_BY_NEIGHBOURS and (
+                launch.peak_overload_g <= safe_limit_g(s.max_overload_g)):
+            out[i] = _settled(launcher, s, launches, row["motor_steps"], row_at)
         elif launch.success and row["exit_speed_mps"] is not None and (
                 launch.peak_overload_g <= safe_limit_g(s.max_overload_g) or row["status"] == Status.CLOSURE_LIMITED):
             out[i] = row_at(s, row["motor_steps"], launch, row["status"])
@@ -153,8 +189,40 @@ def _rescanned(launcher, setting, launches, scan, row_at):
     safe = [(miss, k) for k, (miss, _) in judged.items() if miss is not None]
     if not safe:  # nothing safe exits: no exit fully open, or the most closed exiting step
         return _without_safe_setting(launcher, setting, launches, row_at)
-    miss, k = min(safe)
-    return row_at(setting, k, judged[k][1], status_of(miss, judged[k][1], setting.target_speed_mps, k, judged))
+    return _settled(launcher, setting, launches, min(safe)[1], row_at)
+
+
+#: Statuses whose claim is about the neighbouring step counts (the gate launches them): a row with one is
+#: settled on adaptive launches of its neighbours (:func:`_settled`).
+NEIGHBOUR_CLAIMS = (Status.OVERLOAD_LIMITED, Status.SPEED_LIMITED)
+#: Statuses a row whose adaptive figures disagree is settled by (:func:`_settled`): those whose claim is
+#: about the neighbours, and those that claim the target (a throttled row).
+SETTLED_BY_NEIGHBOURS = NEIGHBOUR_CLAIMS + (Status.OK, Status.QUANTISATION_LIMITED)
+#: Most single steps :func:`_settled` climbs (each an adaptive launch).
+MAX_CLIMB = 64
+
+
+def _settled(launcher, setting, launches, steps, row_at):
+    """The row at the safe step count nearest the target that no neighbouring step count beats on
+    adaptive launches (a climb from ``steps`` by single steps, at most :data:`MAX_CLIMB`), with the
+    status its adaptive neighbours support: ``overload-limited`` only where one step more open exits
+    over the limit (the gate launches the neighbours of such a row, and the design path may be wrong
+    about them by more than the margin)."""
+    top, target, limit = launcher.max_motor_steps - 1, setting.target_speed_mps, setting.max_overload_g
+
+    def judged(k):
+        return miss_mps(launches.shot(k), target, limit), launches.shot(k)
+
+    for _ in range(MAX_CLIMB):
+        miss = judged(steps)[0]
+        better = [(m, k) for k in (steps - 1, steps + 1) if 0 <= k <= top
+                  for m in [judged(k)[0]] if m is not None and m < miss - AGREE["exit_speed_mps"]]
+        if not better:
+            break
+        steps = min(better)[1]
+    near = {k: judged(k) for k in (steps - 1, steps) if 0 <= k <= top}
+    miss, shot = near[steps]
+    return row_at(setting, steps, shot, status_of(miss, shot, target, steps, near))
 
 
 def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True):
@@ -169,9 +237,7 @@ def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True)
     if open_launch is None:  # nothing to state
         return row_at(setting, top, None, Status.SOLVER_FAILED)
     if not open_launch.success:
-        row = row_at(setting, 0, None, Status.NO_EXIT)
-        row["peak_overload_g"], row["peak_pressure_bar"] = open_launch.peak_overload_g, open_launch.peak_pressure_bar
-        return row
+        return no_exit_row(launcher, setting, launches, row_at)
     if not most_closed:
         return row_at(setting, 0, open_launch, Status.CLOSURE_LIMITED)
     lo, hi = 0, top
@@ -181,3 +247,70 @@ def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True)
         mid = (lo + hi) // 2
         lo, hi = (mid, hi) if launches.shot(mid) is not None else (lo, mid)
     return row_at(setting, lo, launches.shot(lo), Status.CLOSURE_LIMITED)
+
+
+def no_exit_row(launcher, setting, launches, row_at):
+    """The ``no-exit`` row of a setting whose open valve does not get the vehicle out of the tube.
+
+    No step count does, so the row is the setting that harms least if the carrier fires anyway:
+    the open valve where its peak overload is under the limit (less the builder's margin), else
+    the most open step count that is (:func:`_first_under`: the peak falls as the valve closes; the gate checks
+    that one step more open is over it), else the most closed one (over the limit: the gate fails
+    it). The figures are the adaptive launch's peaks (no exit figures).
+    """
+    top, limit = launcher.max_motor_steps - 1, safe_limit_g(setting.max_overload_g)
+
+    def excess(k):  # the peak over the limit [g] (inf where the integrator cannot follow the launch)
+        launch = launches(k)
+        return math.inf if launch is None else launch.peak_overload_g - limit
+
+    lo = 0
+    if excess(0) > 0:
+        lo = top if excess(top) > 0 else _first_under(excess, 0, top)
+    launch = launches(lo)
+    if lo != 0 and (launch is None or launch.success):  # only the open valve's verdict holds there
+        lo, launch = 0, launches(0)
+    row = row_at(setting, lo, None, Status.NO_EXIT)
+    row["peak_overload_g"], row["peak_pressure_bar"] = launch.peak_overload_g, launch.peak_pressure_bar
+    return row
+
+
+def _first_under(excess, lo, hi):
+    """The smallest whole ``k`` in ``(lo, hi]`` with ``excess(k) <= 0``, given ``excess(lo) > 0 >=
+    excess(hi)`` and ``excess`` falling: the Illinois variant of regula falsi on whole steps (the
+    peak is smooth in the opening: 6-10 launches where bisection takes 13), bisecting after two
+    guesses that did not halve the bracket and where a value is not finite."""
+    e_lo, e_hi, side, misses = excess(lo), excess(hi), 0, 0
+    while hi - lo > 1:
+        width, bisect = hi - lo, misses >= 2 or not (math.isfinite(e_lo) and math.isfinite(e_hi))
+        k = (lo + hi) // 2 if bisect else lo + round((hi - lo) * e_lo / (e_lo - e_hi))
+        k = min(max(k, lo + 1), hi - 1)
+        e_k = excess(k)
+        if e_k > 0:
+            lo, e_lo = k, e_k
+            e_hi, side = (e_hi / 2 if side > 0 else e_hi), 1
+        else:
+            hi, e_hi = k, e_k
+            e_lo, side = (e_lo / 2 if side < 0 else e_lo), -1
+        misses = 0 if bisect or 2 * (hi - lo) <= width else misses + 1
+    return hi
+
+
+def no_exit_point_fails(launcher, setting, row, steps):
+    """Whether ``steps`` (the carrier's, between rows) are over the limit at a point where nothing
+    exits (``row``, the point's own ``no-exit`` row): by the adaptive launch's peak, as the gate
+    judges it. A point whose own row is over the limit (even the most closed step) is not one a
+    row could make pass, and does not fail here."""
+    limit = safe_limit_g(setting.max_overload_g)
+    if row["peak_overload_g"] is None or row["peak_overload_g"] > limit:
+        return False
+    launch = AdaptiveLaunches(launcher, setting, row_parameters_of(launcher, setting))(steps)
+    return launch is None or launch.peak_overload_g > limit
+
+
+def row_parameters_of(launcher, setting):
+    """The row parameters a setting was solved under (its overrides included), or a plain row of the
+    launcher at its pressure, target and limit."""
+    if setting.row is not None:
+        return setting.row
+    return RowParameters.of(launcher, setting.pressure_bar, setting.target_speed_mps, setting.max_overload_g)

@@ -28,7 +28,7 @@ import numpy as np
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, round_depth_m
 from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.optimiser.confirm import is_slow
+from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.graph import columns as parameter_columns
@@ -156,10 +156,14 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
         for a, b in pairs:
             m = midpoint_m(a, b)
             setting, row = candidates[m][j]
-            if row["status"] in (Status.SOLVER_FAILED, Status.NO_EXIT):
-                continue  # nothing settles there, or nothing exits even fully open: nothing to judge
+            if row["status"] == Status.SOLVER_FAILED:
+                continue  # nothing settles there: nothing to judge
             steps = carrier_steps(depth_mm(m), depth_mm(a), columns[a][j][1]["motor_steps"], depth_mm(b),
                                   columns[b][j][1]["motor_steps"])
+            if row["status"] == Status.NO_EXIT:  # nothing exits: judged on the overload alone
+                if no_exit_point_fails(la, setting, row, steps):
+                    bad.add(m)
+                continue
             jobs.append((a, b, m, setting, row, steps))
         shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs],
                          fine=[is_slow(row, la.target_speed_mps) for *_, row, _ in jobs])

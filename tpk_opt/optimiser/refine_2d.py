@@ -23,7 +23,7 @@ import dataclasses
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, round_depth_m, temperature_dk
 from tpk_opt.core.status import Status
-from tpk_opt.optimiser.confirm import is_slow
+from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
 from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.refine import (
     MIN_INTERVAL_M,
@@ -81,6 +81,8 @@ def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=RE
         claims = [p for p in group if all(c[1]["status"] == Status.OK for c in p[4])]
         judged = [p for p in group if p not in claims]
         best = solve_columns([la], sorted({p[1] for p in judged}), robust, memo)
+        no_exit = [p for p in judged if best[p[1]][0][1]["status"] == Status.NO_EXIT]
+        bad += [p[:3] for p in no_exit if no_exit_point_fails(la, *best[p[1]][0], p[3])]
         jobs = [(p, *best[p[1]][0], False) for p in judged
                 if best[p[1]][0][1]["status"] not in (Status.SOLVER_FAILED, Status.NO_EXIT)]
         jobs += [(p, _setting_at(la, p), {"status": Status.OK}, True) for p in claims]

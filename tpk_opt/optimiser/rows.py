@@ -10,9 +10,9 @@ import math
 import numpy as np
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
-from tpk_opt.optimiser.confirm import AdaptiveLaunches, confirm_rows, is_slow
+from tpk_opt.optimiser.confirm import AdaptiveLaunches, confirm_rows, is_slow, row_parameters_of
 from tpk_opt.optimiser.discretisation import T_REF_S
-from tpk_opt.optimiser.graph import RowParameters, columns
+from tpk_opt.optimiser.graph import columns
 from tpk_opt.optimiser.shooting import shooter_of
 from tpk_opt.optimiser.step_scan import miss_mps, status_of, stride_scan
 
@@ -88,7 +88,7 @@ def quantise(launcher, settings):
         angle, area = launcher.setting_at_steps(steps)
         rows.append(setting_row(s, steps, area, angle, shot, status))
     rows = _best_by_scan(launcher, settings, rows)
-    rows = confirm_rows(launcher, settings, rows, row_of=lambda s: _row_of(launcher, s),
+    rows = confirm_rows(launcher, settings, rows, row_of=lambda s: row_parameters_of(launcher, s),
                         scan=lambda s: fine_ranking(launcher, s, top),
                         row_at=lambda s, steps, shot, status: _row_at(launcher, s, steps, shot, status))
     return rows[0] if single else rows
@@ -188,7 +188,7 @@ def _verified_best(launcher, setting, row, scanned):
     own_speed = row["exit_speed_mps"] if own is None else own.exit_speed_mps
     worth = math.inf if own_speed is None else abs(own_speed - setting.target_speed_mps) - SPEED_TOLERANCE_MPS
     ranked = sorted((m, k, shot) for k, (m, shot) in scanned.items() if m is not None and m < worth)
-    launches = AdaptiveLaunches(launcher, setting, _row_of(launcher, setting))
+    launches = AdaptiveLaunches(launcher, setting, row_parameters_of(launcher, setting))
     for _, k, shot in ranked[:VERIFIED_CANDIDATES]:
         res = launches.shot(k)
         miss = miss_mps(res, setting.target_speed_mps, setting.max_overload_g)
@@ -244,7 +244,7 @@ def evaluate(launcher, settings, steps, physics=None, fine=False):
     shooter = shooter_of(launcher.geometry, fine)
     openings = launcher.opening_at_area(np.atleast_1d(launcher.area_at_steps_mm2(np.array(steps))))
     physics = physics or [{}] * len(steps)
-    par = columns([dataclasses.replace(_row_of(launcher, s), **ph) for s, ph in zip(settings, physics)])
+    par = columns([dataclasses.replace(row_parameters_of(launcher, s), **ph) for s, ph in zip(settings, physics)])
     taus = np.array([s.nlp_exit_time_s / T_REF_S for s in settings])
     shots = shooter.shots(openings, taus, par)
     if fine:  # slow launches: a setting's exit time can be far from its solution's; start again from the
@@ -276,14 +276,6 @@ def _retry_times(settings, physics, steps, shots):
             if abs(near[1] - settings[j].nlp_exit_time_s) > 0.1 * settings[j].nlp_exit_time_s:
                 out[j] = near[1] / T_REF_S
     return out
-
-
-def _row_of(launcher, setting):
-    """The row parameters a setting was solved under (its overrides included), or a plain row of the
-    launcher at its pressure, target and limit."""
-    if setting.row is not None:
-        return setting.row
-    return RowParameters.of(launcher, setting.pressure_bar, setting.target_speed_mps, setting.max_overload_g)
 
 
 def _close_until_safe(launcher, setting, steps, top):
