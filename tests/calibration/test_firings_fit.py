@@ -37,6 +37,8 @@ def test_exact_firings_recover_area_and_friction(launcher):
         assert fit.fitted[key] == pytest.approx(value, rel=1e-4)
         lo, hi = fit.ci95[key]
         assert lo <= value <= hi
+        # stated standard deviations: s^2 = 1 (its floor) and the normal quantile, not Student's t
+        assert (hi - lo) / 2 == pytest.approx(1.959963984540054 * fit.standard_errors[key], rel=1e-9)
     assert fit.chi2 < 1e-8 and fit.dof == 2 * len(CAMPAIGN) - 2 and fit.weights == "std"
     assert fit.derivatives == {"valve_area_max_mm2": "exact", "friction_force_n": "exact"}
     assert fit.rows[0]["model_status"] == "ok" and fit.rows[0]["cylinder_pressure_bar"] == 220

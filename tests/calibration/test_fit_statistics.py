@@ -1,7 +1,10 @@
 """The fit's statistics against independent references: scipy's t distribution, a direct profile."""
+import math
+
+import numpy as np
 import pytest
 
-from tpk_opt.calibration.fit_statistics import regularized_beta, student_t_cdf, student_t_quantile
+from tpk_opt.calibration.fit_statistics import fisher_intervals, regularized_beta, student_t_cdf, student_t_quantile
 
 scipy_stats = pytest.importorskip("scipy.stats")
 scipy_special = pytest.importorskip("scipy.special")
@@ -18,3 +21,10 @@ def test_student_t_quantile_matches_scipy(dof):
 def test_regularized_beta_matches_scipy():
     for a, b, x in [(0.5, 0.5, 0.3), (9.0, 0.5, 0.9), (2.5, 7.0, 0.05), (50.0, 0.5, 0.99), (1.0, 1.0, 0.4)]:
         assert regularized_beta(a, b, x) == pytest.approx(scipy_special.betainc(a, b, x), rel=1e-12)
+
+
+def test_a_stated_variance_takes_the_normal_quantile():
+    (lo, hi), = fisher_intervals(np.array([2.0]), np.array([[0.25]]), math.inf)[0]
+    assert hi - 2.0 == pytest.approx(0.5 * scipy_stats.norm.ppf(0.975), rel=1e-12)
+    assert 2.0 - lo == pytest.approx(hi - 2.0)
+    assert fisher_intervals(np.array([2.0]), np.array([[0.25]]), 10)[1] == pytest.approx(scipy_stats.t.ppf(0.975, 10))

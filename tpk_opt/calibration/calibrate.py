@@ -229,13 +229,16 @@ def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iteratio
     weights = {m.std is None for f in firings for m in f.measured.values()}
     if null is None and free and dof > 0 and not ev.violations and sol.converged:
         # with stated standard deviations the errors are never below what they imply (s^2 >= 1): a
-        # fit that interpolates its firings exactly (s^2 = 0) does not know its keys exactly
+        # fit that interpolates its firings exactly (s^2 = 0) does not know its keys exactly; the
+        # variance is then stated, not estimated: the normal quantile (t on top gave 98 % intervals)
         variance = max(1.0, ev.cost / dof) if weights == {False} else ev.cost / dof
+        quantile_dof = math.inf if weights == {False} else dof
         cov = stats.covariance(ev.jacobian[:, free], variance * dof, dof)
         if len(free) == len(keys) and intervals:
-            ends, methods = confidence_intervals(problem, values, box, cov, ev.cost, dof, variance=variance)
+            ends, methods = confidence_intervals(problem, values, box, cov, ev.cost, dof, variance=variance,
+                                                 quantile_dof=quantile_dof)
         else:
-            ends, methods = _free_intervals(values, box, cov, dof, free)
+            ends, methods = _free_intervals(values, box, cov, quantile_dof, free)
         for j, i in enumerate(free):
             se[keys[i]] = float(math.sqrt(cov[j, j]))
         for i in free:

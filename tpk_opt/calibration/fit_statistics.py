@@ -6,7 +6,9 @@
   orthogonal to the null direction (the flow's ``mu A`` is such a product).
 * Standard errors: ``cov = s^2 (J^T J)^-1`` with the residual variance ``s^2 = chi^2 / dof`` (the
   Jacobian of the weighted residuals at the optimum), as ``scipy.optimize.curve_fit`` does with
-  ``absolute_sigma=False``; intervals use Student's t with ``dof`` degrees of freedom.
+  ``absolute_sigma=False``; intervals use Student's t with ``dof`` degrees of freedom. Where every
+  measurement states its standard deviation, ``s^2`` is at least 1 and the quantile is the normal's
+  (the variance is stated, not estimated; Student's t on top of the floor gave 98 % intervals).
 * 95 % intervals: the Fisher interval ``k +- t s.e.`` where the model is linear enough, checked at
   its ends: along the linearised profile the misfit must rise by ``t^2 s^2`` within
   :data:`LINEARITY_TOL`. Where it does not, the end is the profile likelihood's: the value of the
@@ -130,7 +132,12 @@ def correlation(cov):
 
 
 def fisher_intervals(values, cov, dof, level=0.95):
-    """``[(lo, hi)]`` of ``k +- t s.e.`` and the t quantile used."""
-    t = student_t_quantile(0.5 + level / 2, dof)
+    """``[(lo, hi)]`` of ``k +- t s.e.`` and the t quantile used (the normal's for ``dof = inf``)."""
+    if math.isinf(dof):
+        from statistics import NormalDist
+
+        t = NormalDist().inv_cdf(0.5 + level / 2)
+    else:
+        t = student_t_quantile(0.5 + level / 2, dof)
     se = np.sqrt(np.diag(cov))
     return [(v - t * s, v + t * s) for v, s in zip(values, se)], t

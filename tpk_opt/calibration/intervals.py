@@ -24,7 +24,7 @@ def _misfit(problem, values):
     return math.inf if ev is None or ev.violations else ev.cost
 
 
-def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95, variance=None):
+def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95, variance=None, quantile_dof=None):
     """``(intervals, methods)``: per key ``[lo, hi]`` and ``"fisher"`` or ``"profile"`` (per end:
     ``"profile"`` if either end needed it).
 
@@ -41,8 +41,11 @@ def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95, va
         The misfit at the fit and its degrees of freedom.
     variance : float, optional
         The residual variance the covariance was scaled by (default ``cost / dof``).
+    quantile_dof : float, optional
+        Degrees of freedom of the quantile (default ``dof``; ``math.inf``: the normal's, for stated
+        standard deviations).
     """
-    fisher, t = fisher_intervals(values, cov, dof, level)
+    fisher, t = fisher_intervals(values, cov, dof if quantile_dof is None else quantile_dof, level)
     variance = cost / dof if variance is None else variance
     rise = t * t * variance
     exact = cost / (dof + len(values)) < NOISE_FLOOR and variance == cost / dof
