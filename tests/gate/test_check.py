@@ -292,15 +292,23 @@ def test_an_opened_row_relabelled_valve_limited_fails(capsys, launcher, fresh, t
     assert "claims the target is out of reach, but the exit speed" in out
 
 
-def test_an_ok_row_relabelled_no_exit_fails(capsys, fresh, tmp_path):
+def test_an_ok_row_relabelled_no_exit_fails(capsys, launcher, fresh, tmp_path):
     def relabel(header, rows):
         rows[2][header.index("status")] = "no-exit"
         rows[2][header.index("exit_speed_mps")] = ""
         rows[2][header.index("exit_time_s")] = ""
         return header, rows
     code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "n.csv", relabel))
-    assert code == 1 and "status no-exit claims the open valve, but the row is at 2127 steps" in out
-    assert "status no-exit, but the re-simulated vehicle leaves the tube" in out
+    assert code == 1 and "status no-exit, but the re-simulated vehicle leaves the tube" in out
+    assert ("status no-exit claims the open valve or, where that is over the limit, the most closed step that "
+            "opens (5333 steps), but the row is at 2127 steps") in out
+
+    def closed_down(header, rows):  # the most closed step does not exit either, but the open valve does
+        header, rows = relabel(header, rows)
+        set_setting(launcher, header, rows[2], 5333)
+        return header, rows
+    code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "c.csv", closed_down))
+    assert code == 1 and "status no-exit claims that not even the open valve gets the vehicle out, but at 0 steps" in out
 
 
 def test_an_overload_limited_claim_must_be_at_the_limit(capsys, fresh, tmp_path):

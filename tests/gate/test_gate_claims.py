@@ -277,8 +277,14 @@ def test_a_robust_column_in_any_row_makes_the_check_robust(la, tmp_path):
     assert any("robust: peak overload" in v and "exceeds the limit 70 g" in v for _, v in report.violations())
 
 
-def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la):
-    table = build_table(la, depths_m=[587.0])  # 60 bar: nothing leaves the tube, even fully open
+@pytest.fixture(scope="module")
+def deep(la):
+    """A fresh 587 m table (60 bar: nothing leaves the tube, even fully open)."""
+    return build_table(la, depths_m=[587.0])
+
+
+def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la, deep):
+    table = deep
     assert table.rows[0]["status"] == "no-exit" and table.rows[0]["peak_overload_g"] > 30.0
     assert check_table(table, la).passed
     nominal = table.rows[0]["peak_overload_g"]
@@ -290,6 +296,36 @@ def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la):
     tampered = copy.deepcopy(table)
     tampered.rows[0]["peak_overload_g"] = nominal - 1.0
     assert any("stated peak_overload_g" in v for _, v in check_table(tampered, la).violations())
+
+
+@pytest.mark.parametrize("side", ["claim-holds", "claim-false"])
+def test_a_closed_down_no_exit_row_holds_only_where_the_open_valve_is_over_the_limit_less_the_margin(
+        la, deep, side):
+    """A ``no-exit`` row at the most closed step that opens (the builder's where the open valve is over
+    the limit) claims the open valve over the limit less the builder's margin: the limit is put a little
+    below or above the open valve's peak plus the margin; any other closed-down step is a false claim."""
+    from tpk_opt.core.status import OVERLOAD_MARGIN_G
+    row, top = deep.rows[0], la.max_motor_steps - 1
+    fully_open, closed = (simulate(la, row["pressure_bar"], float(la.area_at_steps_mm2(s))) for s in (0, top))
+    assert not fully_open.success and not closed.success and closed.peak_overload_g < fully_open.peak_overload_g
+    tampered = copy.deepcopy(deep)
+    tampered.rows[0].update(motor_steps=top, area_mm2=float(la.area_at_steps_mm2(top)),
+                            angle_deg=float(la.angle_at_steps_deg(top)), peak_overload_g=closed.peak_overload_g,
+                            peak_pressure_bar=closed.peak_pressure_bar)
+    shift = 0.2 * OVERLOAD_MARGIN_G
+    limit = fully_open.peak_overload_g + OVERLOAD_MARGIN_G + (-shift if side == "claim-holds" else shift)
+    report = check_table(tampered, la, max_overload_g=limit)
+    lines = [v for _, v in report.violations()]
+    if side == "claim-holds":
+        assert report.passed, lines
+        tampered.rows[0].update(motor_steps=top - 1, area_mm2=float(la.area_at_steps_mm2(top - 1)),
+                                angle_deg=float(la.angle_at_steps_deg(top - 1)))
+        lines = [v for _, v in check_table(tampered, la, max_overload_g=limit).violations()]
+        assert any(f"the most closed step that opens ({top} steps), but the row is at {top - 1} steps" in v
+                   for v in lines), lines
+    else:
+        assert lines == [f"status no-exit at the most closed step ({top} steps), but the open valve is under the "
+                         f"{limit:g} g limit ({fully_open.peak_overload_g:.3f} g): the row belongs there"]
 
 
 def test_a_motor_of_few_steps_gets_its_best_step(la):

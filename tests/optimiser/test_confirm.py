@@ -116,23 +116,23 @@ class _Setting:
 
 
 @pytest.mark.slow
-def test_a_no_exit_row_whose_open_valve_is_over_the_limit_is_at_the_most_open_step_under_it(launcher):
+def test_a_no_exit_row_whose_open_valve_is_over_the_limit_is_at_the_most_closed_step(launcher):
     """At 450 m nothing gets the default vehicle out (the adaptive launch stops at 0.895 m of the
     stroke), and fully open its peak is 44.8 g: under a 30 g limit the no-exit row is where firing
-    anyway stays under the limit, and the gate holds it to the most open such step."""
+    anyway harms least, the most closed step that opens, and the gate holds it there."""
     from tpk_opt.config.tablefile import Table
     from tpk_opt.gate.check import check_table as gate
 
     strict = launcher.replace(max_overload_g=30.0)
     table = build_table(strict, depths_m=[450.0], refine=False)
     (row,) = table.rows
-    p, k = row["pressure_bar"], row["motor_steps"]
-    fully_open, at_row, more_open = (simulate(strict, p, float(strict.area_at_steps_mm2(s))) for s in (0, k, k - 1))
-    assert row["status"] == Status.NO_EXIT and not fully_open.success and fully_open.peak_overload_g > 30.0
-    assert not at_row.success and at_row.peak_overload_g <= 30.0 - 0.01 < more_open.peak_overload_g
-    assert row["peak_overload_g"] == pytest.approx(at_row.peak_overload_g, abs=1e-9)
+    p, top = row["pressure_bar"], strict.max_motor_steps - 1
+    fully_open, closed = (simulate(strict, p, float(strict.area_at_steps_mm2(s))) for s in (0, top))
+    assert row["status"] == Status.NO_EXIT and row["motor_steps"] == top
+    assert not fully_open.success and fully_open.peak_overload_g > 30.0 and not closed.success
+    assert row["peak_overload_g"] == pytest.approx(closed.peak_overload_g, abs=1e-9) and row["peak_overload_g"] < 30.0
     assert gate(table, strict).passed
-    for steps, message in ((k + 3, "one step more open"), (0, "peak overload")):
+    for steps, message in ((1500, "but the row is at 1500 steps"), (0, "peak overload")):
         tampered = dict(row, motor_steps=steps, area_mm2=float(strict.area_at_steps_mm2(steps)),
                         angle_deg=float(strict.angle_at_steps_deg(steps)))
         launch = simulate(strict, p, tampered["area_mm2"])

@@ -24,7 +24,7 @@ class Status(enum.StrEnum):
     #: No safe opening reaches the target, and the fastest safe one is none of the above.
     SPEED_LIMITED = "speed-limited"
     #: Even the fully open valve does not get the vehicle out of the tube: the row is at the open
-    #: valve, or where that is over the overload limit at the most open step under it.
+    #: valve, or where that is over the overload limit at the most closed step that opens.
     NO_EXIT = "no-exit"
     #: Closed beyond the nominal optimum so that every tolerance corner stays under the limit.
     ROBUST_LIMITED = "robust-limited"

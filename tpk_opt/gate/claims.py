@@ -18,8 +18,8 @@ A status is verified by what it claims (:class:`tpk_opt.core.status.Status`):
 ``quantisation-limited`` no neighbouring safe step is closer to the target
 ``speed-limited``      short of the target, and no neighbouring safe step is faster
 ``no-exit``            the vehicle does not leave the tube, not even fully open; the row at the
-                       open valve, or where that is over the limit at a more closed step whose
-                       next more open step exceeds the limit less the builder's margin
+                       open valve, or where that exceeds the limit less the builder's margin at
+                       the most closed step that opens
 ``robust-limited``     short of the target, and one step more open is not safe at every
                        tolerance corner (checked with the corners)
 ``robust-infeasible``  judged by the corner check (over the limit at some corner)
@@ -135,17 +135,20 @@ def status_violations(row, launch, ctx):
 
 
 def _no_exit_step_violations(steps, ctx):
-    """A ``no-exit`` row more closed than the open valve: the open valve must not get the vehicle
-    out either, and one step more open must be over the limit (less the builder's margin)."""
+    """A ``no-exit`` row more closed than the open valve: it must be at the most closed step that
+    opens, the open valve must not get the vehicle out either, and its peak must be over the limit
+    less the builder's margin (else the row belongs at the open valve)."""
+    if steps != ctx.top:
+        return [f"status no-exit claims the open valve or, where that is over the limit, the most closed step "
+                f"that opens ({ctx.top} steps), but the row is at {steps} steps"]
     out = []
     fully_open = ctx.launch_at(0)
     if fully_open is not None and fully_open.success:
         out.append(f"status no-exit claims that not even the open valve gets the vehicle out, but at 0 steps it "
                    f"leaves the tube at {fully_open.exit_speed_mps:.4f} m/s")
-    more_open = ctx.launch_at(steps - 1)
-    if more_open is not None and more_open.peak_overload_g <= ctx.n_max - OVERLOAD_MARGIN_G:
-        out.append(f"status no-exit at {steps} steps claims the most open step under the {ctx.n_max:g} g limit, but "
-                   f"one step more open ({steps - 1} steps) is still under it ({more_open.peak_overload_g:.3f} g)")
+    if fully_open is not None and fully_open.peak_overload_g <= ctx.n_max - OVERLOAD_MARGIN_G:
+        out.append(f"status no-exit at the most closed step ({steps} steps), but the open valve is under the "
+                   f"{ctx.n_max:g} g limit ({fully_open.peak_overload_g:.3f} g): the row belongs there")
     return out
 
 

@@ -19,8 +19,6 @@ adaptive launches (the fine grid's :data:`VERIFIED` best step counts and :data:`
 the range), and states its adaptive figures. A row whose own adaptive launch the integrator cannot
 follow is ``solver-failed``: nothing the gate could re-simulate is stated.
 """
-import math
-
 from tpk_opt.core.errors import SolverError
 from tpk_opt.core.status import Status, safe_limit_g
 from tpk_opt.model.simulate import natural_launch_time_s, simulate
@@ -62,9 +60,10 @@ def is_throttled(launcher, setting, row):
 def needs_confirmation(launcher, setting, row):
     """Whether the builder confirms a row adaptively: a slow row that misses the target
     (:func:`is_slow`), a throttled one (:func:`is_throttled`), and one whose status is a claim about
-    its neighbouring step counts (:data:`NEIGHBOUR_CLAIMS`: a fuzzed row's neighbour was 0.24 m/s
-    faster in the adaptive launch than the design path said)."""
-    return row["status"] in NEIGHBOUR_CLAIMS or (row["status"] in CONFIRMED and is_slow(
+    its neighbouring step counts (:data:`NEIGHBOUR_CLAIMS` and ``closure-limited``: a fuzzed row's
+    neighbour was 0.24 m/s faster in the adaptive launch than the design path said, another's next
+    more closed step exits)."""
+    return row["status"] in NEIGHBOUR_CLAIMS + (Status.CLOSURE_LIMITED,) or (row["status"] in CONFIRMED and is_slow(
         row, setting.target_speed_mps)) or (row["status"] != Status.SOLVER_FAILED and is_throttled(
             launcher, setting, row))
 
@@ -173,7 +172,17 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
             out[i] = _without_safe_setting(launcher, s, launches, row_at, most_closed=False)
         else:
             out[i] = _rescanned(launcher, s, launches, scan, row_at)
+        if not _closure_holds(launcher, launches, out[i]):  # the design path was wrong about the next step
+            out[i] = _without_safe_setting(launcher, s, launches, row_at)
     return out
+
+
+def _closure_holds(launcher, launches, row):
+    """Whether a ``closure-limited`` row that exits is at the most closed step count or one whose next
+    more closed step does not exit, on adaptive launches (what the gate checks); other rows: True."""
+    k = row["motor_steps"]
+    return (row["status"] != Status.CLOSURE_LIMITED or row["exit_speed_mps"] is None
+            or k >= launcher.max_motor_steps - 1 or launches.shot(k + 1) is None)
 
 
 def _rescanned(launcher, setting, launches, scan, row_at):
@@ -246,6 +255,8 @@ def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True)
     while hi - lo > 1:
         mid = (lo + hi) // 2
         lo, hi = (mid, hi) if launches.shot(mid) is not None else (lo, mid)
+    if miss_mps(launches.shot(lo), setting.target_speed_mps, setting.max_overload_g) is not None:
+        return _settled(launcher, setting, launches, lo, row_at)  # a safe exit the probes passed over
     return row_at(setting, lo, launches.shot(lo), Status.CLOSURE_LIMITED)
 
 
@@ -253,47 +264,19 @@ def no_exit_row(launcher, setting, launches, row_at):
     """The ``no-exit`` row of a setting whose open valve does not get the vehicle out of the tube.
 
     No step count does, so the row is the setting that harms least if the carrier fires anyway:
-    the open valve where its peak overload is under the limit (less the builder's margin), else
-    the most open step count that is (:func:`_first_under`: the peak falls as the valve closes; the gate checks
-    that one step more open is over it), else the most closed one (over the limit: the gate fails
-    it). The figures are the adaptive launch's peaks (no exit figures).
+    the open valve where its peak overload is under the limit (less the builder's margin), else the
+    most closed step count that opens (the peak falls as the valve closes; rows there interpolate to
+    it, and between them the carrier applies it too). The figures are the adaptive launch's peaks
+    (no exit figures).
     """
-    top, limit = launcher.max_motor_steps - 1, safe_limit_g(setting.max_overload_g)
-
-    def excess(k):  # the peak over the limit [g] (inf where the integrator cannot follow the launch)
-        launch = launches(k)
-        return math.inf if launch is None else launch.peak_overload_g - limit
-
-    lo = 0
-    if excess(0) > 0:
-        lo = top if excess(top) > 0 else _first_under(excess, 0, top)
-    launch = launches(lo)
-    if lo != 0 and (launch is None or launch.success):  # only the open valve's verdict holds there
-        lo, launch = 0, launches(0)
-    row = row_at(setting, lo, None, Status.NO_EXIT)
+    top, open_launch = launcher.max_motor_steps - 1, launches(0)
+    steps = 0 if open_launch.peak_overload_g <= safe_limit_g(setting.max_overload_g) else top
+    launch = launches(steps)
+    if launch is None or launch.success:  # only the open valve's verdict holds there
+        steps, launch = 0, open_launch
+    row = row_at(setting, steps, None, Status.NO_EXIT)
     row["peak_overload_g"], row["peak_pressure_bar"] = launch.peak_overload_g, launch.peak_pressure_bar
     return row
-
-
-def _first_under(excess, lo, hi):
-    """The smallest whole ``k`` in ``(lo, hi]`` with ``excess(k) <= 0``, given ``excess(lo) > 0 >=
-    excess(hi)`` and ``excess`` falling: the Illinois variant of regula falsi on whole steps (the
-    peak is smooth in the opening: 6-10 launches where bisection takes 13), bisecting after two
-    guesses that did not halve the bracket and where a value is not finite."""
-    e_lo, e_hi, side, misses = excess(lo), excess(hi), 0, 0
-    while hi - lo > 1:
-        width, bisect = hi - lo, misses >= 2 or not (math.isfinite(e_lo) and math.isfinite(e_hi))
-        k = (lo + hi) // 2 if bisect else lo + round((hi - lo) * e_lo / (e_lo - e_hi))
-        k = min(max(k, lo + 1), hi - 1)
-        e_k = excess(k)
-        if e_k > 0:
-            lo, e_lo = k, e_k
-            e_hi, side = (e_hi / 2 if side > 0 else e_hi), 1
-        else:
-            hi, e_hi = k, e_k
-            e_lo, side = (e_lo / 2 if side < 0 else e_lo), -1
-        misses = 0 if bisect or 2 * (hi - lo) <= width else misses + 1
-    return hi
 
 
 def no_exit_point_fails(launcher, setting, row, steps):
