@@ -4,6 +4,8 @@ The refinement judges the points the carrier interpolates between temperature co
 centres, points halfway between columns at every row depth) against each point's own best
 setting; the gate (an independent re-simulation) then checks the table with nothing excused.
 """
+import os
+
 import pytest
 
 from tpk_opt import Launcher, build_table, check_table
@@ -38,26 +40,45 @@ def test_a_shallow_2d_table_needs_nothing_inserted_and_passes():
     assert _rectangular(table) and check_table(table, Launcher.default()).passed
 
 
+def _every_step_passed(report):
+    """The check with ``every_step`` passed, its standard points and its every-step points among them."""
+    kinds = {p.kind for p in report.points}
+    assert report.passed and report.every_step, [v for _, v in report.violations()][:3]
+    assert {"row", "midpoint", "cell-centre", "temperature-point", "step-bound"} <= kinds
+    assert all(p.bounds and p.notes for p in report.points if p.kind == "step-bound")
+
+
+#: ``--every-step`` of the default 2-D table costs about 2.5 min more than its plain check (12,695
+#: bound points; docs/gate.md): over the CI budget, so the slow job runs it with
+#: ``TPK_OPT_EVERY_STEP_2D=1`` only.
+EVERY_STEP_DEFAULT_2D = os.environ.get("TPK_OPT_EVERY_STEP_2D") == "1"
+
+
 @pytest.mark.slow
 def test_the_default_2d_table_is_refined_until_it_passes_the_gate():
     """``tpk-opt table --temperatures 278:308:15`` (34 s): it once failed its own check at a cell
-    centre (96.25 m) and between columns (99.35 m)."""
+    centre (96.25 m) and between columns (99.35 m). With ``TPK_OPT_EVERY_STEP_2D=1`` the check
+    is ``--every-step`` (its points include the plain check's)."""
     la = Launcher.default()
     table = build_table(la, temperatures_k=[278.0, 293.0, 308.0])
     grid = table.meta["grid"]
     assert _rectangular(table) and grid["inserted_temperatures_k"] and grid["inserted_depths_m"]
     assert sorted(grid["temperatures_k"]) == sorted(grid["requested_temperatures_k"] + grid["inserted_temperatures_k"])
-    report = check_table(table, la)
+    report = check_table(table, la, every_step=EVERY_STEP_DEFAULT_2D)
     assert report.passed, [v for _, v in report.violations()][:3]
     assert not report.problems
+    if EVERY_STEP_DEFAULT_2D:
+        _every_step_passed(report)
 
 
 @pytest.mark.slow
 def test_a_robust_2d_table_passes_the_robust_gate():
-    """10-50 m at 278 and 308 K, every corner of the tolerance box (5 s; across the saturation depth
-    a robust 2-D table does not converge yet: its rows are all robust-limited there)."""
+    """10-50 m at 278 and 308 K, every corner of the tolerance box, and every step (5 s, and about
+    50 s for --every-step's 5,440 bound points; across the saturation depth a robust 2-D table does
+    not converge yet: its rows are all robust-limited there)."""
     la = Launcher.default()
     table = build_table(la, depths_m=[10.0, 30.0, 50.0], temperatures_k=[278.0, 308.0], robust=True)
     assert _rectangular(table) and table.meta["robust"]
-    report = check_table(table, la, robust=True)
+    report = check_table(table, la, robust=True, every_step=True)  # its points include the plain check's
     assert report.passed and report.robust, [v for _, v in report.violations()][:3]
+    _every_step_passed(report)

@@ -131,7 +131,8 @@ def build_parser():
                         "tables)")
     p.add_argument("--every-step", action="store_true",
                    help="also certify every depth between the rows: each step count the carrier applies, at "
-                        "both ends of its depth range")
+                        "both ends of its depth range (a 2-D table: every step count in every cell, bounded "
+                        "by corners; docs/gate.md)")
     p.add_argument("--trust-table-config", action="store_true",
                    help="take the configuration from the table's own metadata instead of --config (said in "
                         "the output)")

@@ -130,14 +130,12 @@ def cmd_check(args):
                              robust=args.robust, every_step=args.every_step,
                              trusted_table_config=args.trust_table_config)
     except InputError as exc:
-        text = str(exc)
-        if text.startswith("every_step:"):
-            raise UsageError(f"{args.prog}: argument --every-step: {text.split(': ', 1)[-1]}") from None
-        raise UsageError(f"{args.prog}: {text}") from None
-    lines = [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, {p.motor_steps} steps): " if p else
-              "table: ") + v for p, v in report.violations()]
-    notes = [f"note: {p.kind} at depth {p.depth_m:.2f} m ({p.motor_steps} steps): {n}"
-             for p in report.points for n in p.notes]
+        raise UsageError(f"{args.prog}: {exc}") from None
+    lines = [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, "
+              + ("" if p.air_temperature_k is None else f"{p.air_temperature_k:.1f} K, ")
+              + f"{p.motor_steps} steps): " if p else "table: ") + v for p, v in report.violations()]
+    notes = [f"note: {p.kind} at depth {p.depth_m:.2f} m ({p.motor_steps} steps): {n}" if p else f"note: {n}"
+             for p, n in report.shown_notes()]
     verdict = "PASS" if report.passed else f"FAIL: {len(lines)} violation(s)"
     kinds = "rows, midpoints and every step" if report.every_step else "rows and midpoints"
     robust = ", every tolerance corner" if report.robust else ""

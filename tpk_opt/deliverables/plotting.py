@@ -255,8 +255,8 @@ def plot_design_tradeoff(curve, x_key, y_key, designs=None, ax=None):
 def plot_check(report, axes=None):
     """What the gate re-simulated: peak overload and exit speed against depth.
 
-    Rows are dots, points between rows (midpoints, cell centres, ``--every-step``
-    ends) small marks, violations red crosses; the limit and the target as lines,
+    Rows are dots, points between rows (midpoints, cell centres, ``--every-step`` ends, not its
+    bounding corners) small marks, violations red crosses; the limit and the target as lines,
     the worst case over the tolerance box where the check was robust.
 
     Parameters
@@ -274,7 +274,7 @@ def plot_check(report, axes=None):
         fig = axes[0].figure
     ax_n, ax_v = axes
     groups = {"rows": [p for p in report.points if p.kind == "row"],
-              "between rows": [p for p in report.points if p.kind != "row"]}
+              "between rows": [p for p in report.points if p.kind not in ("row", "step-bound")]}
     styles = {"rows": dict(marker="o", ms=5, ls="none"), "between rows": dict(marker=".", ms=3, ls="none")}
     for name, pts in groups.items():
         if not pts:
@@ -284,7 +284,7 @@ def plot_check(report, axes=None):
         exits = [p for p in pts if p.exit_speed_mps is not None]
         ax_v.plot([p.depth_m for p in exits], [p.exit_speed_mps for p in exits], color="tab:blue", label=name,
                   **styles[name])
-    worst = [p for p in report.points if p.worst_overload_g is not None and np.isfinite(p.worst_overload_g)]
+    worst = [p for p in sum(groups.values(), []) if p.worst_overload_g is not None and np.isfinite(p.worst_overload_g)]
     if worst:
         ax_n.plot([p.depth_m for p in worst], [p.worst_overload_g for p in worst], "v", color="tab:red", ms=4,
                   label="worst tolerance corner")

@@ -161,8 +161,8 @@ def report_html(table, launcher, check, source, path=None):
     for p, v in check.violations():
         where = "table" if p is None else f"{p.kind} at {p.depth_m:.2f} m ({p.motor_steps} steps)"
         lines.append(f'<li class="violation">{html.escape(where)}: {html.escape(v)}</li>')
-    notes = [f"<li>{html.escape(p.kind)} at {p.depth_m:.2f} m: {html.escape(n)}</li>"
-             for p in check.points for n in p.notes]
+    notes = [f"<li>{html.escape(p.kind)} at {p.depth_m:.2f} m: {html.escape(n)}</li>" if p else
+             f"<li>{html.escape(n)}</li>" for p, n in check.shown_notes()]
     kinds = "rows, midpoints and every step" if check.every_step else "rows and midpoints"
     meta = table.meta
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")

@@ -29,7 +29,9 @@ target by more than ``speed_tol_mps``. With
 ``robust`` (automatic for a table that claims robustness) every point is also
 simulated at the 16 corners of the tolerance box and at the steps +- the step
 tolerance, and "safe" means safe at all of them. ``every_step`` adds
-:mod:`tpk_opt.gate.steps`.
+:mod:`tpk_opt.gate.steps` (a 2-D table: :mod:`tpk_opt.gate.steps_2d`, whose
+``step-bound`` points are corners that bound a step count over part of a cell,
+not points the carrier applies).
 """
 import math
 from collections.abc import Callable
@@ -45,6 +47,7 @@ from tpk_opt.gate.pinned_config import grid_differences, meta_differences, requi
 from tpk_opt.gate.points import check_points, temperature_points
 from tpk_opt.gate.search import best_safe_setting
 from tpk_opt.gate.steps import step_points
+from tpk_opt.gate.steps_2d import step_points_2d
 from tpk_opt.model.simulate import simulate
 
 #: Statuses that only a robust table writes.
@@ -61,7 +64,7 @@ class CheckPoint:
     point meets the target and no search was needed).
     """
 
-    kind: str  # "row", "midpoint", "cell-centre", "temperature-point", "step-shallow", "step-deep"
+    kind: str  # "row", "midpoint", "cell-centre", "temperature-point", "step-shallow", "step-deep", "step-bound"
     depth_m: float
     pressure_bar: float
     motor_steps: int
@@ -72,6 +75,7 @@ class CheckPoint:
     worst_overload_g: float | None = None
     expected_speed_mps: float | None = None
     best_setting: dict | None = None
+    bounds: dict | None = None  # a step-bound corner: the steps, depths and temperatures it bounds, and the figure
     violations: list = field(default_factory=list)
     notes: list = field(default_factory=list)
 
@@ -103,6 +107,16 @@ class CheckReport:
     def violations(self):
         """``(point or None, line)`` of every violation, table-level problems first."""
         return [(None, v) for v in self.problems] + [(p, v) for p in self.points for v in p.violations]
+
+    def shown_notes(self):
+        """``(point or None, note)`` to show a reader: every point's notes, but those of the
+        ``step-bound`` corners of a 2-D ``every_step`` (thousands), which one line sums up."""
+        bounds = [p for p in self.points if p.kind == "step-bound"]
+        shown = [(p, n) for p in self.points if p.kind != "step-bound" for n in p.notes]
+        if bounds:
+            shown.append((None, f"every step: {len(bounds)} step-bound corners certify the step counts of the "
+                                "cells between the single-column points (their notes in --json)"))
+        return shown
 
     def to_dict(self):
         return {"passed": self.passed, "robust": self.robust, "every_step": self.every_step,
@@ -199,7 +213,8 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     robust : bool
         Also simulate every point at the corners of the tolerance box (automatic for robust tables).
     every_step : bool
-        Also certify every depth between the rows (:func:`tpk_opt.gate.steps.step_points`).
+        Also certify every depth between the rows (:func:`tpk_opt.gate.steps.step_points`; a 2-D table:
+        every step count the carrier applies in every cell, :func:`tpk_opt.gate.steps_2d.step_points_2d`).
     trusted_table_config : bool
         Recorded in the report: ``launcher`` came from the table itself.
 
@@ -226,7 +241,11 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     n_max = float(launcher.max_overload_g if max_overload_g is None else max_overload_g)
     sim = Resimulator(launcher, n_max, robust)
     todo = check_points(rows, launcher.sea) + temperature_points(sim, rows, launcher.sea, speed_tol_mps)
-    if every_step:
+    bounds = []
+    if every_step and "air_temperature_k" in rows[0]:
+        bounds, leaves = step_points_2d(sim, rows, launcher.sea, speed_tol_mps, progress)
+        todo += leaves
+    elif every_step:
         todo += step_points(rows, launcher.sea)
     points = []
     for k, spec in enumerate(todo, 1):
@@ -235,6 +254,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         if progress:
             progress(f"check: {k}/{len(todo)} {pt.kind} depth {pt.depth_m:.2f} m, {pt.motor_steps} steps: "
                      + ("ok" if pt.passed else "VIOLATION"))
+    points += [_bound_point(sim, spec) for spec in bounds]
     return CheckReport(points, problems, n_max, launcher.target_speed_mps, speed_tol_mps, robust, every_step,
                        trusted_table_config)
 
@@ -265,6 +285,21 @@ def _check_point(sim, spec, speed_tol):
         _judge_speed(sim, pt, spec, exits, speed_tol)
     if sim.robust and (row is None or row["status"] != Status.SOLVER_FAILED):
         _check_corners(sim, pt, row, spec)
+    return pt
+
+
+def _bound_point(sim, spec):
+    """A corner that bounded a step count over part of a 2-D cell (it passed; its note says what it bounds)."""
+    res = sim.launch(spec["pressure"], spec["steps"], spec["temp"])
+    exits = res is not None and res.success
+    pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], spec["steps"], sim.area(spec["steps"]),
+                    res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g,
+                    spec["temp"], notes=[spec["note"]])
+    pt.bounds = spec["bounds"]
+    if sim.robust and pt.bounds["figure"] == "overload":
+        pt.worst_overload_g = sim.worst(spec["pressure"], spec["steps"], spec["temp"], exit_needed=False)[0]
+    if pt.bounds["figure"] != "overload":
+        pt.expected_speed_mps = sim.launcher.target_speed_mps
     return pt
 
 

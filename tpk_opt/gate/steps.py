@@ -13,11 +13,10 @@ of every step count certify the interval. Both properties are checked by the
 tests over the launcher's range of areas and pressures. Slower launches stall
 and re-accelerate, and their exit speed oscillates with depth: between rows
 that slow (deep, flagged rows far from the target) the speed is judged at the
-two ends only.
+two ends only. A 2-D table: :mod:`tpk_opt.gate.steps_2d`.
 """
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, depth_mm
-from tpk_opt.core.errors import InputError
 from tpk_opt.core.status import Status
 
 
@@ -64,11 +63,8 @@ def step_depths(row_a, row_b):
 
 
 def step_points(rows, sea):
-    """The extra points of ``--every-step``: both ends of every step count of every interval."""
-    if "air_temperature_k" in rows[0]:
-        raise InputError("every_step: not for a 2-D (depth x temperature) table: it is checked at its rows, the "
-                         "midpoints between rows, the cell centres and the points along the temperature that bound "
-                         "the interpolation between its columns")
+    """The extra points of ``--every-step`` of a 1-D table: both ends of every step count of every
+    interval (a 2-D table: :func:`tpk_opt.gate.steps_2d.step_points_2d`)."""
     todo = []
     for a, b in zip(rows, rows[1:]):
         for k, lo, hi in step_depths(a, b):
