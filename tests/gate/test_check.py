@@ -308,7 +308,7 @@ def test_an_ok_row_relabelled_no_exit_fails(capsys, launcher, fresh, tmp_path):
         set_setting(launcher, header, rows[2], 5333)
         return header, rows
     code, out, _ = run(capsys, "check", edit_csv(fresh[1], tmp_path / "c.csv", closed_down))
-    assert code == 1 and "status no-exit claims that not even the open valve gets the vehicle out, but at 0 steps" in out
+    assert code == 1 and "status no-exit claims that not even the open valve gets the vehicle out, but at 0" in out
 
 
 def test_an_overload_limited_claim_must_be_at_the_limit(capsys, fresh, tmp_path):
