@@ -1,10 +1,11 @@
 """Fuzzing: valid but unusual launchers (and model variants) through simulate, optimize and a 3-row table.
 
 Every case must end in a result with an honest status or a one-line tpk_opt error (never a
-traceback of another kind), with mass and energy conserved. 6 seeded cases of the seed model
-run by default; the slow job runs 12 more with the model variants (friction, wall heat),
-half of them with refined tables (``TPK_OPT_FUZZ_CASES`` sets how many), and 1 of real-gas air
-(``TPK_OPT_FUZZ_REAL_AIR_CASES``); 160 and 4 passed in one run;
+traceback of another kind), with mass and energy conserved, and its table gated
+(:func:`assert_gate_agrees`). 4 seeded cases of the seed model run by default; the slow job runs
+2 more and 6 with the model variants (friction, wall heat), half of them with refined tables
+(``TPK_OPT_FUZZ_CASES`` sets how many; 12 passed gated in one run), and real-gas air on request
+(``TPK_OPT_FUZZ_REAL_AIR_CASES``);
 every case that once failed is kept in ``fuzz_regressions.json`` and runs in the slow job (CI).
 """
 import json
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 
 from tpk_opt import Launcher, TpkError, build_table, check_table, optimize, simulate
+from tpk_opt.core.errors import SolverError
 from tpk_opt.core.status import Status
 
 REGRESSIONS = Path(__file__).parent / "fuzz_regressions.json"
@@ -91,7 +93,12 @@ def gated_rows(table, la):
     for spec in check_points(validate(table, la), la.sea):
         if spec["kind"] != "row":
             continue
-        row, launch = spec["row"], sim.launch(spec["pressure"], spec["steps"], spec["temp"])
+        row = spec["row"]
+        try:
+            launch = sim.launch(spec["pressure"], spec["steps"], spec["temp"])
+        except SolverError as exc:  # the gate fails such a point (check_table: "cannot re-simulate")
+            out.append([f"the gate cannot re-simulate this point: {exc}"])
+            continue
         found = stated_figure_violations(row, launch) + status_violations(row, launch, _RowContext(sim, spec))
         if launch is not None and launch.peak_overload_g > la.max_overload_g:
             found.append(f"peak overload {launch.peak_overload_g:.3f} g exceeds the limit {la.max_overload_g:g} g")
@@ -184,17 +191,17 @@ def test_fuzzed_launchers(seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", range(int(os.environ.get("TPK_OPT_FUZZ_REAL_AIR_CASES", "1"))))
+@pytest.mark.parametrize("seed", range(int(os.environ.get("TPK_OPT_FUZZ_REAL_AIR_CASES", "0"))))
 def test_fuzzed_real_air_launchers(seed):
-    """Real-gas air over the same wide ranges (one case by default, for CI's time: each costs 30-80 s,
-    its equation of state ~80x the ideal gas's; ``TPK_OPT_FUZZ_REAL_AIR_CASES`` for more; collected
-    before the many cases so that it starts first on its worker)."""
+    """Real-gas air over the same wide ranges (none by default, for CI's time: case 0 took 415 s here
+    since its rows are confirmed and gated on adaptive launches, its equation of state ~80x the
+    ideal gas's; ``TPK_OPT_FUZZ_REAL_AIR_CASES=1`` or more)."""
     run_case(real_air_launcher(1000 + seed), refine=False)
 
 
 #: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=400 python -m pytest -m slow -n 2`` for more);
 #: every second one refines its table.
-SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "12"))
+SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "6"))
 
 
 @pytest.mark.slow

@@ -40,7 +40,7 @@ from dataclasses import asdict, dataclass, field
 from tpk_opt.config.params import Launcher
 from tpk_opt.config.tablefile import ROBUST_COLUMNS, Table, validate
 from tpk_opt.config.tolerances import corners, step_range
-from tpk_opt.core.errors import TableError
+from tpk_opt.core.errors import SolverError, TableError
 from tpk_opt.core.status import Status
 from tpk_opt.gate.claims import STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS, stated_figure_violations, status_violations
 from tpk_opt.gate.pinned_config import grid_differences, meta_differences, require_meta
@@ -249,7 +249,11 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         todo += step_points(rows, launcher.sea)
     points = []
     for k, spec in enumerate(todo, 1):
-        pt = _check_point(sim, spec, speed_tol_mps)
+        try:
+            pt = _check_point(sim, spec, speed_tol_mps)
+        except SolverError as exc:  # nothing the point states can be verified: it fails
+            pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], spec["steps"], sim.area(spec["steps"]),
+                            None, None, spec["temp"], violations=[f"the gate cannot re-simulate this point: {exc}"])
         points.append(pt)
         if progress:
             progress(f"check: {k}/{len(todo)} {pt.kind} depth {pt.depth_m:.2f} m, {pt.motor_steps} steps: "
@@ -266,7 +270,12 @@ class _RowContext:
         self.robust_worst = (lambda k: sim.worst(spec["pressure"], k, spec["temp"])[0]) if sim.robust else None
 
     def launch_at(self, steps):
-        return self.sim.launch(self.spec["pressure"], steps, self.spec["temp"])
+        """The launch at other ``steps`` of the point (``None`` where the integrator cannot follow it:
+        unknown, never a safe setting, as in the search)."""
+        try:
+            return self.sim.launch(self.spec["pressure"], steps, self.spec["temp"])
+        except SolverError:
+            return None
 
 
 def _check_point(sim, spec, speed_tol):
