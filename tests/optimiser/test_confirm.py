@@ -183,6 +183,11 @@ def test_a_row_is_settled_on_its_adaptive_neighbours(launcher):
                5306: (10.12672637158306, 1.29)}
     row = confirm._settled(launcher, setting, _Launches(figures), 5305, _row_at)
     assert (row["motor_steps"], row["status"]) == (5305, Status.QUANTISATION_LIMITED)
+    # a speed that is not monotone in the opening: one step more closed is safe and passes the target
+    # (0.06 m/s over it, against the row's 0.05 under): the gate would find it faster than a speed-limited row
+    figures = {5304: (10.30, 1.40), 5305: (10.35762, 1.35), 5306: (10.46762, 1.29), 5307: (10.2, 1.2)}
+    row = confirm._settled(launcher, setting, _Launches(figures), 5305, _row_at)
+    assert (row["motor_steps"], row["status"]) == (5305, Status.QUANTISATION_LIMITED)
 
 
 def test_a_throttled_launch_is_confirmed_whatever_its_speed(launcher):

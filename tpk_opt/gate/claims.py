@@ -141,8 +141,11 @@ def _no_exit_step_violations(steps, ctx):
     if steps != ctx.top:
         return [f"status no-exit claims the open valve or, where that is over the limit, the most closed step "
                 f"that opens ({ctx.top} steps), but the row is at {steps} steps"]
-    out = []
     fully_open = ctx.launch_at(0)
+    if fully_open is None:
+        return ["status no-exit at the most closed step claims the open valve over the limit without an exit, but "
+                "the gate cannot re-simulate the open valve"]
+    out = []
     if fully_open is not None and fully_open.success:
         out.append(f"status no-exit claims that not even the open valve gets the vehicle out, but at 0 steps it "
                    f"leaves the tube at {fully_open.exit_speed_mps:.4f} m/s")

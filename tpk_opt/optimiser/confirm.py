@@ -159,8 +159,7 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
                 settled = _settled(launcher, s, launches, row["motor_steps"], row_at)
                 if (settled["motor_steps"], settled["status"]) != (row["motor_steps"], row["status"]):
                     out[i] = settled
-            continue
-        if launch is None:  # the integrator cannot follow the row's own launch: the row cannot be stated
+        elif launch is None:  # the integrator cannot follow the row's own launch: the row cannot be stated
             out[i] = row_at(s, launcher.max_motor_steps - 1, None, Status.SOLVER_FAILED)
         elif launch.success and row["exit_speed_mps"] is not None and row["status"] in SETTLED_BY_NEIGHBOURS and (
                 launch.peak_overload_g <= safe_limit_g(s.max_overload_g)):
@@ -204,9 +203,10 @@ def _rescanned(launcher, setting, launches, scan, row_at):
 #: Statuses whose claim is about the neighbouring step counts (the gate launches them): a row with one is
 #: settled on adaptive launches of its neighbours (:func:`_settled`).
 NEIGHBOUR_CLAIMS = (Status.OVERLOAD_LIMITED, Status.SPEED_LIMITED)
-#: Statuses a row whose adaptive figures disagree is settled by (:func:`_settled`): those whose claim is
-#: about the neighbours, and those that claim the target (a throttled row).
-SETTLED_BY_NEIGHBOURS = NEIGHBOUR_CLAIMS + (Status.OK, Status.QUANTISATION_LIMITED)
+#: Statuses a row whose adaptive figures disagree is settled by (:func:`_settled`) where its adaptive
+#: launch is safe: those whose claim is about the neighbours, those that claim the target (a throttled
+#: row), and ``closure-limited`` (safe after all).
+SETTLED_BY_NEIGHBOURS = NEIGHBOUR_CLAIMS + (Status.OK, Status.QUANTISATION_LIMITED, Status.CLOSURE_LIMITED)
 #: Most single steps :func:`_settled` climbs (each an adaptive launch).
 MAX_CLIMB = 64
 
@@ -229,7 +229,7 @@ def _settled(launcher, setting, launches, steps, row_at):
         if not better:
             break
         steps = min(better)[1]
-    near = {k: judged(k) for k in (steps - 1, steps) if 0 <= k <= top}
+    near = {k: judged(k) for k in (steps - 1, steps, steps + 1) if 0 <= k <= top}
     miss, shot = near[steps]
     return row_at(setting, steps, shot, status_of(miss, shot, target, steps, near))
 
@@ -251,6 +251,8 @@ def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True)
         return row_at(setting, 0, open_launch, Status.CLOSURE_LIMITED)
     lo, hi = 0, top
     if launches.shot(top) is not None:
+        if miss_mps(launches.shot(top), setting.target_speed_mps, setting.max_overload_g) is not None:
+            return _settled(launcher, setting, launches, top, row_at)  # the most closed step is safe
         return row_at(setting, top, launches.shot(top), Status.CLOSURE_LIMITED)
     while hi - lo > 1:
         mid = (lo + hi) // 2

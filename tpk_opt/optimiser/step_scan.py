@@ -49,13 +49,15 @@ def miss_mps(shot, target_mps, limit_g):
 
 def status_of(miss, shot, target_mps, steps, scanned):
     """The status of the best safe setting of a scan: ``steps`` with ``shot`` (``miss`` from the
-    target); ``quantisation-limited`` where it or one step more open (safe) reaches the target,
+    target); ``quantisation-limited`` where it or a safe neighbouring step count reaches the target,
     ``overload-limited`` where one step more open exits over the limit (``scanned``:
     ``{steps: (miss or None, shot)}``)."""
     if miss <= SPEED_TOLERANCE_MPS:
         return Status.OK
     more_open = scanned.get(steps - 1, (None, None))
-    if shot.exit_speed_mps >= target_mps or (more_open[0] is not None and more_open[1].exit_speed_mps >= target_mps):
+    if shot.exit_speed_mps >= target_mps or any(
+            miss is not None and other.exit_speed_mps >= target_mps
+            for miss, other in (scanned.get(k, (None, None)) for k in (steps - 1, steps + 1))):
         return Status.QUANTISATION_LIMITED  # the target lies between this step count and a safe neighbour
     return Status.OVERLOAD_LIMITED if steps > 0 and more_open[1] is not None and more_open[0] is None else (
         Status.SPEED_LIMITED)
