@@ -146,10 +146,10 @@ def _no_exit_step_violations(steps, ctx):
         return ["status no-exit at the most closed step claims the open valve over the limit without an exit, but "
                 "the gate cannot re-simulate the open valve"]
     out = []
-    if fully_open is not None and fully_open.success:
+    if fully_open.success:
         out.append(f"status no-exit claims that not even the open valve gets the vehicle out, but at 0 steps it "
                    f"leaves the tube at {fully_open.exit_speed_mps:.4f} m/s")
-    if fully_open is not None and fully_open.peak_overload_g <= ctx.n_max - OVERLOAD_MARGIN_G:
+    if fully_open.peak_overload_g <= ctx.n_max - OVERLOAD_MARGIN_G:
         out.append(f"status no-exit at the most closed step ({steps} steps), but the open valve is under the "
                    f"{ctx.n_max:g} g limit ({fully_open.peak_overload_g:.3f} g): the row belongs there")
     return out

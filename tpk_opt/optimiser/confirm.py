@@ -249,11 +249,7 @@ def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True)
         return no_exit_row(launcher, setting, launches, row_at)
     if not most_closed:
         return row_at(setting, 0, open_launch, Status.CLOSURE_LIMITED)
-    lo, hi = 0, top
-    if launches.shot(top) is not None:
-        if miss_mps(launches.shot(top), setting.target_speed_mps, setting.max_overload_g) is not None:
-            return _settled(launcher, setting, launches, top, row_at)  # the most closed step is safe
-        return row_at(setting, top, launches.shot(top), Status.CLOSURE_LIMITED)
+    lo, hi = (top, top) if launches.shot(top) is not None else (0, top)
     while hi - lo > 1:
         mid = (lo + hi) // 2
         lo, hi = (mid, hi) if launches.shot(mid) is not None else (lo, mid)
