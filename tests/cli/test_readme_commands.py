@@ -1,17 +1,18 @@
-"""Every ``tpk-opt`` command line of the README's bash blocks works verbatim.
+"""Every ``tpk-opt`` command line of the README's and the documentation pages' bash blocks works verbatim.
 
-The lines are taken from README.md itself (``\\`` continuations joined, ``# comments`` dropped;
-``pip install . && tpk-opt table`` gives ``tpk-opt table``) and run in order in a temporary
-working directory holding copies of ``tables/`` and ``examples/``, so a line may use a file an
-earlier line wrote, as a reader following the README would. The yaml block (a template for the
-reader's own repository) is not a bash block and is not run.
+The lines are taken from README.md and docs/*.md themselves (``\\`` continuations joined, ``# comments``
+dropped; ``pip install . && tpk-opt table`` gives ``tpk-opt table``). A reader follows the README first,
+then a page: README's lines run in order in a temporary working directory holding copies of ``tables/``
+and ``examples/``; a page's lines run in order in a copy of that directory after them, so a line may use
+a file an earlier line (of the README, or of its page) wrote. The yaml block (a template for the reader's
+own repository) is not a bash block and is not run.
 
 * default suite: every line parses with the real parser (flags, choices), every file it reads is
-  shipped or written by an earlier line, and the short lines (:data:`QUICK`, 9 of the 25, about
-  3 s in all) run verbatim;
-* ``-m slow``: every line runs verbatim, in order (about 90 s on the 2-core CI machine, 31 s of
-  it ``check table.csv --every-step`` and 18 s ``cache build``, which compiles into a temporary
-  cache).
+  shipped or written by an earlier line, every line of the (short) README runs verbatim (about 8 s),
+  and so do the pages' short lines (:data:`QUICK`, about 3 s in all);
+* ``-m slow``: every line of every page runs verbatim, in order, one test per page (the longest,
+  docs/gate.md's ``check table.csv --every-step`` and docs/calibration.md's fits, well under a
+  minute each on the 2-core CI machine; ``cache build`` compiles into a temporary cache).
 """
 import os
 import shlex
@@ -25,7 +26,9 @@ from tpk_opt.cli import build_parser, join_negative_values, main
 
 ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
-#: Lines short enough for the default suite (their argv, as in the README).
+#: The documentation pages with command lines (docs/getting-started.md includes the README's tour).
+PAGES = sorted((ROOT / "docs").glob("*.md"))
+#: The pages' lines short enough for the default suite (their argv, as on the page).
 QUICK = {
     "tpk-opt optimize --depth 50 --json",
     "tpk-opt simulate --depth 50 --angle-deg 17.02",
@@ -36,6 +39,24 @@ QUICK = {
     "tpk-opt montecarlo --pressure 10 --samples 1000 --robust",
     "tpk-opt cache info",
     "tpk-opt cache clear",
+}
+
+
+#: Lines whose documented outcome is a failure: argv -> (exit code, what stderr must say).
+EXPECTED = {
+    "tpk-opt calibrate --fit valve_area_max_mm2 --fit discharge_coefficient": (3, "not-identifiable"),
+}
+_COMPARE = "a fit per variant; test_firings_fit.py::test_compare_prefers_the_physics_that_made_the_data (slow)"
+#: Lines of the pages that are parsed (and their files checked) but not run, to keep CI within its
+#: budget; each names the test that runs the same path. A line repeated on its page runs once.
+PARSED_ONLY = {
+    "tpk-opt montecarlo --pressure 10 --motor-steps 278 --samples 100000 --json":
+        "10^5 launches; the page's 1000-sample line and tests/uncertainty/test_montecarlo.py run the same path",
+    "tpk-opt calibrate --data examples/test_firings.csv --fit valve_area_max_mm2 --compare ideal,friction":
+        _COMPARE,
+    "tpk-opt calibrate --data examples/test_firings.csv --fit valve_area_max_mm2 "
+    "--compare ideal,friction,opening-time":
+        _COMPARE,
 }
 
 
@@ -65,6 +86,8 @@ def readme_commands(text=None):
 
 
 COMMANDS = readme_commands()
+#: Each page's command lines: ``{page name: [(line number, argv)]}`` (pages without any left out).
+PAGE_COMMANDS = {page.name: lines for page in PAGES if (lines := readme_commands(page.read_text(encoding="utf-8")))}
 #: Files the lines read that come with the repository.
 SHIPPED = {"tables/default.csv", "examples/launcher.toml", "examples/firings.csv", "examples/test_firings.csv"}
 
@@ -79,33 +102,49 @@ def _reads(argv):
 
 
 def _writes(argv):
-    return [argv[i + 1] for i, w in enumerate(argv[:-1]) if w in ("-o", "--config-out", "--samples-out")]
+    return [argv[i + 1] for i, w in enumerate(argv[:-1])
+            if w in ("-o", "--config-out", "--uncertainty-out", "--samples-out")]
+
+
+def _copy_shipped(directory):
+    shutil.copytree(ROOT / "tables", directory / "tables")
+    shutil.copytree(ROOT / "examples", directory / "examples")
 
 
 @pytest.fixture()
 def workdir(tmp_path, monkeypatch):
-    shutil.copytree(ROOT / "tables", tmp_path / "tables")
-    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    _copy_shipped(tmp_path)
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path / "cache"))
     return tmp_path
 
 
-def test_the_readme_has_the_command_lines_and_the_example_configuration_is_the_defaults():
-    assert len(COMMANDS) >= 25 and all(argv[0] == "tpk-opt" for _, argv in COMMANDS)
+def test_the_readme_and_the_pages_have_the_command_lines_and_the_example_configuration_is_the_defaults():
+    assert len(COMMANDS) >= 5 and all(argv[0] == "tpk-opt" for _, argv in COMMANDS)
+    assert {"check", "export", "report", "table"} <= {argv[1] for _, argv in COMMANDS}
+    assert sum(map(len, PAGE_COMMANDS.values())) >= 25
+    assert all(argv[0] == "tpk-opt" for lines in PAGE_COMMANDS.values() for _, argv in lines)
     assert Launcher.from_toml(ROOT / "examples" / "launcher.toml") == Launcher.default()
-    assert {" ".join(argv) for _, argv in COMMANDS} >= QUICK
+    lines = {" ".join(argv) for page in PAGE_COMMANDS.values() for _, argv in page}
+    assert lines >= QUICK | set(PARSED_ONLY) | set(EXPECTED)
+
+
+def _check_parses(parser, name, lines, made):
+    for number, argv in lines:
+        args = parser.parse_args(join_negative_values(parser, argv[1:]))  # SystemExit/UsageError: a bad line
+        assert callable(args.func), (name, number)
+        missing = [f for f in _reads(argv) if f not in SHIPPED and f not in made]
+        assert not missing, f"{name}:{number}: {' '.join(argv)} reads {missing}, which nothing provides"
+        assert all((ROOT / f).exists() for f in _reads(argv) if f in SHIPPED)
+        made.update(_writes(argv))
+    return made
 
 
 def test_every_line_parses_and_reads_only_files_that_exist_by_then():
-    parser, made = build_parser(), set()
-    for number, argv in COMMANDS:
-        args = parser.parse_args(join_negative_values(parser, argv[1:]))  # SystemExit/UsageError: a bad line
-        assert callable(args.func), number
-        missing = [f for f in _reads(argv) if f not in SHIPPED and f not in made]
-        assert not missing, f"README.md:{number}: {' '.join(argv)} reads {missing}, which nothing provides"
-        assert all((ROOT / f).exists() for f in _reads(argv) if f in SHIPPED)
-        made.update(_writes(argv))
+    parser = build_parser()
+    after_readme = _check_parses(parser, "README.md", COMMANDS, set())
+    for name, lines in PAGE_COMMANDS.items():
+        _check_parses(parser, f"docs/{name}", lines, set(after_readme))
 
 
 def _run(argv, capsys):
@@ -114,21 +153,55 @@ def _run(argv, capsys):
     return code, out, err
 
 
-def test_the_quick_lines_run_verbatim(workdir, capsys):
-    for number, argv in COMMANDS:
-        if " ".join(argv) in QUICK:
-            code, out, err = _run(argv, capsys)
-            assert code == 0, f"README.md:{number}: {' '.join(argv)}: exit {code}: {err}"
-            for f in _writes(argv):
-                assert (workdir / f).is_file(), f"README.md:{number}: {f} not written"
+def _run_lines(name, lines, directory, capsys, only=None, skip=()):
+    ran = set()
+    for number, argv in lines:
+        line = " ".join(argv)
+        if (only is not None and line not in only) or line in skip or line in ran:
+            continue
+        ran.add(line)
+        code, out, err = _run(argv, capsys)
+        expected, says = EXPECTED.get(line, (0, ""))
+        assert code == expected and says in err, f"{name}:{number}: {line}: exit {code}: {err}"
+        for f in _writes(argv):
+            assert (directory / f).is_file(), f"{name}:{number}: {f} not written"
+
+
+def _has_compiler():
+    return shutil.which(os.environ.get("CC", "cc")) is not None or shutil.which("gcc") is not None
+
+
+def test_every_readme_line_runs_verbatim_in_order(workdir, capsys):
+    if not _has_compiler():
+        pytest.skip("export --self-test needs a C compiler")
+    _run_lines("README.md", COMMANDS, workdir, capsys)
+
+
+def test_the_pages_quick_lines_run_verbatim(workdir, capsys):
+    for name, lines in PAGE_COMMANDS.items():
+        _run_lines(f"docs/{name}", lines, workdir, capsys, only=QUICK)
+
+
+@pytest.fixture(scope="module")
+def after_the_readme(tmp_path_factory):
+    """A working directory as a reader leaves it after the README's lines (run once per worker)."""
+    directory = tmp_path_factory.mktemp("after_readme")
+    _copy_shipped(directory)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(directory)
+        mp.setenv("TPK_OPT_CACHE", str(directory / "cache"))
+        for number, argv in COMMANDS:
+            assert main(argv[1:] + ["-q"] if argv[1] != "cache" else argv[1:]) == 0, f"README.md:{number}"
+    return directory
 
 
 @pytest.mark.slow
-def test_every_line_runs_verbatim_in_order(workdir, capsys):
-    if shutil.which(os.environ.get("CC", "cc")) is None and shutil.which("gcc") is None:
+@pytest.mark.parametrize("name", sorted(PAGE_COMMANDS))
+def test_every_line_of_a_page_runs_verbatim_in_order(name, after_the_readme, tmp_path, monkeypatch, capsys):
+    if not _has_compiler():
         pytest.skip("cache build and export --self-test need a C compiler")
-    for number, argv in COMMANDS:
-        code, out, err = _run(argv, capsys)
-        assert code == 0, f"README.md:{number}: {' '.join(argv)}: exit {code}: {err}"
-        for f in _writes(argv):
-            assert (workdir / f).is_file(), f"README.md:{number}: {f} not written"
+    directory = tmp_path / "reader"
+    shutil.copytree(after_the_readme, directory)
+    monkeypatch.chdir(directory)
+    monkeypatch.setenv("TPK_OPT_CACHE", str(directory / "cache"))
+    _run_lines(f"docs/{name}", PAGE_COMMANDS[name], directory, capsys, skip=PARSED_ONLY)
