@@ -131,7 +131,8 @@ def _best_by_scan(launcher, settings, rows):
             out[i][k] = (miss_mps(shot, settings[i].target_speed_mps, settings[i].max_overload_g), shot)
         return out
 
-    scanned = stride_scan(evaluate_many, live, top, include={i: [rows[i]["motor_steps"]] for i in live})
+    scanned = stride_scan(evaluate_many, live, top, include={i: [rows[i]["motor_steps"]] for i in live},
+                          target_mps={i: settings[i].target_speed_mps for i in live})
     found = {i: _verified_best(launcher, settings[i], rows[i], scanned[i]) for i in live}
     out = list(rows)
     for i in live:

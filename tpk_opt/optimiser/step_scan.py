@@ -5,6 +5,12 @@ stalls on its stops and re-accelerates), so the neighbourhood of the continuous 
 enough: :func:`stride_scan` evaluates every 64th step count, then every 8th and finally every step
 count around each local best and across each change between safe and unsafe
 (:data:`SCAN_STRIDES`), on the design path's batch launches (:mod:`tpk_opt.optimiser.rows`).
+
+Far past what the launcher can serve the speed is jagged (every stall adds a local best), and most
+of those ranges cannot hold a setting closer to the target than the best one already found. Given
+the target, the scan skips a range where a bound on the speed rules that out (Piyavskii's bound
+with a local slope, :func:`may_come_closer`), so a row far from the target costs about a third of
+the launches (tests compare the pruned scan's best with the full scan's).
 """
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
@@ -18,14 +24,22 @@ SCAN_POINTS = 32
 #: not (at 312 m the default launcher's speed peaks 0.12 m/s higher between two coarse samples than
 #: at the best of them).
 NEAR_BEST = 4
+#: The local slope bound of a pruned scan is this times the steepest secant of the interval and its
+#: two neighbours (the gate's search uses 2; the design path's slow launches are jagged, so more).
+SLOPE_FACTOR = 3.0
+#: A range is scanned further only where it may hold a setting closer to the target than the best
+#: safe one found by more than this [m/s] (the gate judges rows to 0.1 m/s of its own best).
+RESOLUTION_MPS = 0.005
 
 
-def stride_scan(evaluate_many, keys, top, include=None):
+def stride_scan(evaluate_many, keys, top, include=None, target_mps=None):
     """``{key: {steps: (miss or None, shot)}}``: a coarse-to-fine scan of the step range 0 ... ``top``
     for each key, at the strides of :data:`SCAN_STRIDES` (each level around the previous level's local
     bests and safe/unsafe changes, :func:`_promising`; ``include``: ``{key: [steps]}`` added to the
     coarsest level); ``evaluate_many({key: [steps]})`` returns ``{key: {steps: (miss or None where
-    unsafe, shot)}}``."""
+    unsafe, shot)}}``. With ``target_mps`` [m/s] (``{key: speed}`` or one speed for all keys) a range
+    is scanned further only where it may hold a safe setting closer to the target than the best one
+    found (:func:`may_come_closer`); without it every promising range is."""
     # a motor of few steps: the coarse grid keeps at least SCAN_POINTS step counts
     strides = sorted({min(s, max(1, (top + 1) // SCAN_POINTS)) for s in SCAN_STRIDES}, reverse=True)
     scanned = {i: {} for i in keys}
@@ -35,9 +49,44 @@ def stride_scan(evaluate_many, keys, top, include=None):
             scanned[i].update(found)
         if level + 1 < len(strides):
             nxt = strides[level + 1]
-            todo = {i: sorted({k for a, b in _promising(scanned[i]) for k in range(a, b + 1, nxt)}
-                              - set(scanned[i])) for i in keys}
+            todo = {i: sorted({k for a, b in _promising(scanned[i]) if _worth(scanned[i], a, b, target_mps, i)
+                               for k in range(a, b + 1, nxt)} - set(scanned[i])) for i in keys}
     return scanned
+
+
+def _worth(scanned, a, b, target_mps, key):
+    if target_mps is None:
+        return True
+    target = target_mps[key] if isinstance(target_mps, dict) else target_mps
+    return may_come_closer(scanned, a, b, target)
+
+
+def may_come_closer(scanned, a, b, target_mps):
+    """Whether a step count in ``[a, b]`` may exit closer to ``target_mps`` [m/s] than the best safe
+    one of ``scanned`` (``{steps: (miss or None, shot)}``) by more than :data:`RESOLUTION_MPS`.
+
+    Between two neighbouring scanned step counts the speed lies within their mean plus or minus
+    ``L h / 2`` (``h`` their distance, ``L`` :data:`SLOPE_FACTOR` times the steepest secant slope of
+    the interval and its two neighbours; a step count that does not exit counts as 0 m/s, the speed a
+    launch tends to as it only just fails to leave): a range none of whose intervals can come within
+    the best miss less the resolution holds no better setting, safe or not."""
+    misses = [m for m, _ in scanned.values() if m is not None]
+    if not misses:
+        return True
+    beat = min(misses) - RESOLUTION_MPS
+    keys = sorted(scanned)
+    speed = [0.0 if scanned[k][1] is None else scanned[k][1].exit_speed_mps for k in keys]
+    slopes = [abs(speed[j + 1] - speed[j]) / (keys[j + 1] - keys[j]) for j in range(len(keys) - 1)]
+    for j in range(len(keys) - 1):
+        if keys[j + 1] <= a or keys[j] >= b:
+            continue
+        spread = 0.5 * SLOPE_FACTOR * max(slopes[max(j - 1, 0):j + 2]) * (keys[j + 1] - keys[j])
+        mid = 0.5 * (speed[j] + speed[j + 1])
+        lo, hi = mid - spread, mid + spread
+        closest = 0.0 if lo <= target_mps <= hi else min(abs(lo - target_mps), abs(hi - target_mps))
+        if closest < beat:
+            return True
+    return False
 
 
 def miss_mps(shot, target_mps, limit_g):

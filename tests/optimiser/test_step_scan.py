@@ -1,0 +1,105 @@
+"""The coarse-to-fine step scan of rows that miss the target, and its pruning by a bound on the speed.
+
+Far past what the launcher can serve the exit speed is jagged in the opening (each stall on the stops
+adds a local best); a scan given the target skips the ranges where a bound on the speed rules out a
+setting closer to the target than the best found (``step_scan.may_come_closer``). The reference is
+the same scan without the pruning (every promising range scanned step by step): the pruned scan's
+best must be as close to the target within the pruning's resolution, with fewer launches.
+"""
+import pytest
+
+import tpk_opt.optimiser.step_scan as step_scan
+from tpk_opt import build_table
+from tpk_opt.optimiser.shooting import Shooter, ShotResult
+from tpk_opt.optimiser.step_scan import RESOLUTION_MPS, may_come_closer, stride_scan
+
+
+def _shot(speed):
+    return ShotResult(exit_speed_mps=speed, exit_time_s=0.1, peak_overload_g=10.0, peak_time_s=0.01,
+                      peak_pressure_bar=5.0)
+
+
+def _scanned(speeds, target, limit_unsafe=()):
+    """``{steps: (miss or None, shot)}`` of speeds at steps 0, 10, 20, ... (``None``: no exit)."""
+    out = {}
+    for j, v in enumerate(speeds):
+        k = 10 * j
+        shot = None if v is None else _shot(v)
+        miss = None if v is None or k in limit_unsafe else abs(v - target)
+        out[k] = (miss, shot)
+    return out
+
+
+def test_a_range_that_cannot_come_closer_than_the_best_is_skipped():
+    # best safe miss 1.0 at step 0 (9 m/s, target 10); around step 40 the speed is ~5 m/s with
+    # secants of 0.01 m/s/step: the bound allows 5 +- 0.5 m/s there, nowhere near 9
+    scanned = _scanned([9.0, 8.0, 6.0, 5.1, 5.0, 5.1, 5.0, 4.9], 10.0)
+    assert not may_come_closer(scanned, 30, 50, 10.0)
+    assert may_come_closer(scanned, 0, 10, 10.0)  # the best's own neighbourhood
+
+
+def test_a_steep_neighbour_widens_the_bound():
+    # the same local best at step 40, but a steep rise to its right: the slope bound reaches the target
+    flat = _scanned([9.0, 8.0, 6.0, 5.1, 5.2, 5.1, 5.0, 4.9], 10.0)
+    steep = _scanned([9.0, 8.0, 6.0, 5.1, 5.2, 5.1, 2.0, 4.9], 10.0)
+    assert not may_come_closer(flat, 30, 50, 10.0)
+    assert may_come_closer(steep, 30, 50, 10.0)
+
+
+def test_unsafe_and_stopped_step_counts_bound_the_speed_but_never_set_the_best():
+    # the fastest step counts are over the limit: the best safe miss is 4 (6 m/s), so a range around
+    # 9.5 m/s is kept whether or not its ends are safe
+    scanned = _scanned([9.4, 9.5, 9.4, 6.0, None], 10.0, limit_unsafe={0, 10, 20})
+    assert may_come_closer(scanned, 0, 20, 10.0)
+    # nothing safe yet: nothing is ruled out
+    assert may_come_closer(_scanned([1.0, 1.0, 1.0], 10.0, limit_unsafe={0, 10, 20}), 0, 20, 10.0)
+    # a step count that does not exit counts as 0 m/s: between it and a 1.9 m/s neighbour the bound
+    # stays far below the best (9.9 m/s), but a drop from the best to no exit at all keeps the range
+    assert not may_come_closer(_scanned([9.9, 9.8, 2.0, 1.9, None], 10.0), 30, 40, 10.0)
+    assert may_come_closer(_scanned([9.9, 9.8, None], 10.0), 10, 20, 10.0)
+
+
+def test_without_the_target_every_promising_range_is_scanned():
+    calls = []
+
+    def evaluate_many(todo):
+        calls.append(sum(map(len, todo.values())))
+        # a jagged speed: local bests every 128 steps, the best one (at 0) far above the others
+        return {i: {k: (abs(10.0 - v), _shot(v)) for k in ks for v in [9.0 if k == 0 else 3.0 + (k % 128) / 64]}
+                for i, ks in todo.items()}
+
+    full = stride_scan(evaluate_many, [0], 1023)
+    n_full = sum(calls)
+    calls.clear()
+    pruned = stride_scan(evaluate_many, [0], 1023, target_mps=10.0)
+    assert sum(calls) < n_full
+    assert min(m for m, _ in pruned[0].values()) == min(m for m, _ in full[0].values())
+
+
+@pytest.fixture()
+def launches(monkeypatch):
+    """Counts the design path's launch points."""
+    count = [0]
+    shots = Shooter.shots
+
+    def counted(self, openings, taus, par):
+        count[0] += len(openings)
+        return shots(self, openings, taus, par)
+
+    monkeypatch.setattr(Shooter, "shots", counted)
+    return count
+
+
+@pytest.mark.parametrize("depth_m", [160.0, 300.0])
+def test_the_pruned_scan_finds_the_full_scans_best_far_past_the_launcher(launcher, launches, monkeypatch, depth_m):
+    """The default launcher at 160 m (speed-limited, 7.5 m/s) and 300 m (valve-limited, 4.2 m/s): the
+    full scan evaluates about twice as many step counts (measured 13,176 against 6,316 launch points
+    over 100-480 m every 20 m, every row's best within 1e-4 m/s)."""
+    pruned = build_table(launcher, depths_m=[depth_m], refine=False).rows[0]
+    n_pruned, launches[0] = launches[0], 0
+    monkeypatch.setattr(step_scan, "_worth", lambda *args: True)
+    full = build_table(launcher, depths_m=[depth_m], refine=False).rows[0]
+    assert pruned["status"] == full["status"]
+    v_t = launcher.target_speed_mps
+    assert abs(pruned["exit_speed_mps"] - v_t) <= abs(full["exit_speed_mps"] - v_t) + RESOLUTION_MPS
+    assert n_pruned < 0.75 * launches[0]
