@@ -162,7 +162,7 @@ def test_cli_reports_a_non_identifiable_fit_and_writes_nothing(capsys, tmp_path)
     assert code == 3 and "not-identifiable" in out and not out_file.exists()
 
 
-@pytest.mark.slow
+@pytest.mark.extended
 def test_the_95_percent_intervals_cover_the_truth_in_about_95_percent_of_campaigns(launcher):
     rng = np.random.default_rng(7)
     exact = campaign(launcher)

@@ -157,7 +157,7 @@ def test_cli_bad_plan_requests(capsys, argv, fragment):
     assert code == 2 and fragment in err, err
 
 
-@pytest.mark.slow
+@pytest.mark.extended
 def test_a_robust_plan_has_the_best_worst_corner(launcher, candidates, plan):
     from tpk_opt.calibration.plan import _score, candidate_information, corner_launchers, data_information
 
@@ -171,7 +171,7 @@ def test_a_robust_plan_has_the_best_worst_corner(launcher, candidates, plan):
     assert robust.criterion <= worst_of_nominal + 1e-9
 
 
-@pytest.mark.slow
+@pytest.mark.extended
 def test_predicted_standard_errors_match_the_spread_of_simulated_campaigns(launcher, plan):
     # 100 campaigns of the planned firings, speeds with noise of the stated standard deviation (the
     # sample standard deviation of 100 draws is within 7 % of the true one at one sigma)

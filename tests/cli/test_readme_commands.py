@@ -57,6 +57,18 @@ PARSED_ONLY = {
     "tpk-opt calibrate --data examples/test_firings.csv --fit valve_area_max_mm2 "
     "--compare ideal,friction,opening-time":
         _COMPARE,
+    "tpk-opt table --temperatures 278:308:15 -o table2d.csv":
+        "the default 2-D table refined until it passes; "
+        "tests/optimiser/test_table_2d_refine.py::test_the_default_2d_table_is_refined_until_it_passes_the_gate (slow)",
+    "tpk-opt table --robust -o robust.csv":
+        "the robust default table: the robust_table fixture of tests/conftest.py (tests/optimiser/test_robust.py), "
+        "and test_robust_table_cli_and_check_cli runs both lines on 9-10 bar",
+    "tpk-opt check --robust robust.csv":
+        "tests/optimiser/test_robust.py::test_robust_table_cli_and_check_cli; the robust gate on the default table: "
+        "test_robust.py::test_nominal_table_fails_the_robust_check and test_robust_table_safe_at_every_corner_by_"
+        "independent_resimulation (slow)",
+    "tpk-opt check table.csv --every-step":
+        "tests/gate/test_check.py::test_every_step_certifies_the_intervals runs check --every-step on a table",
 }
 
 

@@ -227,11 +227,21 @@ SEARCH_FUZZ = [f"fuzz {s}" for s in os.environ.get("TPK_OPT_SEARCH_FUZZ", "").sp
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["30 g, 7.52 bar", "70 g, 11 bar"] + SEARCH_FUZZ)
+@pytest.mark.parametrize("case", ["30 g, 7.52 bar"] + SEARCH_FUZZ)
 def test_the_search_is_never_beaten_by_a_scan_of_every_fourth_step(case):
     """The branch and bound against a scan of every fourth step count of the whole range (about
     1,300 launches a case; fuzzed launchers 3 and 7 passed at every second step): no scanned safe
     setting is closer to the target than the search's by more than its resolution."""
+    _search_against_a_scan(case)
+
+
+@pytest.mark.extended
+def test_the_search_is_never_beaten_by_a_scan_of_every_fourth_step_at_11_bar():
+    """The same at the default launcher's deepest point (70 g, 11 bar: the open valve at the limit)."""
+    _search_against_a_scan("70 g, 11 bar")
+
+
+def _search_against_a_scan(case):
     from test_fuzz_launchers import random_launcher
 
     if case.startswith("fuzz"):
