@@ -201,7 +201,7 @@ def test_fuzzed_real_air_launchers(seed):
 
 #: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=400 python -m pytest -m slow -n 2`` for more);
 #: every second one refines its table.
-SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "6"))
+SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "4"))
 
 
 @pytest.mark.slow

@@ -59,21 +59,39 @@ def test_unsafe_and_stopped_step_counts_bound_the_speed_but_never_set_the_best()
     assert may_come_closer(_scanned([9.9, 9.8, None], 10.0), 10, 20, 10.0)
 
 
-def test_without_the_target_every_promising_range_is_scanned():
+def _hump_and_jag(k):
+    """A speed [m/s] with its best (9 m/s) at step 300, between two coarse samples, and a jagged
+    slow branch far below it beyond step 600 (local bests every ~125 steps)."""
+    import math
+    return 9.0 - ((k - 300) / 100.0) ** 2 if k < 600 else 3.0 + 0.5 * math.sin(k / 20.0)
+
+
+def _counting(speed, targets):
     calls = []
 
     def evaluate_many(todo):
         calls.append(sum(map(len, todo.values())))
-        # a jagged speed: local bests every 128 steps, the best one (at 0) far above the others
-        return {i: {k: (abs(10.0 - v), _shot(v)) for k in ks for v in [9.0 if k == 0 else 3.0 + (k % 128) / 64]}
-                for i, ks in todo.items()}
+        return {i: {k: (abs(targets[i] - speed(k)), _shot(speed(k))) for k in ks} for i, ks in todo.items()}
 
-    full = stride_scan(evaluate_many, [0], 1023)
+    return evaluate_many, calls
+
+
+@pytest.mark.parametrize("targets", [{0: 10.0}, {0: 10.0, 1: 8.99}])
+def test_the_pruned_scan_finds_a_best_between_coarse_samples_with_fewer_launches(targets):
+    evaluate_many, calls = _counting(_hump_and_jag, targets)
+    full = stride_scan(evaluate_many, list(targets), 1023)
     n_full = sum(calls)
     calls.clear()
-    pruned = stride_scan(evaluate_many, [0], 1023, target_mps=10.0)
-    assert sum(calls) < n_full
-    assert min(m for m, _ in pruned[0].values()) == min(m for m, _ in full[0].values())
+    pruned = stride_scan(evaluate_many, list(targets), 1023, target_mps=targets)
+    assert sum(calls) < 0.8 * n_full
+    for i in targets:
+        best_full = min((m, k) for k, (m, _) in full[i].items())
+        best_pruned = min((m, k) for k, (m, _) in pruned[i].items())
+        assert best_pruned[0] <= best_full[0] + RESOLUTION_MPS
+        assert best_pruned[0] < abs(targets[i] - _hump_and_jag(320)) - RESOLUTION_MPS  # not the coarse sample's
+    assert min(pruned[0]) == 0 and min((m, k) for k, (m, _) in pruned[0].items())[1] == 300
+    # the best's neighbours are scanned (they decide quantisation- and overload-limited)
+    assert {299, 301} <= set(pruned[0])
 
 
 @pytest.fixture()
@@ -90,16 +108,33 @@ def launches(monkeypatch):
     return count
 
 
-@pytest.mark.parametrize("depth_m", [160.0, 300.0])
-def test_the_pruned_scan_finds_the_full_scans_best_far_past_the_launcher(launcher, launches, monkeypatch, depth_m):
-    """The default launcher at 160 m (speed-limited, 7.5 m/s) and 300 m (valve-limited, 4.2 m/s): the
-    full scan evaluates about twice as many step counts (measured 13,176 against 6,316 launch points
-    over 100-480 m every 20 m, every row's best within 1e-4 m/s)."""
+@pytest.mark.parametrize("depth_m, fewer", [(160.0, 0.75), (300.0, 0.75), (450.0, 1.2)])
+def test_the_pruned_scan_finds_the_full_scans_best_far_past_the_launcher(launcher, launches, monkeypatch, depth_m,
+                                                                       fewer):
+    """The default launcher at 160 m (speed-limited, 7.5 m/s), 300 m (valve-limited, 4.2 m/s) and
+    450 m (no-exit: the adaptive launch rejects the scan's best candidates, and the row is scanned
+    again without pruning, at 1.09 times the full scan's launches): elsewhere the full scan evaluates
+    about twice as many step counts far from the target (measured over 100-480 m every 20 m, every
+    row's best within 1e-4 m/s)."""
     pruned = build_table(launcher, depths_m=[depth_m], refine=False).rows[0]
     n_pruned, launches[0] = launches[0], 0
     monkeypatch.setattr(step_scan, "_worth", lambda *args: True)
     full = build_table(launcher, depths_m=[depth_m], refine=False).rows[0]
-    assert pruned["status"] == full["status"]
+    assert (pruned["status"], pruned["exit_speed_mps"] is None) == (full["status"], full["exit_speed_mps"] is None)
     v_t = launcher.target_speed_mps
-    assert abs(pruned["exit_speed_mps"] - v_t) <= abs(full["exit_speed_mps"] - v_t) + RESOLUTION_MPS
-    assert n_pruned < 0.75 * launches[0]
+    if full["exit_speed_mps"] is not None:
+        assert abs(pruned["exit_speed_mps"] - v_t) <= abs(full["exit_speed_mps"] - v_t) + RESOLUTION_MPS
+    assert n_pruned <= fewer * launches[0]
+
+
+def test_a_flat_best_is_still_scanned_step_by_step_around_it():
+    """Near a flat best the slope bound alone would rule its own range out (the spread vanishes with
+    the secants); the range holding the best is always scanned, so its neighbouring step counts, which
+    decide ``quantisation-limited`` and ``overload-limited``, are simulated."""
+    def plateau(k):
+        return 9.0 - 1e-6 * (k - 300) ** 2 if k < 600 else _hump_and_jag(k)
+
+    evaluate_many, _ = _counting(plateau, {0: 10.0})
+    scanned = stride_scan(evaluate_many, [0], 1023, target_mps=10.0)[0]
+    best = min((m, k) for k, (m, _) in scanned.items())[1]
+    assert {best - 1, best + 1} <= set(scanned)

@@ -131,9 +131,24 @@ def _best_by_scan(launcher, settings, rows):
             out[i][k] = (miss_mps(shot, settings[i].target_speed_mps, settings[i].max_overload_g), shot)
         return out
 
-    scanned = stride_scan(evaluate_many, live, top, include={i: [rows[i]["motor_steps"]] for i in live},
+    include = {i: [rows[i]["motor_steps"]] for i in live}
+    scanned = stride_scan(evaluate_many, live, top, include=include,
                           target_mps={i: settings[i].target_speed_mps for i in live})
     found = {i: _verified_best(launcher, settings[i], rows[i], scanned[i]) for i in live}
+    # the scan was pruned against its best; where the adaptive launch rejects that one, a range
+    # pruned against it may hold the best confirmed setting: scanned again without pruning
+    first = {i: [k for _, k, _ in _candidates(settings[i], rows[i], scanned[i])[:1]] for i in live}
+    rejected = [i for i in live if first[i] and (found[i] is None or found[i][1] != first[i][0])]
+
+    def known_or_evaluated(todo):
+        got = evaluate_many({i: [k for k in todo.get(i, ()) if k not in scanned[i]] for i in live})
+        return {i: {k: scanned[i][k] if k in scanned[i] else got[i][k] for k in todo[i]} for i in todo}
+
+    if rejected:
+        again = stride_scan(known_or_evaluated, rejected, top, include={i: sorted(scanned[i]) for i in rejected})
+        for i in rejected:
+            scanned[i].update(again[i])
+            found[i] = _verified_best(launcher, settings[i], rows[i], scanned[i])
     out = list(rows)
     for i in live:
         if all(shot is None for _, shot in scanned[i].values()):  # no scanned step exits on the fine grid
@@ -185,10 +200,7 @@ def _verified_best(launcher, setting, row, scanned):
     vehicle exits; a row moves only to a setting the adaptive launch confirms, trying the
     :data:`VERIFIED_CANDIDATES` best ones.
     """
-    own = scanned.get(row["motor_steps"], (None, None))[1] if row["exit_speed_mps"] is not None else None
-    own_speed = row["exit_speed_mps"] if own is None else own.exit_speed_mps
-    worth = math.inf if own_speed is None else abs(own_speed - setting.target_speed_mps) - SPEED_TOLERANCE_MPS
-    ranked = sorted((m, k, shot) for k, (m, shot) in scanned.items() if m is not None and m < worth)
+    ranked = _candidates(setting, row, scanned)
     launches = AdaptiveLaunches(launcher, setting, row_parameters_of(launcher, setting))
     for _, k, shot in ranked[:VERIFIED_CANDIDATES]:
         res = launches.shot(k)
@@ -196,6 +208,15 @@ def _verified_best(launcher, setting, row, scanned):
         if miss is not None and abs(res.exit_speed_mps - shot.exit_speed_mps) <= VERIFY_SPEED_MPS:
             return miss, k, res
     return None
+
+
+def _candidates(setting, row, scanned):
+    """``[(miss, steps, shot)]`` of the safe scanned step counts closer to the target than the row's
+    own by more than the status tolerance, nearest first."""
+    own = scanned.get(row["motor_steps"], (None, None))[1] if row["exit_speed_mps"] is not None else None
+    own_speed = row["exit_speed_mps"] if own is None else own.exit_speed_mps
+    worth = math.inf if own_speed is None else abs(own_speed - setting.target_speed_mps) - SPEED_TOLERANCE_MPS
+    return sorted((m, k, shot) for k, (m, shot) in scanned.items() if m is not None and m < worth)
 
 
 def _most_closed_exiting(launcher, setting, scanned, row):

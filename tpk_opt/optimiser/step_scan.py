@@ -9,8 +9,9 @@ count around each local best and across each change between safe and unsafe
 Far past what the launcher can serve the speed is jagged (every stall adds a local best), and most
 of those ranges cannot hold a setting closer to the target than the best one already found. Given
 the target, the scan skips a range where a bound on the speed rules that out (Piyavskii's bound
-with a local slope, :func:`may_come_closer`), so a row far from the target costs about a third of
-the launches (tests compare the pruned scan's best with the full scan's).
+with a local slope, :func:`may_come_closer`; the range around the best itself is always scanned), so a
+row far from the target costs about half the launches (tests compare the pruned scan's best with the
+full scan's).
 """
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
@@ -69,11 +70,15 @@ def may_come_closer(scanned, a, b, target_mps):
     ``L h / 2`` (``h`` their distance, ``L`` :data:`SLOPE_FACTOR` times the steepest secant slope of
     the interval and its two neighbours; a step count that does not exit counts as 0 m/s, the speed a
     launch tends to as it only just fails to leave): a range none of whose intervals can come within
-    the best miss less the resolution holds no better setting, safe or not."""
-    misses = [m for m, _ in scanned.values() if m is not None]
-    if not misses:
+    the best miss less the resolution holds no better setting, safe or not. The range that holds the
+    best itself may (its neighbours decide the row's status, :func:`status_of`)."""
+    safe = [(m, k) for k, (m, _) in scanned.items() if m is not None]
+    if not safe:
         return True
-    beat = min(misses) - RESOLUTION_MPS
+    best, best_steps = min(safe)
+    if a <= best_steps <= b:
+        return True
+    beat = best - RESOLUTION_MPS
     keys = sorted(scanned)
     speed = [0.0 if scanned[k][1] is None else scanned[k][1].exit_speed_mps for k in keys]
     slopes = [abs(speed[j + 1] - speed[j]) / (keys[j + 1] - keys[j]) for j in range(len(keys) - 1)]
