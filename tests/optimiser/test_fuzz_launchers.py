@@ -216,9 +216,18 @@ def test_fuzzed_launchers_many(seed):
     run_case(random_launcher(seed), refine=seed % 2 == 0)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("case", _regressions(), ids=lambda c: c["why"][:40])
+#: Regression cases beyond CI's budget (``-m extended``): the closure case's refined, confirmed and
+#: gated table costs about 100 s.
+EXTENDED_REGRESSIONS = ("the scan returned a closure-limited opening",)
+
+
+def _regression_params():
+    return [pytest.param(c, id=c["why"][:40], marks=[pytest.mark.extended] if c["why"].startswith(
+        EXTENDED_REGRESSIONS) else [pytest.mark.slow]) for c in _regressions()]
+
+
+@pytest.mark.parametrize("case", _regression_params())
 def test_cases_that_once_failed(case):
-    """Each costs 9-12 s (refined tables of extreme launchers): in the slow job, which CI runs on
-    every change."""
+    """Refined tables of extreme launchers (17-21 s each here) in the slow job, which CI runs on every
+    change; the closure case (about 100 s) with ``-m extended``."""
     run_case(case["config"])

@@ -108,14 +108,14 @@ def launches(monkeypatch):
     return count
 
 
-@pytest.mark.parametrize("depth_m, fewer", [(160.0, 0.75), (300.0, 0.75), (450.0, 1.2)])
+@pytest.mark.parametrize("depth_m, fewer", [(160.0, 0.75), (300.0, 0.75), (450.0, 0.95)])
 def test_the_pruned_scan_finds_the_full_scans_best_far_past_the_launcher(launcher, launches, monkeypatch, depth_m,
                                                                        fewer):
     """The default launcher at 160 m (speed-limited, 7.5 m/s), 300 m (valve-limited, 4.2 m/s) and
     450 m (no-exit: the adaptive launch rejects the scan's best candidates, and the row is scanned
-    again without pruning, at 1.09 times the full scan's launches): elsewhere the full scan evaluates
-    about twice as many step counts far from the target (measured over 100-480 m every 20 m, every
-    row's best within 1e-4 m/s)."""
+    again, pruned against the best step count not rejected: 801 launch points against the full
+    scan's 887): elsewhere the full scan evaluates about twice as many step counts far from the
+    target (measured over 100-480 m every 20 m, the same rows)."""
     pruned = build_table(launcher, depths_m=[depth_m], refine=False).rows[0]
     n_pruned, launches[0] = launches[0], 0
     monkeypatch.setattr(step_scan, "_worth", lambda *args: True)

@@ -134,21 +134,25 @@ def _best_by_scan(launcher, settings, rows):
     include = {i: [rows[i]["motor_steps"]] for i in live}
     scanned = stride_scan(evaluate_many, live, top, include=include,
                           target_mps={i: settings[i].target_speed_mps for i in live})
-    found = {i: _verified_best(launcher, settings[i], rows[i], scanned[i]) for i in live}
+    found, rejected = {}, {}
+    for i in live:
+        found[i], rejected[i] = _verified_best(launcher, settings[i], rows[i], scanned[i])
     # the scan was pruned against its best; where the adaptive launch rejects that one, a range
-    # pruned against it may hold the best confirmed setting: scanned again without pruning
-    first = {i: [k for _, k, _ in _candidates(settings[i], rows[i], scanned[i])[:1]] for i in live}
-    rejected = [i for i in live if first[i] and (found[i] is None or found[i][1] != first[i][0])]
+    # pruned against it may hold a better confirmed setting: scanned again, pruned against the best
+    # step count not rejected (the rejected ones count as unsafe), and the new candidates verified
+    redo = [i for i in live if rejected[i]]
 
     def known_or_evaluated(todo):
         got = evaluate_many({i: [k for k in todo.get(i, ()) if k not in scanned[i]] for i in live})
-        return {i: {k: scanned[i][k] if k in scanned[i] else got[i][k] for k in todo[i]} for i in todo}
+        return {i: {k: ((None, scanned[i][k][1]) if k in rejected[i] else scanned[i][k]) if k in scanned[i]
+                    else got[i][k] for k in todo[i]} for i in todo}
 
-    if rejected:
-        again = stride_scan(known_or_evaluated, rejected, top, include={i: sorted(scanned[i]) for i in rejected})
-        for i in rejected:
-            scanned[i].update(again[i])
-            found[i] = _verified_best(launcher, settings[i], rows[i], scanned[i])
+    if redo:
+        again = stride_scan(known_or_evaluated, redo, top, include={i: sorted(scanned[i]) for i in redo},
+                            target_mps={i: settings[i].target_speed_mps for i in redo})
+        for i in redo:
+            scanned[i].update({k: v for k, v in again[i].items() if k not in scanned[i]})
+            found[i], _ = _verified_best(launcher, settings[i], rows[i], scanned[i], skip=rejected[i])
     out = list(rows)
     for i in live:
         if all(shot is None for _, shot in scanned[i].values()):  # no scanned step exits on the fine grid
@@ -190,24 +194,27 @@ VERIFIED_CANDIDATES = 5
 VERIFY_SPEED_MPS = 0.05
 
 
-def _verified_best(launcher, setting, row, scanned):
-    """``(miss, steps, launch)`` of the safe scanned step closest to the target that the adaptive
-    launch confirms (it exits under the limit, at a speed within :data:`VERIFY_SPEED_MPS` of the
-    scan's), with the adaptive launch's figures; or ``None``.
+def _verified_best(launcher, setting, row, scanned, skip=frozenset()):
+    """``((miss, steps, launch) or None, rejected)``: the safe scanned step closest to the target that
+    the adaptive launch confirms (it exits under the limit, at a speed within :data:`VERIFY_SPEED_MPS`
+    of the scan's), with the adaptive launch's figures, and the set of closer step counts it rejected
+    (``skip``: step counts rejected before, not tried again).
 
     Far from the target (a slow launch that stalls on its stops and re-accelerates) the fixed RK4
     grid of the design path can be off by more than the gate's tolerances, even on whether the
     vehicle exits; a row moves only to a setting the adaptive launch confirms, trying the
     :data:`VERIFIED_CANDIDATES` best ones.
     """
-    ranked = _candidates(setting, row, scanned)
+    ranked = [c for c in _candidates(setting, row, scanned) if c[1] not in skip]
     launches = AdaptiveLaunches(launcher, setting, row_parameters_of(launcher, setting))
+    rejected = set()
     for _, k, shot in ranked[:VERIFIED_CANDIDATES]:
         res = launches.shot(k)
         miss = miss_mps(res, setting.target_speed_mps, setting.max_overload_g)
         if miss is not None and abs(res.exit_speed_mps - shot.exit_speed_mps) <= VERIFY_SPEED_MPS:
-            return miss, k, res
-    return None
+            return (miss, k, res), rejected
+        rejected.add(k)
+    return None, rejected
 
 
 def _candidates(setting, row, scanned):
