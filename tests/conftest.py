@@ -14,6 +14,23 @@ os.environ["MPLBACKEND"] = "Agg"
 from tpk_opt import Launcher, build_table  # noqa: E402
 from tpk_opt.cli import main  # noqa: E402
 
+#: Tests started first, longest first: on two workers a long test collected last (the notebook
+#: comes after every room's tests) keeps one worker busy after the other has finished.
+LONGEST_FIRST = (
+    "tests/test_notebooks.py::test_notebook_executes",
+    "tests/optimiser/test_table_2d_refine.py",
+    "tests/sizing/test_design.py::test_tradeoff_curve",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item):
+        return next((j for j, prefix in enumerate(LONGEST_FIRST) if item.nodeid.startswith(prefix)),
+                    len(LONGEST_FIRST))
+
+    items.sort(key=rank)  # stable: every other test keeps its place
+
+
 #: The shipped lookup table.
 SHIPPED_TABLE = Path(__file__).resolve().parent.parent / "tables" / "default.csv"
 

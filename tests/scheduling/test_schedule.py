@@ -17,6 +17,9 @@ from tpk_opt.model.schedule_model import constant_acceleration_bound_g
 from tpk_opt.model.schedule_sim import simulate_schedule
 from tpk_opt.scheduling.valve_schedule import AGREE_OVERLOAD_G, rate_tradeoff, schedule
 
+#: The module's tests share its solved fixtures: one worker computes them once (``--dist loadgroup``).
+pytestmark = pytest.mark.xdist_group("schedule")
+
 
 def test_valve_area_of_a_symbol(launcher):
     """The characteristic evaluates on CasADi symbols (what the moving-valve model needs) exactly as on

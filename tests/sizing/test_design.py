@@ -16,6 +16,9 @@ from tpk_opt.sizing.launcher_design import design
 from tpk_opt.sizing.outcome import air_mass_kg
 from tpk_opt.sizing.problem import sized_scenario
 
+#: The module's tests share its solved fixtures: one worker computes them once (``--dist loadgroup``).
+pytestmark = pytest.mark.xdist_group("design")
+
 #: The design path's exit speed is within 3e-5 m/s of the adaptive simulation (see test_shooting);
 #: a depth counts as reachable / unreachable beyond this margin only.
 REACH_MARGIN_MPS = 1e-3
