@@ -39,6 +39,7 @@ def test_series1_json_has_seed_values(capsys):
     assert "series1" not in out  # progress (if any) on stderr, not stdout
 
 
+@pytest.mark.slow  # the default suite's time: 4-7 s here
 def test_calibrate_json(capsys):
     code, out, _ = run(capsys, "calibrate", "--json")
     data = json.loads(out)

@@ -62,9 +62,9 @@ PARSED_ONLY = {
         "tests/optimiser/test_table_2d_refine.py::test_the_default_2d_table_is_refined_until_it_passes_the_gate (slow)",
     "tpk-opt table --robust -o robust.csv":
         "the robust default table: the robust_table fixture of tests/conftest.py (tests/optimiser/test_robust.py), "
-        "and test_robust_table_cli_and_check_cli runs both lines on 9-10 bar",
+        "and test_robust_table_cli_and_check_cli (slow) runs both lines on 9-10 bar",
     "tpk-opt check --robust robust.csv":
-        "tests/optimiser/test_robust.py::test_robust_table_cli_and_check_cli; the robust gate on the default table: "
+        "tests/optimiser/test_robust.py::test_robust_table_cli_and_check_cli (slow); the robust gate on the default table: "
         "test_robust.py::test_nominal_table_fails_the_robust_check and test_robust_table_safe_at_every_corner_by_"
         "independent_resimulation (slow)",
     "tpk-opt check table.csv --every-step":

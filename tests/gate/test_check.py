@@ -245,6 +245,7 @@ def test_editing_only_the_meta_line_does_not_loosen_the_gate(capsys, fresh, tmp_
     assert "meta.limits.max_overload_g: table 200.0, configuration 70.0" in out
 
 
+@pytest.mark.slow  # the default suite's time: 4-7 s here
 def test_zeroed_tolerances_do_not_pass_the_robust_check(capsys, fresh, tmp_path):
     def zero(meta):
         meta["config"]["tolerances"] = {k: 0 for k in meta["config"]["tolerances"]}

@@ -175,11 +175,11 @@ def _regressions():
 
 #: Fuzzed launchers of the default run (the seed model, tables exactly as requested: 1-12 s each since
 #: the builder confirms every row that misses the target with adaptive launches, which extreme
-#: launchers make slow). Seeds 0 and 1 run in the slow job: one adaptive launch of theirs takes up to
-#: a minute, and gating their rows 10-40 s.
-DEFAULT_SEEDS = range(2, 6)
+#: launchers make slow). Seeds 0 and 1 run in the slow job (one adaptive launch of theirs takes up to
+#: a minute, and gating their rows 10-40 s), and so do 4 and 5 (the default suite's time).
+DEFAULT_SEEDS = range(2, 4)
 #: Seeds of the seed model that the slow job runs (see DEFAULT_SEEDS).
-SLOW_SEED_MODEL_SEEDS = (0, 1)
+SLOW_SEED_MODEL_SEEDS = (0, 1, 4, 5)
 
 
 @pytest.mark.parametrize("seed", DEFAULT_SEEDS)

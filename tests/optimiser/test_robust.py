@@ -34,11 +34,13 @@ def test_robustness_costs_speed_where_the_margin_is_small(launcher, robust_table
     assert deep["worst_overload_g"] > launcher.max_overload_g - 0.2
 
 
+@pytest.mark.slow  # the default suite's time: 4-7 s here
 def test_nominal_table_fails_the_robust_check(capsys):
     code, out, _ = run(capsys, "check", "--robust", SHIPPED_TABLE)
     assert code == 1 and "robust: peak overload" in out and "at 277 steps" in out
 
 
+@pytest.mark.slow  # the default suite's time: 4-7 s here
 def test_robust_table_cli_and_check_cli(capsys, tmp_path):
     path = tmp_path / "robust.csv"
     assert run(capsys, "table", "--pressures", "9:10:1", "--robust", "-o", path)[0] == 0

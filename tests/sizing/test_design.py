@@ -128,6 +128,7 @@ def test_bounds_that_bind(launcher):
     assert [s["pressure_bar"] for s in capped.shortfalls] == [11.0]
 
 
+@pytest.mark.slow  # the default suite's time: 4-7 s here
 def test_air_mass_and_peak_objectives(launcher, designs):
     """Freeing the cylinder volume beside the charge can only lower the stored air of the charge-only
     design; the minimised peak is the largest peak of the design's table (within the table's margin)."""
