@@ -64,9 +64,9 @@ PARSED_ONLY = {
         "the robust default table: the robust_table fixture of tests/conftest.py (tests/optimiser/test_robust.py), "
         "and test_robust_table_cli_and_check_cli (slow) runs both lines on 9-10 bar",
     "tpk-opt check --robust robust.csv":
-        "tests/optimiser/test_robust.py::test_robust_table_cli_and_check_cli (slow); the robust gate on the default table: "
-        "test_robust.py::test_nominal_table_fails_the_robust_check and test_robust_table_safe_at_every_corner_by_"
-        "independent_resimulation (slow)",
+        "tests/optimiser/test_robust.py::test_robust_table_cli_and_check_cli; the robust gate on the default "
+        "table: test_robust.py::test_nominal_table_fails_the_robust_check and test_robust_table_safe_at_every_"
+        "corner_by_independent_resimulation (all slow)",
     "tpk-opt check table.csv --every-step":
         "tests/gate/test_check.py::test_every_step_certifies_the_intervals runs check --every-step on a table",
 }
