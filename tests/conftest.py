@@ -19,7 +19,6 @@ from tpk_opt.cli import main  # noqa: E402
 LONGEST_FIRST = (
     "tests/test_notebooks.py::test_notebook_executes",
     "tests/optimiser/test_table_2d_refine.py",
-    "tests/sizing/test_design.py::test_tradeoff_curve",
 )
 
 

@@ -221,7 +221,7 @@ def test_robust_design_keeps_every_corner(launcher):
     assert check_table(result.table, result.launcher, robust=True).passed
 
 
-@pytest.mark.slow  # about 12 s (an infeasible point's relaxed solve)
+@pytest.mark.extended  # 25 s here (an infeasible point's relaxed solve); the notebook's section 7 runs a tradeoff
 def test_tradeoff_curve_and_its_figure(launcher):
     """Each point of a trade-off curve is the single-key design at that value; a bigger chamber needs a
     smaller valve (at 11 bar the open valve binds), and too small a chamber serves with no valve."""
