@@ -6,6 +6,8 @@ setting closer to the target than the best found (``step_scan.may_come_closer``)
 the same scan without the pruning (every promising range scanned step by step): the pruned scan's
 best must be as close to the target within the pruning's resolution, with fewer launches.
 """
+import math
+
 import pytest
 
 import tpk_opt.optimiser.step_scan as step_scan
@@ -62,7 +64,6 @@ def test_unsafe_and_stopped_step_counts_bound_the_speed_but_never_set_the_best()
 def _hump_and_jag(k):
     """A speed [m/s] with its best (9 m/s) at step 300, between two coarse samples, and a jagged
     slow branch far below it beyond step 600 (local bests every ~125 steps)."""
-    import math
     return 9.0 - ((k - 300) / 100.0) ** 2 if k < 600 else 3.0 + 0.5 * math.sin(k / 20.0)
 
 
@@ -118,7 +119,7 @@ def test_the_pruned_scan_finds_the_full_scans_best_far_past_the_launcher(launche
     target (measured over 100-480 m every 20 m, the same rows)."""
     pruned = build_table(launcher, depths_m=[depth_m], refine=False).rows[0]
     n_pruned, launches[0] = launches[0], 0
-    monkeypatch.setattr(step_scan, "_worth", lambda *args: True)
+    monkeypatch.setattr(step_scan, "_bound", lambda scanned, target: lambda a, b: True)
     full = build_table(launcher, depths_m=[depth_m], refine=False).rows[0]
     assert (pruned["status"], pruned["exit_speed_mps"] is None) == (full["status"], full["exit_speed_mps"] is None)
     v_t = launcher.target_speed_mps

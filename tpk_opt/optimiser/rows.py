@@ -131,12 +131,13 @@ def _best_by_scan(launcher, settings, rows):
             out[i][k] = (miss_mps(shot, settings[i].target_speed_mps, settings[i].max_overload_g), shot)
         return out
 
-    include = {i: [rows[i]["motor_steps"]] for i in live}
-    scanned = stride_scan(evaluate_many, live, top, include=include,
-                          target_mps={i: settings[i].target_speed_mps for i in live})
+    targets = {i: settings[i].target_speed_mps for i in live}
+    scanned = stride_scan(evaluate_many, live, top, include={i: [rows[i]["motor_steps"]] for i in live},
+                          target_mps=targets)
+    launches = {i: AdaptiveLaunches(launcher, settings[i], row_parameters_of(launcher, settings[i])) for i in live}
     found, rejected = {}, {}
     for i in live:
-        found[i], rejected[i] = _verified_best(launcher, settings[i], rows[i], scanned[i])
+        found[i], rejected[i] = _verified_best(settings[i], rows[i], scanned[i], launches[i])
     # the scan was pruned against its best; where the adaptive launch rejects that one, a range
     # pruned against it may hold a better confirmed setting: scanned again, pruned against the best
     # step count not rejected (the rejected ones count as unsafe), and the new candidates verified
@@ -144,15 +145,18 @@ def _best_by_scan(launcher, settings, rows):
 
     def known_or_evaluated(todo):
         got = evaluate_many({i: [k for k in todo.get(i, ()) if k not in scanned[i]] for i in live})
-        return {i: {k: ((None, scanned[i][k][1]) if k in rejected[i] else scanned[i][k]) if k in scanned[i]
-                    else got[i][k] for k in todo[i]} for i in todo}
+        out = {}
+        for i, ks in todo.items():
+            seen = {k: (None, scanned[i][k][1]) if k in rejected[i] else scanned[i][k] for k in ks if k in scanned[i]}
+            out[i] = {**got[i], **seen}
+        return out
 
     if redo:
         again = stride_scan(known_or_evaluated, redo, top, include={i: sorted(scanned[i]) for i in redo},
-                            target_mps={i: settings[i].target_speed_mps for i in redo})
+                            target_mps=targets)
         for i in redo:
             scanned[i].update({k: v for k, v in again[i].items() if k not in scanned[i]})
-            found[i], _ = _verified_best(launcher, settings[i], rows[i], scanned[i], skip=rejected[i])
+            found[i], _ = _verified_best(settings[i], rows[i], scanned[i], launches[i], skip=rejected[i])
     out = list(rows)
     for i in live:
         if all(shot is None for _, shot in scanned[i].values()):  # no scanned step exits on the fine grid
@@ -194,11 +198,12 @@ VERIFIED_CANDIDATES = 5
 VERIFY_SPEED_MPS = 0.05
 
 
-def _verified_best(launcher, setting, row, scanned, skip=frozenset()):
+def _verified_best(setting, row, scanned, launches, skip=frozenset()):
     """``((miss, steps, launch) or None, rejected)``: the safe scanned step closest to the target that
     the adaptive launch confirms (it exits under the limit, at a speed within :data:`VERIFY_SPEED_MPS`
     of the scan's), with the adaptive launch's figures, and the set of closer step counts it rejected
-    (``skip``: step counts rejected before, not tried again).
+    (``launches``: the setting's memoised :class:`~tpk_opt.optimiser.confirm.AdaptiveLaunches`;
+    ``skip``: step counts rejected before, not tried again).
 
     Far from the target (a slow launch that stalls on its stops and re-accelerates) the fixed RK4
     grid of the design path can be off by more than the gate's tolerances, even on whether the
@@ -206,7 +211,6 @@ def _verified_best(launcher, setting, row, scanned, skip=frozenset()):
     :data:`VERIFIED_CANDIDATES` best ones.
     """
     ranked = [c for c in _candidates(setting, row, scanned) if c[1] not in skip]
-    launches = AdaptiveLaunches(launcher, setting, row_parameters_of(launcher, setting))
     rejected = set()
     for _, k, shot in ranked[:VERIFIED_CANDIDATES]:
         res = launches.shot(k)

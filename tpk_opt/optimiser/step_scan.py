@@ -50,16 +50,12 @@ def stride_scan(evaluate_many, keys, top, include=None, target_mps=None):
             scanned[i].update(found)
         if level + 1 < len(strides):
             nxt = strides[level + 1]
-            todo = {i: sorted({k for a, b in _promising(scanned[i]) if _worth(scanned[i], a, b, target_mps, i)
-                               for k in range(a, b + 1, nxt)} - set(scanned[i])) for i in keys}
+            todo = {}
+            for i in keys:
+                worth = _bound(scanned[i], target_mps[i] if isinstance(target_mps, dict) else target_mps)
+                todo[i] = sorted({k for a, b in _promising(scanned[i]) if worth(a, b)
+                                  for k in range(a, b + 1, nxt)} - set(scanned[i]))
     return scanned
-
-
-def _worth(scanned, a, b, target_mps, key):
-    if target_mps is None:
-        return True
-    target = target_mps[key] if isinstance(target_mps, dict) else target_mps
-    return may_come_closer(scanned, a, b, target)
 
 
 def may_come_closer(scanned, a, b, target_mps):
@@ -72,26 +68,28 @@ def may_come_closer(scanned, a, b, target_mps):
     launch tends to as it only just fails to leave): a range none of whose intervals can come within
     the best miss less the resolution holds no better setting, safe or not. The range that holds the
     best itself may (its neighbours decide the row's status, :func:`status_of`)."""
+    return _bound(scanned, target_mps)(a, b)
+
+
+def _bound(scanned, target_mps):
+    """``(a, b) -> bool``: :func:`may_come_closer` for every range of one scan, the intervals that may
+    come closer found once (every range may where ``target_mps`` is ``None`` or nothing is safe)."""
     safe = [(m, k) for k, (m, _) in scanned.items() if m is not None]
-    if not safe:
-        return True
+    if target_mps is None or not safe:
+        return lambda a, b: True
     best, best_steps = min(safe)
-    if a <= best_steps <= b:
-        return True
     beat = best - RESOLUTION_MPS
     keys = sorted(scanned)
     speed = [0.0 if scanned[k][1] is None else scanned[k][1].exit_speed_mps for k in keys]
     slopes = [abs(speed[j + 1] - speed[j]) / (keys[j + 1] - keys[j]) for j in range(len(keys) - 1)]
+    closer = []  # the intervals between neighbouring scanned step counts that may come closer
     for j in range(len(keys) - 1):
-        if keys[j + 1] <= a or keys[j] >= b:
-            continue
         spread = 0.5 * SLOPE_FACTOR * max(slopes[max(j - 1, 0):j + 2]) * (keys[j + 1] - keys[j])
         mid = 0.5 * (speed[j] + speed[j + 1])
         lo, hi = mid - spread, mid + spread
-        closest = 0.0 if lo <= target_mps <= hi else min(abs(lo - target_mps), abs(hi - target_mps))
-        if closest < beat:
-            return True
-    return False
+        if (0.0 if lo <= target_mps <= hi else min(abs(lo - target_mps), abs(hi - target_mps))) < beat:
+            closer.append((keys[j], keys[j + 1]))
+    return lambda a, b: a <= best_steps <= b or any(left < b and right > a for left, right in closer)
 
 
 def miss_mps(shot, target_mps, limit_g):
