@@ -59,3 +59,27 @@ def test_unknown_method_names_the_parameter(launcher):
     from tpk_opt import InputError
     with pytest.raises(InputError, match="method = 'bfgs': one of auto, newton, ipopt, scan"):
         solve_settings(launcher, [2.0], method="bfgs")
+
+
+def test_the_nlp_graph_is_built_only_for_rows_that_need_ipopt(launcher, monkeypatch):
+    """Newton settles a table on the shooter alone: the setting NLP's graph (about 45 ms in a fresh
+    process, where a built cache loads the shooter without building) is built when IPOPT first runs."""
+    import tpk_opt.optimiser.setting as setting
+
+    built = []
+
+    def counted(geometry, *args, **kwargs):
+        built.append(geometry)
+        return shooting_graph(geometry, *args, **kwargs)
+
+    shooting_graph = setting.shooting_graph
+    monkeypatch.setattr(setting, "shooting_graph", counted)
+    setting.problem_of.cache_clear()
+    try:
+        assert [s.method for s in solve_settings(launcher, [5.0, 8.0])] == ["newton", "newton"]
+        assert built == []
+        strict = launcher.replace(target_speed_mps=30.0)  # the same geometry: IPOPT settles the bound
+        assert solve_settings(strict, [4.0])[0].method == "ipopt"
+        assert built == [launcher.geometry]
+    finally:
+        setting.problem_of.cache_clear()  # the next test builds its own, unpatched

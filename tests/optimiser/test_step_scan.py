@@ -13,7 +13,10 @@ import pytest
 import tpk_opt.optimiser.step_scan as step_scan
 from tpk_opt import build_table
 from tpk_opt.optimiser.shooting import Shooter, ShotResult
-from tpk_opt.optimiser.step_scan import RESOLUTION_MPS, may_come_closer, stride_scan
+import tpk_opt.optimiser.rows as rows_module
+from tpk_opt.core.status import Status
+from tpk_opt.optimiser.step_scan import (FAST_SCAN_STRIDES, RESOLUTION_MPS, SCAN_STRIDES, level_strides,
+                                         may_come_closer, stride_scan)
 
 
 def _shot(speed):
@@ -139,3 +142,33 @@ def test_a_flat_best_is_still_scanned_step_by_step_around_it():
     scanned = stride_scan(evaluate_many, [0], 1023, target_mps=10.0)[0]
     best = min((m, k) for k, (m, _) in scanned.items())[1]
     assert {best - 1, best + 1} <= set(scanned)
+
+
+def test_keys_of_different_strides_are_scanned_level_by_level_in_the_same_batches():
+    targets, top = {0: 10.0, 1: 8.99}, 16383
+    strides = {0: FAST_SCAN_STRIDES, 1: SCAN_STRIDES}
+    assert level_strides(top, FAST_SCAN_STRIDES) == [512, 64, 8, 1] and level_strides(1023, FAST_SCAN_STRIDES) == [32, 8, 1]
+    evaluate_many, calls = _counting(_hump_and_jag, targets)
+    together = stride_scan(evaluate_many, [0, 1], top, target_mps=targets, strides=strides)
+    assert len(calls) == 4  # the fast key's four levels; the other key's three ride in the first three
+    for i in targets:
+        alone = stride_scan(_counting(_hump_and_jag, targets)[0], [i], top, target_mps=targets, strides=strides[i])
+        assert together[i] == alone[i]
+
+
+@pytest.mark.parametrize("changes, depth_m, status", [
+    ({}, 99.353, Status.VALVE_LIMITED),  # 11 bar: the open valve 0.34 m/s short of the target
+    ({"max_overload_g": 45.0}, 60.0, Status.OVERLOAD_LIMITED),  # 15.4 m/s at 45 g: a fast launch still
+])
+def test_a_fast_row_scanned_from_a_coarser_level_gets_the_same_setting_for_fewer_launches(
+        launcher, launches, monkeypatch, changes, depth_m, status):
+    """A row whose launch is fast is scanned from every 512th step count (``FAST_SCAN_STRIDES``); the
+    reference is the scan from every 64th, as for a slow row: the same row, about half the launches."""
+    la = launcher.replace(**changes)
+    quick = build_table(la, depths_m=[depth_m], refine=False).rows[0]
+    n_quick, launches[0] = launches[0], 0
+    monkeypatch.setattr(rows_module, "FAST_SCAN_STRIDES", SCAN_STRIDES)
+    full = build_table(la, depths_m=[depth_m], refine=False).rows[0]
+    assert quick["status"] == status
+    assert quick == full
+    assert n_quick < 0.7 * launches[0]

@@ -20,7 +20,13 @@ overload limit. :func:`refine` makes a table that passes ``tpk-opt check``:
 All midpoints of one level are solved and evaluated together (one batch per
 air temperature of a 2-D table; a 2-D table inserts a depth at every
 temperature). Robust tables judge the midpoints at every tolerance corner.
+
+A midpoint between two ``ok`` rows (at every temperature) is first evaluated at the carrier's
+steps alone (:func:`passing_midpoints`): where that launch is under the limit and within the
+tolerance of the target it passes whatever its own best is, so its row is solved only where it
+does not (in a fine table nearly every midpoint passes so: half the work of a refined table).
 """
+import dataclasses
 import math
 
 import numpy as np
@@ -28,7 +34,7 @@ import numpy as np
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, round_depth_m
 from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
+from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails, row_parameters_of
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.graph import columns as parameter_columns
@@ -148,6 +154,38 @@ def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_targe
     return row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol
 
 
+def passing_midpoints(variants, columns, pairs, tol):
+    """The pairs whose midpoint passes without solving its own row.
+
+    A pair qualifies when both rows are ``ok`` at every variant: the carrier's steps there then
+    claim the target, and :func:`interpolated_point_fails` judges them on the target and the limit
+    alone (the midpoint's own best could only excuse a point over the limit at every step count,
+    which a passing launch is not). Each qualifying midpoint is evaluated at the carrier's steps
+    under its own row parameters (the shallower row's, at the midpoint's pressure), one batch per
+    variant; it passes when it exits under the limit within ``tol`` of the target.
+    """
+    candidates = [(a, b) for a, b in pairs
+                  if all(columns[d][j][1]["status"] == Status.OK for d in (a, b) for j in range(len(variants)))]
+    passing = set(candidates)
+    for j, la in enumerate(variants):
+        jobs, steps = [], []
+        for a, b in candidates:
+            m = midpoint_m(a, b)
+            (s_a, row_a), (s_b, row_b) = columns[a][j], columns[b][j]
+            pressure = float(depth_to_pressure_bar(m, *la.sea))
+            row = dataclasses.replace(row_parameters_of(la, s_a),
+                                      pressure_out_pa=RowParameters.of(la, pressure).pressure_out_pa)
+            jobs.append(dataclasses.replace(s_a, pressure_bar=pressure, row=row,
+                                            nlp_exit_time_s=0.5 * (s_a.nlp_exit_time_s + s_b.nlp_exit_time_s)))
+            steps.append(carrier_steps(depth_mm(m), depth_mm(a), row_a["motor_steps"], depth_mm(b),
+                                       row_b["motor_steps"]))
+        for pair, setting, shot in zip(candidates, jobs, evaluate(la, jobs, steps)):
+            if (shot is None or shot.peak_overload_g > safe_limit_g(setting.max_overload_g)
+                    or abs(shot.exit_speed_mps - setting.target_speed_mps) > tol):
+                passing.discard(pair)
+    return passing
+
+
 def _judge(variants, columns, pairs, candidates, robust, tol):
     """The midpoints (of ``pairs``) whose interpolated setting fails at some variant."""
     bad = set()
@@ -206,8 +244,10 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
             :max(budget - len(inserted), 0)]
         if not pending:
             break
-        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in pending], robust, memo)
-        bad = _judge(variants, columns, pending, candidates, robust, tol)
+        passing = set() if robust else passing_midpoints(variants, columns, pending, tol)
+        judged = [pair for pair in pending if pair not in passing]
+        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in judged], robust, memo)
+        bad = _judge(variants, columns, judged, candidates, robust, tol)
         if progress:
             progress(f"table: refinement level {level + 1}: {len(pending)} intervals, {len(bad)} rows inserted")
         for m in bad:

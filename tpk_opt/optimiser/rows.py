@@ -14,7 +14,7 @@ from tpk_opt.optimiser.confirm import AdaptiveLaunches, confirm_rows, is_slow, r
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import columns
 from tpk_opt.optimiser.shooting import shooter_of
-from tpk_opt.optimiser.step_scan import miss_mps, status_of, stride_scan
+from tpk_opt.optimiser.step_scan import FAST_SCAN_STRIDES, SCAN_STRIDES, miss_mps, status_of, stride_scan
 
 
 def setting_row(setting, steps, area, angle, shot, status):
@@ -132,8 +132,9 @@ def _best_by_scan(launcher, settings, rows):
         return out
 
     targets = {i: settings[i].target_speed_mps for i in live}
+    strides = {i: SCAN_STRIDES if slow[i] else FAST_SCAN_STRIDES for i in live}
     scanned = stride_scan(evaluate_many, live, top, include={i: [rows[i]["motor_steps"]] for i in live},
-                          target_mps=targets)
+                          target_mps=targets, strides=strides)
     launches = {i: AdaptiveLaunches(launcher, settings[i], row_parameters_of(launcher, settings[i])) for i in live}
     found, rejected = {}, {}
     for i in live:
@@ -153,7 +154,7 @@ def _best_by_scan(launcher, settings, rows):
 
     if redo:
         again = stride_scan(known_or_evaluated, redo, top, include={i: sorted(scanned[i]) for i in redo},
-                            target_mps=targets)
+                            target_mps=targets, strides=strides)
         for i in redo:
             scanned[i].update({k: v for k, v in again[i].items() if k not in scanned[i]})
             found[i], _ = _verified_best(settings[i], rows[i], scanned[i], launches[i], skip=rejected[i])

@@ -150,19 +150,31 @@ def classify(opening, v_end, n_peak, v_t, n_max, unexplained=None):
 
 
 class SettingProblem:
-    """The setting NLP of one geometry (use :func:`setting_problem`); IPOPT built on first use."""
+    """The setting NLP of one geometry (use :func:`setting_problem`).
+
+    The NLP's graph and IPOPT are built on first use: a table that Newton settles (the design
+    path's shooter only) never builds them, which a fresh process with a built cache would
+    otherwise pay for first (about 45 ms)."""
 
     def __init__(self, geometry):
         self.geometry = geometry
-        w, par, states, n, ndot = shooting_graph(geometry)
+
+    @functools.cached_property
+    def _nlp(self):
+        """``(source, constraints)``: IPOPT's symbols and the constraint blocks."""
+        w, par, states, n, ndot = shooting_graph(self.geometry)
         n_all = overload_points(n, ndot, w[1])
         v_t = par[ROW.target_speed_mps]
         objective = ((states[STATE.v_mps, -1] - v_t) / v_t) ** 2
         exit_g = states[STATE.x_m, -1] / par[ROW.stroke_m] - 1.0
         overload_g = n_all / par[ROW.max_overload_g] - 1.0
-        self._source = dict(x=w, p=par, f=objective, g=ca.vertcat(exit_g, overload_g))
-        #: The constraints: the vehicle at the tube's end at the launch time, every overload point under the limit.
-        self.constraints = Blocks().add("exit", 1, 0.0, 0.0).add("overload", overload_g.numel(), -np.inf, 0.0)
+        source = dict(x=w, p=par, f=objective, g=ca.vertcat(exit_g, overload_g))
+        return source, Blocks().add("exit", 1, 0.0, 0.0).add("overload", overload_g.numel(), -np.inf, 0.0)
+
+    @property
+    def constraints(self):
+        """The constraints: the vehicle at the tube's end at the launch time, every overload point under the limit."""
+        return self._nlp[1]
 
     @property
     def shooter(self):
@@ -172,12 +184,12 @@ class SettingProblem:
     @functools.cached_property
     def cold(self):
         """IPOPT from a cold start."""
-        return ipopt("valve_setting", **self._source, options=IPOPT_OPTIONS)
+        return ipopt("valve_setting", **self._nlp[0], options=IPOPT_OPTIONS)
 
     @functools.cached_property
     def warm(self):
         """IPOPT warm-started in primal and dual variables."""
-        return ipopt("valve_setting_warm", **self._source, options=WARM_OPTIONS)
+        return ipopt("valve_setting_warm", **self._nlp[0], options=WARM_OPTIONS)
 
     def solve_nlp(self, par, w0, time_bounds, duals=None):
         """One IPOPT solve: ``(w, ipopt status, iterations, duals)`` (the duals returned, not stored)."""

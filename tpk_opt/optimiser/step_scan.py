@@ -19,6 +19,11 @@ from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 #: Strides of the scan of every row that misses the target [steps], coarse to fine: each level
 #: scans, at its stride, the ranges the previous level found promising.
 SCAN_STRIDES = (64, 8, 1)
+#: The strides of a row whose launch is fast (not :func:`~tpk_opt.optimiser.confirm.is_slow`: a
+#: ``valve-limited`` row near the depth where the open valve just reaches the target): its speed is
+#: smooth in the opening away from the closed end, so a level coarser than 64 steps finds the ranges
+#: worth scanning at 64 (a third of the launches of the default launcher's ``valve-limited`` rows).
+FAST_SCAN_STRIDES = (512,) + SCAN_STRIDES
 #: The coarsest level has at least this many step counts (a motor of few steps is scanned finer).
 SCAN_POINTS = 32
 #: The scanned step counts nearest the target scanned around at the next stride too, local bests or
@@ -33,28 +38,34 @@ SLOPE_FACTOR = 3.0
 RESOLUTION_MPS = 0.005
 
 
-def stride_scan(evaluate_many, keys, top, include=None, target_mps=None):
+def level_strides(top, strides=SCAN_STRIDES):
+    """The strides of a scan of 0 ... ``top`` [steps], coarse to fine: ``strides``, none coarser than
+    leaves :data:`SCAN_POINTS` step counts (a motor of few steps is scanned finer)."""
+    return sorted({min(s, max(1, (top + 1) // SCAN_POINTS)) for s in strides}, reverse=True)
+
+
+def stride_scan(evaluate_many, keys, top, include=None, target_mps=None, strides=SCAN_STRIDES):
     """``{key: {steps: (miss or None, shot)}}``: a coarse-to-fine scan of the step range 0 ... ``top``
     for each key, at the strides of :data:`SCAN_STRIDES` (each level around the previous level's local
     bests and safe/unsafe changes, :func:`_promising`; ``include``: ``{key: [steps]}`` added to the
     coarsest level); ``evaluate_many({key: [steps]})`` returns ``{key: {steps: (miss or None where
     unsafe, shot)}}``. With ``target_mps`` [m/s] (``{key: speed}`` or one speed for all keys) a range
     is scanned further only where it may hold a safe setting closer to the target than the best one
-    found (:func:`may_come_closer`); without it every promising range is."""
-    # a motor of few steps: the coarse grid keeps at least SCAN_POINTS step counts
-    strides = sorted({min(s, max(1, (top + 1) // SCAN_POINTS)) for s in SCAN_STRIDES}, reverse=True)
+    found (:func:`may_come_closer`); without it every promising range is. ``strides`` (one tuple, or
+    ``{key: tuple}``) replaces :data:`SCAN_STRIDES`; keys of different strides are scanned level by
+    level in the same batches."""
+    plan = {i: level_strides(top, strides[i] if isinstance(strides, dict) else strides) for i in keys}
     scanned = {i: {} for i in keys}
-    todo = {i: sorted(set(range(0, top + 1, strides[0])) | {top} | set((include or {}).get(i, ()))) for i in keys}
-    for level in range(len(strides)):
+    todo = {i: sorted(set(range(0, top + 1, plan[i][0])) | {top} | set((include or {}).get(i, ()))) for i in keys}
+    for level in range(1, max(map(len, plan.values()), default=0) + 1):
         for i, found in evaluate_many(todo).items():
             scanned[i].update(found)
-        if level + 1 < len(strides):
-            nxt = strides[level + 1]
-            todo = {}
-            for i in keys:
+        todo = {i: [] for i in keys}  # a key whose levels are done rides along with nothing to evaluate
+        for i in keys:
+            if level < len(plan[i]):
                 worth = _bound(scanned[i], target_mps[i] if isinstance(target_mps, dict) else target_mps)
                 todo[i] = sorted({k for a, b in _promising(scanned[i]) if worth(a, b)
-                                  for k in range(a, b + 1, nxt)} - set(scanned[i]))
+                                  for k in range(a, b + 1, plan[i][level])} - set(scanned[i]))
     return scanned
 
 
