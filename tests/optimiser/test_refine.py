@@ -43,7 +43,13 @@ def test_midpoints_between_ok_rows_are_solved_only_where_the_carrier_misses(laun
     solved_depths.clear()
     _every_midpoint_solved(monkeypatch)
     full = build_table(launcher, depths_m=depths_m)
-    assert quick.rows == full.rows
+    # the same rows; an inserted row's IPOPT optimum may differ in the last digits, as IPOPT
+    # warm-starts it from a neighbour solved in the same batch
+    assert [(r["depth_m"], r["motor_steps"], r["status"]) for r in quick.rows] == [
+        (r["depth_m"], r["motor_steps"], r["status"]) for r in full.rows]
+    for q, f in zip(quick.rows, full.rows):
+        for key in ("exit_speed_mps", "peak_overload_g", "optimal_area_mm2"):
+            assert q[key] == pytest.approx(f[key], rel=1e-9)
     assert quick.meta["grid"]["inserted_depths_m"] == full.meta["grid"]["inserted_depths_m"]
     assert (len(quick.meta["grid"]["inserted_depths_m"]) > 1) == inserts
     assert n_quick < sum(solved_depths)
