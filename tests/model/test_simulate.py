@@ -104,3 +104,22 @@ def test_an_override_of_a_launch_argument_or_an_unknown_name_is_an_input_error(o
         simulate(Launcher.default(), 6.0, 20.0, **override)
     with pytest.raises(InputError, match=message):
         optimize(Launcher.default(), 6.0, **override)
+
+
+def test_the_histories_function_gives_the_outputs_numbers(launcher):
+    """A launch's histories go through ``LaunchModel.histories`` (the outputs without the overload's
+    derivatives, a third of the operations): the same numbers, bit for bit, as ``outputs``."""
+    from tpk_opt.core.backend import call_columns
+    from tpk_opt.model.dynamics import launch_model
+    from tpk_opt.model.simulate import parameter_vector
+
+    model = launch_model(launcher)
+    p = np.asarray(parameter_vector(launcher, 6e5, 26e-6), float)
+    rng = np.random.default_rng(3)
+    s = np.asarray(model.initial(p)).reshape(-1, 1) * (1.0 + 0.2 * rng.random((len(model.scale), 300)))
+    full = dict(zip(model.OUTPUTS, call_columns(model.outputs, s, p)))
+    kept = dict(zip(model.HISTORY_OUTPUTS, call_columns(model.histories, s, p)))
+    assert set(kept) == set(model.OUTPUTS) - {"overload_rate_g_s", "overload_curvature_g_s2"}
+    for name, values in kept.items():
+        assert np.array_equal(values, full[name]), name
+    assert model.histories.n_instructions() < 0.5 * model.outputs.n_instructions()

@@ -289,6 +289,9 @@ class LaunchModel:
         ``(s, p) -> ds/dt``.
     outputs : casadi.Function or None
         ``(s, p) -> [P1, P2, mdot, acc, n, dn/dt, d2n/dt2, E]`` (SI, n in g; :data:`OUTPUTS`).
+    histories : casadi.Function or None
+        ``(s, p) -> [P1, P2, mdot, acc, n, E]``: :attr:`outputs` without the overload's derivatives
+        (:data:`HISTORY_OUTPUTS`), the same numbers.
     initial : casadi.Function
         ``p -> s(0)``.
     scale : tuple of float
@@ -297,6 +300,8 @@ class LaunchModel:
 
     OUTPUTS = ("p1_pa", "p2_pa", "mass_flow_kg_s", "acceleration_mps2", "overload_g",
                "overload_rate_g_s", "overload_curvature_g_s2", "energy_j")
+    #: The outputs a launch's histories keep (:attr:`histories`): all but the overload's derivatives.
+    HISTORY_OUTPUTS = tuple(name for name in OUTPUTS if name not in ("overload_rate_g_s", "overload_curvature_g_s2"))
 
     def __init__(self, geometry, scale, series=False):
         self.geometry, self.scale, self.series = geometry, tuple(scale), bool(series)
@@ -313,14 +318,17 @@ class LaunchModel:
         n = acc / STANDARD_GRAVITY
         ndot = ca.jtimes(n, s, f)
         self.ode = ca.Function("ode", [s, p_ext], [f], ["s", "p"], ["sdot"])
-        self.outputs = None
+        self.outputs = self.histories = None
         if not series:
             nddot = ca.jtimes(ndot, s, f)
             p1, p2 = pressures(geometry, s)
-            self.outputs = ca.Function(
-                "outputs", [s, p],
-                [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot, energy(geometry, s, p)],
-                ["s", "p"], list(self.OUTPUTS))
+            values = dict(zip(self.OUTPUTS, [p1, p2, mass_flow(geometry, s, p), acc, n, ndot, nddot,
+                                             energy(geometry, s, p)]))
+            self.outputs = ca.Function("outputs", [s, p], list(values.values()), ["s", "p"], list(self.OUTPUTS))
+            #: ``(s, p) ->`` :data:`HISTORY_OUTPUTS`: the same numbers as :attr:`outputs` without the
+            #: overload's derivatives (a third of its operations), for every sample of a launch.
+            self.histories = ca.Function("histories", [s, p], [values[k] for k in self.HISTORY_OUTPUTS], ["s", "p"],
+                                         list(self.HISTORY_OUTPUTS))
         #: ``(s, p) -> (n, dn/dt)`` alone: what the design path needs at its grid points (for the real
         #: gas far cheaper than :attr:`outputs`, whose second derivative it would otherwise evaluate).
         self.overload = ca.Function("overload", [s, p_ext], [n, ndot], ["s", "p"], ["overload_g", "overload_rate_g_s"])

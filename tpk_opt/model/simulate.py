@@ -387,8 +387,8 @@ def _simulate(run, pressure_bar, area_mm2):
 
 def _histories(run, ts, ys):
     s = ys * run.scale[:, None]
-    out = call_columns(run.model.outputs, s, np.asarray(run.p, float))
-    vals = {name: np.asarray(o).ravel() for name, o in zip(run.model.OUTPUTS, out)}
+    out = call_columns(run.model.histories, s, np.asarray(run.p, float))
+    vals = {name: np.asarray(o).ravel() for name, o in zip(run.model.HISTORY_OUTPUTS, out)}
     return {
         "time_s": ts, **{name: s[i] for i, name in enumerate(STATES) if name in HISTORIES},
         "p1_bar": vals["p1_pa"] / PA_PER_BAR, "p2_bar": vals["p2_pa"] / PA_PER_BAR,
