@@ -10,13 +10,19 @@ import math
 
 import pytest
 
+import tpk_opt.optimiser.rows as rows_module
 import tpk_opt.optimiser.step_scan as step_scan
 from tpk_opt import build_table
-from tpk_opt.optimiser.shooting import Shooter, ShotResult
-import tpk_opt.optimiser.rows as rows_module
 from tpk_opt.core.status import Status
-from tpk_opt.optimiser.step_scan import (FAST_SCAN_STRIDES, RESOLUTION_MPS, SCAN_STRIDES, level_strides,
-                                         may_come_closer, stride_scan)
+from tpk_opt.optimiser.shooting import Shooter, ShotResult
+from tpk_opt.optimiser.step_scan import (
+    FAST_SCAN_STRIDES,
+    RESOLUTION_MPS,
+    SCAN_STRIDES,
+    level_strides,
+    may_come_closer,
+    stride_scan,
+)
 
 
 def _shot(speed):
@@ -147,7 +153,8 @@ def test_a_flat_best_is_still_scanned_step_by_step_around_it():
 def test_keys_of_different_strides_are_scanned_level_by_level_in_the_same_batches():
     targets, top = {0: 10.0, 1: 8.99}, 16383
     strides = {0: FAST_SCAN_STRIDES, 1: SCAN_STRIDES}
-    assert level_strides(top, FAST_SCAN_STRIDES) == [512, 64, 8, 1] and level_strides(1023, FAST_SCAN_STRIDES) == [32, 8, 1]
+    assert level_strides(top, FAST_SCAN_STRIDES) == [512, 64, 8, 1]
+    assert level_strides(1023, FAST_SCAN_STRIDES) == [32, 8, 1]  # at least SCAN_POINTS step counts
     evaluate_many, calls = _counting(_hump_and_jag, targets)
     together = stride_scan(evaluate_many, [0, 1], top, target_mps=targets, strides=strides)
     assert len(calls) == 4  # the fast key's four levels; the other key's three ride in the first three

@@ -136,6 +136,8 @@ def build_parser():
     p.add_argument("--trust-table-config", action="store_true",
                    help="take the configuration from the table's own metadata instead of --config (said in "
                         "the output)")
+    p.add_argument("--workers", type=int, metavar="W", default=1,
+                   help="processes that judge the points (default 1: this one; the report is the same)")
     p.set_defaults(func=_command("tables", "cmd_check"))
 
     p = sub.add_parser("export", parents=[common], help="the table for the carrier's firmware: a C99 header or JSON")

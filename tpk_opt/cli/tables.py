@@ -124,11 +124,13 @@ def cmd_check(args):
     for flag, value in (("--max-overload", args.max_overload), ("--speed-tol", args.speed_tol)):
         if value is not None and value <= 0:
             raise UsageError(f"{args.prog}: argument {flag}: must be > 0, got {value!r}")
+    if not 1 <= args.workers <= 1024:
+        raise UsageError(f"{args.prog}: argument --workers: must be in [1, 1024], got {args.workers}")
     table, la, source = table_and_configuration(args)
     try:
         report = check_table(table, la, args.max_overload, args.speed_tol, progress=progress(args),
                              robust=args.robust, every_step=args.every_step,
-                             trusted_table_config=args.trust_table_config)
+                             trusted_table_config=args.trust_table_config, workers=args.workers)
     except InputError as exc:
         raise UsageError(f"{args.prog}: {exc}") from None
     lines = [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, "

@@ -1,6 +1,7 @@
 """Worker processes that end with the command that started them.
 
-:func:`process_pool` is a :class:`concurrent.futures.ProcessPoolExecutor` whose workers
+:func:`process_pool` is a :class:`concurrent.futures.ProcessPoolExecutor` (:func:`ordered_map`
+maps a function over one) whose workers
 
 * ignore SIGINT (a Ctrl-C reaches the whole process group: the parent alone handles it, and
   no worker prints a traceback);
@@ -156,3 +157,12 @@ def process_pool(max_workers=None):
                 continue
         raise
     pool.shutdown()
+
+
+def ordered_map(function, arguments, workers):
+    """``function(*args)`` for the argument lists ``arguments`` (one list per parameter, as for
+    :func:`map`) in ``workers`` processes of :func:`process_pool`: a generator of the results in
+    order, each as soon as it and those before it are done; the workers end with it, however it
+    ends. ``function`` must be a module-level function (the workers receive it by name)."""
+    with process_pool(workers) as pool:
+        yield from pool.map(function, *arguments)

@@ -196,7 +196,7 @@ def claims_robustness(table, rows):
 
 def check_table(table: Table, launcher: Launcher, max_overload_g: float | None = None, speed_tol_mps: float = 0.1,
                 progress: Callable[[str], None] | None = None, robust: bool = False, every_step: bool = False,
-                trusted_table_config: bool = False) -> CheckReport:
+                trusted_table_config: bool = False, workers: int = 1) -> CheckReport:
     """Validate and verify a table (rows, interpolation midpoints, optionally every step).
 
     Parameters
@@ -217,6 +217,9 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         every step count the carrier applies in every cell, :func:`tpk_opt.gate.steps_2d.step_points_2d`).
     trusted_table_config : bool
         Recorded in the report: ``launcher`` came from the table itself.
+    workers : int
+        Processes that judge the points, each with its own :class:`Resimulator` (1: this process);
+        the report is the same either way.
 
     Returns
     -------
@@ -248,12 +251,14 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     elif every_step:
         todo += step_points(rows, launcher.sea)
     points = []
-    for k, spec in enumerate(todo, 1):
-        try:
-            pt = _check_point(sim, spec, speed_tol_mps)
-        except SolverError as exc:  # nothing the point states can be verified: it fails
-            pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], spec["steps"], sim.area(spec["steps"]),
-                            None, None, spec["temp"], violations=[f"the gate cannot re-simulate this point: {exc}"])
+    if workers > 1 and len(todo) > 1:  # each point judged on its own: shared out, back in order
+        from tpk_opt.core.workers import ordered_map
+        n = len(todo)
+        judged = ordered_map(_judged_in_worker, [[launcher] * n, [n_max] * n, [robust] * n, todo,
+                                                 [speed_tol_mps] * n], min(workers, n))
+    else:
+        judged = (judged_point(sim, spec, speed_tol_mps) for spec in todo)
+    for k, pt in enumerate(judged, 1):
         points.append(pt)
         if progress:
             progress(f"check: {k}/{len(todo)} {pt.kind} depth {pt.depth_m:.2f} m, {pt.motor_steps} steps: "
@@ -261,6 +266,27 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     points += [_bound_point(sim, spec) for spec in bounds]
     return CheckReport(points, problems, n_max, launcher.target_speed_mps, speed_tol_mps, robust, every_step,
                        trusted_table_config)
+
+
+def judged_point(sim, spec, speed_tol_mps):
+    """The :class:`CheckPoint` of one point of :func:`check_table` (``sim``: a :class:`Resimulator`)."""
+    try:
+        return _check_point(sim, spec, speed_tol_mps)
+    except SolverError as exc:  # nothing the point states can be verified: it fails
+        return CheckPoint(spec["kind"], spec["depth"], spec["pressure"], spec["steps"], sim.area(spec["steps"]),
+                          None, None, spec["temp"], violations=[f"the gate cannot re-simulate this point: {exc}"])
+
+
+#: A worker process's resimulator (``check_table(..., workers=N)``): ``{(launcher, limit, robust): sim}``.
+_WORKER_SIMS = {}
+
+
+def _judged_in_worker(launcher, n_max, robust, spec, speed_tol_mps):
+    key = (launcher, n_max, robust)
+    if key not in _WORKER_SIMS:
+        _WORKER_SIMS.clear()
+        _WORKER_SIMS[key] = Resimulator(launcher, n_max, robust)
+    return judged_point(_WORKER_SIMS[key], spec, speed_tol_mps)
 
 
 class _RowContext:
