@@ -69,6 +69,9 @@ PARSED_ONLY = {
         "corner_by_independent_resimulation (all slow)",
     "tpk-opt check table.csv --every-step":
         "tests/gate/test_check.py::test_every_step_certifies_the_intervals runs check --every-step on a table",
+    "tpk-opt check table.csv --every-step --workers 2":
+        "tests/gate/test_point_workers.py: the workers' report is the serial one, and (slow) check --every-step "
+        "--workers 2 stopped by a signal",
 }
 
 
