@@ -25,9 +25,8 @@ meet the target within ``speed_tol_mps``. Every other point, whatever its
 status claims, is judged against the best safe setting the gate finds there
 itself (:func:`tpk_opt.gate.search.best_safe_setting`, the whole step range,
 no monotonicity assumed): no safe whole step count may come closer to the
-target by more than ``speed_tol_mps``. With
-``robust`` (automatic for a table that claims robustness) every point is also
-simulated at the 16 corners of the tolerance box and at the steps +- the step
+target by more than ``speed_tol_mps``. With ``robust`` (automatic for a table that
+claims robustness) every point is also simulated at the 16 corners of the tolerance box and at the steps +- the step
 tolerance, and "safe" means safe at all of them. ``every_step`` adds
 :mod:`tpk_opt.gate.steps` (a 2-D table: :mod:`tpk_opt.gate.steps_2d`, whose
 ``step-bound`` points are corners that bound a step count over part of a cell,
@@ -218,8 +217,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     trusted_table_config : bool
         Recorded in the report: ``launcher`` came from the table itself.
     workers : int
-        Processes that judge the points, each with its own :class:`Resimulator` (1: this process);
-        the report is the same either way.
+        Processes that judge the points (1: this process); the report is the same either way.
 
     Returns
     -------
@@ -253,9 +251,8 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     points = []
     if workers > 1 and len(todo) > 1:  # each point judged on its own: shared out, back in order
         from tpk_opt.core.workers import ordered_map
-        n = len(todo)
-        judged = ordered_map(_judged_in_worker, [[launcher] * n, [n_max] * n, [robust] * n, todo,
-                                                 [speed_tol_mps] * n], min(workers, n))
+        jobs = [(launcher, n_max, robust, spec, speed_tol_mps) for spec in todo]
+        judged = ordered_map(_judged_alone, [jobs], min(workers, len(jobs)))
     else:
         judged = (judged_point(sim, spec, speed_tol_mps) for spec in todo)
     for k, pt in enumerate(judged, 1):
@@ -277,16 +274,11 @@ def judged_point(sim, spec, speed_tol_mps):
                           None, None, spec["temp"], violations=[f"the gate cannot re-simulate this point: {exc}"])
 
 
-#: A worker process's resimulator (``check_table(..., workers=N)``): ``{(launcher, limit, robust): sim}``.
-_WORKER_SIMS = {}
-
-
-def _judged_in_worker(launcher, n_max, robust, spec, speed_tol_mps):
-    key = (launcher, n_max, robust)
-    if key not in _WORKER_SIMS:
-        _WORKER_SIMS.clear()
-        _WORKER_SIMS[key] = Resimulator(launcher, n_max, robust)
-    return judged_point(_WORKER_SIMS[key], spec, speed_tol_mps)
+def _judged_alone(job):
+    """``judged_point`` of ``job = (launcher, limit, robust, spec, speed_tol)`` with a resimulator of its own
+    (in a worker process; points share no launches, and the integrators are built once per process)."""
+    launcher, n_max, robust, spec, speed_tol_mps = job
+    return judged_point(Resimulator(launcher, n_max, robust), spec, speed_tol_mps)
 
 
 class _RowContext:
