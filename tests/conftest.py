@@ -85,6 +85,28 @@ def reference_output():
     return buf.getvalue()
 
 
+@pytest.fixture(scope="session")
+def compiled_default_cache(tmp_path_factory):
+    """The default launcher's functions compiled once (about 27 s) into a cache directory of the
+    session's: ``(directory, entry, progress lines)``. The slow tests that need a built cache share
+    it (their ``xdist_group("compiled-cache")`` keeps them on one worker)."""
+    import os
+
+    from tpk_opt import Launcher
+    from tpk_opt.optimiser.shooting import compile_batch_functions
+
+    directory, before, lines = tmp_path_factory.mktemp("compiled"), os.environ.get("TPK_OPT_CACHE"), []
+    os.environ["TPK_OPT_CACHE"] = str(directory)
+    try:
+        entry = compile_batch_functions(Launcher.default(), progress=lines.append)
+    finally:
+        if before is None:
+            os.environ.pop("TPK_OPT_CACHE", None)
+        else:
+            os.environ["TPK_OPT_CACHE"] = before
+    return directory, entry, lines
+
+
 def run_cache_table(capsys):
     """The cache tests' table by the CLI with fresh shooters: ``(code, stdout, stderr lines)``."""
     from tpk_opt.cli import main

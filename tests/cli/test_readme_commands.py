@@ -69,6 +69,12 @@ PARSED_ONLY = {
         "corner_by_independent_resimulation (all slow)",
     "tpk-opt check table.csv --every-step":
         "tests/gate/test_check.py::test_every_step_certifies_the_intervals runs check --every-step on a table",
+    "tpk-opt cache build --config examples/launcher.toml":
+        "compiles for about 27 s: tests/optimiser/test_cache.py::test_compiled_library_gives_the_same_numbers "
+        "(slow) compiles the default launcher once and runs a table on it; the page's cache info and clear run",
+    "tpk-opt table --robust --config fitted_box.toml -o table.csv":
+        "tests/calibration/test_firings_fit.py::test_the_box_the_firings_support_builds_a_robust_table_that_"
+        "passes_the_gate (slow) builds this robust table from the fitted box and gates it",
     "tpk-opt check table.csv --every-step --workers 2":
         "tests/gate/test_point_workers.py: the workers' report is the serial one, and (slow) check --every-step "
         "--workers 2 stopped by a signal",

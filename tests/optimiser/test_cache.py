@@ -220,12 +220,13 @@ def test_library_calls_leave_no_child_process(monkeypatch, tmp_path, launcher):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("compiled-cache")
 @pytest.mark.skipif(cache.compiler() is None, reason="no C compiler on this machine")
-def test_compiled_library_gives_the_same_numbers(capsys, monkeypatch, tmp_path, launcher, reference_output):
-    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
-    lines = []
-    entry = compile_batch_functions(launcher, progress=lines.append)
-    assert (entry / cache.LIBRARY).is_file() and not list(tmp_path.glob("*.lock"))
+def test_compiled_library_gives_the_same_numbers(capsys, monkeypatch, compiled_default_cache, launcher,
+                                                 reference_output):
+    directory, entry, lines = compiled_default_cache
+    monkeypatch.setenv("TPK_OPT_CACHE", str(directory))
+    assert (entry / cache.LIBRARY).is_file() and not list(directory.glob("*.lock"))
     assert any("compiling" in ln for ln in lines)
     vm, compiled = Shooter(launcher.geometry, use_cache=False), Shooter(launcher.geometry)
     assert compiled.compiled and not vm.compiled

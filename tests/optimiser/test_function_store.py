@@ -11,7 +11,7 @@ from conftest import run_cache_table as run_table
 from tpk_opt.cli import main
 from tpk_opt.optimiser import cache, function_store
 from tpk_opt.optimiser.graph import RowParameters, columns
-from tpk_opt.optimiser.shooting import Shooter, compile_batch_functions
+from tpk_opt.optimiser.shooting import Shooter
 
 pytestmark = pytest.mark.usefixtures("fresh_shooters")
 
@@ -96,10 +96,11 @@ def test_cache_clear_removes_the_stored_entries(capsys, stored):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("compiled-cache")
 @pytest.mark.skipif(cache.compiler() is None, reason="no C compiler on this machine")
-def test_a_built_cache_loads_instead_of_building(capsys, monkeypatch, tmp_path, launcher, reference_output):
-    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
-    compile_batch_functions(launcher)
+def test_a_built_cache_loads_instead_of_building(capsys, monkeypatch, compiled_default_cache, launcher,
+                                                 reference_output):
+    monkeypatch.setenv("TPK_OPT_CACHE", str(compiled_default_cache[0]))  # `cache build`'s entries
     shooter = Shooter(launcher.geometry)
     assert shooter.loaded and shooter.compiled
     code, out, err = run_table(capsys)

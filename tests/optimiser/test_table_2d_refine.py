@@ -71,14 +71,16 @@ def test_the_default_2d_table_is_refined_until_it_passes_the_gate():
         _every_step_passed(report)
 
 
-@pytest.mark.slow
-def test_a_robust_2d_table_passes_the_robust_gate():
-    """10-50 m at 278 and 308 K, every corner of the tolerance box, and every step (5 s, and about
-    50 s for --every-step's 5,440 bound points; across the saturation depth a robust 2-D table does
-    not converge yet: its rows are all robust-limited there)."""
+@pytest.mark.parametrize("every_step", [pytest.param(False, marks=pytest.mark.slow),
+                                        pytest.param(True, marks=pytest.mark.extended)])
+def test_a_robust_2d_table_passes_the_robust_gate(every_step):
+    """10-50 m at 278 and 308 K, every corner of the tolerance box (5 s), and with ``-m extended``
+    every step (about 30 s more for --every-step's 5,440 bound points; across the saturation depth a
+    robust 2-D table does not converge yet: its rows are all robust-limited there)."""
     la = Launcher.default()
     table = build_table(la, depths_m=[10.0, 30.0, 50.0], temperatures_k=[278.0, 308.0], robust=True)
     assert _rectangular(table) and table.meta["robust"]
-    report = check_table(table, la, robust=True, every_step=True)  # its points include the plain check's
+    report = check_table(table, la, robust=True, every_step=every_step)  # every_step: the plain points too
     assert report.passed and report.robust, [v for _, v in report.violations()][:3]
-    _every_step_passed(report)
+    if every_step:
+        _every_step_passed(report)
