@@ -149,12 +149,16 @@ def process_pool(max_workers=None):
     try:
         yield pool
     except BaseException:
-        for _ in range(MAX_ROUNDS):
-            try:
-                terminate(pool)
-                break
-            except BaseException:  # noqa: BLE001 - a repeated signal landed before the cleanup was marked
-                continue
+        _CLEANING[0] += 1  # the first statement, before any call: from here no repeated signal cuts it short
+        try:
+            for _ in range(MAX_ROUNDS):
+                try:
+                    terminate(pool)
+                    break
+                except BaseException:  # noqa: BLE001 - a signal the command does not repeat (a second Ctrl-C)
+                    continue
+        finally:
+            _CLEANING[0] -= 1
         raise
     pool.shutdown()
 
