@@ -3,6 +3,9 @@ import pytest
 
 from tpk_opt import InputError, calibrate, read_series1_csv, series1, thesis_table1
 
+#: The module's tests share one fit (about 7.5 s): on one worker it is computed once.
+pytestmark = pytest.mark.xdist_group("calibrate-fit")
+
 
 @pytest.fixture(scope="module")
 def fit(launcher):

@@ -17,6 +17,9 @@ from tpk_opt.optimiser.graph import RowParameters
 
 DEPTHS_M = (300.0, 350.0, 400.0, 450.0)
 
+#: The module's tests share one deep table (about 4.3 s): on one worker it is built once.
+pytestmark = pytest.mark.xdist_group("deep-table")
+
 
 @pytest.fixture(scope="module")
 def deep_table(launcher):
