@@ -34,6 +34,17 @@ def pytest_collection_modifyitems(config, items):
 SHIPPED_TABLE = Path(__file__).resolve().parent.parent / "tables" / "default.csv"
 
 
+def edit_csv(src, dst, change):
+    """Apply ``change(header, rows)`` to the data rows of a CSV table, keep the comments."""
+    lines = src.read_text().splitlines()
+    comments = [ln for ln in lines if ln.startswith("#")]
+    data = [ln.split(",") for ln in lines if ln and not ln.startswith("#")]
+    header, rows = data[0], data[1:]
+    header, rows = change(header, rows)
+    dst.write_text("\n".join(comments + [",".join(header)] + [",".join(r) for r in rows]) + "\n")
+    return dst
+
+
 def run_cli(capsys, *argv):
     """Run ``tpk-opt`` in process: ``(exit code, stdout, stderr)``."""
     code = main([str(a) for a in argv])

@@ -3,6 +3,7 @@ import json
 import re
 
 import pytest
+from conftest import edit_csv
 from conftest import run_cli as run
 from scipy_reference import Plain, launch
 
@@ -21,17 +22,6 @@ def fresh(launcher, tmp_path_factory):
     return table, d / "t.csv", d / "t.json"
 
 
-
-
-def edit_csv(src, dst, change):
-    """Apply ``change(header, rows)`` to the data rows of a CSV table, keep the comments."""
-    lines = src.read_text().splitlines()
-    comments = [ln for ln in lines if ln.startswith("#")]
-    data = [ln.split(",") for ln in lines if ln and not ln.startswith("#")]
-    header, rows = data[0], data[1:]
-    header, rows = change(header, rows)
-    dst.write_text("\n".join(comments + [",".join(header)] + [",".join(r) for r in rows]) + "\n")
-    return dst
 
 
 def set_setting(launcher, header, row, steps):

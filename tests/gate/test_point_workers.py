@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import edit_csv
 from conftest import run_cli as run
 
 from tpk_opt.config.tablefile import read_table
@@ -19,18 +20,15 @@ DEFAULT_TABLE = Path(__file__).resolve().parents[2] / "tables" / "default.csv"
 def _tampered(tmp_path):
     """The shipped table with the 6 bar row stating 19.5 m/s (it exits at 18.90) and the 11 bar row
     claiming ``ok`` (0.34 m/s short of the target)."""
-    lines = DEFAULT_TABLE.read_text().splitlines()
-    out = []
-    for line in lines:
-        cells = line.split(",")
-        if not line.startswith("#") and cells[0] == "49.61":
-            cells[5] = "19.5"
-        if not line.startswith("#") and cells[0] == "99.353":
-            cells[9] = "ok"
-        out.append(",".join(cells))
-    path = tmp_path / "tampered.csv"
-    path.write_text("\n".join(out) + "\n")
-    return path
+    def change(header, rows):
+        for row in rows:
+            if row[header.index("depth_m")] == "49.61":
+                row[header.index("exit_speed_mps")] = "19.5"
+            if row[header.index("depth_m")] == "99.353":
+                row[header.index("status")] = "ok"
+        return header, rows
+
+    return edit_csv(DEFAULT_TABLE, tmp_path / "tampered.csv", change)
 
 
 @pytest.mark.parametrize("tampered", [False, True])

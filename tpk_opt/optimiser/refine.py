@@ -34,7 +34,7 @@ import numpy as np
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, round_depth_m
 from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails, row_parameters_of
+from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.graph import columns as parameter_columns
@@ -154,6 +154,14 @@ def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_targe
     return row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol
 
 
+def setting_at_depth(la, setting, depth_m, exit_time_s=None):
+    """A row's ``setting`` moved to ``depth_m`` [m] of launcher ``la`` (its row parameters there), to be
+    evaluated at other steps; its launch time [s] a start for the exit (``exit_time_s``, default its own)."""
+    pressure = float(depth_to_pressure_bar(depth_m, *la.sea))
+    return dataclasses.replace(setting, pressure_bar=pressure, row=RowParameters.of(la, pressure),
+                               nlp_exit_time_s=setting.nlp_exit_time_s if exit_time_s is None else exit_time_s)
+
+
 def passing_midpoints(variants, columns, pairs, tol):
     """The pairs whose midpoint passes without solving its own row.
 
@@ -161,7 +169,7 @@ def passing_midpoints(variants, columns, pairs, tol):
     claim the target, and :func:`interpolated_point_fails` judges them on the target and the limit
     alone (the midpoint's own best could only excuse a point over the limit at every step count,
     which a passing launch is not). Each qualifying midpoint is evaluated at the carrier's steps
-    under its own row parameters (the shallower row's, at the midpoint's pressure), one batch per
+    under its own row parameters (:func:`setting_at_depth` of the shallower row's), one batch per
     variant; it passes when it exits under the limit within ``tol`` of the target.
     """
     candidates = [(a, b) for a, b in pairs
@@ -172,11 +180,7 @@ def passing_midpoints(variants, columns, pairs, tol):
         for a, b in candidates:
             m = midpoint_m(a, b)
             (s_a, row_a), (s_b, row_b) = columns[a][j], columns[b][j]
-            pressure = float(depth_to_pressure_bar(m, *la.sea))
-            row = dataclasses.replace(row_parameters_of(la, s_a),
-                                      pressure_out_pa=RowParameters.of(la, pressure).pressure_out_pa)
-            jobs.append(dataclasses.replace(s_a, pressure_bar=pressure, row=row,
-                                            nlp_exit_time_s=0.5 * (s_a.nlp_exit_time_s + s_b.nlp_exit_time_s)))
+            jobs.append(setting_at_depth(la, s_a, m, 0.5 * (s_a.nlp_exit_time_s + s_b.nlp_exit_time_s)))
             steps.append(carrier_steps(depth_mm(m), depth_mm(a), row_a["motor_steps"], depth_mm(b),
                                        row_b["motor_steps"]))
         for pair, setting, shot in zip(candidates, jobs, evaluate(la, jobs, steps)):

@@ -18,18 +18,16 @@ side does not at the other. :func:`refine_2d` repeats, until nothing fails or :d
    between columns inserts its temperature (a row at every depth), down to
    :data:`MIN_TEMPERATURE_INTERVAL_K`.
 """
-import dataclasses
 
-from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, round_depth_m, temperature_dk
 from tpk_opt.core.status import Status
 from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
-from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.refine import (
     MIN_INTERVAL_M,
     REFINE_SPEED_TOL_MPS,
     interpolated_point_fails,
     refine,
+    setting_at_depth,
     solve_columns,
 )
 from tpk_opt.optimiser.rows import evaluate
@@ -85,20 +83,15 @@ def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=RE
         bad += [p[:3] for p in no_exit if no_exit_point_fails(la, *best[p[1]][0], p[3])]
         jobs = [(p, *best[p[1]][0], False) for p in judged
                 if best[p[1]][0][1]["status"] not in (Status.SOLVER_FAILED, Status.NO_EXIT)]
-        jobs += [(p, _setting_at(la, p), {"status": Status.OK}, True) for p in claims]
+        # a corner's setting moved to the point (its launch time a start)
+        jobs += [(p, setting_at_depth(la, p[4][0][0], p[1]), {"status": Status.OK}, True)
+                 for p in claims]
         shots = evaluate(la, [s for _, s, _, _ in jobs], [p[3] for p, *_ in jobs],
                          fine=[is_slow(row, la.target_speed_mps) for _, _, row, _ in jobs])
         for (p, setting, row, claims_target), shot in zip(jobs, shots):
             if interpolated_point_fails(la, setting, row, p[3], shot, robust, claims_target, tol):
                 bad.append(p[:3])
     return bad
-
-
-def _setting_at(la, point):
-    """A corner's setting moved to the point's depth and temperature (its launch time a start)."""
-    corner_setting = point[4][0][0]
-    pressure = float(depth_to_pressure_bar(point[1], *la.sea))
-    return dataclasses.replace(corner_setting, pressure_bar=pressure, row=RowParameters.of(la, pressure))
 
 
 def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=None):
