@@ -127,3 +127,35 @@ def run_cache_table(capsys):
     code = main(CACHE_TABLE)
     out, err = capsys.readouterr()
     return code, out, [ln for ln in err.splitlines() if ln.strip()]
+
+
+@pytest.fixture(scope="module")
+def shared_launches():
+    """The gate's launches shared by the checks of a module: ``check_table`` makes a fresh
+    :class:`~tpk_opt.gate.check.Resimulator` each call, which memoises its adaptive launches for
+    that call only; a module that checks the same launcher's tables again and again (a tampered
+    claim, another limit or tolerance) re-simulates the same points each time. With this fixture
+    (``pytestmark = pytest.mark.usefixtures("shared_launches")``) every resimulator of an equal
+    launcher looks its launches up in one memo first: a launch is a function of the launcher's
+    parameters (a frozen dataclass), the pressure, the step count and the corner, so every check
+    still judges the same figures, by the gate's own code, each time; only the simulation is not
+    repeated. A launcher with a measured valve is matched by identity only (its characteristic
+    names a file, whose content a test may change)."""
+    from tpk_opt.gate.check import Resimulator
+
+    original = Resimulator.launch
+    launches = {}  # launcher (or its id) -> (launcher, memo): the launcher is held, so an id stays its own
+
+    def launch(self, pressure, steps, temperature=None, **physics):
+        if temperature is not None:
+            physics.setdefault("air_temperature_k", temperature)
+        la = self.launcher
+        memo = launches.setdefault(la if la.characteristic == "geometric" else id(la), (la, {}))[1]
+        key = (pressure, steps, tuple(sorted(physics.items())))
+        if key not in memo:  # a launch that raises is not kept (nor is it by the gate's own memo)
+            memo[key] = original(self, pressure, steps, **physics)
+        return memo[key]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Resimulator, "launch", launch)
+        yield launches

@@ -12,6 +12,10 @@ from tpk_opt.config.valve import motor_of, valve_of
 from tpk_opt.gate.check import check_table
 from tpk_opt.optimiser.table import build_table
 
+#: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker
+#: (``--dist loadgroup``), so each launch is simulated once.
+pytestmark = [pytest.mark.usefixtures("shared_launches"), pytest.mark.xdist_group("gate-check")]
+
 
 @pytest.fixture(scope="module")
 def fresh(launcher, tmp_path_factory):

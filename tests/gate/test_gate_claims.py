@@ -20,6 +20,10 @@ from tpk_opt.gate.points import check_points
 from tpk_opt.gate.search import best_safe_setting
 from tpk_opt.optimiser.table import build_table
 
+#: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker
+#: (``--dist loadgroup``), so each launch is simulated once.
+pytestmark = [pytest.mark.usefixtures("shared_launches"), pytest.mark.xdist_group("gate-claims")]
+
 
 @pytest.fixture(scope="module")
 def la():

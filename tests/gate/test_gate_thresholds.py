@@ -24,6 +24,10 @@ from tpk_opt.config.tolerances import corners, step_range
 from tpk_opt.gate.check import Resimulator, check_table
 from tpk_opt.optimiser.table import build_table
 
+#: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker
+#: (``--dist loadgroup``), so each launch is simulated once.
+pytestmark = [pytest.mark.usefixtures("shared_launches"), pytest.mark.xdist_group("gate-thresholds")]
+
 # The gate's documented tolerances, written out here (not imported) so that a changed constant fails a
 # test instead of moving it: tpk_opt/gate/claims.py's and tpk_opt/core/status.py's docstrings, docs/model.md
 # ("what the gate allows (0.01 m/s, 0.05 g)").
