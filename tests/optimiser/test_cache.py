@@ -14,7 +14,9 @@ from tpk_opt.optimiser import cache
 from tpk_opt.optimiser.graph import RowParameters, columns, shooting_graph
 from tpk_opt.optimiser.shooting import Shooter, compile_batch_functions, shooter_of
 
-pytestmark = pytest.mark.usefixtures("fresh_shooters")
+#: One worker runs the module (``--dist loadgroup``): its reference outputs are computed once. The group is
+#: the slow compiled-cache tests' (their marks would otherwise join the module's into another group).
+pytestmark = [pytest.mark.usefixtures("fresh_shooters"), pytest.mark.xdist_group("compiled-cache")]
 
 
 def functions(launcher):
@@ -87,9 +89,35 @@ def test_locations(monkeypatch, tmp_path, location):
         assert cache.directory() == tmp_path / ".cache" / "tpk_opt"
 
 
+#: The other command of the damaged-entries test: its output with the cache off is every damage's reference.
+OPTIMIZE = ["optimize", "--pressure", "5", "--json"]
+
+
+@pytest.fixture(scope="module")
+def optimize_reference():
+    """What ``OPTIMIZE`` prints with the cache off and fresh shooters (once for every damage)."""
+    from contextlib import redirect_stdout
+    from io import StringIO
+
+    before = os.environ.get("TPK_OPT_CACHE")
+    os.environ["TPK_OPT_CACHE"] = "off"
+    shooter_of.cache_clear()
+    buf = StringIO()
+    try:
+        with redirect_stdout(buf):
+            assert main(OPTIMIZE) == 0
+    finally:
+        shooter_of.cache_clear()
+        if before is None:
+            os.environ.pop("TPK_OPT_CACHE", None)
+        else:
+            os.environ["TPK_OPT_CACHE"] = before
+    return json.loads(buf.getvalue())
+
+
 @pytest.mark.parametrize("damage", ["truncated", "empty", "garbage", "foreign-machine", "no-metadata"])
 def test_damaged_entries_warn_once_and_change_nothing(capsys, monkeypatch, tmp_path, launcher, reference_output,
-                                                       damage):
+                                                       optimize_reference, damage):
     monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
     content = b"\x7fELF" + bytes(range(256)) * 64
     entry = fake_entry(tmp_path, launcher, content, **({"inputs": {"machine": "sparc64"}}
@@ -106,16 +134,11 @@ def test_damaged_entries_warn_once_and_change_nothing(capsys, monkeypatch, tmp_p
     assert code == 0 and out == reference_output
     assert len(err) == 1 and err[0].startswith("tpk-opt: warning: compiled cache entry"), err
     assert "Traceback" not in "\n".join(err)
-    # other commands that use the batch functions behave alike
+    # other commands that use the batch functions behave alike (their output with the cache off: the fixture)
     shooter_of.cache_clear()
-    monkeypatch.setenv("TPK_OPT_CACHE", "off")
-    assert main(["optimize", "--pressure", "5", "--json"]) == 0
-    expected = json.loads(capsys.readouterr().out)
-    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
-    shooter_of.cache_clear()
-    assert main(["optimize", "--pressure", "5", "--json"]) == 0
+    assert main(OPTIMIZE) == 0
     captured = capsys.readouterr()
-    assert json.loads(captured.out) == expected and captured.err.count("tpk-opt: warning:") == 1
+    assert json.loads(captured.out) == optimize_reference and captured.err.count("tpk-opt: warning:") == 1
 
 
 @pytest.mark.parametrize("where", ["file", "read-only", "under-a-file"])
