@@ -1,4 +1,5 @@
 """Verification: an exact limit solution, the design path's order of accuracy, stiff launches, run-time checks."""
+import functools
 import math
 import sys
 
@@ -9,6 +10,16 @@ from conftest import run_cli as run
 from tpk_opt import SolverError, simulate
 from tpk_opt.optimiser.graph import RowParameters, columns
 from tpk_opt.optimiser.shooting import Shooter
+
+#: One worker runs the module (``--dist loadgroup``), so the stiff launch two tests judge is simulated once.
+pytestmark = pytest.mark.xdist_group("verification")
+
+
+@functools.cache
+def limit_launch(launcher, pressure_bar):
+    """``simulate(launcher, pressure_bar)`` once per launcher and pressure (a frozen, hashable dataclass): the
+    stiffest launch of the limit, at 2 bar, is judged against the closed form by both tests below."""
+    return simulate(launcher, pressure_bar)
 
 
 def single_volume_exit_speed(launcher, pressure_bar):
@@ -26,7 +37,7 @@ def test_launch_tends_to_the_single_volume_expansion(launcher, pressure_bar):
     exact = single_volume_exit_speed(launcher, pressure_bar)
     errors = []
     for area_mm2, chamber_m3 in ((1e3, 1e-4), (1e4, 1e-5), (1e5, 1e-6)):
-        r = simulate(launcher.replace(valve_area_max_mm2=area_mm2, chamber_volume_m3=chamber_m3), pressure_bar)
+        r = limit_launch(launcher.replace(valve_area_max_mm2=area_mm2, chamber_volume_m3=chamber_m3), pressure_bar)
         assert r.success and r.mass_residual < 1e-12 and r.energy_residual < 1e-7
         errors.append(abs(r.exit_speed_mps / exact - 1.0))
     # measured: 22.6 %, 0.52 %, 0.0088 % at 2 bar; 24.3 %, 0.54 %, 0.0090 % at 11 bar
@@ -36,7 +47,7 @@ def test_launch_tends_to_the_single_volume_expansion(launcher, pressure_bar):
 
 def test_the_stiff_launch_is_integrated_by_bdf(launcher):
     stiff = launcher.replace(valve_area_max_mm2=1e5, chamber_volume_m3=1e-6)
-    r = simulate(stiff, 2.0)
+    r = limit_launch(stiff, 2.0)
     assert r.integrator == "bdf"
     assert r.exit_speed_mps == pytest.approx(single_volume_exit_speed(stiff, 2.0), rel=2e-3)
     assert simulate(launcher, 2.0).integrator == "adams"  # ordinary launches stay on Adams
