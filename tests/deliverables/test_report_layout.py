@@ -16,6 +16,10 @@ from tpk_opt import build_table
 from tpk_opt.deliverables.report import ROW_COLUMNS, outside_band, report_html
 from tpk_opt.gate.check import check_table
 
+#: The module's tests share its reviewed table, check and report: one worker computes them once
+#: (``--dist loadgroup``).
+pytestmark = pytest.mark.xdist_group("report-layout")
+
 CHROMIUM = next((shutil.which(c) for c in ("chromium", "chromium-browser", "google-chrome") if shutil.which(c)), None)
 
 
