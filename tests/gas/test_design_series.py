@@ -19,6 +19,10 @@ from tpk_opt.optimiser.shooting import Shooter
 REAL = Launcher.default().replace(equation_of_state="real-air")
 CHARGES = [(220e5, 293.15), (250e5, 350.0), (100e5, 250.0), (30e5, 300.0)]
 
+#: One worker runs the module and test_real_gas (``--dist loadgroup``): the series' functions are built
+#: once, and only that worker imports CoolProp.
+pytestmark = pytest.mark.xdist_group("coolprop")
+
 
 def test_dilute_fit_against_the_exact_equation():
     """Over its domain (up to 40 kg/m3, 200-450 K): pressure within 5e-6, u and h within 0.5 J/kg,

@@ -16,50 +16,59 @@ from tpk_opt import ConfigError, Launcher, simulate
 from tpk_opt.gas import real_air, real_nozzle
 from tpk_opt.model.dynamics import STATE, cylinder_entropy
 
-CoolProp = pytest.importorskip("CoolProp.CoolProp")
-from real_gas_reference import Air  # noqa: E402
+#: The module's tests and test_design_series' run on one worker (``--dist loadgroup``): only it imports CoolProp.
+pytestmark = pytest.mark.xdist_group("coolprop")
 
 PRESSURES_PA = [1e5, 5e5, 20e5, 60e5, 120e5, 180e5, 220e5, 250e5]
 TEMPERATURES_K = [200.0, 230.0, 260.0, 293.15, 320.0, 350.0]
 REAL = Launcher.default().replace(equation_of_state="real-air")
 
 
-def _coolprop(out, p, t):
-    return CoolProp.PropsSI(out, "P", p, "T", t, "Air")
+@pytest.fixture(scope="module")
+def coolprop():
+    """CoolProp's property functions (the test extra: the tests that need them skip without it), imported
+    by the first test that needs them, not as the module is collected (about 3 s on every xdist worker)."""
+    return pytest.importorskip("CoolProp.CoolProp")
+
+
+def _coolprop(cp, out, p, t):
+    return cp.PropsSI(out, "P", p, "T", t, "Air")
 
 
 @pytest.mark.parametrize("p", PRESSURES_PA)
-def test_equation_of_state_against_coolprop(p):
+def test_equation_of_state_against_coolprop(coolprop, p):
     """Pressure within 0.1 %, u and h within 0.5 kJ/kg (the issue's bounds; measured: 1e-15
     relative and 1e-7 kJ/kg, the same equation), density by Newton on p(rho, T) likewise."""
     t = np.array(TEMPERATURES_K)
-    rho = np.array([_coolprop("D", p, x) for x in t])
+    rho = np.array([_coolprop(coolprop, "D", p, x) for x in t])
     assert np.allclose(real_air.pressure(rho, t), p, rtol=1e-3)
     assert np.allclose(real_air.pressure(rho, t), p, rtol=1e-12)
     for name, fn in (("U", real_air.internal_energy), ("H", real_air.enthalpy)):
-        ref = np.array([_coolprop(name, p, x) for x in t])
+        ref = np.array([_coolprop(coolprop, name, p, x) for x in t])
         assert np.max(np.abs(fn(rho, t) - ref)) < 500.0
         assert np.max(np.abs(fn(rho, t) - ref)) < 1e-3
-    assert np.allclose(real_air.entropy(rho, t), [_coolprop("S", p, x) for x in t], atol=1e-3)
-    assert np.allclose(real_air.sound_speed(rho, t), [_coolprop("A", p, x) for x in t], rtol=1e-9)
+    assert np.allclose(real_air.entropy(rho, t), [_coolprop(coolprop, "S", p, x) for x in t], atol=1e-3)
+    assert np.allclose(real_air.sound_speed(rho, t), [_coolprop(coolprop, "A", p, x) for x in t], rtol=1e-9)
     assert np.allclose(real_air.density(p, t), rho, rtol=1e-12)
 
 
-def test_air_is_not_ideal_at_the_charge():
+def test_air_is_not_ideal_at_the_charge(coolprop):
     """What the variant is for: at 220 bar and 20 degC Z is about 1.04 and throttling to 1 bar
     cools the air by tens of kelvin (Joule-Thomson), where the ideal gas stays at 293 K."""
     rho = real_air.density(220e5, 293.15)
     z = 220e5 / (rho * real_air.GAS_CONSTANT_J_KG_K * 293.15)
     assert 1.03 < z < 1.05
     h = real_air.enthalpy(rho, 293.15)
-    t_after = CoolProp.PropsSI("T", "P", 1e5, "H", h, "Air")
+    t_after = coolprop.PropsSI("T", "P", 1e5, "H", h, "Air")
     assert 293.15 - t_after > 20.0
 
 
 @pytest.mark.parametrize("p0", [1.5e5, 20e5, 100e5, 220e5, 250e5])
 @pytest.mark.parametrize("t0", [200.0, 293.15, 350.0])
-def test_nozzle_flux_against_coolprop_isentropic_expansion(p0, t0):
+def test_nozzle_flux_against_coolprop_isentropic_expansion(coolprop, p0, t0):
     """Choked and subcritical, within 0.5 % of CoolProp's isentropic expansion (measured: 2e-4)."""
+    from real_gas_reference import Air
+
     air = Air()
     rho0, u0 = air.pt(p0, t0)
     ratios = [0.01, 0.3, 0.5, 0.6, 0.75, 0.9, 0.99]
@@ -110,7 +119,7 @@ def test_invariants_hold_in_every_variant(variant):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("pressure_bar, area_mm2", [(2.0, 12.7166), (10.0, 43.1407)])
-def test_real_gas_launch_against_coolprop_solve_ivp(pressure_bar, area_mm2):
+def test_real_gas_launch_against_coolprop_solve_ivp(coolprop, pressure_bar, area_mm2):
     """Exit speed within 0.02 m/s (the issue's bound; measured 3e-6 m/s), peak within 1e-3 g."""
     from real_gas_reference import launch
 
