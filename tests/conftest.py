@@ -129,22 +129,30 @@ def run_cache_table(capsys):
     return code, out, [ln for ln in err.splitlines() if ln.strip()]
 
 
+@pytest.fixture(scope="session")
+def gate_launches():
+    """The memo of ``shared_launches``: launcher (or its id) -> (launcher, {launch key: result}); the
+    launcher is held, so an id stays its own."""
+    return {}
+
+
 @pytest.fixture(scope="module")
-def shared_launches():
-    """The gate's launches shared by the checks of a module: ``check_table`` makes a fresh
-    :class:`~tpk_opt.gate.check.Resimulator` each call, which memoises its adaptive launches for
-    that call only; a module that checks the same launcher's tables again and again (a tampered
-    claim, another limit or tolerance) re-simulates the same points each time. With this fixture
-    (``pytestmark = pytest.mark.usefixtures("shared_launches")``) every resimulator of an equal
-    launcher looks its launches up in one memo first: a launch is a function of the launcher's
-    parameters (a frozen dataclass), the pressure, the step count and the corner, so every check
-    still judges the same figures, by the gate's own code, each time; only the simulation is not
-    repeated. A launcher with a measured valve is matched by identity only (its characteristic
-    names a file, whose content a test may change)."""
+def shared_launches(gate_launches):
+    """The gate's launches shared by the checks of the modules that use it: ``check_table`` makes a
+    fresh :class:`~tpk_opt.gate.check.Resimulator` each call, which memoises its adaptive launches
+    for that call only; a module that checks the same launcher's tables again and again (a tampered
+    claim, another limit or tolerance, ``check`` then ``report``) re-simulates the same points each
+    time. In a module that uses this fixture (``pytestmark = pytest.mark.usefixtures("shared_launches")``)
+    every resimulator of an equal launcher looks its launches up in one memo first (the worker's,
+    shared by those modules): a launch is a function of the launcher's parameters (a frozen
+    dataclass), the pressure, the step count and the corner, so every check still judges the same
+    figures, by the gate's own code, each time; only the simulation is not repeated. A launcher with
+    a measured valve is matched by identity only (its characteristic names a file, whose content a
+    test may change). No module that uses it may patch the physics (simulate's integrators, limits)."""
     from tpk_opt.gate.check import Resimulator
 
     original = Resimulator.launch
-    launches = {}  # launcher (or its id) -> (launcher, memo): the launcher is held, so an id stays its own
+    launches = gate_launches
 
     def launch(self, pressure, steps, temperature=None, **physics):
         if temperature is not None:

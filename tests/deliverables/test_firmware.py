@@ -10,6 +10,9 @@ from tpk_opt import build_table
 from tpk_opt.config.tablefile import carrier_steps
 from tpk_opt.deliverables import firmware
 
+#: The module's checks share their launches (tests/conftest.py's shared_launches).
+pytestmark = pytest.mark.usefixtures("shared_launches")
+
 HAS_CC = shutil.which("cc") is not None or shutil.which("gcc") is not None
 
 

@@ -2,8 +2,12 @@
 import html.parser
 import json
 
+import pytest
 from conftest import SHIPPED_TABLE
 from conftest import run_cli as run
+
+#: The module's checks share their launches (tests/conftest.py's shared_launches).
+pytestmark = pytest.mark.usefixtures("shared_launches")
 
 
 class _Parsed(html.parser.HTMLParser):

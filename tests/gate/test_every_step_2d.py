@@ -14,6 +14,9 @@ from tpk_opt.gate.steps import point_spec
 from tpk_opt.gate.steps_2d import FAST_MPS, _strips, column_runs
 from tpk_opt.optimiser.table import build_table
 
+#: The module's checks share their launches (tests/conftest.py's shared_launches).
+pytestmark = pytest.mark.usefixtures("shared_launches")
+
 #: Hand-made cells ``(d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb)``: a saddle (the slope in depth
 #: changes sign inside the cell), a constant cell, .5 ties of the rounding, steps rising and
 #: falling with depth, a negative depth, large and 1-unit spans.

@@ -10,6 +10,9 @@ from tpk_opt.config.tablefile import read_table
 from tpk_opt.gate.check import check_table
 from tpk_opt.optimiser.table import build_table
 
+#: The module's checks share their launches (tests/conftest.py's shared_launches).
+pytestmark = pytest.mark.usefixtures("shared_launches")
+
 
 @pytest.fixture(scope="module")
 def ramp_table(tmp_path_factory, launcher):

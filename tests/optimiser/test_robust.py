@@ -6,6 +6,9 @@ from conftest import run_cli as run
 
 from tpk_opt import build_table, check_table
 
+#: The module's checks share their launches (tests/conftest.py's shared_launches).
+pytestmark = pytest.mark.usefixtures("shared_launches")
+
 
 @pytest.mark.slow  # 10 s: every corner of every row and midpoint by scipy; the gate's own robust tests stay default
 def test_robust_table_safe_at_every_corner_by_independent_resimulation(launcher, robust_table):

@@ -5,6 +5,9 @@ from conftest import run_cli as run
 
 from tpk_opt import build_table, check_table, simulate
 
+#: The module's checks share their launches (tests/conftest.py's shared_launches).
+pytestmark = pytest.mark.usefixtures("shared_launches")
+
 
 @pytest.fixture(scope="module")
 def table_2d(launcher):
