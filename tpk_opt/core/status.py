@@ -45,6 +45,16 @@ SPEED_TOLERANCE_MPS = 0.01
 OVERLOAD_MARGIN_G = 0.01
 
 
+#: A point between rows whose design-path peak is over the builder's margin passes where rounding
+#: to whole steps alone put it there: the carrier's interpolation before rounding is within the
+#: margin, and its adaptive launch (the one ``tpk-opt check`` re-simulates) at least this far under
+#: the limit [g]. Rounding can put the carrier one step more open than the point's own best (a step
+#: is about 0.018 g near a 45 g limit, more than :data:`OVERLOAD_MARGIN_G`), and no number of
+#: inserted rows removes it; this margin guards the gate's figures against another CasADi's last
+#: digits (CVODES runs at a relative 1e-10).
+INTERPOLATION_MARGIN_G = 0.001
+
+
 def safe_limit_g(max_overload_g):
     """The largest design-path peak overload the builder accepts under a limit [g]."""
     return max_overload_g - OVERLOAD_MARGIN_G

@@ -33,8 +33,8 @@ import numpy as np
 
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, round_depth_m
-from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
+from tpk_opt.core.status import INTERPOLATION_MARGIN_G, Status, safe_limit_g
+from tpk_opt.optimiser.confirm import AdaptiveLaunches, is_slow, no_exit_point_fails, row_parameters_of
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.graph import columns as parameter_columns
@@ -128,12 +128,14 @@ def saturation_depths(variants, columns):
     return sorted(set(found) - set(depths))
 
 
-def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_target, tol):
+def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_target, tol, exact_steps=None):
     """Whether the carrier's ``steps`` at a point between rows fail there.
 
     ``setting`` and ``row`` are the point's own best (solved there), ``shot`` the design path's
     launch at ``steps`` (``None``: no exit), ``claims_target`` whether every row the carrier
-    interpolates there is ``ok``. It fails over the limit (at the worst corner when ``robust``),
+    interpolates there is ``ok``, ``exact_steps`` the carrier's interpolation before rounding. It
+    fails over the limit: at the worst corner when ``robust``; else over the builder's margin, unless
+    the rounding alone put it there (:data:`~tpk_opt.core.status.INTERPOLATION_MARGIN_G`); it fails
     off the target by more than ``tol`` where it claims the target or its own row meets it, and
     otherwise slower than its own row by more than ``tol``; a point that does not exit fails unless
     nothing exits there even fully open. A point whose own best is ``closure-limited`` (over the
@@ -146,12 +148,38 @@ def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_targe
         shot, worst, _, _ = robust_results(la, setting, steps, row.get("air_temperature_k"))
     if shot is None:
         return row["status"] != Status.NO_EXIT
-    if worst > safe_limit_g(setting.max_overload_g):
+    if worst > safe_limit_g(setting.max_overload_g) and (
+            robust or exact_steps is None or not _only_rounding(la, setting, row, steps, exact_steps)):
         return True
     v, v_t = shot.exit_speed_mps, setting.target_speed_mps
     if claims_target or row["status"] in MEETS_TARGET:
         return abs(v - v_t) > tol
     return row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol
+
+
+def interpolated_steps(x, x_a, steps_a, x_b, steps_b):
+    """The carrier's interpolation at ``x`` before it rounds to whole steps (:func:`carrier_steps`) [-]."""
+    return steps_a + (steps_b - steps_a) * (x - x_a) / (x_b - x_a)
+
+
+def _only_rounding(la, setting, row, steps, exact_steps):
+    """Whether a point over the builder's margin at the carrier's whole ``steps`` is there by the
+    rounding alone: at its interpolation before rounding (``exact_steps``) the design path is within
+    the margin, and its adaptive launch at ``steps`` is at least
+    :data:`~tpk_opt.core.status.INTERPOLATION_MARGIN_G` under the limit (and leaves the tube)."""
+    limit = setting.max_overload_g
+    exact = evaluate(la, [setting], [exact_steps], fine=is_slow(row, la.target_speed_mps))[0]
+    if exact is None or exact.peak_overload_g > safe_limit_g(limit):
+        return False
+    return not adaptive_peak_over(la, setting, steps)
+
+
+def adaptive_peak_over(la, setting, steps):
+    """Whether the adaptive launch of ``setting`` at whole ``steps`` (the gate's) is over the limit less
+    :data:`~tpk_opt.core.status.INTERPOLATION_MARGIN_G`, or does not leave the tube, or cannot be followed."""
+    launch = AdaptiveLaunches(la, setting, row_parameters_of(la, setting))(steps)
+    return launch is None or not launch.success or launch.peak_overload_g > setting.max_overload_g - (
+        INTERPOLATION_MARGIN_G)
 
 
 def setting_at_depth(la, setting, depth_m, exit_time_s=None):

@@ -13,19 +13,33 @@ side does not at the other. :func:`refine_2d` repeats, until nothing fails or :d
    temperature columns, at the steps the carrier applies there: each is solved as a row of its
    own (the best setting at its depth and temperature) and evaluated like a depth midpoint (over
    the limit, or missing the target or the best speed by more than the tolerance, fails);
+   and (nominal tables) the judgement of both ends of every stair of the carrier's staircase along
+   each row depth between two columns (:func:`judge_temperature_runs`), which ``tpk-opt check``
+   bounds along its whole length;
 3. a failing cell centre inserts its depth (a row at every temperature), or its temperature when
    the cell is already :data:`~tpk_opt.optimiser.refine.MIN_INTERVAL_M` deep; a failing point
    between columns inserts its temperature (a row at every depth), down to
    :data:`MIN_TEMPERATURE_INTERVAL_K`.
+
+Rows at the overload limit: one motor step moves the peak by about 0.018 g near a 45 g limit, more
+than the builder's margin at its rows (:data:`~tpk_opt.core.status.OVERLOAD_MARGIN_G`), so the
+carrier's rounding can put a point between columns one step more open than that point's own best,
+and no inserted column removes the rounding (a refinement that insisted on the margin there inserted
+columns and depths until its caps). A point between columns over the margin on the design path
+therefore passes when its interpolation before rounding is within the margin and its adaptive
+launch (the gate's) is under the limit by :data:`~tpk_opt.core.status.INTERPOLATION_MARGIN_G`; the
+stairs' ends are judged against the same limit.
 """
 
 from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, round_depth_m, temperature_dk
-from tpk_opt.core.status import Status
+from tpk_opt.core.status import Status, safe_limit_g
 from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
 from tpk_opt.optimiser.refine import (
     MIN_INTERVAL_M,
     REFINE_SPEED_TOL_MPS,
+    adaptive_peak_over,
     interpolated_point_fails,
+    interpolated_steps,
     refine,
     setting_at_depth,
     solve_columns,
@@ -41,9 +55,10 @@ MAX_INSERTED_TEMPERATURES = 12
 
 
 def _between_columns(depths, temps, columns):
-    """The points between temperature columns: ``(kind, depth [m], temperature [K], steps, corners)``
-    for every cell centre and every row depth's point halfway between two columns (``corners`` the
-    ``(setting, row)`` of the rows the carrier interpolates there)."""
+    """The points between temperature columns: ``(kind, depth [m], temperature [K], steps, corners,
+    exact)`` for every cell centre and every row depth's point halfway between two columns
+    (``corners`` the ``(setting, row)`` of the rows the carrier interpolates there, ``exact`` its
+    interpolation before rounding to ``steps``)."""
     out = []
     t_dk = [temperature_dk(t) for t in temps]
     for j in range(len(temps) - 1):
@@ -52,17 +67,24 @@ def _between_columns(depths, temps, columns):
             continue  # columns a tenth of a kelvin apart leave no temperature between
         for i, d in enumerate(depths):
             a, b = columns[d][j], columns[d][j + 1]
-            steps = carrier_steps(mid_t, t_dk[j], a[1]["motor_steps"], t_dk[j + 1], b[1]["motor_steps"])
-            out.append(("temperature", d, mid_t / 10.0, steps, (a, b)))
+            ends = (mid_t, t_dk[j], a[1]["motor_steps"], t_dk[j + 1], b[1]["motor_steps"])
+            out.append(("temperature", d, mid_t / 10.0, carrier_steps(*ends), (a, b), interpolated_steps(*ends)))
             if i + 1 == len(depths) or depth_mm(depths[i + 1]) - depth_mm(d) < 2:
                 continue
             e = depths[i + 1]
             c, f = columns[e][j], columns[e][j + 1]
             mid_d = (depth_mm(d) + depth_mm(e)) // 2
-            steps = carrier_steps_2d(mid_d, mid_t, depth_mm(d), depth_mm(e), t_dk[j], t_dk[j + 1],
-                                     *(x[1]["motor_steps"] for x in (a, b, c, f)))
-            out.append(("cell", round_depth_m(mid_d / 1000.0), mid_t / 10.0, steps, (a, b, c, f)))
+            cell = (mid_d, mid_t, depth_mm(d), depth_mm(e), t_dk[j], t_dk[j + 1],
+                    *(x[1]["motor_steps"] for x in (a, b, c, f)))
+            out.append(("cell", round_depth_m(mid_d / 1000.0), mid_t / 10.0, carrier_steps_2d(*cell), (a, b, c, f),
+                        _bilinear_steps(*cell)))
     return out
+
+
+def _bilinear_steps(d, t, d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb):
+    """The carrier's bilinear interpolation in a cell before it rounds (:func:`carrier_steps_2d`) [-]."""
+    u, w = (d - d_a) / (d_b - d_a), (t - t_a) / (t_b - t_a)
+    return (1 - u) * ((1 - w) * s_aa + w * s_ab) + u * ((1 - w) * s_ba + w * s_bb)
 
 
 def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=REFINE_SPEED_TOL_MPS, memo=None):
@@ -89,9 +111,66 @@ def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=RE
         shots = evaluate(la, [s for _, s, _, _ in jobs], [p[3] for p, *_ in jobs],
                          fine=[is_slow(row, la.target_speed_mps) for _, _, row, _ in jobs])
         for (p, setting, row, claims_target), shot in zip(jobs, shots):
-            if interpolated_point_fails(la, setting, row, p[3], shot, robust, claims_target, tol):
+            if interpolated_point_fails(la, setting, row, p[3], shot, robust, claims_target, tol, p[5]):
                 bad.append(p[:3])
     return bad
+
+
+def carrier_runs(t_a, steps_a, t_b, steps_b):
+    """``[(t, steps)]``: the first and the last temperature [0.1 K] of every run of equal steps the
+    carrier applies strictly between two columns at ``t_a`` and ``t_b`` (its staircase along a row
+    depth, :func:`~tpk_opt.config.tablefile.carrier_steps`), where its rounding puts it furthest from
+    its interpolation on either side of the run."""
+    runs = {}
+    for t in range(t_a + 1, t_b):
+        k = carrier_steps(t, t_a, steps_a, t_b, steps_b)
+        runs[k] = (runs.get(k, (t, t))[0], t)
+    return sorted({(t, k) for k, ends in runs.items() for t in ends})
+
+
+def judge_temperature_runs(at_temperature, depths, temps, columns):
+    """The failing points along the air temperature at the row depths: ``[("run", depth [m], temperature [K])]``.
+
+    ``tpk-opt check`` bounds the peak overload along the whole staircase the carrier applies between
+    two columns at a row depth; the midpoint alone can pass where a stair's end does not. At a fixed
+    setting the peak rises with the air temperature and with the opening (docs/gate.md), so the
+    segment's most open step count at its warmer column bounds every stair from above: a segment
+    whose bound is within the builder's margin passes. On any other segment every stair's two ends
+    (:func:`carrier_runs`) are launched on the design path from the colder column's setting at their
+    own temperature, and one fails over the limit (by its adaptive launch, against the limit less
+    :data:`~tpk_opt.core.status.INTERPOLATION_MARGIN_G`, where the design path is over the margin)
+    or without an exit. Of each pair of columns the failing point nearest its middle is returned
+    (one temperature to insert per pair and round). Rows that do not exit or failed are the
+    midpoints' to judge (:func:`judge_between_columns`)."""
+    t_dk = [temperature_dk(t) for t in temps]
+    base = at_temperature(temps[0])  # launches at another temperature: its air temperature is a row's parameter
+    launchers = {}
+
+    def moved(setting, d, t):
+        return setting_at_depth(launchers.setdefault(t, at_temperature(t / 10.0)), setting, d)
+
+    segments = []
+    for j in range(len(temps) - 1):
+        for d in depths:
+            (setting, row_a), (_, row_b) = columns[d][j], columns[d][j + 1]
+            if {row_a["status"], row_b["status"]} & {Status.SOLVER_FAILED, Status.NO_EXIT}:
+                continue
+            slow = is_slow(row_a, setting.target_speed_mps) or is_slow(row_b, setting.target_speed_mps)
+            segments.append((j, d, setting, row_a["motor_steps"], row_b["motor_steps"], slow))
+    bounds = evaluate(base, [moved(g[2], g[1], t_dk[g[0] + 1]) for g in segments],
+                      [min(g[3], g[4]) for g in segments], fine=[g[5] for g in segments])
+    jobs = [(j, d, t, k, moved(setting, d, t), slow)
+            for (j, d, setting, s_a, s_b, slow), bound in zip(segments, bounds)
+            if bound is None or bound.peak_overload_g > safe_limit_g(setting.max_overload_g)
+            for t, k in carrier_runs(t_dk[j], s_a, t_dk[j + 1], s_b)]
+    shots = evaluate(base, [job[4] for job in jobs], [job[3] for job in jobs], fine=[job[5] for job in jobs])
+    failing = {}
+    for (j, d, t, k, setting, _), shot in zip(jobs, shots):
+        if shot is None or (shot.peak_overload_g > safe_limit_g(setting.max_overload_g)
+                            and adaptive_peak_over(base, setting, k)):
+            failing.setdefault(j, []).append((d, t))
+    return [("run", *min(((d, t / 10.0) for d, t in points), key=lambda p: abs(20 * p[1] - t_dk[j] - t_dk[j + 1])))
+            for j, points in sorted(failing.items())]
 
 
 def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=None):
@@ -118,6 +197,8 @@ def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=N
         depths_in += refine(variants, columns, robust, progress, memo=memo)
         depths = sorted(columns)
         bad = judge_between_columns(at_temperature, depths, temps, columns, robust, memo=memo)
+        if not robust:
+            bad += judge_temperature_runs(at_temperature, depths, temps, columns)
         new_depths, new_temps = set(), set()
         for kind, d, t in bad:
             j = max(i for i, u in enumerate(temps) if u < t)
