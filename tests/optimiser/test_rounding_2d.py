@@ -9,12 +9,18 @@ references here are the adaptive launches (:func:`tpk_opt.simulate`) at the carr
 """
 import pytest
 
-from tpk_opt import Launcher, simulate
+from tpk_opt import Launcher, build_table, check_table, simulate
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, temperature_dk
 from tpk_opt.core.status import INTERPOLATION_MARGIN_G, safe_limit_g
 from tpk_opt.optimiser.refine import setting_at_depth, solve_columns
-from tpk_opt.optimiser.refine_2d import _between_columns, carrier_runs, judge_between_columns, judge_temperature_runs
+from tpk_opt.optimiser.refine_2d import (
+    MAX_ROUNDS,
+    _between_columns,
+    carrier_runs,
+    judge_between_columns,
+    judge_temperature_runs,
+)
 from tpk_opt.optimiser.rows import evaluate
 
 #: The module's columns are solved once (``--dist loadgroup``).
@@ -94,3 +100,17 @@ def test_a_pair_of_columns_is_flagged_where_a_temperature_between_is_over_the_li
     near = {j for j, n in peaks.items() if max(n) > LIMIT_G - INTERPOLATION_MARGIN_G}
     assert over <= pairs <= near, {j: max(n) for j, n in peaks.items()}
     assert 0 < len(pairs) < len(peaks), {j: max(n) for j, n in peaks.items()}
+
+
+@pytest.mark.slow
+def test_a_45_g_2d_table_converges_and_passes_the_gate(la45):
+    """58 and 66 m at 278 and 308 K under 45 g (every row overload-limited): the refinement ends
+    with nothing failing before its last round, and ``tpk-opt check`` passes the table, its
+    temperature points (the staircases between the columns) among its points."""
+    lines = []
+    table = build_table(la45, depths_m=DEPTHS_M, temperatures_k=[278.0, 308.0], progress=lines.append)
+    rounds = [line for line in lines if "between temperature columns" in line]
+    assert ": 0 points fail;" in rounds[-1] and len(rounds) < MAX_ROUNDS, rounds
+    report = check_table(table, la45)
+    assert report.passed, [v for _, v in report.violations()][:3]
+    assert "temperature-point" in {p.kind for p in report.points}
