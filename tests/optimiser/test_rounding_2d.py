@@ -114,3 +114,19 @@ def test_a_45_g_2d_table_converges_and_passes_the_gate(la45):
     report = check_table(table, la45)
     assert report.passed, [v for _, v in report.violations()][:3]
     assert "temperature-point" in {p.kind for p in report.points}
+
+
+def test_a_setting_moved_to_another_depth_launches_there(la45, columns):
+    """A setting that carries its own row's adaptive launch, moved to another depth: the builder's
+    adaptive launches of the moved setting are those at the new depth, not the carried one."""
+    import dataclasses
+
+    from tpk_opt.optimiser.confirm import AdaptiveLaunches, row_parameters_of
+
+    setting = columns[DEPTHS_M[0]][0][0]
+    la = la45.replace(air_temperature_k=TEMPS_K[0])
+    carried = dataclasses.replace(setting, launch=simulate(la, setting.pressure_bar))  # the open valve, at 58 m
+    moved = setting_at_depth(la, carried, 100.0)
+    at_100 = simulate(la, moved.pressure_bar)
+    assert moved.launch is None and at_100.peak_overload_g != carried.launch.peak_overload_g
+    assert AdaptiveLaunches(la, moved, row_parameters_of(la, moved))(0).peak_overload_g == at_100.peak_overload_g

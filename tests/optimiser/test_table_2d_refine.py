@@ -84,3 +84,24 @@ def test_a_robust_2d_table_passes_the_robust_gate(every_step):
     assert report.passed and report.robust, [v for _, v in report.violations()][:3]
     if every_step:
         _every_step_passed(report)
+
+
+@pytest.mark.parametrize("cap", ["rounds", "intervals"])
+def test_a_refinement_stopped_at_its_caps_says_so(monkeypatch, cap):
+    """90 and 99 m at 278 and 308 K fail between their columns (the saturation depth moves with the
+    temperature): with one round, or with no cell and no pair of columns wide enough to split, the
+    refinement stops with points still failing and warns; the table is still written (complete and
+    rectangular), for ``tpk-opt check`` to judge."""
+    from tpk_opt.core.errors import RefinementWarning
+    from tpk_opt.optimiser import refine_2d
+
+    if cap == "rounds":
+        monkeypatch.setattr(refine_2d, "MAX_ROUNDS", 1)
+    else:
+        monkeypatch.setattr(refine_2d, "MIN_TEMPERATURE_INTERVAL_K", 100.0)
+        monkeypatch.setattr(refine_2d, "MIN_INTERVAL_M", 100.0)
+    with pytest.warns(RefinementWarning, match="after 1 rounds" if cap == "rounds" else "nothing left to insert"):
+        table = build_table(Launcher.default(), depths_m=[90.0, 99.0], temperatures_k=[278.0, 308.0])
+    assert _rectangular(table)
+    if cap == "intervals":
+        assert table.meta["grid"]["inserted_temperatures_k"] == []

@@ -34,3 +34,8 @@ class OutputError(TpkError, OSError):
     Raised before any work where the target is known to be wrong (a device, a FIFO, a
     directory, a missing directory) and for a write that fails (read-only or full file system).
     """
+
+
+class RefinementWarning(UserWarning):
+    """A table's refinement stopped at its caps with points between rows still failing its judgement
+    (``tpk-opt check`` judges them)."""

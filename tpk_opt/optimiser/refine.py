@@ -184,9 +184,10 @@ def adaptive_peak_over(la, setting, steps):
 
 def setting_at_depth(la, setting, depth_m, exit_time_s=None):
     """A row's ``setting`` moved to ``depth_m`` [m] of launcher ``la`` (its row parameters there), to be
-    evaluated at other steps; its launch time [s] a start for the exit (``exit_time_s``, default its own)."""
+    evaluated at other steps; its launch time [s] a start for the exit (``exit_time_s``, default its own).
+    The adaptive launch it may carry is its own row's, not the moved one's: it is dropped."""
     pressure = float(depth_to_pressure_bar(depth_m, *la.sea))
-    return dataclasses.replace(setting, pressure_bar=pressure, row=RowParameters.of(la, pressure),
+    return dataclasses.replace(setting, pressure_bar=pressure, row=RowParameters.of(la, pressure), launch=None,
                                nlp_exit_time_s=setting.nlp_exit_time_s if exit_time_s is None else exit_time_s)
 
 

@@ -31,7 +31,10 @@ launch (the gate's) is under the limit by :data:`~tpk_opt.core.status.INTERPOLAT
 stairs' ends are judged against the same limit.
 """
 
+import warnings
+
 from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, round_depth_m, temperature_dk
+from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import Status, safe_limit_g
 from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
 from tpk_opt.optimiser.refine import (
@@ -131,8 +134,10 @@ def carrier_runs(t_a, steps_a, t_b, steps_b):
 def judge_temperature_runs(at_temperature, depths, temps, columns):
     """The failing points along the air temperature at the row depths: ``[("run", depth [m], temperature [K])]``.
 
-    ``tpk-opt check`` bounds the peak overload along the whole staircase the carrier applies between
-    two columns at a row depth; the midpoint alone can pass where a stair's end does not. At a fixed
+    ``tpk-opt check`` bounds the peak overload (and between two ``ok`` columns the speed's miss) along
+    the whole staircase the carrier applies between two columns at a row depth; the midpoint alone
+    can pass where a stair's end is over the limit. This judges the overload there (the speed only
+    at the midpoint, :func:`judge_between_columns`). At a fixed
     setting the peak rises with the air temperature and with the opening (docs/gate.md), so the
     segment's most open step count at its warmer column bounds every stair from above: a segment
     whose bound is within the builder's margin passes. On any other segment every stair's two ends
@@ -140,7 +145,8 @@ def judge_temperature_runs(at_temperature, depths, temps, columns):
     own temperature, and one fails over the limit (by its adaptive launch, against the limit less
     :data:`~tpk_opt.core.status.INTERPOLATION_MARGIN_G`, where the design path is over the margin)
     or without an exit. Of each pair of columns the failing point nearest its middle is returned
-    (one temperature to insert per pair and round). Rows that do not exit or failed are the
+    (one temperature to insert per pair and round), of those at least
+    :data:`MIN_TEMPERATURE_INTERVAL_K` from both columns. Rows that do not exit or failed are the
     midpoints' to judge (:func:`judge_between_columns`)."""
     t_dk = [temperature_dk(t) for t in temps]
     base = at_temperature(temps[0])  # launches at another temperature: its air temperature is a row's parameter
@@ -153,8 +159,8 @@ def judge_temperature_runs(at_temperature, depths, temps, columns):
     for j in range(len(temps) - 1):
         for d in depths:
             (setting, row_a), (_, row_b) = columns[d][j], columns[d][j + 1]
-            if {row_a["status"], row_b["status"]} & {Status.SOLVER_FAILED, Status.NO_EXIT}:
-                continue
+            if {row_a["status"], row_b["status"]} & {Status.SOLVER_FAILED, Status.NO_EXIT, Status.CLOSURE_LIMITED}:
+                continue  # no row could make these pass here (the midpoints' judgement excuses them too)
             slow = is_slow(row_a, setting.target_speed_mps) or is_slow(row_b, setting.target_speed_mps)
             segments.append((j, d, setting, row_a["motor_steps"], row_b["motor_steps"], slow))
     bounds = evaluate(base, [moved(g[2], g[1], t_dk[g[0] + 1]) for g in segments],
@@ -165,7 +171,10 @@ def judge_temperature_runs(at_temperature, depths, temps, columns):
             for t, k in carrier_runs(t_dk[j], s_a, t_dk[j + 1], s_b)]
     shots = evaluate(base, [job[4] for job in jobs], [job[3] for job in jobs], fine=[job[5] for job in jobs])
     failing = {}
+    closest = round(10 * MIN_TEMPERATURE_INTERVAL_K)  # a column inserted no closer to another [0.1 K]
     for (j, d, t, k, setting, _), shot in zip(jobs, shots):
+        if min(t - t_dk[j], t_dk[j + 1] - t) < closest:
+            continue
         if shot is None or (shot.peak_overload_g > safe_limit_g(setting.max_overload_g)
                             and adaptive_peak_over(base, setting, k)):
             failing.setdefault(j, []).append((d, t))
@@ -213,6 +222,11 @@ def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=N
             progress(f"table: between temperature columns, round {round_no + 1}: {len(bad)} points fail; "
                      f"{len(new_depths)} depths and {len(new_temps)} temperatures inserted")
         if not new_depths and not new_temps:
+            if bad:
+                warnings.warn(f"the 2-D refinement stopped with {len(bad)} points between columns still failing its "
+                              f"judgement and nothing left to insert (at most {MAX_INSERTED_TEMPERATURES} "
+                              f"temperatures, columns {MIN_TEMPERATURE_INTERVAL_K:g} K apart); tpk-opt check "
+                              "judges the table", RefinementWarning, stacklevel=3)
             break
         for t in new_temps:
             la = at_temperature(t)
@@ -225,4 +239,7 @@ def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=N
         columns.update(solve_columns(variants, sorted(new_depths), robust, memo))
         depths_in += sorted(new_depths)
         temps_in += new_temps
+    else:
+        warnings.warn(f"the 2-D refinement stopped after {MAX_ROUNDS} rounds, its last insertions not judged again; "
+                      "tpk-opt check judges the table", RefinementWarning, stacklevel=3)
     return sorted(depths_in), sorted(temps_in)
