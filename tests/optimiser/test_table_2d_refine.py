@@ -100,7 +100,7 @@ def test_a_refinement_stopped_at_its_caps_says_so(monkeypatch, cap):
     else:
         monkeypatch.setattr(refine_2d, "MIN_TEMPERATURE_INTERVAL_K", 100.0)
         monkeypatch.setattr(refine_2d, "MIN_INTERVAL_M", 100.0)
-    with pytest.warns(RefinementWarning, match="after 1 rounds" if cap == "rounds" else "nothing left to insert"):
+    with pytest.warns(RefinementWarning, match="limit of 1 round" if cap == "rounds" else "nothing left to insert"):
         table = build_table(Launcher.default(), depths_m=[90.0, 99.0], temperatures_k=[278.0, 308.0])
     assert _rectangular(table)
     if cap == "intervals":

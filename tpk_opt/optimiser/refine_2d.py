@@ -240,6 +240,6 @@ def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=N
         depths_in += sorted(new_depths)
         temps_in += new_temps
     else:
-        warnings.warn(f"the 2-D refinement stopped after {MAX_ROUNDS} rounds, its last insertions not judged again; "
-                      "tpk-opt check judges the table", RefinementWarning, stacklevel=3)
+        warnings.warn(f"the 2-D refinement stopped at its limit of {MAX_ROUNDS} round(s), its last insertions "
+                      "not judged again; tpk-opt check judges the table", RefinementWarning, stacklevel=3)
     return sorted(depths_in), sorted(temps_in)
