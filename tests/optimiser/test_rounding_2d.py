@@ -11,7 +11,7 @@ import pytest
 
 from tpk_opt import Launcher, build_table, check_table, simulate
 from tpk_opt.config.environment import depth_to_pressure_bar
-from tpk_opt.config.tablefile import carrier_steps, temperature_dk
+from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, temperature_dk
 from tpk_opt.core.status import INTERPOLATION_MARGIN_G, safe_limit_g
 from tpk_opt.optimiser.refine import setting_at_depth, solve_columns
 from tpk_opt.optimiser.refine_2d import (
@@ -57,6 +57,23 @@ def test_carrier_runs_are_the_ends_of_every_stair(steps_a, steps_b):
     expected = sorted({(t, k) for k, ts in stairs.items() for t in (ts[0], ts[-1])})
     assert carrier_runs(t_a, steps_a, t_b, steps_b) == expected
     assert all(ts == list(range(ts[0], ts[-1] + 1)) for ts in stairs.values())  # a stair is one run
+
+
+def test_the_interpolation_before_rounding_is_the_carriers_rule_unrounded():
+    """``rounded=False``: the exact fraction the carrier rounds half up (1-D and in a cell)."""
+    from fractions import Fraction
+
+    for x in range(2780, 3081, 7):
+        exact = carrier_steps(x, 2780, 1655, 3080, 1756, rounded=False)
+        assert exact == pytest.approx(float(1655 + Fraction(101 * (x - 2780), 300)), rel=1e-15)
+        assert -0.5 < carrier_steps(x, 2780, 1655, 3080, 1756) - exact <= 0.5
+    cell = (58000, 66000, 2780, 3080, 1655, 1756, 1599, 1701)
+    for d, t in [(62000, 2930), (58000, 2780), (65999, 3079), (60123, 2801)]:
+        exact = carrier_steps_2d(d, t, *cell, rounded=False)
+        u, w = Fraction(d - 58000, 8000), Fraction(t - 2780, 300)
+        reference = (1 - u) * ((1 - w) * 1655 + w * 1756) + u * ((1 - w) * 1599 + w * 1701)
+        assert exact == pytest.approx(float(reference), rel=1e-15)
+        assert -0.5 < carrier_steps_2d(d, t, *cell) - exact <= 0.5
 
 
 def test_points_between_columns_pass_only_where_the_adaptive_launch_is_under_the_limit(la45, columns):

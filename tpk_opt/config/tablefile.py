@@ -86,7 +86,7 @@ def _round_half_up(num, den):
     return (2 * num + den) // (2 * den)
 
 
-def carrier_steps(x, x_a, steps_a, x_b, steps_b):
+def carrier_steps(x, x_a, steps_a, x_b, steps_b, rounded=True):
     """The motor steps the carrier applies at ``x`` between two rows (:data:`INTERPOLATION`).
 
     ``x``, ``x_a``, ``x_b`` are whole carrier units (a depth [mm], or an air
@@ -94,21 +94,24 @@ def carrier_steps(x, x_a, steps_a, x_b, steps_b):
     ``(x_a, steps_a)`` and ``(x_b, steps_b)``, rounded half up, in exact integer
     arithmetic: ``steps_a + floor((2 (steps_b - steps_a) (x - x_a) + D) / (2 D))``
     with ``D = x_b - x_a``. :mod:`tpk_opt.deliverables.firmware` exports the same rule in C.
+    ``rounded=False`` gives the interpolation before the rounding (a float).
     """
-    span = x_b - x_a
-    return steps_a + _round_half_up((steps_b - steps_a) * (x - x_a), span)
+    num, span = (steps_b - steps_a) * (x - x_a), x_b - x_a
+    return steps_a + (_round_half_up(num, span) if rounded else num / span)
 
 
-def carrier_steps_2d(d, t, d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb):
+def carrier_steps_2d(d, t, d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb, rounded=True):
     """The motor steps the carrier applies in the cell ``[d_a, d_b] x [t_a, t_b]`` of a 2-D table.
 
     Depths in whole millimetres, air temperatures in whole tenths of a kelvin;
     ``s_xy`` the rows' steps at ``(d_x, t_y)``. Bilinear, rounded half up, in
     exact integer arithmetic (on a cell edge it is :func:`carrier_steps`).
+    ``rounded=False`` gives the interpolation before the rounding (a float).
     """
     num = (s_aa * (d_b - d) * (t_b - t) + s_ab * (d_b - d) * (t - t_a)
            + s_ba * (d - d_a) * (t_b - t) + s_bb * (d - d_a) * (t - t_a))
-    return _round_half_up(num, (d_b - d_a) * (t_b - t_a))
+    den = (d_b - d_a) * (t_b - t_a)
+    return _round_half_up(num, den) if rounded else num / den
 
 
 @dataclass

@@ -157,11 +157,6 @@ def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_targe
     return row["exit_speed_mps"] is not None and v < row["exit_speed_mps"] - tol
 
 
-def interpolated_steps(x, x_a, steps_a, x_b, steps_b):
-    """The carrier's interpolation at ``x`` before it rounds to whole steps (:func:`carrier_steps`) [-]."""
-    return steps_a + (steps_b - steps_a) * (x - x_a) / (x_b - x_a)
-
-
 def _only_rounding(la, setting, row, steps, exact_steps):
     """Whether a point over the builder's margin at the carrier's whole ``steps`` is there by the
     rounding alone: at its interpolation before rounding (``exact_steps``) the design path is within

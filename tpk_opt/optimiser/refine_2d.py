@@ -42,7 +42,6 @@ from tpk_opt.optimiser.refine import (
     REFINE_SPEED_TOL_MPS,
     adaptive_peak_over,
     interpolated_point_fails,
-    interpolated_steps,
     refine,
     setting_at_depth,
     solve_columns,
@@ -71,7 +70,8 @@ def _between_columns(depths, temps, columns):
         for i, d in enumerate(depths):
             a, b = columns[d][j], columns[d][j + 1]
             ends = (mid_t, t_dk[j], a[1]["motor_steps"], t_dk[j + 1], b[1]["motor_steps"])
-            out.append(("temperature", d, mid_t / 10.0, carrier_steps(*ends), (a, b), interpolated_steps(*ends)))
+            out.append(("temperature", d, mid_t / 10.0, carrier_steps(*ends), (a, b),
+                        carrier_steps(*ends, rounded=False)))
             if i + 1 == len(depths) or depth_mm(depths[i + 1]) - depth_mm(d) < 2:
                 continue
             e = depths[i + 1]
@@ -80,14 +80,8 @@ def _between_columns(depths, temps, columns):
             cell = (mid_d, mid_t, depth_mm(d), depth_mm(e), t_dk[j], t_dk[j + 1],
                     *(x[1]["motor_steps"] for x in (a, b, c, f)))
             out.append(("cell", round_depth_m(mid_d / 1000.0), mid_t / 10.0, carrier_steps_2d(*cell), (a, b, c, f),
-                        _bilinear_steps(*cell)))
+                        carrier_steps_2d(*cell, rounded=False)))
     return out
-
-
-def _bilinear_steps(d, t, d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb):
-    """The carrier's bilinear interpolation in a cell before it rounds (:func:`carrier_steps_2d`) [-]."""
-    u, w = (d - d_a) / (d_b - d_a), (t - t_a) / (t_b - t_a)
-    return (1 - u) * ((1 - w) * s_aa + w * s_ab) + u * ((1 - w) * s_ba + w * s_bb)
 
 
 def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=REFINE_SPEED_TOL_MPS, memo=None):
@@ -153,7 +147,9 @@ def judge_temperature_runs(at_temperature, depths, temps, columns):
     launchers = {}
 
     def moved(setting, d, t):
-        return setting_at_depth(launchers.setdefault(t, at_temperature(t / 10.0)), setting, d)
+        if t not in launchers:
+            launchers[t] = at_temperature(t / 10.0)
+        return setting_at_depth(launchers[t], setting, d)
 
     segments = []
     for j in range(len(temps) - 1):
