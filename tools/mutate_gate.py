@@ -138,8 +138,8 @@ MUTANTS = (
            "            if False:"),
     # --- shared with the builder: the carrier's rule, the tolerance box, the margin
     Mutant("carrier-off-by-one", "tpk_opt/config/tablefile.py",
-           "return steps_a + _round_half_up((steps_b - steps_a) * (x - x_a), span)",
-           "return steps_a + _round_half_up((steps_b - steps_a) * (x - x_a + 1), span)"),
+           "num, span = (steps_b - steps_a) * (x - x_a), x_b - x_a",
+           "num, span = (steps_b - steps_a) * (x - x_a + 1), x_b - x_a"),
     Mutant("carrier-round-down", "tpk_opt/config/tablefile.py", "return (2 * num + den) // (2 * den)",
            "return num // den"),
     Mutant("box-discharge-half-width-halved", "tpk_opt/config/tolerances.py",
