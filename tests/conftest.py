@@ -139,7 +139,7 @@ def gate_launches():
 @pytest.fixture(scope="module")
 def shared_launches(gate_launches):
     """The gate's launches shared by the checks of the modules that use it: ``check_table`` makes a
-    fresh :class:`~tpk_opt.gate.check.Resimulator` each call, which memoises its adaptive launches
+    fresh :class:`~tpk_opt.gate.resimulator.Resimulator` each call, which memoises its adaptive launches
     for that call only; a module that checks the same launcher's tables again and again (a tampered
     claim, another limit or tolerance, ``check`` then ``report``) re-simulates the same points each
     time. In a module that uses this fixture (``pytestmark = pytest.mark.usefixtures("shared_launches")``)
@@ -149,7 +149,7 @@ def shared_launches(gate_launches):
     figures, by the gate's own code, each time; only the simulation is not repeated. A launcher with
     a measured valve is matched by identity only (its characteristic names a file, whose content a
     test may change). No module that uses it may patch the physics (simulate's integrators, limits)."""
-    from tpk_opt.gate.check import Resimulator
+    from tpk_opt.gate.resimulator import Resimulator
 
     original = Resimulator.launch
     launches = gate_launches

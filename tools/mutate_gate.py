@@ -68,9 +68,9 @@ MUTANTS = (
            "if exits and miss <= 1.15 * speed_tol:"),
     Mutant("speed-judge-no-target-claim", "tpk_opt/gate/check.py", "    if claims_target and exits:\n",
            "    if False:\n"),
-    Mutant("resim-safe-limit+0.5g", "tpk_opt/gate/check.py", "res.peak_overload_g > self.n_max:",
+    Mutant("resim-safe-limit+0.5g", "tpk_opt/gate/resimulator.py", "res.peak_overload_g > self.n_max:",
            "res.peak_overload_g > self.n_max + 0.5:"),
-    Mutant("resim-safe-robust+0.5g", "tpk_opt/gate/check.py",
+    Mutant("resim-safe-robust+0.5g", "tpk_opt/gate/resimulator.py",
            "self.worst(pressure, steps, temperature)[0] <= self.n_max",
            "self.worst(pressure, steps, temperature)[0] <= self.n_max + 0.5",
            equivalent="Resimulator.safe is not called by the gate (its search uses gate.search._Samples.safe, "

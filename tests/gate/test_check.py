@@ -438,7 +438,7 @@ def test_the_gate_keeps_the_figures_of_its_launches_not_their_histories(launcher
     """A check of thousands of points memoises every launch: only the scalar figures (a robust
     2-D check once grew to 8 GB keeping the time histories)."""
     from tpk_opt import simulate
-    from tpk_opt.gate.check import Resimulator
+    from tpk_opt.gate.resimulator import Resimulator
 
     sim = Resimulator(launcher, launcher.max_overload_g, robust=False)
     kept = sim.launch(6.0, 1500)

@@ -9,7 +9,8 @@ from conftest import run_cli as run
 
 from tpk_opt import simulate
 from tpk_opt.config.tablefile import carrier_steps_2d, depth_mm, temperature_dk
-from tpk_opt.gate.check import Resimulator, check_table
+from tpk_opt.gate.check import check_table
+from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.steps import point_spec
 from tpk_opt.gate.steps_2d import FAST_MPS, _strips, column_runs
 from tpk_opt.optimiser.table import build_table

@@ -21,7 +21,8 @@ from scipy_reference import Plain, launch
 
 from tpk_opt import Launcher, simulate
 from tpk_opt.config.tolerances import corners, step_range
-from tpk_opt.gate.check import Resimulator, check_table
+from tpk_opt.gate.check import check_table
+from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.optimiser.table import build_table
 
 #: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker

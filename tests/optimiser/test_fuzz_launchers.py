@@ -84,7 +84,8 @@ def gated_rows(table, la):
     ``check_table`` itself on every case instead).
     """
     from tpk_opt.config.tablefile import validate
-    from tpk_opt.gate.check import Resimulator, _RowContext
+    from tpk_opt.gate.check import _RowContext
+    from tpk_opt.gate.resimulator import Resimulator
     from tpk_opt.gate.claims import stated_figure_violations, status_violations
     from tpk_opt.gate.points import check_points
 
