@@ -32,8 +32,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 #: The gate's tests, the fast boundary tests first (``-x`` stops at the first failure).
-TEST_FILES = ("tests/gate/test_gate_thresholds.py", "tests/gate/test_check.py", "tests/optimiser/test_robust.py",
-              "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py")
+TEST_FILES = ("tests/gate/test_gate_thresholds.py", "tests/gate/test_search_no_exit.py", "tests/gate/test_check.py",
+              "tests/optimiser/test_robust.py", "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py")
 
 
 @dataclass(frozen=True)
@@ -136,6 +136,9 @@ MUTANTS = (
            "        if True:\n            break"),
     Mutant("bounded-points-no-splitting", "tpk_opt/gate/search.py", "            if exceeds(bounds):",
            "            if False:"),
+    Mutant("search-no-exit-ruled-out", "tpk_opt/gate/search.py",
+           "if _range(s.x[a], s.x[b], _local(sx, i), h)[1] < 1.0:",
+           "if True:"),
     # --- shared with the builder: the carrier's rule, the tolerance box, the margin
     Mutant("carrier-off-by-one", "tpk_opt/config/tablefile.py",
            "num, span = (steps_b - steps_a) * (x - x_a), x_b - x_a",

@@ -22,10 +22,16 @@ tolerance box (robust tables) the bound on the worst-case overload rules out
 intervals too, and a step count is safe only when every corner is.
 
 ``L`` is local: :data:`SLOPE_FACTOR` times the steepest secant slope of the
-interval and its two neighbours (a step count that does not exit counts as an
-exit speed of 0, the limit a launch tends to as it only just fails to leave).
-The figures are smooth in the opening (the area is smooth in the steps, the
-launch smooth in the area), so between two samples no closer than the
+interval and its two neighbours. A step count that does not exit has no exit
+speed, and the speed is not continuous at the no-exit boundary (a launch that
+stalls half way up the tube, opened a little more, leaves at several m/s): an
+interval between two counts that do not exit is bounded by the launch's travel
+ratio instead (its largest travel over the stroke, 1 when it leaves) and stays
+open while the bound reaches 1; an interval with one end exiting and the other
+not is bounded by its exiting end's speed alone and, while it may hold a closer
+setting, bisected down to the boundary. The figures are smooth in the opening
+(the area is smooth in the steps, the launch smooth in the area) on either side
+of that boundary, so between two samples no closer than the
 neighbouring ones the slope exceeds that steepest secant by less than the
 factor; the tests compare the search with a scan of every step count on the
 default and on fuzzed launchers. Intervals shrink to single steps where the
@@ -89,21 +95,25 @@ class _Samples:
 
     def __init__(self, sim, pressure, temp):
         self.sim, self.pressure, self.temp = sim, pressure, temp
-        self.v, self.n, self.w = {}, {}, {}
+        self.v, self.n, self.w, self.x = {}, {}, {}, {}
 
     def add(self, k):
         if k not in self.v:
             try:
                 res = self.sim.launch(self.pressure, k, self.temp)
             except SolverError:  # a launch the integrator cannot follow: unknown, never a safe setting
-                self.v[k], self.n[k], self.w[k] = 0.0, math.nan, math.inf
+                self.v[k], self.n[k], self.w[k], self.x[k] = 0.0, math.nan, math.inf, math.nan
                 return k
             exits = res is not None and res.success
             self.v[k] = res.exit_speed_mps if exits else 0.0
             self.n[k] = _value(None if res is None else res.peak_overload_g)
+            self.x[k] = 0.0 if res is None else _value(res.travel_ratio)
             if not exits:
                 self.w[k] = math.inf
         return k
+
+    def exits(self, k):
+        return self.x[k] >= 1.0  # NaN (unknown) compares false
 
     def safe(self, k):
         """Nominally under the limit and out of the tube, and (robust) at every corner."""
@@ -199,7 +209,7 @@ def best_safe_setting(sim, pressure, temp, beat_mps, start_steps=()):
 
 def _open_intervals(s, keys, v_t, beat):
     """``(bound, a, b)`` of every interval that may hold a safe setting closer than ``beat``, best first."""
-    sv, sn = _slopes(keys, s.v), _slopes(keys, s.n)
+    sv, sn, sx = _slopes(keys, s.v), _slopes(keys, s.n), _slopes(keys, s.x)
     robust = s.sim.robust
     out = []
     for i, (a, b) in enumerate(zip(keys, keys[1:])):
@@ -209,7 +219,18 @@ def _open_intervals(s, keys, v_t, beat):
         n_lo, _ = _range(s.n[a], s.n[b], _local(sn, i), h)
         if n_lo > s.sim.n_max:  # NaN compares false: an unknown overload rules nothing out
             continue
-        v_lo, v_hi = _range(s.v[a], s.v[b], _local(sv, i), h)
+        exits = s.exits(a), s.exits(b)
+        if not any(exits):  # nothing exits at either end: open only if the travel may reach the stroke inside
+            if _range(s.x[a], s.x[b], _local(sx, i), h)[1] < 1.0:  # NaN compares false: unknown stays open
+                continue
+            out.append((0.0, a, b))
+            continue
+        if all(exits):
+            v_lo, v_hi = _range(s.v[a], s.v[b], _local(sv, i), h)
+        else:  # the exit boundary inside: the exiting end's speed, bounded from that end alone
+            e = a if exits[0] else b
+            spread = _local(sv, i) * h
+            v_lo, v_hi = s.v[e] - spread, s.v[e] + spread
         bound = _miss_bound(v_lo, v_hi, v_t)
         if not bound < beat:
             continue

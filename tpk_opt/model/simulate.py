@@ -78,6 +78,12 @@ class LaunchResult:
     integrator : str
         The CVODES method that integrated it: ``"adams"``, or ``"bdf"`` for a
         stiff launch the Adams method could not integrate.
+    travel_ratio : float
+        The vehicle's largest travel over the stroke [-]: 1 when it left the tube,
+        else where it stopped or fell back (below 1). A figure of every launch,
+        exiting or not (what the gate's search bounds where nothing exits): it
+        tends to 1 where the vehicle only just fails to reach the stroke, and
+        jumps to 1 where a launch that stalled half way gets out.
     time_s, p1_bar, p2_bar, t1_k, t2_k, m1_kg, m2_kg, mass_flow_kg_s, x_m, v_mps,
     acceleration_mps2, overload_g, energy_j : ndarray
         Time histories from 0 to the exit (or the stop) [s, bar, bar, K, K, kg,
@@ -97,6 +103,7 @@ class LaunchResult:
     mass_residual: float
     energy_residual: float
     integrator: str
+    travel_ratio: float
     time_s: np.ndarray = field(repr=False)
     p1_bar: np.ndarray = field(repr=False)
     p2_bar: np.ndarray = field(repr=False)
@@ -373,6 +380,7 @@ def _simulate(run, pressure_bar, area_mm2):
     hist = _histories(run, ts, ys)
     t_pk, y_pk, n_pk = run.refine_peak(ts, ys, hist["overload_g"])
     exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if status == "ok" else None
+    travel = 1.0 if status == "ok" else min(float(np.max(hist["x_m"])) / launcher.stroke_m, math.nextafter(1.0, 0.0))
     mass_residual, energy_residual = drift_residuals(hist["m1_kg"] + hist["m2_kg"], hist["energy_j"])
     if max(mass_residual, energy_residual) > MAX_RESIDUAL:
         raise SolverError(f"the launch drifts: gas mass by {mass_residual:.2e}, energy by {energy_residual:.2e} "
@@ -382,7 +390,7 @@ def _simulate(run, pressure_bar, area_mm2):
         exit_speed_mps=exit_speed, exit_time_s=float(t_end) if status == "ok" else None,
         peak_overload_g=n_pk, peak_time_s=float(t_pk),
         peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, mass_residual=mass_residual,
-        energy_residual=energy_residual, integrator=run.method, **hist)
+        energy_residual=energy_residual, integrator=run.method, travel_ratio=travel, **hist)
 
 
 def _histories(run, ts, ys):
