@@ -385,9 +385,21 @@ def _check_order(previous, r, i):
         if r["air_temperature_k"] <= last["air_temperature_k"]:
             raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g} is not greater than "
                              f"the previous row's {last['air_temperature_k']:.10g} at the same depth")
+        _check_distinct(previous, i, "air_temperature_k", r, temperature_dk, "tenth of a kelvin", "dK")
     elif r["depth_m"] <= last["depth_m"]:
         raise TableError(f"row {i}: depth_m = {r['depth_m']:.10g} is not greater than the previous row's "
                          f"{last['depth_m']:.10g} (depths must increase strictly)")
+    else:
+        _check_distinct(previous, i, "depth_m", r, depth_mm, "millimetre", "mm")
+
+
+def _check_distinct(previous, i, key, r, whole, unit, symbol):
+    """Two neighbouring rows (depths) or columns (air temperatures) in the same carrier unit are the same
+    input twice: the carrier cannot tell them apart (and the rule between them divides by zero)."""
+    j, last = len(previous), previous[-1]
+    if whole(r[key]) == whole(last[key]):
+        raise TableError(f"rows {j} and {i}: {key} = {last[key]!r} and {r[key]!r} are in the same {unit} "
+                         f"({whole(r[key])} {symbol}): the carrier cannot tell them apart")
 
 
 def _check_full_grid(rows):

@@ -113,6 +113,13 @@ class MeasuredValve:
         return np.interp(area_mm2, self.areas_mm2[::-1], self.angles_deg[::-1])[()]
 
 
+#: How closely a measured characteristic's open end must equal ``valve_area_max_mm2`` [-] (relative; what
+#: ten significant digits resolve). The one rule for the fully open area: checked where the configuration
+#: is read (:func:`read_characteristic_csv`), and the only slack any later check of an area allows
+#: (:func:`tpk_opt.model.simulate.validate_operating_point`), so what the configuration accepts is usable.
+OPEN_AREA_RTOL = 1e-9
+
+
 def read_characteristic_csv(path, area_max_mm2=None):
     """Read and validate a measured characteristic ``angle_deg,area_mm2``.
 
@@ -144,9 +151,11 @@ def read_characteristic_csv(path, area_max_mm2=None):
         raise ConfigError(f"{key}: area_mm2 must decrease strictly with the angle, not monotone at data row {i}")
     if ang[0] != 0.0 or area[-1] != 0.0:
         raise ConfigError(f"{key}: must run from the fully open valve at 0 deg to area 0 at the closing angle")
-    if area_max_mm2 is not None and abs(area[0] / area_max_mm2 - 1) > 1e-3:
-        raise ConfigError(f"{key}: its full-open area {area[0]} mm2 differs from "
-                          f"launcher.valve_area_max_mm2 = {area_max_mm2}")
+    if area_max_mm2 is not None and abs(area[0] / area_max_mm2 - 1) > OPEN_AREA_RTOL:
+        off = 100 * (area[0] / area_max_mm2 - 1)
+        raise ConfigError(f"{key}: its full-open area {float(area[0])!r} mm2 differs from "
+                          f"launcher.valve_area_max_mm2 = {area_max_mm2!r} by {off:+.3g} % (they must agree to "
+                          f"{OPEN_AREA_RTOL:g}: set valve_area_max_mm2 to the measured open area)")
     return MeasuredValve(tuple(ang), tuple(area), str(path))
 
 

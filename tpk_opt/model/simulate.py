@@ -25,6 +25,7 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.params import Launcher
+from tpk_opt.config.valve import OPEN_AREA_RTOL
 from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model.dynamics import PARAM, STATE, STATES, launch_model, parameter_vector
@@ -176,7 +177,7 @@ def validate_operating_point(launcher, pressure_bar, area_mm2):
                          f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar!r}")
     if not isinstance(area_mm2, (int, float)) or not math.isfinite(area_mm2) or area_mm2 <= 0:
         raise InputError(f"area_mm2 = {area_mm2!r}: must be a finite number > 0")
-    if area_mm2 > launcher.valve_area_max_mm2 * (1 + 1e-12):
+    if area_mm2 > launcher.valve_area_max_mm2 * (1 + OPEN_AREA_RTOL):
         raise InputError(f"area_mm2 = {area_mm2!r}: exceeds the fully open valve, "
                          f"launcher.valve_area_max_mm2 = {launcher.valve_area_max_mm2!r}")
 
