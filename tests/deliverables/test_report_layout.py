@@ -59,8 +59,11 @@ def test_points_outside_the_band_are_explained_next_to_the_figure(reviewed):
     lines = outside_band(check)
     assert len(lines) == len(outside)
     for p, line in zip(outside, lines):
-        assert f"{p.depth_m:.3f} m" in line and "judged against the best safe speed" in line and "passes" in line
+        why = ("judged against the best safe speed" if p.speed_judged
+               else "the speed is judged at the rows and the midpoint")
+        assert f"{p.depth_m:.3f} m" in line and why in line and "passes" in line
         assert f"<li>{html.escape(line)}</li>" in text
+    assert any(p.speed_judged for p in outside)
 
 
 def test_the_check_figure_marks_the_speed_each_outside_point_is_judged_against(reviewed):

@@ -39,15 +39,24 @@ def set_setting(launcher, header, row, steps):
 def test_fresh_table_passes(capsys, fresh, which):
     code, out, err = run(capsys, "check", fresh[which])
     assert code == 0, out + err
-    assert "PASS" in out and "21 points" in out and "against the embedded defaults" in out
+    assert "PASS" in out and "points (rows and the carrier's path at every millimetre)" in out
+    assert "against the embedded defaults" in out
 
 
 def test_json_report(capsys, fresh):
     code, out, _ = run(capsys, "check", fresh[1], "--json")
     rep = json.loads(out)
-    assert code == 0 and rep["passed"] and rep["n_points"] == 21 and rep["max_overload_g"] == 70.0
+    assert code == 0 and rep["passed"] and rep["complete"] and rep["max_overload_g"] == 70.0
     kinds = [p["kind"] for p in rep["points"]]
-    assert kinds == ["row", "midpoint"] * 10 + ["row"] and rep["problems"] == []
+    # every row, every midpoint, and the path's points between them, in depth order
+    assert [k for k in kinds if k != "path"] == ["row", "midpoint"] * 10 + ["row"] and rep["problems"] == []
+    assert kinds.count("path") > 0 and rep["n_points"] == len(kinds)
+    depths = [p["depth_m"] for p in rep["points"]]
+    assert depths == sorted(depths)
+    code, out, _ = run(capsys, "check", fresh[1], "--json", "--midpoints")
+    quick = json.loads(out)
+    assert code == 0 and not quick["complete"] and [p["kind"] for p in quick["points"]] == ["row", "midpoint"] * 10 + [
+        "row"]
 
 
 def test_resimulation_is_independent_and_exact(launcher, fresh):
@@ -377,7 +386,7 @@ def test_every_step_certifies_the_intervals(capsys, launcher, tmp_path):
     path = tmp_path / "t.csv"
     assert run(capsys, "table", "--pressures", "9:10:1", "-o", path)[0] == 0
     code, out, _ = run(capsys, "check", path, "--every-step")
-    assert code == 0 and "rows, midpoints and every step" in out
+    assert code == 0 and "rows and the carrier's path at every millimetre, every step" in out
     # 603 -> 278 steps: 326 step counts, both ends each (the rows' own ends shared)
     assert int(out.split(" points")[0].rsplit(" ", 1)[1]) >= 2 * 326
 

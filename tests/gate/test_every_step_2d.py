@@ -130,7 +130,7 @@ def test_a_small_2d_table_passes_every_step_and_every_count_is_bounded(capsys, l
             res = sim.launch(point_spec("x", d / 1000.0, None, k, [], launcher.sea)["pressure"], k, t / 10.0)
             assert res.exit_speed_mps <= upper["exit_speed_mps"] and res.peak_overload_g <= upper["peak_overload_g"]
     code, out, _ = run(capsys, "check", path, "--every-step")
-    assert code == 0 and f"{len(points)} points (rows, midpoints and every step)" in out
+    assert code == 0 and f"{len(points)} points (rows and the carrier's path at every millimetre, every step)" in out
     assert f"note: every step: {len(bounds)} step-bound corners certify" in out and "bounds the" not in out
 
 

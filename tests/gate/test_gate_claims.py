@@ -16,8 +16,8 @@ from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, read_table, validate
 from tpk_opt.deliverables.firmware import integer_rows, motor_steps, self_test
 from tpk_opt.gate.check import check_table
-from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.points import check_points
+from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.search import best_safe_setting
 from tpk_opt.optimiser.table import build_table
 

@@ -14,6 +14,7 @@ out from ``tpk_opt/data/defaults.toml`` and the worst corner re-computed with th
 model (``tests/scipy_reference.py``).
 """
 import copy
+import functools
 import itertools
 
 import pytest
@@ -27,6 +28,11 @@ from tpk_opt.optimiser.table import build_table
 
 #: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker
 #: (``--dist loadgroup``), so each launch is simulated once.
+#: The thresholds are judged point by point by one code path (tpk_opt.gate.check._check_point), whatever
+#: the point; they are set against the fixed points of the rows and their midpoint, so that the point set
+#: does not move with the limit under test. The carrier's path between rows: tests/gate/test_path.py.
+check_midpoints = functools.partial(check_table, midpoints_only=True)
+
 pytestmark = [pytest.mark.usefixtures("shared_launches"), pytest.mark.xdist_group("gate-thresholds")]
 
 # The gate's documented tolerances, written out here (not imported) so that a changed constant fails a
@@ -62,7 +68,7 @@ def table(la):
 
 @pytest.fixture(scope="module")
 def nominal(la, table):
-    report = check_table(table, la)
+    report = check_midpoints(table, la)
     assert report.passed, report.violations()
     assert [p.kind for p in report.points] == ["row", "midpoint", "row"]
     return report
@@ -71,7 +77,7 @@ def nominal(la, table):
 @pytest.fixture(scope="module")
 def nominal_robust(la, table):
     """The nominal table checked at the corners of the tolerance box."""
-    report = check_table(table, la, robust=True)
+    report = check_midpoints(table, la, robust=True)
     assert report.passed and report.robust, report.violations()
     return report
 
@@ -83,7 +89,7 @@ def robust_table(la):
 
 @pytest.fixture(scope="module")
 def robust(la, robust_table):
-    report = check_table(robust_table, la)
+    report = check_midpoints(robust_table, la)
     assert report.robust and report.passed, report.violations()
     return report
 
@@ -111,7 +117,7 @@ def lines_at(report, kind=None, depth=None):
 def test_the_limit_just_below_the_largest_peak_fails_and_just_above_passes(la, table, nominal, side):
     worst = max(nominal.points, key=lambda p: p.peak_overload_g)
     limit = worst.peak_overload_g + (-OVERLOAD_STEP_G if side == "below" else OVERLOAD_STEP_G)
-    report = check_table(table, la, max_overload_g=limit)
+    report = check_midpoints(table, la, max_overload_g=limit)
     assert report.max_overload_g == limit
     if side == "above":
         assert report.passed, report.violations()
@@ -129,7 +135,7 @@ def test_the_robust_limit_just_below_the_worst_corner_fails_and_just_above_passe
     # the nominal peaks stay clear of the band, so only the corner check can decide
     assert max(p.peak_overload_g for p in base.points) < worst.worst_overload_g - 2 * OVERLOAD_STEP_G
     limit = worst.worst_overload_g + (-OVERLOAD_STEP_G if side == "below" else OVERLOAD_STEP_G)
-    report = check_table(table, la, max_overload_g=limit, robust=True)
+    report = check_midpoints(table, la, max_overload_g=limit, robust=True)
     if side == "above":
         assert report.passed, report.violations()
         return
@@ -143,8 +149,8 @@ def test_the_default_limit_is_the_configurations(la, table, nominal):
     """``max_overload_g=None`` is the launcher's limit: a launcher whose limit is just under the
     table's largest peak fails it (and the configuration difference is reported), just over passes."""
     peak = max(p.peak_overload_g for p in nominal.points)
-    below = check_table(table, la.replace(max_overload_g=peak - OVERLOAD_STEP_G))
-    above = check_table(table, la.replace(max_overload_g=peak + OVERLOAD_STEP_G))
+    below = check_midpoints(table, la.replace(max_overload_g=peak - OVERLOAD_STEP_G))
+    above = check_midpoints(table, la.replace(max_overload_g=peak + OVERLOAD_STEP_G))
     assert below.max_overload_g == pytest.approx(peak - OVERLOAD_STEP_G)
     assert any("exceeds the limit" in v for v in lines_at(below))
     assert not any("exceeds the limit" in v for v in lines_at(above)) and not lines_at(above)
@@ -160,7 +166,7 @@ def test_a_stated_figure_just_over_its_tolerance_fails_and_just_under_passes(la,
     for factor, fails in ((OVER, True), (UNDER, False)):
         tampered = copy.deepcopy(table)
         tampered.rows[1][column] = actual + sign * factor * tol
-        report = check_table(tampered, la)
+        report = check_midpoints(tampered, la)
         lines = [v for _, v in report.violations()]
         if fails:
             assert len(lines) == 1 and lines[0].startswith(f"stated {column} ") and f"(tolerance {tol:g} {unit})" \
@@ -176,7 +182,7 @@ def test_a_stated_worst_case_overload_just_over_its_tolerance_fails_and_just_und
     for factor, fails in ((OVER, True), (UNDER, False)):
         tampered = copy.deepcopy(robust_table)
         tampered.rows[1]["worst_overload_g"] = worst + sign * factor * STATED_OVERLOAD_TOL_G
-        lines = [v for _, v in check_table(tampered, la).violations()]
+        lines = [v for _, v in check_midpoints(tampered, la).violations()]
         if fails:
             assert lines == [f"stated worst-case overload {worst + sign * factor * STATED_OVERLOAD_TOL_G:.3f} g "
                              f"differs from the re-simulated {worst:.3f} g"]
@@ -197,7 +203,7 @@ def test_the_speed_tolerance_just_below_the_worst_midpoint_miss_fails_and_just_a
     assert rows < miss  # the rows meet the target more closely than their midpoint
     step = 0.2 * (miss - rows)  # inside the gap, so only the midpoint can decide
     tol = miss + (-step if side == "below" else step)
-    report = check_table(table, la, speed_tol_mps=tol)
+    report = check_midpoints(table, la, speed_tol_mps=tol)
     if side == "above":
         assert report.passed, report.violations()
         return
@@ -213,18 +219,18 @@ def wide(la):
     miss between 0.1 and 0.115 m/s; the test asserts that it is."""
     table = build_table(la, pressures_bar=[5.6, 10.0], refine=False)
     assert [r["status"] for r in table.rows] == ["ok", "ok"]
-    miss = _misses(la, check_table(table, la, speed_tol_mps=1.0), "midpoint")[0]
+    miss = _misses(la, check_midpoints(table, la, speed_tol_mps=1.0), "midpoint")[0]
     assert DEFAULT_SPEED_TOL_MPS + 0.002 < miss < 1.15 * DEFAULT_SPEED_TOL_MPS - 0.002
     return table, miss
 
 
 def test_the_default_speed_tolerance_fails_a_midpoint_just_over_it(la, wide):
     table, miss = wide
-    report = check_table(table, la)
+    report = check_midpoints(table, la)
     assert report.speed_tol_mps == DEFAULT_SPEED_TOL_MPS
     lines = lines_at(report, "midpoint")
     assert len(lines) == 1 and f"(tolerance {DEFAULT_SPEED_TOL_MPS:g})" in lines[0]
-    assert check_table(table, la, speed_tol_mps=miss + 0.002).passed
+    assert check_midpoints(table, la, speed_tol_mps=miss + 0.002).passed
 
 
 # ----------------------------------------------------------------------------- what a status claims
@@ -243,11 +249,11 @@ def test_an_ok_row_just_outside_the_status_tolerance_fails_and_just_inside_passe
     row = table.rows[0]
     over = _near_steps(la, row, limit, 1.5 * limit)
     under = _near_steps(la, row, 0.5 * limit, limit)
-    report = check_table(retarget(la, table, 0, over)[0], la)
+    report = check_midpoints(retarget(la, table, 0, over)[0], la)
     assert [v for _, v in report.violations()] == [
         v for v in lines_at(report, "row") if v.startswith("status ok, but the exit speed misses the target by -0.0")]
     assert len(lines_at(report)) == 1
-    assert check_table(retarget(la, table, 0, under)[0], la).passed
+    assert check_midpoints(retarget(la, table, 0, under)[0], la).passed
 
 
 def test_a_row_claiming_the_target_out_of_reach_must_be_short_of_it(la, table):
@@ -257,10 +263,10 @@ def test_a_row_claiming_the_target_out_of_reach_must_be_short_of_it(la, table):
     fast = row["motor_steps"] - 1
     t_fast, res = retarget(la, table, 1, fast, "speed-limited")
     assert 0 < res.exit_speed_mps - la.target_speed_mps < SPEED_TOLERANCE_MPS + STATED_SPEED_TOL_MPS
-    assert any("claims the target is out of reach" in v for v in lines_at(check_table(t_fast, la), "row"))
+    assert any("claims the target is out of reach" in v for v in lines_at(check_midpoints(t_fast, la), "row"))
     slow = _near_steps(la, row, 0.0, STATED_SPEED_TOL_MPS)
-    assert not any("out of reach" in v for v in lines_at(check_table(retarget(la, table, 1, slow, "speed-limited")[0],
-                                                                        la)))
+    slow_table = retarget(la, table, 1, slow, "speed-limited")[0]
+    assert not any("out of reach" in v for v in lines_at(check_midpoints(slow_table, la)))
 
 
 @pytest.fixture(scope="module")
@@ -282,7 +288,7 @@ def test_overload_limited_holds_only_when_one_step_more_open_is_over_the_limit_l
     tampered, k, peak_more_open = limited
     shift = 0.2 * OVERLOAD_MARGIN_G
     limit = peak_more_open + OVERLOAD_MARGIN_G + (-shift if side == "claim-holds" else shift)
-    report = check_table(tampered, la, max_overload_g=limit)
+    report = check_midpoints(tampered, la, max_overload_g=limit)
     lines = [v for _, v in report.violations()]
     if side == "claim-holds":
         assert report.passed, lines
@@ -302,7 +308,7 @@ def test_robust_limited_holds_only_when_one_step_more_open_breaks_a_corner(la, r
     assert worst_more_open > worst_here  # so the limit below stays over this row's own corners
     shift = 0.2 * OVERLOAD_MARGIN_G
     limit = worst_more_open + OVERLOAD_MARGIN_G + (-shift if side == "claim-holds" else shift)
-    lines = [v for _, v in check_table(tampered, la, max_overload_g=limit, robust=True).violations()]
+    lines = [v for _, v in check_midpoints(tampered, la, max_overload_g=limit, robust=True).violations()]
     if side == "claim-holds":
         assert lines == [], lines
     else:
@@ -330,7 +336,7 @@ def test_an_off_target_row_fails_only_when_a_safe_setting_is_closer_by_more_than
     (miss ``b``): it fails when ``m - b`` exceeds the tolerance, here put at ``m - 1.5 b`` and ``m - 0.5 b``."""
     tampered, miss, best = far_off
     tol = miss - (1.5 if side == "closer-by-over-tol" else 0.5) * best
-    report = check_table(tampered, la, speed_tol_mps=tol)
+    report = check_midpoints(tampered, la, speed_tol_mps=tol)
     lines = [v for _, v in report.violations()]
     if side == "closer-by-under-tol":
         assert report.passed, lines
@@ -356,11 +362,11 @@ def coarse(la):
 
 def test_quantisation_limited_fails_when_a_neighbour_is_closer_by_more_than_the_stated_speed_tolerance(coarse):
     la, table, k = coarse
-    closer = check_table(retarget(la, table, 1, k + 1, "quantisation-limited")[0], la)  # k is closer by 0.022 m/s
+    closer = check_midpoints(retarget(la, table, 1, k + 1, "quantisation-limited")[0], la)  # k is closer by 0.022 m/s
     lines = [v for _, v in closer.violations()]
     assert len(lines) == 1 and lines[0].startswith(f"status quantisation-limited, but {k} steps is safe"), lines
     best = min((k - 1, k), key=lambda j: abs(retarget(la, table, 1, j)[1].exit_speed_mps - la.target_speed_mps))
-    assert check_table(retarget(la, table, 1, best, "quantisation-limited")[0], la).passed
+    assert check_midpoints(retarget(la, table, 1, best, "quantisation-limited")[0], la).passed
 
 
 @pytest.mark.parametrize("motor", ["coarse", "default"])
@@ -370,7 +376,7 @@ def test_speed_limited_fails_when_one_step_more_open_is_faster_by_more_than_the_
         la, table, k = coarse
     else:
         k = _near_steps(la, table.rows[1], 0.0, STATED_SPEED_TOL_MPS)  # one step more open: 0.0066 m/s faster
-    report = check_table(retarget(la, table, 1, k + 1 if motor == "coarse" else k, "speed-limited")[0], la)
+    report = check_midpoints(retarget(la, table, 1, k + 1 if motor == "coarse" else k, "speed-limited")[0], la)
     lines = [v for _, v in report.violations()]
     if motor == "default":
         assert report.passed, lines

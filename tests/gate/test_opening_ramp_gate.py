@@ -37,12 +37,14 @@ def test_a_ramp_table_records_its_opening_time(ramp_table, launcher):
 
 def test_check_passes_with_the_tables_opening_time_and_fails_with_another(capsys, ramp_table, tmp_path):
     path, config = ramp_table
-    code, out, err = run(capsys, "check", path, "--config", config)
+    # three unrefined rows 40 m apart: the carrier's path between them misses the target somewhere, which the
+    # default check finds; the opening time is what this test is about, judged at the rows and midpoints
+    code, out, err = run(capsys, "check", path, "--config", config, "--midpoints")
     assert code == 0 and "PASS" in out, out + err
     other = tmp_path / "other.toml"
     other.write_text("[valve]\nopening_time_s = 0.006\n")
     for argv in (["--config", other], []):  # another opening time; the embedded defaults' instant opening
-        code, out, err = run(capsys, "check", path, *argv)
+        code, out, err = run(capsys, "check", path, *argv, "--midpoints")
         assert code == 1 and "FAIL" in out, out + err
         assert "meta.config.valve.opening_time_s: table 0.005, configuration" in out
         assert "differs from the re-simulated" in out  # the figures are re-simulated with the configuration's
@@ -51,8 +53,9 @@ def test_check_passes_with_the_tables_opening_time_and_fails_with_another(capsys
 def test_the_gate_simulates_with_the_configurations_opening_time(ramp_table, launcher):
     path, _ = ramp_table
     table = read_table(path)
-    assert check_table(table, launcher.replace(opening_time_s=0.005)).passed
-    report = check_table(table, launcher.replace(opening_time_s=0.02))
+    assert check_table(table, launcher.replace(opening_time_s=0.005), midpoints_only=True).passed  # unrefined
+    assert not check_table(table, launcher.replace(opening_time_s=0.005)).passed  # its path misses between rows
+    report = check_table(table, launcher.replace(opening_time_s=0.02), midpoints_only=True)
     assert not report.passed and any("opening_time_s" in line for _, line in report.violations())
 
 

@@ -85,9 +85,9 @@ def gated_rows(table, la):
     """
     from tpk_opt.config.tablefile import validate
     from tpk_opt.gate.check import _RowContext
-    from tpk_opt.gate.resimulator import Resimulator
     from tpk_opt.gate.claims import stated_figure_violations, status_violations
     from tpk_opt.gate.points import check_points
+    from tpk_opt.gate.resimulator import Resimulator
 
     sim = Resimulator(la, la.max_overload_g, robust=False)
     out = []

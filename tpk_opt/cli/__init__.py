@@ -130,9 +130,12 @@ def build_parser():
                    help="also check every point at all corners of the [tolerances] box (automatic for robust "
                         "tables)")
     p.add_argument("--every-step", action="store_true",
-                   help="also certify every depth between the rows: each step count the carrier applies, at "
-                        "both ends of its depth range (a 2-D table: every step count in every cell, bounded "
-                        "by corners; docs/gate.md)")
+                   help="also judge both ends of the depth range of each step count the carrier applies (a "
+                        "2-D table: every step count in every cell, bounded by corners; docs/gate.md)")
+    p.add_argument("--midpoints", action="store_true",
+                   help="judge the rows and the midpoint between rows only: quick, for exploration, and not a "
+                        "proof of the steps the carrier applies between rows (by default the carrier's path is "
+                        "bounded at every millimetre)")
     p.add_argument("--trust-table-config", action="store_true",
                    help="take the configuration from the table's own metadata instead of --config (said in "
                         "the output)")

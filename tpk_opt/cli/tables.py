@@ -130,7 +130,8 @@ def cmd_check(args):
     try:
         report = check_table(table, la, args.max_overload, args.speed_tol, progress=progress(args),
                              robust=args.robust, every_step=args.every_step,
-                             trusted_table_config=args.trust_table_config, workers=args.workers)
+                             trusted_table_config=args.trust_table_config, workers=args.workers,
+                             midpoints_only=args.midpoints)
     except InputError as exc:
         raise UsageError(f"{args.prog}: {exc}") from None
     lines = [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, "
@@ -139,10 +140,8 @@ def cmd_check(args):
     notes = [f"note: {p.kind} at depth {p.depth_m:.2f} m ({p.motor_steps} steps): {n}" if p else f"note: {n}"
              for p, n in report.shown_notes()]
     verdict = "PASS" if report.passed else f"FAIL: {len(lines)} violation(s)"
-    kinds = "rows, midpoints and every step" if report.every_step else "rows and midpoints"
-    robust = ", every tolerance corner" if report.robust else ""
     text = "\n".join(notes + lines + [
-        f"check {args.file} against {source}: {len(report.points)} points ({kinds}{robust}), "
+        f"check {args.file} against {source}: {len(report.points)} points ({report.judged_what()}), "
         f"limit {report.max_overload_g:g} g, target {report.target_speed_mps:g} +- {report.speed_tol_mps:g} m/s: "
         f"{verdict}"])
     emit(args, {"file": str(args.file), "configuration": source, **report.to_dict()}, text)

@@ -88,7 +88,10 @@ def outside_band(check):
             continue
         where = f"{p.kind} at {p.depth_m:.3f} m ({p.motor_steps} steps): {p.exit_speed_mps:.4f} m/s"
         expected = p.expected_speed_mps
-        if expected is not None and abs(expected - check.target_speed_mps) > check.speed_tol_mps:
+        if not p.speed_judged:
+            why = ("a point of the carrier's path between rows that do not both claim the target: it bounds the "
+                   "overload there; the speed is judged at the rows and the midpoint")
+        elif expected is not None and abs(expected - check.target_speed_mps) > check.speed_tol_mps:
             why = (f"the target is out of reach there under the limit; judged against the best safe speed the "
                    f"gate found, {expected:.4f} m/s (+- {check.speed_tol_mps:g})")
         else:
@@ -163,7 +166,6 @@ def report_html(table, launcher, check, source, path=None):
         lines.append(f'<li class="violation">{html.escape(where)}: {html.escape(v)}</li>')
     notes = [f"<li>{html.escape(p.kind)} at {p.depth_m:.2f} m: {html.escape(n)}</li>" if p else
              f"<li>{html.escape(n)}</li>" for p, n in check.shown_notes()]
-    kinds = "rows, midpoints and every step" if check.every_step else "rows and midpoints"
     meta = table.meta
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     facts = [("table", path or "(in memory)"), ("checked against", source),
@@ -171,8 +173,7 @@ def report_html(table, launcher, check, source, path=None):
                                                                 "valve": meta.get("valve")})),
              ("limits", f"peak overload <= {check.max_overload_g:g} g; exit speed {check.target_speed_mps:g} "
                         f"+- {check.speed_tol_mps:g} m/s"),
-             ("re-simulated", f"{len(check.points)} points ({kinds}"
-                              f"{', every tolerance corner' if check.robust else ''})"),
+             ("re-simulated", f"{len(check.points)} points ({check.judged_what()})"),
              ("carrier's interpolation", meta.get("interpolation", "")),
              ("table made by", f"tpk_opt {meta.get('tool_version', '?')}, CasADi {meta.get('casadi_version', '?')}"),
              ("report made by", f"tpk_opt {__version__}, CasADi {casadi.__version__}, {now}")]

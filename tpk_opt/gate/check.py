@@ -42,7 +42,7 @@ from tpk_opt.core.errors import SolverError, TableError
 from tpk_opt.core.status import Status
 from tpk_opt.gate.claims import STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS, stated_figure_violations, status_violations
 from tpk_opt.gate.pinned_config import grid_differences, meta_differences, require_meta
-from tpk_opt.gate.points import check_points, temperature_points
+from tpk_opt.gate.points import check_points, complete_points, temperature_points
 from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.steps import step_points
 from tpk_opt.gate.steps_2d import step_points_2d
@@ -73,6 +73,9 @@ class CheckPoint:
     expected_speed_mps: float | None = None
     best_setting: dict | None = None
     bounds: dict | None = None  # a step-bound corner: the steps, depths and temperatures it bounds, and the figure
+    #: False: a point of the carrier's path between rows that do not both claim the target; it bounds the path's
+    #: overload, and the speed there is judged at the rows and the midpoint (:mod:`tpk_opt.gate.path`)
+    speed_judged: bool = True
     violations: list = field(default_factory=list)
     notes: list = field(default_factory=list)
 
@@ -96,10 +99,19 @@ class CheckReport:
     robust: bool = False
     every_step: bool = False
     trusted_table_config: bool = False
+    complete: bool = True  # False: rows and midpoints only (``midpoints_only``), not a proof between them
 
     @property
     def passed(self):
         return not self.problems and all(p.passed for p in self.points)
+
+    def judged_what(self):
+        """What the points are, in words (the check's summary line and the report say it)."""
+        if not self.complete:
+            what = "rows and midpoints only: not a proof of the steps between rows"
+        else:
+            what = "rows and the carrier's path at every millimetre" + (", every step" if self.every_step else "")
+        return what + (", every tolerance corner" if self.robust else "")
 
     def violations(self):
         """``(point or None, line)`` of every violation, table-level problems first."""
@@ -116,7 +128,7 @@ class CheckReport:
         return shown
 
     def to_dict(self):
-        return {"passed": self.passed, "robust": self.robust, "every_step": self.every_step,
+        return {"passed": self.passed, "complete": self.complete, "robust": self.robust, "every_step": self.every_step,
                 "trusted_table_config": self.trusted_table_config, "max_overload_g": self.max_overload_g,
                 "target_speed_mps": self.target_speed_mps, "speed_tol_mps": self.speed_tol_mps,
                 "n_points": len(self.points), "n_violations": len(self.violations()), "problems": self.problems,
@@ -131,8 +143,8 @@ def claims_robustness(table, rows):
 
 def check_table(table: Table, launcher: Launcher, max_overload_g: float | None = None, speed_tol_mps: float = 0.1,
                 progress: Callable[[str], None] | None = None, robust: bool = False, every_step: bool = False,
-                trusted_table_config: bool = False, workers: int = 1) -> CheckReport:
-    """Validate and verify a table (rows, interpolation midpoints, optionally every step).
+                trusted_table_config: bool = False, workers: int = 1, midpoints_only: bool = False) -> CheckReport:
+    """Validate and verify a table: every row, and the carrier's setting at every millimetre between rows.
 
     Parameters
     ----------
@@ -154,6 +166,10 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         Recorded in the report: ``launcher`` came from the table itself.
     workers : int
         Processes that judge the points (1: this process); the report is the same either way.
+    midpoints_only : bool
+        Judge the rows and the midpoint between rows only (quick, for exploration; not a proof of the
+        steps the carrier applies between them). By default the carrier's path between every two rows
+        is bounded at every millimetre (:mod:`tpk_opt.gate.path`).
 
     Returns
     -------
@@ -177,7 +193,8 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     problems = meta_differences(table.meta, launcher, robust) + grid_differences(table.meta, rows)
     n_max = float(launcher.max_overload_g if max_overload_g is None else max_overload_g)
     sim = Resimulator(launcher, n_max, robust)
-    todo = check_points(rows, launcher.sea) + temperature_points(sim, rows, launcher.sea, speed_tol_mps)
+    todo = (check_points(rows, launcher.sea) if midpoints_only else complete_points(
+        sim, rows, launcher.sea, speed_tol_mps)) + temperature_points(sim, rows, launcher.sea, speed_tol_mps)
     bounds = []
     if every_step and "air_temperature_k" in rows[0]:
         bounds, leaves = step_points_2d(sim, rows, launcher.sea, speed_tol_mps, progress)
@@ -198,7 +215,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
                      + ("ok" if pt.passed else "VIOLATION"))
     points += [_bound_point(sim, spec) for spec in bounds]
     return CheckReport(points, problems, n_max, launcher.target_speed_mps, speed_tol_mps, robust, every_step,
-                       trusted_table_config)
+                       trusted_table_config, not midpoints_only)
 
 
 def judged_point(sim, spec, speed_tol_mps):
@@ -237,14 +254,15 @@ def _check_point(sim, spec, speed_tol):
     res = sim.launch(spec["pressure"], steps, spec["temp"])
     exits = res is not None and res.success
     pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], steps, sim.area(steps),
-                    res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g, spec["temp"])
+                    res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g, spec["temp"],
+                    speed_judged=spec["judge_speed"])
     if pt.peak_overload_g is not None and pt.peak_overload_g > sim.n_max:
         pt.violations.append(f"peak overload {pt.peak_overload_g:.3f} g exceeds the limit {sim.n_max:g} g "
                              f"by {pt.peak_overload_g - sim.n_max:.3f} g")
     if row is not None:
         pt.violations += stated_figure_violations(row, res)
         pt.violations += status_violations(row, res, _RowContext(sim, spec))
-    if row is None or row["status"] != Status.SOLVER_FAILED:
+    if spec["judge_speed"] and (row is None or row["status"] != Status.SOLVER_FAILED):
         _judge_speed(sim, pt, spec, exits, speed_tol)
     if sim.robust and (row is None or row["status"] != Status.SOLVER_FAILED):
         _check_corners(sim, pt, row, spec)

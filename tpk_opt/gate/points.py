@@ -8,6 +8,7 @@ and how to judge it.
 """
 from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, temperature_dk
 from tpk_opt.core.status import Status
+from tpk_opt.gate.path import path_points
 from tpk_opt.gate.search import bounded_points
 from tpk_opt.gate.steps import point_spec
 
@@ -50,6 +51,24 @@ def check_points(rows, sea):
         todo += [_between("cell-centre", [grid[a, t], grid[a, u], grid[b, t], grid[b, u]], sea)
                  for t, u in zip(temps, temps[1:])]
     return todo
+
+
+def complete_points(sim, rows, sea, speed_tol):
+    """The points of the default (complete) check: every row, and every millimetre between rows that the
+    bound of the carrier's path needs (:func:`tpk_opt.gate.path.path_points`: the midpoint among them);
+    in a 2-D table the same along the depth in every column, and every cell centre.
+
+    Along the air temperature of a 2-D table the points depend on the re-simulation
+    (:func:`temperature_points`).
+    """
+    if "air_temperature_k" not in rows[0]:
+        return path_points(sim, rows, sea, speed_tol)
+    columns = {}
+    for r in sorted(rows, key=lambda r: (r["air_temperature_k"], r["depth_m"])):
+        columns.setdefault(r["air_temperature_k"], []).append(r)
+    along = [spec for column in columns.values() for spec in path_points(sim, column, sea, speed_tol)]
+    return ([spec for spec in along if spec["kind"] == "row"] + [spec for spec in along if spec["kind"] != "row"]
+            + [spec for spec in check_points(rows, sea) if spec["kind"] == "cell-centre"])
 
 
 def temperature_points(sim, rows, sea, speed_tol):

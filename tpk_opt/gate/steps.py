@@ -20,10 +20,16 @@ from tpk_opt.config.tablefile import carrier_steps, depth_mm
 from tpk_opt.core.status import Status
 
 
-def point_spec(kind, depth, temp, steps, neighbours, sea, row=None):
-    """A point for the gate to simulate (dict): where, at which steps, and how to judge it."""
+def point_spec(kind, depth, temp, steps, neighbours, sea, row=None, judge_speed=True):
+    """A point for the gate to simulate (dict): where, at which steps, and how to judge it.
+
+    ``judge_speed`` False: the point bounds the peak overload of the carrier's path between rows that do
+    not both claim the target, and its speed is judged at the rows and the midpoint only
+    (:mod:`tpk_opt.gate.path`).
+    """
     return {"kind": kind, "depth": depth, "pressure": float(depth_to_pressure_bar(depth, *sea)), "temp": temp,
-            "steps": steps, "both_ok": all(r["status"] == Status.OK for r in neighbours), "row": row}
+            "steps": steps, "both_ok": all(r["status"] == Status.OK for r in neighbours), "row": row,
+            "judge_speed": judge_speed}
 
 
 def _first(lo, hi, pred):

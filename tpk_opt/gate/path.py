@@ -1,0 +1,193 @@
+"""The carrier's path between two rows, bounded at every millimetre: the default check's proof.
+
+Between two neighbouring rows ``a`` and ``b`` (depths ``d_a < d_b`` in whole
+millimetres) the carrier applies ``k(d)``, the rows' steps interpolated and
+rounded half up (:func:`tpk_opt.config.tablefile.carrier_steps`), at every whole
+millimetre ``d``. The gate must know the peak overload ``n(d)`` and, where the
+target is claimed (both rows ``ok``), the exit speed ``v(d)`` of that setting at
+*every* millimetre, not only at the midpoint: a coarse motor, a light vehicle or
+a launcher whose speed falls and climbs again with depth can break the limit or
+miss the target between two points that pass.
+
+**What is assumed, and how it is checked.** Nothing is assumed monotone: not in
+the depth, not in the opening, not on a "fast branch". The bound is the one the
+gate's search uses (:mod:`tpk_opt.gate.search`): Piyavskii's bound with a local
+slope, :data:`tpk_opt.gate.search.SLOPE_FACTOR` times the steepest secant of an
+interval and of its two neighbours, on the path's own figures ``n(d)`` and
+``v(d)`` simulated at whole millimetres. The path is a staircase: ``k(d)`` moves
+by whole steps, so besides its smooth part it jumps by the effect of one step.
+That jump is measured for this table, at both rows of the interval (the launch
+one step towards the other row: :func:`step_effects`), and every bound of an
+interval across which the steps change is widened by :data:`SLOPE_FACTOR` times
+the larger of the two; an interval whose two ends share their step count holds
+no jump. An interval whose bound could break the limit (or the speed tolerance)
+is split at its middle, down to single millimetres, where every point is
+simulated. Every millimetre simulated is judged in full, as a midpoint is.
+
+A launch that does not leave the tube has no exit speed, and the speed is
+discontinuous where the vehicle stops leaving: an interval with such an end is
+never bounded in speed (it is split down to the boundary). Once a simulated
+point of the interval breaks the overload limit (or, where the target is
+claimed, misses it), that point fails the table and that figure needs no
+further bound there. Where a row is not ``ok`` the speed is judged, against the
+gate's own best safe setting, at the points simulated (the overload is bounded
+at every millimetre all the same).
+
+Cost: the default table's path needs about one point per 1-2 m where its rows
+meet the target with room to spare, and single millimetres only near a limit.
+"""
+import math
+
+from tpk_opt.config.environment import depth_to_pressure_bar
+from tpk_opt.config.tablefile import MM_PER_M, carrier_steps, depth_mm
+from tpk_opt.core.errors import SolverError
+from tpk_opt.core.status import Status
+from tpk_opt.gate.search import SLOPE_FACTOR
+from tpk_opt.gate.steps import point_spec
+
+#: The first samples of a path: its two rows and this many equal parts between them.
+INITIAL_PARTS = 4
+
+
+class _Figures:
+    """The path's figures at whole millimetres: ``n`` (peak overload [g], ``None`` where the valve is shut
+    or the integrator cannot follow the launch) and ``v`` (exit speed [m/s], ``None`` where the vehicle
+    does not leave the tube)."""
+
+    def __init__(self, sim, sea, temp, steps_at):
+        self.sim, self.sea, self.temp, self.steps_at = sim, sea, temp, steps_at
+        self.n, self.v = {}, {}
+
+    def pressure(self, d):
+        return float(depth_to_pressure_bar(d / MM_PER_M, *self.sea))
+
+    def launch(self, d, steps):
+        try:
+            return self.sim.launch(self.pressure(d), steps, self.temp)
+        except SolverError:  # the point itself is judged (and fails) in full; here it bounds nothing
+            return None
+
+    def add(self, d):
+        if d not in self.n:
+            res = self.launch(d, self.steps_at(d))
+            self.n[d] = None if res is None else res.peak_overload_g
+            self.v[d] = res.exit_speed_mps if res is not None and res.success else None
+        return d
+
+
+def step_effects(figures, d_a, s_a, d_b, s_b):
+    """``(overload, speed)``: the larger change one whole step makes at the interval's two rows, each
+    measured one step towards the other row's count [g, m/s] (``inf`` where a launch there does not
+    exit or cannot be followed; ``0`` where both rows have the same steps, so the path has no jump)."""
+    if s_a == s_b:
+        return 0.0, 0.0
+    toward = 1 if s_b > s_a else -1
+    dn = dv = 0.0
+    for d, k, step in ((d_a, s_a, toward), (d_b, s_b, -toward)):
+        here, there = figures.launch(d, k), figures.launch(d, k + step)
+        if here is None or there is None:
+            return math.inf, math.inf
+        dn = max(dn, abs(there.peak_overload_g - here.peak_overload_g))
+        dv = (max(dv, abs(there.exit_speed_mps - here.exit_speed_mps)) if here.success and there.success
+              else math.inf)
+    return dn, dv
+
+
+def _range(values, keys, i, jump):
+    """Piyavskii's ``(low, high)`` of one figure on ``[keys[i], keys[i + 1]]`` (``None``: unknown there),
+    widened by ``jump`` (the path's stairs)."""
+    near = range(max(i - 1, 0), min(i + 2, len(keys) - 1))
+    ends = [values[keys[j]] for j in range(max(i - 1, 0), min(i + 3, len(keys)))]
+    if any(x is None for x in ends):
+        return None
+    slope = SLOPE_FACTOR * max(abs(values[keys[j + 1]] - values[keys[j]]) / (keys[j + 1] - keys[j]) for j in near)
+    fa, fb = values[keys[i]], values[keys[i + 1]]
+    spread = 0.5 * slope * (keys[i + 1] - keys[i]) + jump
+    return 0.5 * (fa + fb) - spread, 0.5 * (fa + fb) + spread
+
+
+def _claims_target(row_a, row_b):
+    return row_a["status"] == Status.OK and row_b["status"] == Status.OK
+
+
+def path_depths(sim, row_a, row_b, sea, speed_tol):
+    """Every millimetre of ``(row_a, row_b)`` (exclusive) the gate simulates to bound the carrier's path.
+
+    Parameters
+    ----------
+    sim : tpk_opt.gate.resimulator.Resimulator
+        The gate's memoised adaptive launches (``launch``, ``n_max``, ``launcher.target_speed_mps``).
+    row_a, row_b : dict
+        Neighbouring rows (validated; ``depth_m`` whole millimetres, the same ``air_temperature_k`` in a
+        2-D table's column).
+    sea : tuple
+        The environment of :func:`tpk_opt.config.environment.depth_to_pressure_bar`.
+    speed_tol : float
+        The speed tolerance where both rows claim the target [m/s].
+
+    Returns
+    -------
+    list of int
+        The interior depths [mm], sorted: with the rows they bound the peak overload at every millimetre
+        of the interval under ``sim.n_max`` (and, between two ``ok`` rows, the exit speed within
+        ``speed_tol`` of the target), unless a depth among them breaks it itself.
+    """
+    d_a, d_b = depth_mm(row_a["depth_m"]), depth_mm(row_b["depth_m"])
+    s_a, s_b = row_a["motor_steps"], row_b["motor_steps"]
+    if d_b - d_a < 2:
+        return []
+
+    def steps_at(d):
+        return carrier_steps(d, d_a, s_a, d_b, s_b)
+
+    f = _Figures(sim, sea, row_a.get("air_temperature_k"), steps_at)
+    jump_n, jump_v = step_effects(f, d_a, s_a, d_b, s_b)
+    v_t, n_max = sim.launcher.target_speed_mps, sim.n_max
+    claims_target = _claims_target(row_a, row_b)
+    for i in range(INITIAL_PARTS + 1):
+        f.add(d_a + (d_b - d_a) * i // INITIAL_PARTS)
+    f.add((d_a + d_b) // 2)  # the midpoint is one of the first samples
+
+    def broken():
+        over = any(n is not None and n > n_max for n in f.n.values())
+        missed = not claims_target or any(v is None or abs(v - v_t) > speed_tol for v in f.v.values())
+        return over, missed
+
+    while True:
+        over, missed = broken()
+        keys = sorted(f.n)
+        split = []
+        for i, (a, b) in enumerate(zip(keys, keys[1:])):
+            if b - a < 2:
+                continue
+            stairs = steps_at(a) != steps_at(b)
+            n = None if over else _range(f.n, keys, i, jump_n if stairs else 0.0)
+            v = None if missed else _range(f.v, keys, i, jump_v if stairs else 0.0)
+            if (not over and (n is None or not n[1] <= n_max)) or (
+                    not missed and (v is None or not v_t - speed_tol <= v[0] <= v[1] <= v_t + speed_tol)):
+                split.append((a + b) // 2)
+        if not split:
+            return [d for d in keys if d_a < d < d_b]
+        for d in split:
+            f.add(d)
+
+
+def path_points(sim, rows, sea, speed_tol):
+    """The points of a 1-D table (or of one column of a 2-D table) in depth order: every row, and between
+    neighbouring rows the midpoint and the depths of :func:`path_depths` (point dicts of
+    :func:`tpk_opt.gate.steps.point_spec`, kinds ``row``, ``midpoint`` and ``path``)."""
+    todo = []
+    for i, row in enumerate(rows):
+        temp = row.get("air_temperature_k")
+        todo.append(point_spec("row", row["depth_m"], temp, row["motor_steps"], [row], sea, row))
+        if i + 1 == len(rows):
+            break
+        a, b = row, rows[i + 1]
+        d_a, d_b = depth_mm(a["depth_m"]), depth_mm(b["depth_m"])
+        mid = (d_a + d_b) // 2
+        claims_target = _claims_target(a, b)
+        for d in path_depths(sim, a, b, sea, speed_tol):
+            steps = carrier_steps(d, d_a, a["motor_steps"], d_b, b["motor_steps"])
+            todo.append(point_spec("midpoint" if d == mid else "path", d / MM_PER_M, temp, steps, [a, b], sea,
+                                   judge_speed=claims_target or d == mid))
+    return todo
