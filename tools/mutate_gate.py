@@ -32,7 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 #: The gate's tests, the fast boundary tests first (``-x`` stops at the first failure).
-TEST_FILES = ("tests/gate/test_gate_thresholds.py", "tests/gate/test_search_no_exit.py", "tests/gate/test_check.py",
+TEST_FILES = ("tests/gate/test_path.py", "tests/gate/test_gate_thresholds.py", "tests/gate/test_search_no_exit.py", "tests/gate/test_check.py",
               "tests/optimiser/test_robust.py", "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py")
 
 
@@ -139,6 +139,11 @@ MUTANTS = (
     Mutant("search-no-exit-ruled-out", "tpk_opt/gate/search.py",
            "if _range(s.x[a], s.x[b], _local(sx, i), h)[1] < 1.0:",
            "if True:"),
+    # --- the carrier's path between rows (the default check's bound)
+    Mutant("path-no-step-jump", "tpk_opt/gate/path.py", "    jump_n, jump_v = step_effects(f, d_a, s_a, d_b, s_b)",
+           "    jump_n, jump_v = 0.0, 0.0"),
+    Mutant("path-no-slope", "tpk_opt/gate/path.py", "slope = SLOPE_FACTOR * max(abs(", "slope = 0 * max(abs("),
+    Mutant("path-no-splitting", "tpk_opt/gate/path.py", "        if not split:\n", "        if True:\n"),
     # --- shared with the builder: the carrier's rule, the tolerance box, the margin
     Mutant("carrier-off-by-one", "tpk_opt/config/tablefile.py",
            "num, span = (steps_b - steps_a) * (x - x_a), x_b - x_a",

@@ -43,10 +43,14 @@ from tpk_opt.config.tablefile import MM_PER_M, carrier_steps, depth_mm
 from tpk_opt.core.errors import SolverError
 from tpk_opt.core.status import Status
 from tpk_opt.gate.search import SLOPE_FACTOR
-from tpk_opt.gate.steps import point_spec
+from tpk_opt.gate.steps import point_spec, step_depths
 
 #: The first samples of a path: its two rows and this many equal parts between them.
 INITIAL_PARTS = 4
+#: An interval across at most this many changes of the steps whose bound fails is split at every change
+#: (both ends of every step count's run in it), not at its middle: between those ends the path has no
+#: stairs, so its bound needs no step allowance (near a limit the allowance alone can fail a bound).
+STAIRS_AT_ONCE = 8
 
 
 class _Figures:
@@ -153,6 +157,14 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
         missed = not claims_target or any(v is None or abs(v - v_t) > speed_tol for v in f.v.values())
         return over, missed
 
+    runs = {}  # every step count's run of millimetres in the interval, found when first needed
+
+    def stair_ends(a, b):
+        if not runs:
+            runs.update((k, (lo, hi)) for k, lo, hi in step_depths(row_a, row_b))
+        ks = sorted((steps_at(a), steps_at(b)))
+        return [d for k in range(ks[0], ks[1] + 1) for d in runs[k] if a < d < b]
+
     while True:
         over, missed = broken()
         keys = sorted(f.n)
@@ -160,12 +172,12 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
         for i, (a, b) in enumerate(zip(keys, keys[1:])):
             if b - a < 2:
                 continue
-            stairs = steps_at(a) != steps_at(b)
+            stairs = abs(steps_at(a) - steps_at(b))
             n = None if over else _range(f.n, keys, i, jump_n if stairs else 0.0)
             v = None if missed else _range(f.v, keys, i, jump_v if stairs else 0.0)
             if (not over and (n is None or not n[1] <= n_max)) or (
                     not missed and (v is None or not v_t - speed_tol <= v[0] <= v[1] <= v_t + speed_tol)):
-                split.append((a + b) // 2)
+                split += stair_ends(a, b) if 0 < stairs <= STAIRS_AT_ONCE else [(a + b) // 2]
         if not split:
             return [d for d in keys if d_a < d < d_b]
         for d in split:
