@@ -24,6 +24,10 @@ import pytest
 from tpk_opt import Launcher
 from tpk_opt.cli import build_parser, join_negative_values, main
 
+#: The gates of a line and of the lines after it (check, export, report of the same table) share their
+#: launches (tests/conftest.py's shared_launches): export runs the gate itself.
+pytestmark = pytest.mark.usefixtures("shared_launches")
+
 ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
 #: The documentation pages with command lines (docs/getting-started.md includes the README's tour).
@@ -75,9 +79,11 @@ PARSED_ONLY = {
     "tpk-opt table --robust --config fitted_box.toml -o table.csv":
         "tests/calibration/test_firings_fit.py::test_the_box_the_firings_support_builds_a_robust_table_that_"
         "passes_the_gate (slow) builds this robust table from the fitted box and gates it",
-    "tpk-opt check table.csv --every-step --workers 2":
+    "tpk-opt check table.csv --workers 2":
         "tests/gate/test_point_workers.py: the workers' report is the serial one, and (slow) check --every-step "
         "--workers 2 stopped by a signal",
+    "tpk-opt check table.csv --midpoints":
+        "tests/gate/test_check.py::test_json_report runs check --midpoints on a fresh table",
 }
 
 
