@@ -2,7 +2,7 @@
 
 - Two rows in the same whole millimetre, or two columns of a 2-D table in the same tenth of a
   kelvin, are the same carrier input twice: the carrier cannot tell them apart. They are refused by
-  the table's validation (exit 2, one line naming the rows), never a traceback.
+  the table's validation (exit 2, one line naming both rows), never a traceback.
 - A 2-D table of one column (the builder writes one for a single air temperature) is the 1-D case
   at that temperature: ``check --every-step`` certifies every step count along its column.
 - A measured valve characteristic must open to ``valve_area_max_mm2``: checked once, where the
@@ -46,10 +46,10 @@ def test_two_rows_in_the_same_millimetre_are_refused(capsys, tmp_path):
         return header, [rows[0], row] + rows[1:]
 
     table = edit_csv(SHIPPED_TABLE, tmp_path / "t.csv", twin)
-    with pytest.raises(TableError, match="rows 1 and 2"):
+    with pytest.raises(TableError, match="row 2: depth_m"):
         validate(read_table(table), Launcher.default())
-    line = _one_line_error(*run(capsys, "check", table), "rows 1 and 2", "same millimetre")
-    assert f"{depth_mm(float(read_table(table).rows[0]['depth_m']))} mm" in line
+    line = _one_line_error(*run(capsys, "check", table), "row 2: depth_m", "(row 1)", "whole millimetres")
+    assert f"({depth_mm(float(read_table(table).rows[0]['depth_m']))} mm)" in line
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_two_depths_of_a_2d_table_in_the_same_millimetre_are_refused(capsys, tmp
         return header, rows
 
     table = edit_csv(src, tmp_path / "t.csv", twin)
-    _one_line_error(*run(capsys, "check", table), "rows 2 and 3", "same millimetre")
+    _one_line_error(*run(capsys, "check", table), "row 3: depth_m", "(row 2)", "whole millimetres")
 
 
 def test_two_columns_in_the_same_tenth_of_a_kelvin_are_refused(capsys, tmp_path, two_by_two):
@@ -87,7 +87,8 @@ def test_two_columns_in_the_same_tenth_of_a_kelvin_are_refused(capsys, tmp_path,
 
     table = edit_csv(src, tmp_path / "t.csv", twin)
     for argv in (["check", table], ["check", table, "--every-step"]):
-        _one_line_error(*run(capsys, *argv), "rows 1 and 2", "same tenth of a kelvin", "2880")
+        _one_line_error(*run(capsys, *argv), "row 2: air_temperature_k", "(row 1)", "whole tenths of a kelvin",
+                        "(2880 dK)")
 
 
 def test_a_one_column_2d_table_is_certified_at_every_step_along_its_column(capsys, tmp_path):

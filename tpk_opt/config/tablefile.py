@@ -381,25 +381,14 @@ def _check_order(previous, r, i):
     last = previous[-1]
     if ("air_temperature_k" in r) != ("air_temperature_k" in last):
         raise TableError(f"row {i}: air_temperature_k is given in some rows only")
-    if "air_temperature_k" in r and r["depth_m"] == last["depth_m"]:
-        if r["air_temperature_k"] <= last["air_temperature_k"]:
-            raise TableError(f"row {i}: air_temperature_k = {r['air_temperature_k']:.10g} is not greater than "
-                             f"the previous row's {last['air_temperature_k']:.10g} at the same depth")
-        _check_distinct(previous, i, "air_temperature_k", r, temperature_dk, "tenth of a kelvin", "dK")
-    elif r["depth_m"] <= last["depth_m"]:
-        raise TableError(f"row {i}: depth_m = {r['depth_m']:.10g} is not greater than the previous row's "
-                         f"{last['depth_m']:.10g} (depths must increase strictly)")
-    else:
-        _check_distinct(previous, i, "depth_m", r, depth_mm, "millimetre", "mm")
-
-
-def _check_distinct(previous, i, key, r, whole, unit, symbol):
-    """Two neighbouring rows (depths) or columns (air temperatures) in the same carrier unit are the same
-    input twice: the carrier cannot tell them apart (and the rule between them divides by zero)."""
-    j, last = len(previous), previous[-1]
-    if whole(r[key]) == whole(last[key]):
-        raise TableError(f"rows {j} and {i}: {key} = {last[key]!r} and {r[key]!r} are in the same {unit} "
-                         f"({whole(r[key])} {symbol}): the carrier cannot tell them apart")
+    t, u, d, e = r.get("air_temperature_k"), last.get("air_temperature_k"), r["depth_m"], last["depth_m"]
+    if t is not None and d == e:  # compared in the carrier's units: two rows in one unit are one input twice
+        if temperature_dk(t) <= temperature_dk(u):
+            raise TableError(f"row {i}: air_temperature_k = {t!r} is not greater than the previous row's {u!r} (row "
+                             f"{i - 1}) at the same depth in whole tenths of a kelvin ({temperature_dk(t)} dK)")
+    elif depth_mm(d) <= depth_mm(e):
+        raise TableError(f"row {i}: depth_m = {d!r} is not greater than the previous row's {e!r} (row {i - 1}) in "
+                         f"whole millimetres ({depth_mm(d)} mm), the carrier's unit: depths must increase strictly")
 
 
 def _check_full_grid(rows):

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from tpk_opt.core import backend as bk
-from tpk_opt.core.errors import ConfigError
+from tpk_opt.core.errors import ConfigError, InputError
 from tpk_opt.core.textfile import read_text
 
 
@@ -116,8 +116,15 @@ class MeasuredValve:
 #: How closely a measured characteristic's open end must equal ``valve_area_max_mm2`` [-] (relative; what
 #: ten significant digits resolve). The one rule for the fully open area: checked where the configuration
 #: is read (:func:`read_characteristic_csv`), and the only slack any later check of an area allows
-#: (:func:`tpk_opt.model.simulate.validate_operating_point`), so what the configuration accepts is usable.
+#: (:func:`check_open_area`, which every launch calls), so what the configuration accepts is usable.
 OPEN_AREA_RTOL = 1e-9
+
+
+def check_open_area(area_mm2, area_max_mm2):
+    """Raise InputError if a valve area [mm^2] is past the fully open one (within :data:`OPEN_AREA_RTOL`)."""
+    if area_mm2 > area_max_mm2 * (1 + OPEN_AREA_RTOL):
+        raise InputError(f"area_mm2 = {area_mm2!r}: exceeds the fully open valve, "
+                         f"launcher.valve_area_max_mm2 = {area_max_mm2!r}")
 
 
 def read_characteristic_csv(path, area_max_mm2=None):

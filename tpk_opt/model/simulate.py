@@ -25,7 +25,7 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.params import Launcher
-from tpk_opt.config.valve import OPEN_AREA_RTOL
+from tpk_opt.config.valve import check_open_area
 from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model.dynamics import PARAM, STATE, STATES, launch_model, parameter_vector
@@ -80,11 +80,7 @@ class LaunchResult:
         The CVODES method that integrated it: ``"adams"``, or ``"bdf"`` for a
         stiff launch the Adams method could not integrate.
     travel_ratio : float
-        The vehicle's largest travel over the stroke [-]: 1 when it left the tube,
-        else where it stopped or fell back (below 1). A figure of every launch,
-        exiting or not (what the gate's search bounds where nothing exits): it
-        tends to 1 where the vehicle only just fails to reach the stroke, and
-        jumps to 1 where a launch that stalled half way gets out.
+        Largest travel over the stroke [-]: 1 on exit, else where it stopped or fell back (< 1).
     time_s, p1_bar, p2_bar, t1_k, t2_k, m1_kg, m2_kg, mass_flow_kg_s, x_m, v_mps,
     acceleration_mps2, overload_g, energy_j : ndarray
         Time histories from 0 to the exit (or the stop) [s, bar, bar, K, K, kg,
@@ -177,9 +173,7 @@ def validate_operating_point(launcher, pressure_bar, area_mm2):
                          f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar!r}")
     if not isinstance(area_mm2, (int, float)) or not math.isfinite(area_mm2) or area_mm2 <= 0:
         raise InputError(f"area_mm2 = {area_mm2!r}: must be a finite number > 0")
-    if area_mm2 > launcher.valve_area_max_mm2 * (1 + OPEN_AREA_RTOL):
-        raise InputError(f"area_mm2 = {area_mm2!r}: exceeds the fully open valve, "
-                         f"launcher.valve_area_max_mm2 = {launcher.valve_area_max_mm2!r}")
+    check_open_area(area_mm2, launcher.valve_area_max_mm2)
 
 
 class _Launch:
