@@ -92,6 +92,15 @@ def test_the_step_effect_is_measured_towards_the_other_row():
     assert step_effects(f, 10000, 4, 11000, 4) == (0.0, 0.0)  # one step count throughout: no stairs
 
 
+def test_the_step_effect_is_the_largest_of_the_rows_and_the_midpoint():
+    """A step moves the speed by 0.3 m/s in the middle of the opening's range and by 0.01 m/s at both rows'
+    counts (as where the valve's area changes little per step): the allowance is the middle's."""
+    sim = SawtoothSim(0.0)
+    sim.figures = lambda d_mm, k: (18.9 + sum(0.3 if j == 2 else 0.01 for j in range(k)), 40.0)
+    f = types.SimpleNamespace(launch=lambda d, k: sim.launch(float(depth_to_pressure_bar(d / 1000, *sim.sea)), k))
+    assert step_effects(f, 10000, 0, 11000, 4)[1] == pytest.approx(0.3)
+
+
 def test_the_overload_over_the_limit_between_samples_is_found():
     """The overload's sawtooth crosses the limit only between the first samples."""
     sim = SawtoothSim(0.0, b_g=0.4, n0_g=59.9, n_max=60.0)
