@@ -33,7 +33,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: The gate's tests, the fast boundary tests first (``-x`` stops at the first failure).
 TEST_FILES = ("tests/gate/test_path.py", "tests/gate/test_gate_thresholds.py", "tests/gate/test_search_no_exit.py", "tests/gate/test_check.py",
-              "tests/optimiser/test_robust.py", "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py")
+              "tests/optimiser/test_robust.py", "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py",
+              "tests/gate/test_no_safe_setting.py")
 
 
 @dataclass(frozen=True)
@@ -117,6 +118,17 @@ MUTANTS = (
     Mutant("speed-limited-tol-x3", "tpk_opt/gate/claims.py",
            "better = other.exit_speed_mps > v + STATED_SPEED_TOL_MPS",
            "better = other.exit_speed_mps > v + 3 * STATED_SPEED_TOL_MPS"),
+    Mutant("no-safe-setting-anywhere", "tpk_opt/gate/claims.py", "    if ctx.top != steps:\n", "    if False:\n"),
+    Mutant("no-safe-setting-own-steps-unchecked", "tpk_opt/gate/claims.py",
+           "if exits and launch.peak_overload_g <= ctx.n_max:", "if False:"),
+    Mutant("no-safe-setting-search-unchecked", "tpk_opt/gate/claims.py",
+           "best = _search(ctx, ctx.v_t, steps, nominal=True)", "best = _search(ctx, 0.0, steps, nominal=True)"),
+    Mutant("robust-infeasible-unchecked", "tpk_opt/gate/claims.py",
+           "        return _robust_infeasible_violations(steps, ctx)\n", "        return []\n"),
+    Mutant("target-met-unchecked", "tpk_opt/gate/claims.py",
+           "best = _search(ctx, SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS, steps)", "best = _search(ctx, 0.0, steps)"),
+    Mutant("target-met-slack-x50", "tpk_opt/gate/claims.py", "TARGET_MET_SLACK_MPS = 1e-4",
+           "TARGET_MET_SLACK_MPS = 5e-3"),
     Mutant("neighbour-safe-limit+0.5g", "tpk_opt/gate/claims.py",
            "return launch is not None and launch.success and launch.peak_overload_g <= n_max",
            "return launch is not None and launch.success and launch.peak_overload_g <= n_max + 0.5"),

@@ -207,14 +207,16 @@ def test_export_refuses_a_table_without_meta(capsys, tmp_path, small_table):
 
 
 def test_export_says_when_the_table_is_for_another_configuration(capsys, tmp_path, small_table):
+    """The export runs the gate against the pinned configuration (the embedded defaults without
+    --config): a table built for another fails it, with the difference listed, and nothing is written."""
     table = read_table(small_table)
     table.meta["config"]["launcher"]["vehicle_mass_kg"] = 21.0
     other = tmp_path / "other.csv"
     table.write(other)
     code, out, err = run(capsys, "export", other)
-    assert code == 0 and "#define TPK_TABLE_ROWS" in out
-    assert "warning: the table was not built for the embedded defaults (1 difference(s), first " \
-           "meta.config.launcher.vehicle_mass_kg: table 21.0, configuration 20.0)" in err
+    assert code == 1 and out == ""
+    assert "table: meta.config.launcher.vehicle_mass_kg: table 21.0, configuration 20.0" in err
+    assert "fails the gate" in err and "nothing written" in err
     cfg = tmp_path / "l.toml"
     cfg.write_text("[launcher]\nvehicle_mass_kg = 20.0\n")
     code, out, err = run(capsys, "export", other, "--config", cfg, "-o", tmp_path / "t.h")

@@ -57,12 +57,17 @@ def test_cli_self_test_passes_on_the_default_table(capsys, tmp_path):
 
 
 @pytest.mark.skipif(not HAS_CC, reason="no C compiler on this machine")
-def test_cli_self_test_passes_on_an_89_row_table(capsys, launcher, tmp_path):
-    path = tmp_path / "fine.csv"
-    build_table(launcher, depths_m=[10.0 + k for k in range(89)]).write(path)
-    code, stdout, err = run(capsys, "export", path, "--self-test", "-o", tmp_path / "fine.h")
-    assert code == 0 and "self-test passed" in stdout, stdout + err
-    rows = [ln for ln in (tmp_path / "fine.h").read_text().splitlines() if ln.startswith("#define TPK_TABLE_ROWS")]
+def test_self_test_passes_on_an_89_row_table(launcher):
+    """The header of a fine table (the export's own functions; the CLI's export, which runs the gate
+    first, is test_cli_self_test_passes_on_the_default_table's)."""
+    from tpk_opt.config.tablefile import validate
+
+    table = build_table(launcher, depths_m=[10.0 + k for k in range(89)])
+    depths, steps = firmware.integer_rows(validate(table, launcher))
+    header = firmware.c_header(table.meta, depths, steps, limits=firmware.pinned_limits(launcher))
+    ok, message = firmware.self_test(header, depths, steps)
+    assert ok is True and "self-test passed" in message, message
+    rows = [ln for ln in header.splitlines() if ln.startswith("#define TPK_TABLE_ROWS")]
     assert int(rows[0].split()[-1]) >= 89
 
 
@@ -70,7 +75,7 @@ def test_json_export_is_versioned_and_integer(capsys, tmp_path):
     out = tmp_path / "t.json"
     assert run(capsys, "export", SHIPPED_TABLE, "--format", "json", "-o", out)[0] == 0
     data = json.loads(out.read_text())
-    assert data["format"] == "tpk_opt-firmware-table" and data["format_version"] == 1
+    assert data["format"] == "tpk_opt-firmware-table" and data["format_version"] == 2
     assert all(isinstance(v, int) for v in data["depth_mm"] + data["motor_steps"])
     assert data["depth_mm"] == sorted(data["depth_mm"]) and len(data["config_sha256"]) == 64
 

@@ -50,10 +50,15 @@ def test_report_of_the_shipped_table(capsys, tmp_path):
 
 
 def test_report_of_a_failing_table_shows_its_violations(capsys, tmp_path):
+    """The report is for tables that pass: of a failing one it writes nothing (exit 1, the violations on
+    stderr) unless ``--write-failing`` asks for the report that says FAIL."""
     cfg = tmp_path / "light.toml"
     cfg.write_text("[launcher]\nvehicle_mass_kg = 15\n")
     out = tmp_path / "report.html"
-    code, stdout, _ = run(capsys, "report", SHIPPED_TABLE, "--config", cfg, "-o", out)
+    code, stdout, err = run(capsys, "report", SHIPPED_TABLE, "--config", cfg, "-o", out)
+    assert code == 1 and stdout == "" and not out.exists()
+    assert "meta.config.launcher.vehicle_mass_kg: table 20.0, configuration 15.0" in err and "nothing written" in err
+    code, stdout, _ = run(capsys, "report", SHIPPED_TABLE, "--config", cfg, "-o", out, "--write-failing")
     assert code == 1 and "check FAIL" in stdout
     _, text = _parse(out)
     assert "check: FAIL" in text

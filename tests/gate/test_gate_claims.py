@@ -106,10 +106,11 @@ def test_check_and_report_give_the_same_verdict(capsys, la, three_rows, tmp_path
     path = tmp_path / "closed.csv"
     table.write(path)
     code, out, _ = run(capsys, "check", path)
-    assert code == 1 and "FAIL: 5 violation(s)" in out  # three rows and both midpoints
+    # three rows and both midpoints off the target, and the three rows' claim that no step meets it
+    assert code == 1 and "FAIL: 8 violation(s)" in out
     html = tmp_path / "closed.html"
-    code, _, _ = run(capsys, "report", path, "-o", html)
-    assert code == 1 and "FAIL: 5 violation(s)" in html.read_text()  # the report shows check's verdict
+    code, _, _ = run(capsys, "report", path, "-o", html, "--write-failing")
+    assert code == 1 and "FAIL: 8 violation(s)" in html.read_text()  # the report shows check's verdict
 
 
 def test_rows_far_too_fast_fail_whatever_they_claim(la, shipped):

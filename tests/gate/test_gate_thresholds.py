@@ -22,6 +22,7 @@ from scipy_reference import Plain, launch
 
 from tpk_opt import Launcher, simulate
 from tpk_opt.config.tolerances import corners, step_range
+from tpk_opt.core.status import Status
 from tpk_opt.gate.check import check_table
 from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.optimiser.table import build_table
@@ -46,6 +47,9 @@ STATED_SPEED_TOL_MPS, STATED_OVERLOAD_TOL_G = 0.01, 0.05
 SPEED_TOLERANCE_MPS = 0.01
 #: The builder keeps its design-path peaks this far under the limit [g] (status.OVERLOAD_MARGIN_G).
 OVERLOAD_MARGIN_G = 0.01
+#: A step count meets the target, against a status that says none does, within the status tolerance less
+#: this [m/s] (claims.TARGET_MET_SLACK_MPS).
+TARGET_MET_SLACK_MPS = 1e-4
 
 #: How far past a threshold the figure is put [g]: twice the builder's overload margin, which is
 #: itself five times the design path's measured overload error (status.OVERLOAD_MARGIN_G).
@@ -316,6 +320,17 @@ def test_robust_limited_holds_only_when_one_step_more_open_breaks_a_corner(la, r
                          f"tolerance corner ({worst_more_open:.3f} g)"]
 
 
+#: The claim of ``speed-limited`` and ``quantisation-limited`` that no whole step count meets the target
+#: (tests/gate/test_no_safe_setting.py): a row of these tests moved off the target on the default launcher
+#: breaks it as well, besides the threshold each test puts at its boundary; its line is set aside here.
+TARGET_MET = "claims that no whole step count meets the target"
+
+
+def threshold_lines(report):
+    """The report's violation lines but those of the target-met claim (:data:`TARGET_MET`)."""
+    return [v for _, v in report.violations() if TARGET_MET not in v]
+
+
 @pytest.fixture(scope="module")
 def far_off(la, table):
     """The 7 bar row moved to the first step count more closed that misses by over 0.1 m/s, claiming
@@ -337,9 +352,9 @@ def test_an_off_target_row_fails_only_when_a_safe_setting_is_closer_by_more_than
     tampered, miss, best = far_off
     tol = miss - (1.5 if side == "closer-by-over-tol" else 0.5) * best
     report = check_midpoints(tampered, la, speed_tol_mps=tol)
-    lines = [v for _, v in report.violations()]
+    lines = threshold_lines(report)
     if side == "closer-by-under-tol":
-        assert report.passed, lines
+        assert lines == [], lines
     else:
         assert len(lines) == 1 and lines[0].startswith("status quantisation-limited: exit speed") and \
             "m/s from the target)" in lines[0], lines  # names the closer setting
@@ -366,7 +381,7 @@ def test_quantisation_limited_fails_when_a_neighbour_is_closer_by_more_than_the_
     lines = [v for _, v in closer.violations()]
     assert len(lines) == 1 and lines[0].startswith(f"status quantisation-limited, but {k} steps is safe"), lines
     best = min((k - 1, k), key=lambda j: abs(retarget(la, table, 1, j)[1].exit_speed_mps - la.target_speed_mps))
-    assert check_midpoints(retarget(la, table, 1, best, "quantisation-limited")[0], la).passed
+    assert threshold_lines(check_midpoints(retarget(la, table, 1, best, "quantisation-limited")[0], la)) == []
 
 
 @pytest.mark.parametrize("motor", ["coarse", "default"])
@@ -377,11 +392,38 @@ def test_speed_limited_fails_when_one_step_more_open_is_faster_by_more_than_the_
     else:
         k = _near_steps(la, table.rows[1], 0.0, STATED_SPEED_TOL_MPS)  # one step more open: 0.0066 m/s faster
     report = check_midpoints(retarget(la, table, 1, k + 1 if motor == "coarse" else k, "speed-limited")[0], la)
-    lines = [v for _, v in report.violations()]
+    lines = threshold_lines(report)
     if motor == "default":
-        assert report.passed, lines
+        assert lines == [], lines
     else:
         assert len(lines) == 1 and lines[0].startswith(f"status speed-limited, but {k} steps is safe"), lines
+
+
+@pytest.mark.parametrize("side", ["claim-false", "claim-holds"])
+def test_no_step_meets_the_target_fails_just_inside_the_status_tolerance_and_holds_just_outside(coarse, side):
+    """``quantisation-limited`` claims that no whole step count meets the target within the status
+    tolerance: the 3:1 motor's 7 bar row at the first step count short of the target, and the target put
+    just inside and just outside that tolerance less its slack above the row's re-simulated speed (the
+    neighbours are a step's 0.022 m/s away, further from it)."""
+    from tpk_opt.gate.check import judged_point
+    from tpk_opt.gate.steps import point_spec
+
+    la, table, k = coarse
+    row = dict(table.rows[1])
+    res = simulate(la, row["pressure_bar"], float(la.area_at_steps_mm2(k)))
+    shift = 0.2 * TARGET_MET_SLACK_MPS
+    miss = SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS + (-shift if side == "claim-false" else shift)
+    moved = la.replace(target_speed_mps=res.exit_speed_mps + miss)  # the row is short of it by ``miss``
+    row.update(motor_steps=k, angle_deg=float(la.angle_at_steps_deg(k)), area_mm2=res.area_mm2,
+               exit_speed_mps=res.exit_speed_mps, peak_overload_g=res.peak_overload_g,
+               peak_pressure_bar=res.peak_pressure_bar, exit_time_s=res.exit_time_s,
+               status=Status.QUANTISATION_LIMITED)
+    sim = Resimulator(moved, moved.max_overload_g, robust=False)
+    lines = judged_point(sim, point_spec("row", row["depth_m"], None, k, [row], moved.sea, row), 0.1).violations
+    if side == "claim-holds":
+        assert lines == [], lines
+    else:
+        assert len(lines) == 1 and TARGET_MET in lines[0] and lines[0].split(" but ")[1].startswith(f"{k} steps"), lines
 
 
 # ----------------------------------------------------------------------------- the tolerance box

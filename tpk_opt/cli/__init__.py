@@ -143,12 +143,15 @@ def build_parser():
                    help="processes that judge the points (default 1: this one; the report is the same)")
     p.set_defaults(func=_command("tables", "cmd_check"))
 
-    p = sub.add_parser("export", parents=[common], help="the table for the carrier's firmware: a C99 header or JSON")
+    p = sub.add_parser("export", parents=[common],
+                       help="the table for the carrier's firmware: a C99 header or JSON (the gate runs first: a "
+                            "table that fails it exits 1, nothing written)")
     p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
     p.add_argument("--format", choices=("c", "json"), default="c", help="c (a C99 header, default) or json")
     p.add_argument("-o", "--output", metavar="FILE", help="write to FILE (default: stdout)")
     p.add_argument("--self-test", action="store_true",
-                   help="compile the header and compare tpk_motor_steps with tpk_opt's rule at every millimetre")
+                   help="compile the header and compare tpk_motor_steps with tpk_opt's rule at every millimetre "
+                        "(do-not-fire codes included)")
     p.set_defaults(func=_command("deliver", "cmd_export"))
 
     p = sub.add_parser("report", parents=[common], help="one self-contained HTML file for the design review")
@@ -157,6 +160,9 @@ def build_parser():
     p.add_argument("--robust", action="store_true", help="check every point at the tolerance corners too")
     p.add_argument("--trust-table-config", action="store_true",
                    help="take the configuration from the table's own metadata instead of --config")
+    p.add_argument("--write-failing", action="store_true",
+                   help="write the report of a table that fails its check too (it says FAIL; the exit code is "
+                        "still 1): by default the report is for tables that pass, and nothing is written")
     p.set_defaults(func=_command("deliver", "cmd_report"))
 
     p = sub.add_parser("cache", parents=[common], help="the compiled cache: build, info, clear")

@@ -95,6 +95,14 @@ def emit(args, payload, text):
         print(text)
 
 
+def violation_lines(report):
+    """The lines of a :class:`~tpk_opt.gate.check.CheckReport`'s violations, as ``check`` lists them: the
+    point (kind, depth, pressure, temperature, steps), or ``table:`` for a table-level problem."""
+    return [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, "
+             + ("" if p.air_temperature_k is None else f"{p.air_temperature_k:.1f} K, ")
+             + f"{p.motor_steps} steps): " if p else "table: ") + v for p, v in report.violations()]
+
+
 def output_path(args, flag, value):
     """``value`` (a file to write) checked before any work (:func:`tpk_opt.core.outfile.check_target`):
     not a directory, FIFO or device, in a directory that exists and is writable."""

@@ -1,6 +1,5 @@
 """Commands that hand a table on: export (for the carrier's firmware) and report (for the design review)."""
 import sys
-import warnings
 
 from tpk_opt.core.errors import InputError, TableError
 
@@ -13,13 +12,16 @@ from ._common import (
     output_path,
     progress,
     table_and_configuration,
+    violation_lines,
     write_output,
 )
 
 
 def _export_configuration(args, table):
-    """The launcher the rows are validated against; a table built for another configuration is
-    refused when ``--config`` names one, and said (a warning) when the embedded defaults stand in."""
+    """The pinned configuration the table is exported for (``--config``, or the embedded defaults),
+    refused before any work where the table cannot be exported with it: no metadata, another
+    interpolation, or (``--config`` named) another configuration. A table built for another
+    configuration than the embedded defaults fails the gate the export runs (its differences listed)."""
     from tpk_opt.config.tablefile import INTERPOLATION
     from tpk_opt.gate.pinned_config import meta_differences, require_meta
 
@@ -32,20 +34,33 @@ def _export_configuration(args, table):
     if diffs and args.config:
         raise UsageError(f"{args.prog}: argument --config: the table was not built for {args.config!r} "
                          f"({len(diffs)} difference(s), first {diffs[0]})")
-    if diffs:
-        warnings.warn(f"the table was not built for the embedded defaults ({len(diffs)} difference(s), first "
-                      f"{diffs[0]}); the export carries the table's own configuration digest (give --config to "
-                      "pin the configuration it must match)", stacklevel=2)
     return la
+
+
+def _gate_failure(args, report, what):
+    """Say that a table fails the gate and nothing was written (``check``'s violation lines on stderr,
+    or the verdict as JSON on stdout with ``--json``); the exit code 1."""
+    lines = violation_lines(report)
+    if args.json:
+        emit(args, {"file": str(args.file), "passed": False, "written": None, "violations": lines},
+             "")
+    else:
+        for line in lines:
+            print(line, file=sys.stderr)
+        print(f"{args.prog}: {args.file} fails the gate ({len(lines)} violation(s), the lines above: `tpk-opt "
+              f"check` lists the same); {what} is for tables that pass: nothing written", file=sys.stderr)
+    return EXIT_VIOLATION
 
 
 def cmd_export(args):
     from tpk_opt.config.tablefile import read_table, validate
     from tpk_opt.deliverables import firmware, firmware_2d
+    from tpk_opt.gate.check import check_table
 
     out = output_path(args, "-o", args.output)
     table = read_table(args.file)
-    rows = validate(table, _export_configuration(args, table))
+    la = _export_configuration(args, table)
+    rows = validate(table, la)
     if "air_temperature_k" in rows[0]:  # a depth x air temperature grid: tpk_motor_steps_2d
         grid = firmware_2d.integer_grid(rows)
         what = f"{len(grid[0])} x {len(grid[1])} grid"
@@ -59,16 +74,24 @@ def cmd_export(args):
                 firmware.check_self_test_size(grid[0])
             except InputError as exc:
                 raise UsageError(f"{args.prog}: argument --self-test: {str(exc).split(': ', 1)[1]}") from None
-    text = (header if args.format == "c" else as_json)(table.meta, *grid)
+    # the gate, before anything is written: no table that fails it reaches the carrier
+    report = check_table(table, la, progress=progress(args))
+    if not report.passed:
+        return _gate_failure(args, report, "the export")
+    limits = firmware.pinned_limits(la)  # the configuration's, never the table's meta.limits
+    text = (header if args.format == "c" else as_json)(table.meta, *grid, limits=limits)
+    message = None
+    if args.self_test:  # before anything is written: a header that differs from the rule is not written
+        ok, message = test(text if args.format == "c" else header(table.meta, *grid, limits=limits), *grid)
+        if ok is False:
+            print(message)
+            return EXIT_VIOLATION
     if out is not None:
         write_output(args, out, text, f"{what} ({args.format})")
     elif not args.self_test:
         sys.stdout.write(text)
-    if args.self_test:
-        ok, message = test(text if args.format == "c" else header(table.meta, *grid), *grid)
+    if message is not None:
         print(message)
-        if ok is False:
-            return EXIT_VIOLATION
     return EXIT_OK
 
 
@@ -79,6 +102,8 @@ def cmd_report(args):
     out = output_path(args, "-o", args.output)
     table, la, source = table_and_configuration(args)
     check = check_table(table, la, progress=progress(args), robust=args.robust)
+    if not check.passed and not args.write_failing:
+        return _gate_failure(args, check, "the report (--write-failing writes one that says FAIL)")
     text = report_html(table, la, check, source, str(args.file))
     write_output(args, out, text, "the report")
     emit(args, {"report": str(out), "passed": check.passed, "n_violations": len(check.violations())},

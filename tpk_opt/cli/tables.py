@@ -40,13 +40,18 @@ def table_text(table):
 
 
 def table_summary(table):
-    """One line: the rows' depth range and how many rows have each status."""
+    """One line: the rows' depth range, how many rows have each status, and where there is no safe
+    setting (the carrier must not fire there)."""
+    from tpk_opt.optimiser.table import no_safe_setting_rows, where
+
     counts = {}
     for r in table.rows:
         counts[str(r["status"])] = counts.get(str(r["status"]), 0) + 1
     depths = [r["depth_m"] for r in table.rows]
+    unsafe = no_safe_setting_rows(table)
     return (f"depths {min(depths):.2f} ... {max(depths):.2f} m, "
-            + ", ".join(f"{n} {status}" for status, n in counts.items()))
+            + ", ".join(f"{n} {status}" for status, n in counts.items())
+            + (f"; no safe setting, do not fire, at {where(unsafe)}" if unsafe else ""))
 
 
 def _row_launches(la, table):

@@ -39,3 +39,9 @@ class OutputError(TpkError, OSError):
 class RefinementWarning(UserWarning):
     """A table's refinement stopped at its caps with points between rows still failing its judgement
     (``tpk-opt check`` judges them)."""
+
+
+class NoSafeSettingWarning(UserWarning):
+    """A table has ``no-safe-setting`` rows: depths (and air temperatures) where no step count gets the
+    vehicle out under the overload limit, so the carrier must not fire there (the firmware export
+    gives its do-not-fire code at those rows and between them and their neighbours)."""

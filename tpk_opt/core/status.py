@@ -30,6 +30,11 @@ class Status(enum.StrEnum):
     ROBUST_LIMITED = "robust-limited"
     #: No setting keeps every tolerance corner under the limit.
     ROBUST_INFEASIBLE = "robust-infeasible"
+    #: No step count gets the vehicle out under the overload limit (every opening that exits is over
+    #: it): *do not fire*. The row is at the most closed step that opens, which the carrier never
+    #: applies: the firmware export returns its do-not-fire code at the row and at every depth (and
+    #: air temperature) it interpolates from the row (:func:`withholds_fire`).
+    NO_SAFE_SETTING = "no-safe-setting"
     #: The optimiser failed on this row (its message says how); never safe to use.
     SOLVER_FAILED = "solver-failed"
 
@@ -58,6 +63,19 @@ INTERPOLATION_MARGIN_G = 0.001
 def safe_limit_g(max_overload_g):
     """The largest design-path peak overload the builder accepts under a limit [g]."""
     return max_overload_g - OVERLOAD_MARGIN_G
+
+
+def withholds_fire(weights, statuses):
+    """Whether the carrier must not fire at a point between rows: the one do-not-fire rule.
+
+    ``statuses`` are the rows the carrier interpolates from there (two along the depth, a cell's
+    four in a 2-D table, or the one row at its own depth) and ``weights`` their weights in the
+    interpolation at the point (zero where a row's setting does not enter: the far row of a point
+    at a row's depth). The setting would come from a ``no-safe-setting`` row wherever that row's
+    weight is not zero, and there the carrier does not fire (the firmware export,
+    :mod:`tpk_opt.deliverables.firmware`, returns its do-not-fire code).
+    """
+    return any(w != 0 and s == Status.NO_SAFE_SETTING for w, s in zip(weights, statuses, strict=True))
 
 
 def parse_status(text):

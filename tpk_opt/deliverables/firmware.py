@@ -11,9 +11,13 @@ arithmetic: between rows ``(d_a, s_a)`` and ``(d_b, s_b)``, ``D = d_b - d_a``::
 which is ``s_a + (s_b - s_a)(d - d_a)/D`` rounded half up, exactly. The
 products are formed in 64 bits (``|s_b - s_a| < 2^31``, ``d - d_a <= D <
 2^32``), so no ``int32_t`` input overflows; a depth outside the table's range
-returns :data:`TOO_SHALLOW` or :data:`TOO_DEEP`. :func:`motor_steps` is the
-same rule on the exported rows (it calls the gate's
-:func:`~tpk_opt.config.tablefile.carrier_steps`), the reference of ``--self-test``.
+returns :data:`TOO_SHALLOW` or :data:`TOO_DEEP`. A ``no-safe-setting`` row (no step
+count gets the vehicle out under the limit there) is exported as :data:`DO_NOT_FIRE`
+in place of its steps, and the header returns :data:`DO_NOT_FIRE` at every depth
+whose setting would come from it: the row's own depth and every depth strictly
+between it and its neighbours (:func:`tpk_opt.core.status.withholds_fire`), never a
+step count. :func:`motor_steps` is the same rule on the exported rows (it calls the
+gate's :func:`~tpk_opt.config.tablefile.carrier_steps`), the reference of ``--self-test``.
 """
 import bisect
 import hashlib
@@ -28,14 +32,18 @@ from tpk_opt._version import __version__
 from tpk_opt.config.tablefile import INTERPOLATION, carrier_steps
 from tpk_opt.config.tablefile import depth_mm as row_depth_mm
 from tpk_opt.core.errors import InputError, TableError
-from tpk_opt.core.status import Status
+from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, withholds_fire
 
 #: Returned for a depth shallower than the first row.
 TOO_SHALLOW = -1
 #: Returned for a depth deeper than the last row.
 TOO_DEEP = -2
-#: Version of the JSON export's layout (``docs/firmware.md``).
-JSON_FORMAT_VERSION = 1
+#: Returned (and exported in place of a row's steps) where the setting would come from a
+#: ``no-safe-setting`` row: the carrier must not fire (shared by the 1-D and the 2-D header).
+DO_NOT_FIRE = -5
+#: Version of the JSON export's layout (``docs/firmware.md``; 2: a ``no-safe-setting`` row's steps are
+#: :data:`DO_NOT_FIRE`).
+JSON_FORMAT_VERSION = 2
 #: The header's floor division (shared by the 1-D and the 2-D header).
 C_FLOOR_DIV = """/* floor(num / den) for den > 0 (C division truncates towards zero). */
 static inline int64_t tpk_floor_div(int64_t num, int64_t den)
@@ -48,8 +56,21 @@ static inline int64_t tpk_floor_div(int64_t num, int64_t den)
 C_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1")
 
 
+def exported_steps(row):
+    """A validated row's steps as the carrier receives them: :data:`DO_NOT_FIRE` for a
+    ``no-safe-setting`` row (the carrier never applies its steps), else its motor steps."""
+    return DO_NOT_FIRE if row["status"] == Status.NO_SAFE_SETTING else int(row["motor_steps"])
+
+
+def fires(weights, steps):
+    """Whether the carrier fires at a point it interpolates from exported ``steps`` with ``weights``
+    (the one rule, :func:`tpk_opt.core.status.withholds_fire`, on the exported integers)."""
+    return not withholds_fire(weights, [Status.NO_SAFE_SETTING if s == DO_NOT_FIRE else None for s in steps])
+
+
 def integer_rows(rows):
-    """``(depths_mm, steps)`` of validated table rows, in integer units.
+    """``(depths_mm, steps)`` of validated table rows, in integer units (a ``no-safe-setting`` row's
+    steps :data:`DO_NOT_FIRE`, :func:`exported_steps`).
 
     Raises
     ------
@@ -65,7 +86,7 @@ def integer_rows(rows):
     for i, d in enumerate(depths, 1):
         if d is None:
             raise TableError(f"row {i}: depth_m = {rows[i - 1]['depth_m']:.10g} is not a whole millimetre")
-    steps = [int(r["motor_steps"]) for r in rows]
+    steps = [exported_steps(r) for r in rows]
     for i in range(1, len(depths)):
         if depths[i] <= depths[i - 1]:
             raise TableError(f"rows {i} and {i + 1} round to the same millimetre ({depths[i]} mm)")
@@ -75,7 +96,9 @@ def integer_rows(rows):
 
 
 def motor_steps(depth_mm, depths_mm, steps):
-    """The rule of the exported table at an integer depth [mm] (Python reference of the C function)."""
+    """The rule of the exported table at an integer depth [mm] (Python reference of the C function):
+    the carrier's interpolation, :data:`DO_NOT_FIRE` where it would come from a ``no-safe-setting``
+    row, the out-of-range codes outside the rows."""
     if depth_mm < depths_mm[0]:
         return TOO_SHALLOW
     if depth_mm > depths_mm[-1]:
@@ -83,7 +106,10 @@ def motor_steps(depth_mm, depths_mm, steps):
     i = bisect.bisect_left(depths_mm, depth_mm)
     if i == 0:
         return steps[0]
-    return carrier_steps(depth_mm, depths_mm[i - 1], steps[i - 1], depths_mm[i], steps[i])
+    d_a, d_b = depths_mm[i - 1], depths_mm[i]
+    if not fires((d_b - depth_mm, depth_mm - d_a), (steps[i - 1], steps[i])):
+        return DO_NOT_FIRE
+    return carrier_steps(depth_mm, d_a, steps[i - 1], d_b, steps[i])
 
 
 def config_digest(meta):
@@ -104,9 +130,20 @@ def _c_array(values):
     return "\n".join(lines)
 
 
-def c_header(meta, depths_mm, steps):
-    """A self-contained C99 header with the table and ``tpk_motor_steps`` (text)."""
-    lim = meta.get("limits", {})
+def pinned_limits(launcher):
+    """The limits an export states: the pinned configuration's (``launcher``), never the table's
+    ``meta.limits`` (which the gate does not trust)."""
+    return {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,
+            "speed_tolerance_mps": SPEED_TOLERANCE_MPS}
+
+
+def c_header(meta, depths_mm, steps, limits=None):
+    """A self-contained C99 header with the table and ``tpk_motor_steps`` (text).
+
+    ``limits`` (:func:`pinned_limits`) are stated in its comment; default the table's ``meta.limits``.
+    """
+    lim = meta.get("limits", {}) if limits is None else limits
+    withheld = sum(s == DO_NOT_FIRE for s in steps)
     return f"""/*
  * tpk_valve_table.h: valve-angle lookup table of a compressed-air launcher.
  * Generated by tpk_opt {__version__}; do not edit.
@@ -118,6 +155,9 @@ def c_header(meta, depths_mm, steps):
  * Between rows: {INTERPOLATION}
  *   (integer rule: s_a + floor((2 (s_b - s_a) (d - d_a) + D) / (2 D)), D = d_b - d_a).
  * Outside the rows' depth range tpk_motor_steps returns TPK_TOO_SHALLOW or TPK_TOO_DEEP.
+ * TPK_DO_NOT_FIRE where the setting would come from a row with no safe setting (steps TPK_DO_NOT_FIRE:
+ *   no step count gets the vehicle out under the limit there): at that row's depth and every depth
+ *   between it and its neighbours. Rows with no safe setting in this table: {withheld}.
  * C99, no dynamic memory, fixed-width integers; products in 64 bits, no overflow for any input.
  * Include it in any number of translation units: the functions are static inline (no warning
  * where they are not called), the tables static const.
@@ -130,20 +170,23 @@ def c_header(meta, depths_mm, steps):
 #define TPK_TABLE_ROWS {len(depths_mm)}
 #define TPK_TOO_SHALLOW ({TOO_SHALLOW})
 #define TPK_TOO_DEEP ({TOO_DEEP})
+#define TPK_DO_NOT_FIRE ({DO_NOT_FIRE})
 
 /* Row depths [mm], strictly increasing. */
 static const int32_t tpk_depth_mm[TPK_TABLE_ROWS] = {{
 {_c_array(depths_mm)}
 }};
 
-/* Motor steps from fully open at each row. */
+/* Motor steps from fully open at each row; TPK_DO_NOT_FIRE at a row with no safe setting. */
 static const int32_t tpk_steps[TPK_TABLE_ROWS] = {{
 {_c_array(steps)}
 }};
 
 {C_FLOOR_DIV}
 /* Motor steps at a depth [mm]: the table's rows interpolated linearly in depth, rounded half up.
- * Returns TPK_TOO_SHALLOW (< first row) or TPK_TOO_DEEP (> last row) outside the table. */
+ * Returns TPK_TOO_SHALLOW (< first row) or TPK_TOO_DEEP (> last row) outside the table, and
+ * TPK_DO_NOT_FIRE where a row it interpolates from (with a nonzero weight) has no safe setting.
+ * Launch only on a result >= 0. */
 static inline int32_t tpk_motor_steps(int32_t depth_mm)
 {{
     int32_t i;
@@ -156,8 +199,13 @@ static inline int32_t tpk_motor_steps(int32_t depth_mm)
     for (i = 1; i < TPK_TABLE_ROWS; ++i) {{
         if (depth_mm <= tpk_depth_mm[i]) {{
             int64_t span = (int64_t)tpk_depth_mm[i] - (int64_t)tpk_depth_mm[i - 1];
-            int64_t num = 2 * ((int64_t)tpk_steps[i] - (int64_t)tpk_steps[i - 1])
-                          * ((int64_t)depth_mm - (int64_t)tpk_depth_mm[i - 1]) + span;
+            int64_t num;
+            if ((tpk_steps[i - 1] == TPK_DO_NOT_FIRE && depth_mm != tpk_depth_mm[i])
+                || (tpk_steps[i] == TPK_DO_NOT_FIRE && depth_mm != tpk_depth_mm[i - 1])) {{
+                return TPK_DO_NOT_FIRE;
+            }}
+            num = 2 * ((int64_t)tpk_steps[i] - (int64_t)tpk_steps[i - 1])
+                  * ((int64_t)depth_mm - (int64_t)tpk_depth_mm[i - 1]) + span;
             return (int32_t)((int64_t)tpk_steps[i - 1] + tpk_floor_div(num, 2 * span));
         }}
     }}
@@ -168,15 +216,19 @@ static inline int32_t tpk_motor_steps(int32_t depth_mm)
 """
 
 
-def json_export(meta, depths_mm, steps):
-    """The compact, versioned JSON form (text; layout in ``docs/firmware.md``)."""
+def json_export(meta, depths_mm, steps, limits=None):
+    """The compact, versioned JSON form (text; layout in ``docs/firmware.md``); ``limits`` as in
+    :func:`c_header`."""
     return json.dumps({
         "format": "tpk_opt-firmware-table", "format_version": JSON_FORMAT_VERSION, "tool_version": __version__,
-        "config_sha256": config_digest(meta), "limits": meta.get("limits", {}),
+        "config_sha256": config_digest(meta), "limits": meta.get("limits", {}) if limits is None else limits,
         "deg_per_step": meta.get("motor", {}).get("deg_per_step"),
         "units": {"depth": "mm", "steps": "motor steps from fully open"},
         "interpolation": "steps = s_a + floor((2 (s_b - s_a) (d - d_a) + D) / (2 D)), D = d_b - d_a; "
-                         f"{TOO_SHALLOW} above the first row, {TOO_DEEP} below the last",
+                         f"{TOO_SHALLOW} above the first row, {TOO_DEEP} below the last; {DO_NOT_FIRE} (do not "
+                         f"fire) at a row whose steps are {DO_NOT_FIRE} and at every depth strictly between it "
+                         "and its neighbours",
+        "do_not_fire": DO_NOT_FIRE,
         "depth_mm": depths_mm, "motor_steps": steps,
     }, separators=(",", ":")) + "\n"
 
@@ -247,7 +299,12 @@ def self_test(header, depths_mm, steps, margin_mm=5, probe_mm=None):
         d, g, e = bad[0]
         return False, f"self-test: {len(bad)} depth(s) differ, first at {d} mm: C gives {g}, tpk_opt {e}"
     return True, (f"self-test passed: {len(expected)} depths ({min(probes)} ... {max(probes)} mm) agree with "
-                  f"tpk_opt's rule ({' '.join(C_FLAGS)})")
+                  f"tpk_opt's rule ({' '.join(C_FLAGS)})" + withheld_note(expected.count(DO_NOT_FIRE), "depth"))
+
+
+def withheld_note(count, what):
+    """The self-test's words on the do-not-fire points it compared (none: nothing)."""
+    return f"; do not fire at {count:,} {what}(s) (no safe setting)" if count else ""
 
 
 def compile_and_run(header, main_c, stdin):

@@ -15,18 +15,24 @@ A status is verified by what it claims (:class:`tpk_opt.core.status.Status`):
                        the builder's margin (:data:`~tpk_opt.core.status.OVERLOAD_MARGIN_G`)
 ``closure-limited``    the most closed step that opens (or whose next step does not exit),
                        and still too fast or over the limit
-``quantisation-limited`` no neighbouring safe step is closer to the target
-``speed-limited``      short of the target, and no neighbouring safe step is faster
+``quantisation-limited`` no neighbouring safe step is closer to the target, and no safe step
+                       count meets the target (the gate's search)
+``speed-limited``      short of the target, no neighbouring safe step is faster, and no safe
+                       step count meets the target (the gate's search)
 ``no-exit``            the vehicle does not leave the tube, not even fully open; the row at the
                        open valve, or where that exceeds the limit less the builder's margin at
                        the most closed step that opens
 ``robust-limited``     short of the target, and one step more open is not safe at every
                        tolerance corner (checked with the corners)
-``robust-infeasible``  judged by the corner check (over the limit at some corner)
+``robust-infeasible``  no step count is safe at every tolerance corner (the gate's search with
+                       the tolerance box), besides the corner check of the point
+``no-safe-setting``    at the most closed step that opens; there over the limit or no exit, and
+                       no step count gets the vehicle out under the limit (the gate's search)
 ``solver-failed``      always a violation
 =====================  ==================================================================
 """
 from tpk_opt.core.status import OVERLOAD_MARGIN_G, SPEED_TOLERANCE_MPS, Status
+from tpk_opt.gate.search import INITIAL_SAMPLES, best_safe_setting
 
 #: Stated exit speed vs re-simulation [m/s].
 STATED_SPEED_TOL_MPS = 0.01
@@ -42,6 +48,11 @@ STATED = (("exit_speed_mps", "exit_speed_mps", STATED_SPEED_TOL_MPS, "m/s"),
           ("peak_pressure_bar", "peak_pressure_bar", STATED_PRESSURE_TOL_BAR, "bar"),
           ("exit_time_s", "exit_time_s", STATED_TIME_TOL_S, "s"))
 
+
+#: A safe step count meets the target, against a status that says none does, where the gate's launch
+#: misses it by less than the status tolerance less this [m/s] (the design path is within 3e-5 m/s of
+#: the gate's launch: a row at the tolerance's edge is not failed by the two paths' last digits).
+TARGET_MET_SLACK_MPS = 1e-4
 
 #: Figures a launch has only if the vehicle leaves the tube (the peaks exist either way).
 EXIT_ONLY = ("exit_speed_mps", "exit_time_s")
@@ -91,6 +102,8 @@ def status_violations(row, launch, ctx):
     v = launch.exit_speed_mps if exits else None
     if status == Status.SOLVER_FAILED:
         return ["status solver-failed: the table's builder could not solve this row; it is no setting to use"]
+    if status == Status.NO_SAFE_SETTING:
+        return _no_safe_setting_violations(steps, launch, exits, ctx)
     if status == Status.NO_EXIT:
         return (["status no-exit, but the re-simulated vehicle leaves the tube"] if exits else []) + (
             _no_exit_step_violations(steps, ctx) if steps > 0 else [])
@@ -122,7 +135,8 @@ def status_violations(row, launch, ctx):
             out.append(f"status closure-limited, but the setting is neither too fast ({v:.4f} m/s) nor over the limit")
         return out
     if status in (Status.QUANTISATION_LIMITED, Status.SPEED_LIMITED):
-        return (short if status == Status.SPEED_LIMITED else []) + _neighbour_violations(status, steps, v, ctx)
+        return (short if status == Status.SPEED_LIMITED else []) + (
+            _neighbour_violations(status, steps, v, ctx) or _target_met_violations(status, steps, ctx))
     if status == Status.ROBUST_LIMITED:
         if ctx.robust_worst is None or steps == 0:
             return short
@@ -131,7 +145,87 @@ def status_violations(row, launch, ctx):
             return short + [f"status robust-limited, but one step more open ({steps - 1} steps) is safe at every "
                             f"tolerance corner ({worst:.3f} g)"]
         return short
+    if status == Status.ROBUST_INFEASIBLE:
+        return _robust_infeasible_violations(steps, ctx)
     return []
+
+
+def _search(ctx, beat_mps, steps, nominal=False):
+    """The gate's search at the row's point (:func:`tpk_opt.gate.search.best_safe_setting`), over the
+    tolerance box where the check is robust unless ``nominal``."""
+    sim = _Nominal(ctx.sim) if nominal and ctx.sim.robust else ctx.sim
+    return best_safe_setting(sim, ctx.spec["pressure"], ctx.spec["temp"], beat_mps, (steps,))
+
+
+class _Nominal:
+    """A resimulator's launches judged at the nominal launcher alone (its memo shared)."""
+
+    robust = False
+
+    def __init__(self, sim):
+        self._sim = sim
+
+    def __getattr__(self, name):
+        return getattr(self._sim, name)
+
+
+def _no_safe_setting_violations(steps, launch, exits, ctx):
+    """A ``no-safe-setting`` row: at the most closed step that opens, there over the limit or no exit, and
+    no step count exits under the limit at the nominal launcher: the gate's search for any safe setting
+    slower than twice the target (a step count that does not exit rules nothing out there), and every
+    step count of the search's first samples, whatever its speed."""
+    out = []
+    if ctx.top != steps:
+        out.append(f"status no-safe-setting is written at the most closed step that opens ({ctx.top} steps), but "
+                   f"the row is at {steps} steps")
+    if exits and launch.peak_overload_g <= ctx.n_max:
+        out.append(f"status no-safe-setting, but the row's own {steps} steps get the vehicle out under the "
+                   f"{ctx.n_max:g} g limit ({launch.exit_speed_mps:.4f} m/s at {launch.peak_overload_g:.3f} g)")
+    best = _search(ctx, ctx.v_t, steps, nominal=True)
+    if best.exhausted:
+        out.append(f"status no-safe-setting, but the gate could not bound the safe settings here within "
+                   f"{best.evaluations} launches")
+    if best.steps is not None:
+        out.append(f"status no-safe-setting, but the gate's search finds a safe setting here: {best.describe()}")
+        return out
+    for k in sorted({round(i * ctx.top / (INITIAL_SAMPLES - 1)) for i in range(INITIAL_SAMPLES)}):
+        other = ctx.launch_at(k)
+        if _safe(other, ctx.n_max):
+            out.append(f"status no-safe-setting, but {k} steps gets the vehicle out under the {ctx.n_max:g} g "
+                       f"limit ({other.exit_speed_mps:.4f} m/s at {other.peak_overload_g:.3f} g)")
+            break
+    return out
+
+
+def _robust_infeasible_violations(steps, ctx):
+    """A ``robust-infeasible`` row: no step count is safe at every tolerance corner (the gate's search
+    with the tolerance box, for any such setting slower than twice the target)."""
+    if ctx.robust_worst is None:  # a robust status: the check is robust (tpk_opt.gate.check.claims_robustness)
+        return ["status robust-infeasible, but the check does not simulate the tolerance box"]
+    best = _search(ctx, ctx.v_t, steps)
+    if best.exhausted:
+        return [f"status robust-infeasible, but the gate could not bound the robust settings here within "
+                f"{best.evaluations} launches"]
+    if best.steps is None:
+        return []
+    return [f"status robust-infeasible claims that no setting is safe at every tolerance corner, but "
+            f"{best.steps} steps is ({best.exit_speed_mps:.4f} m/s nominally, worst corner "
+            f"{ctx.robust_worst(best.steps):.3f} g)"]
+
+
+def _target_met_violations(status, steps, ctx):
+    """A status that says no whole step count meets the target (``quantisation-limited``,
+    ``speed-limited``): the gate's search must find no safe step count within the status tolerance of
+    it (less :data:`TARGET_MET_SLACK_MPS`). The neighbours alone do not say: one step can be worth far
+    less than the tolerance the gate allows a point (0.0066 m/s on the default motor against 0.1)."""
+    best = _search(ctx, SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS, steps)
+    if best.exhausted:
+        return [f"status {status}, but the gate could not bound the settings that meet the target here within "
+                f"{best.evaluations} launches"]
+    if best.steps is None:
+        return []
+    return [f"status {status} claims that no whole step count meets the target, but {best.describe()} does "
+            f"(status tolerance {SPEED_TOLERANCE_MPS:g} m/s)"]
 
 
 def _no_exit_step_violations(steps, ctx):

@@ -173,7 +173,41 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
             out[i] = _rescanned(launcher, s, launches, scan, row_at)
         if not _closure_holds(launcher, launches, out[i]):  # the design path was wrong about the next step
             out[i] = _without_safe_setting(launcher, s, launches, row_at)
+        if has_no_safe_setting(out[i], s):
+            out[i] = no_safe_setting_row(launcher, s, launches, row_at)
     return out
+
+
+def has_no_safe_setting(row, setting):
+    """Whether a row says that no step count gets the vehicle out under the limit: ``closure-limited``
+    (every opening more closed does not exit) and over the limit less the builder's margin, or
+    without an exit at all. Such a row is written ``no-safe-setting`` (:func:`no_safe_setting_row`);
+    a ``closure-limited`` row that is only too fast stays as it is."""
+    return row["status"] == Status.CLOSURE_LIMITED and (
+        row["exit_speed_mps"] is None or row["peak_overload_g"] is None
+        or row["peak_overload_g"] > safe_limit_g(setting.max_overload_g))
+
+
+def no_safe_setting_row(launcher, setting, launches, row_at):
+    """The ``no-safe-setting`` row of a setting where every step count that exits is over the limit.
+
+    The carrier must not fire there (the firmware export gives its do-not-fire code wherever the
+    setting would come from this row), so the row's steps are never applied; it is written at the
+    most closed step that opens, the setting that harms least if the carrier fired anyway (the peak
+    falls as the valve closes; usually the vehicle does not leave the tube there), with that step's
+    adaptive figures: the ones ``tpk-opt check`` verifies (over the limit, or no exit, and no step
+    count safe). Where the most closed step's launch is safe after all, the row is settled there
+    (:func:`_settled`); where the integrator cannot follow it, ``solver-failed``.
+    """
+    top = launcher.max_motor_steps - 1
+    launch = launches(top)
+    if launch is None:
+        return row_at(setting, top, None, Status.SOLVER_FAILED)
+    if launch.success and launch.peak_overload_g <= safe_limit_g(setting.max_overload_g):
+        return _settled(launcher, setting, launches, top, row_at)
+    row = row_at(setting, top, launch if launch.success else None, Status.NO_SAFE_SETTING)
+    row["peak_overload_g"], row["peak_pressure_bar"] = launch.peak_overload_g, launch.peak_pressure_bar
+    return row
 
 
 def _closure_holds(launcher, launches, row):

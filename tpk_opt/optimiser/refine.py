@@ -138,10 +138,10 @@ def interpolated_point_fails(la, setting, row, steps, shot, robust, claims_targe
     the rounding alone put it there (:data:`~tpk_opt.core.status.INTERPOLATION_MARGIN_G`); it fails
     off the target by more than ``tol`` where it claims the target or its own row meets it, and
     otherwise slower than its own row by more than ``tol``; a point that does not exit fails unless
-    nothing exits there even fully open. A point whose own best is ``closure-limited`` (over the
-    limit at every step count) is not one a row could make pass: it does not fail here (the gate
-    fails it whatever the table states)."""
-    if row["status"] == Status.CLOSURE_LIMITED:  # no setting is safe here: no row can make it pass
+    nothing exits there even fully open. A point whose own best is ``no-safe-setting`` (over the
+    limit at every step count that exits) or ``closure-limited`` is not one a row could make pass: it
+    does not fail here (a ``no-safe-setting`` row's neighbours do not fire there)."""
+    if row["status"] in (Status.CLOSURE_LIMITED, Status.NO_SAFE_SETTING):  # no row can make it pass
         return False
     worst = shot.peak_overload_g if shot is not None else None
     if robust and shot is not None:

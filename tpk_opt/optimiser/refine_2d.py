@@ -155,7 +155,8 @@ def judge_temperature_runs(at_temperature, depths, temps, columns):
     for j in range(len(temps) - 1):
         for d in depths:
             (setting, row_a), (_, row_b) = columns[d][j], columns[d][j + 1]
-            if {row_a["status"], row_b["status"]} & {Status.SOLVER_FAILED, Status.NO_EXIT, Status.CLOSURE_LIMITED}:
+            if {row_a["status"], row_b["status"]} & {Status.SOLVER_FAILED, Status.NO_EXIT, Status.CLOSURE_LIMITED,
+                                                     Status.NO_SAFE_SETTING}:
                 continue  # no row could make these pass here (the midpoints' judgement excuses them too)
             slow = is_slow(row_a, setting.target_speed_mps) or is_slow(row_b, setting.target_speed_mps)
             segments.append((j, d, setting, row_a["motor_steps"], row_b["motor_steps"], slow))

@@ -20,8 +20,9 @@ from tpk_opt.config.tolerances import corners, step_range
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 from tpk_opt.optimiser.rows import evaluate, setting_row
 
-#: Rows a robust table leaves as they are (nothing to make robust).
-_NOT_ROBUST = (Status.NO_EXIT, Status.SOLVER_FAILED)
+#: Rows a robust table leaves as they are (nothing to make robust: not even the nominal launcher has a
+#: safe setting there).
+_NOT_ROBUST = (Status.NO_EXIT, Status.SOLVER_FAILED, Status.NO_SAFE_SETTING)
 
 
 def _worst(launcher, settings, steps, temperatures):

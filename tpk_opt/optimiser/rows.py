@@ -43,7 +43,10 @@ def quantise(launcher, settings):
     does (all of them evaluated in one batch), else the most closed step that
     still opens (``closure-limited``). A ``closure-limited`` setting is at that
     most closed step; a ``no-exit`` one fully open; a ``solver-failed`` one at
-    the most closed step with no figures. Returns one row dict (COLUMNS
+    the most closed step with no figures. A ``closure-limited`` row over the
+    limit after the scan and the adaptive confirmation (every step count that
+    exits is over it) is ``no-safe-setting``, at the most closed step that opens
+    (:func:`tpk_opt.optimiser.confirm.no_safe_setting_row`). Returns one row dict (COLUMNS
     without ``depth_m``) per setting.
     """
     single = not isinstance(settings, (list, tuple))
@@ -107,7 +110,7 @@ def _best_by_scan(launcher, settings, rows):
     is evaluated (all such rows in one batch), then every 8th and finally every
     step count around each local best and across each change between safe and
     unsafe (:func:`tpk_opt.optimiser.step_scan.stride_scan`). A row that the scan improves by more than the
-    status tolerance gets that setting, ``overload-limited`` where one step
+    status tolerance (a row over the limit: by any safe setting) gets that setting, ``overload-limited`` where one step
     more open is over the limit, else ``speed-limited`` (``ok`` or
     ``quantisation-limited`` if it reaches the target): the gate judges every
     row against the best safe setting it finds itself. A row without figures (the
@@ -117,7 +120,8 @@ def _best_by_scan(launcher, settings, rows):
     """
     top = launcher.max_motor_steps - 1
     live = [i for i, r in enumerate(rows) if r["status"] not in _SETTLED and (
-        r["exit_speed_mps"] is None or abs(r["exit_speed_mps"] - settings[i].target_speed_mps) > SPEED_TOLERANCE_MPS)]
+        r["exit_speed_mps"] is None or abs(r["exit_speed_mps"] - settings[i].target_speed_mps) > SPEED_TOLERANCE_MPS
+        or _over_limit(r, settings[i]))]
     if not live:
         return rows
     slow = {i: is_slow(rows[i], settings[i].target_speed_mps) for i in live}
@@ -169,7 +173,7 @@ def _best_by_scan(launcher, settings, rows):
             continue
         miss, steps, shot = found[i]
         s, row = settings[i], rows[i]
-        if row["exit_speed_mps"] is None or (
+        if row["exit_speed_mps"] is None or _over_limit(row, s) or (
                 miss < abs(row["exit_speed_mps"] - s.target_speed_mps) - SPEED_TOLERANCE_MPS):
             out[i] = _row_at(launcher, s, steps, shot, status_of(miss, shot, s.target_speed_mps, steps, scanned[i]))
     return out
@@ -224,11 +228,19 @@ def _verified_best(setting, row, scanned, launches, skip=frozenset()):
 
 def _candidates(setting, row, scanned):
     """``[(miss, steps, shot)]`` of the safe scanned step counts closer to the target than the row's
-    own by more than the status tolerance, nearest first."""
+    own by more than the status tolerance (every one, where the row's own is over the limit), nearest
+    first."""
     own = scanned.get(row["motor_steps"], (None, None))[1] if row["exit_speed_mps"] is not None else None
     own_speed = row["exit_speed_mps"] if own is None else own.exit_speed_mps
-    worth = math.inf if own_speed is None else abs(own_speed - setting.target_speed_mps) - SPEED_TOLERANCE_MPS
+    worth = math.inf if own_speed is None or _over_limit(row, setting) else (
+        abs(own_speed - setting.target_speed_mps) - SPEED_TOLERANCE_MPS)
     return sorted((m, k, shot) for k, (m, shot) in scanned.items() if m is not None and m < worth)
+
+
+def _over_limit(row, setting):
+    """Whether a row's own setting is over the limit less the builder's margin (a ``closure-limited``
+    row: no more closed opening exits, and this one is not safe)."""
+    return row["peak_overload_g"] is not None and row["peak_overload_g"] > safe_limit_g(setting.max_overload_g)
 
 
 def _most_closed_exiting(launcher, setting, scanned, row):

@@ -17,6 +17,7 @@ the requested and the inserted depths. A row the optimiser cannot settle is
 written with an honest status, never dropped, and never aborts the table.
 """
 import math
+import warnings
 from collections.abc import Callable
 
 import numpy as np
@@ -25,7 +26,7 @@ from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_
 from tpk_opt.config.keys import without_unset_added_keys
 from tpk_opt.config.params import Launcher
 from tpk_opt.config.tablefile import ALL_COLUMNS, MM_PER_M, Table, round_temperature_k, table_meta
-from tpk_opt.core.errors import ConfigError, InputError
+from tpk_opt.core.errors import ConfigError, InputError, NoSafeSettingWarning
 from tpk_opt.core.status import Status
 from tpk_opt.optimiser.discretisation import N_INTERVALS
 from tpk_opt.optimiser.refine import refine as refine_columns
@@ -171,12 +172,35 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
             counts[r["status"]] = counts.get(r["status"], 0) + 1
         progress(f"table: {len(rows)} rows ({len(inserted)} inserted): "
                  + ", ".join(f"{n} {s}" for s, n in counts.items()))
-    return Table(meta, rows)
+    table = Table(meta, rows)
+    unsafe = no_safe_setting_rows(table)
+    if unsafe:
+        warnings.warn(f"no safe setting (status no-safe-setting: every step count that gets the vehicle out is over "
+                      f"the {launcher.max_overload_g:g} g limit) at {where(unsafe)}: do not fire there; the firmware "
+                      "export gives its do-not-fire code at those rows and between them and their neighbours",
+                      NoSafeSettingWarning, stacklevel=2)
+    return table
 
 
 def failed_rows(table):
     """The rows of a table whose status is ``solver-failed``."""
     return [r for r in table.rows if r["status"] == Status.SOLVER_FAILED]
+
+
+def no_safe_setting_rows(table):
+    """The rows of a table whose status is ``no-safe-setting`` (the carrier must not fire there)."""
+    return [r for r in table.rows if r["status"] == Status.NO_SAFE_SETTING]
+
+
+def where(rows):
+    """The depths (and air temperatures) of rows, in words: ``250.00, 260.00 m`` or, in a 2-D table,
+    ``250.00 m (278.0, 293.0 K), 260.00 m (278.0 K)``."""
+    by_depth = {}
+    for r in rows:
+        by_depth.setdefault(r["depth_m"], []).append(r.get("air_temperature_k"))
+    if all(t is None for temps in by_depth.values() for t in temps):
+        return ", ".join(f"{d:.2f}" for d in by_depth) + " m"
+    return ", ".join(f"{d:.2f} m (" + ", ".join(f"{t:.1f}" for t in temps) + " K)" for d, temps in by_depth.items())
 
 
 def _at_temperature(launcher, temp):
