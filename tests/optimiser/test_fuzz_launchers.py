@@ -109,8 +109,9 @@ def gated_rows(table, la):
 
 def _unservable(row, la):
     """Whether a row states that no setting is safe there (the gate fails it on the limit, honestly):
-    ``closure-limited``, or ``no-exit`` at the most closed step that opens."""
-    return row["status"] == Status.CLOSURE_LIMITED or (
+    ``no-safe-setting`` (whose steps the carrier never applies), ``closure-limited``, or ``no-exit`` at
+    the most closed step that opens."""
+    return row["status"] in (Status.NO_SAFE_SETTING, Status.CLOSURE_LIMITED) or (
         row["status"] == Status.NO_EXIT and row["motor_steps"] == la.max_motor_steps - 1)
 
 

@@ -19,8 +19,9 @@ from tpk_opt.optimiser.robust import robust_rows
 from tpk_opt.optimiser.rows import quantise
 from tpk_opt.optimiser.shooting import shooter_of
 
-#: Rows whose robust setting is no start (nothing safe, no exit, failed).
-_NO_START = (Status.ROBUST_INFEASIBLE, Status.NO_EXIT, Status.SOLVER_FAILED)
+#: Rows whose robust setting is no start (nothing safe, no exit, failed: a ``no-safe-setting`` row's
+#: most closed step usually has no exit figures).
+_NO_START = (Status.ROBUST_INFEASIBLE, Status.NO_EXIT, Status.SOLVER_FAILED, Status.NO_SAFE_SETTING)
 
 
 def start_point(launcher, free, z0, pressures, robust):
