@@ -80,8 +80,7 @@ MUTANTS = (
     Mutant("best-beat-tol-x1.5", "tpk_opt/gate/check.py", "beat = (miss if exits else v_t) - speed_tol",
            "beat = (miss if exits else v_t) - 1.5 * speed_tol"),
     Mutant("corners-skipped-for-rows", "tpk_opt/gate/check.py",
-           "if sim.robust and (row is None or row[\"status\"] != Status.SOLVER_FAILED):",
-           "if sim.robust and row is None:"),
+           "    if fired and sim.robust:\n", "    if fired and sim.robust and row is None:\n"),
     # --- gate/claims.py: stated figures and status rules
     Mutant("stated-overload-tol-2g", "tpk_opt/gate/claims.py", "STATED_OVERLOAD_TOL_G = 0.05",
            "STATED_OVERLOAD_TOL_G = 2"),

@@ -124,7 +124,7 @@ def test_rows_far_too_fast_fail_whatever_they_claim(la, shipped):
         steps = hi
         res = retarget(la, table, i, steps, "quantisation-limited")  # the most open step under 70 g
         assert res.exit_speed_mps > 19.5 and res.peak_overload_g <= 70.0
-    report = check_table(table, la)
+    report = check_table(table, la, midpoints_only=True)  # the rows' claims (the path between rows at 70 g: test_path)
     for r in table.rows[:9]:
         lines = row_lines(report, r["depth_m"])
         assert any(ln.startswith("status quantisation-limited: exit speed") and "by +" in ln for ln in lines), lines

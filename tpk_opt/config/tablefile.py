@@ -326,7 +326,7 @@ def validate(table, launcher):
         r["status"] = status
         for key in PEAK_FIGURES:
             r[key] = _number(row, key, i, optional=status == Status.SOLVER_FAILED)
-        exits = status not in (Status.NO_EXIT, Status.SOLVER_FAILED)
+        exits = status not in (Status.NO_EXIT, Status.SOLVER_FAILED, Status.NO_SAFE_SETTING)
         for key in EXIT_FIGURES:
             r[key] = _number(row, key, i, optional=not exits)
         for key in ("air_temperature_k", "optimal_area_mm2") + ROBUST_COLUMNS:

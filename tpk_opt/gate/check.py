@@ -201,6 +201,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         todo += leaves
     elif every_step:
         todo += step_points(rows, launcher.sea)
+    todo = [spec for spec in todo if not spec["withheld"]]  # the carrier does not fire there
     points = []
     if workers > 1 and len(todo) > 1:  # each point judged on its own: shared out, back in order
         from tpk_opt.core.workers import ordered_map
@@ -256,15 +257,21 @@ def _check_point(sim, spec, speed_tol):
     pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], steps, sim.area(steps),
                     res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g, spec["temp"],
                     speed_judged=spec["judge_speed"])
-    if pt.peak_overload_g is not None and pt.peak_overload_g > sim.n_max:
+    # a row with no safe setting is never fired (the firmware's do-not-fire code): its claim is verified
+    # by claims.py (over the limit or no exit at its steps, and no safe step count by the search)
+    fired = row is None or row["status"] not in (Status.SOLVER_FAILED, Status.NO_SAFE_SETTING)
+    if fired and pt.peak_overload_g is not None and pt.peak_overload_g > sim.n_max:
         pt.violations.append(f"peak overload {pt.peak_overload_g:.3f} g exceeds the limit {sim.n_max:g} g "
                              f"by {pt.peak_overload_g - sim.n_max:.3f} g")
     if row is not None:
         pt.violations += stated_figure_violations(row, res)
         pt.violations += status_violations(row, res, _RowContext(sim, spec))
-    if spec["judge_speed"] and (row is None or row["status"] != Status.SOLVER_FAILED):
+    if row is not None and row["status"] == Status.NO_SAFE_SETTING:
+        pt.notes.append("no safe setting: the carrier does not fire here nor between this row and its "
+                        "neighbours (the firmware's do-not-fire code); those points are not judged")
+    if fired and spec["judge_speed"]:
         _judge_speed(sim, pt, spec, exits, speed_tol)
-    if sim.robust and (row is None or row["status"] != Status.SOLVER_FAILED):
+    if fired and sim.robust:
         _check_corners(sim, pt, row, spec)
     return pt
 

@@ -166,8 +166,8 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
     def stair_ends(a, b):
         if not runs:
             runs.update((k, (lo, hi)) for k, lo, hi in step_depths(row_a, row_b))
-        ks = sorted((steps_at(a), steps_at(b)))
-        return [d for k in range(ks[0], ks[1] + 1) for d in runs[k] if a < d < b]
+        ks = sorted((steps_at(a), steps_at(b)))  # a count the rule skips (more than a step a millimetre) has no run
+        return [d for k in range(ks[0], ks[1] + 1) for d in runs.get(k, ()) if a < d < b]
 
     while True:
         over, missed = broken()
@@ -202,6 +202,8 @@ def path_points(sim, rows, sea, speed_tol):
         d_a, d_b = depth_mm(a["depth_m"]), depth_mm(b["depth_m"])
         mid = (d_a + d_b) // 2
         claims_target = _claims_target(a, b)
+        if Status.NO_SAFE_SETTING in (a["status"], b["status"]):  # the carrier does not fire in between
+            continue
         for d in path_depths(sim, a, b, sea, speed_tol):
             steps = carrier_steps(d, d_a, a["motor_steps"], d_b, b["motor_steps"])
             todo.append(point_spec("midpoint" if d == mid else "path", d / MM_PER_M, temp, steps, [a, b], sea,

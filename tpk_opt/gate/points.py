@@ -94,6 +94,8 @@ def _temperature_segment(sim, a, b, sea, speed_tol):
     """The points :func:`temperature_points` judges between two columns ``a`` and ``b`` of one depth."""
     v_t, pressure = sim.launcher.target_speed_mps, point_spec("row", a["depth_m"], None, 0, [], sea)["pressure"]
     t_a, t_b = temperature_dk(a["air_temperature_k"]), temperature_dk(b["air_temperature_k"])
+    if Status.NO_SAFE_SETTING in (a["status"], b["status"]):  # the carrier does not fire in between
+        return []
     both_ok = a["status"] == Status.OK and b["status"] == Status.OK
     speed_missed = []  # once a point between two ok columns misses, the speed needs no further bound
 

@@ -17,19 +17,24 @@ two ends only. A 2-D table: :mod:`tpk_opt.gate.steps_2d`.
 """
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, depth_mm
-from tpk_opt.core.status import Status
+from tpk_opt.core.status import Status, withholds_fire
 
 
 def point_spec(kind, depth, temp, steps, neighbours, sea, row=None, judge_speed=True):
     """A point for the gate to simulate (dict): where, at which steps, and how to judge it.
 
+    ``withheld``: the point lies strictly between rows one of which is ``no-safe-setting``; the carrier
+    does not fire there (:func:`tpk_opt.core.status.withholds_fire`), and the gate does not judge it.
     ``judge_speed`` False: the point bounds the peak overload of the carrier's path between rows that do
     not both claim the target, and its speed is judged at the rows and the midpoint only
     (:mod:`tpk_opt.gate.path`).
     """
+    statuses = [r["status"] for r in neighbours]
     return {"kind": kind, "depth": depth, "pressure": float(depth_to_pressure_bar(depth, *sea)), "temp": temp,
-            "steps": steps, "both_ok": all(r["status"] == Status.OK for r in neighbours), "row": row,
-            "judge_speed": judge_speed}
+            "steps": steps, "both_ok": all(s == Status.OK for s in statuses), "row": row,
+            "judge_speed": judge_speed,
+            # strictly between rows, one of which has no safe setting: the carrier does not fire there
+            "withheld": row is None and withholds_fire([1] * len(statuses), statuses)}
 
 
 def _first(lo, hi, pred):
