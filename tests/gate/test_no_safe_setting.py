@@ -17,7 +17,7 @@ from conftest import run_cli as run
 
 from tpk_opt import Launcher, read_table, simulate
 from tpk_opt.config.tablefile import Table, validate
-from tpk_opt.core.errors import NoSafeSettingWarning, TableError
+from tpk_opt.core.errors import NoSafeSettingWarning
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
 from tpk_opt.gate.check import check_table, judged_point
 from tpk_opt.gate.resimulator import Resimulator
@@ -44,22 +44,6 @@ def tube(coarse=True):
 def launches_at_every_step(la, row):
     """The independent re-simulation of a row's depth at every step count that opens."""
     return {k: simulate(la, row["pressure_bar"], float(la.area_at_steps_mm2(k))) for k in range(la.max_motor_steps)}
-
-
-def validates(table, la):
-    """Whether the table file accepts the rows (a ``no-safe-setting`` row at a step count that does not
-    exit has no exit figures)."""
-    try:
-        validate(table, la)
-    except TableError as exc:
-        if "exit_speed_mps" in str(exc) or "exit_time_s" in str(exc):
-            return False
-        raise
-    return True
-
-
-NEEDS_VALIDATION = ("tpk_opt/config/tablefile.validate still requires the exit figures of a no-safe-setting "
-                    "row (its owner's change: no exit figures for Status.NO_SAFE_SETTING, as for no-exit)")
 
 
 @pytest.fixture(scope="module")
@@ -207,8 +191,6 @@ def test_the_tube_goes_from_table_to_export_with_do_not_fire_codes(capsys, tmp_p
     for r in unsafe:
         every = launches_at_every_step(la, {"pressure_bar": float(r["pressure_bar"])})
         assert all(not res.success or res.peak_overload_g > la.max_overload_g for res in every.values())
-    if not validates(table, la):
-        pytest.xfail(NEEDS_VALIDATION)
     assert run(capsys, "check", path, "--config", cfg)[0] == 0
     header = tmp_path / "t.h"
     code, out, err = run(capsys, "export", path, "--config", cfg, "-o", header, "--self-test")
