@@ -69,7 +69,7 @@ def test_a_row_short_of_a_reachable_target_fails_whatever_it_claims(la, three_ro
     table = copy.deepcopy(three_rows)
     res = retarget(la, table, 1, 1900, status)  # the 6 bar row; 1524 steps give 18.9 m/s
     assert res.exit_speed_mps < 16.5 and res.peak_overload_g < 70.0  # safe, but 2.7 m/s short
-    report = check_table(table, la)
+    report = check_table(table, la, midpoints_only=True)  # the row's claim (the path between rows: test_path)
     assert not report.passed and report.robust == (status == "robust-infeasible")
     lines = row_lines(report, table.rows[1]["depth_m"])
     named = [ln for ln in lines if ln.startswith(f"status {status}: exit speed")]
@@ -93,7 +93,7 @@ def test_every_row_more_closed_fails(la, shipped):
     table = copy.deepcopy(shipped)
     for i in range(9):  # the 2-10 bar rows
         retarget(la, table, i, table.rows[i]["motor_steps"] + 300, "speed-limited")
-    report = check_table(table, la)
+    report = check_table(table, la, midpoints_only=True)  # the rows' claims
     failing_rows = {p.depth_m for p, v in report.violations() if p is not None and p.kind == "row"
                     and v.startswith("status speed-limited: exit speed")}
     assert failing_rows == {r["depth_m"] for r in table.rows[:9]}

@@ -206,3 +206,24 @@ def test_a_throttled_launch_is_confirmed_whatever_its_speed(launcher):
     row["exit_time_s"] = 57.0 * natural
     assert confirm.is_throttled(launcher, setting, row) and confirm.needs_confirmation(launcher, setting, row)
     assert not confirm.is_throttled(launcher, setting, dict(row, exit_time_s=None))
+
+
+@pytest.mark.slow  # about 5 s: the tube's slow launches
+def test_a_row_whose_open_valve_stalls_is_settled_where_a_more_closed_valve_gets_the_vehicle_out():
+    """A 324 mm tube (250 kg, 40 g) at 240 m: fully open the vehicle stalls in the tube, and so it does at
+    the most closed step; at about 1830 steps the chamber fills slowly enough that it leaves at about
+    1 m/s under the limit. The row is not ``no-exit`` (the gate's search finds that setting), and its
+    setting exits under the limit by the independent adaptive simulation."""
+    from tpk_opt import Launcher
+
+    la = Launcher.default().replace(caliber_m=0.324, vehicle_mass_kg=250.0, cylinder_volume_m3=0.06,
+                                    cylinder_pressure_bar=200.0, chamber_volume_m3=0.025, stroke_m=3.0,
+                                    valve_area_max_mm2=900.0, target_speed_mps=12.0, max_overload_g=40.0)
+    table = build_table(la, depths_m=[240.0], refine=False)
+    row = table.rows[0]
+    open_valve = simulate(la, row["pressure_bar"], la.valve_area_max_mm2)
+    assert not open_valve.success  # the premise: fully open it does not leave the tube
+    assert row["status"] != Status.NO_EXIT
+    res = simulate(la, row["pressure_bar"], float(la.area_at_steps_mm2(row["motor_steps"])))
+    assert res.success and res.peak_overload_g <= 40.0 and res.exit_speed_mps > 0.5
+    assert check_table(table, la).passed

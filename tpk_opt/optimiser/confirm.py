@@ -292,15 +292,42 @@ def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True)
     return row_at(setting, lo, launches.shot(lo), Status.CLOSURE_LIMITED)
 
 
-def no_exit_row(launcher, setting, launches, row_at):
-    """The ``no-exit`` row of a setting whose open valve does not get the vehicle out of the tube.
+def most_open_safe_exit(launcher, setting, launches):
+    """The most open step count under the limit (less the builder's margin) if the vehicle leaves the tube
+    there, else ``None``: where the open valve does not get the vehicle out, a more closed one may (a slow,
+    deep launch stalls on its stops, and a valve that fills the chamber more slowly can keep it moving:
+    the 324 mm tube at 240 m leaves at 1829 steps, 1.2 m/s, while fully open it does not). The boundary
+    is found by bisection on the adaptive peak, which falls as the valve closes (the builder's
+    heuristic: the gate's search assumes nothing of the kind and judges the row)."""
+    top, limit = launcher.max_motor_steps - 1, safe_limit_g(setting.max_overload_g)
+    lo, hi = 0, top
+    for k in (lo, hi):
+        if launches(k) is None:
+            return None
+    if launches(lo).peak_overload_g <= limit or launches(hi).peak_overload_g > limit:
+        return None  # the open valve is safe (and does not exit), or nothing is safe
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if launches(mid) is None:
+            return None
+        lo, hi = (mid, hi) if launches(mid).peak_overload_g > limit else (lo, mid)
+    return hi if launches.shot(hi) is not None else None
 
-    No step count does, so the row is the setting that harms least if the carrier fires anyway:
+
+def no_exit_row(launcher, setting, launches, row_at):
+    """The row of a setting whose open valve does not get the vehicle out of the tube.
+
+    Where a more closed step count gets the vehicle out under the limit (:func:`most_open_safe_exit`),
+    the row is settled there (:func:`_settled`). Otherwise it is ``no-exit``, at the setting that harms
+    least if the carrier fires anyway:
     the open valve where its peak overload is under the limit (less the builder's margin), else the
     most closed step count that opens (the peak falls as the valve closes; rows there interpolate to
     it, and between them the carrier applies it too). The figures are the adaptive launch's peaks
     (no exit figures).
     """
+    exiting = most_open_safe_exit(launcher, setting, launches)
+    if exiting is not None:
+        return _settled(launcher, setting, launches, exiting, row_at)
     top, open_launch = launcher.max_motor_steps - 1, launches(0)
     steps = 0 if open_launch.peak_overload_g <= safe_limit_g(setting.max_overload_g) else top
     launch = launches(steps)
