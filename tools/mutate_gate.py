@@ -77,8 +77,10 @@ MUTANTS = (
            "self.worst(pressure, steps, temperature)[0] <= self.n_max + 0.5",
            equivalent="Resimulator.safe is not called by the gate (its search uses gate.search._Samples.safe, "
                       "mutated separately); only tests call it, as an oracle, and none with robust=True"),
-    Mutant("best-beat-tol-x1.5", "tpk_opt/gate/check.py", "beat = (miss if exits else v_t) - speed_tol",
-           "beat = (miss if exits else v_t) - 1.5 * speed_tol"),
+    Mutant("best-beat-tol-x1.5", "tpk_opt/gate/check.py", "beat = miss - speed_tol if exits else math.inf",
+           "beat = miss - 1.5 * speed_tol if exits else math.inf"),
+    Mutant("no-exit-beat-target", "tpk_opt/gate/check.py", "beat = miss - speed_tol if exits else math.inf",
+           "beat = miss - speed_tol if exits else v_t - speed_tol"),
     Mutant("corners-skipped-for-rows", "tpk_opt/gate/check.py",
            "    if fired and sim.robust:\n", "    if fired and sim.robust and row is None:\n"),
     # --- gate/claims.py: stated figures and status rules

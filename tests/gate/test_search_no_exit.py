@@ -115,3 +115,17 @@ def test_a_no_exit_row_at_the_open_valve_fails_where_a_more_closed_count_exits_s
     steps = int(found[0].split("setting here: ")[1].split(" steps")[0])
     res = simulate(long_stroke, report["points"][0]["pressure_bar"], float(long_stroke.area_at_steps_mm2(steps)))
     assert res.success and res.peak_overload_g <= long_stroke.max_overload_g and math.isfinite(res.exit_speed_mps)
+
+
+def test_a_no_exit_claim_fails_whatever_the_speed_tolerance_where_a_safe_count_exits(long_stroke):
+    """Any safe count that gets the vehicle out disproves a ``no-exit`` point, however far from the target:
+    with a tolerance wider than the target less that count's speed (3.8 m/s against 18.9), the point
+    fails all the same (it passed when a no-exit point searched only for speeds within the target less
+    the tolerance)."""
+    from tpk_opt.gate.check import check_table
+
+    table = _one_row_table(long_stroke, DEPTH_M, 0)
+    report = check_table(table, long_stroke, speed_tol_mps=16.0)
+    assert not report.passed
+    assert any("no exit: the vehicle does not leave the tube, but the gate's search finds a safe setting" in v
+               for _, v in report.violations())

@@ -307,7 +307,7 @@ def _judge_speed(sim, pt, spec, exits, speed_tol):
         pt.violations.append(f"exit speed {pt.exit_speed_mps:.3f} m/s misses the target {v_t:g} m/s by "
                              f"{pt.exit_speed_mps - v_t:+.3f} m/s (tolerance {speed_tol:g})")
         return
-    beat = (miss if exits else v_t) - speed_tol
+    beat = miss - speed_tol if exits else math.inf  # any safe count that exits disproves a no-exit point
     best = sim.best(spec["pressure"], spec["temp"], beat, (pt.motor_steps,))
     pt.best_setting = {"steps": best.steps, "exit_speed_mps": best.exit_speed_mps,
                        "peak_overload_g": best.peak_overload_g, "launches": best.evaluations}
