@@ -101,17 +101,26 @@ def step_effects(figures, d_a, s_a, d_b, s_b):
     return dn, dv
 
 
-def _range(values, keys, i, jump):
+def _range(values, keys, i, jump, secants):
     """Piyavskii's ``(low, high)`` of one figure on ``[keys[i], keys[i + 1]]`` (``None``: unknown there),
+    with the local slope of the ``secants`` (indices of intervals: the interval and its neighbours),
     widened by ``jump`` (the path's stairs)."""
-    near = range(max(i - 1, 0), min(i + 2, len(keys) - 1))
-    ends = [values[keys[j]] for j in range(max(i - 1, 0), min(i + 3, len(keys)))]
-    if any(x is None for x in ends):
+    if any(values[keys[j]] is None or values[keys[j + 1]] is None for j in secants):
         return None
-    slope = SLOPE_FACTOR * max(abs(values[keys[j + 1]] - values[keys[j]]) / (keys[j + 1] - keys[j]) for j in near)
+    slope = SLOPE_FACTOR * max(abs(values[keys[j + 1]] - values[keys[j]]) / (keys[j + 1] - keys[j]) for j in secants)
     fa, fb = values[keys[i]], values[keys[i + 1]]
     spread = 0.5 * slope * (keys[i + 1] - keys[i]) + jump
     return 0.5 * (fa + fb) - spread, 0.5 * (fa + fb) + spread
+
+
+def _secants(counts, i):
+    """The intervals whose secants give interval ``i``'s local slope: it and its two neighbours, but for an
+    interval inside one stair (one step count at both ends) only those inside the same stair: a secant
+    across a change of steps holds the step's jump, which the allowance bounds, not the slope."""
+    near = range(max(i - 1, 0), min(i + 2, len(counts) - 1))
+    if counts[i] != counts[i + 1]:
+        return list(near)
+    return [j for j in near if counts[j] == counts[j + 1] == counts[i]]
 
 
 def _claims_target(row_a, row_b):
@@ -172,13 +181,14 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
     while True:
         over, missed = broken()
         keys = sorted(f.n)
+        counts = [steps_at(d) for d in keys]
         split = []
         for i, (a, b) in enumerate(zip(keys, keys[1:])):
             if b - a < 2:
                 continue
-            stairs = abs(steps_at(a) - steps_at(b))
-            n = None if over else _range(f.n, keys, i, jump_n if stairs else 0.0)
-            v = None if missed else _range(f.v, keys, i, jump_v if stairs else 0.0)
+            stairs, secants = abs(counts[i] - counts[i + 1]), _secants(counts, i)
+            n = None if over else _range(f.n, keys, i, jump_n if stairs else 0.0, secants)
+            v = None if missed else _range(f.v, keys, i, jump_v if stairs else 0.0, secants)
             if (not over and (n is None or not n[1] <= n_max)) or (
                     not missed and (v is None or not v_t - speed_tol <= v[0] <= v[1] <= v_t + speed_tol)):
                 split += stair_ends(a, b) if 0 < stairs <= STAIRS_AT_ONCE else [(a + b) // 2]
