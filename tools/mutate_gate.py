@@ -128,7 +128,8 @@ MUTANTS = (
     Mutant("robust-infeasible-unchecked", "tpk_opt/gate/claims.py",
            "        return _robust_infeasible_violations(steps, ctx)\n", "        return []\n"),
     Mutant("target-met-unchecked", "tpk_opt/gate/claims.py",
-           "best = _search(ctx, SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS, steps)", "best = _search(ctx, 0.0, steps)"),
+           "best = _search(ctx, SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS, steps, margin_g",
+           "best = _search(ctx, 0.0, steps, margin_g"),
     Mutant("target-met-slack-x50", "tpk_opt/gate/claims.py", "TARGET_MET_SLACK_MPS = 1e-4",
            "TARGET_MET_SLACK_MPS = 5e-3"),
     Mutant("neighbour-safe-limit+0.5g", "tpk_opt/gate/claims.py",
@@ -153,6 +154,8 @@ MUTANTS = (
     Mutant("search-no-exit-ruled-out", "tpk_opt/gate/search.py",
            "if _range(s.x[a], s.x[b], _local(sx, i), h)[1] < 1.0:",
            "if True:"),
+    Mutant("target-met-no-margin", "tpk_opt/gate/claims.py", "steps, margin_g=OVERLOAD_MARGIN_G)",
+           "steps, margin_g=0.0)"),
     # --- the carrier's path between rows (the default check's bound)
     Mutant("path-no-step-jump", "tpk_opt/gate/path.py", "    jump_n, jump_v = step_effects(f, d_a, s_a, d_b, s_b)",
            "    jump_n, jump_v = 0.0, 0.0"),

@@ -16,9 +16,9 @@ from conftest import SHIPPED_TABLE
 from conftest import run_cli as run
 
 from tpk_opt import Launcher, read_table, simulate
-from tpk_opt.config.tablefile import Table, validate
+from tpk_opt.config.tablefile import Table, table_meta, validate
 from tpk_opt.core.errors import NoSafeSettingWarning
-from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
+from tpk_opt.core.status import OVERLOAD_MARGIN_G, SPEED_TOLERANCE_MPS, Status
 from tpk_opt.gate.check import check_table, judged_point
 from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.steps import point_spec
@@ -167,6 +167,31 @@ def test_a_row_just_short_where_a_whole_step_meets_the_target_fails(launcher, sh
     lines = [v for _, v in check_table(table, launcher).violations()]
     assert any(f"status {status} claims that no whole step count meets the target, but " in v
                and f"(status tolerance {SPEED_TOLERANCE_MPS:g} m/s)" in v for v in lines), lines
+
+
+@pytest.mark.parametrize("room_g, holds", [(0.5 * OVERLOAD_MARGIN_G, True), (2.0 * OVERLOAD_MARGIN_G, False)])
+def test_a_step_that_meets_the_target_within_the_builders_margin_does_not_disprove_the_claim(launcher, shipped,
+                                                                                             room_g, holds):
+    """The builder's claim that no whole step meets the target is made with its margin under the limit
+    (a step within 0.01 g of the limit is not safe to it). With the limit just over the peak of the most
+    closed step that meets the target (the least peak of those that do) by half the margin, the claim of
+    a row one step more closed stands; by twice the margin it falls."""
+    table = one_row(shipped, 4)
+    row, v_t = table.rows[0], launcher.target_speed_mps
+
+    def launch(k):
+        return simulate(launcher, row["pressure_bar"], float(launcher.area_at_steps_mm2(k)))
+
+    meeting = [k for k in range(row["motor_steps"] - 6, row["motor_steps"] + 7)
+               if abs(launch(k).exit_speed_mps - v_t) < SPEED_TOLERANCE_MPS - 1e-3]
+    last = max(meeting)  # the most closed count that meets the target: the least peak among them
+    assert row["motor_steps"] in meeting and last < row["motor_steps"] + 6
+    la = launcher.replace(max_overload_g=launch(last).peak_overload_g + room_g)
+    table.meta = table_meta(la, table.meta["grid"])
+    retarget(la, row, last + 1, "quantisation-limited")  # the next count misses the target, under the limit
+    lines = [v for _, v in check_table(table, la).violations()]
+    claim = [v for v in lines if "claims that no whole step count meets the target" in v]
+    assert (not claim) == holds, lines
 
 
 @pytest.mark.slow

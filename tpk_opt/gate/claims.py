@@ -150,20 +150,22 @@ def status_violations(row, launch, ctx):
     return []
 
 
-def _search(ctx, beat_mps, steps, nominal=False):
+def _search(ctx, beat_mps, steps, nominal=False, margin_g=0.0):
     """The gate's search at the row's point (:func:`tpk_opt.gate.search.best_safe_setting`), over the
-    tolerance box where the check is robust unless ``nominal``."""
-    sim = _Nominal(ctx.sim) if nominal and ctx.sim.robust else ctx.sim
+    tolerance box where the check is robust unless ``nominal``, with "safe" meaning ``margin_g`` under
+    the limit."""
+    sim = ctx.sim
+    if (nominal and sim.robust) or margin_g:
+        sim = _View(sim, robust=sim.robust and not nominal, n_max=sim.n_max - margin_g)
     return best_safe_setting(sim, ctx.spec["pressure"], ctx.spec["temp"], beat_mps, (steps,))
 
 
-class _Nominal:
-    """A resimulator's launches judged at the nominal launcher alone (its memo shared)."""
+class _View:
+    """A resimulator's launches (its memo shared) judged otherwise: at the nominal launcher alone
+    (``robust`` False) or against another limit (``n_max``)."""
 
-    robust = False
-
-    def __init__(self, sim):
-        self._sim = sim
+    def __init__(self, sim, robust, n_max):
+        self._sim, self.robust, self.n_max = sim, robust, n_max
 
     def __getattr__(self, name):
         return getattr(self._sim, name)
@@ -217,8 +219,11 @@ def _target_met_violations(status, steps, ctx):
     """A status that says no whole step count meets the target (``quantisation-limited``,
     ``speed-limited``): the gate's search must find no safe step count within the status tolerance of
     it (less :data:`TARGET_MET_SLACK_MPS`). The neighbours alone do not say: one step can be worth far
-    less than the tolerance the gate allows a point (0.0066 m/s on the default motor against 0.1)."""
-    best = _search(ctx, SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS, steps)
+    less than the tolerance the gate allows a point (0.0066 m/s on the default motor against 0.1). A step
+    count that meets the target within the builder's margin under the limit
+    (:data:`~tpk_opt.core.status.OVERLOAD_MARGIN_G`) does not count: the builder's claim is made with it
+    (a row of the default 2-D table: 1 step meets the target at 69.996 g)."""
+    best = _search(ctx, SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS, steps, margin_g=OVERLOAD_MARGIN_G)
     if best.exhausted:
         return [f"status {status}, but the gate could not bound the settings that meet the target here within "
                 f"{best.evaluations} launches"]
