@@ -292,25 +292,42 @@ def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True)
     return row_at(setting, lo, launches.shot(lo), Status.CLOSURE_LIMITED)
 
 
+#: A vehicle that travels less than this share of the stroke with the valve fully open is taken to stay in
+#: the tube at every opening (:func:`most_open_safe_exit` does not look further: its launches can take
+#: seconds each on extreme launchers); the gate's search judges the row either way. The stalls that a more
+#: closed valve turns into an exit travel 0.78 (the 324 mm tube at 240 m) and 0.88 (a 3.0 m stroke at
+#: 180 m) of the stroke fully open.
+NEAR_EXIT_TRAVEL = 0.5
+
+
 def most_open_safe_exit(launcher, setting, launches):
     """The most open step count under the limit (less the builder's margin) if the vehicle leaves the tube
     there, else ``None``: where the open valve does not get the vehicle out, a more closed one may (a slow,
     deep launch stalls on its stops, and a valve that fills the chamber more slowly can keep it moving:
     the 324 mm tube at 240 m leaves at 1829 steps, 1.2 m/s, while fully open it does not). The boundary
-    is found by bisection on the adaptive peak, which falls as the valve closes (the builder's
-    heuristic: the gate's search assumes nothing of the kind and judges the row)."""
+    is found by regula falsi (Illinois) on the adaptive peak over whole steps, which falls as the valve
+    closes, nearly linearly (the builder's heuristic: the gate's search assumes nothing of the kind and
+    judges the row); a handful of launches, each of which can take seconds on an extreme launcher."""
     top, limit = launcher.max_motor_steps - 1, safe_limit_g(setting.max_overload_g)
     lo, hi = 0, top
     for k in (lo, hi):
         if launches(k) is None:
             return None
-    if launches(lo).peak_overload_g <= limit or launches(hi).peak_overload_g > limit:
-        return None  # the open valve is safe (and does not exit), or nothing is safe
+    g_lo, g_hi = launches(lo).peak_overload_g - limit, launches(hi).peak_overload_g - limit
+    if g_lo <= 0 or g_hi > 0 or launches(lo).travel_ratio < NEAR_EXIT_TRAVEL:
+        return None  # the open valve is safe (and does not exit), nothing is safe, or the vehicle is far in
+    side = 0
     while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if launches(mid) is None:
+        k = min(max(lo + round(g_lo / (g_lo - g_hi) * (hi - lo)), lo + 1), hi - 1)
+        if launches(k) is None:
             return None
-        lo, hi = (mid, hi) if launches(mid).peak_overload_g > limit else (lo, mid)
+        g = launches(k).peak_overload_g - limit
+        if g > 0:
+            lo, g_lo = k, g
+            g_hi, side = (0.5 * g_hi if side == 1 else g_hi), 1  # the same side twice: halve the other's value
+        else:
+            hi, g_hi = k, g
+            g_lo, side = (0.5 * g_lo if side == -1 else g_lo), -1
     return hi if launches.shot(hi) is not None else None
 
 
