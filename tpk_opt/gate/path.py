@@ -17,7 +17,7 @@ interval and of its two neighbours, on the path's own figures ``n(d)`` and
 ``v(d)`` simulated at whole millimetres. The path is a staircase: ``k(d)`` moves
 by whole steps, so besides its smooth part it jumps by the effect of one step.
 That jump is measured for this table, at both rows of the interval and at its
-midpoint (the launch one step towards the other row: :func:`step_effects`), and every bound of an
+midpoint (the launch one step away: :func:`step_effects`), and every bound of an
 interval across which the steps change is widened by :data:`SLOPE_FACTOR` times
 the larger of the two; an interval whose two ends share their step count holds
 no jump. An interval whose bound could break the limit (or the speed tolerance)
@@ -80,18 +80,20 @@ class _Figures:
 
 
 def step_effects(figures, d_a, s_a, d_b, s_b):
-    """``(overload, speed)``: the largest change one whole step makes at the interval's two rows and at
-    its midpoint, each measured one step towards the other row's count [g, m/s] (``inf`` where a launch
-    there does not exit or cannot be followed; ``0`` where both rows have the same steps, so the path has
-    no jump). The step's effect changes along the opening (a step moves the area more in some parts of
-    the valve's travel than in others): three places, and the bound's factor over the largest."""
+    """``(overload, speed)``: the largest change one whole step makes at the interval's two rows (one step
+    more open, where the peak rises: the same launch for both intervals of a row) and at its midpoint
+    (one step towards the deeper row's count) [g, m/s] (``inf`` where a launch there does not exit or
+    cannot be followed; ``0`` where both rows have the same steps, so the path has no jump). The step's
+    effect changes along the opening (a step moves the area more in some parts of the valve's travel than
+    in others): three places, and the bound's factor over the largest."""
     if s_a == s_b:
         return 0.0, 0.0
     toward = 1 if s_b > s_a else -1
     mid = (d_a + d_b) // 2
     s_mid = carrier_steps(mid, d_a, s_a, d_b, s_b)
     dn = dv = 0.0
-    for d, k, step in ((d_a, s_a, toward), (mid, s_mid, toward if s_mid != s_b else -toward), (d_b, s_b, -toward)):
+    for d, k, step in ((d_a, s_a, -1 if s_a > 0 else 1), (mid, s_mid, toward if s_mid != s_b else -toward),
+                       (d_b, s_b, -1 if s_b > 0 else 1)):
         here, there = figures.launch(d, k), figures.launch(d, k + step)
         if here is None or there is None:
             return math.inf, math.inf
