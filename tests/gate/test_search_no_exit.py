@@ -99,6 +99,7 @@ def _one_row_table(launcher, depth_m, steps):
     return Table(table_meta(launcher, grid), [row])
 
 
+@pytest.mark.slow  # about 4 s; the check of the same row is in the default suite (the test below)
 def test_a_no_exit_row_at_the_open_valve_fails_where_a_more_closed_count_exits_safely(capsys, tmp_path,
                                                                                      long_stroke):
     config = tmp_path / "stroke3.toml"
