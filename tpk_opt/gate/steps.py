@@ -74,12 +74,13 @@ def step_depths(row_a, row_b):
 
 
 def step_points(rows, sea):
-    """The extra points of ``--every-step`` of a 1-D table: both ends of every step count of every
-    interval (a 2-D table: :func:`tpk_opt.gate.steps_2d.step_points_2d`)."""
-    todo = []
+    """The extra points of ``--every-step`` along one column: both ends of every step count of every
+    interval, at the rows' air temperature (``None`` in a 1-D table; a 2-D table of several columns:
+    :func:`tpk_opt.gate.steps_2d.step_points_2d`)."""
+    todo, temp = [], rows[0].get("air_temperature_k")
     for a, b in zip(rows, rows[1:]):
         for k, lo, hi in step_depths(a, b):
-            todo.append(point_spec("step-shallow", lo / 1000.0, None, k, [a, b], sea))
+            todo.append(point_spec("step-shallow", lo / 1000.0, temp, k, [a, b], sea))
             if hi != lo:
-                todo.append(point_spec("step-deep", hi / 1000.0, None, k, [a, b], sea))
+                todo.append(point_spec("step-deep", hi / 1000.0, temp, k, [a, b], sea))
     return todo

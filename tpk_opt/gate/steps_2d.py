@@ -65,7 +65,7 @@ import numpy as np
 
 from tpk_opt.config.tablefile import depth_mm, temperature_dk
 from tpk_opt.core.status import Status
-from tpk_opt.gate.steps import point_spec, step_depths
+from tpk_opt.gate.steps import point_spec, step_points
 
 #: Exit speeds above this are on the fast branch, where the speed is monotone in depth and
 #: temperature [m/s] (:func:`tests/gate/test_check.py::test_fixed_setting_figures_fall_with_depth`).
@@ -322,18 +322,6 @@ class _Strip:
         return [spec], used
 
 
-def _one_column(rows, sea):
-    """A table of one column has no cell: along it the carrier's rule is the 1-D one, so every step count's
-    run of millimetres is judged at both ends, at the column's temperature (:func:`tpk_opt.gate.steps.step_depths`)."""
-    temp, todo = rows[0]["air_temperature_k"], []
-    for a, b in zip(rows, rows[1:]):
-        for k, lo, hi in step_depths(a, b):
-            todo.append(point_spec("step-shallow", lo / 1000.0, temp, k, [a, b], sea))
-            if hi != lo:
-                todo.append(point_spec("step-deep", hi / 1000.0, temp, k, [a, b], sea))
-    return todo
-
-
 def step_points_2d(sim, rows, sea, speed_tol, progress=None):
     """``--every-step`` of a 2-D table: ``(bounds, leaves)``.
 
@@ -343,7 +331,7 @@ def step_points_2d(sim, rows, sea, speed_tol, progress=None):
     ``step-deep``), each once.
     """
     if len({r["air_temperature_k"] for r in rows}) == 1:
-        return [], _one_column(rows, sea)
+        return [], step_points(rows, sea)  # one column has no cell: along it the rule is the 1-D one
     bounds, leaves, seen = [], [], set()
     strips = _strips(rows)
     for n, cells in enumerate(strips, 1):
