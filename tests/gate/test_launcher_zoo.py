@@ -4,7 +4,7 @@ For each: the table passes its own default (complete) check, and an independent 
 at 40 millimetres between rows drawn at random (seeded), the adaptive simulation of the steps the
 carrier applies there (:func:`tpk_opt.config.tablefile.carrier_steps`, computed here) is under the
 overload limit, and between two ``ok`` rows within the gate's speed tolerance of the target. The
-default suite holds the two quickest; three in the slow job, six with -m extended.
+default suite holds the three quickest; two in the slow job, six with -m extended.
 """
 import random
 
@@ -35,7 +35,7 @@ ZOO = {
                         chamber_volume_m3=0.025, stroke_m=3.0, valve_area_max_mm2=900.0, target_speed_mps=12.0,
                         max_overload_g=40.0), range(10, 301, 10)),
 }
-QUICK = ("short-stroke-12mps", "small-100mm-8kg")
+QUICK = ("short-stroke-12mps", "small-100mm-8kg", "slow-6mps")
 #: Beyond CI's budget (about 1-2 min each on this machine): run with -m extended.
 LONG = ("limit-30g", "light-5kg-200g", "past-the-reach", "coarse-motor-60g", "tube-324mm", "real-air")
 #: The builder's known failures on its own complete check, with the reason (strict: a fix makes them fail).
