@@ -41,9 +41,8 @@ import math
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import MM_PER_M, carrier_steps, depth_mm
 from tpk_opt.core.errors import SolverError
-from tpk_opt.core.status import Status
 from tpk_opt.gate.search import SLOPE_FACTOR
-from tpk_opt.gate.steps import point_spec, step_depths
+from tpk_opt.gate.steps import claims_target, fire_withheld_between, point_spec, step_depths
 
 #: The first samples of a path: its two rows and this many equal parts between them.
 INITIAL_PARTS = 4
@@ -125,10 +124,6 @@ def _secants(counts, i):
     return [j for j in near if counts[j] == counts[j + 1] == counts[i]]
 
 
-def _claims_target(row_a, row_b):
-    return row_a["status"] == Status.OK and row_b["status"] == Status.OK
-
-
 def path_depths(sim, row_a, row_b, sea, speed_tol):
     """Every millimetre of ``(row_a, row_b)`` (exclusive) the gate simulates to bound the carrier's path.
 
@@ -162,14 +157,14 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
     f = _Figures(sim, sea, row_a.get("air_temperature_k"), steps_at)
     jump_n, jump_v = step_effects(f, d_a, s_a, d_b, s_b)
     v_t, n_max = sim.launcher.target_speed_mps, sim.n_max
-    claims_target = _claims_target(row_a, row_b)
+    target_claimed = claims_target([row_a, row_b])
     for i in range(INITIAL_PARTS + 1):
         f.add(d_a + (d_b - d_a) * i // INITIAL_PARTS)
     f.add((d_a + d_b) // 2)  # the midpoint is one of the first samples
 
     def broken():
         over = any(n is not None and n > n_max for n in f.n.values())
-        missed = not claims_target or any(v is None or abs(v - v_t) > speed_tol for v in f.v.values())
+        missed = not target_claimed or any(v is None or abs(v - v_t) > speed_tol for v in f.v.values())
         return over, missed
 
     runs = {}  # every step count's run of millimetres in the interval, found when first needed
@@ -213,11 +208,11 @@ def path_points(sim, rows, sea, speed_tol):
         a, b = row, rows[i + 1]
         d_a, d_b = depth_mm(a["depth_m"]), depth_mm(b["depth_m"])
         mid = (d_a + d_b) // 2
-        claims_target = _claims_target(a, b)
-        if Status.NO_SAFE_SETTING in (a["status"], b["status"]):  # the carrier does not fire in between
+        if fire_withheld_between([a, b]):  # the carrier does not fire in between: nothing to judge or simulate
             continue
+        target_claimed = claims_target([a, b])
         for d in path_depths(sim, a, b, sea, speed_tol):
             steps = carrier_steps(d, d_a, a["motor_steps"], d_b, b["motor_steps"])
             todo.append(point_spec("midpoint" if d == mid else "path", d / MM_PER_M, temp, steps, [a, b], sea,
-                                   judge_speed=claims_target or d == mid))
+                                   judge_speed=target_claimed or d == mid))
     return todo

@@ -7,10 +7,9 @@ millimetres and tenths of a kelvin, :func:`tpk_opt.config.tablefile.carrier_step
 and how to judge it.
 """
 from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, temperature_dk
-from tpk_opt.core.status import Status
 from tpk_opt.gate.path import path_points
 from tpk_opt.gate.search import bounded_points
-from tpk_opt.gate.steps import point_spec
+from tpk_opt.gate.steps import claims_target, fire_withheld_between, point_spec
 
 
 def _between(kind, rows, sea):
@@ -42,15 +41,30 @@ def check_points(rows, sea):
             if i + 1 < len(rows) and depth_mm(rows[i + 1]["depth_m"]) - depth_mm(rows[i]["depth_m"]) > 1:
                 todo.append(_between("midpoint", rows[i:i + 2], sea))  # rows 1 mm apart leave no depth between
         return todo
-    depths = sorted({r["depth_m"] for r in rows})
-    temps = sorted({r["air_temperature_k"] for r in rows})
-    grid = {(r["depth_m"], r["air_temperature_k"]): r for r in rows}
+    depths, temps, grid = _grid(rows)
     todo = row_specs
     for a, b in zip(depths, depths[1:]):
         todo += [_between("midpoint", [grid[a, t], grid[b, t]], sea) for t in temps]
-        todo += [_between("cell-centre", [grid[a, t], grid[a, u], grid[b, t], grid[b, u]], sea)
-                 for t, u in zip(temps, temps[1:])]
+        todo += _band_centres(grid, a, b, temps, sea)
     return todo
+
+
+def _grid(rows):
+    """``(depths, temperatures, {(depth, temperature): row})`` of a 2-D table."""
+    return (sorted({r["depth_m"] for r in rows}), sorted({r["air_temperature_k"] for r in rows}),
+            {(r["depth_m"], r["air_temperature_k"]): r for r in rows})
+
+
+def cell_centres(rows, sea):
+    """The centre of every cell of a 2-D table at the carrier's bilinear steps (dicts)."""
+    depths, temps, grid = _grid(rows)
+    return [spec for a, b in zip(depths, depths[1:]) for spec in _band_centres(grid, a, b, temps, sea)]
+
+
+def _band_centres(grid, a, b, temps, sea):
+    """The centres of the cells between row depths ``a`` and ``b``."""
+    return [_between("cell-centre", [grid[a, t], grid[a, u], grid[b, t], grid[b, u]], sea)
+            for t, u in zip(temps, temps[1:])]
 
 
 def complete_points(sim, rows, sea, speed_tol):
@@ -68,7 +82,7 @@ def complete_points(sim, rows, sea, speed_tol):
         columns.setdefault(r["air_temperature_k"], []).append(r)
     along = [spec for column in columns.values() for spec in path_points(sim, column, sea, speed_tol)]
     return ([spec for spec in along if spec["kind"] == "row"] + [spec for spec in along if spec["kind"] != "row"]
-            + [spec for spec in check_points(rows, sea) if spec["kind"] == "cell-centre"])
+            + cell_centres(rows, sea))
 
 
 def temperature_points(sim, rows, sea, speed_tol):
@@ -94,9 +108,9 @@ def _temperature_segment(sim, a, b, sea, speed_tol):
     """The points :func:`temperature_points` judges between two columns ``a`` and ``b`` of one depth."""
     v_t, pressure = sim.launcher.target_speed_mps, point_spec("row", a["depth_m"], None, 0, [], sea)["pressure"]
     t_a, t_b = temperature_dk(a["air_temperature_k"]), temperature_dk(b["air_temperature_k"])
-    if Status.NO_SAFE_SETTING in (a["status"], b["status"]):  # the carrier does not fire in between
+    if fire_withheld_between([a, b]):  # the carrier does not fire in between
         return []
-    both_ok = a["status"] == Status.OK and b["status"] == Status.OK
+    both_ok = claims_target([a, b])
     speed_missed = []  # once a point between two ok columns misses, the speed needs no further bound
 
     def steps_at(t):

@@ -1,19 +1,13 @@
-"""``check --every-step``: certify every depth between the rows, not only rows and midpoints.
+"""``check --every-step`` of a 1-D table (or of one column): both ends of every step count's run of millimetres.
 
 Between two rows the carrier applies whole step counts; each count ``k``
 between the rows' counts applies on a run of whole millimetres
-``[d_lo(k), d_hi(k)]`` (where the carrier's integer rule gives ``k``). At a
-fixed valve setting the peak overload falls as the depth grows (more outboard
-pressure opposes the same charge), so simulating ``k`` at the shallowest depth
-of its sub-interval bounds the overload over the whole sub-interval. The exit
-speed falls with depth too on the fast branch (the vehicle still accelerating
-towards the exit: above about 8 m/s for the default launcher), so there the
-shallow end bounds it from above and the deep end from below, and the two ends
-of every step count certify the interval. Both properties are checked by the
-tests over the launcher's range of areas and pressures. Slower launches stall
-and re-accelerate, and their exit speed oscillates with depth: between rows
-that slow (deep, flagged rows far from the target) the speed is judged at the
-two ends only. A 2-D table: :mod:`tpk_opt.gate.steps_2d`.
+``[d_lo(k), d_hi(k)]`` (where the carrier's integer rule gives ``k``,
+:func:`step_depths`). ``--every-step`` judges both ends of every such run in
+full, on top of the default check, whose bound of the carrier's path
+(:mod:`tpk_opt.gate.path`) already covers every millimetre between the rows and
+assumes no monotonicity. These points are real carrier points, more of them;
+they are not what the proof rests on. A 2-D table: :mod:`tpk_opt.gate.steps_2d`.
 """
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, depth_mm
@@ -29,12 +23,20 @@ def point_spec(kind, depth, temp, steps, neighbours, sea, row=None, judge_speed=
     not both claim the target, and its speed is judged at the rows and the midpoint only
     (:mod:`tpk_opt.gate.path`).
     """
-    statuses = [r["status"] for r in neighbours]
     return {"kind": kind, "depth": depth, "pressure": float(depth_to_pressure_bar(depth, *sea)), "temp": temp,
-            "steps": steps, "both_ok": all(s == Status.OK for s in statuses), "row": row,
-            "judge_speed": judge_speed,
-            # strictly between rows, one of which has no safe setting: the carrier does not fire there
-            "withheld": row is None and withholds_fire([1] * len(statuses), statuses)}
+            "steps": steps, "both_ok": claims_target(neighbours), "row": row, "judge_speed": judge_speed,
+            "withheld": row is None and fire_withheld_between(neighbours)}
+
+
+def claims_target(rows):
+    """Whether a point between ``rows`` (or at the one row) claims the target: every one of them is ``ok``."""
+    return all(r["status"] == Status.OK for r in rows)
+
+
+def fire_withheld_between(rows):
+    """Whether the carrier does not fire strictly between ``rows`` (every weight nonzero there): one of them
+    has no safe setting (:func:`tpk_opt.core.status.withholds_fire`)."""
+    return withholds_fire([1] * len(rows), [r["status"] for r in rows])
 
 
 def _first(lo, hi, pred):
