@@ -160,6 +160,15 @@ def _search(ctx, beat_mps, steps, nominal=False, margin_g=0.0):
     return best_safe_setting(sim, ctx.spec["pressure"], ctx.spec["temp"], beat_mps, (steps,))
 
 
+def _searched_claim(ctx, status, what, beat_mps, steps, **search):
+    """``(best, lines)``: the search of a status whose claim is that no step count of some kind exists
+    (:func:`_search`), and the violation if the search could not bound ``what`` within its launches."""
+    best = _search(ctx, beat_mps, steps, **search)
+    lines = [f"status {status}, but the gate could not bound {what} here within {best.evaluations} launches"] \
+        if best.exhausted else []
+    return best, lines
+
+
 class _View:
     """A resimulator's launches (its memo shared) judged otherwise: at the nominal launcher alone
     (``robust`` False) or against another limit (``n_max``)."""
@@ -183,10 +192,8 @@ def _no_safe_setting_violations(steps, launch, exits, ctx):
     if exits and launch.peak_overload_g <= ctx.n_max:
         out.append(f"status no-safe-setting, but the row's own {steps} steps get the vehicle out under the "
                    f"{ctx.n_max:g} g limit ({launch.exit_speed_mps:.4f} m/s at {launch.peak_overload_g:.3f} g)")
-    best = _search(ctx, ctx.v_t, steps, nominal=True)
-    if best.exhausted:
-        out.append(f"status no-safe-setting, but the gate could not bound the safe settings here within "
-                   f"{best.evaluations} launches")
+    best, found = _searched_claim(ctx, Status.NO_SAFE_SETTING, "the safe settings", ctx.v_t, steps, nominal=True)
+    out += found
     if best.steps is not None:
         out.append(f"status no-safe-setting, but the gate's search finds a safe setting here: {best.describe()}")
         return out
@@ -204,12 +211,9 @@ def _robust_infeasible_violations(steps, ctx):
     with the tolerance box, for any such setting slower than twice the target)."""
     if ctx.robust_worst is None:  # a robust status: the check is robust (tpk_opt.gate.check.claims_robustness)
         return ["status robust-infeasible, but the check does not simulate the tolerance box"]
-    best = _search(ctx, ctx.v_t, steps)
-    if best.exhausted:
-        return [f"status robust-infeasible, but the gate could not bound the robust settings here within "
-                f"{best.evaluations} launches"]
-    if best.steps is None:
-        return []
+    best, exhausted = _searched_claim(ctx, Status.ROBUST_INFEASIBLE, "the robust settings", ctx.v_t, steps)
+    if exhausted or best.steps is None:
+        return exhausted
     return [f"status robust-infeasible claims that no setting is safe at every tolerance corner, but "
             f"{best.steps} steps is ({best.exit_speed_mps:.4f} m/s nominally, worst corner "
             f"{ctx.robust_worst(best.steps):.3f} g)"]
@@ -223,12 +227,10 @@ def _target_met_violations(status, steps, ctx):
     count that meets the target within the builder's margin under the limit
     (:data:`~tpk_opt.core.status.OVERLOAD_MARGIN_G`) does not count: the builder's claim is made with it
     (a row of the default 2-D table: 1 step meets the target at 69.996 g)."""
-    best = _search(ctx, SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS, steps, margin_g=OVERLOAD_MARGIN_G)
-    if best.exhausted:
-        return [f"status {status}, but the gate could not bound the settings that meet the target here within "
-                f"{best.evaluations} launches"]
-    if best.steps is None:
-        return []
+    best, exhausted = _searched_claim(ctx, status, "the settings that meet the target",
+                                      SPEED_TOLERANCE_MPS - TARGET_MET_SLACK_MPS, steps, margin_g=OVERLOAD_MARGIN_G)
+    if exhausted or best.steps is None:
+        return exhausted
     return [f"status {status} claims that no whole step count meets the target, but {best.describe()} does "
             f"(status tolerance {SPEED_TOLERANCE_MPS:g} m/s)"]
 
