@@ -18,6 +18,7 @@ from ._common import (
     progress,
     save_plots,
     table_and_configuration,
+    violation_lines,
     write_table,
 )
 
@@ -139,9 +140,7 @@ def cmd_check(args):
                              midpoints_only=args.midpoints)
     except InputError as exc:
         raise UsageError(f"{args.prog}: {exc}") from None
-    lines = [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, "
-              + ("" if p.air_temperature_k is None else f"{p.air_temperature_k:.1f} K, ")
-              + f"{p.motor_steps} steps): " if p else "table: ") + v for p, v in report.violations()]
+    lines = violation_lines(report)
     notes = [f"note: {p.kind} at depth {p.depth_m:.2f} m ({p.motor_steps} steps): {n}" if p else f"note: {n}"
              for p, n in report.shown_notes()]
     verdict = "PASS" if report.passed else f"FAIL: {len(lines)} violation(s)"
