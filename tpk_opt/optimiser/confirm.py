@@ -184,8 +184,12 @@ def has_no_safe_setting(row, setting):
     without an exit at all. Such a row is written ``no-safe-setting`` (:func:`no_safe_setting_row`);
     a ``closure-limited`` row that is only too fast stays as it is."""
     return row["status"] == Status.CLOSURE_LIMITED and (
-        row["exit_speed_mps"] is None or row["peak_overload_g"] is None
-        or row["peak_overload_g"] > safe_limit_g(setting.max_overload_g))
+        row["exit_speed_mps"] is None or row["peak_overload_g"] is None or over_safe_limit(row, setting))
+
+
+def over_safe_limit(row, setting):
+    """Whether a row's own setting is over the limit less the builder's margin (its peak stated)."""
+    return row["peak_overload_g"] is not None and row["peak_overload_g"] > safe_limit_g(setting.max_overload_g)
 
 
 def no_safe_setting_row(launcher, setting, launches, row_at):

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
-from tpk_opt.optimiser.confirm import AdaptiveLaunches, confirm_rows, is_slow, row_parameters_of
+from tpk_opt.optimiser.confirm import AdaptiveLaunches, confirm_rows, is_slow, over_safe_limit, row_parameters_of
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import columns
 from tpk_opt.optimiser.shooting import shooter_of
@@ -121,7 +121,7 @@ def _best_by_scan(launcher, settings, rows):
     top = launcher.max_motor_steps - 1
     live = [i for i, r in enumerate(rows) if r["status"] not in _SETTLED and (
         r["exit_speed_mps"] is None or abs(r["exit_speed_mps"] - settings[i].target_speed_mps) > SPEED_TOLERANCE_MPS
-        or _over_limit(r, settings[i]))]
+        or over_safe_limit(r, settings[i]))]
     if not live:
         return rows
     slow = {i: is_slow(rows[i], settings[i].target_speed_mps) for i in live}
@@ -173,7 +173,7 @@ def _best_by_scan(launcher, settings, rows):
             continue
         miss, steps, shot = found[i]
         s, row = settings[i], rows[i]
-        if row["exit_speed_mps"] is None or _over_limit(row, s) or (
+        if row["exit_speed_mps"] is None or over_safe_limit(row, s) or (
                 miss < abs(row["exit_speed_mps"] - s.target_speed_mps) - SPEED_TOLERANCE_MPS):
             out[i] = _row_at(launcher, s, steps, shot, status_of(miss, shot, s.target_speed_mps, steps, scanned[i]))
     return out
@@ -232,15 +232,9 @@ def _candidates(setting, row, scanned):
     first."""
     own = scanned.get(row["motor_steps"], (None, None))[1] if row["exit_speed_mps"] is not None else None
     own_speed = row["exit_speed_mps"] if own is None else own.exit_speed_mps
-    worth = math.inf if own_speed is None or _over_limit(row, setting) else (
+    worth = math.inf if own_speed is None or over_safe_limit(row, setting) else (
         abs(own_speed - setting.target_speed_mps) - SPEED_TOLERANCE_MPS)
     return sorted((m, k, shot) for k, (m, shot) in scanned.items() if m is not None and m < worth)
-
-
-def _over_limit(row, setting):
-    """Whether a row's own setting is over the limit less the builder's margin (a ``closure-limited``
-    row: no more closed opening exits, and this one is not safe)."""
-    return row["peak_overload_g"] is not None and row["peak_overload_g"] > safe_limit_g(setting.max_overload_g)
 
 
 def _most_closed_exiting(launcher, setting, scanned, row):
