@@ -54,3 +54,37 @@ def test_a_row_that_does_not_integrate_is_given_up(launcher, shooter):
     _, _, converged = shooter.solve(np.array([0.5, 0.5]), np.ones(2), par, target_speed=True)
     assert list(converged) == [False, True]
     assert all(rows == 1 for _, rows in calls[1:])  # only the finite row iterates after the first call
+
+
+@pytest.mark.parametrize("factor", [0.1, 6.0])
+def test_a_start_far_from_the_exit_is_restarted_where_the_trajectory_reaches_the_stroke(launcher, shooter, factor):
+    """A row started at a tenth or six times its launch time (a scan's step count far from the row's
+    own) is restarted where its trial trajectory reaches the stroke: it converges to the same launch
+    time as from a good start (the same RK4 solution, to the Newton tolerance) within 5 evaluations
+    (the restart lands within about 1e-3 of the stroke; Newton then converges quadratically): 4 with
+    the restart, where Newton's method alone, its steps bounded to half the launch time, took 9 and 6
+    (measured with RESTART_ITERATIONS = ())."""
+    par = np.array(RowParameters.of(launcher, 6.0).vector())[:, None]
+    opening = np.array([30.0 / launcher.valve_area_max_mm2])
+    _, tau, converged = shooter.solve(opening, np.ones(1), par, target_speed=False)
+    assert converged[0]
+    calls = _counting(shooter)
+    _, far_tau, converged = shooter.solve(opening, tau * factor, par, target_speed=False)
+    assert converged[0] and far_tau[0] == pytest.approx(tau[0], rel=1e-9)
+    assert sum(which == "exit" for which, _ in calls) <= 5
+    # the trial trajectories: at 0.1 the launch is looked at over 0.4 and 1.6 times its launch time
+    assert sum(which == "shoot" for which, _ in calls) == (2 if factor < 1.0 else 1)
+
+
+def test_first_crossing_of_a_known_motion():
+    """The Hermite crossing of x = t^2 (exact in a cubic) at 0.5 m is sqrt(0.5) s; a motion that turns
+    back before the stroke stalls at the first grid point moving backwards; a row that does not
+    integrate neither crosses nor stalls."""
+    from tpk_opt.optimiser.discretisation import first_crossing
+    t = np.linspace(0.0, 1.0, 11)[:, None]
+    x = np.hstack([t**2, 0.4 * np.sin(3.0 * t), np.full_like(t, np.nan)])
+    v = np.hstack([2.0 * t, 1.2 * np.cos(3.0 * t), np.full_like(t, np.nan)])
+    t_exit, t_stall = first_crossing(np.broadcast_to(t, x.shape), x, v, 0.5)
+    assert t_exit[0] == pytest.approx(np.sqrt(0.5), rel=1e-12) and np.isnan(t_stall[0])
+    assert np.isnan(t_exit[1]) and t_stall[1] == pytest.approx(0.6)  # cos(3 t) < 0 from t = 0.52
+    assert np.isnan(t_exit[2]) and np.isnan(t_stall[2])

@@ -96,3 +96,36 @@ def peak_intervals(times, n, ndot):
     quadratic = np.where(inside(first), first, np.where(inside(second), second, np.nan))
     root = np.where(a == 0.0, np.where(inside(linear), linear, np.nan), np.where(disc >= 0.0, quadratic, np.nan))
     return i, np.where(valid, np.where(np.isnan(root), 0.5, root), np.nan)
+
+
+def first_crossing(times, x, v, stroke):
+    """``(t_exit, t_stall)`` per row (column of ``x``, ``v`` over the grid ``times``, one column of
+    times per row): the time [s] at which the cubic Hermite interpolant of ``x`` (slope ``v``) first
+    reaches ``stroke`` [m], and the time of the first grid point at which the vehicle moves backwards
+    before it reaches the stroke (the launch stalls short of the exit); NaN where neither happens on
+    the grid, and both NaN where a row does not integrate (non-finite states) up to either event."""
+    times = np.broadcast_to(np.asarray(times, float), x.shape)
+    cols = np.arange(x.shape[1])
+    with np.errstate(invalid="ignore"):
+        reached, backwards = x >= stroke, v < 0.0
+    nodes = np.arange(len(x))[:, None]
+    first_reached = np.where(reached.any(axis=0), np.argmax(reached, axis=0), len(x))
+    first_backwards = np.where(backwards.any(axis=0), np.argmax(backwards, axis=0), len(x))
+    looked_at = nodes <= np.minimum(first_reached, first_backwards)  # the nodes up to either event
+    finite = np.all(np.isfinite(x) & np.isfinite(v) | ~looked_at, axis=0)
+    stalls = finite & (first_backwards < first_reached)
+    crosses = finite & ~stalls & (first_reached < len(x)) & (first_reached >= 1)
+    k = np.clip(first_reached, 1, len(x) - 1)
+    t0, t1 = times[k - 1, cols], times[k, cols]
+    h = t1 - t0
+    x0, x1, m0, m1 = x[k - 1, cols], x[k, cols], v[k - 1, cols] * h, v[k, cols] * h
+    with np.errstate(all="ignore"):
+        s = np.clip((stroke - x0) / (x1 - x0), 0.0, 1.0)  # the chord's crossing, then Newton on the cubic
+        for _ in range(3):
+            h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+            value = h00 * x0 + h10 * m0 + h01 * x1 + h11 * m1 - stroke
+            slope = (6 * s**2 - 6 * s) * x0 + (3 * s**2 - 4 * s + 1) * m0 + (6 * s - 6 * s**2) * x1 + (
+                3 * s**2 - 2 * s) * m1
+            s = np.clip(s - np.where(slope > 0.0, value / slope, 0.0), 0.0, 1.0)
+    t_stall = times[np.clip(first_backwards, 0, len(x) - 1), cols]
+    return np.where(crosses, t0 + s * h, np.nan), np.where(stalls, t_stall, np.nan)

@@ -37,8 +37,8 @@ from tpk_opt.optimiser import cache, function_store
 from tpk_opt.optimiser.discretisation import (
     N_INTERVALS,
     T_REF_S,
+    first_crossing,
     hermite_midpoints,
-    peak_intervals,
     time_grid,
 )
 from tpk_opt.optimiser.graph import (
@@ -47,14 +47,23 @@ from tpk_opt.optimiser.graph import (
     partial_step_function,
     shooting_graph,
 )
+from tpk_opt.optimiser.peaks import rk4_peaks
 
 NEWTON_TOL = 1e-11
 NEWTON_MAX_ITER = 25
 #: Below this residual a Newton step lands under NEWTON_TOL (quadratic convergence): with
 #: ``confirm=False`` it is taken without evaluating the result (the caller's evaluation confirms).
 FINAL_STEP_TOL = 3e-8
-#: Newton steps that place the peak overload between grid points (from the Hermite estimate).
-PEAK_NEWTON_ITER = 3
+#: The fixed-opening Newton (:meth:`Shooter.solve` without the target) restarts a row whose residual
+#: ``x(T)/L - 1`` is over :data:`RESTART_RESIDUAL` at one of these iterations at the time its trial
+#: trajectory reaches the stroke (a start far from the exit: a scan's step count far from the row's
+#: own, a slow launch), and gives it up where that trajectory stalls short of the stroke.
+RESTART_ITERATIONS = (0, 4, 8, 16)
+RESTART_RESIDUAL = 1e-3
+#: A row short of the stroke is looked at over this many times its trial launch time, up to
+#: :data:`RESTART_STRETCHES` times over.
+RESTART_STRETCH = 4.0
+RESTART_STRETCHES = 3
 
 
 @dataclass
@@ -193,7 +202,7 @@ class Shooter:
         par = np.asarray(par, float)
         converged = np.zeros(w.shape[1], bool)
         live = np.arange(w.shape[1])  # rows still iterating: a converged row is left where it is
-        for _ in range(NEWTON_MAX_ITER):
+        for iteration in range(NEWTON_MAX_ITER):
             wl, pl = w[:, live], par[:, live]
             stroke, v_t = pl[ROW.stroke_m], pl[ROW.target_speed_mps]
             if target_speed:
@@ -223,11 +232,16 @@ class Shooter:
                 break
             ok = np.isfinite(d_a) & np.isfinite(d_t)
             # a row without a finite step (it does not integrate) would stay where it is: given up
-            gave_up = ~ok if target_speed else ~ok | self._stopped_short(wl, pl, end, np.where(done, 0.0, r_x))
+            gave_up = ~ok
             # damped, bounded steps keep single shooting on the resolved branch
+            d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)
+            d_t = np.where(ok, np.clip(d_t, -0.5 * wl[1], 0.5 * wl[1]), 0.0)
+            if not target_speed:  # rows far from their exit restarted near it, rows that stall given up
+                stalled, start = self._restart(wl, pl, r_x, end[1], ~done, iteration in RESTART_ITERATIONS)
+                gave_up |= stalled
+                d_t = np.where(np.isfinite(start), wl[1] - start, d_t)
             moving = ~done
-            d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)[moving]
-            d_t = np.where(ok, np.clip(d_t, -0.5 * wl[1], 0.5 * wl[1]), 0.0)[moving]
+            d_a, d_t = d_a[moving], d_t[moving]
             stepped = live[moving]
             w[0, stepped] = np.clip(w[0, stepped] - d_a, 1e-4, 1.5)
             w[1, stepped] = np.maximum(w[1, stepped] - d_t, 1e-3)
@@ -236,19 +250,35 @@ class Shooter:
                 break
         return w[0], w[1], converged
 
-    def _stopped_short(self, w, par, end, r_x):
-        """Rows whose vehicle came to rest short of the stroke within the trial launch time: no launch
-        time gives them an exit, so Newton's method on ``x(T) = L`` stops for them (checked on the grid:
-        a node moving backwards, every node before it short of the stroke)."""
-        out = np.zeros(len(r_x), bool)
-        rows = np.nonzero((r_x < 0.0) & (end[1] <= 0.0))[0]
-        if rows.size:
-            states = self.trajectories(w[0, rows], w[1, rows], par[:, rows])[0]
-            x, backwards = states[STATE.x_m], states[STATE.v_mps] < 0.0
-            first = np.where(backwards.any(axis=0), np.argmax(backwards, axis=0), len(self.tau))
-            before = np.arange(len(self.tau))[:, None] < first[None, :]
-            out[rows] = (first < len(self.tau)) & np.all(~before | (x < par[ROW.stroke_m, rows]), axis=0)
-        return out
+    def _restart(self, w, par, r_x, v_end, live, far_too):
+        """``(stalled, start)`` per row of the fixed-opening Newton (:meth:`solve`; ``r_x``: the residual
+        ``x(T)/L - 1``, ``v_end``: ``v(T)`` [m/s]): whether the row's trajectory on its trial grid moves
+        backwards before it reaches the stroke (no launch time gives it an exit; looked at where the
+        vehicle is short and not moving forward at ``T``), and, where ``far_too`` and the residual is
+        over :data:`RESTART_RESIDUAL`, a new start [T_REF_S] (NaN: none): the time its trajectory
+        first reaches the stroke (:func:`~tpk_opt.optimiser.discretisation.first_crossing`), a row
+        short of it looked at over :data:`RESTART_STRETCH` times its trial time (started where that
+        one stalls, or at its end)."""
+        far = live & (abs(r_x) > RESTART_RESIDUAL) & far_too
+        rows = np.nonzero(live & (r_x < 0.0) & (v_end <= 0.0) | far)[0]
+        stalled, start = np.zeros(len(r_x), bool), np.full(len(r_x), np.nan)
+        short = far[rows] & (r_x[rows] < 0.0) & (v_end[rows] > 0.0)  # looked at over longer trial launches
+        trial = w[1, rows] * np.where(short, RESTART_STRETCH, 1.0)
+        look = np.arange(rows.size)
+        for _ in range(RESTART_STRETCHES if rows.size else 0):
+            at = rows[look]
+            states = self.trajectories(w[0, at], trial[look], par[:, at])[0]
+            t_exit, t_stall = first_crossing(self.tau[:, None] * trial[look], states[STATE.x_m], states[STATE.v_mps],
+                                             par[ROW.stroke_m, at])
+            stalled[at] = np.isfinite(t_stall) & ~short[look]
+            start[at] = np.where(far[at] & np.isfinite(t_exit), t_exit, np.where(short[look], t_stall, np.nan))
+            again = short[look] & ~np.isfinite(start[at])  # neither reaches the stroke nor stalls: longer
+            start[at[again]] = trial[look[again]]
+            look = look[again]
+            trial[look] *= RESTART_STRETCH
+            if not look.size:
+                break
+        return stalled, start
 
     def trajectories(self, openings, taus, par):
         """States (6, N+1, R), overload at nodes and Hermite midpoints (2N+1, R), overload and its rate."""
@@ -309,36 +339,12 @@ class Shooter:
                 for i in range(len(fig["exits"]))]
 
     def peaks(self, states, n, ndot, openings, taus, par):
-        """``(t*, n*)`` arrays: the largest overload of each row's RK4 solution itself, found between
-        grid points by Newton's method on ``dn/dt = 0`` along a partial RK4 step (started at the cubic
-        Hermite estimate), so the peak carries RK4's fourth-order error and no interpolation error."""
-        cols = np.arange(len(openings))
-        with np.errstate(invalid="ignore"):
-            n_pk = np.max(n, axis=0)
-        t_pk = self.tau[np.argmax(n, axis=0)] * taus * T_REF_S
-        starts, fractions = peak_intervals(self.tau, n, ndot)
-        rows = np.nonzero(np.isfinite(fractions) & np.all(np.isfinite(states[:, starts, cols]), axis=0))[0]
-        if not rows.size:
-            return t_pk, n_pk
-        starts, fractions = starts[rows], fractions[rows]
-        widths = self.tau[starts + 1] - self.tau[starts]
-        y, w = states[:, starts, rows], np.vstack([openings[rows], taus[rows]])
-        t_start = self.tau[starts] * taus[rows] * T_REF_S
+        """``(t*, n*)`` arrays: the largest overload of each row's RK4 solution itself
+        (:func:`tpk_opt.optimiser.peaks.rk4_peaks`, on this shooter's partial step)."""
+        def partial_step(*args):
+            return [v.ravel() for v in self._call("partial_step", *args)]
 
-        def step(h):
-            return [v.ravel() for v in self._call("partial_step", y, t_start, h, w, par[:, rows])]
-
-        h = fractions * widths
-        for _ in range(PEAK_NEWTON_ITER):
-            _, ndot_h, slope = step(h)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                move = np.where(slope < 0.0, ndot_h / slope, 0.0)
-            h = np.clip(h - np.nan_to_num(move), 0.0, widths)
-        n_h = step(h)[0]
-        better = np.isfinite(n_h) & (n_h >= n_pk[rows])
-        n_pk[rows[better]] = n_h[better]
-        t_pk[rows[better]] = ((self.tau[starts] + h) * taus[rows] * T_REF_S)[better]
-        return t_pk, n_pk
+        return rk4_peaks(partial_step, self.tau, states, n, ndot, openings, taus, par)
 
 
 #: RK4 intervals of the fine design path: rows far below the target, whose slow launch nearly comes
