@@ -1,6 +1,6 @@
 """tpk_opt against a plain scipy baseline, side by side, in one run.
 
-usage: python benchmarks/bench.py [--repeats N] [--quick] [--write-results [FILE.json]]
+usage: python benchmarks/bench.py [--repeats N] [--quick] [--big [--deep]] [--write-results [FILE.json]]
 
 1. one launch: simulate vs solve_ivp (DOP853, terminal event)
 2. the default 10-row table: build_table vs solve_ivp + brentq per depth, both
@@ -11,6 +11,12 @@ usage: python benchmarks/bench.py [--repeats N] [--quick] [--write-results [FILE
    tables/default.csv`, `tpk-opt table --depths 10:98:1` (refined and
    `--no-refine`) cold (virtual machine) and warm (compiled cache), and the
    baseline script (all with Python's bytecode cache, as installed).
+5. with ``--big``, big jobs as a new user runs them (fresh processes, no compiled cache), each
+   once beside the default 11-row table's build and check (medians of 3) in the same run: a
+   324 mm tube's ``table --depths 10:300:10`` and its complete ``check`` (written rows per
+   requested row), the default 2-D table (``--temperatures 278:308:15``) beside the 1-D one,
+   ``export`` beside ``report`` given ``check``'s record; with ``--deep`` also
+   ``table --depths 10:2000:10`` and its check (many minutes).
 The tables are built for exactly the requested grid (``refine=False``, as the
 baseline does); the refinement's extra cost is reported beside them. Every
 figure is a median of several runs, printed with its ratio to the baseline;
@@ -131,6 +137,8 @@ def main(argv=None):
     ap.add_argument("--write-results", nargs="?", const=str(HERE / "results.json"), metavar="FILE.json",
                     help="also write the results as JSON (default benchmarks/results.json)")
     ap.add_argument("--quick", action="store_true", help="fewer repeats, skip the fresh-process section")
+    ap.add_argument("--big", action="store_true", help="also the big jobs of section 5 (minutes)")
+    ap.add_argument("--deep", action="store_true", help="with --big: also table --depths 10:2000:10 and its check")
     args = ap.parse_args(argv)
     rep = 1 if args.quick else args.repeats
     la = Launcher.default()
@@ -190,10 +198,61 @@ def main(argv=None):
         results["fresh_process"]["floor_plus_numerics_s"] = floor_numerics
         results["fresh_process"]["table_warm_vs_floor_plus_numerics"] = f["table_warm"] / floor_numerics
 
+    if args.big:
+        results["big_jobs"] = big_jobs(args.deep)
     report(results)
     if args.write_results:
         Path(args.write_results).write_text(json.dumps(results, indent=2) + "\n")
         print(f"\nwrote {args.write_results}")
+
+
+#: A launcher far from the thesis's: a 324 mm tube (configuration keys that differ from the defaults).
+TUBE_324 = """[launcher]
+caliber_m = 0.324
+vehicle_mass_kg = 250.0
+cylinder_volume_m3 = 0.06
+cylinder_pressure_bar = 200.0
+chamber_volume_m3 = 0.025
+stroke_m = 3.0
+valve_area_max_mm2 = 900.0
+[mission]
+target_speed_mps = 12.0
+max_overload_g = 40.0
+"""
+
+
+def big_jobs(deep=False):
+    """Section 5: ``{job: seconds}`` of fresh processes without the compiled cache, with the ratios the
+    performance targets are stated in (each job against the default table's build or check)."""
+    env = {**{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}, "TPK_OPT_CACHE": "off"}
+    work = Path(tempfile.mkdtemp(prefix="tpk_opt_bench_big_"))
+    atexit.register(shutil.rmtree, work, True)
+    tube = work / "tube324.toml"
+    tube.write_text(TUBE_324)
+
+    def cli(*args):
+        return [sys.executable, "-m", "tpk_opt.cli", *map(str, args), "-q"]
+
+    default_table, tube_table = work / "default.csv", work / "tube.csv"
+    out = {"default_table_s": statistics.median(fresh_process(cli("table", "-o", default_table), env)
+                                                 for _ in range(3)),
+           "default_check_s": statistics.median(fresh_process(cli("check", default_table), env) for _ in range(3))}
+    print("big jobs: the 324 mm tube ...", flush=True)
+    out["tube_table_s"] = fresh_process(cli("table", "--config", tube, "--depths", "10:300:10", "-o", tube_table), env)
+    out["tube_rows_per_requested_row"] = (len(tube_table.read_text().splitlines()) - 5) / 30
+    out["tube_check_s"] = fresh_process(cli("check", tube_table, "--config", tube), env)
+    print("big jobs: the default 2-D table ...", flush=True)
+    out["table_2d_s"] = fresh_process(cli("table", "--temperatures", "278:308:15", "-o", work / "t2d.csv"), env)
+    if deep:
+        print("big jobs: table --depths 10:2000:10 ...", flush=True)
+        out["deep_table_s"] = fresh_process(cli("table", "--depths", "10:2000:10", "-o", work / "deep.csv"), env)
+        out["deep_check_s"] = fresh_process(cli("check", work / "deep.csv"), env)
+    for job, base in (("tube_table_s", "default_table_s"), ("tube_check_s", "default_check_s"),
+                      ("table_2d_s", "default_table_s"), ("deep_table_s", "default_table_s"),
+                      ("deep_check_s", "default_check_s")):
+        if job in out:
+            out[job.replace("_s", "_ratio")] = out[job] / out[base]
+    return out
 
 
 def report(res):
@@ -233,6 +292,17 @@ def report(res):
         print(f"{'4. CLI 89 rows, cold':<34}{e['tpk_cold_s']:11.3f}s{e['scipy_s']:11.3f}s{e['speedup_cold']:8.1f}x")
         print(f"{'4. CLI 89 rows, warm cache':<34}{e['tpk_warm_s']:11.3f}s{e['scipy_s']:11.3f}s"
               f"{e['speedup_warm']:8.1f}x")
+    if "big_jobs" in res:
+        b = res["big_jobs"]
+        print("\n5. big jobs, fresh processes without the compiled cache        time   x default's")
+        print(f"   {'tpk-opt table (default, 11 rows), median of 3':<58}{b['default_table_s']:8.2f}s")
+        print(f"   {'tpk-opt check of it, median of 3':<58}{b['default_check_s']:8.2f}s")
+        for job, label in (("tube_table", "324 mm tube, table --depths 10:300:10"),
+                           ("tube_check", "   its complete check"), ("table_2d", "default 2-D table, 278:308:15 K"),
+                           ("deep_table", "table --depths 10:2000:10"), ("deep_check", "   its complete check")):
+            if job + "_s" in b:
+                print(f"   {label:<58}{b[job + '_s']:8.2f}s{b[job + '_ratio']:7.1f}x")
+        print(f"   324 mm tube: {b['tube_rows_per_requested_row']:.2f} written rows per requested row")
 
 
 if __name__ == "__main__":

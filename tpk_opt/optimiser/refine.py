@@ -61,6 +61,14 @@ MIN_INTERVAL_M = 0.002
 #: above: the row still reaches the target).
 SATURATION_TOL_MPS = 1e-7
 MEETS_TARGET = (Status.OK, Status.QUANTISATION_LIMITED)
+#: A failing interval whose midpoint's best setting continues one end's (its steps within this
+#: fraction of the two rows' difference of that end's) holds a jump of the best setting between
+#: branches (past the launcher's reach two settings far apart give nearly the same speed): it is
+#: bracketed, its midpoints solved on the jump's side only, and only the two rows at the jump (at
+#: most a millimetre apart) are written, instead of a row at every level of the bisection.
+JUMP_FRACTION = 0.25
+#: Rows this many steps apart or fewer are never treated as a jump.
+JUMP_MIN_STEPS = 32
 
 
 def midpoint_m(a, b):
@@ -240,6 +248,28 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
     return bad
 
 
+def jump_side(variants, columns, a, b, middle):
+    """Where the best setting jumps in ``(a, b)``: ``"right"`` where the best setting at the midpoint
+    (``middle``, one ``(setting, row)`` per variant) continues ``a``'s (its steps within
+    :data:`JUMP_FRACTION` of the two rows' difference of ``a``'s, at every variant: the jump lies in
+    the right half), ``"left"`` where it continues ``b``'s, else ``None`` (no jump: the steps change
+    on both sides, or by less than :data:`JUMP_MIN_STEPS`)."""
+    sides = set()
+    for j in range(len(variants)):
+        s_a, s_b = columns[a][j][1]["motor_steps"], columns[b][j][1]["motor_steps"]
+        s_m, status = middle[j][1]["motor_steps"], middle[j][1]["status"]
+        span = abs(s_b - s_a)
+        if span < JUMP_MIN_STEPS or status in (Status.SOLVER_FAILED, Status.NO_EXIT):
+            return None
+        if abs(s_m - s_a) <= JUMP_FRACTION * span:
+            sides.add("right")
+        elif abs(s_m - s_b) <= JUMP_FRACTION * span:
+            sides.add("left")
+        else:
+            return None
+    return sides.pop() if len(sides) == 1 else None
+
+
 def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_MPS, memo=None):
     """Insert rows until every interval's interpolated midpoint passes (see module docstring).
 
@@ -267,24 +297,62 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
     columns.update(solve_columns(variants, inserted, robust, memo))
     depths = sorted(columns)
     pending = list(zip(depths, depths[1:]))
+    jumps = []  # (lo, hi): a jump of the best setting being bracketed, both ends solved (rows or not)
+    solved = dict(columns)
+
+    def write_ends(brackets):
+        """The ends of bracketed jumps become rows; returns the intervals next to them, to be judged."""
+        for a, b in brackets:
+            for d in (a, b):
+                if d not in columns:
+                    columns[d] = solved[d]
+                    inserted.append(d)
+        return [pair for a, b in brackets for pair in _outer_intervals(columns, a, b)]
+
     for level in range(MAX_LEVELS):
-        pending = [(a, b) for a, b in pending if depth_mm(b) - depth_mm(a) >= depth_mm(MIN_INTERVAL_M)][
-            :max(budget - len(inserted), 0)]
-        if not pending:
+        pending = list(dict.fromkeys((a, b) for a, b in pending if depth_mm(b) - depth_mm(a) >= depth_mm(
+            MIN_INTERVAL_M)))[:max(budget - len(inserted), 0)]
+        narrow = [(a, b) for a, b in jumps if depth_mm(b) - depth_mm(a) < depth_mm(MIN_INTERVAL_M)]
+        jumps = [pair for pair in jumps if pair not in narrow]
+        pending += write_ends(narrow)
+        if not pending and not jumps:
             break
         passing = set() if robust else passing_midpoints(variants, columns, pending, tol)
         judged = [pair for pair in pending if pair not in passing]
-        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in judged], robust, memo)
+        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in judged + jumps], robust, memo)
+        solved.update(candidates)
         bad = _judge(variants, columns, judged, candidates, robust, tol)
-        if progress:
-            progress(f"table: refinement level {level + 1}: {len(pending)} intervals, {len(bad)} rows inserted")
-        for m in bad:
-            columns[m] = candidates[m]
-        inserted += sorted(bad)
-        halves = []
-        for a, b in pending:
+        halves, bracketing, ended = [], [], []
+        for a, b in judged:
             m = midpoint_m(a, b)
-            if m in bad:
+            if m in bad and jump_side(variants, columns, a, b, candidates[m]) is not None:
+                jumps.append((a, b))  # bracketed below, its midpoint solved
+            elif m in bad:
+                columns[m] = candidates[m]
+                inserted.append(m)
                 halves += [(a, m), (m, b)]
-        pending = halves
+        for a, b in jumps:
+            m = midpoint_m(a, b)
+            side = jump_side(variants, solved, a, b, solved[m])
+            if side is None:
+                ended.append((a, b))  # no longer a jump: its ends become rows, the interval judged as any
+            else:
+                bracketing.append((m, b) if side == "right" else (a, m))
+        halves += write_ends(ended)
+        if progress:
+            progress(f"table: refinement level {level + 1}: {len(pending)} intervals, {len(bad)} rows failing, "
+                     f"{len(bracketing)} jumps bracketed")
+        jumps, pending = bracketing, halves
+    write_ends(jumps)  # out of levels: the jumps' brackets so far
     return sorted(inserted)
+
+
+def _outer_intervals(columns, a, b):
+    """The intervals between the rows of ``columns`` next to a bracketed jump ``(a, b)`` and its ends:
+    the row above ``a`` to ``a``, and ``b`` to the row below ``b`` (the jump itself, ``(a, b)``, is
+    judged again only where its ends are more than :data:`MIN_INTERVAL_M` apart)."""
+    depths = sorted(columns)
+    i, j = depths.index(a), depths.index(b)
+    out = [(depths[i - 1], a)] if i > 0 else []
+    out += [(a, b)] if j == i + 1 and depth_mm(b) - depth_mm(a) >= depth_mm(MIN_INTERVAL_M) else []
+    return out + ([(b, depths[j + 1])] if j + 1 < len(depths) else [])
