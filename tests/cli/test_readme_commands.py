@@ -124,13 +124,13 @@ def _reads(argv):
     reads = [argv[i + 1] for i, w in enumerate(argv[:-1]) if w in ("--config", "--data")]
     if argv[1] in ("check", "export", "report"):
         reads += [w for w in argv[2:] if w.endswith((".csv", ".json")) and argv[argv.index(w) - 1] not in (
-            "-o", "--data")]
+            "-o", "--data", "--record")]
     return reads
 
 
 def _writes(argv):
     return [argv[i + 1] for i, w in enumerate(argv[:-1])
-            if w in ("-o", "--config-out", "--uncertainty-out", "--samples-out")]
+            if w in ("-o", "--config-out", "--uncertainty-out", "--samples-out", "--record")]
 
 
 def _copy_shipped(directory):

@@ -141,9 +141,19 @@ def build_parser():
                         "the output)")
     p.add_argument("--workers", type=int, metavar="W", default=1,
                    help="processes that judge the points (default 1: this one; the report is the same)")
+    p.add_argument("--record", metavar="FILE.json",
+                   help="also write a record of the verdict (the table's and the configuration's digests, the "
+                        "options, the versions, the points judged) that export and report accept as "
+                        "--check-record; written once the check has finished, PASS or FAIL")
     p.set_defaults(func=_command("tables", "cmd_check"))
 
-    p = sub.add_parser("export", parents=[common],
+    record = argparse.ArgumentParser(add_help=False)
+    record.add_argument("--check-record", metavar="FILE.json",
+                        help="the record of `tpk-opt check --record`: where it matches this table, the "
+                             "configuration and the complete check exactly, its verdict is taken and the gate "
+                             "is not run again (said on stderr); else the gate runs")
+
+    p = sub.add_parser("export", parents=[common, record],
                        help="the table for the carrier's firmware: a C99 header or JSON (the gate runs first: a "
                             "table that fails it exits 1, nothing written)")
     p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
@@ -154,7 +164,7 @@ def build_parser():
                         "(do-not-fire codes included)")
     p.set_defaults(func=_command("deliver", "cmd_export"))
 
-    p = sub.add_parser("report", parents=[common], help="one self-contained HTML file for the design review")
+    p = sub.add_parser("report", parents=[common, record], help="one self-contained HTML file for the design review")
     p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
     p.add_argument("-o", "--output", metavar="FILE", required=True, help="the report to write (report.html)")
     p.add_argument("--robust", action="store_true", help="check every point at the tolerance corners too")

@@ -1,4 +1,7 @@
-"""Commands that hand a table on: export (for the carrier's firmware) and report (for the design review)."""
+"""Commands that hand a table on: export (for the carrier's firmware) and report (for the design review).
+
+Both run the gate first, or take the verdict of a check record (``--check-record``) where it matches
+exactly what they are given and the check they would run (:mod:`tpk_opt.gate.record`)."""
 import sys
 
 from tpk_opt.core.errors import InputError, TableError
@@ -8,6 +11,7 @@ from ._common import (
     EXIT_VIOLATION,
     UsageError,
     emit,
+    flag_error,
     launcher,
     output_path,
     progress,
@@ -37,6 +41,36 @@ def _export_configuration(args, table):
     return la
 
 
+def _check_record(args):
+    """The record ``--check-record`` names, read before any work (``None`` without the flag); a file
+    that is not a check record is a usage error naming the flag (exit 2, nothing written)."""
+    if not args.check_record:
+        return None
+    from tpk_opt.gate.record import read_record
+
+    try:
+        return read_record(args.check_record)
+    except InputError as exc:
+        raise flag_error(args, exc, {"check_record": "--check-record"}) from None
+
+
+def _verdict(args, record, table, la, table_sha256, robust=False):
+    """``(report, where from)``: the gate's verdict on the table, the record's where it matches exactly
+    the check this command runs (:func:`tpk_opt.gate.record.mismatch`; its provenance in words), else
+    :func:`~tpk_opt.gate.check.check_table`'s (``None``). Given a record, one line on stderr says which."""
+    from tpk_opt.gate import record as check_record
+    from tpk_opt.gate.check import check_table
+
+    if record is not None:
+        why = check_record.mismatch(record, table, table_sha256, la, robust)
+        if why is None:
+            print(f"{args.prog}: gate verdict from {args.check_record} ({check_record.summary(record)}) matches "
+                  f"{args.file} and the configuration: the gate is not run again", file=sys.stderr)
+            return check_record.report_of(record), check_record.provenance(record, args.check_record)
+        print(f"{args.prog}: {args.check_record} does not match ({why}): the gate runs", file=sys.stderr)
+    return check_table(table, la, progress=progress(args), robust=robust), None
+
+
 def _gate_failure(args, report, what):
     """Say that a table fails the gate and nothing was written (``check``'s violation lines on stderr,
     or the verdict as JSON on stdout with ``--json``); the exit code 1."""
@@ -55,10 +89,11 @@ def _gate_failure(args, report, what):
 def cmd_export(args):
     from tpk_opt.config.tablefile import read_table, validate
     from tpk_opt.deliverables import firmware, firmware_2d
-    from tpk_opt.gate.check import check_table
+    from tpk_opt.gate.record import read_digested
 
     out = output_path(args, "-o", args.output)
-    table = read_table(args.file)
+    record = _check_record(args)
+    table, table_sha256 = read_digested(args.file, lambda: read_table(args.file))
     la = _export_configuration(args, table)
     rows = validate(table, la)
     if "air_temperature_k" in rows[0]:  # a depth x air temperature grid: tpk_motor_steps_2d
@@ -75,7 +110,7 @@ def cmd_export(args):
             except InputError as exc:
                 raise UsageError(f"{args.prog}: argument --self-test: {str(exc).split(': ', 1)[1]}") from None
     # the gate, before anything is written: no table that fails it reaches the carrier
-    report = check_table(table, la, progress=progress(args))
+    report, _ = _verdict(args, record, table, la, table_sha256)
     if not report.passed:
         return _gate_failure(args, report, "the export")
     limits = firmware.pinned_limits(la)  # the configuration's, never the table's meta.limits
@@ -97,15 +132,17 @@ def cmd_export(args):
 
 def cmd_report(args):
     from tpk_opt.deliverables.report import report_html
-    from tpk_opt.gate.check import check_table
+    from tpk_opt.gate.record import read_digested
 
     out = output_path(args, "-o", args.output)
-    table, la, source = table_and_configuration(args)
-    check = check_table(table, la, progress=progress(args), robust=args.robust)
+    record = _check_record(args)
+    (table, la, source), table_sha256 = read_digested(args.file, lambda: table_and_configuration(args))
+    check, verdict_from = _verdict(args, record, table, la, table_sha256, args.robust)
     if not check.passed and not args.write_failing:
         return _gate_failure(args, check, "the report (--write-failing writes one that says FAIL)")
-    text = report_html(table, la, check, source, str(args.file))
+    text = report_html(table, la, check, source, str(args.file), verdict_from)
     write_output(args, out, text, "the report")
-    emit(args, {"report": str(out), "passed": check.passed, "n_violations": len(check.violations())},
+    emit(args, {"report": str(out), "passed": check.passed, "n_violations": len(check.violations()),
+                "check_record": None if verdict_from is None else str(args.check_record)},
          f"report {out}: check {'PASS' if check.passed else 'FAIL'}")
     return EXIT_OK if check.passed else EXIT_VIOLATION

@@ -19,6 +19,7 @@ from ._common import (
     save_plots,
     table_and_configuration,
     violation_lines,
+    write_output,
     write_table,
 )
 
@@ -127,12 +128,14 @@ def cmd_table(args):
 
 def cmd_check(args):
     from tpk_opt.gate.check import check_table
+    from tpk_opt.gate.record import make_record, read_digested, record_text, summary
     for flag, value in (("--max-overload", args.max_overload), ("--speed-tol", args.speed_tol)):
         if value is not None and value <= 0:
             raise UsageError(f"{args.prog}: argument {flag}: must be > 0, got {value!r}")
     if not 1 <= args.workers <= 1024:
         raise UsageError(f"{args.prog}: argument --workers: must be in [1, 1024], got {args.workers}")
-    table, la, source = table_and_configuration(args)
+    record_out = _record_path(args)
+    (table, la, source), table_sha256 = read_digested(args.file, lambda: table_and_configuration(args))
     try:
         report = check_table(table, la, args.max_overload, args.speed_tol, progress=progress(args),
                              robust=args.robust, every_step=args.every_step,
@@ -148,8 +151,22 @@ def cmd_check(args):
         f"check {args.file} against {source}: {len(report.points)} points ({report.judged_what()}), "
         f"limit {report.max_overload_g:g} g, target {report.target_speed_mps:g} +- {report.speed_tol_mps:g} m/s: "
         f"{verdict}"])
-    emit(args, {"file": str(args.file), "configuration": source, **report.to_dict()}, text)
+    if record_out is not None:  # once the check has finished, PASS or FAIL
+        record = make_record(report, args.file, table_sha256, la, source)
+        write_output(args, record_out, record_text(record), f"the check record ({summary(record)})", "--record")
+    emit(args, {"file": str(args.file), "configuration": source,
+                "record": None if record_out is None else str(record_out), **report.to_dict()}, text)
     return EXIT_OK if report.passed else EXIT_VIOLATION
+
+
+def _record_path(args):
+    """``--record``'s file, checked before the check runs (``None`` without it); never the table itself."""
+    from pathlib import Path
+
+    out = output_path(args, "--record", args.record)
+    if out is not None and Path(args.file).exists() and out.resolve() == Path(args.file).resolve():
+        raise UsageError(f"{args.prog}: argument --record: {args.record!r} is the table being checked")
+    return out
 
 
 def cmd_cache(args):

@@ -20,7 +20,6 @@ step count. :func:`motor_steps` is the same rule on the exported rows (it calls 
 gate's :func:`~tpk_opt.config.tablefile.carrier_steps`), the reference of ``--self-test``.
 """
 import bisect
-import hashlib
 import json
 import os
 import shutil
@@ -29,6 +28,7 @@ import tempfile
 from pathlib import Path
 
 from tpk_opt._version import __version__
+from tpk_opt.config.digest import config_digest
 from tpk_opt.config.tablefile import INTERPOLATION, carrier_steps
 from tpk_opt.config.tablefile import depth_mm as row_depth_mm
 from tpk_opt.core.errors import InputError, TableError
@@ -110,12 +110,6 @@ def motor_steps(depth_mm, depths_mm, steps):
     if not fires((d_b - depth_mm, depth_mm - d_a), (steps[i - 1], steps[i])):
         return DO_NOT_FIRE
     return carrier_steps(depth_mm, d_a, steps[i - 1], d_b, steps[i])
-
-
-def config_digest(meta):
-    """SHA-256 of the table's configuration and valve (canonical JSON): which launcher it is for."""
-    data = {"config": meta.get("config"), "valve": meta.get("valve")}
-    return hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
 def _c_array(values):

@@ -2,11 +2,12 @@
 
 Everything is inside the file (figures as PNG data, inline styles): it opens
 offline in any browser and can be archived with the review. Contents: the
-verdict of ``tpk-opt check`` with every violation, the configuration it was
-checked against and its digest, the rows, the figures (settings against
-depth, what the gate re-simulated, the exit speeds and overloads of the rows,
-the valve characteristic with the operating points, and the robust margins
-where the check was robust), versions and the date.
+verdict of ``tpk-opt check`` with every violation (and the check record it
+came from, where it did), the configuration it was checked against and its
+digest, the rows, the figures (settings against depth, what the gate
+re-simulated, the exit speeds and overloads of the rows, the valve
+characteristic with the operating points, and the robust margins where the
+check was robust), versions and the date.
 """
 import base64
 import datetime
@@ -16,8 +17,8 @@ import io
 import casadi
 
 from tpk_opt._version import __version__
+from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.tablefile import ALL_COLUMNS, Table, validate
-from tpk_opt.deliverables.firmware import config_digest
 
 _STYLE = """
 body { font-family: system-ui, -apple-system, Segoe UI, sans-serif; margin: 2em auto; max-width: 1100px;
@@ -143,7 +144,7 @@ def _figures(table, launcher, check):
     return out
 
 
-def report_html(table, launcher, check, source, path=None):
+def report_html(table, launcher, check, source, path=None, verdict_from=None):
     """The report as HTML text.
 
     Parameters
@@ -157,6 +158,9 @@ def report_html(table, launcher, check, source, path=None):
         Where the configuration came from (said in the report).
     path : str, optional
         The table's file name (said in the report).
+    verdict_from : str, optional
+        Where ``check`` came from when not from a run of the gate by this report (a check record of
+        ``tpk-opt check``; said in the report).
     """
     table = Table(table.meta, validate(table, launcher))  # numbers, whatever file it came from
     verdict = "PASS" if check.passed else f"FAIL: {len(check.violations())} violation(s)"
@@ -169,11 +173,11 @@ def report_html(table, launcher, check, source, path=None):
     meta = table.meta
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     facts = [("table", path or "(in memory)"), ("checked against", source),
-             ("configuration digest (SHA-256)", config_digest({"config": launcher.to_dict(),
-                                                                "valve": meta.get("valve")})),
+             ("configuration digest (SHA-256)", launcher_digest(launcher)),
              ("limits", f"peak overload <= {check.max_overload_g:g} g; exit speed {check.target_speed_mps:g} "
                         f"+- {check.speed_tol_mps:g} m/s"),
              ("re-simulated", f"{len(check.points)} points ({check.judged_what()})"),
+             *([("verdict from", verdict_from)] if verdict_from else []),
              ("carrier's interpolation", meta.get("interpolation", "")),
              ("table made by", f"tpk_opt {meta.get('tool_version', '?')}, CasADi {meta.get('casadi_version', '?')}"),
              ("report made by", f"tpk_opt {__version__}, CasADi {casadi.__version__}, {now}")]
