@@ -11,7 +11,7 @@ import pytest
 from conftest import edit_csv
 from conftest import run_cli as run
 
-from tpk_opt.config.tablefile import read_table
+from tpk_opt.config.tablefile import read_table, validate
 from tpk_opt.gate.check import check_table
 
 DEFAULT_TABLE = Path(__file__).resolve().parents[2] / "tables" / "default.csv"
@@ -41,6 +41,32 @@ def test_the_workers_report_is_the_serial_report(launcher, tmp_path, tampered):
     assert serial.passed is not tampered
     # the progress lines come in the check's order, one a point
     assert [ln.split()[1] for ln in lines] == [f"{k}/{len(serial.points)}" for k in range(1, len(serial.points) + 1)]
+
+
+def test_the_points_of_one_worker_share_their_launches(launcher, monkeypatch):
+    """A worker judges its points on one resimulator (forked from the parent's, launches included):
+    the second of two points at the same depth launches nothing the first did, and a worker started
+    without the parent's makes its own once."""
+    import tpk_opt.gate.check as check
+    import tpk_opt.gate.resimulator as resimulator
+    from tpk_opt.gate.points import check_points
+    from tpk_opt.gate.resimulator import Resimulator
+
+    launches = []
+    simulate = resimulator.simulate
+    monkeypatch.setattr(resimulator, "simulate", lambda *a, **k: launches.append(a[1:3]) or simulate(*a, **k))
+    rows = validate(read_table(DEFAULT_TABLE), launcher)
+    spec = check_points(rows, launcher.sea)[-1]  # the deepest row: valve-limited, judged by a search
+    monkeypatch.setattr(check, "_WORKER_SIM", {})
+    check._judged_alone((launcher, launcher.max_overload_g, False, spec, 0.1))
+    first = len(launches)
+    assert first > 1
+    check._judged_alone((launcher, launcher.max_overload_g, False, spec, 0.1))
+    assert len(launches) == first  # all memoised in the worker's resimulator
+    parent = Resimulator(launcher, launcher.max_overload_g, False)
+    monkeypatch.setattr(check, "_WORKER_SIM", {(launcher, launcher.max_overload_g, False): parent})
+    check._judged_alone((launcher, launcher.max_overload_g, False, spec, 0.1))
+    assert len(launches) == 2 * first and parent._memo  # the inherited one is the one used
 
 
 @pytest.mark.parametrize("value", ["0", "-2", "1025"])

@@ -163,10 +163,11 @@ def process_pool(max_workers=None):
     pool.shutdown()
 
 
-def ordered_map(function, arguments, workers):
+def ordered_map(function, arguments, workers, chunksize=1):
     """``function(*args)`` for the argument lists ``arguments`` (one list per parameter, as for
     :func:`map`) in ``workers`` processes of :func:`process_pool`: a generator of the results in
     order, each as soon as it and those before it are done; the workers end with it, however it
-    ends. ``function`` must be a module-level function (the workers receive it by name)."""
+    ends. ``function`` must be a module-level function (the workers receive it by name);
+    ``chunksize``: consecutive arguments a worker takes at once (neighbours kept together)."""
     with process_pool(workers) as pool:
-        yield from pool.map(function, *arguments)
+        yield from pool.map(function, *arguments, chunksize=chunksize)

@@ -203,10 +203,13 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         todo += step_points(rows, launcher.sea)
     todo = [spec for spec in todo if not spec["withheld"]]  # the carrier does not fire there
     points = []
-    if workers > 1 and len(todo) > 1:  # each point judged on its own: shared out, back in order
+    if workers > 1 and len(todo) > 1:  # shared out in runs of neighbouring points, back in order
         from tpk_opt.core.workers import ordered_map
         jobs = [(launcher, n_max, robust, spec, speed_tol_mps) for spec in todo]
-        judged = ordered_map(_judged_alone, [jobs], min(workers, len(jobs)))
+        _WORKER_SIM.clear()
+        _WORKER_SIM[launcher, n_max, robust] = sim  # a forked worker starts with the launches made so far
+        count = min(workers, len(jobs))
+        judged = ordered_map(_judged_alone, [jobs], count, chunksize=max(1, len(jobs) // (POINT_RUNS * count)))
     else:
         judged = (judged_point(sim, spec, speed_tol_mps) for spec in todo)
     for k, pt in enumerate(judged, 1):
@@ -214,6 +217,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         if progress:
             progress(f"check: {k}/{len(todo)} {pt.kind} depth {pt.depth_m:.2f} m, {pt.motor_steps} steps: "
                      + ("ok" if pt.passed else "VIOLATION"))
+    _WORKER_SIM.clear()
     points += [_bound_point(sim, spec) for spec in bounds]
     return CheckReport(points, problems, n_max, launcher.target_speed_mps, speed_tol_mps, robust, every_step,
                        trusted_table_config, not midpoints_only)
@@ -228,11 +232,24 @@ def judged_point(sim, spec, speed_tol_mps):
                           None, None, spec["temp"], violations=[f"the gate cannot re-simulate this point: {exc}"])
 
 
+#: Runs of neighbouring points per worker process that ``check --workers`` shares the points out in
+#: (neighbours share launches: a row's own, its claims' and its search's; more runs balance the load).
+POINT_RUNS = 8
+#: The resimulator of a worker process by ``(launcher, limit, robust)`` (:func:`_judged_alone`): a forked
+#: worker inherits the parent's, with the launches of the path and the rows so far, and keeps it for
+#: every point it judges; a worker started afresh (no fork) makes its own once.
+_WORKER_SIM = {}
+
+
 def _judged_alone(job):
-    """``judged_point`` of ``job = (launcher, limit, robust, spec, speed_tol)`` with a resimulator of its own
-    (in a worker process; points share no launches, and the integrators are built once per process)."""
+    """``judged_point`` of ``job = (launcher, limit, robust, spec, speed_tol)`` in a worker process, on
+    the worker's resimulator (:data:`_WORKER_SIM`): the points one worker judges share their launches."""
     launcher, n_max, robust, spec, speed_tol_mps = job
-    return judged_point(Resimulator(launcher, n_max, robust), spec, speed_tol_mps)
+    sim = _WORKER_SIM.get((launcher, n_max, robust))
+    if sim is None:
+        _WORKER_SIM.clear()
+        sim = _WORKER_SIM[launcher, n_max, robust] = Resimulator(launcher, n_max, robust)
+    return judged_point(sim, spec, speed_tol_mps)
 
 
 class _RowContext:
