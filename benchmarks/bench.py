@@ -240,7 +240,12 @@ def big_jobs(deep=False):
     print("big jobs: the 324 mm tube ...", flush=True)
     out["tube_table_s"] = fresh_process(cli("table", "--config", tube, "--depths", "10:300:10", "-o", tube_table), env)
     out["tube_rows_per_requested_row"] = (len(tube_table.read_text().splitlines()) - 5) / 30
-    out["tube_check_s"] = fresh_process(cli("check", tube_table, "--config", tube), env)
+    record = work / "tube_check.json"
+    out["tube_check_s"] = fresh_process(cli("check", tube_table, "--config", tube, "--record", record), env)
+    out["tube_export_s"] = fresh_process(cli("export", tube_table, "--config", tube, "-o", work / "t.h"), env)
+    out["tube_report_with_record_s"] = fresh_process(cli("report", tube_table, "--config", tube, "--check-record",
+                                                         record, "-o", work / "t.html"), env)
+    out["report_with_record_over_export"] = out["tube_report_with_record_s"] / out["tube_export_s"]
     print("big jobs: the default 2-D table ...", flush=True)
     out["table_2d_s"] = fresh_process(cli("table", "--temperatures", "278:308:15", "-o", work / "t2d.csv"), env)
     if deep:
@@ -303,6 +308,8 @@ def report(res):
             if job + "_s" in b:
                 print(f"   {label:<58}{b[job + '_s']:8.2f}s{b[job + '_ratio']:7.1f}x")
         print(f"   324 mm tube: {b['tube_rows_per_requested_row']:.2f} written rows per requested row")
+        print(f"   324 mm tube: export (runs the gate) {b['tube_export_s']:.2f} s, report given check's record "
+              f"{b['tube_report_with_record_s']:.2f} s: {b['report_with_record_over_export']:.2f}x")
 
 
 if __name__ == "__main__":
