@@ -487,3 +487,17 @@ def test_an_input_error_of_the_table_is_not_blamed_on_every_step(capsys, launche
     path.write_text(json.dumps(table))
     code, _, err = run(capsys, "check", path)
     assert code == 2 and "--every-step" not in err
+
+
+def test_a_corner_that_does_not_exit_is_strict_json():
+    """A robust point whose worst corner does not leave the tube has an infinite worst overload: the
+    JSON report (strict: ``allow_nan=False``, as ``check --json`` writes it) carries it as ``"inf"``,
+    the string the check record uses too."""
+    import math
+
+    from tpk_opt.gate.check import CheckPoint, CheckReport
+    pt = CheckPoint("row", 240.0, 25.1, 1829, 433.8, 1.18, 39.97, worst_overload_g=math.inf,
+                    violations=["robust: the vehicle does not leave the tube at 1829 steps"])
+    report = CheckReport([pt], [], 40.0, 12.0, 0.1, robust=True)
+    text = json.dumps(report.to_dict(), allow_nan=False)
+    assert json.loads(text)["points"][0]["worst_overload_g"] == "inf"

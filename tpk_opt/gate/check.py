@@ -84,7 +84,14 @@ class CheckPoint:
         return not self.violations
 
     def to_dict(self):
-        return {**asdict(self), "passed": self.passed}
+        """The point as JSON holds it (``json_figure``: a corner that does not exit, ``inf``, as a string)."""
+        return {**{name: json_figure(value) for name, value in asdict(self).items()}, "passed": self.passed}
+
+
+def json_figure(value):
+    """A figure as the gate's JSON holds it: a non-finite float (the worst overload of a corner that
+    does not leave the tube is ``inf``) as its string, which strict JSON can carry."""
+    return str(value) if isinstance(value, float) and not math.isfinite(value) else value
 
 
 @dataclass

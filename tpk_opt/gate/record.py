@@ -39,7 +39,7 @@ from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.tablefile import validate
 from tpk_opt.core.errors import InputError, TableError
 from tpk_opt.core.textfile import read_text
-from tpk_opt.gate.check import CheckPoint, CheckReport, check_table, claims_robustness
+from tpk_opt.gate.check import CheckPoint, CheckReport, check_table, claims_robustness, json_figure
 
 #: The record's ``kind``: what says a JSON file is a check record.
 KIND = "tpk-opt check record"
@@ -134,10 +134,8 @@ def make_record(report, table_path, table_sha256, launcher, source):
 
 
 def _encoded(value):
-    """A figure as JSON holds it: a non-finite float (a corner that does not exit) as a string."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return list(value) if isinstance(value, (list, tuple)) else value
+    """A figure as JSON holds it (:func:`~tpk_opt.gate.check.json_figure`), a list as a list."""
+    return list(value) if isinstance(value, (list, tuple)) else json_figure(value)
 
 
 def _content_sha256(record):
