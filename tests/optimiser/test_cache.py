@@ -259,3 +259,35 @@ def test_compiled_library_gives_the_same_numbers(capsys, monkeypatch, compiled_d
         assert np.allclose(x, y, rtol=1e-12, atol=1e-12)
     code, out, err = run_table(capsys)
     assert code == 0 and out == reference_output and err == []  # compiled: no hint, same table
+
+
+def test_fine_build_compiles_and_stores_both_grids(monkeypatch, tmp_path, launcher):
+    """``compile_batch_functions(fine=True)`` builds the default grid's functions and the fine grid's
+    (twice as many RK4 intervals) and stores both loaders; it returns the default grid's entry (the
+    compiler is not run here: the build is recorded)."""
+    from tpk_opt.optimiser import shooting
+
+    built, stored = [], []
+    monkeypatch.setattr(cache, "build", lambda functions, geometry=None, progress=None: built.append(
+        functions[0].name()) or tmp_path / f"entry{len(built)}")
+    monkeypatch.setattr(shooting.Shooter, "store", lambda self: stored.append(self._n_intervals))
+    assert compile_batch_functions(launcher, fine=True) == tmp_path / "entry1"
+    assert stored == [shooting.N_INTERVALS, shooting.FINE_INTERVALS] and len(built) == 2
+    built.clear(), stored.clear()
+    compile_batch_functions(launcher)
+    assert stored == [shooting.N_INTERVALS] and len(built) == 1
+
+
+def test_cache_build_compiles_the_fine_grid_only_for_a_table_that_needs_it(launcher):
+    """The default launcher's table to 98 m (its deepest row valve-limited at 18.6 m/s, fast) is served by
+    the default grid; one to 420 m (fully open the vehicle stalls in the tube: no exit) runs the fine grid."""
+    from tpk_opt.optimiser.table import fine_grid_needed
+
+    assert fine_grid_needed(launcher, 98.0)[0] is False
+    needed, reason = fine_grid_needed(launcher, 420.0)
+    assert needed and "no-exit" in reason
+
+
+def test_cache_depths_only_with_build(capsys):
+    assert main(["cache", "info", "--depths", "10:20:5"]) == 2
+    assert "--depths: only with build" in capsys.readouterr().err

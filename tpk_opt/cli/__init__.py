@@ -180,6 +180,9 @@ def build_parser():
                    help="build: compile the configured launcher's functions (and store what a fresh process needs "
                         "to load them without building them); info: location and entries; "
                         "clear: remove the cache's own entries (nothing else in its directory)")
+    p.add_argument("--depths", metavar="LO:HI:STEP",
+                   help="build: the depths [m] of the table to be built; where its deepest row is slow (past the "
+                        "launcher's reach) the fine grid is compiled too (about three times as long)")
     p.set_defaults(func=_command("tables", "cmd_cache"))
 
     p = sub.add_parser("montecarlo", parents=[common, plot],

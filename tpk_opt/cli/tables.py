@@ -169,14 +169,68 @@ def _record_path(args):
     return out
 
 
+#: Launches of the design path timed by ``cache build`` to say what the compiled functions save.
+GAIN_LAUNCHES = 256
+
+
+def _compiled_gain(la, fine):
+    """``{grid: {virtual_machine_ms, compiled_ms, speedup}}``: the design path's figures of
+    :data:`GAIN_LAUNCHES` launches (openings over the range, at 50 m or half the charge) timed in the
+    virtual machine and compiled (best of three)."""
+    import time
+
+    import numpy as np
+
+    from tpk_opt.config.environment import depth_to_pressure_bar
+    from tpk_opt.optimiser.graph import RowParameters, columns
+    from tpk_opt.optimiser.shooting import FINE_INTERVALS, Shooter, shooter_of
+
+    pressure = min(float(depth_to_pressure_bar(50.0, *la.sea)), 0.5 * la.cylinder_pressure_bar)
+    par = columns([RowParameters.of(la, pressure)] * GAIN_LAUNCHES)
+    openings, taus = np.linspace(0.05, 1.0, GAIN_LAUNCHES), np.ones(GAIN_LAUNCHES)
+    out = {}
+    for grid, fine_grid in (("default", False), ("fine", True)) if fine else (("default", False),):
+        n = FINE_INTERVALS if fine_grid else None
+        shooters = {"virtual_machine_ms": Shooter(la.geometry, use_cache=False, **({"n_intervals": n} if n else {})),
+                    "compiled_ms": shooter_of(la.geometry, fine_grid)}
+        times = {}
+        for name, shooter in shooters.items():
+            best = float("inf")
+            for _ in range(3):
+                start = time.perf_counter()
+                shooter.figures(openings, taus, par)
+                best = min(best, time.perf_counter() - start)
+            times[name] = 1e3 * best
+        out[grid] = {**times, "speedup": times["virtual_machine_ms"] / times["compiled_ms"]}
+    return out
+
+
 def cmd_cache(args):
     from tpk_opt.optimiser import cache
 
+    if args.depths is not None and args.action != "build":
+        raise UsageError(f"{args.prog}: argument --depths: only with build (the table whose rows to compile for)")
     if args.action == "build":
         from tpk_opt.optimiser.shooting import compile_batch_functions
+        from tpk_opt.optimiser.table import fine_grid_needed, parse_range
 
-        entry = compile_batch_functions(launcher(args), progress=progress(args))
-        emit(args, {"entry": str(entry)}, f"compiled into {entry}")
+        la, fine, reason = launcher(args), False, None
+        if args.depths is not None:
+            try:
+                deepest = max(parse_range(args.depths, "depths_m"))
+            except InputError as exc:
+                raise flag_error(args, exc, _FLAGS) from None
+            fine, reason = fine_grid_needed(la, deepest)
+            log(args, f"cache: {reason}")
+        entry = compile_batch_functions(la, progress=progress(args), fine=fine)
+        gain = _compiled_gain(la, fine)
+        emit(args, {"entry": str(entry), "fine_grid": fine, "reason": reason, **gain},
+             f"compiled into {entry}" + ("" if args.depths is not None else
+                                         " (the default grid; --depths of a table builds what its slow rows "
+                                         "need too)")
+             + "; " + "; ".join(f"{grid} grid: {g['virtual_machine_ms']:.1f} ms in the virtual machine, "
+                                f"{g['compiled_ms']:.1f} ms compiled ({g['speedup']:.1f}x)"
+                                for grid, g in gain.items()) + f" for {GAIN_LAUNCHES} launches")
     elif args.action == "info":
         info = cache.info()
         lines = [f"directory: {info['directory'] or 'none (disabled, or no HOME)'}",

@@ -46,6 +46,9 @@ import casadi as ca
 
 from tpk_opt.core.errors import TpkError
 
+#: Compile time per megabyte of generated C [s], measured with gcc -O1 on a 2-core machine: the
+#: default grid's 2.6 MB took 26-29 s, the fine grid's 5.9 MB 60-80 s (the rate grows with the size).
+COMPILE_S_PER_MB = 11.0
 #: Compiler flags of every library (part of the key).
 FLAGS = ("-O1", "-shared", "-fPIC")
 LIBRARY = "functions.so"
@@ -292,7 +295,9 @@ def build(functions, geometry=None, progress=None):
         for f in functions:
             gen.add(f)
         gen.generate(str(tmp) + os.sep)
-        say(f"cache: compiling with {cc} {' '.join(FLAGS)} (about 20 s)")
+        megabytes = (tmp / "functions.c").stat().st_size / 1e6
+        say(f"cache: compiling {megabytes:.1f} MB of C with {cc} {' '.join(FLAGS)} (about "
+            f"{COMPILE_S_PER_MB * megabytes:.0f} s on a machine like the one this estimate was measured on)")
         done = subprocess.run([cc, *FLAGS, str(tmp / "functions.c"), "-o", str(tmp / LIBRARY), "-lm"],
                               capture_output=True, text=True, check=False)
         if done.returncode != 0:

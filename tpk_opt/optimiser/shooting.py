@@ -362,7 +362,7 @@ def shooter_of(geometry, fine=False):
     return Shooter(geometry, n_intervals=FINE_INTERVALS) if fine else Shooter(geometry)
 
 
-def compile_batch_functions(launcher, progress=None):
+def compile_batch_functions(launcher, progress=None, fine=False):
     """Compile a launcher geometry's batch functions into the on-disk cache (synchronously).
 
     Parameters
@@ -371,28 +371,33 @@ def compile_batch_functions(launcher, progress=None):
         Only its :attr:`~tpk_opt.config.params.Launcher.geometry` matters.
     progress : callable, optional
         Called with a line of text per stage.
+    fine : bool
+        Also the fine grid's (:data:`FINE_INTERVALS`, the slow rows past the launcher's reach; about
+        three times the default grid's compile time).
 
     Returns
     -------
     pathlib.Path
-        The cache entry.
+        The default grid's cache entry.
 
     Raises
     ------
     tpk_opt.optimiser.cache.CacheError
         No compiler, cache disabled or unwritable, compile failure.
     """
-    geometry = launcher.geometry
-    shooter = Shooter(geometry, use_cache=False)
-    if shooter.series:  # the exact model's functions too: the rows outside the series run on them
-        cache.build(shooter._exact.functions, geometry=geometry.to_dict(), progress=progress)
-    entry = cache.build(shooter.functions, geometry=geometry.to_dict(), progress=progress)
-    try:
-        shooter.store()
-    except OSError as exc:
-        raise cache.CacheError(f"cannot write the compiled cache {cache.directory()} ({exc.strerror or exc})") from None
+    geometry, entries = launcher.geometry, []
+    for n_intervals in (N_INTERVALS, FINE_INTERVALS) if fine else (N_INTERVALS,):
+        shooter = Shooter(geometry, use_cache=False, n_intervals=n_intervals)
+        if shooter.series:  # the exact model's functions too: the rows outside the series run on them
+            cache.build(shooter._exact.functions, geometry=geometry.to_dict(), progress=progress)
+        entries.append(cache.build(shooter.functions, geometry=geometry.to_dict(), progress=progress))
+        try:
+            shooter.store()
+        except OSError as exc:
+            raise cache.CacheError(f"cannot write the compiled cache {cache.directory()} "
+                                   f"({exc.strerror or exc})") from None
     shooter_of.cache_clear()
-    return entry
+    return entries[0]
 
 
 def runs_compiled(launcher):

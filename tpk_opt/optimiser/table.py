@@ -208,3 +208,19 @@ def _at_temperature(launcher, temp):
         return launcher.replace(air_temperature_k=temp)
     except ConfigError as exc:
         raise InputError(f"temperatures_k: {temp:g} K: {exc}") from None
+
+
+def fine_grid_needed(launcher, depth_m):
+    """``(needed, reason)``: whether a table down to ``depth_m`` [m] runs the design path's fine grid
+    (:data:`~tpk_opt.optimiser.shooting.FINE_INTERVALS`: rows that miss the target slowly, past the
+    launcher's reach), judged by its deepest row alone (solved here, about a second): a guess for
+    what to compile, never a proof (a launcher slow at an intermediate depth only is missed, and then
+    runs that grid in the virtual machine: slower, the same table)."""
+    from tpk_opt.optimiser.confirm import is_slow
+
+    row = build_table(launcher, depths_m=[float(depth_m)], refine=False).rows[0]
+    speed = "" if row["exit_speed_mps"] is None else f" at {row['exit_speed_mps']:.2f} m/s"
+    needed = is_slow(row, launcher.target_speed_mps)
+    return needed, (f"the deepest row, {depth_m:g} m, is {row['status']}{speed}: "
+                    + ("slow rows run the fine grid too" if needed else "the default grid serves the table"))
+
