@@ -263,7 +263,7 @@ def test_cli_refuses_a_fifo_and_an_output_that_is_the_data(capsys, tmp_path):
     assert code == 2 and "not a regular file" in err
     data = _write(tmp_path, campaign(Launcher.default()))
     code, _, err = run(capsys, "calibrate", "--data", str(data), "--config-out", str(data), "-q")
-    assert code == 2 and "is also --data" in err
+    assert code == 2 and "is the same file as --data" in err
 
 
 def test_a_fit_that_interpolates_its_firings_keeps_the_stated_errors(launcher):

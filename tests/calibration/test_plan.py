@@ -82,7 +82,7 @@ def test_cli_the_plan_never_overwrites_its_inputs(capsys, tmp_path, flag):
     path = tmp_path / "input"
     path.write_bytes(source.read_bytes())
     code, _, err = run(capsys, "calibrate", "--plan", "3", flag, str(path), "-o", str(path), "-q")
-    assert code == 2 and "argument -o:" in err and f"is also {flag}" in err and err.count("\n") == 1, err
+    assert code == 2 and "argument -o:" in err and f"is the same file as {flag}" in err and err.count("\n") == 1, err
     assert path.read_bytes() == source.read_bytes()
 
 

@@ -19,6 +19,7 @@ from tpk_opt.core.errors import SolverError, TpkError
 
 from . import calibration, schedule, sizing
 from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
+from .paths import Reads, Writes, WritesInto, refuse_overwrites
 
 #: Exit code when stdout is closed early (128 + SIGPIPE, as a shell reports it).
 EXIT_BROKEN_PIPE = 141
@@ -76,7 +77,7 @@ class _Version(argparse.Action):
 
 def build_parser():
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--config", metavar="FILE.toml",
+    common.add_argument("--config", metavar="FILE.toml", action=Reads,
                         help="launcher configuration (overrides the embedded defaults)")
     common.add_argument("--json", action="store_true", help="machine-readable result on stdout")
     common.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
@@ -87,7 +88,8 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     plot = argparse.ArgumentParser(add_help=False)
-    plot.add_argument("--plot", metavar="DIR", help="also write the matching figures as PNGs into DIR")
+    plot.add_argument("--plot", metavar="DIR", action=WritesInto,
+                      help="also write the matching figures as PNGs into DIR")
 
     p = sub.add_parser("simulate", parents=[common, plot], help="one launch")
     where = p.add_mutually_exclusive_group(required=True)
@@ -108,7 +110,7 @@ def build_parser():
     grid = p.add_mutually_exclusive_group()
     grid.add_argument("--pressures", metavar="LO:HI:STEP", help="outboard pressures [bar]")
     grid.add_argument("--depths", metavar="LO:HI:STEP", help="depths [m]")
-    p.add_argument("-o", "--output", metavar="FILE", help="write the table to FILE (atomically)")
+    p.add_argument("-o", "--output", metavar="FILE", action=Writes, help="write the table to FILE (atomically)")
     p.add_argument("--format", choices=("csv", "json"), help="file/stdout format (default: from -o's suffix, "
                    "csv; a text table on the terminal)")
     p.add_argument("--robust", action="store_true",
@@ -121,7 +123,8 @@ def build_parser():
     p.set_defaults(func=_command("tables", "cmd_table"))
 
     p = sub.add_parser("check", parents=[common], help="verify a table by re-simulation; exit 1 on any violation")
-    p.add_argument("file", metavar="FILE", help="a table written by tpk-opt table (csv or json)")
+    p.add_argument("file", metavar="FILE", action=Reads, label="the table",
+                   help="a table written by tpk-opt table (csv or json)")
     p.add_argument("--max-overload", type=finite, metavar="G", help="limit [g] (default: the configuration's)")
     p.add_argument("--speed-tol", type=finite, metavar="V", default=0.1,
                    help="allowed exit-speed miss of points judged against the target or the best reachable "
@@ -141,14 +144,14 @@ def build_parser():
                         "the output)")
     p.add_argument("--workers", type=int, metavar="W", default=1,
                    help="processes that judge the points (default 1: this one; the report is the same)")
-    p.add_argument("--record", metavar="FILE.json",
+    p.add_argument("--record", metavar="FILE.json", action=Writes,
                    help="also write a record of the verdict (the table's and the configuration's digests, the "
                         "options, the versions, the points judged) that export and report accept as "
                         "--check-record; written once the check has finished, PASS or FAIL")
     p.set_defaults(func=_command("tables", "cmd_check"))
 
     record = argparse.ArgumentParser(add_help=False)
-    record.add_argument("--check-record", metavar="FILE.json",
+    record.add_argument("--check-record", metavar="FILE.json", action=Reads,
                         help="the record of `tpk-opt check --record`: where it matches this table, the "
                              "configuration and the complete check exactly, its verdict is taken and the gate "
                              "is not run again (said on stderr); else the gate runs")
@@ -156,17 +159,20 @@ def build_parser():
     p = sub.add_parser("export", parents=[common, record],
                        help="the table for the carrier's firmware: a C99 header or JSON (the gate runs first: a "
                             "table that fails it exits 1, nothing written)")
-    p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
+    p.add_argument("file", metavar="TABLE", action=Reads, label="the table",
+                   help="a table written by tpk-opt table (csv or json)")
     p.add_argument("--format", choices=("c", "json"), default="c", help="c (a C99 header, default) or json")
-    p.add_argument("-o", "--output", metavar="FILE", help="write to FILE (default: stdout)")
+    p.add_argument("-o", "--output", metavar="FILE", action=Writes, help="write to FILE (default: stdout)")
     p.add_argument("--self-test", action="store_true",
                    help="compile the header and compare tpk_motor_steps with tpk_opt's rule at every millimetre "
                         "(do-not-fire codes included)")
     p.set_defaults(func=_command("deliver", "cmd_export"))
 
     p = sub.add_parser("report", parents=[common, record], help="one self-contained HTML file for the design review")
-    p.add_argument("file", metavar="TABLE", help="a table written by tpk-opt table (csv or json)")
-    p.add_argument("-o", "--output", metavar="FILE", required=True, help="the report to write (report.html)")
+    p.add_argument("file", metavar="TABLE", action=Reads, label="the table",
+                   help="a table written by tpk-opt table (csv or json)")
+    p.add_argument("-o", "--output", metavar="FILE", action=Writes, required=True,
+                   help="the report to write (report.html)")
     p.add_argument("--robust", action="store_true", help="check every point at the tolerance corners too")
     p.add_argument("--trust-table-config", action="store_true",
                    help="take the configuration from the table's own metadata instead of --config")
@@ -199,7 +205,7 @@ def build_parser():
     p.add_argument("--method", choices=("batch", "adaptive"), default="batch",
                    help="batch: thousands of launches per call of the design path (default); adaptive: every "
                         "launch by the adaptive integrator")
-    p.add_argument("--samples-out", metavar="FILE.csv",
+    p.add_argument("--samples-out", metavar="FILE.csv", action=Writes,
                    help="write every sample's parameters (configuration key names, motor_steps, area_mm2) and "
                         "figures (exit_speed_mps, peak_overload_g)")
     p.set_defaults(func=_command("launch", "cmd_montecarlo"))
@@ -338,6 +344,7 @@ def main(argv=None):
     try:
         args = parser.parse_args(join_negative_values(parser, argv))
         args.prog = f"tpk-opt {args.command}"
+        refuse_overwrites(args)  # before any work: no output is an input or another output
         with warnings.catch_warnings(), _sigterm_unwinds():
             warnings.simplefilter("default")
             warnings.showwarning = _warning_printer(args)

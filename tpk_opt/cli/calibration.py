@@ -17,6 +17,7 @@ from ._common import (
     save_plots,
     write_output,
 )
+from .paths import Reads, Writes
 from .sizing import parse_bounds
 
 _FLAGS = {"path": "--data", "data": "--data", "--fit": "--fit", "--bounds": "--bounds", "--compare": "--compare",
@@ -110,8 +111,6 @@ def _check_flags(args):
         extra = [flag for dest, flag in given.items() if dest not in _PLAN_ONLY and dest != "criterion"]
         if extra:
             raise UsageError(f"{args.prog}: argument {extra[0]}: not allowed with --plan")
-        _refuse_overwrite(args, [("-o", args.output)],
-                          [("--data", args.data), ("--candidates", args.candidates), ("--config", args.config)])
         return
     extra = [flag for dest, flag in given.items() if dest in _PLAN_ONLY or dest == "criterion"]
     if extra:
@@ -120,19 +119,6 @@ def _check_flags(args):
         extra = [flag for dest, flag in given.items() if dest in _FIT_ONLY]
         if extra:
             raise UsageError(f"{args.prog}: argument {extra[0]}: not allowed with --compare (it writes nothing)")
-    _refuse_overwrite(args, [("--config-out", args.config_out), ("--uncertainty-out", args.uncertainty_out)],
-                      [("--data", args.data)])
-
-
-def _refuse_overwrite(args, outputs, inputs):
-    """A usage error for an output (flag, path) that is also one of the ``inputs`` or another output."""
-    import os
-
-    paths = [(flag, path) for flag, path in outputs if path]
-    for flag, path in paths:
-        for other_flag, other in inputs + [p for p in paths if p[0] != flag]:
-            if other and os.path.abspath(other) == os.path.abspath(path):
-                raise UsageError(f"{args.prog}: argument {flag}: {path!r} is also {other_flag}")
 
 
 def _write_configurations(args, result, source, config_out, box_out):
@@ -176,7 +162,7 @@ def add_parser(sub, parents):
 def _add_arguments(p):
     from tpk_opt.calibration.calibrate import FITTABLE
 
-    p.add_argument("--data", metavar="FIRINGS.csv",
+    p.add_argument("--data", metavar="FIRINGS.csv", action=Reads,
                    help="the firings: pressure_bar or depth_m, optional [launcher] keys and valve setting per firing, "
                         "measured exit_speed_mps/peak_overload_g/peak_pressure_bar/exit_time_s with optional "
                         "<name>_std and shots, exited (default: the thesis's Table 1)")
@@ -188,8 +174,8 @@ def _add_arguments(p):
     p.add_argument("--compare", metavar="VARIANTS",
                    help="fit each model variant (comma-separated: ideal, real-air, friction, opening-time) and "
                         "print chi2, AIC, BIC and the leave-one-out error")
-    p.add_argument("--config-out", metavar="F.toml", help="write the fitted configuration")
-    p.add_argument("--uncertainty-out", metavar="F.toml",
+    p.add_argument("--config-out", metavar="F.toml", action=Writes, help="write the fitted configuration")
+    p.add_argument("--uncertainty-out", metavar="F.toml", action=Writes,
                    help="write the fitted configuration with the [tolerances]/[uncertainty] the fit supports")
     planning.add_arguments(p)
     p.set_defaults(func=cmd_calibrate)

@@ -4,6 +4,7 @@ import math
 from tpk_opt.core.errors import InputError
 
 from ._common import EXIT_OK, UsageError, emit, flag_error, log, output_path, progress, write_output
+from .paths import Reads, Writes
 
 _FLAGS = {"path": "--candidates", "candidates": "--candidates", "--plan": "--plan", "--robust": "--robust",
           "--criterion": "--criterion", "pressures_bar": "--pressures", "depths_m": "--depths",
@@ -123,7 +124,7 @@ def add_arguments(p):
     """The plan's flags of ``calibrate``."""
     g = p.add_argument_group("test planning (--plan N)")
     g.add_argument("--plan", type=int, metavar="N", help="choose N firings that pin the fitted keys down best")
-    g.add_argument("--candidates", metavar="FILE.csv",
+    g.add_argument("--candidates", metavar="FILE.csv", action=Reads,
                    help="the firings that could be made (a firings file; measured cells ignored)")
     where = g.add_mutually_exclusive_group()
     where.add_argument("--pressures", metavar="LO:HI:STEP", help="candidate outboard pressures [bar] (default 2:11:1)")
@@ -139,4 +140,5 @@ def add_arguments(p):
                    help="d: D-optimal for the fitted keys (default); table: least variance of the table's steps")
     g.add_argument("--robust", choices=("worst", "average"),
                    help="the criterion over the tolerance box's corners: the worst or the average")
-    g.add_argument("-o", "--output", metavar="plan.csv", help="write the planned firings as a firings file to fill in")
+    g.add_argument("-o", "--output", metavar="plan.csv", action=Writes,
+                   help="write the planned firings as a firings file to fill in")

@@ -21,6 +21,7 @@ from ._common import (
     save_plots,
     write_output,
 )
+from .paths import Writes
 
 _FLAGS = {"max_rate_deg_s": "--max-rate-deg-s", "rates_deg_s": "--rates", "max_overload_g": "--max-overload",
           "pressure_bar": "--pressure"}
@@ -110,7 +111,7 @@ def add_parser(sub, parents):
     rate.add_argument("--rates", metavar="R1,R2,...", help="a trade-off: peak overload against these rates [deg/s]")
     p.add_argument("--max-overload", type=finite, metavar="G",
                    help="a limit [g]: come as close to the target speed as it allows (default: minimise the peak)")
-    p.add_argument("-o", "--output", metavar="FILE",
+    p.add_argument("-o", "--output", metavar="FILE", action=Writes,
                    help="write the schedule (time_s,angle_deg,area_mm2,motor_steps) or, with --rates, the trade-off "
                         "as CSV")
     p.set_defaults(func=cmd_schedule)

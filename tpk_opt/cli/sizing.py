@@ -16,6 +16,7 @@ from ._common import (
     write_output,
     write_table,
 )
+from .paths import Writes
 from .tables import table_text
 
 #: Library parameter names -> the flags that set them.
@@ -119,8 +120,9 @@ def _add_arguments(p):
                         "configured value)")
     p.add_argument("--robust", action="store_true",
                    help="keep every corner of the [tolerances] box under the overload limit")
-    p.add_argument("-o", "--output", metavar="FILE", help="write the table at the design to FILE (csv or .json)")
-    p.add_argument("--config-out", metavar="FILE.toml",
+    p.add_argument("-o", "--output", metavar="FILE", action=Writes,
+                   help="write the table at the design to FILE (csv or .json)")
+    p.add_argument("--config-out", metavar="FILE.toml", action=Writes,
                    help="write the design's configuration (for tpk-opt check --config)")
     p.set_defaults(func=cmd_design)
     return p

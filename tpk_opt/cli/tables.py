@@ -134,7 +134,7 @@ def cmd_check(args):
             raise UsageError(f"{args.prog}: argument {flag}: must be > 0, got {value!r}")
     if not 1 <= args.workers <= 1024:
         raise UsageError(f"{args.prog}: argument --workers: must be in [1, 1024], got {args.workers}")
-    record_out = _record_path(args)
+    record_out = output_path(args, "--record", args.record)  # never an input (cli.paths, before any work)
     (table, la, source), table_sha256 = read_digested(args.file, lambda: table_and_configuration(args))
     try:
         report = check_table(table, la, args.max_overload, args.speed_tol, progress=progress(args),
@@ -157,16 +157,6 @@ def cmd_check(args):
     emit(args, {"file": str(args.file), "configuration": source,
                 "record": None if record_out is None else str(record_out), **report.to_dict()}, text)
     return EXIT_OK if report.passed else EXIT_VIOLATION
-
-
-def _record_path(args):
-    """``--record``'s file, checked before the check runs (``None`` without it); never the table itself."""
-    from pathlib import Path
-
-    out = output_path(args, "--record", args.record)
-    if out is not None and Path(args.file).exists() and out.resolve() == Path(args.file).resolve():
-        raise UsageError(f"{args.prog}: argument --record: {args.record!r} is the table being checked")
-    return out
 
 
 #: Launches of the design path timed by ``cache build`` to say what the compiled functions save.
