@@ -55,15 +55,11 @@ NEWTON_MAX_ITER = 25
 #: ``confirm=False`` it is taken without evaluating the result (the caller's evaluation confirms).
 FINAL_STEP_TOL = 3e-8
 #: The fixed-opening Newton (:meth:`Shooter.solve` without the target) restarts a row whose residual
-#: ``x(T)/L - 1`` is over :data:`RESTART_RESIDUAL` at one of these iterations at the time its trial
-#: trajectory reaches the stroke (a start far from the exit: a scan's step count far from the row's
-#: own, a slow launch), and gives it up where that trajectory stalls short of the stroke.
-RESTART_ITERATIONS = (0, 4, 8, 16)
-RESTART_RESIDUAL = 1e-3
-#: A row short of the stroke is looked at over this many times its trial launch time, up to
-#: :data:`RESTART_STRETCHES` times over.
-RESTART_STRETCH = 4.0
-RESTART_STRETCHES = 3
+#: ``x(T)/L - 1`` is over :data:`RESTART_RESIDUAL` at these iterations where its trial trajectory
+#: reaches the stroke (a start far from the exit: a scan's step count far from the row's own), a row
+#: short of it looked at over :data:`RESTART_STRETCH` times its trial time (up to
+#: :data:`RESTART_STRETCHES` times over); it gives up a row whose trajectory stalls short of the stroke.
+RESTART_ITERATIONS, RESTART_RESIDUAL, RESTART_STRETCH, RESTART_STRETCHES = (0, 4, 8, 16), 1e-3, 4.0, 3
 
 
 @dataclass
@@ -372,8 +368,7 @@ def compile_batch_functions(launcher, progress=None, fine=False):
     progress : callable, optional
         Called with a line of text per stage.
     fine : bool
-        Also the fine grid's (:data:`FINE_INTERVALS`, the slow rows past the launcher's reach; about
-        three times the default grid's compile time).
+        Also the fine grid's (:data:`FINE_INTERVALS`: slow rows; about three times as long to compile).
 
     Returns
     -------
@@ -394,8 +389,8 @@ def compile_batch_functions(launcher, progress=None, fine=False):
         try:
             shooter.store()
         except OSError as exc:
-            raise cache.CacheError(f"cannot write the compiled cache {cache.directory()} "
-                                   f"({exc.strerror or exc})") from None
+            raise cache.CacheError(f"cannot write the compiled cache {cache.directory()} ({exc.strerror or exc})"
+                                   ) from None
     shooter_of.cache_clear()
     return entries[0]
 
