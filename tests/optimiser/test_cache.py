@@ -291,3 +291,20 @@ def test_cache_build_compiles_the_fine_grid_only_for_a_table_that_needs_it(launc
 def test_cache_depths_only_with_build(capsys):
     assert main(["cache", "info", "--depths", "10:20:5"]) == 2
     assert "--depths: only with build" in capsys.readouterr().err
+
+
+def test_the_hint_names_the_fine_grid_where_slow_rows_ran_uncompiled(capsys, monkeypatch, tmp_path):
+    """A table with slow rows (the default launcher at 300 m, far past its reach) ran them on the fine
+    grid: with the default grid compiled and the fine one not, the hint says to build with the
+    table's --depths; a table without slow rows, the default grid compiled, gets no hint."""
+    from tpk_opt.optimiser import shooting
+
+    monkeypatch.setenv("TPK_OPT_CACHE", str(tmp_path))
+    monkeypatch.setattr(shooting, "runs_compiled", lambda launcher, fine=False: not fine)
+    if cache.compiler() is None:
+        pytest.skip("no C compiler: no hint is given")
+    assert main(["table", "--depths", "300:300:1", "--no-refine", "-o", str(tmp_path / "t.csv")]) == 0
+    hints = [ln for ln in capsys.readouterr().err.splitlines() if "hint:" in ln]
+    assert len(hints) == 1 and "cache build --depths 300:300:1" in hints[0] and "fine grid" in hints[0]
+    assert main(["table", "--depths", "50:50:1", "--no-refine", "-o", str(tmp_path / "u.csv")]) == 0
+    assert not [ln for ln in capsys.readouterr().err.splitlines() if "hint:" in ln]

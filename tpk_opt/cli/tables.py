@@ -112,12 +112,18 @@ def cmd_table(args):
         print(table.to_csv(), end="")
     else:
         print(table_text(table))
-    if not runs_compiled(la) and not getattr(args, "warned", False):
+    from tpk_opt.optimiser.confirm import is_slow
+
+    slow = any(is_slow(r, la.target_speed_mps) for r in table.rows)  # those ran on the fine grid
+    if not (runs_compiled(la) and (not slow or runs_compiled(la, fine=True))) and not getattr(args, "warned", False):
         from tpk_opt.optimiser import cache
 
         if cache.directory() is not None and cache.compiler() is not None:
-            log(args, "tpk-opt: hint: ran in CasADi's virtual machine; `tpk-opt cache build` compiles this "
-                      "launcher's functions (long and robust tables about 2x faster)")
+            what = f" --depths {args.depths}" if slow and args.depths else ""
+            log(args, "tpk-opt: hint: ran in CasADi's virtual machine; `tpk-opt cache build"
+                      f"{what}` compiles this launcher's functions" + (" and the fine grid its slow rows run on"
+                                                                       if slow else "")
+                      + " (long and robust tables about 2x faster)")
     failed = failed_rows(table)
     if failed:
         print(f"tpk-opt table: {len(failed)} row(s) solver-failed (written, flagged): "

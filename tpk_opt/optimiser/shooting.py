@@ -395,6 +395,6 @@ def compile_batch_functions(launcher, progress=None, fine=False):
     return entries[0]
 
 
-def runs_compiled(launcher):
-    """True when the launcher geometry's batch functions run as compiled C."""
-    return shooter_of(launcher.geometry).compiled
+def runs_compiled(launcher, fine=False):
+    """True when the launcher geometry's batch functions (``fine``: the fine grid's) run as compiled C."""
+    return shooter_of(launcher.geometry, fine).compiled
