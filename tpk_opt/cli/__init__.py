@@ -120,6 +120,9 @@ def build_parser():
                    help="add exact d(exit speed)/d(p) and d(peak overload)/d(p) to each row (JSON only)")
     p.add_argument("--no-refine", action="store_true",
                    help="write exactly the requested grid (no rows inserted where interpolation would miss)")
+    p.add_argument("--workers", type=int, metavar="W", default=1,
+                   help="processes that solve the rows (default 1: this one; the same table but for the last "
+                        "digits of the continuous optima)")
     p.set_defaults(func=_command("tables", "cmd_table"))
 
     p = sub.add_parser("check", parents=[common], help="verify a table by re-simulation; exit 1 on any violation")

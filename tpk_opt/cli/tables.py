@@ -24,7 +24,8 @@ from ._common import (
 )
 
 #: Library parameter names -> the flags that set them.
-_FLAGS = {"depths_m": "--depths", "pressures_bar": "--pressures", "temperatures_k": "--temperatures"}
+_FLAGS = {"depths_m": "--depths", "pressures_bar": "--pressures", "temperatures_k": "--temperatures",
+          "workers": "--workers"}
 
 
 def table_text(table):
@@ -92,7 +93,7 @@ def cmd_table(args):
             grid["temperatures_k"] = args.temperatures
             kwargs["temperatures_k"] = parse_range(args.temperatures, "temperatures_k")
         table = build_table(la, progress=progress(args), grid=grid, robust=args.robust, refine=not args.no_refine,
-                            **kwargs)
+                            workers=args.workers, **kwargs)
     except InputError as exc:
         raise flag_error(args, exc, _FLAGS) from None
     if args.sensitivities:

@@ -40,6 +40,7 @@ from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.graph import columns as parameter_columns
 from tpk_opt.optimiser.methods import solve_settings
 from tpk_opt.optimiser.robust import robust_results, robust_rows
+from tpk_opt.optimiser.row_workers import solved_in_runs
 from tpk_opt.optimiser.rows import evaluate, quantise
 from tpk_opt.optimiser.scan import regula_falsi
 from tpk_opt.optimiser.shooting import shooter_of
@@ -86,17 +87,22 @@ def solve_columns(variants, depths, robust, memo=None):
     for la in variants:
         todo = [float(d) for d in depths if (la, float(d), robust) not in memo]
         if todo:
-            pressures = depth_to_pressure_bar(np.asarray(todo, float), *la.sea)
-            settings = solve_settings(la, np.atleast_1d(pressures))
-            rows = quantise(la, settings)
-            if robust:
-                rows = robust_rows(la, settings, rows)
-            for d, s, r in zip(todo, settings, rows):
+            for d, (s, r) in zip(todo, solved_in_runs(solve_depths, la, todo, robust)):
                 memo[la, d, robust] = (s, {"depth_m": d, **r})
         for d in depths:
             s, r = memo[la, float(d), robust]
             out[float(d)].append((s, dict(r)))
     return out
+
+
+def solve_depths(la, depths, robust):
+    """``[(setting, row)]`` of launcher ``la`` at ``depths`` [m], solved as one batch (IPOPT warm-starts
+    each from its neighbours) and quantised to whole steps (rows without ``depth_m``)."""
+    settings = solve_settings(la, np.atleast_1d(depth_to_pressure_bar(np.asarray(depths, float), *la.sea)))
+    rows = quantise(la, settings)
+    if robust:
+        rows = robust_rows(la, settings, rows)
+    return list(zip(settings, rows))
 
 
 class _OpenValveShortfall:

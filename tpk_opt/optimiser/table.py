@@ -32,6 +32,7 @@ from tpk_opt.optimiser.discretisation import N_INTERVALS
 from tpk_opt.optimiser.refine import refine as refine_columns
 from tpk_opt.optimiser.refine import solve_columns
 from tpk_opt.optimiser.refine_2d import refine_2d
+from tpk_opt.optimiser.row_workers import building_with
 
 #: How the rows were found (recorded in ``meta.method``).
 METHOD = (f"NLP on RK4 single shooting ({N_INTERVALS} intervals): IPOPT, or Newton at its zero-residual optimum, "
@@ -98,7 +99,8 @@ def operating_points(launcher, pressures_bar=None, depths_m=None):
 
 
 def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress: Callable[[str], None] | None = None,
-                grid: dict | None = None, robust: bool = False, temperatures_k=None, refine: bool = True) -> Table:
+                grid: dict | None = None, robust: bool = False, temperatures_k=None, refine: bool = True,
+                workers: int = 1) -> Table:
     """Build the lookup table.
 
     Parameters
@@ -124,6 +126,8 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
         whole tenths of a kelvin (the carrier's unit).
     refine : bool
         Insert rows where the carrier's interpolation would miss (:mod:`tpk_opt.optimiser.refine`).
+    workers : int
+        Processes that solve the rows (:mod:`tpk_opt.optimiser.row_workers`; default 1: this one).
 
     Returns
     -------
@@ -142,16 +146,17 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
     if temps is not None and len(set(temps)) != len(temps):
         raise InputError(f"temperatures_k: two temperatures round to the same tenth of a kelvin ({temps})")
     variants = [launcher] if temps is None else [_at_temperature(launcher, t) for t in temps]
-    columns = solve_columns(variants, depths, robust)
-    if progress:
-        progress(f"table: {len(depths)} depths x {len(variants)} air temperature(s) solved")
     requested_temps = None if temps is None else list(temps)
     inserted_temps = []
-    if refine and temps is not None:
-        inserted, inserted_temps = refine_2d(lambda t: _at_temperature(launcher, t), variants, temps, columns, robust,
-                                             progress)
-    else:
-        inserted = refine_columns(variants, columns, robust, progress) if refine else []
+    with building_with(validate_workers(workers)):
+        columns = solve_columns(variants, depths, robust)
+        if progress:
+            progress(f"table: {len(depths)} depths x {len(variants)} air temperature(s) solved")
+        if refine and temps is not None:
+            inserted, inserted_temps = refine_2d(lambda t: _at_temperature(launcher, t), variants, temps, columns,
+                                                 robust, progress)
+        else:
+            inserted = refine_columns(variants, columns, robust, progress) if refine else []
     rows = []
     for d in sorted(columns):
         for j, (_, row) in enumerate(columns[d]):
@@ -180,6 +185,13 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
                       "export gives its do-not-fire code at those rows and between them and their neighbours",
                       NoSafeSettingWarning, stacklevel=2)
     return table
+
+
+def validate_workers(workers):
+    """``workers`` as an int >= 1, else :class:`~tpk_opt.core.errors.InputError` naming it."""
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= workers <= 1024:
+        raise InputError(f"workers = {workers!r}: must be a whole number in [1, 1024]")
+    return int(workers)
 
 
 def failed_rows(table):
