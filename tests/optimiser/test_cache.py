@@ -278,6 +278,7 @@ def test_fine_build_compiles_and_stores_both_grids(monkeypatch, tmp_path, launch
     assert stored == [shooting.N_INTERVALS] and len(built) == 1
 
 
+@pytest.mark.slow  # 2.5 s: a row at 420 m
 def test_cache_build_compiles_the_fine_grid_only_for_a_table_that_needs_it(launcher):
     """The default launcher's table to 98 m (its deepest row valve-limited at 18.6 m/s, fast) is served by
     the default grid; one to 420 m (fully open the vehicle stalls in the tube: no exit) runs the fine grid."""

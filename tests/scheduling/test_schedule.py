@@ -137,6 +137,7 @@ def test_cli_schedule_json_and_csv(capsys, tmp_path):
     assert all(int(r["motor_steps"]) == round(float(r["angle_deg"]) / 0.01125) for r in rows)
 
 
+@pytest.mark.slow  # 3 s: the trade-off of three rates and its figure
 def test_cli_rates_tradeoff_with_plot(capsys, tmp_path):
     code, text, err = run(capsys, "schedule", "--depth", "20", "--rates", "10,1000", "--plot", tmp_path,
                           "-o", tmp_path / "t.csv")
