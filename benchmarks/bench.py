@@ -240,6 +240,9 @@ def big_jobs(deep=False):
     print("big jobs: the 324 mm tube ...", flush=True)
     out["tube_table_s"] = fresh_process(cli("table", "--config", tube, "--depths", "10:300:10", "-o", tube_table), env)
     out["tube_rows_per_requested_row"] = (len(tube_table.read_text().splitlines()) - 5) / 30
+    out["tube_table_workers2_s"] = fresh_process(cli("table", "--config", tube, "--depths", "10:300:10", "--workers", 2,
+                                                     "-o", work / "tube2.csv"), env)
+    out["tube_check_workers2_s"] = fresh_process(cli("check", tube_table, "--config", tube, "--workers", 2), env)
     record = work / "tube_check.json"
     out["tube_check_s"] = fresh_process(cli("check", tube_table, "--config", tube, "--record", record), env)
     out["tube_export_s"] = fresh_process(cli("export", tube_table, "--config", tube, "-o", work / "t.h"), env)
@@ -253,6 +256,7 @@ def big_jobs(deep=False):
         out["deep_table_s"] = fresh_process(cli("table", "--depths", "10:2000:10", "-o", work / "deep.csv"), env)
         out["deep_check_s"] = fresh_process(cli("check", work / "deep.csv"), env)
     for job, base in (("tube_table_s", "default_table_s"), ("tube_check_s", "default_check_s"),
+                      ("tube_table_workers2_s", "default_table_s"), ("tube_check_workers2_s", "default_check_s"),
                       ("table_2d_s", "default_table_s"), ("deep_table_s", "default_table_s"),
                       ("deep_check_s", "default_check_s")):
         if job in out:
@@ -303,7 +307,9 @@ def report(res):
         print(f"   {'tpk-opt table (default, 11 rows), median of 3':<58}{b['default_table_s']:8.2f}s")
         print(f"   {'tpk-opt check of it, median of 3':<58}{b['default_check_s']:8.2f}s")
         for job, label in (("tube_table", "324 mm tube, table --depths 10:300:10"),
-                           ("tube_check", "   its complete check"), ("table_2d", "default 2-D table, 278:308:15 K"),
+                           ("tube_check", "   its complete check"), ("tube_table_workers2", "   table --workers 2"),
+                           ("tube_check_workers2", "   check --workers 2"),
+                           ("table_2d", "default 2-D table, 278:308:15 K"),
                            ("deep_table", "table --depths 10:2000:10"), ("deep_check", "   its complete check")):
             if job + "_s" in b:
                 print(f"   {label:<58}{b[job + '_s']:8.2f}s{b[job + '_ratio']:7.1f}x")
