@@ -9,6 +9,18 @@ dP2/dt = 0 for the exact peak of the chamber pressure (hence of the overload).
 The main valve's opening ramp (``opening_time`` > 0): the flow area is
 ``min(area, area_max t / opening_time)``; the integration is split at the corner
 ``t = opening_time area / area_max`` so that DOP853 never steps across it.
+
+The holdback (``release`` R > 0 [N]): a latch keeps the vehicle on its stops (x = v = 0,
+acceleration 0, the chamber's volume fixed) while the cylinder fills the chamber, until the net
+gas force ``(P2 - P_out) F_p`` reaches R: a terminal event of a hold phase. The latch then lets
+go for good and the launch goes on from that state exactly as without a holdback (Coulomb
+friction still keeps the vehicle on its stops while the force is below ``friction``). The
+acceleration jumps at the release from 0 to ``max((R - friction) / m, 0)``, so the overload just
+after the release is a candidate for the peak besides the interior peaks (the dP2/dt = 0 event of
+the motion phase) and the end. If the chamber and the cylinder equalise before the force reaches
+R (an event at ``P1 - P2 = 1e-9 P1``; adiabatic only: then P2, which rises monotonically during
+an adiabatic hold, can rise no more) the vehicle never leaves: ``no-exit`` with a peak of 0.
+``release`` = 0 skips the hold phase: every figure is the model's without a holdback bit for bit.
 """
 import math
 from dataclasses import dataclass
@@ -41,6 +53,7 @@ class Plain:
     a2_wall: float = 0.0
     area_max: float = 46.9351e-6
     opening_time: float = 0.0
+    release: float = 0.0
 
     @classmethod
     def from_launcher(cls, la, pressure_bar, area_mm2):
@@ -48,7 +61,8 @@ class Plain:
                    la.chamber_volume_m3, la.stroke_m, area_mm2 * 1e-6, la.air_temperature_k,
                    la.discharge_coefficient, la.gamma, la.gas_constant_j_kg_k, pressure_bar * 1e5,
                    la.friction_force_n, la.wall_heat_transfer_w_m2_k, la.cylinder_wall_area_m2,
-                   la.chamber_wall_area_m2, la.valve_area_max_mm2 * 1e-6, la.opening_time_s)
+                   la.chamber_wall_area_m2, la.valve_area_max_mm2 * 1e-6, la.opening_time_s,
+                   getattr(la, "release_force_n", 0.0))
 
     def corner_time(self):
         """Time [s] the ramp reaches the ball valve's area (0: no ramp)."""
@@ -104,8 +118,28 @@ def overload_g(y, q):
     return f[5] / G0
 
 
+def rhs_hold(t, y, q):
+    """The right-hand side while the latch holds the vehicle: x and v stay 0."""
+    f = _parts(q, y, t)[0]
+    f[4] = f[5] = 0.0
+    return f
+
+
+def release_margin(t, y, q):
+    """``(P2 - P_out) F_p - R`` [N] during the hold (zero at the release)."""
+    _, _, p2, _, fp = _parts(q, y, t)
+    return (p2 - q.p_out) * fp - q.release
+
+
+def equalised(t, y, q):
+    """``P1 - P2 - 1e-9 P1`` [Pa] during the hold (zero when the two volumes have equalised)."""
+    _, p1, p2, _, _ = _parts(q, y, t)
+    return p1 - p2 - 1e-9 * p1
+
+
 def launch(q, t_max=60.0, rtol=1e-12, atol=None):
-    """``dict(status, exit_speed, exit_time, peak_overload, sol)`` of one launch."""
+    """``dict(status, exit_speed, exit_time, peak_overload, peak_time, release_time, sol)`` of one
+    launch (``release_time`` 0 without a holdback, None if the latch never lets go)."""
     y0 = [q.p10 * q.v1 / (q.r * q.t0), q.t0, q.p_out * q.v20 / (q.r * q.t0), q.t0, 0.0, 0.0]
     scale = np.array([y0[0], q.t0, y0[0] * q.v20 / q.v1, q.t0, q.stroke, 10.0])
     exit_ = lambda t, y, q: y[4] - q.stroke  # noqa: E731
@@ -116,8 +150,36 @@ def launch(q, t_max=60.0, rtol=1e-12, atol=None):
     peak.terminal, peak.direction = False, -1
     corner = q.corner_time()
     bounds = [0.0, corner, t_max] if 0.0 < corner < t_max else [0.0, t_max]
-    pieces = []
-    for t_a, t_b in zip(bounds[:-1], bounds[1:]):
+    release_, equal_ = release_margin, equalised
+    release_.terminal, release_.direction = True, 1
+    equal_.terminal, equal_.direction = True, -1
+    holding, release_time, y_release = q.release > 0, 0.0, None
+    held, pieces = [], []
+    segments = list(zip(bounds[:-1], bounds[1:]))
+    k = 0
+    while k < len(segments):
+        t_a, t_b = segments[k]
+        if holding:
+            sol = solve_ivp(rhs_hold, (t_a, t_b), y0, method="DOP853", args=(q,), rtol=rtol,
+                            atol=scale * 1e-13 if atol is None else atol,
+                            events=[release_, equal_], dense_output=False)
+            held.append(sol)
+            if sol.status == 1 and sol.t_events[0].size:  # the latch lets go: move on from there
+                release_time, y_release = sol.t_events[0][0], sol.y_events[0][0].copy()
+                y_release[4] = y_release[5] = 0.0
+                y0, holding = y_release, False
+                if release_time < t_b:
+                    segments[k] = (release_time, t_b)
+                else:  # released at the segment's end (the ramp's corner)
+                    k += 1
+                continue
+            if sol.status == 1:  # equalised below the release force: the vehicle never leaves
+                if q.h_wall > 0:
+                    raise NotImplementedError("a hold that equalises with wall heat transfer")
+                break
+            y0 = sol.y[:, -1]
+            k += 1
+            continue
         sol = solve_ivp(rhs, (t_a, t_b), y0, method="DOP853", args=(q,), rtol=rtol,
                         atol=scale * 1e-13 if atol is None else atol,
                         events=[exit_, stop, peak], dense_output=False)
@@ -125,11 +187,24 @@ def launch(q, t_max=60.0, rtol=1e-12, atol=None):
         if sol.status == 1:  # a terminal event
             break
         y0 = sol.y[:, -1]
-    sol.y = np.hstack([s.y for s in pieces])
-    sol.t = np.concatenate([s.t for s in pieces])
+        k += 1
+    if not pieces:  # held to the end: no motion, no acceleration
+        sol.y = np.hstack([s.y for s in held])
+        sol.t = np.concatenate([s.t for s in held])
+        return {"status": "no-exit", "exit_speed": None, "exit_time": None, "peak_overload": 0.0,
+                "peak_time": 0.0, "release_time": None, "sol": sol}
+    sol.y = np.hstack([s.y for s in held + pieces])
+    sol.t = np.concatenate([s.t for s in held + pieces])
     peaks = [y for s in pieces for y in s.y_events[2]]
+    times = [t for s in pieces for t in s.t_events[2]]
     candidates = [overload_g(y, q) for y in peaks] + [overload_g(sol.y[:, -1], q)]
-    out = {"peak_overload": max(candidates), "sol": sol}
+    times.append(sol.t[-1])
+    if y_release is not None:  # the overload just after the release (the vehicle still at rest)
+        candidates.append(overload_g(y_release, q))
+        times.append(release_time)
+    best = int(np.argmax(candidates))
+    out = {"peak_overload": max(candidates), "peak_time": times[best], "release_time": release_time,
+           "sol": sol}
     if sol.t_events[0].size:
         out.update(status="ok", exit_speed=sol.y_events[0][0][5], exit_time=sol.t_events[0][0])
     else:
