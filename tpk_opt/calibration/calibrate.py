@@ -6,10 +6,11 @@ A team's own firings (:mod:`tpk_opt.calibration.firings`) may vary the operating
 the temperature, the mass and the valve from firing to firing, measure any of the figures with
 standard deviations of N shots, and record shots that did not leave the tube.
 
-Method: :mod:`~tpk_opt.calibration.residuals` (exact derivatives),
+Method: :mod:`~tpk_opt.calibration.noise` (the deviation of a measurement that states none, repeated
+rows), :mod:`~tpk_opt.calibration.residuals` (exact derivatives),
 :mod:`~tpk_opt.calibration.least_squares` (bounded, globalised Levenberg-Marquardt),
-:mod:`~tpk_opt.calibration.fit_statistics` and :mod:`~tpk_opt.calibration.intervals` (what the data
-pin down, and how well).
+:mod:`~tpk_opt.calibration.assessment`, :mod:`~tpk_opt.calibration.fit_statistics` and
+:mod:`~tpk_opt.calibration.intervals` (what the data pin down, how well, and whether to trust it).
 """
 import math
 from collections.abc import Callable
@@ -17,10 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tpk_opt.calibration import fit_statistics as stats
+from tpk_opt.calibration.assessment import assess
 from tpk_opt.calibration.firings import Firing, Measurement, parse_firings, read_firings
-from tpk_opt.calibration.intervals import confidence_intervals
 from tpk_opt.calibration.least_squares import default_bounds, solve
+from tpk_opt.calibration.noise import prepare
 from tpk_opt.calibration.residuals import FitProblem, exact_keys
 from tpk_opt.config.keys import PLAUSIBLE_RANGES, POSITIVE_KEYS, SECTIONS
 from tpk_opt.config.params import DATA_DIR, Launcher
@@ -53,15 +54,31 @@ class CalibrationResult:
     rms_rel_err, max_rel_err : float
         Root-mean-square and worst ``model/measured - 1`` over every measured figure [-].
     rows : list of dict
-        Per firing: inputs, measured and model figures, residuals, ``exited``, ``model_status``.
+        Per firing: inputs, measured and model figures, residuals (and each figure's deviation with
+        ``<figure>_std_from``: ``stated``, ``floor`` or ``repeats``), ``exited``, ``model_status``.
     status : str
-        ``"ok"``, ``"not-identifiable"``, ``"outcome-violated"`` or ``"not-converged"``.
+        ``"ok"``; ``"misfit"`` (chi-squared far beyond its degrees of freedom) or ``"at-bound"`` (a key
+        held at a bound of the search): converged, but not to be trusted; ``"not-identifiable"``,
+        ``"outcome-violated"`` or ``"not-converged"``: failed.
     message : str
     iterations : int
     launcher : Launcher
         The input launcher with the fitted values.
     binding : list of str
         Keys held at a bound of the search.
+    interval_source : dict
+        ``key -> {deviations, quantile, scatter, dof, method, shares, search_bound, text}``: where the
+        key's interval comes from (:mod:`~tpk_opt.calibration.assessment`), None where none is given.
+    notes : list of str
+        Repeated rows merged, few degrees of freedom.
+    identified : dict or None
+        For a fit that cannot identify its keys, the product of powers the data identify:
+        ``combination``, ``exponents``, ``value``, ``standard_error``, ``ci95``, ``dof``.
+    p_value : float or None
+        ``P(chi2_dof >= chi2)``: below 1e-3 the status is ``misfit``.
+    noise : dict
+        The noise floor of each figure (``"1 %"`` or a deviation in its unit) given to measurements
+        without a stated deviation.
     """
 
     fitted: dict
@@ -80,8 +97,13 @@ class CalibrationResult:
     launcher: object
     bounds: dict = field(default_factory=dict)
     binding: list = field(default_factory=list)
-    weights: str = "relative"
+    weights: str = "std"
     derivatives: dict = field(default_factory=dict)
+    interval_source: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+    identified: dict | None = None
+    p_value: float | None = None
+    noise: dict = field(default_factory=dict)
 
     @property
     def success(self):
@@ -99,6 +121,8 @@ class CalibrationResult:
                 "ci95_method": self.ci95_method, "correlation": self.correlation, "chi2": self.chi2,
                 "dof": self.dof, "rms_rel_err": self.rms_rel_err, "max_rel_err": self.max_rel_err,
                 "weights": self.weights, "bounds": self.bounds, "binding": self.binding,
+                "interval_source": self.interval_source, "notes": self.notes, "identified": self.identified,
+                "p_value": self.p_value, "noise": self.noise,
                 "derivatives": self.derivatives, "rows": self.rows, "status": self.status,
                 "success": self.success, "message": self.message, "iterations": self.iterations,
                 "valve_area_max_mm2": self.valve_area_max_mm2, "stroke_m": self.stroke_m,
@@ -144,6 +168,13 @@ def _firings_of(data):
             for i, (p, v, n) in enumerate(arr, 1)]
 
 
+def valid_range(key):
+    """``(lo, hi)``: the values a fitted key may take (its plausible range, not below 0; a discharge
+    coefficient up to 1)."""
+    lo, hi = PLAUSIBLE_RANGES.get(key, (-math.inf, math.inf))
+    return max(lo, 0.0), 1.0 if key == "discharge_coefficient" else hi
+
+
 def validate_fit(launcher, keys, bounds):
     """The fitted keys and their search bounds, checked: one-line errors naming ``--fit``/``--bounds``."""
     keys = tuple(dict.fromkeys(keys))
@@ -156,9 +187,7 @@ def validate_fit(launcher, keys, bounds):
         raise InputError(f"--bounds {unknown[0]}: not a fitted key (add --fit {unknown[0]})")
     out = []
     for k in keys:
-        lo_valid, hi_valid = PLAUSIBLE_RANGES.get(k, (-math.inf, math.inf))
-        lo_valid = max(lo_valid, 0.0)
-        hi_valid = 1.0 if k == "discharge_coefficient" else hi_valid
+        lo_valid, hi_valid = valid_range(k)
         lo, hi = bounds.get(k) or default_bounds(launcher, k, (lo_valid, hi_valid))
         positive = k in POSITIVE_KEYS
         if not (lo < hi) or lo < lo_valid or hi > hi_valid or (positive and lo <= 0):
@@ -173,7 +202,7 @@ def validate_fit(launcher, keys, bounds):
 
 def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iterations: int = 50, tol: float = 1e-8,
               progress: Callable[[str], None] | None = None, scan: bool = True,
-              intervals: bool = True) -> CalibrationResult:
+              intervals: bool = True, noise=None) -> CalibrationResult:
     """Fit keys of the launcher to test firings by weighted least squares.
 
     Parameters
@@ -196,8 +225,12 @@ def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iteratio
         Start also from the best point of a coarse scan of the bounds (a flat valley does not stop
         the fit early).
     intervals : bool
-        Compute the 95 % intervals (a profile likelihood where the model is not linear enough); without,
-        the standard errors and correlations only.
+        Check the 95 % intervals' ends and take the profile likelihood's where the model is not linear
+        enough; without, Fisher intervals only.
+    noise : dict or sequence of str, optional
+        The noise floors of figures measured without a standard deviation
+        (:func:`tpk_opt.calibration.noise.parse_noise`: ``{"exit_speed_mps": "2%"}``, or a deviation in
+        the figure's unit); default :data:`~tpk_opt.calibration.noise.DEFAULT_NOISE`.
 
     Returns
     -------
@@ -209,57 +242,32 @@ def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iteratio
     InputError
         Unknown key, bad bounds, firings the launcher cannot take, or nothing measured.
     """
-    firings = _firings_of(data)
+    firings, notes, floors = prepare(_firings_of(data), noise)
     keys, box = validate_fit(launcher, DEFAULT_KEYS if not fit else fit, dict(bounds or {}))
     problem = FitProblem(launcher, firings, keys)
     if not any(f.measured for f in firings):
         raise InputError("data: no firing measures a figure (exited = 0 rows constrain the fit, they do not measure)")
     start = np.array([getattr(launcher, k) for k in keys], float)
     sol = solve(problem, start, box, max_iterations, tol, progress, scan)
-    ev = sol.evaluation
-    values = sol.values
-    free = [i for i, k in enumerate(keys) if k not in sol.binding]
-    dof = len(ev.residuals) - len(free)
-    scales = stats.key_scales(values[free], [box[i] for i in free])
-    null, _ = stats.null_direction(ev.jacobian[:, free], scales) if free else (None, 1.0)
-    se = {k: None for k in keys}
-    ci = {k: [float(v), float(v)] if k in sol.binding else None for k, v in zip(keys, values)}
-    method = {k: "bound" if k in sol.binding else None for k in keys}
-    corr = None
-    weights = {m.std is None for f in firings for m in f.measured.values()}
-    if null is None and free and dof > 0 and not ev.violations and sol.converged:
-        # with stated standard deviations the errors are never below what they imply (s^2 >= 1): a
-        # fit that interpolates its firings exactly (s^2 = 0) does not know its keys exactly; the
-        # variance is then stated, not estimated: the normal quantile (t on top gave 98 % intervals)
-        variance = max(1.0, ev.cost / dof) if weights == {False} else ev.cost / dof
-        quantile_dof = math.inf if weights == {False} else dof
-        cov = stats.covariance(ev.jacobian[:, free], variance * dof, dof)
-        if len(free) == len(keys) and intervals:
-            ends, methods = confidence_intervals(problem, values, box, cov, ev.cost, dof, variance=variance,
-                                                 quantile_dof=quantile_dof)
-        else:
-            ends, methods = _free_intervals(values, box, cov, quantile_dof, free)
-        for j, i in enumerate(free):
-            se[keys[i]] = float(math.sqrt(cov[j, j]))
-        for i in free:
-            ci[keys[i]], method[keys[i]] = ends[i], methods[i]
-        # the correlations do not depend on the residual variance (which is 0 for the model's own data)
-        shape = np.linalg.inv(ev.jacobian[:, free].T @ ev.jacobian[:, free])
-        corr = _embed(stats.correlation(shape), free, len(keys), diagonal=1.0).tolist()
-    status, message = _status(sol, null, dof, keys, free, values, scales)
+    ev, values = sol.evaluation, sol.values
+    fit_ = assess(problem, sol, box, [valid_range(k) for k in keys], intervals)
     fitted = dict(zip(keys, (float(v) for v in values)))
     rel = ev.relative_errors
     fitted_launcher, cut = with_fitted(launcher, fitted)
-    if cut:
-        message += "; " + cut
+    message = fit_.message + ("; " + cut if cut else "")
+    kinds = {m.origin for f in firings for m in f.measured.values()}
     return CalibrationResult(
-        fitted=fitted, standard_errors=se, ci95=ci, ci95_method=method, correlation=corr, chi2=ev.cost, dof=dof,
+        fitted=fitted, standard_errors=dict(zip(keys, fit_.standard_errors)), ci95=dict(zip(keys, fit_.intervals)),
+        ci95_method=dict(zip(keys, fit_.methods)),
+        correlation=None if fit_.correlation is None else fit_.correlation.tolist(), chi2=ev.cost, dof=fit_.dof,
         rms_rel_err=float(math.sqrt(np.mean(rel ** 2))) if len(rel) else None,
-        max_rel_err=float(np.max(np.abs(rel))) if len(rel) else None, rows=ev.rows, status=status,
+        max_rel_err=float(np.max(np.abs(rel))) if len(rel) else None, rows=ev.rows, status=fit_.status,
         message=message, iterations=sol.iterations, launcher=fitted_launcher,
         bounds={k: list(b) for k, b in zip(keys, box)}, binding=list(sol.binding),
-        weights="relative" if weights == {True} else ("std" if weights == {False} else "mixed"),
-        derivatives={k: "exact" if k in exact_keys() else "central difference" for k in keys})
+        weights="std" if kinds == {"stated"} else ("floor" if kinds == {"floor"} else "mixed"),
+        derivatives={k: "exact" if k in exact_keys() else "central difference" for k in keys},
+        interval_source=dict(zip(keys, fit_.sources)), notes=notes + fit_.notes, identified=fit_.identified,
+        p_value=fit_.p_value, noise={k: str(v) for k, v in floors.items()})
 
 
 def with_fitted(launcher, fitted):
@@ -285,41 +293,6 @@ def with_fitted(launcher, fitted):
             changes[f"uncertainty_{key}"] = room / 6
             notes.append(f"uncertainty.{key} cut to {room / 6:.4g}")
     return launcher.replace(**changes), "; ".join(notes)
-
-
-def _embed(matrix, free, n, diagonal=0.0):
-    """A free keys' matrix in the full key order (rows and columns of held keys zero)."""
-    out = np.zeros((n, n))
-    out[np.ix_(free, free)] = matrix
-    for i in set(range(n)) - set(free):
-        out[i, i] = diagonal
-    return out
-
-
-def _free_intervals(values, box, cov, dof, free):
-    """Fisher intervals of the free keys (without the linearity check), inside the bounds."""
-    intervals, _ = stats.fisher_intervals(values[free], cov, dof)
-    full = [None] * len(values)
-    for j, i in enumerate(free):
-        lo, hi = intervals[j]
-        full[i] = [float(max(lo, box[i][0])), float(min(hi, box[i][1]))]
-    return full, ["fisher"] * len(values)
-
-
-def _status(sol, null, dof, keys, free, values, scales):
-    ev = sol.evaluation
-    if ev.violations:
-        return "outcome-violated", "the fit contradicts firing outcomes: " + "; ".join(ev.violations)
-    if not sol.converged:
-        return "not-converged", sol.message
-    if null is not None:
-        return "not-identifiable", stats.describe_null([keys[i] for i in free], null, values[free], scales)
-    text = sol.message
-    if sol.binding:
-        text += "; held at a bound: " + ", ".join(sol.binding)
-    if dof <= 0:
-        text += f"; no degrees of freedom ({len(ev.residuals)} residuals): no uncertainty"
-    return "ok", text
 
 
 #: Former name of :func:`thesis_table1` (kept for existing scripts).

@@ -2,10 +2,10 @@
 
 Each variant fits the same firings; the figures of merit are
 
-* chi-squared (the sum of squared residuals) and its degrees of freedom;
-* AIC and BIC: with a standard deviation for every measurement the Gaussian likelihood's
-  ``chi2 + 2k`` and ``chi2 + k ln n``; otherwise, with the variance estimated from the fit,
-  ``n ln(chi2/n) + 2k`` and ``n ln(chi2/n) + k ln n`` (``k`` fitted keys, ``n`` residuals);
+* chi-squared (the sum of squared residuals, each in its measurement's standard errors: a stated
+  deviation or the noise floor, :mod:`tpk_opt.calibration.noise`) and its degrees of freedom;
+* AIC and BIC: the Gaussian likelihood's ``chi2 + 2k`` and ``chi2 + k ln n`` (``k`` fitted keys,
+  ``n`` residuals);
 * the leave-one-out prediction error: each measured firing left out in turn, the others fitted and
   the left-out firing's residuals predicted by the model at that fit; their rms. The fit without a
   firing is one Gauss-Newton step from the whole fit on the exact Jacobian (exact for a model linear
@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tpk_opt.calibration.calibrate import calibrate
+from tpk_opt.calibration.noise import prepare
 from tpk_opt.calibration.residuals import FitProblem
 from tpk_opt.core.errors import InputError
 
@@ -60,8 +61,9 @@ def parse_variants(text):
     return names
 
 
-def information_criteria(chi2, n, k, weighted):
-    """``(aic, bic)`` of a least-squares fit (see the module's docstring)."""
+def information_criteria(chi2, n, k, weighted=True):
+    """``(aic, bic)`` of a least-squares fit (see the module's docstring; ``weighted=False``: residuals
+    without deviations, the variance estimated from the fit, ``n ln(chi2/n) + 2k`` and ``+ k ln n``)."""
     if weighted:
         return chi2 + 2 * k, chi2 + k * math.log(n)
     base = n * math.log(max(chi2, 1e-300) / n)
@@ -92,10 +94,12 @@ def leave_one_out(launcher, firings, keys, bounds, fitted, held=()):
     return float(math.sqrt(np.mean(np.square(predicted))))
 
 
-def compare(launcher, firings, keys, variants, bounds=None, progress=None):
-    """Fit every variant and return their :class:`VariantFit` in the order named."""
+def compare(launcher, firings, keys, variants, bounds=None, progress=None, noise=None):
+    """Fit every variant and return their :class:`VariantFit` in the order named (``noise``: the
+    floors of :func:`~tpk_opt.calibration.noise.parse_noise`). A variant whose status is ``misfit``
+    or ``at-bound`` is compared like one that is ``ok``: that is the comparison's answer."""
     out = []
-    weighted = all(m.std is not None for f in firings for m in f.measured.values())
+    firings = prepare(firings, noise)[0]
     for name in variants:
         change, extra = VARIANTS[name]
         la = launcher.replace(**change) if change else launcher
@@ -104,9 +108,10 @@ def compare(launcher, firings, keys, variants, bounds=None, progress=None):
             progress(f"calibrate --compare: {name} (fitting {', '.join(fit_keys)})")
         fit = calibrate(la, firings, fit_keys, bounds, intervals=False)
         n = len([1 for r in fit.rows for k in r if k.startswith("residual_")])
-        aic, bic = information_criteria(fit.chi2, n, len(fit_keys), weighted)
+        aic, bic = information_criteria(fit.chi2, n, len(fit_keys))
+        fitted = fit.status in ("ok", "misfit", "at-bound")
         try:
-            loo = leave_one_out(la, firings, fit_keys, fit.bounds, fit.fitted, fit.binding) if fit.success else None
+            loo = leave_one_out(la, firings, fit_keys, fit.bounds, fit.fitted, fit.binding) if fitted else None
         except InputError:  # the one-step fit without a firing is a launcher the model cannot simulate
             loo = None
         out.append(VariantFit(name, fit_keys, fit.chi2, fit.dof, aic, bic, loo, fit.status, fit.fitted))

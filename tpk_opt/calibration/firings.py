@@ -50,15 +50,20 @@ class Measurement:
     value : float
         The measured mean [the figure's unit].
     std : float or None
-        Standard deviation of one shot [the figure's unit]; None: not given (then the residual is the
-        relative error).
+        Standard deviation of one shot [the figure's unit]; None: not given (the fit then takes the
+        figure's noise floor, :mod:`tpk_opt.calibration.noise`).
     shots : int
         Number of shots averaged.
+    origin : str
+        Where ``std`` comes from: ``"stated"`` (the file's ``_std`` column), ``"floor"`` (the noise
+        floor of a figure without one) or ``"repeats"`` (the scatter of repeated rows at one operating
+        point, where larger than their stated deviation).
     """
 
     value: float
     std: float | None = None
     shots: int = 1
+    origin: str = "stated"
 
     def scale(self):
         """The residual's denominator: the standard error of the mean ``std/sqrt(N)``, or without a
@@ -86,6 +91,9 @@ class Firing:
         ``figure -> Measurement``.
     exited : int or None
         1: left the tube, 0: did not, None: not recorded.
+    lines : tuple of int
+        Every line of the file merged into this firing (repeated rows of one operating point,
+        :func:`tpk_opt.calibration.noise.merge_repeats`); empty: the one line ``line``.
     """
 
     line: int
@@ -95,10 +103,13 @@ class Firing:
     valve: tuple | None = None
     measured: dict = field(default_factory=dict)
     exited: int | None = None
+    lines: tuple = ()
 
     def inputs(self):
         """The firing's operating point and settings as a JSON-ready dict."""
         out = {"line": self.line, "pressure_bar": self.pressure_bar}
+        if self.lines:
+            out["lines"] = list(self.lines)
         if self.depth_m is not None:
             out["depth_m"] = self.depth_m
         if self.valve is not None:

@@ -4,16 +4,20 @@
   A singular value below :data:`RANK_TOL` times the largest means that a combination of the keys
   leaves every residual unchanged: the data identify only the products ``prod k_i^c_i`` with ``c``
   orthogonal to the null direction (the flow's ``mu A`` is such a product).
-* Standard errors: ``cov = s^2 (J^T J)^-1`` with the residual variance ``s^2 = chi^2 / dof`` (the
-  Jacobian of the weighted residuals at the optimum), as ``scipy.optimize.curve_fit`` does with
-  ``absolute_sigma=False``; intervals use Student's t with ``dof`` degrees of freedom. Where every
-  measurement states its standard deviation, ``s^2`` is at least 1 and the quantile is the normal's
-  (the variance is stated, not estimated; Student's t on top of the floor gave 98 % intervals).
-* 95 % intervals: the Fisher interval ``k +- t s.e.`` where the model is linear enough, checked at
-  its ends: along the linearised profile the misfit must rise by ``t^2 s^2`` within
-  :data:`LINEARITY_TOL`. Where it does not, the end is the profile likelihood's: the value of the
-  key at which the misfit, minimised over the other keys, has risen by ``t^2 s^2``.
+* Standard errors: ``cov = s^2 (J^T J)^-1`` (the Jacobian of the residuals at the optimum, each
+  residual in its measurement's standard errors) with ``s^2 = max(1, chi^2 / dof)``: never below
+  what the stated deviations imply, larger where the firings scatter more.
+* 95 % intervals (:mod:`tpk_opt.calibration.assessment`): the misfit may rise by
+  ``max(z^2, t^2 chi^2 / dof)`` (``z`` the normal quantile, ``t`` Student's at ``dof``), the wider of
+  the stated deviations' interval and the residual scatter's. The Fisher interval
+  ``k +- sqrt(rise C_kk)`` (``C = (J^T J)^-1``) where the model is linear enough, checked at its
+  ends: along the linearised profile the misfit must rise by ``rise`` within :data:`LINEARITY_TOL`.
+  Where it does not, the end is the profile likelihood's: the value of the key at which the misfit,
+  minimised over the other keys, has risen by ``rise``.
+* The misfit's tail ``P(chi2_dof >= chi^2)`` (:func:`chi2_sf`) says whether the firings scatter
+  far beyond their deviations.
 """
+import functools
 import math
 
 import numpy as np
@@ -63,6 +67,7 @@ def student_t_cdf(t, dof):
     return 1.0 - tail if t >= 0 else tail
 
 
+@functools.lru_cache(maxsize=256)
 def student_t_quantile(q, dof):
     """The ``q`` quantile of Student's t (bisection on :func:`student_t_cdf`, to 1e-12)."""
     lo, hi = -1e4, 1e4
@@ -72,6 +77,66 @@ def student_t_quantile(q, dof):
         if hi - lo < 1e-12:
             break
     return 0.5 * (lo + hi)
+
+
+def regularized_gamma_q(a, x):
+    """The regularized upper incomplete gamma function ``Q(a, x) = Gamma(a, x) / Gamma(a)`` [-]
+    (series below ``a + 1``, a continued fraction above)."""
+    if x <= 0.0:
+        return 1.0
+    front = -x + a * math.log(x) - math.lgamma(a)
+    if x < a + 1.0:
+        term = total = 1.0 / a
+        n = a
+        for _ in range(10000):
+            n += 1.0
+            term *= x / n
+            total += term
+            if abs(term) < abs(total) * 1e-16:
+                break
+        return max(0.0, 1.0 - total * math.exp(front))
+    tiny = 1e-300
+    b = x + 1.0 - a
+    c, d = 1.0 / tiny, 1.0 / b
+    h = d
+    for i in range(1, 10000):
+        an = -i * (i - a)
+        b += 2.0
+        d = an * d + b
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = b + an / c
+        c = c if abs(c) > tiny else tiny
+        h *= d * c
+        if abs(d * c - 1.0) < 1e-16:
+            break
+    return math.exp(front) * h
+
+
+def chi2_sf(x, dof):
+    """``P(chi2 >= x)`` for the chi-squared distribution of ``dof`` degrees of freedom [-]."""
+    return regularized_gamma_q(dof / 2.0, x / 2.0)
+
+
+def normal_quantile(q):
+    """The standard normal's ``q`` quantile."""
+    from statistics import NormalDist
+
+    return NormalDist().inv_cdf(q)
+
+
+def variance_shares(jacobian, shape, sources):
+    """Per key (column of ``shape = (J^T J)^-1``), the share of its variance each kind of deviation
+    carries: ``{source: share}``, summing to 1. A residual's share is ``(J C e_k)_r^2 / C_kk``, its
+    part in the key's estimate (the estimate moves by ``(J C e_k)_r`` per unit of that residual)."""
+    out = []
+    for k in range(shape.shape[0]):
+        u = (jacobian @ shape[:, k]) ** 2
+        total = float(u.sum()) or 1.0
+        shares = {}
+        for source, w in zip(sources, u):
+            shares[source] = shares.get(source, 0.0) + float(w) / total
+        out.append({s: v for s, v in shares.items() if v > 0})
+    return out
 
 
 def null_direction(jacobian, scales):
@@ -116,6 +181,28 @@ def describe_null(keys, direction, values, scales):
     elif len(moves) == 1:
         text += "; the firings do not depend on it"
     return text
+
+
+def identified_power(keys, direction, values, scales):
+    """``(name, exponents)`` of the product ``k0 * k1^x`` two keys' data identify (constant along the
+    null ``direction``), or None where it is not such a product (more keys, or a key near 0, whose
+    relative change means nothing)."""
+    d = direction / np.max(np.abs(direction))
+    if len(keys) != 2 or not all(abs(c) > 1e-3 for c in d) or not all(abs(v) == sc for v, sc in zip(values, scales)):
+        return None
+    exponent = float(-d[0] / d[1])
+    return f"{keys[0]} * {keys[1]}^{exponent:.3g}", (1.0, exponent)
+
+
+def combination_shape(jacobian, values, exponents):
+    """``(C_ln, rank)``: the variance of ``ln prod k_i^e_i`` per unit residual variance (the
+    pseudo-inverse of the information in logarithms, its null direction dropped), and the rank used."""
+    rel = jacobian * np.asarray(values, float)
+    _, sv, vt = np.linalg.svd(rel, full_matrices=False)
+    keep = sv > RANK_TOL * sv[0]
+    g = np.asarray(exponents, float)
+    proj = vt[keep] @ g
+    return float(np.sum((proj / sv[keep]) ** 2)), int(np.sum(keep))
 
 
 def covariance(jacobian, cost, dof):

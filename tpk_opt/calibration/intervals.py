@@ -1,20 +1,16 @@
 """95 % confidence intervals of the fitted keys: Fisher where linear enough, else profile likelihood.
 
 See :mod:`tpk_opt.calibration.fit_statistics` for the rule. The profile's end is found by a
-bracketing secant (regula falsi, Illinois variant) on ``profile(k) - (S_min + t^2 s^2)``, each
+bracketing secant (regula falsi, Illinois variant) on ``profile(k) - (S_min + rise)``, each
 profile point a Levenberg-Marquardt fit of the other keys with ``k`` held.
 """
 import math
 
 import numpy as np
 
-from tpk_opt.calibration.fit_statistics import LINEARITY_TOL, fisher_intervals
+from tpk_opt.calibration.fit_statistics import LINEARITY_TOL
 from tpk_opt.calibration.least_squares import _safe, levenberg_marquardt
 
-#: Mean squared residual below which the data are the model's own to the simulation's precision
-#: (residuals of 1e-6 standard errors): no rise of the misfit can test linearity there, and the
-#: Fisher interval, that narrow, stands [-].
-NOISE_FLOOR = 1e-12
 #: Relative accuracy of a profile interval's end, as a fraction of its Fisher half-width [-].
 PROFILE_TOL = 1e-3
 
@@ -24,7 +20,13 @@ def _misfit(problem, values):
     return math.inf if ev is None or ev.violations else ev.cost
 
 
-def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95, variance=None, quantile_dof=None):
+def fisher_intervals(values, shape, rise):
+    """``[[lo, hi]]``: ``k +- sqrt(rise C_kk)`` with ``C = shape``."""
+    half = np.sqrt(rise * np.diag(shape))
+    return [[float(v - h), float(v + h)] for v, h in zip(values, half)]
+
+
+def confidence_intervals(problem, values, bounds, shape, cost, rise):
     """``(intervals, methods)``: per key ``[lo, hi]`` and ``"fisher"`` or ``"profile"`` (per end:
     ``"profile"`` if either end needed it).
 
@@ -35,33 +37,28 @@ def confidence_intervals(problem, values, bounds, cov, cost, dof, level=0.95, va
         The fit [key units].
     bounds : list of (lo, hi)
         The search bounds: a profile end beyond them is reported at the bound.
-    cov : ndarray
-        The fit's covariance.
-    cost, dof : float, int
-        The misfit at the fit and its degrees of freedom.
-    variance : float, optional
-        The residual variance the covariance was scaled by (default ``cost / dof``).
-    quantile_dof : float, optional
-        Degrees of freedom of the quantile (default ``dof``; ``math.inf``: the normal's, for stated
-        standard deviations).
+    shape : ndarray
+        ``(J^T J)^-1``, the covariance per unit residual variance.
+    cost : float
+        The misfit at the fit.
+    rise : float
+        The rise of the misfit at an interval's end (:func:`tpk_opt.calibration.assessment.interval_rule`).
     """
-    fisher, t = fisher_intervals(values, cov, dof if quantile_dof is None else quantile_dof, level)
-    variance = cost / dof if variance is None else variance
-    rise = t * t * variance
-    exact = cost / (dof + len(values)) < NOISE_FLOOR and variance == cost / dof
+    fisher = fisher_intervals(values, shape, rise)
+    step = math.sqrt(rise)
     intervals, methods = [], []
     for i in range(len(values)):
-        se = math.sqrt(cov[i, i])
+        c = math.sqrt(shape[i, i])
         ends, method = [], "fisher"
         for side, sign in ((0, -1.0), (1, 1.0)):
-            move = sign * t * cov[:, i] / se  # k_i by t s.e., the others to their linearised optimum
+            move = sign * step * shape[:, i] / c  # k_i to its Fisher end, the others to their linearised optimum
             ends_at = np.clip(values + move, *np.array(bounds, float).T)
-            seen = math.nan if exact else _misfit(problem, ends_at) - cost
-            if exact or abs(seen / rise - 1.0) <= LINEARITY_TOL:
+            seen = _misfit(problem, ends_at) - cost
+            if abs(seen / rise - 1.0) <= LINEARITY_TOL:
                 ends.append(fisher[i][side])
                 continue
             method = "profile"
-            ends.append(_profile_end(problem, values, bounds, i, sign, t * se, cost + rise, move))
+            ends.append(_profile_end(problem, values, bounds, i, sign, step * c, cost + rise, move))
         intervals.append([float(min(ends)), float(max(ends))])
         methods.append(method)
     return intervals, methods

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tpk_opt.calibration.firings import Firing, Measurement
+from tpk_opt.calibration.noise import prepare
 from tpk_opt.calibration.residuals import FitProblem
 from tpk_opt.core.errors import InputError
 
@@ -113,10 +114,12 @@ def candidate_information(launcher, candidates, keys, measure, std):
 
 
 def data_information(launcher, data, keys):
-    """The information of firings already made (their measurements' standard deviations; a relative
-    error where none is given)."""
+    """The information of firings already made (their measurements' standard deviations; the noise
+    floor, :data:`~tpk_opt.calibration.noise.DEFAULT_NOISE`, where none is given and the firings were
+    not prepared with other floors)."""
     if not data:
         return np.zeros((len(keys), len(keys)))
+    data, _, _ = prepare(data)
     ev = FitProblem(launcher, data, keys).evaluate([getattr(launcher, k) for k in keys])
     return ev.jacobian.T @ ev.jacobian
 

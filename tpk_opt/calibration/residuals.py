@@ -1,7 +1,8 @@
 """The residuals of a fit to firings, and their Jacobian with respect to the fitted keys.
 
 A residual is ``(model - measured) / scale`` with the scale the measurement's standard error
-``std / sqrt(N)`` or, without a standard deviation, the measured value (a relative error).
+``std / sqrt(N)`` (the fit gives a measurement without a stated deviation its noise floor first,
+:mod:`~tpk_opt.calibration.noise`; without either, the scale is the measured value: a relative error).
 
 Derivatives are exact (CasADi forward sensitivities through CVODES,
 :func:`tpk_opt.model.sensitivity.figure_derivatives`) for the keys of the model's parameter vector
@@ -62,6 +63,11 @@ class Evaluation:
         ``model / measured - 1`` of every measured figure [-].
     owners : ndarray
         The firing (its position in the problem's list) of every residual.
+    sources : ndarray of str
+        Where every residual's deviation comes from (:attr:`Measurement.origin`; ``"relative"``: a
+        measurement without one, whose residual is the relative error).
+    figures : ndarray of str
+        The measured figure of every residual.
     """
 
     residuals: np.ndarray
@@ -70,6 +76,8 @@ class Evaluation:
     violations: list
     relative_errors: np.ndarray
     owners: np.ndarray = None
+    sources: np.ndarray = None
+    figures: np.ndarray = None
 
     @property
     def cost(self):
@@ -159,7 +167,7 @@ class FitProblem:
     def evaluate(self, values, jacobian=True):
         """Residuals (and their Jacobian) with the fitted keys at ``values`` (a sequence in key order)."""
         theta = dict(zip(self.keys, (float(v) for v in values)))
-        res, rel, jac, rows, violations, owners = [], [], [], [], [], []
+        res, rel, jac, rows, violations, owners, sources, figures = [], [], [], [], [], [], [], []
         for index, f in enumerate(self.firings):
             la, physics, area, result = self._simulate(f, theta)
             row = {**f.inputs(), "area_mm2": area, "exited": f.exited, "model_status": result.status}
@@ -180,14 +188,17 @@ class FitProblem:
                 r = (model - m.value) / m.scale()
                 res.append(r)
                 owners.append(index)
+                sources.append(m.origin if m.std is not None else "relative")
+                figures.append(figure)
                 rel.append(model / m.value - 1.0)
                 row.update({figure: m.value, f"model_{figure}": model, f"residual_{figure}": r})
                 if m.std is not None:
-                    row.update({f"{figure}_std": m.std, "shots": m.shots})
+                    row.update({f"{figure}_std": m.std, f"{figure}_std_from": m.origin, "shots": m.shots})
                 if jacobian:
                     jac.append([derivs[figure][k] / m.scale() for k in self.keys])
         jac = np.array(jac, float).reshape(len(res), len(self.keys)) if jacobian else None
-        return Evaluation(np.array(res, float), jac, rows, violations, np.array(rel, float), np.array(owners, int))
+        return Evaluation(np.array(res, float), jac, rows, violations, np.array(rel, float), np.array(owners, int),
+                          np.array(sources, dtype=object), np.array(figures, dtype=object))
 
     def _derivatives(self, firing, theta, launcher, area, physics, result):
         """``figure -> {key: d figure / d key}`` at one firing."""

@@ -5,6 +5,7 @@ from . import planning
 from ._common import (
     EXIT_OK,
     EXIT_SOLVER,
+    EXIT_VIOLATION,
     UsageError,
     emit,
     flag_error,
@@ -21,11 +22,15 @@ from .paths import Reads, Writes
 from .sizing import parse_bounds
 
 _FLAGS = {"path": "--data", "data": "--data", "--fit": "--fit", "--bounds": "--bounds", "--compare": "--compare",
-          "--uncertainty-out": "--uncertainty-out"}
+          "--uncertainty-out": "--uncertainty-out", "--noise": "--noise"}
+#: Statuses of a fit that converged but is not to be trusted (exit 1, as a check that finds violations);
+#: every other status but ok is a failed fit (exit 3).
+VERDICTS = ("misfit", "at-bound")
 
 
 def calibration_text(result):
-    """The fit as text: each key with its standard error and interval, then the fit's quality."""
+    """The fit as text: each key with its standard error and interval and where the interval comes
+    from, then the fit's quality."""
     lines = [f"calibrate: {result.status}: {result.message}"]
     for key, value in result.fitted.items():
         se, ci, how = result.standard_errors[key], result.ci95[key], result.ci95_method[key]
@@ -35,17 +40,31 @@ def calibration_text(result):
         elif key in result.binding:
             line += " at a bound of the search"
         lines.append(line)
+        source = result.interval_source.get(key)
+        if source:
+            lines.append(f"      interval from {source['text']}")
+    if result.identified is not None:
+        ident = result.identified
+        line = f"  identified: {ident['combination']} = {ident['value']:.6g}"
+        if ident["ci95"] is not None:
+            line += (f" s.e. {ident['standard_error']:.3g} 95 % [{ident['ci95'][0]:.6g}, {ident['ci95'][1]:.6g}] "
+                     f"({ident['dof']} degrees of freedom)")
+        lines.append(line)
     if result.correlation is not None and len(result.fitted) > 1:
         keys = list(result.fitted)
         pairs = [f"{keys[i]}/{keys[j]} {result.correlation[i][j]:+.3f}"
                  for i in range(len(keys)) for j in range(i + 1, len(keys))]
         lines.append("  correlation: " + ", ".join(pairs))
-    weights = {"relative": "relative errors", "std": "standard errors", "mixed": "standard and relative errors"}
-    lines.append(f"chi2 = {result.chi2:.6g} over {result.dof} degrees of freedom "
-                 f"(residuals in {weights[result.weights]})")
+    weights = {"std": "the stated deviations", "floor": "the noise floors",
+               "mixed": "the stated deviations and the noise floors"}
+    floors = ", ".join(f"{k} {v}" for k, v in result.noise.items()) if result.weights != "std" else ""
+    p = "" if result.p_value is None else f", p = {result.p_value:.3g}"
+    lines.append(f"chi2 = {result.chi2:.6g} over {result.dof} degrees of freedom{p} "
+                 f"(residuals in standard errors of {weights[result.weights]}" + (f": {floors})" if floors else ")"))
     lines.append(f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
     if "air_temperature_k" not in result.fitted and not any("air_temperature_k" in r for r in result.rows):
         lines.append(f"air_temperature_k = {result.air_temperature_k:.6g} (fixed: the firings do not give it)")
+    lines += [f"note: {n}" for n in result.notes]
     return "\n".join(lines)
 
 
@@ -61,6 +80,7 @@ def comparison_text(fits):
 def cmd_calibrate(args):
     from tpk_opt.calibration.calibrate import calibrate, table1_firings
     from tpk_opt.calibration.firings import read_firings
+    from tpk_opt.calibration.noise import parse_noise, prepare
 
     _check_flags(args)
     la = launcher(args)
@@ -70,27 +90,29 @@ def cmd_calibrate(args):
     bounds = parse_bounds(args)
     if args.plan is not None:
         try:
-            data = read_firings(args.data, la.sea) if args.data else None
+            data = prepare(read_firings(args.data, la.sea), args.noise)[0] if args.data else None
         except InputError as exc:
             raise flag_error(args, exc, _FLAGS) from None
         return planning.cmd_plan(args, la, data)
     try:
+        noise = parse_noise(args.noise)
         firings = read_firings(args.data, la.sea) if args.data else table1_firings()
         if args.compare is not None:
-            return _compare(args, la, firings, bounds)
-        result = calibrate(la, firings, args.fit, bounds, progress=progress(args))
+            return _compare(args, la, firings, bounds, noise)
+        result = calibrate(la, firings, args.fit, bounds, progress=progress(args), noise=noise)
     except InputError as exc:
         raise flag_error(args, exc, _FLAGS) from None
     source = args.data or "the thesis's Table 1"
     if result.success:
         _write_configurations(args, result, source, config_out, box_out)
     elif config_out or box_out:
-        log(args, "calibrate: no configuration written (the fit failed)")
+        log(args, "calibrate: no configuration written (the fit "
+            + ("is not to be trusted)" if result.status in VERDICTS else "failed)"))
     save_plots(args, lambda: plotting().calibration_figures(result.rows))
     emit(args, result.to_dict(), calibration_text(result))
     if not result.success:
         log(args, f"calibrate: {result.status}: {result.message}")
-        return EXIT_SOLVER
+        return EXIT_VIOLATION if result.status in VERDICTS else EXIT_SOLVER
     return EXIT_OK
 
 
@@ -103,12 +125,14 @@ _FIT_ONLY = {"config_out": "--config-out", "uncertainty_out": "--uncertainty-out
 
 def _check_flags(args):
     """Flags that would be ignored are refused: a usage error naming them."""
-    given = {dest: flag for dest, flag in {**_PLAN_ONLY, **_FIT_ONLY, "compare": "--compare",
-                                           "bounds": "--bounds"}.items() if getattr(args, dest, None) is not None}
+    given = {dest: flag for dest, flag in {**_PLAN_ONLY, **_FIT_ONLY, "compare": "--compare", "bounds": "--bounds",
+                                           "noise": "--noise"}.items() if getattr(args, dest, None) is not None}
     if args.criterion != "d":
         given["criterion"] = "--criterion"
     if args.plan is not None:
-        extra = [flag for dest, flag in given.items() if dest not in _PLAN_ONLY and dest != "criterion"]
+        extra = [flag for dest, flag in given.items() if dest not in _PLAN_ONLY and dest not in ("criterion", "noise")]
+        if "noise" in given and not args.data:
+            raise UsageError(f"{args.prog}: argument --noise: with --plan only for the firings already made (--data)")
         if extra:
             raise UsageError(f"{args.prog}: argument {extra[0]}: not allowed with --plan")
         return
@@ -137,13 +161,15 @@ def _write_configurations(args, result, source, config_out, box_out):
                      "the fitted configuration with the tolerances it supports", "--uncertainty-out")
 
 
-def _compare(args, la, firings, bounds):
+def _compare(args, la, firings, bounds, noise):
     from tpk_opt.calibration.calibrate import DEFAULT_KEYS
     from tpk_opt.calibration.compare import compare, parse_variants
 
-    fits = compare(la, firings, args.fit or DEFAULT_KEYS, parse_variants(args.compare), bounds, progress(args))
+    fits = compare(la, firings, args.fit or DEFAULT_KEYS, parse_variants(args.compare), bounds, progress(args),
+                   noise=noise)
     emit(args, {"variants": [f.to_dict() for f in fits]}, comparison_text(fits))
-    failed = [f"{f.name} ({f.status})" for f in fits if f.status != "ok"]
+    # a misfit or a key at a bound is the variant's verdict (what the comparison is for), not a failure
+    failed = [f"{f.name} ({f.status})" for f in fits if f.status != "ok" and f.status not in VERDICTS]
     if failed:
         log(args, "calibrate --compare: not every variant fitted: " + ", ".join(failed))
         return EXIT_SOLVER
@@ -171,6 +197,10 @@ def _add_arguments(p):
     p.add_argument("--bounds", action="append", metavar="KEY=LO:HI",
                    help="search bounds of a fitted key in its unit (default a factor 3 either side of the "
                         "configured value)")
+    p.add_argument("--noise", action="append", metavar="NAME=VALUE",
+                   help="the deviation of one shot of a figure measured without its _std column: a percentage of "
+                        "the measurement (exit_speed_mps=2%%) or a value in its unit (exit_time_s=0.002); repeatable "
+                        "(default 1%% for exit_speed_mps, peak_overload_g and peak_pressure_bar, 2%% for exit_time_s)")
     p.add_argument("--compare", metavar="VARIANTS",
                    help="fit each model variant (comma-separated: ideal, real-air, friction, opening-time) and "
                         "print chi2, AIC, BIC and the leave-one-out error")

@@ -42,6 +42,10 @@ class Geometry:
     #: tolerance or its standard deviation > 0): the design path then splits its RK4 steps at the
     #: ramp's corner (:func:`tpk_opt.optimiser.graph.ramp_corner`).
     opening_ramp: bool = False
+    #: A holdback somewhere in the launcher's box (its release force, its tolerance or its standard
+    #: deviation > 0): the design path then splits the RK4 step in which the latch lets go at the
+    #: release (:func:`tpk_opt.optimiser.discretisation.rk4_hold_step`).
+    holdback: bool = False
 
     @property
     def gas(self):

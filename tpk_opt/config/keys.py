@@ -11,14 +11,14 @@ from tpk_opt.core.errors import ConfigError
 
 #: The launcher values with a tolerance (``[tolerances]``) and a law (``[uncertainty]``).
 UNCERTAIN_KEYS = ("air_temperature_k", "cylinder_pressure_bar", "vehicle_mass_kg", "discharge_coefficient",
-                  "friction_force_n", "opening_time_s")
+                  "friction_force_n", "opening_time_s", "release_force_n")
 #: TOML section -> keys, in the order they are written.
 SECTIONS = {
     "launcher": (
         "caliber_m", "vehicle_mass_kg", "cylinder_volume_m3", "cylinder_pressure_bar",
         "chamber_volume_m3", "stroke_m", "valve_area_max_mm2", "air_temperature_k",
         "discharge_coefficient", "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2",
-        "chamber_wall_area_m2",
+        "chamber_wall_area_m2", "release_force_n",
     ),
     "gas": ("equation_of_state", "gamma", "gas_constant_j_kg_k"),
     "mission": ("target_speed_mps", "max_overload_g"),
@@ -32,7 +32,8 @@ SECTIONS = {
 #: ``meta.config`` without them was built with that value; at that value a table does not record
 #: them, and the tolerance box and Monte Carlo leave them out): ``(section, key) -> value``.
 ADDED_KEYS = {("valve", "opening_time_s"): 0.0, ("tolerances", "opening_time_s"): 0.0,
-              ("uncertainty", "opening_time_s"): 0.0}
+              ("uncertainty", "opening_time_s"): 0.0, ("launcher", "release_force_n"): 0.0,
+              ("tolerances", "release_force_n"): 0.0, ("uncertainty", "release_force_n"): 0.0}
 #: Sections whose keys repeat other sections' names: field = prefix + key.
 SECTION_PREFIX = {"tolerances": "tolerance_", "uncertainty": "uncertainty_"}
 #: The launcher values among :data:`ADDED_KEYS` (not a tolerance or a law) -> the value their absence means.
@@ -59,10 +60,11 @@ PLAUSIBLE_RANGES = {
     "water_density_kg_m3": (500.0, 2000.0), "surface_pressure_bar": (0.0, 10.0), "step_angle_deg": (0.0, 90.0),
     "microsteps": (0.0, 1024.0), "gear_ratio": (0.0, 1e4), "tolerance_motor_steps": (-1.0, 1000.0),
     "friction_force_n": (-1.0, 1e8), "wall_heat_transfer_w_m2_k": (-1.0, 1e5), "cylinder_wall_area_m2": (-1.0, 1e4),
-    "chamber_wall_area_m2": (-1.0, 1e4), "opening_time_s": (-1.0, 1.0),
+    "chamber_wall_area_m2": (-1.0, 1e4), "opening_time_s": (-1.0, 1.0), "release_force_n": (-1.0, 1e8),
 }
 NON_NEGATIVE_KEYS = {SECTION_PREFIX[s] + k for s in ("tolerances", "uncertainty") for k in SECTIONS[s]} | {
-    "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2", "opening_time_s"}
+    "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2", "opening_time_s",
+    "release_force_n"}
 WHOLE_KEYS = {"microsteps", "tolerance_motor_steps"}
 
 

@@ -52,6 +52,7 @@ USER_PARAMETERS = {
     "friction_force_n": UserParameter("friction_force_n", 1.0),
     "valve_area_max_mm2": UserParameter("valve_area_max_m2", 1e-6),
     "opening_time_s": UserParameter("opening_time_s", 1.0),
+    "release_force_n": UserParameter("release_force_n", 1.0),
     "stroke_m": UserParameter(None, 1.0),
 }
 
@@ -83,6 +84,12 @@ class Launcher:
     friction_force_n : float
         Coulomb friction of piston and obturator F_f [N], >= 0: it opposes the motion, and the
         vehicle leaves its stops only once the net pressure force exceeds it.
+    release_force_n : float
+        Release force of the holdback R [N], >= 0 (0, the default: no holdback, the seed's model): a
+        latch, stop bolt or shear pin keeps the vehicle on its stops until the net gas force on the
+        piston ``(P2 - P_out) F_p`` reaches it; the chamber fills meanwhile, and the vehicle then
+        starts with the force ``R - F_f`` at once (the overload jumps to ``(R - F_f) / (m g)``) and
+        moves with ``friction_force_n``. The latch lets go for good.
     wall_heat_transfer_w_m2_k : float
         Heat transfer coefficient between the air and the walls h [W/(m^2 K)], >= 0 (0: adiabatic,
         the seed's model); the walls stay at the initial air temperature T0.
@@ -123,14 +130,15 @@ class Launcher:
         Motor turns per ball turn [-].
     tolerance_air_temperature_k, tolerance_cylinder_pressure_bar, tolerance_vehicle_mass_kg,
     tolerance_discharge_coefficient, tolerance_friction_force_n, tolerance_opening_time_s,
-    tolerance_motor_steps : float
-        Symmetric deltas of the ``[tolerances]`` section (K, bar, kg, -, N, s, steps)
+    tolerance_release_force_n, tolerance_motor_steps : float
+        Symmetric deltas of the ``[tolerances]`` section (K, bar, kg, -, N, s, N, steps)
         spanning the box of launchers a robust setting must keep safe.
     uncertainty_air_temperature_k, uncertainty_cylinder_pressure_bar, uncertainty_vehicle_mass_kg,
-    uncertainty_discharge_coefficient, uncertainty_friction_force_n, uncertainty_opening_time_s : float
+    uncertainty_discharge_coefficient, uncertainty_friction_force_n, uncertainty_opening_time_s,
+    uncertainty_release_force_n : float
         The ``[uncertainty]`` section: what Monte Carlo and reliability draw. 0 (the default): uniform
         over the tolerance box; a positive value: a normal distribution about the nominal value with
-        this standard deviation (K, bar, kg, -, N, s), which must keep 6 of them inside the valid range.
+        this standard deviation (K, bar, kg, -, N, s, N), which must keep 6 of them inside the valid range.
     """
 
     caliber_m: float
@@ -172,6 +180,9 @@ class Launcher:
     opening_time_s: float = 0.0
     tolerance_opening_time_s: float = 0.0
     uncertainty_opening_time_s: float = 0.0
+    release_force_n: float = 0.0
+    tolerance_release_force_n: float = 0.0
+    uncertainty_release_force_n: float = 0.0
 
     def __post_init__(self):
         for name in (f.name for f in dataclasses.fields(self)):
@@ -221,12 +232,13 @@ class Launcher:
         """``key -> (low, high)``: the values a toleranced parameter can take (``high`` None: unbounded)."""
         return {"air_temperature_k": (0.0, None), "cylinder_pressure_bar": (self.surface_pressure_bar, None),
                 "vehicle_mass_kg": (0.0, None), "discharge_coefficient": (0.0, 1.0), "friction_force_n": (0.0, None),
-                "opening_time_s": (0.0, 1.0)}
+                "opening_time_s": (0.0, 1.0), "release_force_n": (0.0, None)}
 
     def _validate_tolerances(self):
         for key, (low, high) in self._uncertain_ranges().items():
             nominal, delta = getattr(self, key), self.tolerance(key)
-            edge = key in ("friction_force_n", "opening_time_s")  # may be 0 at the box's edge, the others not
+            # may be 0 at the box's edge, the others not
+            edge = key in ("friction_force_n", "opening_time_s", "release_force_n")
             below = nominal - delta < low if edge else nominal - delta <= low
             if below or (high is not None and nominal + delta > high):
                 bounds = f"({low}, {high}]" if high is not None else f"> {low}"
@@ -307,7 +319,8 @@ class Launcher:
     def geometry(self):
         """The :class:`Geometry`: what the model's equations are built from."""
         ramp = max(self.opening_time_s, self.tolerance_opening_time_s, self.uncertainty_opening_time_s) > 0
-        return Geometry(**{k: getattr(self, k) for k in GEOMETRY_FIELDS}, opening_ramp=ramp)
+        holdback = max(self.release_force_n, self.tolerance_release_force_n, self.uncertainty_release_force_n) > 0
+        return Geometry(**{k: getattr(self, k) for k in GEOMETRY_FIELDS}, opening_ramp=ramp, holdback=holdback)
 
     @property
     def sea(self):

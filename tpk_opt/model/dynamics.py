@@ -6,7 +6,8 @@ and speed [m/s] of the vehicle, the energy the system has exchanged so far
 [J] (heat from the walls minus friction work; 0 in the seed's adiabatic,
 frictionless model) and the time since ignition [s] (``dt/dt = 1``: the main valve's
 opening ramp, :func:`flow_area`). The operating and uncertain parameters form the vector
-``p = [P_out, A, mu, m, T0, P10, F_f, A_max, t_open]`` (:data:`PARAM`), so one set of CasADi
+``p = [P_out, A, mu, m, T0, P10, F_f, A_max, t_open, R]`` (:data:`PARAM`; ``R`` the holdback's
+release force, :func:`acceleration`), so one set of CasADi
 functions, built once per :class:`~tpk_opt.config.params.Geometry` (and state
 scaling), serves every depth, valve setting and tolerance corner. The
 geometry, the gas (:mod:`tpk_opt.gas.thermo`: ideal or real-gas air) and the wall
@@ -41,7 +42,7 @@ STATES = ("m1_kg", "t1_k", "m2_kg", "t2_k", "x_m", "v_mps", "exchanged_j", "t_s"
 #: Names of the parameter vector components, in order (SI units).
 PARAMETERS = ("pressure_out_pa", "area_m2", "discharge_coefficient", "vehicle_mass_kg",
               "air_temperature_k", "cylinder_pressure_pa", "friction_force_n", "valve_area_max_m2",
-              "opening_time_s")
+              "opening_time_s", "release_force_n")
 #: Named positions of the state and parameter vectors (``STATE.x_m``, ``PARAM.area_m2``).
 STATE, PARAM = bk.NamedIndex(STATES), bk.NamedIndex(PARAMETERS)
 #: Positions of the physical states: every state but the time since ignition (the last state).
@@ -71,6 +72,7 @@ def parameter_vector(launcher, pressure_out_pa, area_m2, /, **overrides):
         "friction_force_n": launcher.friction_force_n,
         "valve_area_max_m2": launcher.valve_area_max_m2,
         "opening_time_s": launcher.opening_time_s,
+        "release_force_n": launcher.release_force_n,
     }
     inputs = {"pressure_out_pa", "area_m2"} & set(overrides)
     if inputs:
@@ -172,18 +174,48 @@ def acceleration(geometry, s, p, p2=None):
     """Vehicle acceleration [m/s^2]: ``((P2 - P_out) F_p - F_f) / m``.
 
     Coulomb friction ``F_f`` opposes the forward motion. On its stops (``x <= 0``, ``v <= 0``) the
-    vehicle stays put until the net pressure force exceeds it (and it cannot be pushed
-    backwards), so there the acceleration is not negative. Off the stops the same expression
-    holds on both sides of ``v = 0`` (smooth, so no integrator chatters at a stall): a vehicle
-    that comes to rest in the tube ends the launch (``no-exit``), so its sliding back, where the
-    friction would turn round, is never needed.
+    vehicle stays put until the net pressure force ``(P2 - P_out) F_p`` reaches the holdback's
+    release force ``R`` (:func:`held`) and exceeds the friction (and it cannot be pushed
+    backwards), so there the acceleration is not negative; a release force above the friction
+    makes it jump from 0 to ``(R - F_f) / m`` as the latch lets go. Off the stops the same
+    expression holds on both sides of ``v = 0`` (smooth, so no integrator chatters at a stall): a
+    vehicle that comes to rest in the tube ends the launch (``no-exit``), so its sliding back, where
+    the friction would turn round (and the latch, gone, would not hold it again), is never needed.
     """
     if p2 is None:
         _, p2 = pressures(geometry, s)
     drive = (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2
     forward = (drive - p[PARAM.friction_force_n]) / p[PARAM.vehicle_mass_kg]
     on_stops = bk.logical_and(s[STATE.x_m] <= 0.0, s[STATE.v_mps] <= 0.0)
-    return bk.where(on_stops, bk.fmax(forward, 0.0), forward)
+    return bk.where(on_stops, bk.where(drive >= p[PARAM.release_force_n], bk.fmax(forward, 0.0), 0.0), forward)
+
+
+def release_margin(geometry, s, p, p2=None):
+    """How far the net pressure force is from letting the holdback go, ``(P2 - P_out) F_p - R``
+    [N]: negative while the latch holds the vehicle on its stops, 0 at the release."""
+    if p2 is None:
+        _, p2 = pressures(geometry, s)
+    return (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2 - p[PARAM.release_force_n]
+
+
+def held(p):
+    """The parameter vector ``p`` with a latch that never lets go (release force infinite): the
+    dynamics of the hold, the vehicle on its stops and the chamber filling."""
+    return _with_release(p, math.inf)
+
+
+def released(p):
+    """The parameter vector ``p`` once the latch has let go (release force 0): the motion after the
+    release, the vehicle held by nothing but its friction."""
+    return _with_release(p, 0.0)
+
+
+def _with_release(p, value):
+    if isinstance(p, (ca.SX, ca.MX)):
+        return ca.vertcat(p[:PARAM.release_force_n], value, p[PARAM.release_force_n + 1:])
+    out = [float(v) for v in p]
+    out[PARAM.release_force_n] = value
+    return out
 
 
 def wall_heat(geometry, s, p):
@@ -332,6 +364,16 @@ class LaunchModel:
         #: ``(s, p) -> (n, dn/dt)`` alone: what the design path needs at its grid points (for the real
         #: gas far cheaper than :attr:`outputs`, whose second derivative it would otherwise evaluate).
         self.overload = ca.Function("overload", [s, p_ext], [n, ndot], ["s", "p"], ["overload_g", "overload_rate_g_s"])
+        #: ``(s, p) -> (g, dg/dt)``: how far the vehicle on its stops is from moving, the net pressure
+        #: force less the larger of the release force and the friction [N] (:func:`release_margin`; on
+        #: the chamber pressure the model's acceleration uses), and its rate along the hold [N/s]: the
+        #: design path's hold lasts until the vehicle moves, so its motion starts without a corner.
+        rho2 = densities(geometry, s)[1]
+        p2 = dilute_air.properties(rho2, s[STATE.t2_k])[0] if series else pressures(geometry, s)[1]
+        g = release_margin(geometry, s, p, p2) + p[PARAM.release_force_n] - ca.fmax(
+            p[PARAM.release_force_n], p[PARAM.friction_force_n])
+        self.margin = ca.Function("margin", [s, p_ext], [g, ca.jtimes(g, s, self.ode(s, held(p_ext)))], ["s", "p"],
+                                  ["margin_n", "margin_rate_n_s"])
         p_in = ca.SX.sym("p", len(PARAMETERS))
         self.initial = ca.Function("initial", [p_in], [ca.vertcat(*initial_state(geometry, p_in))])
         self._scaled = (s, p_ext, f)

@@ -9,6 +9,16 @@ function theorem on top of CVODES forward sensitivities ``ds(t)/dp``:
     dn*/dp  = grad_s n . ds/dp (t*) + dn/dp   (interior peak: t* is stationary)
 
 For a peak at the exit (``t* = T``) the term ``dn/dt(T) dT/dp`` is added.
+
+A holdback's release is an event at ``t_r`` with ``g(s(t_r), p) = (P2 - P_out) F_p - R = 0``: the
+hold's flow ``s_h = phi_h(p, t_r)`` (the latch never letting go) is followed by the motion's
+``s(t) = phi_m(s_h, p, t - t_r)`` (the latch gone), and
+
+    dt_r/dp = -(dg/ds . ds_h/dp + dg/dp) / (dg/ds . f_h(s_h))
+    ds(t)/dp = (partial at fixed t_r) + (ds(t)/dt_r) dt_r/dp
+
+(the state is continuous at the release; the acceleration jumps). A peak at the release (the
+overload then falls) moves with it: ``dn*/dp`` gains ``dn/dt(t_r+) dt_r/dp``.
 No finite differences anywhere.
 """
 import functools
@@ -19,8 +29,30 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.params import USER_PARAMETERS, Launcher
 from tpk_opt.core.errors import InputError
-from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, launch_model, parameter_vector
+from tpk_opt.model.dynamics import (
+    PARAM,
+    PARAMETERS,
+    STATE,
+    STATES,
+    held,
+    launch_model,
+    parameter_vector,
+    release_margin,
+    released,
+)
 from tpk_opt.model.simulate import LaunchResult, _integrators, simulate
+
+
+def _flow(step, y, p, t_from, t_to):
+    """The scaled state at ``t_to`` [s] from ``y`` at ``t_from`` [s] (MX), the integration split at
+    the opening ramp's corner ``t_open A / A_max`` where it falls between: the right-hand side is
+    continuous there but its derivative in ``A`` and ``t_open`` is not, so the split keeps the
+    sensitivities as exact as the states."""
+    t_open = p[PARAM.opening_time_s]
+    corner = ca.if_else(t_open > 0.0, t_open * ca.fmin(p[PARAM.area_m2] / p[PARAM.valve_area_max_m2], 1.0), 0.0)
+    first = ca.fmin(ca.fmax(corner - t_from, 0.0), t_to - t_from)
+    y = step(x0=y, p=ca.vertcat(p, first))["xf"]
+    return step(x0=y, p=ca.vertcat(p, t_to - t_from - first))["xf"]
 
 
 @functools.lru_cache(maxsize=16)
@@ -31,9 +63,24 @@ def _flow_jacobian(launcher):
     p = ca.MX.sym("p", len(PARAMETERS))
     h = ca.MX.sym("h")
     scale = ca.DM(model.scale)
-    y0 = model.initial(p) / scale
-    s_h = step(x0=y0, p=ca.vertcat(p, h))["xf"] * scale
+    s_h = _flow(step, model.initial(p) / scale, p, 0.0, h) * scale
     return ca.Function("flow_jacobian", [p, h], [s_h, ca.jacobian(s_h, p)])
+
+
+@functools.lru_cache(maxsize=16)
+def _held_flow_jacobian(launcher):
+    """``(p, t_r, H) -> (s(H), ds(H)/dp, dt_r/dp)``: the flow of a launch whose holdback lets go at
+    ``t_r`` [s] (the hold, then the motion for ``H - t_r``), with the release's own sensitivity."""
+    model = launch_model(launcher)
+    _, step = _integrators(launcher)
+    p, t_r, h = ca.MX.sym("p", len(PARAMETERS)), ca.MX.sym("t_r"), ca.MX.sym("h")
+    scale = ca.DM(model.scale)
+    y_r = _flow(step, model.initial(p) / scale, held(p), 0.0, t_r)
+    s_h = _flow(step, y_r, released(p), t_r, h) * scale
+    g = release_margin(model.geometry, y_r * scale, p)
+    dt_dp = -ca.jacobian(g, p) / ca.jacobian(g, t_r)
+    return ca.Function("held_flow_jacobian", [p, t_r, h], [s_h, ca.jacobian(s_h, p) + ca.jacobian(s_h, t_r) @ dt_dp,
+                                                         dt_dp])
 
 
 @functools.lru_cache(maxsize=16)
@@ -113,21 +160,32 @@ def figure_derivatives(launcher: Launcher, pressure_bar: float, area_mm2: float 
         raise InputError(f"no sensitivities of a launch with status {result.status!r} (it does not exit)")
     model = launch_model(launcher)
     p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6, **physics)
-    flow, peak = _flow_jacobian(launcher), _peak_jacobian(launcher)
+    peak, t_r = _peak_jacobian(launcher), result.release_time_s
+    if t_r is None:
+        def flow(t):
+            s_t, j_t = _flow_jacobian(launcher)(p, t)
+            return np.asarray(s_t), np.asarray(j_t), 0.0
+        p_motion = p
+    else:  # the holdback's release: an event whose time moves with the parameters
+        def flow(t):
+            return tuple(np.asarray(x) for x in _held_flow_jacobian(launcher)(p, t_r, t))
+        p_motion = released(p)
 
-    s_t, j_t = (np.asarray(a) for a in flow(p, result.exit_time_s))
+    s_t, j_t, dtr_dp = flow(result.exit_time_s)
     s_t = s_t.ravel()
-    f_t = np.asarray(model.ode(s_t, p)).ravel()
+    f_t = np.asarray(model.ode(s_t, p_motion)).ravel()
     v, a = s_t[STATE.v_mps], f_t[STATE.v_mps]
     dtdp = -j_t[STATE.x_m] / v
     dvdp = j_t[STATE.v_mps] + a * dtdp
 
     at_exit = result.peak_time_s >= result.exit_time_s * (1 - 1e-12)
-    s_k, j_k = (np.asarray(x) for x in flow(p, result.peak_time_s))
-    _, dn_ds, dn_dp, ndot, _, dp2_ds, dp2_dp, p2dot = (np.asarray(x) for x in peak(s_k.ravel(), p))
+    at_release = t_r is not None and result.peak_time_s <= t_r * (1 + 1e-12)
+    moving_end = dtdp if at_exit else dtr_dp if at_release else 0.0  # a peak at an end moves with it
+    s_k, j_k, _ = flow(result.peak_time_s)
+    _, dn_ds, dn_dp, ndot, _, dp2_ds, dp2_dp, p2dot = (np.asarray(x) for x in peak(s_k.ravel(), p_motion))
     ndot, p2dot = ndot.item(), p2dot.item()
-    dndp = (dn_ds @ j_k + dn_dp).ravel() + (ndot * dtdp if at_exit else 0.0)
-    dp2dp = ((dp2_ds @ j_k + dp2_dp).ravel() + (p2dot * dtdp if at_exit else 0.0)) / PA_PER_BAR
+    dndp = (dn_ds @ j_k + dn_dp).ravel() + ndot * moving_end
+    dp2dp = ((dp2_ds @ j_k + dp2_dp).ravel() + p2dot * moving_end) / PA_PER_BAR
 
     out = {figure: {} for figure in FIGURES}
     for name in parameters:

@@ -15,11 +15,9 @@ Method
 CVODES runs Adams-Moulton with functional iteration at ``rtol = 1e-10`` and
 ``atol = 1e-12`` on states scaled to order one.
 """
-import dataclasses
 import math
 import re
 import threading
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,8 +26,10 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.config.valve import check_open_area
 from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
-from tpk_opt.model.dynamics import PARAM, STATE, STATES, launch_model, parameter_vector
+from tpk_opt.model import holdback
+from tpk_opt.model.dynamics import PARAM, STATE, STATES, held, launch_model, parameter_vector, released
 from tpk_opt.model.integrators import TimedIntegrator
+from tpk_opt.model.launch_result import HISTORIES, LaunchResult
 
 #: Number of output samples of a launch's time histories.
 N_SAMPLES = 400
@@ -46,98 +46,6 @@ CVODES_OPTIONS = CVODES_METHODS["adams"]
 MAX_RESIDUAL = 1e-6
 #: Longest launch searched before a launch is declared ``no-exit`` [s].
 MAX_LAUNCH_TIME_S = 60.0
-
-
-#: The time histories of a launch, in the order :class:`LaunchResult` holds them.
-HISTORIES = ("time_s", "p1_bar", "p2_bar", "t1_k", "t2_k", "m1_kg", "m2_kg", "mass_flow_kg_s", "x_m", "v_mps",
-             "acceleration_mps2", "overload_g", "energy_j")
-
-
-@dataclass
-class LaunchResult:
-    """One simulated launch.
-
-    Attributes
-    ----------
-    status : str
-        ``"ok"`` (the vehicle left the tube) or ``"no-exit"`` (it stopped or fell
-        back before the stroke; then the exit figures are ``None``).
-    message : str
-        One line explaining the status.
-    pressure_bar, area_mm2 : float
-        Outboard pressure [bar] and valve area [mm^2] simulated.
-    exit_speed_mps, exit_time_s : float or None
-        Speed [m/s] and time [s] at travel = stroke.
-    peak_overload_g, peak_time_s : float
-        True maximum of the overload n(t) [g] over the launch, and its time [s].
-    peak_pressure_bar : float
-        Chamber pressure at the peak overload [bar].
-    mass_residual, energy_residual : float
-        Largest relative drift of the total gas mass and of the energy over the
-        launch [-] (both conserved exactly by the model; a launch drifting by
-        more than :data:`MAX_RESIDUAL` is an error, never a result).
-    integrator : str
-        The CVODES method that integrated it: ``"adams"``, or ``"bdf"`` for a
-        stiff launch the Adams method could not integrate.
-    travel_ratio : float
-        Largest travel over the stroke [-]: 1 on exit, else where it stopped or fell back (< 1).
-    time_s, p1_bar, p2_bar, t1_k, t2_k, m1_kg, m2_kg, mass_flow_kg_s, x_m, v_mps,
-    acceleration_mps2, overload_g, energy_j : ndarray
-        Time histories from 0 to the exit (or the stop) [s, bar, bar, K, K, kg,
-        kg, kg/s, m, m/s, m/s^2, g, J]: at least N_SAMPLES/2 points, uniform in
-        time on each search segment (the last interval ends at the exit).
-    """
-
-    status: str
-    message: str
-    pressure_bar: float
-    area_mm2: float
-    exit_speed_mps: float | None
-    exit_time_s: float | None
-    peak_overload_g: float
-    peak_time_s: float
-    peak_pressure_bar: float
-    mass_residual: float
-    energy_residual: float
-    integrator: str
-    travel_ratio: float
-    time_s: np.ndarray = field(repr=False)
-    p1_bar: np.ndarray = field(repr=False)
-    p2_bar: np.ndarray = field(repr=False)
-    t1_k: np.ndarray = field(repr=False)
-    t2_k: np.ndarray = field(repr=False)
-    m1_kg: np.ndarray = field(repr=False)
-    m2_kg: np.ndarray = field(repr=False)
-    mass_flow_kg_s: np.ndarray = field(repr=False)
-    x_m: np.ndarray = field(repr=False)
-    v_mps: np.ndarray = field(repr=False)
-    acceleration_mps2: np.ndarray = field(repr=False)
-    overload_g: np.ndarray = field(repr=False)
-    energy_j: np.ndarray = field(repr=False)
-
-    @property
-    def success(self):
-        """True when the vehicle left the tube."""
-        return self.status == "ok"
-
-    @property
-    def histories(self):
-        """The time histories as ``{name: array}`` (:data:`HISTORIES`)."""
-        return {name: getattr(self, name) for name in HISTORIES}
-
-    def figures_only(self):
-        """A copy with the scalar figures and empty time histories: what a caller that keeps many
-        launches needs (a launch's histories hold some 40 kB)."""
-        empty = np.zeros(0)
-        return dataclasses.replace(self, **{name: empty for name in HISTORIES})
-
-    def to_dict(self):
-        """The scalar figures as a JSON-ready dict (the interface's names)."""
-        return {"pressure_bar": self.pressure_bar, "area_mm2": self.area_mm2,
-                "exit_speed_mps": self.exit_speed_mps, "peak_overload_g": self.peak_overload_g,
-                "peak_pressure_bar": self.peak_pressure_bar, "exit_time_s": self.exit_time_s,
-                "status": self.status, "mass_residual": self.mass_residual,
-                "energy_residual": self.energy_residual, "integrator": self.integrator}
 
 
 _THREAD = threading.local()
@@ -180,27 +88,38 @@ class _Launch:
     """Numerics of one launch (internal): scaled states, integrator calls."""
 
     def __init__(self, launcher, p, method="adams"):
-        self.launcher, self.p, self.method = launcher, list(p), method
+        self.launcher, self.method = launcher, method
         self.model = launch_model(launcher)
         self.scale = np.array(self.model.scale)
         self.grid, self.step = _integrators(launcher, method)
-        self.y0 = np.asarray(self.model.initial(self.p)).ravel() / self.scale
+        self.y0 = np.asarray(self.model.initial(list(p))).ravel() / self.scale
         self.before = None
+        #: The parameters of the motion (the latch gone, :func:`released`) and the hold before it
+        #: (:func:`tpk_opt.model.holdback.find_release`: times, scaled states, whether it let go).
+        self.p, self.hold = list(p), None
+        if p[PARAM.release_force_n] > 0.0 and holdback.holds(self, self.p):
+            self.hold = holdback.find_release(self, self.p, MAX_LAUNCH_TIME_S, N_SAMPLES)
+            self.held_p, self.release_force_n, self.p = held(self.p), self.p[PARAM.release_force_n], released(self.p)
 
-    def advance(self, y, dt):
-        """Scaled state after ``dt`` seconds from scaled state ``y``."""
+    def start(self):
+        """``(t, y)``: where the motion starts, at ignition or at the holdback's release."""
+        return (0.0, self.y0) if self.hold is None else (float(self.hold[0][-1]), self.hold[1][:, -1])
+
+    def advance(self, y, dt, p=None):
+        """Scaled state after ``dt`` seconds from scaled state ``y`` (parameters ``p``, default the motion's)."""
         if dt == 0.0:
             return np.array(y)
         try:
-            out = self.step(x0=y, p=self.p + [dt])["xf"]
+            out = self.step(x0=y, p=(self.p if p is None else p) + [dt])["xf"]
         except RuntimeError as exc:
             raise SolverError(_cvodes_failure(exc)) from None
         return np.asarray(out).ravel()
 
-    def samples(self, y, horizon):
-        """Scaled states at ``N_SAMPLES`` uniform times over ``(0, horizon]``."""
+    def samples(self, y, horizon, p=None):
+        """Scaled states at ``N_SAMPLES`` uniform times over ``(0, horizon]`` (parameters ``p``,
+        default the motion's)."""
         try:
-            out = self.grid(x0=y, p=self.p + [horizon])["xf"]
+            out = self.grid(x0=y, p=(self.p if p is None else p) + [horizon])["xf"]
         except RuntimeError as exc:
             raise SolverError(_cvodes_failure(exc)) from None
         return np.asarray(out)
@@ -220,7 +139,7 @@ class _Launch:
         """
         x, v = STATE.x_m, STATE.v_mps
         x_l = self.launcher.stroke_m / self.scale[x]
-        t0, y, horizon = 0.0, self.y0, self.horizon_guess()
+        (t0, y), horizon = self.start(), self.horizon_guess()
         times, states = [], []
         while t0 < MAX_LAUNCH_TIME_S:
             ys = self.samples(y, horizon)
@@ -355,6 +274,9 @@ def drift_residuals(mass_kg, energy_j):
 
 def _simulate(run, pressure_bar, area_mm2):
     launcher = run.launcher
+    if run.hold is not None and not run.hold[2]:
+        return _never_let_go(run, pressure_bar, area_mm2)
+    t_start, y_start = run.start()
     t_end, y_end = run.find_exit()
     if t_end is None:
         t_end, y_end = y_end
@@ -365,32 +287,52 @@ def _simulate(run, pressure_bar, area_mm2):
         status, message = "ok", "the vehicle left the tube"
     if status == "ok" and run.before[0].size >= N_SAMPLES // 2:
         t_before, y_before = run.before  # the search resolved the launch: reuse its samples
-        ys = np.column_stack([run.y0, y_before, y_end])
-        ts = np.concatenate([[0.0], t_before, [t_end]])
+        ys = np.column_stack([y_start, y_before, y_end])
+        ts = np.concatenate([[t_start], t_before, [t_end]])
     else:
-        ys = np.column_stack([run.y0, run.samples(run.y0, t_end)])
+        ys = np.column_stack([y_start, run.samples(y_start, t_end - t_start)])
         if status == "ok":
             ys[:, -1] = y_end
-        ts = np.linspace(0.0, t_end, N_SAMPLES + 1)
+        ts = np.linspace(t_start, t_end, N_SAMPLES + 1)
     hist = _histories(run, ts, ys)
     t_pk, y_pk, n_pk = run.refine_peak(ts, ys, hist["overload_g"])
+    if run.hold is not None:  # the hold's samples first, its last (the release) held
+        hold = _histories(run, run.hold[0], run.hold[1], run.held_p)
+        hist = {name: np.concatenate([hold[name], hist[name]]) for name in hist}
     exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if status == "ok" else None
     travel = 1.0 if status == "ok" else min(float(np.max(hist["x_m"])) / launcher.stroke_m, math.nextafter(1.0, 0.0))
+    return _result(run, hist, status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
+                   exit_speed_mps=exit_speed, exit_time_s=float(t_end) if status == "ok" else None,
+                   peak_overload_g=n_pk, peak_time_s=float(t_pk),
+                   peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, integrator=run.method, travel_ratio=travel,
+                   release_time_s=None if run.hold is None else t_start)
+
+
+def _never_let_go(run, pressure_bar, area_mm2):
+    """The launch of a holdback that never lets the vehicle go (a ``no-exit`` at rest on its stops)."""
+    times, states, _ = run.hold
+    hist = _histories(run, times, states, run.held_p)
+    force = float(np.max(holdback.margins(run, states, run.p)))  # released: the margin is the net force itself
+    message = (f"the holdback never lets go: the net pressure force reaches {force:.4g} N of the release force "
+               f"{run.release_force_n:.4g} N (launcher.release_force_n)")
+    return _result(run, hist, status="no-exit", message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
+                   exit_speed_mps=None, exit_time_s=None, peak_overload_g=float(np.max(hist["overload_g"])),
+                   peak_time_s=0.0, peak_pressure_bar=float(hist["p2_bar"][0]), integrator=run.method,
+                   travel_ratio=0.0, release_time_s=None)
+
+
+def _result(run, hist, **figures):
+    """The :class:`LaunchResult` of a launch's histories and figures, once its drift is checked."""
     mass_residual, energy_residual = drift_residuals(hist["m1_kg"] + hist["m2_kg"], hist["energy_j"])
     if max(mass_residual, energy_residual) > MAX_RESIDUAL:
         raise SolverError(f"the launch drifts: gas mass by {mass_residual:.2e}, energy by {energy_residual:.2e} "
                           f"(relative; at most {MAX_RESIDUAL:g} is accepted)")
-    return LaunchResult(
-        status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
-        exit_speed_mps=exit_speed, exit_time_s=float(t_end) if status == "ok" else None,
-        peak_overload_g=n_pk, peak_time_s=float(t_pk),
-        peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, mass_residual=mass_residual,
-        energy_residual=energy_residual, integrator=run.method, travel_ratio=travel, **hist)
+    return LaunchResult(**figures, mass_residual=mass_residual, energy_residual=energy_residual, **hist)
 
 
-def _histories(run, ts, ys):
+def _histories(run, ts, ys, p=None):
     s = ys * run.scale[:, None]
-    out = call_columns(run.model.histories, s, np.asarray(run.p, float))
+    out = call_columns(run.model.histories, s, np.asarray(run.p if p is None else p, float))
     vals = {name: np.asarray(o).ravel() for name, o in zip(run.model.HISTORY_OUTPUTS, out)}
     return {
         "time_s": ts, **{name: s[i] for i, name in enumerate(STATES) if name in HISTORIES},

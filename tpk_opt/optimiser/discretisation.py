@@ -55,12 +55,89 @@ def rk4_states(ode, y0, q, scale, grid, corner=None):
     return ca.horzcat(*nodes) * ca.repmat(scale, 1, len(grid))
 
 
-def overload_points(n, ndot, tau):
+def rk4_hold_states(ode, y0, hold, scale, grid, corner=None):
+    """``(states, release)``: :func:`rk4_states` of a launch that starts on the holdback's latch.
+
+    ``hold = (q_held, q_moving, margin)``: the scaled model's parameters with the latch holding
+    (:func:`tpk_opt.model.dynamics.held`) and gone (:func:`~tpk_opt.model.dynamics.released`), and
+    ``margin(y) -> (g, dg/dtau)``, the release margin ``(P2 - P_out) F_p - R`` [N] of a scaled state
+    and its rate along the hold [N per unit of ``tau``].
+
+    The hold is marched on ``grid`` with the latch holding until a step ends with the margin no
+    longer negative; the cubic Hermite interpolant of the margin (values and rates at both ends of
+    that step, :func:`hermite_root`) places the release ``tau_r`` in it, and a partial held step
+    reaches the state there. The motion then runs on the same grid laid over what is left of the
+    launch, ``tau_r + (1 - tau_r) grid`` (:func:`release_grid`), from the release: no RK4 stage sees
+    the acceleration's jump, and a long hold leaves the motion all of the grid's steps. The states
+    are the motion's at those points (the first the release). ``release = [let_go, tau_r]``: 1 where
+    the latch lets go within the launch time (at once where it cannot hold the vehicle at all,
+    ``tau_r = 0``), 0 where the vehicle is still held at its end (``tau_r = 1``).
+    """
+    q_held, q_moving, margin = hold
+    yk = y0 / scale
+    let_go = margin(yk)[0] >= 0.0
+    y_r, tau_r = yk, 0.0 * yk[0]
+    for k in range(len(grid) - 1):
+        h = float(grid[k + 1] - grid[k])
+        at = None if corner is None else corner - float(grid[k])
+        g0, rate0 = margin(yk)
+        trial = rk4_step(ode, yk, h, q_held, at)
+        g1, rate1 = margin(trial)
+        crossing = ca.logic_and(ca.logic_not(let_go), g1 >= 0.0)
+        theta = hermite_root(g0, h * rate0, g1, h * rate1)
+        y_r = ca.if_else(crossing, rk4_step(ode, yk, theta * h, q_held, at), ca.if_else(let_go, y_r, trial))
+        tau_r = ca.if_else(crossing, float(grid[k]) + theta * h, ca.if_else(let_go, tau_r, float(grid[k + 1])))
+        let_go, yk = ca.logic_or(let_go, crossing), trial
+    span, nodes, yk = 1.0 - tau_r, [y_r], y_r
+    for k in range(len(grid) - 1):
+        start = tau_r + span * float(grid[k])
+        at = None if corner is None else corner - start
+        yk = rk4_step(ode, yk, span * float(grid[k + 1] - grid[k]), q_moving, at)
+        nodes.append(yk)
+    states = ca.horzcat(*nodes) * ca.repmat(scale, 1, len(grid))
+    return states, ca.vertcat(ca.if_else(let_go, 1.0, 0.0), tau_r)
+
+
+def release_grid(grid, tau_r):
+    """The points of the motion after a holdback's release at ``tau_r`` (fractions of the launch
+    time, a number or an array of rows): ``grid`` laid over ``[tau_r, 1]`` (:func:`rk4_hold_states`;
+    numpy arrays give one column per row)."""
+    if isinstance(tau_r, (ca.SX, ca.MX)):
+        return tau_r + (1.0 - tau_r) * ca.DM(grid)
+    tau_r = np.asarray(tau_r, float)
+    return tau_r[None, :] + (1.0 - tau_r[None, :]) * np.asarray(grid, float)[:, None]
+
+
+def hermite_root(g0, m0, g1, m1, iterations=3):
+    """Where the cubic Hermite interpolant of values ``g0 < 0 <= g1`` and slopes ``m0``, ``m1`` (per
+    unit of the interval) crosses 0, as a fraction of the interval in [0, 1]: from the chord's
+    crossing, ``iterations`` Newton steps on the cubic (each kept in [0, 1])."""
+    s = ca.fmin(ca.fmax(g0 / ca.fmin(g0 - g1, -1e-300), 0.0), 1.0)
+    for _ in range(iterations):
+        value, slope = hermite_cubic(s, g0, m0, g1, m1)
+        s = ca.fmin(ca.fmax(s - ca.if_else(slope > 0.0, value / ca.fmax(slope, 1e-300), 0.0), 0.0), 1.0)
+    return s
+
+
+def hermite_cubic(s, p0, m0, p1, m1):
+    """``(value, slope)`` of the cubic Hermite interpolant of values ``p0``, ``p1`` and slopes ``m0``,
+    ``m1`` (per unit of the interval) at the fraction ``s`` of the interval (numbers, arrays or CasADi
+    symbols; the slope per unit of the interval)."""
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    value = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+    slope = (6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * m0 + (6 * s - 6 * s**2) * p1 + (3 * s**2 - 2 * s) * m1
+    return value, slope
+
+
+def overload_points(n, ndot, tau, release=None):
     """The overload a design-path constraint holds under the limit: at every grid point after the
     start and at the cubic-Hermite midpoints between them (column; ``n``, ``ndot`` rows over the
-    grid :data:`TAU`, ``tau`` the launch time in :data:`T_REF_S`)."""
-    times = ca.DM(TAU) * tau * T_REF_S
-    return ca.vertcat(n[1:].T, hermite_midpoints(n.T, ndot.T, times))
+    grid :data:`TAU`, ``tau`` the launch time in :data:`T_REF_S`). With a holdback's ``release`` (the
+    :class:`~tpk_opt.optimiser.graph.ShootingGraph`'s) the points are the motion's
+    (:func:`release_grid`), the first of them, the release, included."""
+    if release is None:
+        return ca.vertcat(n[1:].T, hermite_midpoints(n.T, ndot.T, ca.DM(TAU) * tau * T_REF_S))
+    return ca.vertcat(n.T, hermite_midpoints(n.T, ndot.T, release_grid(TAU, release[1]) * tau * T_REF_S))
 
 
 def hermite_midpoints(n, ndot, times):
@@ -73,7 +150,8 @@ def hermite_midpoints(n, ndot, times):
 
 
 def peak_intervals(times, n, ndot):
-    """``(i, s)`` per row (column of ``n``, ``ndot`` over the grid ``times``): the grid interval holding
+    """``(i, s)`` per row (column of ``n``, ``ndot`` over the grid ``times``, one for all rows or a
+    column per row): the grid interval holding
     the largest overload and the fraction ``s`` of it where the cubic Hermite interpolant peaks;
     ``s`` is NaN where the peak is at a grid point (the start, the exit while the overload still
     rises, or a row that did not integrate)."""
@@ -84,7 +162,8 @@ def peak_intervals(times, n, ndot):
     valid = finite & (i >= 0) & (i + 1 < n.shape[0])
     i = np.clip(i, 0, n.shape[0] - 2)
     valid &= (ndot[i, cols] > 0.0) & (ndot[i + 1, cols] < 0.0)
-    h = times[i + 1] - times[i]
+    times = np.broadcast_to(times[:, None] if np.ndim(times) == 1 else times, n.shape)
+    h = times[i + 1, cols] - times[i, cols]
     p0, p1, m0, m1 = n[i, cols], n[i + 1, cols], ndot[i, cols] * h, ndot[i + 1, cols] * h
     # p(s) = a s^3 + b s^2 + c s + p0 on s in [0, 1]; p'(s) = 3a s^2 + 2b s + c: its first root in (0, 1)
     a, b, c = 3 * (2 * p0 + m0 - 2 * p1 + m1), 2 * (-3 * p0 - 2 * m0 + 3 * p1 - m1), m0
@@ -122,10 +201,7 @@ def first_crossing(times, x, v, stroke):
     with np.errstate(all="ignore"):
         s = np.clip((stroke - x0) / (x1 - x0), 0.0, 1.0)  # the chord's crossing, then Newton on the cubic
         for _ in range(3):
-            h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-            value = h00 * x0 + h10 * m0 + h01 * x1 + h11 * m1 - stroke
-            slope = (6 * s**2 - 6 * s) * x0 + (3 * s**2 - 4 * s + 1) * m0 + (6 * s - 6 * s**2) * x1 + (
-                3 * s**2 - 2 * s) * m1
+            value, slope = hermite_cubic(s, x0 - stroke, m0, x1 - stroke, m1)
             s = np.clip(s - np.where(slope > 0.0, value / slope, 0.0), 0.0, 1.0)
     t_stall = times[np.clip(first_backwards, 0, len(x) - 1), cols]
     return np.where(crosses, t0 + s * h, np.nan), np.where(stalls, t_stall, np.nan)

@@ -5,7 +5,7 @@ launch time ``T`` as inputs and the row's operating and uncertain quantities as 
 parameters (:class:`RowParameters`)::
 
     w   = [a, T / T_REF_S]
-    par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f, t_open]   (SI units, :data:`ROW`)
+    par = [P_out, v_target, n_max, mu, m, T0, P10, L, F_f, t_open, R]   (SI units, :data:`ROW`)
 
 The main valve's opening ramp (``t_open`` > 0, :func:`~tpk_opt.model.dynamics.flow_area`) has a
 corner where it reaches the ball valve's area, at ``t_c = t_open a`` (``a <= 1``). On a geometry
@@ -21,6 +21,7 @@ computes once per charge. :mod:`tpk_opt.optimiser.shooting` evaluates these grap
 import dataclasses
 import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -28,8 +29,8 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.backend import NamedIndex
 from tpk_opt.gas import isentrope_series
-from tpk_opt.model.dynamics import PARAM, PHYSICAL, STATE, model_of, parameter_vector, state_scale
-from tpk_opt.optimiser.discretisation import N_INTERVALS, T_REF_S, rk4_states, rk4_step, time_grid
+from tpk_opt.model.dynamics import PARAM, PHYSICAL, STATE, held, model_of, parameter_vector, released, state_scale
+from tpk_opt.optimiser.discretisation import N_INTERVALS, T_REF_S, rk4_hold_states, rk4_states, rk4_step, time_grid
 
 #: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one
 #: (RK4 is invariant under the scaling: it moves results only at round-off).
@@ -50,6 +51,7 @@ class RowParameters:
     stroke_m: float
     friction_force_n: float = 0.0
     opening_time_s: float = 0.0
+    release_force_n: float = 0.0
 
     @classmethod
     def of(cls, launcher, pressure_bar, target_speed_mps=None, max_overload_g=None, stroke_m=None, **physics):
@@ -64,7 +66,7 @@ class RowParameters:
                    float(launcher.max_overload_g if max_overload_g is None else max_overload_g),
                    p[PARAM.discharge_coefficient], p[PARAM.vehicle_mass_kg], p[PARAM.air_temperature_k],
                    p[PARAM.cylinder_pressure_pa], float(launcher.stroke_m if stroke_m is None else stroke_m),
-                   p[PARAM.friction_force_n], p[PARAM.opening_time_s])
+                   p[PARAM.friction_force_n], p[PARAM.opening_time_s], p[PARAM.release_force_n])
 
     def vector(self):
         """The values in the graph's order (list)."""
@@ -74,7 +76,7 @@ class RowParameters:
 #: The model parameters a row carries and an override may set (SI names of
 #: :data:`tpk_opt.model.dynamics.PARAMETERS`; the pressure and the area are a row's inputs).
 ROW_PHYSICS = ("discharge_coefficient", "vehicle_mass_kg", "air_temperature_k", "cylinder_pressure_pa",
-               "friction_force_n", "opening_time_s")
+               "friction_force_n", "opening_time_s", "release_force_n")
 
 #: Named positions of a row's parameter vector (``ROW.stroke_m``).
 ROW = NamedIndex(f.name for f in dataclasses.fields(RowParameters))
@@ -94,7 +96,7 @@ def row_inputs(geometry, valve_area_max_m2=None, series=False, compiled=False):
     area_max = geometry.valve_area_max_m2 if valve_area_max_m2 is None else valve_area_max_m2
     p = ca.vertcat(par[ROW.pressure_out_pa], w[0] * area_max, par[ROW.discharge_coefficient],
                    par[ROW.vehicle_mass_kg], par[ROW.air_temperature_k], par[ROW.cylinder_pressure_pa],
-                   par[ROW.friction_force_n], area_max, par[ROW.opening_time_s])
+                   par[ROW.friction_force_n], area_max, par[ROW.opening_time_s], par[ROW.release_force_n])
     return w, par, p, ca.vertcat(p, w[1] * T_REF_S)
 
 
@@ -118,17 +120,56 @@ def _extended_inputs(geometry, series, compiled=False):
     return model, ode, scale, w, ca.vertcat(par, c), p, ca.vertcat(p, c), ca.vertcat(p, c, q_val[-1])
 
 
+class ShootingGraph(NamedTuple):
+    """The design path's shooting graph of one geometry and grid (:func:`shooting_graph`): its inputs
+    ``w``, ``par``, the physical states at the grid points, the overload and its rate there, and, on a
+    geometry with a holdback, the release ``[let_go, tau_r]`` (``None`` without a holdback): the
+    points are then the motion's after the release (:func:`~tpk_opt.optimiser.discretisation.rk4_hold_states`,
+    :func:`~tpk_opt.optimiser.discretisation.release_grid`), and the overload is 0 where the latch
+    has not let go within the launch time."""
+
+    w: ca.SX
+    par: ca.SX
+    states: ca.SX
+    n: ca.SX
+    ndot: ca.SX
+    release: ca.SX | None
+
+
+#: Named entries of a :class:`ShootingGraph`'s release.
+RELEASE = NamedIndex(("let_go", "tau"))
+
+
 @functools.lru_cache(maxsize=8)
 def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False, compiled=False):
-    """``(w, par, states, n, ndot)`` graph of the RK4 shooting (built once per geometry and grid;
+    """The :class:`ShootingGraph` of the RK4 shooting (built once per geometry and grid;
     ``states``: the physical states, :data:`~tpk_opt.model.dynamics.PHYSICAL`, at the grid points;
     ``series``: on the isentrope-series model, ``par`` then extended by the series, see
     :class:`Shooter`; ``compiled``: the form the compiled cache stores, see
     :meth:`~tpk_opt.gas.thermo.GasChoice.symbol_type`)."""
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series, compiled)
-    states, n, ndot = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, p_ext, n_intervals,
-                                 ramp_corner(geometry, w, p))
-    return w, par, states[list(PHYSICAL), :], n, ndot
+    if not geometry.holdback:
+        states, n, ndot, _ = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, p_ext, n_intervals,
+                                        ramp_corner(geometry, w, p))
+        return ShootingGraph(w, par, states[list(PHYSICAL), :], n, ndot, None)
+    states, n, ndot, release = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, released(p_ext),
+                                          n_intervals, ramp_corner(geometry, w, p), holdback(model, p_ext, q_val))
+    return ShootingGraph(w, par, states[list(PHYSICAL), :], n * release[RELEASE.let_go],
+                         ndot * release[RELEASE.let_go], release)
+
+
+def holdback(model, p_ext, q):
+    """``(q_held, q_moving, margin)`` of :func:`~tpk_opt.optimiser.discretisation.rk4_hold_states`:
+    the scaled model's parameters ``q = [p_ext; T]`` with the latch holding and gone, and the release
+    margin of a scaled state with its rate per unit of the grid's ``tau`` (the launch time ``T``
+    times its rate in time)."""
+    scale = ca.DM(model.scale)
+
+    def margin(y):
+        g, rate = model.margin(y * scale, p_ext)
+        return g, rate * q[-1]
+
+    return held(q), released(q), margin
 
 
 def ramp_corner(geometry, w, p):
@@ -140,16 +181,22 @@ def ramp_corner(geometry, w, p):
     return ca.if_else(t_open > 0.0, t_open * ca.fmin(w[0], 1.0) / (w[1] * T_REF_S), 0.0)
 
 
-def rk4_launch(ode, y0, q, scale, overload, p_overload, n_intervals=N_INTERVALS, corner=None):
-    """``(states, n, ndot)``: the design path's launch on its grid, the one RK4 integration of the
-    shooting graph and the sizing scenario: RK4 steps of the scaled ``ode(y, q)`` from ``y0``
+def rk4_launch(ode, y0, q, scale, overload, p_overload, n_intervals=N_INTERVALS, corner=None, hold=None):
+    """``(states, n, ndot, release)``: the design path's launch on its grid, the one RK4 integration of
+    the shooting graph and the sizing scenario: RK4 steps of the scaled ``ode(y, q)`` from ``y0``
     (unscaled; the steps run on ``y / scale``; split at ``corner``, :func:`ramp_corner`) and
-    ``overload(states, p_overload)`` at every point of the grid of ``n_intervals`` steps."""
+    ``overload(states, p_overload)`` at every point of the grid of ``n_intervals`` steps. With
+    ``hold`` (:func:`holdback`) the launch starts on the holdback's latch, and the points are the
+    motion's from the release (:func:`~tpk_opt.optimiser.discretisation.rk4_hold_states`, whose
+    ``release`` is returned; else ``None``)."""
     grid = time_grid(n_intervals)
-    states = rk4_states(ode, y0, q, scale, grid, corner)
+    if hold is None:
+        states, release = rk4_states(ode, y0, q, scale, grid, corner), None
+    else:
+        states, release = rk4_hold_states(ode, y0, hold, scale, grid, corner)
     nodes = len(grid)
     n, ndot = overload.map(nodes)(states, ca.repmat(p_overload, 1, nodes))
-    return states, n, ndot
+    return states, n, ndot, release
 
 
 @functools.lru_cache(maxsize=8)
@@ -157,8 +204,10 @@ def partial_step_function(geometry, series=False):
     """``(y, t, h, w, par) -> (n, dn/dt, d(dn/dt)/dh)``: the overload after one RK4 step of size ``h``
     (a fraction of the launch time) from the unscaled physical state ``y`` at the time ``t`` [s] since
     ignition: the design path's own solution between its grid points, on which the peak overload is
-    found."""
+    found (with a holdback, the motion's: the peak lies after the release)."""
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series)
+    if geometry.holdback:
+        p_ext, q_val = released(p_ext), released(q_val)
     y = geometry.gas.symbol_type(series).sym("y", len(PHYSICAL))
     t, h = geometry.gas.symbol_type(series).sym("t"), geometry.gas.symbol_type(series).sym("h")
     corner = ramp_corner(geometry, w, p)
@@ -169,10 +218,11 @@ def partial_step_function(geometry, series=False):
 
 
 def batch_functions(graph):
-    """``[shoot, newton, exit]`` of a shooting graph ``(w, par, states, n, ndot)``."""
-    w, par, states, n, ndot = graph
+    """``[shoot, newton, exit]`` of a :class:`ShootingGraph` (``shoot``: the states, the overload, its
+    rate and, with a holdback, the release)."""
+    w, par, states, n, ndot, release = graph
     end = ca.vertcat(states[STATE.x_m, -1], states[STATE.v_mps, -1])
     # exit: the end alone, with dx(T)/dT: cheaper than the full Jacobian
-    return [ca.Function("tpk_shoot", [w, par], [states, n, ndot]),
+    return [ca.Function("tpk_shoot", [w, par], [states, n, ndot] + ([] if release is None else [release])),
             ca.Function("tpk_newton", [w, par], [end, ca.jacobian(end, w)]),
             ca.Function("tpk_exit", [w, par], [end, ca.jtimes(states[STATE.x_m, -1], w, ca.DM([0.0, 1.0]))])]

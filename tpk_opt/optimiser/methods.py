@@ -89,7 +89,7 @@ def _from_open_valve(launcher, problem, pressures, rows, par, which, settings):
     shooter, p, ones = problem.shooter, par[:, which], np.ones(len(which))
     _, tau1, exits = shooter.solve(ones, ones, p, target_speed=False)
     end, jac = shooter.end_and_jacobian(np.vstack([ones, tau1]), p)
-    states1, n1, _, _ = shooter.trajectories(ones, tau1, p)
+    states1, n1 = shooter.trajectories(ones, tau1, p)[:2]
     safe1 = exits & (n1.max(axis=0) <= p[ROW.max_overload_g]) & (states1[STATE.v_mps, 1:, :].min(axis=0) >= 0)
     # dv/da along x(T) = L: dv/da - (dv/dT)(dx/da)/(dx/dT)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # rows that did not exit: NaN, skipped
@@ -107,7 +107,7 @@ def _from_guess(launcher, problem, pressures, rows, par, which, openings, taus, 
         return
     p = par[:, which]
     a, tau, conv = problem.shooter.solve(openings, taus, p)
-    states, n_all, _, _ = problem.shooter.trajectories(np.clip(a, MIN_OPENING, 1.5), tau, p)
+    states, n_all = problem.shooter.trajectories(np.clip(a, MIN_OPENING, 1.5), tau, p)[:2]
     feasible = (conv & (a > 0) & (a <= 1.0) & (n_all.max(axis=0) <= p[ROW.max_overload_g])
                 & (states[STATE.v_mps, 1:, :].min(axis=0) >= 0))
     for j in np.nonzero(feasible)[0]:

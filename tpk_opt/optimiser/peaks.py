@@ -24,24 +24,25 @@ def rk4_peaks(partial_step, tau, states, n, ndot, openings, taus, par):
         the rate's slope after a partial RK4 step of size ``h`` [fraction of the launch time] from the
         states ``y`` at ``t_start`` [s].
     tau : ndarray
-        Grid points as fractions of the launch time.
+        Grid points as fractions of the launch time (N+1,), or per row (N+1, R).
     states, n, ndot : ndarray
         States (6, N+1, R), overload [g] and its rate [g/s] (N+1, R) at the grid points.
     openings, taus, par : ndarray
         The rows' openings, launch times [T_REF_S] and parameters.
     """
     cols = np.arange(len(openings))
+    tau = np.broadcast_to(tau[:, None] if np.ndim(tau) == 1 else tau, n.shape)
     with np.errstate(invalid="ignore"):
         n_pk = np.max(n, axis=0)
-    t_pk = tau[np.argmax(n, axis=0)] * taus * T_REF_S
+    t_pk = tau[np.argmax(n, axis=0), cols] * taus * T_REF_S
     starts, fractions = peak_intervals(tau, n, ndot)
     rows = np.nonzero(np.isfinite(fractions) & np.all(np.isfinite(states[:, starts, cols]), axis=0))[0]
     if not rows.size:
         return t_pk, n_pk
     starts, fractions = starts[rows], fractions[rows]
-    widths = tau[starts + 1] - tau[starts]
+    widths = tau[starts + 1, rows] - tau[starts, rows]
     y, w = states[:, starts, rows], np.vstack([openings[rows], taus[rows]])
-    t_start = tau[starts] * taus[rows] * T_REF_S
+    t_start = tau[starts, rows] * taus[rows] * T_REF_S
 
     def step(h):
         return partial_step(y, t_start, h, w, par[:, rows])
@@ -55,5 +56,5 @@ def rk4_peaks(partial_step, tau, states, n, ndot, openings, taus, par):
     n_h = step(h)[0]
     better = np.isfinite(n_h) & (n_h >= n_pk[rows])
     n_pk[rows[better]] = n_h[better]
-    t_pk[rows[better]] = ((tau[starts] + h) * taus[rows] * T_REF_S)[better]
+    t_pk[rows[better]] = ((tau[starts, rows] + h) * taus[rows] * T_REF_S)[better]
     return t_pk, n_pk

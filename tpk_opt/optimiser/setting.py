@@ -162,8 +162,8 @@ class SettingProblem:
     @functools.cached_property
     def _nlp(self):
         """``(source, constraints)``: IPOPT's symbols and the constraint blocks."""
-        w, par, states, n, ndot = shooting_graph(self.geometry)
-        n_all = overload_points(n, ndot, w[1])
+        w, par, states, n, ndot, release = shooting_graph(self.geometry)
+        n_all = overload_points(n, ndot, w[1], release)
         v_t = par[ROW.target_speed_mps]
         objective = ((states[STATE.v_mps, -1] - v_t) / v_t) ** 2
         exit_g = states[STATE.x_m, -1] / par[ROW.stroke_m] - 1.0
@@ -200,8 +200,8 @@ class SettingProblem:
 
     def trajectory(self, w, par):
         """States (6, N+1) and overload at the grid and Hermite points of one solution."""
-        states, n_all, _, _ = self.shooter.trajectories(np.array([w[0]]), np.array([w[1]]),
-                                                         np.asarray(par, float)[:, None])
+        states, n_all = self.shooter.trajectories(np.array([w[0]]), np.array([w[1]]),
+                                                  np.asarray(par, float)[:, None])[:2]
         return states[:, :, 0], n_all[:, 0]
 
 

@@ -26,6 +26,7 @@ them on the exact model (see :class:`Shooter`).
 """
 import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,15 +34,18 @@ from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
 from tpk_opt.core.backend import call_arrays
 from tpk_opt.gas import isentrope_series
 from tpk_opt.model.dynamics import PHYSICAL, STATE
+from tpk_opt.model.simulate import MAX_LAUNCH_TIME_S
 from tpk_opt.optimiser import cache, function_store
 from tpk_opt.optimiser.discretisation import (
     N_INTERVALS,
     T_REF_S,
     first_crossing,
     hermite_midpoints,
+    release_grid,
     time_grid,
 )
 from tpk_opt.optimiser.graph import (
+    RELEASE,
     ROW,
     batch_functions,
     partial_step_function,
@@ -232,6 +236,10 @@ class Shooter:
             # damped, bounded steps keep single shooting on the resolved branch
             d_a = np.where(ok, np.clip(d_a, -0.25, 0.25), 0.0)
             d_t = np.where(ok, np.clip(d_t, -0.5 * wl[1], 0.5 * wl[1]), 0.0)
+            # still on its stops at T (a holdback that has not let go yet): a longer launch, up to the limit
+            held = (self.geometry.holdback & (end[0] <= 0.0) & (end[1] <= 0.0)
+                    & (wl[1] * T_REF_S * RESTART_STRETCH <= MAX_LAUNCH_TIME_S))
+            d_t, gave_up = np.where(held, (1.0 - RESTART_STRETCH) * wl[1], d_t), gave_up & ~held
             if not target_speed:  # rows far from their exit restarted near it, rows that stall given up
                 stalled, start = self._restart(wl, pl, r_x, end[1], ~done, iteration in RESTART_ITERATIONS)
                 gave_up |= stalled
@@ -263,9 +271,10 @@ class Shooter:
         look = np.arange(rows.size)
         for _ in range(RESTART_STRETCHES if rows.size else 0):
             at = rows[look]
-            states = self.trajectories(w[0, at], trial[look], par[:, at])[0]
-            t_exit, t_stall = first_crossing(self.tau[:, None] * trial[look], states[STATE.x_m], states[STATE.v_mps],
-                                             par[ROW.stroke_m, at])
+            paths = self.trajectories(w[0, at], trial[look], par[:, at])
+            states = paths.states
+            t_exit, t_stall = first_crossing(self.grid(paths.release) * trial[look], states[STATE.x_m],
+                                             states[STATE.v_mps], par[ROW.stroke_m, at])
             stalled[at] = np.isfinite(t_stall) & ~short[look]
             start[at] = np.where(far[at] & np.isfinite(t_exit), t_exit, np.where(short[look], t_stall, np.nan))
             again = short[look] & ~np.isfinite(start[at])  # neither reaches the stroke nor stalls: longer
@@ -277,16 +286,22 @@ class Shooter:
         return stalled, start
 
     def trajectories(self, openings, taus, par):
-        """States (6, N+1, R), overload at nodes and Hermite midpoints (2N+1, R), overload and its rate."""
+        """The rows' :class:`Trajectories` on the grid (launch times ``taus`` [T_REF_S] given)."""
         w = np.vstack([openings, taus])
-        states, n, ndot = self._call("shoot", w, par)
+        out = self._call("shoot", w, par)
         count, nodes = w.shape[1], len(self.tau)
-        states = states.reshape(len(PHYSICAL), count, nodes).transpose(0, 2, 1)
-        n = n.reshape(count, nodes).T
-        ndot = ndot.reshape(count, nodes).T
-        times = self.tau[:, None] * taus[None, :] * T_REF_S
-        mids = hermite_midpoints(n, ndot, times)
-        return states, np.vstack([n, mids]), n, ndot
+        states = out[0].reshape(len(PHYSICAL), count, nodes).transpose(0, 2, 1)
+        n = out[1].reshape(count, nodes).T
+        ndot = out[2].reshape(count, nodes).T
+        release = out[3].reshape(-1, count) if len(out) > 3 else None
+        times = self.grid(release) * taus[None, :] * T_REF_S
+        return Trajectories(states, np.vstack([n, hermite_midpoints(n, ndot, times)]), n, ndot, release)
+
+    def grid(self, release=None):
+        """The grid points as fractions of the launch time: :attr:`tau` (N+1, 1), or with a holdback's
+        ``release`` (:attr:`Trajectories.release`) the motion's per row (N+1, R),
+        :func:`~tpk_opt.optimiser.discretisation.release_grid`."""
+        return self.tau[:, None] if release is None else release_grid(self.tau, release[RELEASE.tau])
 
     def figures(self, openings, taus, par):
         """The launches' figures as arrays (one entry per row), launch times solved first.
@@ -300,15 +315,17 @@ class Shooter:
         par = np.asarray(par, float)
         openings = np.asarray(openings, float)
         _, taus, ok = self.solve(openings, np.asarray(taus, float), par, target_speed=False, confirm=False)
-        states, _, n, ndot = self.trajectories(openings, taus, par)
+        states, _, n, ndot, release = self.trajectories(openings, taus, par)
         with np.errstate(invalid="ignore"):
             unconfirmed = np.nonzero(ok & ~(abs(states[STATE.x_m, -1, :] / par[ROW.stroke_m] - 1.0) < NEWTON_TOL))[0]
         if unconfirmed.size:  # the unevaluated last step fell short: finish those rows the usual way
             _, taus[unconfirmed], ok[unconfirmed] = self.solve(openings[unconfirmed], taus[unconfirmed],
                                                                par[:, unconfirmed], target_speed=False)
             redo = self.trajectories(openings[unconfirmed], taus[unconfirmed], par[:, unconfirmed])
-            states[:, :, unconfirmed], n[:, unconfirmed], ndot[:, unconfirmed] = redo[0], redo[2], redo[3]
-        t_pk, n_pk = self.peaks(states, n, ndot, openings, taus, par)
+            states[:, :, unconfirmed], n[:, unconfirmed], ndot[:, unconfirmed] = redo.states, redo.n, redo.ndot
+            if release is not None:
+                release[:, unconfirmed] = redo.release
+        t_pk, n_pk = self.peaks(states, n, ndot, openings, taus, par, release)
         exits = ok & np.all(states[STATE.v_mps, 1:, :] >= 0, axis=0)
         return self.report(exits, states[STATE.v_mps, -1, :], taus * T_REF_S, n_pk, t_pk, par)
 
@@ -334,13 +351,39 @@ class Shooter:
         return [ShotResult(*(float(fig[k][i]) for k in names)) if fig["exits"][i] else None
                 for i in range(len(fig["exits"]))]
 
-    def peaks(self, states, n, ndot, openings, taus, par):
+    def peaks(self, states, n, ndot, openings, taus, par, release=None):
         """``(t*, n*)`` arrays: the largest overload of each row's RK4 solution itself
-        (:func:`tpk_opt.optimiser.peaks.rk4_peaks`, on this shooter's partial step)."""
+        (:func:`tpk_opt.optimiser.peaks.rk4_peaks`, on this shooter's partial step; with a holdback's
+        ``release``, :attr:`Trajectories.release`, on the motion's grid)."""
         def partial_step(*args):
             return [v.ravel() for v in self._call("partial_step", *args)]
 
-        return rk4_peaks(partial_step, self.tau, states, n, ndot, openings, taus, par)
+        return rk4_peaks(partial_step, self.grid(release), states, n, ndot, openings, taus, par)
+
+
+class Trajectories(NamedTuple):
+    """The design path's launches of many rows on its grid (:meth:`Shooter.trajectories`).
+
+    Attributes
+    ----------
+    states : ndarray
+        Physical states (6, N+1, R) at the grid points.
+    overload_points : ndarray
+        The overload [g] a constraint holds under the limit (2N+1, R): at the grid points and the
+        cubic-Hermite midpoints between them (with a holdback the motion's, from the release on).
+    n, ndot : ndarray
+        Overload [g] and its rate [g/s] at the grid points (N+1, R).
+    release : ndarray or None
+        With a holdback, ``[let_go, t_r / T]`` per row (the
+        :class:`~tpk_opt.optimiser.graph.ShootingGraph`'s release; the grid points are then the
+        motion's, :meth:`Shooter.grid`), else ``None``.
+    """
+
+    states: np.ndarray
+    overload_points: np.ndarray
+    n: np.ndarray
+    ndot: np.ndarray
+    release: np.ndarray | None
 
 
 #: RK4 intervals of the fine design path: rows far below the target, whose slow launch nearly comes

@@ -71,7 +71,7 @@ def corner_overloads(launcher, openings, taus, pressures):
     shooter = shooter_of(launcher.geometry)
     a = np.repeat(np.asarray(openings, float), reps)
     _, tau_c, ok = shooter.solve(a, np.repeat(np.asarray(taus, float), reps), par, target_speed=False)
-    _, n_all, _, _ = shooter.trajectories(a, tau_c, par)
+    n_all = shooter.trajectories(a, tau_c, par).overload_points
     peaks = np.where(ok, np.nan_to_num(n_all.max(axis=0), nan=np.inf), np.inf)
     tau_c = np.where(ok, tau_c, np.repeat(taus, reps))
     return ([tau_c[j * reps:(j + 1) * reps] for j in range(len(pressures))],

@@ -90,7 +90,7 @@ def _sized_scenario(geometry, n_intervals):
     size_in = sym.sym("size", len(SIZE))
     w, par, p_row, q_row = row_inputs(geometry, size_in[SIZE.valve_area_max_m2])
     p_sized = ca.vertcat(p_row, size_in)
-    states, n_grid, ndot = rk4_launch(scaled, initial(p_sized), ca.vertcat(q_row, size_in), scale_of(size_in),
+    states, n_grid, ndot, _ = rk4_launch(scaled, initial(p_sized), ca.vertcat(q_row, size_in), scale_of(size_in),
                                       overload, p_sized, n_intervals, ramp_corner(geometry, w, p_row))
     return ca.Function("tpk_sized_scenario", [w, par, size_in],
                        [states[STATE.x_m, -1], states[STATE.v_mps, -1], overload_points(n_grid, ndot, w[1])],

@@ -43,7 +43,7 @@ EXIT_TAYLOR_STEPS = 3
 @functools.lru_cache(maxsize=8)
 def _end_sensitivity(geometry):
     """``(w, par) -> (x(T), d x(T) / d[w; par])`` of the design path (virtual machine, built once)."""
-    w, par, states, _, _ = shooting_graph(geometry)
+    w, par, states = shooting_graph(geometry)[:3]
     x_end = states[STATE.x_m, -1]
     return ca.Function("tpk_end_sensitivity", [w, par], [x_end, ca.jacobian(x_end, ca.vertcat(w, par))])
 
@@ -102,7 +102,9 @@ def figures_near(shooter, reference, openings, par):
     not serve are solved by Newton's method."""
     openings, par = np.asarray(openings, float), np.asarray(par, float)
     taus = reference.launch_times(openings, par)
-    states, _, n, ndot = shooter.trajectories(openings, taus, par)
+    if shooter.geometry.holdback:  # a launch's Taylor exit does not cross the release: solve them all
+        return shooter.figures(openings, taus, par)
+    states, _, n, ndot, _ = shooter.trajectories(openings, taus, par)
     with np.errstate(invalid="ignore"):
         miss = states[STATE.x_m, -1] / par[ROW.stroke_m] - 1.0
         served = ((abs(miss) <= PREDICTION_TOL) & np.all(np.isfinite(states), axis=(0, 1))

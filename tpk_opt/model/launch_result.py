@@ -1,0 +1,102 @@
+"""The result of one simulated launch (:class:`LaunchResult`) and the names of its time histories."""
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: The time histories of a launch, in the order :class:`LaunchResult` holds them.
+HISTORIES = ("time_s", "p1_bar", "p2_bar", "t1_k", "t2_k", "m1_kg", "m2_kg", "mass_flow_kg_s", "x_m", "v_mps",
+             "acceleration_mps2", "overload_g", "energy_j")
+
+
+@dataclass
+class LaunchResult:
+    """One simulated launch.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"`` (the vehicle left the tube) or ``"no-exit"`` (it stopped or fell
+        back before the stroke; then the exit figures are ``None``).
+    message : str
+        One line explaining the status.
+    pressure_bar, area_mm2 : float
+        Outboard pressure [bar] and valve area [mm^2] simulated.
+    exit_speed_mps, exit_time_s : float or None
+        Speed [m/s] and time [s] at travel = stroke.
+    peak_overload_g, peak_time_s : float
+        True maximum of the overload n(t) [g] over the launch, and its time [s].
+    peak_pressure_bar : float
+        Chamber pressure at the peak overload [bar].
+    mass_residual, energy_residual : float
+        Largest relative drift of the total gas mass and of the energy over the
+        launch [-] (both conserved exactly by the model; a launch drifting by
+        more than :data:`MAX_RESIDUAL` is an error, never a result).
+    integrator : str
+        The CVODES method that integrated it: ``"adams"``, or ``"bdf"`` for a
+        stiff launch the Adams method could not integrate.
+    travel_ratio : float
+        Largest travel over the stroke [-]: 1 on exit, else where it stopped or fell back (< 1).
+    release_time_s : float or None
+        When the holdback let the vehicle go [s] (``None``: no holdback, ``release_force_n = 0``, or
+        one that never let go, ``no-exit``). The histories then hold the sample at the release twice,
+        held (acceleration 0) and released.
+    time_s, p1_bar, p2_bar, t1_k, t2_k, m1_kg, m2_kg, mass_flow_kg_s, x_m, v_mps,
+    acceleration_mps2, overload_g, energy_j : ndarray
+        Time histories from 0 to the exit (or the stop) [s, bar, bar, K, K, kg,
+        kg, kg/s, m, m/s, m/s^2, g, J]: at least N_SAMPLES/2 points, uniform in
+        time on each search segment (the last interval ends at the exit).
+    """
+
+    status: str
+    message: str
+    pressure_bar: float
+    area_mm2: float
+    exit_speed_mps: float | None
+    exit_time_s: float | None
+    peak_overload_g: float
+    peak_time_s: float
+    peak_pressure_bar: float
+    mass_residual: float
+    energy_residual: float
+    integrator: str
+    travel_ratio: float
+    time_s: np.ndarray = field(repr=False)
+    p1_bar: np.ndarray = field(repr=False)
+    p2_bar: np.ndarray = field(repr=False)
+    t1_k: np.ndarray = field(repr=False)
+    t2_k: np.ndarray = field(repr=False)
+    m1_kg: np.ndarray = field(repr=False)
+    m2_kg: np.ndarray = field(repr=False)
+    mass_flow_kg_s: np.ndarray = field(repr=False)
+    x_m: np.ndarray = field(repr=False)
+    v_mps: np.ndarray = field(repr=False)
+    acceleration_mps2: np.ndarray = field(repr=False)
+    overload_g: np.ndarray = field(repr=False)
+    energy_j: np.ndarray = field(repr=False)
+    release_time_s: float | None = None
+
+    @property
+    def success(self):
+        """True when the vehicle left the tube."""
+        return self.status == "ok"
+
+    @property
+    def histories(self):
+        """The time histories as ``{name: array}`` (:data:`HISTORIES`)."""
+        return {name: getattr(self, name) for name in HISTORIES}
+
+    def figures_only(self):
+        """A copy with the scalar figures and empty time histories: what a caller that keeps many
+        launches needs (a launch's histories hold some 40 kB)."""
+        empty = np.zeros(0)
+        return dataclasses.replace(self, **{name: empty for name in HISTORIES})
+
+    def to_dict(self):
+        """The scalar figures as a JSON-ready dict (the interface's names)."""
+        return {"pressure_bar": self.pressure_bar, "area_mm2": self.area_mm2,
+                "exit_speed_mps": self.exit_speed_mps, "peak_overload_g": self.peak_overload_g,
+                "peak_pressure_bar": self.peak_pressure_bar, "exit_time_s": self.exit_time_s,
+                "status": self.status, "mass_residual": self.mass_residual,
+                "energy_residual": self.energy_residual, "integrator": self.integrator,
+                **({} if self.release_time_s is None else {"release_time_s": self.release_time_s})}
