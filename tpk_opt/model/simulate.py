@@ -175,15 +175,18 @@ class _Launch:
         raise SolverError("exit-time Newton iteration did not converge")
 
     def refine_peak(self, ts, ys, n):
-        """True maximum ``(t, y, n)`` of the overload near the largest sample."""
+        """True maximum ``(t, y, n)`` of the overload near the largest sample (the first sample, the
+        start of the motion, where the overload falls from it, as after a holdback's release)."""
         k = int(np.argmax(n))
-        if k == len(n) - 1 or k == 0:
-            return ts[k], ys[:, k], float(n[k])
-        lo, hi = 0.0, ts[k + 1] - ts[k - 1]
-        y_lo = ys[:, k - 1]
-        delta = ts[k] - ts[k - 1]
         i_rate = self.model.output_index("overload_rate_g_s")
         i_curv = self.model.output_index("overload_curvature_g_s2")
+        rising_start = k == 0 and len(n) > 1 and float(self.model.outputs(ys[:, 0] * self.scale, self.p)[i_rate]) > 0
+        if k == len(n) - 1 or (k == 0 and not rising_start):
+            return ts[k], ys[:, k], float(n[k])
+        first = max(k - 1, 0)  # the bracket: the samples either side of the largest
+        lo, hi = 0.0, ts[k + 1] - ts[first]
+        y_lo = ys[:, first]
+        delta = 0.5 * hi if k == 0 else ts[k] - ts[first]
         for _ in range(60):
             y = self.advance(y_lo, delta)
             out = self.model.outputs(y * self.scale, self.p)
@@ -204,7 +207,7 @@ class _Launch:
         n_star = self.out(y, "overload_g")
         if n_star < n[k]:  # cannot happen for a smooth hump; keep the honest sample
             return ts[k], ys[:, k], float(n[k])
-        return ts[k - 1] + delta, y, n_star
+        return ts[first] + delta, y, n_star
 
 
 def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None, **parameters) -> LaunchResult:
