@@ -23,7 +23,10 @@ def test_calibration_reproduces_the_embedded_defaults(launcher, fit):
 
 def test_table1_reproduced_within_one_percent_rms(fit):
     assert fit.rms_rel_err == pytest.approx(0.009535, abs=5e-6)  # the 0.953 % of the README and defaults.toml
-    assert fit.weights == "relative" and fit.dof == 18 and fit.status == "ok"
+    # Table 1 states no deviations: both figures take their noise floor, 1 % (so its 20 relative errors
+    # weigh alike, as in the seed's calibration), and chi2 is the 20 errors' squares over 1e-4
+    assert fit.weights == "floor" and fit.dof == 18 and fit.status == "ok"
+    assert fit.chi2 == pytest.approx(20 * fit.rms_rel_err ** 2 / 1e-4, rel=1e-9)
     assert fit.max_rel_err < 0.03
     assert len(fit.rows) == 10
 
@@ -75,16 +78,20 @@ def test_bad_data_file(tmp_path, text, fragment):
 
 def test_a_profile_end_is_where_the_profile_misfit_has_risen_by_t2_s2(launcher, fit):
     # Table 1's stroke has a profile interval: at its profile end(s) the misfit, refitted over A_max with the
-    # stroke held, is S_min + t^2 s^2 (checked by an independent refit, not the interval's own search)
+    # stroke held, is S_min + t^2 chi2/dof: Table 1 scatters a little more than its 1 % floors (chi2/dof
+    # 1.01), so the residual scatter with Student's t sets the interval (checked by an independent refit,
+    # not the interval's own search)
     from tpk_opt.calibration.calibrate import table1_firings
     from tpk_opt.calibration.fit_statistics import student_t_quantile
     from tpk_opt.calibration.least_squares import levenberg_marquardt
+    from tpk_opt.calibration.noise import prepare
     from tpk_opt.calibration.residuals import FitProblem
 
-    assert fit.ci95_method["stroke_m"] == "profile"
+    assert fit.ci95_method["stroke_m"] == "profile" and fit.interval_source["stroke_m"]["deviations"] == "scatter"
     t = student_t_quantile(0.975, fit.dof)
+    assert t * t * fit.chi2 / fit.dof > 1.959963984540054 ** 2
     target = fit.chi2 * (1 + t * t / fit.dof)
-    problem = FitProblem(launcher, table1_firings(), ("valve_area_max_mm2", "stroke_m"))
+    problem = FitProblem(launcher, prepare(table1_firings())[0], ("valve_area_max_mm2", "stroke_m"))
     bounds = [tuple(fit.bounds[k]) for k in problem.keys]
     fisher = [fit.stroke_m + sign * t * fit.standard_errors["stroke_m"] for sign in (-1, 1)]
     profile_ends = [end for end, f in zip(fit.ci95["stroke_m"], fisher) if abs(end - f) > 1e-9]

@@ -40,3 +40,12 @@ def test_a_stated_variance_takes_the_normal_quantile(scipy_stats):
     assert hi - 2.0 == pytest.approx(0.5 * scipy_stats.norm.ppf(0.975), rel=1e-12)
     assert 2.0 - lo == pytest.approx(hi - 2.0)
     assert fisher_intervals(np.array([2.0]), np.array([[0.25]]), 10)[1] == pytest.approx(scipy_stats.t.ppf(0.975, 10))
+
+
+@pytest.mark.parametrize("dof", [1, 2, 3, 7, 18, 60, 400])
+def test_the_chi2_tail_matches_scipy(scipy_stats, dof):
+    from tpk_opt.calibration.fit_statistics import chi2_sf
+
+    for x in (1e-6, 0.3, 1.0, 0.5 * dof, dof, 2.0 * dof, dof + 10 * math.sqrt(dof), 5000.0):
+        assert chi2_sf(x, dof) == pytest.approx(scipy_stats.chi2.sf(x, dof), rel=1e-9, abs=1e-300)
+    assert chi2_sf(0.0, dof) == 1.0

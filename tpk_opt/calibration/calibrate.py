@@ -20,10 +20,10 @@ import numpy as np
 
 from tpk_opt.calibration.assessment import assess
 from tpk_opt.calibration.firings import Firing, Measurement, parse_firings, read_firings
-from tpk_opt.calibration.least_squares import default_bounds, solve
+from tpk_opt.calibration.least_squares import default_bounds, solve, valid_range
 from tpk_opt.calibration.noise import prepare
 from tpk_opt.calibration.residuals import FitProblem, exact_keys
-from tpk_opt.config.keys import PLAUSIBLE_RANGES, POSITIVE_KEYS, SECTIONS
+from tpk_opt.config.keys import POSITIVE_KEYS, SECTIONS
 from tpk_opt.config.params import DATA_DIR, Launcher
 from tpk_opt.core.errors import ConfigError, InputError
 
@@ -166,13 +166,6 @@ def _firings_of(data):
     return [Firing(i, float(p), measured={"exit_speed_mps": Measurement(float(v)),
                                           "peak_overload_g": Measurement(float(n))})
             for i, (p, v, n) in enumerate(arr, 1)]
-
-
-def valid_range(key):
-    """``(lo, hi)``: the values a fitted key may take (its plausible range, not below 0; a discharge
-    coefficient up to 1)."""
-    lo, hi = PLAUSIBLE_RANGES.get(key, (-math.inf, math.inf))
-    return max(lo, 0.0), 1.0 if key == "discharge_coefficient" else hi
 
 
 def validate_fit(launcher, keys, bounds):

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tpk_opt.config.keys import PLAUSIBLE_RANGES
 from tpk_opt.core.errors import ConfigError, InputError
 
 #: Default bounds of a key whose configured value is 0 (no factor of it can bound the search).
@@ -25,6 +26,13 @@ SCAN_PER_KEY, SCAN_POINTS = 5, 16
 PREDICTED_TOL = 1e-12
 #: Largest cosine between the residual and a column of the Jacobian that counts as converged [-].
 ORTHOGONALITY_TOL = 1e-4
+
+
+def valid_range(key):
+    """``(lo, hi)``: the values a fitted key may take (its plausible range, not below 0; a discharge
+    coefficient up to 1)."""
+    lo, hi = PLAUSIBLE_RANGES.get(key, (-math.inf, math.inf))
+    return max(lo, 0.0), 1.0 if key == "discharge_coefficient" else hi
 
 
 def default_bounds(launcher, key, valid=(0.0, math.inf)):

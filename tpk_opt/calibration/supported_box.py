@@ -23,6 +23,7 @@ firings support.
 """
 import math
 
+from tpk_opt.calibration.least_squares import valid_range
 from tpk_opt.config.keys import UNCERTAIN_KEYS
 from tpk_opt.core.errors import InputError
 
@@ -56,8 +57,6 @@ def _normal_fits(launcher, key, value, std):
 
 def _search_bound(result, key):
     """The search bound an interval's end lies at, where it is not the key's valid range's end."""
-    from tpk_opt.calibration.calibrate import valid_range
-
     (lo, hi), (b_lo, b_hi), (v_lo, v_hi) = result.ci95[key], result.bounds[key], valid_range(key)
     return next((b for end, b, v in ((lo, b_lo, v_lo), (hi, b_hi, v_hi)) if end == b and b != v), None)
 

@@ -31,6 +31,8 @@ VERDICTS = ("misfit", "at-bound")
 def calibration_text(result):
     """The fit as text: each key with its standard error and interval and where the interval comes
     from, then the fit's quality."""
+    from tpk_opt.calibration.assessment import p_text
+
     lines = [f"calibrate: {result.status}: {result.message}"]
     for key, value in result.fitted.items():
         se, ci, how = result.standard_errors[key], result.ci95[key], result.ci95_method[key]
@@ -57,8 +59,10 @@ def calibration_text(result):
         lines.append("  correlation: " + ", ".join(pairs))
     weights = {"std": "the stated deviations", "floor": "the noise floors",
                "mixed": "the stated deviations and the noise floors"}
-    floors = ", ".join(f"{k} {v}" for k, v in result.noise.items()) if result.weights != "std" else ""
-    p = "" if result.p_value is None else f", p = {result.p_value:.3g}"
+    floored = {k[:-len("_std_from")] for r in result.rows for k, v in r.items() if k.endswith("_std_from")
+               and v == "floor"}
+    floors = ", ".join(f"{k} {v}" for k, v in result.noise.items() if k in floored)
+    p = "" if result.p_value is None else f", {p_text(result.p_value)}"
     lines.append(f"chi2 = {result.chi2:.6g} over {result.dof} degrees of freedom{p} "
                  f"(residuals in standard errors of {weights[result.weights]}" + (f": {floors})" if floors else ")"))
     lines.append(f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
