@@ -162,20 +162,49 @@ def test_cli_reports_a_non_identifiable_fit_and_writes_nothing(capsys, tmp_path)
     assert code == 3 and "not-identifiable" in out and not out_file.exists()
 
 
-@pytest.mark.extended
-def test_the_95_percent_intervals_cover_the_truth_in_about_95_percent_of_campaigns(launcher):
-    rng = np.random.default_rng(7)
+def coverage_campaigns(launcher, runs, seed=7):
+    """``(hits, fits)``: over ``runs`` noisy campaigns of :func:`campaign`, how often each key's 95 %
+    interval holds the truth. The speeds state their deviation (0.1 m/s, 3 shots); the peak pressures
+    state none and take the noise floor (1 % of the measurement), and their noise is drawn at it."""
+    from tpk_opt.calibration.noise import DEFAULT_NOISE
+
+    rng = np.random.default_rng(seed)
     exact = campaign(launcher)
     start = launcher.replace(**TRUTH)
-    runs, hits = 40, np.zeros(len(TRUTH))
+    floor = DEFAULT_NOISE["peak_pressure_bar"]
+    hits, fits = np.zeros(len(TRUTH)), []
     for _ in range(runs):
-        noisy = [dataclasses.replace(f, measured={k: Measurement(m.value + rng.normal(0, m.std / np.sqrt(m.shots)),
-                                                                  m.std, m.shots) for k, m in f.measured.items()})
-                 for f in exact]
+        noisy = []
+        for f in exact:
+            v, p = f.measured["exit_speed_mps"], f.measured["peak_pressure_bar"]
+            noisy.append(dataclasses.replace(f, measured={
+                "exit_speed_mps": Measurement(v.value + rng.normal(0, v.std / np.sqrt(v.shots)), v.std, v.shots),
+                "peak_pressure_bar": Measurement(p.value + rng.normal(0, floor.std(p.value) / np.sqrt(p.shots)),
+                                                 None, p.shots)}))
         fit = calibrate(start, noisy, list(TRUTH), scan=False)
+        assert fit.status in ("ok", "misfit") and fit.dof == 10, fit.message
+        fits.append(fit)
         hits += [fit.ci95[k][0] <= v <= fit.ci95[k][1] for k, v in TRUTH.items()]
-    # 40 campaigns: the binomial standard deviation of a 95 % coverage is 3.4 % (0.85: 3 of them)
-    assert np.all(hits / runs >= 0.85) and np.all(hits / runs <= 1.0)
+    return hits, fits
+
+
+@pytest.mark.extended
+def test_the_95_percent_intervals_cover_the_truth_in_about_95_percent_of_campaigns(launcher):
+    # 200 campaigns (about 5 min): the binomial spread of a 95 % coverage is 1.5 %; the rule's coverage
+    # for a model linear in its keys at 10 degrees of freedom is 97.0 % (test_interval_coverage.py)
+    hits, fits = coverage_campaigns(launcher, 200)
+    covered = hits / 200
+    print(f"coverage over 200 campaigns: {dict(zip(TRUTH, covered))}; misfits: "
+          f"{sum(f.status == 'misfit' for f in fits)}; intervals from the scatter: "
+          f"{sum(f.interval_source['friction_force_n']['deviations'] == 'scatter' for f in fits)}")
+    assert np.all(covered >= 0.93) and np.all(covered <= 0.99), covered
+
+
+@pytest.mark.slow
+def test_the_95_percent_intervals_cover_the_truth_in_most_of_40_campaigns(launcher):
+    # 40 campaigns: 3.4 % binomial spread (0.85: 3 of them below); the extended job runs 200
+    hits, _ = coverage_campaigns(launcher, 40)
+    assert np.all(hits / 40 >= 0.85), hits
 
 
 def _noisy(firings, seed):

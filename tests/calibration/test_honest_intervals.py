@@ -198,3 +198,61 @@ def test_a_fit_that_cannot_identify_its_keys_reports_the_combination_they_identi
     assert ident["ci95"] == pytest.approx([lo, hi], rel=1e-5)
     assert ident["dof"] == alone.dof
     assert "fix one" in both.message
+
+
+# ------------------------------------------------------------------------------ the issue's campaign
+TUBE = dict(caliber_m=0.324, vehicle_mass_kg=250.0, cylinder_volume_m3=0.06, cylinder_pressure_bar=200.0,
+            chamber_volume_m3=0.025, stroke_m=3.0, valve_area_max_mm2=900.0)
+TUBE_TRUTH = {"valve_area_max_mm2": 860.0, "friction_force_n": 1500.0}
+
+
+@pytest.mark.slow  # one fit of the 324 mm tube with profile intervals and the box: about 6 s
+def test_three_firings_of_a_324_mm_tube_give_intervals_that_hold_the_truth(capsys, tmp_path):
+    # issue 44: a speed-only row, a row with speed, overload and peak pressure, a row that did not exit;
+    # the speeds with _std, the overload and the pressure without; small errors. Before: friction
+    # 3744 N, 95 % [3743.3, 3744.1] (the truth 1500 N far outside), status ok, and --uncertainty-out
+    # failed on a normal of s.e. 8600 N
+    truth = Launcher.default().replace(**TUBE, **TUBE_TRUTH)
+    r10, r20 = simulate(truth, 10.0), simulate(truth, 20.0)
+    assert not simulate(truth, 30.0).success
+    config = _file(tmp_path, "tube.toml", "[launcher]\n" + "".join(f"{k} = {v}\n" for k, v in TUBE.items()))
+    data = _file(tmp_path, "firings.csv", "pressure_bar,exit_speed_mps,exit_speed_mps_std,peak_overload_g,"
+                 "peak_pressure_bar,exited\n"
+                 f"10,{r10.exit_speed_mps * 1.001:.2f},0.1,,,1\n"
+                 f"20,{r20.exit_speed_mps * 0.998:.2f},0.1,{r20.peak_overload_g * 1.005:.1f},"
+                 f"{r20.peak_pressure_bar * 0.996:.2f},1\n30,,,,,0\n")
+    box = tmp_path / "box.toml"
+    code, out, err = run(capsys, "calibrate", "--config", config, "--data", data, "--fit", "valve_area_max_mm2",
+                         "--fit", "friction_force_n", "--uncertainty-out", str(box), "--json", "-q")
+    import json
+
+    result = json.loads(out)
+    given = {k: ci for k, ci in result["ci95"].items() if ci is not None}
+    if code != 0 or len(given) < 2:  # the command may say that it cannot give them, but then says why
+        assert result["status"] != "ok" or "no uncertainty" in result["message"]
+        return
+    for key, (lo, hi) in given.items():
+        assert lo <= TUBE_TRUTH[key] <= hi, (key, lo, hi)
+    # the box holds every interval: friction on its own axis, A_max through mu (in quadrature)
+    fitted = Launcher.from_toml(box)
+    lo, hi = given["friction_force_n"]
+    assert fitted.friction_force_n - fitted.tolerance("friction_force_n") <= lo + 1e-9
+    assert fitted.friction_force_n + fitted.tolerance("friction_force_n") >= hi - 1e-9
+    area, (a_lo, a_hi) = result["fitted"]["valve_area_max_mm2"], given["valve_area_max_mm2"]
+    mu = fitted.discharge_coefficient
+    assert fitted.tolerance("discharge_coefficient") >= mu * max(area - a_lo, a_hi - area) / area
+    assert result["interval_source"]["friction_force_n"]["shares"]["floor"] > 0.5  # the overload and pressure
+
+
+def test_cli_noise_flag_and_its_errors(capsys, tmp_path, launcher):
+    rows = [f"{p},{simulate(launcher, p).exit_speed_mps:.4f}" for p in PRESSURES]
+    data = _file(tmp_path, "f.csv", "pressure_bar,exit_speed_mps\n" + "\n".join(rows) + "\n")
+    code, out, err = run(capsys, "calibrate", "--data", data, "--fit", "valve_area_max_mm2", "--noise",
+                         "exit_speed_mps=3%", "-q")
+    assert code == 0 and "noise floors: exit_speed_mps 3 %" in out, out + err
+    for bad, fragment in [("exit_speed=1%", "argument --noise: exit_speed=1%: not a measured figure"),
+                          ("exit_speed_mps=0", "argument --noise: exit_speed_mps=0: must be positive")]:
+        code, _, err = run(capsys, "calibrate", "--data", data, "--noise", bad, "-q")
+        assert code == 2 and fragment in err and err.count("\n") == 1, err
+    code, _, err = run(capsys, "calibrate", "--plan", "2", "--noise", "exit_speed_mps=1%", "-q")
+    assert code == 2 and "argument --noise: with --plan only for the firings already made (--data)" in err

@@ -82,3 +82,30 @@ def test_table_json_rows_carry_sensitivities(capsys, tmp_path):
     rows = json.loads(path.read_text())["rows"]
     assert set(rows[0]["sensitivities"]) == {"exit_speed_mps", "peak_overload_g"}
     assert rows[0]["sensitivities"]["peak_overload_g"]["vehicle_mass_kg"] < 0
+
+
+#: Holdbacks whose release is an event of the launch: the peak just after it (R = 40 kN, the
+#: overload falling from the jump), an interior peak (5 kN) and a release after the 0.02 s opening
+#: ramp's corner (the integration split there as well).
+HOLDBACKS = {"5 kN": dict(release_force_n=5000.0, friction_force_n=300.0),
+             "40 kN": dict(release_force_n=40000.0, friction_force_n=1000.0),
+             "40 kN after the ramp": dict(release_force_n=40000.0, friction_force_n=1000.0, opening_time_s=0.02)}
+HOLD_STEPS = {"release_force_n": 1.0, "friction_force_n": 0.1, "area_mm2": 1e-4, "vehicle_mass_kg": 1e-4,
+              "cylinder_pressure_bar": 1e-3, "pressure_bar": 1e-4}
+
+
+@pytest.mark.parametrize("case", HOLDBACKS)
+def test_derivatives_through_the_holdbacks_release_match_central_differences(launcher, case):
+    """dt_r/dp from the release's margin (implicit function theorem), the states' sensitivities
+    carried across it: every figure against central differences of the adaptive simulation (their
+    own error about 1e-7 relative at these steps, so 1e-4 relative or 1e-6 absolute)."""
+    held = launcher.replace(**HOLDBACKS[case])
+    names = list(HOLD_STEPS)
+    result, d = figure_derivatives(held, 6.0, 26.0, names)
+    assert result.release_time_s is not None
+    for name in names:
+        h = HOLD_STEPS[name]
+        plus, minus = (_launch(held, name, sign * h, area=26.0) for sign in (1, -1))
+        for figure in FIGURES:
+            fd = (getattr(plus, figure) - getattr(minus, figure)) / (2 * h)
+            assert d[figure][name] == pytest.approx(fd, rel=1e-4, abs=1e-6), (name, figure)

@@ -196,6 +196,10 @@ def rate_tradeoff(launcher: Launcher, pressure_bar: float, rates_deg_s, max_over
                   progress: Callable[[str], None] | None = None, segments: int = SEGMENTS) -> list:
     """:func:`schedule` at each of several actuator rates [deg/s] (one problem, warm-started rate by
     rate in increasing order; results in the order given)."""
+    if launcher.release_force_n > 0.0:
+        raise InputError(f"launcher.release_force_n = {launcher.release_force_n:g} N: the valve schedule's optimal "
+                         "control problem does not model a holdback (its launch starts moving at once); "
+                         "schedule a launcher without one, or use a fixed setting (tpk-opt table)")
     rates = [_positive(r, "rates_deg_s", "deg/s") for r in (rates_deg_s or [])]
     if any(r > MAX_RATE_DEG_S for r in rates):
         raise InputError(f"rates_deg_s: {max(rates):g} deg/s is beyond any actuator (at most {MAX_RATE_DEG_S:g})")
