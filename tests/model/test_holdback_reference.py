@@ -11,10 +11,11 @@ relative over a range of launchers and release forces, including one where the h
 than the valve's opening time. Both integrators run far tighter (CVODES rtol 1e-10, DOP853 rtol
 1e-12): measured on the cases below, exit speed within 2.1e-9, exit time 1.5e-9, peak overload
 7.2e-9, peak time 1.9e-8, release time 5.5e-9 relative (the reference against itself at rtol 1e-11:
-1.4e-10), except a release close to the equalised pressure, where the peak follows the release
-within 2e-5 s (``test_peak_just_after_a_release_near_equalisation``: 1.0e-5 on the peak when
-written). The default suite runs four cases of the range and the invariants (about 1.5 s); the
-rest of the range runs with -m slow (about 1.3 s).
+1.4e-10). A release close to the equalised pressure, where the peak follows the release within
+2e-5 s (``test_peak_just_after_a_release_near_equalisation``), was 1.0e-5 under on the peak before
+1c2f858 (simulate took the release's sample); since then 2.6e-12. The default suite runs four
+cases of the range and the invariants (about 1.5 s on an idle machine); the rest of the range runs
+with -m slow (about 1.3 s).
 """
 import math
 
