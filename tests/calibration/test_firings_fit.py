@@ -191,13 +191,14 @@ def coverage_campaigns(launcher, runs, seed=7):
 @pytest.mark.extended
 def test_the_95_percent_intervals_cover_the_truth_in_about_95_percent_of_campaigns(launcher):
     # 200 campaigns (about 5 min): the binomial spread of a 95 % coverage is 1.5 %; the rule's coverage
-    # for a model linear in its keys at 10 degrees of freedom is 97.0 % (test_interval_coverage.py)
+    # for a model linear in its keys at 10 degrees of freedom is 97.0 % (test_interval_coverage.py).
+    # Measured (seed 7): 95.5 % (A_max), 95.0 % (friction)
     hits, fits = coverage_campaigns(launcher, 200)
     covered = hits / 200
     print(f"coverage over 200 campaigns: {dict(zip(TRUTH, covered))}; misfits: "
           f"{sum(f.status == 'misfit' for f in fits)}; intervals from the scatter: "
           f"{sum(f.interval_source['friction_force_n']['deviations'] == 'scatter' for f in fits)}")
-    assert np.all(covered >= 0.93) and np.all(covered <= 0.99), covered
+    assert np.all(covered >= 0.93) and np.all(covered <= 0.97), covered
 
 
 @pytest.mark.slow

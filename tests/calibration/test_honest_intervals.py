@@ -212,7 +212,7 @@ def test_three_firings_of_a_324_mm_tube_give_intervals_that_hold_the_truth(capsy
     # the speeds with _std, the overload and the pressure without; small errors. Before: friction
     # 3744 N, 95 % [3743.3, 3744.1] (the truth 1500 N far outside), status ok, and --uncertainty-out
     # failed on a normal of s.e. 8600 N
-    truth = Launcher.default().replace(**TUBE, **TUBE_TRUTH)
+    truth = Launcher.default().replace(**{**TUBE, **TUBE_TRUTH})
     r10, r20 = simulate(truth, 10.0), simulate(truth, 20.0)
     assert not simulate(truth, 30.0).success
     config = _file(tmp_path, "tube.toml", "[launcher]\n" + "".join(f"{k} = {v}\n" for k, v in TUBE.items()))

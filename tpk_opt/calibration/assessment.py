@@ -179,7 +179,8 @@ def _verdict(sol, ev, null, dof, keys, free, values, scales, valid, p, identifie
     if dof <= 0:
         points = len(set(ev.owners.tolist())) if ev.owners is not None else len(ev.residuals)
         parts.append(f"no degrees of freedom ({len(ev.residuals)} residuals at {points} operating points for "
-                     f"{len(free)} free keys): no uncertainty (nothing can check the deviations or the model)")
+                     f"{len(free)} free key{'s' if len(free) != 1 else ''}): no uncertainty (nothing can check "
+                     "the deviations or the model)")
     return status, "; ".join(parts)
 
 
@@ -238,8 +239,9 @@ def assess(problem, sol, box, valid, intervals=True):
             full[i, i] = 1.0
         corr = full
         if dof < FEW_DOF:
+            keys_text = f"{len(free)} free key" + ("s" if len(free) > 1 else "")
             notes.append(f"only {dof} degree{'s' if dof > 1 else ''} of freedom ({len(ev.residuals)} residuals, "
-                         f"{len(free)} free keys): the firings can hardly test their deviations; each interval is "
+                         f"{keys_text}): the firings can hardly test their deviations; each interval is "
                          f"the wider of the deviations' and the scatter's (Student's t at {dof}: "
                          f"{stats.student_t_quantile(0.5 + LEVEL / 2, dof):.3g})")
     elif null is not None and usable:
