@@ -4,7 +4,8 @@ import pytest
 from conftest import run_cli as run
 
 from tpk_opt import Launcher
-from tpk_opt.config.params import DATA_DIR, USER_PARAMETERS
+from tpk_opt.config.keys import USER_PARAMETERS
+from tpk_opt.config.params import DATA_DIR
 from tpk_opt.config.tolerances import corners, distributions
 from tpk_opt.core.errors import ConfigError
 from tpk_opt.model.dynamics import PARAM, parameter_vector

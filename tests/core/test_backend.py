@@ -7,7 +7,8 @@ import pytest
 from tpk_opt.config.params import Launcher
 from tpk_opt.core import backend
 from tpk_opt.core.backend import COLUMN_CHUNKS, call_columns
-from tpk_opt.model.dynamics import launch_model, parameter_vector
+from tpk_opt.model.dynamics import parameter_vector
+from tpk_opt.model.launch_model import launch_model
 
 
 @pytest.mark.parametrize("count", [1, 15, 16, 17, 401, 1087, 2838])

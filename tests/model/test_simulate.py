@@ -110,7 +110,7 @@ def test_the_histories_function_gives_the_outputs_numbers(launcher):
     """A launch's histories go through ``LaunchModel.histories`` (the outputs without the overload's
     derivatives, a third of the operations): the same numbers, bit for bit, as ``outputs``."""
     from tpk_opt.core.backend import call_columns
-    from tpk_opt.model.dynamics import launch_model
+    from tpk_opt.model.launch_model import launch_model
     from tpk_opt.model.simulate import parameter_vector
 
     model = launch_model(launcher)

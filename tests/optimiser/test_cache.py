@@ -9,7 +9,7 @@ from conftest import CACHE_TABLE as TABLE
 from conftest import run_cache_table as run_table
 
 from tpk_opt.cli import main
-from tpk_opt.model.dynamics import model_of
+from tpk_opt.model.launch_model import model_of
 from tpk_opt.optimiser import cache
 from tpk_opt.optimiser.graph import RowParameters, columns, shooting_graph
 from tpk_opt.optimiser.shooting import Shooter, compile_batch_functions, shooter_of

@@ -10,7 +10,6 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.geometry import GEOMETRY_FIELDS, Geometry
@@ -22,6 +21,7 @@ from tpk_opt.config.keys import (
     SECTION_PREFIX,
     SECTIONS,
     STRING_KEYS,
+    USER_PARAMETERS,  # noqa: F401 (calibration.residuals imports it from here)
     WHOLE_KEYS,
     flatten_sections,
     qualified_key,
@@ -31,32 +31,6 @@ from tpk_opt.core.errors import ConfigError
 
 #: The package's data files (embedded defaults, the thesis's Table 1).
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
-class UserParameter(NamedTuple):
-    """A launch parameter's SI name in the model's parameter vector
-    (:data:`tpk_opt.model.dynamics.PARAMETERS`; ``None`` for the stroke, no entry of it) and the
-    factor from its configuration unit to SI."""
-
-    si_name: str | None
-    to_si: float
-
-
-#: The launch parameters in configuration units (their key) -> :class:`UserParameter`: the one
-#: bridge between a key and the model's SI vocabulary.
-USER_PARAMETERS = {
-    "pressure_bar": UserParameter("pressure_out_pa", PA_PER_BAR),
-    "area_mm2": UserParameter("area_m2", 1e-6),
-    "discharge_coefficient": UserParameter("discharge_coefficient", 1.0),
-    "vehicle_mass_kg": UserParameter("vehicle_mass_kg", 1.0),
-    "air_temperature_k": UserParameter("air_temperature_k", 1.0),
-    "cylinder_pressure_bar": UserParameter("cylinder_pressure_pa", PA_PER_BAR),
-    "friction_force_n": UserParameter("friction_force_n", 1.0),
-    "valve_area_max_mm2": UserParameter("valve_area_max_m2", 1e-6),
-    "opening_time_s": UserParameter("opening_time_s", 1.0),
-    "release_force_n": UserParameter("release_force_n", 1.0),
-    "stroke_m": UserParameter(None, 1.0),
-}
-
-
 @dataclass(frozen=True)
 class Launcher:
     """Every parameter of the launcher model (validated on construction).

@@ -9,8 +9,7 @@ functions of a :class:`~tpk_opt.config.params.Launcher`.
 import itertools
 from typing import NamedTuple
 
-from tpk_opt.config.keys import ADDED_KEYS, UNCERTAIN_KEYS
-from tpk_opt.config.params import USER_PARAMETERS
+from tpk_opt.config.keys import ADDED_KEYS, UNCERTAIN_KEYS, USER_PARAMETERS
 
 
 class Toleranced(NamedTuple):

@@ -28,8 +28,8 @@ from tpk_opt.model.dynamics import (
     mass_flow,
     pressures,
     rhs,
-    state_scale,
 )
+from tpk_opt.model.launch_model import state_scale
 
 #: States of the scheduled launch: the launch's and the ball angle [deg].
 SCHEDULE_STATES = STATES + ("angle_deg",)

@@ -27,7 +27,8 @@ import casadi as ca
 import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
-from tpk_opt.config.params import USER_PARAMETERS, Launcher
+from tpk_opt.config.keys import USER_PARAMETERS
+from tpk_opt.config.params import Launcher
 from tpk_opt.core.errors import InputError
 from tpk_opt.model.dynamics import (
     PARAM,
@@ -35,11 +36,11 @@ from tpk_opt.model.dynamics import (
     STATE,
     STATES,
     held,
-    launch_model,
     parameter_vector,
     release_margin,
     released,
 )
+from tpk_opt.model.launch_model import launch_model
 from tpk_opt.model.simulate import LaunchResult, _integrators, simulate
 
 

@@ -27,8 +27,9 @@ from tpk_opt.config.valve import check_open_area
 from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model import holdback
-from tpk_opt.model.dynamics import PARAM, STATE, STATES, held, launch_model, parameter_vector, released
+from tpk_opt.model.dynamics import PARAM, STATE, STATES, held, parameter_vector, released
 from tpk_opt.model.integrators import TimedIntegrator
+from tpk_opt.model.launch_model import launch_model
 from tpk_opt.model.launch_result import HISTORIES, LaunchResult
 
 #: Number of output samples of a launch's time histories.

@@ -29,7 +29,8 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.backend import NamedIndex
 from tpk_opt.gas import isentrope_series
-from tpk_opt.model.dynamics import PARAM, PHYSICAL, STATE, held, model_of, parameter_vector, released, state_scale
+from tpk_opt.model.dynamics import PARAM, PHYSICAL, STATE, held, parameter_vector, released
+from tpk_opt.model.launch_model import model_of, state_scale
 from tpk_opt.optimiser.discretisation import N_INTERVALS, T_REF_S, rk4_hold_states, rk4_states, rk4_step, time_grid
 
 #: Charge [Pa], temperature [K] and stroke [m] that scale the design path's states to order one

@@ -25,8 +25,6 @@ An adiabatic real-gas launcher runs on the isentrope series, its rows outside
 them on the exact model (see :class:`Shooter`).
 """
 import functools
-from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
@@ -52,6 +50,7 @@ from tpk_opt.optimiser.graph import (
     shooting_graph,
 )
 from tpk_opt.optimiser.peaks import rk4_peaks
+from tpk_opt.optimiser.shot_results import ChargeSeries, ShotResult, Trajectories
 
 NEWTON_TOL = 1e-11
 NEWTON_MAX_ITER = 25
@@ -64,17 +63,6 @@ FINAL_STEP_TOL = 3e-8
 #: short of it looked at over :data:`RESTART_STRETCH` times its trial time (up to
 #: :data:`RESTART_STRETCHES` times over); it gives up a row whose trajectory stalls short of the stroke.
 RESTART_ITERATIONS, RESTART_RESIDUAL, RESTART_STRETCH, RESTART_STRETCHES = (0, 4, 8, 16), 1e-3, 4.0, 3
-
-
-@dataclass
-class ShotResult:
-    """A launch's results on the design path (exact exit, peak on the RK4 solution)."""
-
-    exit_speed_mps: float
-    exit_time_s: float
-    peak_overload_g: float
-    peak_time_s: float
-    peak_pressure_bar: float
 
 
 class Shooter:
@@ -95,8 +83,6 @@ class Shooter:
         self._exact = Shooter(geometry, use_cache, n_intervals, series=False) if self.series else None
         self._n_intervals = n_intervals
         self._maps = {}
-        #: The charges' isentrope series by ``(P10, T0)`` (computed once per charge).
-        self._series = {}
         stored = function_store.load(geometry, n_intervals, self.series) if use_cache else None
         compiled = None if stored is None else cache.load_key(stored[1].get("compiled_names") or [],
                                                               stored[1].get("compiled_key"))
@@ -107,7 +93,7 @@ class Shooter:
             self.shoot, self.newton, self.exit = batch_functions(shooting_graph(geometry, n_intervals, self.series))
             #: The overload along a partial step (the peak between grid points); never compiled.
             self.partial_step = partial_step_function(geometry, self.series)
-            self._series_function = isentrope_series.series_function() if self.series else None
+            self._series = ChargeSeries(isentrope_series.series_function() if self.series else None)
             if use_cache and stored is None:
                 compiled = cache.load(lambda: self.functions, geometry.to_dict())
         else:
@@ -117,7 +103,7 @@ class Shooter:
         if compiled is not None:
             self.shoot, self.newton, self.exit = compiled[:3]
             if self.series:
-                self._series_function = compiled[3]
+                self._series = ChargeSeries(compiled[3])
 
     @functools.cached_property
     def functions(self):
@@ -127,7 +113,7 @@ class Shooter:
         if not self.series:
             return [self.shoot, self.newton, self.exit]
         graph = shooting_graph(self.geometry, self._n_intervals, True, compiled=True)
-        return batch_functions(graph) + [self._series_function]
+        return batch_functions(graph) + [self._series.function]
 
     def store(self):
         """Store the key of the compiled library of :attr:`functions` and the (small, never compiled)
@@ -155,7 +141,7 @@ class Shooter:
         count = np.shape(args[-1])[1]
         if self._exact is None:
             return call_arrays(self._mapped(which, count), *args)
-        out = call_arrays(self._mapped(which, count), *args[:-1], self.with_series(np.asarray(args[-1], float)))
+        out = call_arrays(self._mapped(which, count), *args[:-1], self._series.appended(np.asarray(args[-1], float)))
         blocks = [o.reshape(o.shape[0], count, -1) for o in out]  # (rows of an output, row, columns)
         bad = np.nonzero(~np.all([np.isfinite(b).all(axis=(0, 2)) for b in blocks], axis=0))[0]
         if bad.size:
@@ -166,20 +152,7 @@ class Shooter:
 
     def with_series(self, par):
         """The rows' parameters with their charges' isentrope series below (computed once per charge)."""
-        charges = par[[ROW.cylinder_pressure_pa, ROW.air_temperature_k]]
-        if (charges == charges[:, :1]).all():  # a table's rows: one charge
-            unique, which = charges[:, :1], np.zeros(charges.shape[1], int)
-        else:
-            unique, which = np.unique(charges, axis=1, return_inverse=True)
-        new = [j for j, k in enumerate(map(tuple, unique.T)) if k not in self._series]
-        if new:
-            if len(self._series) + len(new) > 100_000:
-                self._series.clear()
-                new = list(range(unique.shape[1]))
-            values, = call_arrays(self._series_function.map(len(new)), unique[0, new], unique[1, new])
-            self._series.update(zip(map(tuple, unique[:, new].T), values.T))
-        series = np.column_stack([self._series[k] for k in map(tuple, unique.T)])
-        return np.vstack([par, series[:, np.ravel(which)]])
+        return self._series.appended(par)
 
     def end_and_jacobian(self, w, par):
         """``(x(T), v(T))`` (2, R) and their Jacobian in ``(a, tau)`` (2, 2, R) for R rows."""
@@ -359,31 +332,6 @@ class Shooter:
             return [v.ravel() for v in self._call("partial_step", *args)]
 
         return rk4_peaks(partial_step, self.grid(release), states, n, ndot, openings, taus, par)
-
-
-class Trajectories(NamedTuple):
-    """The design path's launches of many rows on its grid (:meth:`Shooter.trajectories`).
-
-    Attributes
-    ----------
-    states : ndarray
-        Physical states (6, N+1, R) at the grid points.
-    overload_points : ndarray
-        The overload [g] a constraint holds under the limit (2N+1, R): at the grid points and the
-        cubic-Hermite midpoints between them (with a holdback the motion's, from the release on).
-    n, ndot : ndarray
-        Overload [g] and its rate [g/s] at the grid points (N+1, R).
-    release : ndarray or None
-        With a holdback, ``[let_go, t_r / T]`` per row (the
-        :class:`~tpk_opt.optimiser.graph.ShootingGraph`'s release; the grid points are then the
-        motion's, :meth:`Shooter.grid`), else ``None``.
-    """
-
-    states: np.ndarray
-    overload_points: np.ndarray
-    n: np.ndarray
-    ndot: np.ndarray
-    release: np.ndarray | None
 
 
 #: RK4 intervals of the fine design path: rows far below the target, whose slow launch nearly comes

@@ -36,7 +36,8 @@ from tpk_opt.core.backend import NamedIndex
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import safe_limit_g
 from tpk_opt.gas.thermo import stored_air_kg
-from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs, state_scale
+from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs
+from tpk_opt.model.launch_model import state_scale
 from tpk_opt.optimiser.discretisation import N_INTERVALS, overload_points
 from tpk_opt.optimiser.graph import ROW, SCALE_REFERENCE, columns, ramp_corner, rk4_launch, row_inputs
 from tpk_opt.optimiser.setting import MIN_OPENING

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tpk_opt.config.params import USER_PARAMETERS
+from tpk_opt.config.keys import USER_PARAMETERS
 from tpk_opt.config.tolerances import TOLERANCED, distributions, toleranced
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model.sensitivity import launch_sensitivities
