@@ -30,6 +30,7 @@ VARIANTS = {
     "real-air": ({"equation_of_state": "real-air"}, ()),
     "friction": ({}, ("friction_force_n",)),
     "opening-time": ({}, ("opening_time_s",)),
+    "holdback": ({}, ("release_force_n",)),
 }
 
 

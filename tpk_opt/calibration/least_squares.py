@@ -5,7 +5,9 @@ scaled to order one and projected onto the bounds. A step that makes the model c
 outcome (a firing that stayed in the tube, or one measured that the model's vehicle does not
 finish) is rejected like a step that raises the misfit. Globalisation: a coarse scan over the
 bounds (a grid for up to two keys, a Latin hypercube beyond), then the iteration from the
-configured values and from the best points of the scan; the lowest misfit wins.
+configured values and from the best points of the scan; the lowest misfit wins. A key configured
+as 0 whose figures change with its square there (the opening ramp, the holdback: the gradient gives
+no pull away from 0) starts a further iteration a tenth into its range.
 """
 import math
 from dataclasses import dataclass
@@ -17,9 +19,11 @@ from tpk_opt.core.errors import ConfigError, InputError
 
 #: Default bounds of a key whose configured value is 0 (no factor of it can bound the search).
 ZERO_START_BOUNDS = {"friction_force_n": (0.0, 5000.0), "opening_time_s": (0.0, 0.05),
-                     "wall_heat_transfer_w_m2_k": (0.0, 2000.0)}
+                     "wall_heat_transfer_w_m2_k": (0.0, 2000.0), "release_force_n": (0.0, 20000.0)}
 #: Factor of the configured value that bounds a positive key by default (``value/F ... value*F``).
 BOUND_FACTOR = 3.0
+#: Where in its range a key that starts at 0 without a first-order pull starts a second iteration [-].
+INSIDE_FRACTION = 0.1
 #: Points of the coarse scan per key (grid, up to two keys) and in all (hypercube, more keys).
 SCAN_PER_KEY, SCAN_POINTS = 5, 16
 #: Relative decrease of the misfit the linearised model must promise for another step [-].
@@ -100,6 +104,9 @@ def solve(problem, start, bounds, max_iterations=50, tol=1e-8, progress=None, sc
     """
     starts = [np.clip(np.asarray(start, float), *np.array(bounds, float).T)]
     base = _safe(problem, starts[0], jacobian=False)
+    inside = _inside_start(problem.keys, starts[0], bounds)
+    if inside is not None and _feasible(_safe(problem, inside, jacobian=False)):
+        starts.append(inside)
     if scan:
         points, scored = scan_points(bounds), []
         for point in points:
@@ -121,6 +128,20 @@ def solve(problem, start, bounds, max_iterations=50, tol=1e-8, progress=None, sc
         best = sol if better else best
     best.starts = len(starts)
     return best
+
+
+def _inside_start(keys, start, bounds):
+    """The start with every key that starts at 0 and whose figures change with its square there
+    (:data:`~tpk_opt.calibration.residuals.ONE_SIDED_AT_ZERO`: no first-order pull away from 0) moved
+    :data:`INSIDE_FRACTION` into its range; None if there is no such key."""
+    from tpk_opt.calibration.residuals import ONE_SIDED_AT_ZERO
+
+    moved = np.array(start, float)
+    flat = [i for i, k in enumerate(keys) if k in ONE_SIDED_AT_ZERO and start[i] == 0.0]
+    for i in flat:
+        lo, hi = bounds[i]
+        moved[i] = lo + INSIDE_FRACTION * (hi - lo)
+    return moved if flat else None
 
 
 def _safe(problem, values, jacobian=True):

@@ -312,6 +312,10 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
         raise InputError("--fit opening_time_s: at an instant opening (opening_time_s = 0) the figures change "
                          "with its square, so no firing carries first-order information about it; plan at the "
                          "opening time you expect (--config with [valve] opening_time_s > 0)")
+    if "release_force_n" in keys and launcher.release_force_n == 0:
+        raise InputError("--fit release_force_n: without a holdback (release_force_n = 0) the figures change with "
+                         "its square, so no firing carries first-order information about it; plan at the release "
+                         "force you expect (--config with [launcher] release_force_n > 0)")
     if criterion not in ("d", "table"):
         raise InputError(f"--criterion {criterion!r}: must be d or table")
     if table is None:

@@ -12,8 +12,9 @@ The geometry's other keys (volumes, caliber, wall areas and heat transfer) enter
 functions as constants: their derivatives are central differences of the adaptive simulation with
 a relative step of :data:`GEOMETRY_STEP` (error about 1e-6 relative; forward differences where the step
 would cross 0, of :data:`ZERO_STEP` at 0), and the result says so. At
-an instant opening (``opening_time_s = 0``, where the model switches its ramp off) the opening
-time's derivative is a forward difference of :data:`OPENING_STEP_S`.
+an instant opening (``opening_time_s = 0``, where the model switches its ramp off) and without a
+holdback (``release_force_n = 0``, where it skips the hold) the figures change with the key's square,
+so the exact derivative there is 0: it is a forward difference of :data:`ONE_SIDED_AT_ZERO`'s step.
 """
 import dataclasses
 import math
@@ -33,6 +34,9 @@ GEOMETRY_STEP = 1e-5
 ZERO_STEP = 1e-3
 #: Step of the one-sided difference in the opening time at an instant opening [s].
 OPENING_STEP_S = 1e-5
+#: Keys whose figures change with their square at 0 (the model switches the effect off there), and the
+#: step of their one-sided difference at 0 [the key's unit]: the opening ramp [s], the holdback [N].
+ONE_SIDED_AT_ZERO = {"opening_time_s": OPENING_STEP_S, "release_force_n": 10.0}
 #: Keys of the model's parameter vector (fitted or per firing, they reuse the CasADi functions); the
 #: full-open area is not among them: it sets the area of a fully open firing, so it changes the launcher.
 PHYSICS_KEYS = {name: spec for name, spec in USER_PARAMETERS.items()
@@ -226,10 +230,10 @@ class FitProblem:
                 near_zero = theta[key] - GEOMETRY_STEP * max(abs(theta[key]), 1e-12) < 0
                 self._difference(firing, theta, key, out, result if near_zero else None,
                                  ZERO_STEP if theta[key] == 0 else None)
-            elif key == "opening_time_s" and theta[key] == 0.0:
-                # at an instant opening the model's ramp is switched off (its exact derivative is the
-                # switch's, 0): the derivative that matters at this bound is the one-sided one
-                self._difference(firing, theta, key, out, result, OPENING_STEP_S)
+            elif key in ONE_SIDED_AT_ZERO and theta[key] == 0.0:
+                # at 0 the model switches the ramp (the hold) off: its exact derivative is the switch's, 0;
+                # the derivative that matters at this bound is the one-sided one
+                self._difference(firing, theta, key, out, result, ONE_SIDED_AT_ZERO[key])
         return out
 
     def _difference(self, firing, theta, key, out, base=None, step=None):

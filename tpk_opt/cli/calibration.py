@@ -206,8 +206,8 @@ def _add_arguments(p):
                         "the measurement (exit_speed_mps=2%%) or a value in its unit (exit_time_s=0.002); repeatable "
                         "(default 1%% for exit_speed_mps, peak_overload_g and peak_pressure_bar, 2%% for exit_time_s)")
     p.add_argument("--compare", metavar="VARIANTS",
-                   help="fit each model variant (comma-separated: ideal, real-air, friction, opening-time) and "
-                        "print chi2, AIC, BIC and the leave-one-out error")
+                   help="fit each model variant (comma-separated: ideal, real-air, friction, opening-time, "
+                        "holdback) and print chi2, AIC, BIC and the leave-one-out error")
     p.add_argument("--config-out", metavar="F.toml", action=Writes, help="write the fitted configuration")
     p.add_argument("--uncertainty-out", metavar="F.toml", action=Writes,
                    help="write the fitted configuration with the [tolerances]/[uncertainty] the fit supports")
