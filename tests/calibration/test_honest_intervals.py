@@ -181,6 +181,7 @@ def test_a_key_held_at_a_bound_is_its_own_status(capsys, tmp_path, launcher):
 
 
 # ---------------------------------------------------------------------------------- identification
+@pytest.mark.slow  # two fits (about 2 s); the default suite has the ramp's rate below
 def test_a_fit_that_cannot_identify_its_keys_reports_the_combination_they_identify(launcher):
     # with the valve fully open the flow sees mu*A: the data identify the product, and its interval is
     # mu0 times that of A_max fitted alone with mu held at mu0 (an independent fit)
@@ -256,3 +257,23 @@ def test_cli_noise_flag_and_its_errors(capsys, tmp_path, launcher):
         assert code == 2 and fragment in err and err.count("\n") == 1, err
     code, _, err = run(capsys, "calibrate", "--plan", "2", "--noise", "exit_speed_mps=1%", "-q")
     assert code == 2 and "argument --noise: with --plan only for the firings already made (--data)" in err
+
+
+def test_a_ramp_longer_than_every_firing_identifies_the_ramps_rate(launcher):
+    # every firing ends before the main valve is fully open (0.2 s ramp, exits at 0.13-0.17 s): the flow
+    # area is A_max t / T, so the firings identify A_max / T, with the interval of A_max fitted alone at T
+    la = launcher.replace(opening_time_s=0.2)
+    truth = la.replace(valve_area_max_mm2=50.0)
+    firings = []
+    for i, p in enumerate(PRESSURES):
+        r = simulate(truth, p)
+        assert r.exit_time_s < 0.2
+        firings.append(Firing(i + 2, p, measured={"exit_speed_mps": Measurement(r.exit_speed_mps, 0.1),
+                                                  "peak_pressure_bar": Measurement(r.peak_pressure_bar, 0.3)}))
+    both = calibrate(la, firings, ["valve_area_max_mm2", "opening_time_s"], scan=False)
+    alone = calibrate(la, firings, ["valve_area_max_mm2"], scan=False)
+    assert both.status == "not-identifiable" and alone.ci95_method["valve_area_max_mm2"] == "fisher"
+    ident = both.identified
+    assert ident["combination"] == "valve_area_max_mm2 * opening_time_s^-1"
+    assert ident["value"] == pytest.approx(50.0 / 0.2, rel=1e-6)
+    assert ident["ci95"] == pytest.approx([v / 0.2 for v in alone.ci95["valve_area_max_mm2"]], rel=1e-5)
