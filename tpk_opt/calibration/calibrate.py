@@ -44,13 +44,17 @@ class CalibrationResult:
     standard_errors : dict
         ``key -> s.e.`` (None where not identifiable or without degrees of freedom).
     ci95 : dict
-        ``key -> [lo, hi]``, the 95 % interval; ``ci95_method``: ``"fisher"`` or ``"profile"``.
+        ``key -> [lo, hi]``, the 95 % interval (None where none is given); ``ci95_method``:
+        ``"fisher"``, ``"profile"`` or ``"bound"`` (a key held at a bound).
     correlation : list of list
         Correlation matrix of the fitted keys (key order), or None.
     chi2 : float
-        Sum of squared residuals (chi-squared where every measurement has a standard deviation).
+        Sum of squared residuals, each in its measurement's standard errors (a stated deviation, the
+        noise floor or the scatter of repeated rows): chi-squared.
     dof : int
-        Residuals less free keys.
+        Residuals less free keys (repeated rows of one operating point are one firing).
+    weights : str
+        ``"std"`` (every deviation stated), ``"floor"`` (every one a noise floor) or ``"mixed"``.
     rms_rel_err, max_rel_err : float
         Root-mean-square and worst ``model/measured - 1`` over every measured figure [-].
     rows : list of dict
