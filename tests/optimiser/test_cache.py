@@ -50,9 +50,9 @@ def test_key_depends_on_the_geometry_not_on_the_parameters(launcher):
 
 def test_a_constant_baked_into_the_graph_changes_the_key(launcher, monkeypatch):
     """Standard gravity enters the overload in the compiled graph; no source list to keep."""
-    import tpk_opt.model.dynamics as dynamics
+    import tpk_opt.model.launch_model as launch_model
     base = cache.key(functions(launcher))
-    monkeypatch.setattr(dynamics, "STANDARD_GRAVITY", 9.81)
+    monkeypatch.setattr(launch_model, "STANDARD_GRAVITY", 9.81)
     model_of.cache_clear()
     shooting_graph.cache_clear()
     try:

@@ -28,11 +28,13 @@ The balances hold for any equation of state ``p(rho, T)``, ``u(rho, T)``:
   valve schedule's NLP).
 """
 import math
+import numbers
 
 import casadi as ca
 
+from tpk_opt.config.keys import USER_PARAMETERS
 from tpk_opt.core import backend as bk
-from tpk_opt.core.errors import InputError
+from tpk_opt.core.errors import ConfigError, InputError
 from tpk_opt.gas import dilute_air, isentrope_series
 
 #: Names of the state components, in order (the time since ignition last).
@@ -82,6 +84,34 @@ def parameter_vector(launcher, pressure_out_pa, area_m2, /, **overrides):
         raise InputError(f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(known)}")
     values.update(overrides)
     return [float(values[k]) for k in PARAMETERS]
+
+
+def validate_overrides(launcher, overrides, rules=True):
+    """Check per-launch overrides (SI names of :data:`PARAMETERS`, e.g. a point of the tolerance box):
+    finite real numbers and, with ``rules``, by the rules of the configuration key each stands for (a
+    friction ``>= 0``, a plausible air temperature, ...), as :meth:`~tpk_opt.config.params.Launcher.replace`
+    would; raise InputError naming the override. A value is checked on its own: the key's tolerance
+    and law are not applied to it (a corner of the box is a valid value though the box about it would
+    not be). Without ``rules`` (the adaptive simulation, which reliability's FORM also evaluates
+    beyond a key's range, where a normal law's tail lies) only the numbers are checked."""
+    for name, value in overrides.items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            raise InputError(f"{name} = {value!r}: must be a finite number")
+        key = _CONFIGURATION_KEY.get(name) if rules else None
+        if key is None:
+            continue  # not an override (parameter_vector says so) or the stroke (a geometry key, checked there)
+        field, factor = key
+        alone = {f"{prefix}{field}": 0.0 for prefix in ("tolerance_", "uncertainty_")
+                 if hasattr(launcher, f"{prefix}{field}")}
+        try:
+            launcher.replace(**{field: float(value) / factor}, **alone)
+        except ConfigError as exc:
+            raise InputError(f"{name} = {value!r}: {exc}") from None
+
+
+#: The overrides' configuration keys: SI name -> (key, factor from the key's unit to SI).
+_CONFIGURATION_KEY = {spec.si_name: (key, spec.to_si) for key, spec in USER_PARAMETERS.items()
+                      if spec.si_name not in (None, "pressure_out_pa", "area_m2")}
 
 
 def initial_state(geometry, p):

@@ -16,6 +16,7 @@ CVODES runs Adams-Moulton with functional iteration at ``rtol = 1e-10`` and
 ``atol = 1e-12`` on states scaled to order one.
 """
 import math
+import numbers
 import re
 import threading
 
@@ -27,7 +28,7 @@ from tpk_opt.config.valve import check_open_area
 from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model import holdback
-from tpk_opt.model.dynamics import PARAM, STATE, STATES, held, parameter_vector, released
+from tpk_opt.model.dynamics import PARAM, STATE, STATES, held, parameter_vector, released, validate_overrides
 from tpk_opt.model.integrators import TimedIntegrator
 from tpk_opt.model.launch_model import launch_model
 from tpk_opt.model.launch_result import HISTORIES, LaunchResult
@@ -74,15 +75,27 @@ def _build_integrators(launcher, options):
 
 
 def validate_operating_point(launcher, pressure_bar, area_mm2):
-    """Check an outboard pressure [bar] and valve area [mm^2]; raise InputError."""
-    if not isinstance(pressure_bar, (int, float)) or not math.isfinite(pressure_bar) or pressure_bar <= 0:
+    """Check an outboard pressure [bar] and valve area [mm^2]; raise InputError.
+
+    The pressure is the launcher's depth: at least the surface pressure (``sea.surface_pressure_bar``;
+    below it is a depth above the sea) and below the cylinder charge. Any real number type is taken
+    (``numpy.int64(6)`` too); a bool, a string or a non-finite value is not."""
+    if not _real(pressure_bar) or pressure_bar <= 0:
         raise InputError(f"pressure_bar = {pressure_bar!r}: must be a finite number > 0")
+    if pressure_bar < launcher.surface_pressure_bar:
+        raise InputError(f"pressure_bar = {pressure_bar!r}: below the surface pressure sea.surface_pressure_bar = "
+                         f"{launcher.surface_pressure_bar!r} (a depth above the sea)")
     if pressure_bar >= launcher.cylinder_pressure_bar:
         raise InputError(f"pressure_bar = {pressure_bar!r}: must be below the cylinder charge "
                          f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar!r}")
-    if not isinstance(area_mm2, (int, float)) or not math.isfinite(area_mm2) or area_mm2 <= 0:
+    if not _real(area_mm2) or area_mm2 <= 0:
         raise InputError(f"area_mm2 = {area_mm2!r}: must be a finite number > 0")
     check_open_area(area_mm2, launcher.valve_area_max_mm2)
+
+
+def _real(value):
+    """True for a finite real number of any numeric type (not a bool)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 class _Launch:
@@ -241,6 +254,7 @@ def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = N
         area_mm2 = launcher.valve_area_max_mm2
     validate_operating_point(launcher, pressure_bar, area_mm2)
     p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6, **parameters)
+    validate_overrides(launcher, parameters, rules=False)
     failures = []
     for method in CVODES_METHODS:
         try:

@@ -28,8 +28,9 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.backend import NamedIndex
+from tpk_opt.core.errors import InputError
 from tpk_opt.gas import isentrope_series
-from tpk_opt.model.dynamics import PARAM, PHYSICAL, STATE, held, parameter_vector, released
+from tpk_opt.model.dynamics import PARAM, PARAMETERS, PHYSICAL, STATE, held, parameter_vector, released
 from tpk_opt.model.launch_model import model_of, state_scale
 from tpk_opt.optimiser.discretisation import N_INTERVALS, T_REF_S, rk4_hold_states, rk4_states, rk4_step, time_grid
 
@@ -61,6 +62,10 @@ class RowParameters:
         ``physics`` overrides the model parameters by their names in
         :data:`tpk_opt.model.dynamics.PARAMETERS` (SI), e.g. a tolerance corner.
         """
+        geometric = sorted(set(physics) - set(ROW_PHYSICS) & set(PARAMETERS))
+        if geometric:
+            raise InputError(f"{geometric[0]}: not an override of a row (the design path's graph is built on the "
+                             "launcher's geometry); change the launcher, e.g. launcher.replace(valve_area_max_mm2=...)")
         p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, 0.0, **physics)
         return cls(p[PARAM.pressure_out_pa],
                    float(launcher.target_speed_mps if target_speed_mps is None else target_speed_mps),
