@@ -116,6 +116,7 @@ def terminate(pool):
 def _stop(pool):
     known = _workers(pool)
     manager = getattr(pool, "_executor_manager_thread", None)
+    pipes = getattr(pool, "_result_queue", None), getattr(pool, "_call_queue", None)  # shutdown forgets them
     pool.shutdown(wait=False, cancel_futures=True)
     for _ in range(MAX_ROUNDS):
         alive = [p for p in dict.fromkeys(known + _workers(pool)) if p.is_alive() and not _gone(p)]
@@ -129,7 +130,22 @@ def _stop(pool):
                 p.kill()
                 p.join(GRACE_S)
     if manager is not None and manager.is_alive():
+        _unwedge(*pipes)
         manager.join(GRACE_S)
+
+
+def _unwedge(results, calls):
+    """Close this process's ends of the pool's pipes that only its (now ended) workers used: the
+    executor's thread may wait for the rest of a result a worker was killed in the middle of sending
+    (it gets end-of-file and ends as for a broken pool), or its feeder thread to finish sending calls
+    into a full pipe that no worker reads any more (it gets a broken pipe). Either kept the thread, and
+    with it the interpreter's exit (``concurrent.futures`` joins that thread), waiting for ever."""
+    for connection in (getattr(results, "_writer", None), getattr(calls, "_reader", None)):
+        try:
+            if connection is not None:
+                connection.close()
+        except OSError:
+            pass
 
 
 @contextlib.contextmanager
