@@ -49,7 +49,7 @@ def test_a_firing_that_stayed_in_the_tube_is_honoured(launcher):
     p400 = float(depth_to_pressure_bar(400, *launcher.sea))
     assert not simulate(launcher.replace(**TRUTH), p400).success
     firings = campaign(launcher) + [Firing(20, p400, 400.0, exited=0)]
-    fit = calibrate(launcher, firings, list(TRUTH))
+    fit = calibrate(launcher, firings, list(TRUTH), scan=False)  # the scan's 25 points: the tests beside
     assert fit.success
     assert fit.rows[-1]["exited"] == 0 and fit.rows[-1]["model_status"] == "no-exit"
     assert fit.fitted["valve_area_max_mm2"] == pytest.approx(52.0, rel=1e-4)
