@@ -1,9 +1,10 @@
-"""The one vocabulary of a valve setting's status, written in tables and read by the gate.
+"""The vocabularies of the results' statuses, one per kind of result.
 
-A status says which case holds for a setting and is a claim ``tpk-opt check``
-verifies against its own re-simulation (see :mod:`tpk_opt.gate.claims`).
-The values are strings (``Status.OK == "ok"``), so CSV and JSON files hold
-the plain words.
+:class:`Status` is a valve setting's (a table row's): which case holds for a setting, a claim
+``tpk-opt check`` verifies against its own re-simulation (see :mod:`tpk_opt.gate.claims`).
+:class:`LaunchStatus` is a simulated launch's, :class:`ScheduleStatus` a valve schedule's and
+:class:`DesignStatus` a launcher design's. The values are strings (``Status.OK == "ok"``), so CSV
+and JSON files hold the plain words.
 """
 import enum
 
@@ -37,6 +38,50 @@ class Status(enum.StrEnum):
     NO_SAFE_SETTING = "no-safe-setting"
     #: The optimiser failed on this row (its message says how); never safe to use.
     SOLVER_FAILED = "solver-failed"
+
+    def __repr__(self):
+        return repr(self.value)
+
+
+class LaunchStatus(enum.StrEnum):
+    """Status of one simulated launch (:class:`tpk_opt.model.launch_result.LaunchResult`)."""
+
+    #: The vehicle left the tube.
+    OK = "ok"
+    #: It stopped or fell back before the stroke (or a holdback never let it go).
+    NO_EXIT = "no-exit"
+
+    def __repr__(self):
+        return repr(self.value)
+
+
+class ScheduleStatus(enum.StrEnum):
+    """Status of a valve schedule (:class:`tpk_opt.scheduling.valve_schedule.ScheduleResult`)."""
+
+    #: Solved, and the adaptive re-simulation agrees.
+    OK = "ok"
+    #: Under a limit the target is out of reach: the schedule comes closest.
+    SPEED_LIMITED = "speed-limited"
+    #: Solved, but the re-simulation disagrees (the message says by how much): not to be used.
+    UNVERIFIED = "unverified"
+    #: No schedule within the rate (and the limit) gets the vehicle out of the tube.
+    INFEASIBLE = "infeasible"
+    #: IPOPT failed (its status in the message).
+    SOLVER_FAILED = "solver-failed"
+
+    def __repr__(self):
+        return repr(self.value)
+
+
+class DesignStatus(enum.StrEnum):
+    """Status of a launcher design (:class:`tpk_opt.sizing.outcome.DesignResult`)."""
+
+    #: Solved, and every row of the table at the design is ``ok``.
+    OPTIMAL = "optimal"
+    #: Solved on the design path, but some row of the table at the design is not ``ok``.
+    TABLE_SHORT = "table-short"
+    #: No design within the bounds serves every depth.
+    INFEASIBLE = "infeasible"
 
     def __repr__(self):
         return repr(self.value)

@@ -4,6 +4,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tpk_opt.core.status import LaunchStatus
+
 #: The time histories of a launch, in the order :class:`LaunchResult` holds them.
 HISTORIES = ("time_s", "p1_bar", "p2_bar", "t1_k", "t2_k", "m1_kg", "m2_kg", "mass_flow_kg_s", "x_m", "v_mps",
              "acceleration_mps2", "overload_g", "energy_j")
@@ -15,7 +17,7 @@ class LaunchResult:
 
     Attributes
     ----------
-    status : str
+    status : LaunchStatus
         ``"ok"`` (the vehicle left the tube) or ``"no-exit"`` (it stopped or fell
         back before the stroke; then the exit figures are ``None``).
     message : str
@@ -79,7 +81,7 @@ class LaunchResult:
     @property
     def success(self):
         """True when the vehicle left the tube."""
-        return self.status == "ok"
+        return self.status == LaunchStatus.OK
 
     @property
     def histories(self):

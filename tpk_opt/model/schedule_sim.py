@@ -18,6 +18,7 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.errors import InputError, SolverError
+from tpk_opt.core.status import LaunchStatus
 from tpk_opt.model.dynamics import PARAMETERS, parameter_vector
 from tpk_opt.model.schedule_model import OUTPUTS, SSTATE, scheduled_model
 from tpk_opt.model.simulate import CVODES_OPTIONS, MAX_LAUNCH_TIME_S, MAX_RESIDUAL, drift_residuals
@@ -52,7 +53,7 @@ class ScheduledLaunch:
     @property
     def success(self):
         """True when the vehicle left the tube."""
-        return self.status == "ok"
+        return self.status == LaunchStatus.OK
 
 
 def validate_schedule(launcher, times_s, angles_deg):
@@ -221,7 +222,7 @@ def _result(run, launcher, pressure_bar, ts, ys, rates, t_end, y_end):
                           f"{energy_residual:.2e}")
     ok = t_end is not None
     return ScheduledLaunch(
-        status="ok" if ok else "no-exit",
+        status=LaunchStatus.OK if ok else LaunchStatus.NO_EXIT,
         message="the vehicle left the tube" if ok else "the vehicle stops before the stroke",
         pressure_bar=float(pressure_bar), exit_speed_mps=float(y_end[SSTATE.v_mps] * run.scale[SSTATE.v_mps])
         if ok else None, exit_time_s=float(t_end) if ok else None, peak_overload_g=n_pk, peak_time_s=t_pk,

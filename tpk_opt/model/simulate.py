@@ -27,6 +27,7 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.config.valve import check_open_area
 from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
+from tpk_opt.core.status import LaunchStatus
 from tpk_opt.model import holdback
 from tpk_opt.model.dynamics import PARAM, STATE, STATES, held, parameter_vector, released, validate_overrides
 from tpk_opt.model.integrators import TimedIntegrator
@@ -298,18 +299,18 @@ def _simulate(run, pressure_bar, area_mm2):
     t_end, y_end = run.find_exit()
     if t_end is None:
         t_end, y_end = y_end
-        status, message = "no-exit", (f"the vehicle stops before the stroke "
+        status, message = LaunchStatus.NO_EXIT, (f"the vehicle stops before the stroke "
                                       f"({y_end[STATE.x_m] * run.scale[STATE.x_m]:.4g} m of "
                                       f"{launcher.stroke_m:.4g} m)")
     else:
-        status, message = "ok", "the vehicle left the tube"
-    if status == "ok" and run.before[0].size >= N_SAMPLES // 2:
+        status, message = LaunchStatus.OK, "the vehicle left the tube"
+    if status == LaunchStatus.OK and run.before[0].size >= N_SAMPLES // 2:
         t_before, y_before = run.before  # the search resolved the launch: reuse its samples
         ys = np.column_stack([y_start, y_before, y_end])
         ts = np.concatenate([[t_start], t_before, [t_end]])
     else:
         ys = np.column_stack([y_start, run.samples(y_start, t_end - t_start)])
-        if status == "ok":
+        if status == LaunchStatus.OK:
             ys[:, -1] = y_end
         ts = np.linspace(t_start, t_end, N_SAMPLES + 1)
     hist = _histories(run, ts, ys)
@@ -317,10 +318,11 @@ def _simulate(run, pressure_bar, area_mm2):
     if run.hold is not None:  # the hold's samples first, its last (the release) held
         hold = _histories(run, run.hold[0], run.hold[1], run.held_p)
         hist = {name: np.concatenate([hold[name], hist[name]]) for name in hist}
-    exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if status == "ok" else None
-    travel = 1.0 if status == "ok" else min(float(np.max(hist["x_m"])) / launcher.stroke_m, math.nextafter(1.0, 0.0))
+    exited = status == LaunchStatus.OK
+    exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if exited else None
+    travel = 1.0 if exited else min(float(np.max(hist["x_m"])) / launcher.stroke_m, math.nextafter(1.0, 0.0))
     return _result(run, hist, status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
-                   exit_speed_mps=exit_speed, exit_time_s=float(t_end) if status == "ok" else None,
+                   exit_speed_mps=exit_speed, exit_time_s=float(t_end) if exited else None,
                    peak_overload_g=n_pk, peak_time_s=float(t_pk),
                    peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, integrator=run.method, travel_ratio=travel,
                    release_time_s=None if run.hold is None else t_start)
@@ -333,10 +335,11 @@ def _never_let_go(run, pressure_bar, area_mm2):
     force = float(np.max(holdback.margins(run, states, run.p)))  # released: the margin is the net force itself
     message = (f"the holdback never lets go: the net pressure force reaches {force:.4g} N of the release force "
                f"{run.release_force_n:.4g} N (launcher.release_force_n)")
-    return _result(run, hist, status="no-exit", message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
-                   exit_speed_mps=None, exit_time_s=None, peak_overload_g=float(np.max(hist["overload_g"])),
-                   peak_time_s=0.0, peak_pressure_bar=float(hist["p2_bar"][0]), integrator=run.method,
-                   travel_ratio=0.0, release_time_s=None)
+    return _result(run, hist, status=LaunchStatus.NO_EXIT, message=message, pressure_bar=pressure_bar,
+                   area_mm2=area_mm2, exit_speed_mps=None, exit_time_s=None,
+                   peak_overload_g=float(np.max(hist["overload_g"])), peak_time_s=0.0,
+                   peak_pressure_bar=float(hist["p2_bar"][0]), integrator=run.method, travel_ratio=0.0,
+                   release_time_s=None)
 
 
 def _result(run, hist, **figures):

@@ -20,7 +20,7 @@ from tpk_opt.config.environment import PA_PER_BAR, pressure_to_depth_m
 from tpk_opt.config.params import Launcher
 from tpk_opt.core.errors import InputError
 from tpk_opt.core.nlp import IPOPT_OK
-from tpk_opt.core.status import SPEED_TOLERANCE_MPS
+from tpk_opt.core.status import SPEED_TOLERANCE_MPS, ScheduleStatus
 from tpk_opt.model.dynamics import parameter_vector
 from tpk_opt.model.schedule_model import SSTATE, constant_acceleration_bound_g
 from tpk_opt.model.schedule_sim import simulate_schedule
@@ -43,7 +43,7 @@ class ScheduleResult:
 
     Attributes
     ----------
-    status : str
+    status : ScheduleStatus
         ``"ok"`` (solved, re-simulated within the agreement), ``"speed-limited"`` (with a limit:
         the target is out of reach under it; the schedule comes closest), ``"unverified"`` (the
         re-simulation disagrees: ``message`` says by how much), ``"infeasible"`` (no schedule leaves the
@@ -91,7 +91,7 @@ class ScheduleResult:
     @property
     def success(self):
         """True for ``ok`` (and ``speed-limited``, an honest answer of a limited problem)."""
-        return self.status in ("ok", "speed-limited")
+        return self.status in (ScheduleStatus.OK, ScheduleStatus.SPEED_LIMITED)
 
     @property
     def largest_rate_deg_s(self):
@@ -102,7 +102,7 @@ class ScheduleResult:
     def solved(self):
         """True when IPOPT returned a schedule (every status but ``infeasible`` and ``solver-failed``):
         only then do the optimiser's figures and the schedule mean anything."""
-        return self.status not in ("infeasible", "solver-failed")
+        return self.status not in (ScheduleStatus.INFEASIBLE, ScheduleStatus.SOLVER_FAILED)
 
     def to_dict(self):
         """JSON-ready: the figures and the schedule as lists (``None`` where IPOPT found none:
@@ -243,25 +243,27 @@ def _result(solver, rate, x, status, iterations, states, n_pts):
                   ipopt_status=status, iterations=iterations)
     if status == "Infeasible_Problem_Detected":
         limit = "" if solver.limit is None else f" under {solver.limit:g} g"
-        return ScheduleResult("infeasible", f"no schedule within {rate:g} deg/s gets the vehicle out of the tube"
-                              f"{limit} (IPOPT: {status})", resim_exit_speed_mps=None, resim_peak_overload_g=None,
+        message = f"no schedule within {rate:g} deg/s gets the vehicle out of the tube{limit} (IPOPT: {status})"
+        return ScheduleResult(ScheduleStatus.INFEASIBLE, message, resim_exit_speed_mps=None, resim_peak_overload_g=None,
                               **common)
     if status not in IPOPT_OK:
-        return ScheduleResult("solver-failed", f"IPOPT: {status}", resim_exit_speed_mps=None,
+        return ScheduleResult(ScheduleStatus.SOLVER_FAILED, f"IPOPT: {status}", resim_exit_speed_mps=None,
                               resim_peak_overload_g=None, **common)
     launch = simulate_schedule(la, solver.pressure_bar, time_s, angles)
     if not launch.success:
-        return ScheduleResult("unverified", f"the re-simulated vehicle does not leave the tube ({launch.message})",
+        return ScheduleResult(ScheduleStatus.UNVERIFIED,
+                              f"the re-simulated vehicle does not leave the tube ({launch.message})",
                               resim_exit_speed_mps=None, resim_peak_overload_g=launch.peak_overload_g,
                               launch=launch, **common)
     dv, dn = launch.exit_speed_mps - speed, launch.peak_overload_g - peak
     if abs(dv) > AGREE_SPEED_MPS or abs(dn) > AGREE_OVERLOAD_G:
-        status_, message = "unverified", f"the re-simulation differs by {dv:+.4f} m/s and {dn:+.3f} g"
+        status_, message = ScheduleStatus.UNVERIFIED, f"the re-simulation differs by {dv:+.4f} m/s and {dn:+.3f} g"
     elif solver.limit is not None and abs(speed - la.target_speed_mps) > SPEED_TOLERANCE_MPS:
-        status_, message = "speed-limited", (f"under {solver.limit:g} g the schedule reaches {speed:.4f} m/s "
-                                             f"({speed - la.target_speed_mps:+.4f} m/s from the target)")
+        status_ = ScheduleStatus.SPEED_LIMITED
+        message = (f"under {solver.limit:g} g the schedule reaches {speed:.4f} m/s "
+                   f"({speed - la.target_speed_mps:+.4f} m/s from the target)")
     else:
-        status_, message = "ok", (f"peak {peak:.3f} g (fixed setting {solver.fixed_peak:.3f} g, bound "
+        status_, message = ScheduleStatus.OK, (f"peak {peak:.3f} g (fixed setting {solver.fixed_peak:.3f} g, bound "
                                   f"{common['bound_overload_g']:.3f} g) at {speed:.4f} m/s; re-simulated "
                                   f"{dv:+.1e} m/s, {dn:+.1e} g")
     return ScheduleResult(status_, message, resim_exit_speed_mps=launch.exit_speed_mps,

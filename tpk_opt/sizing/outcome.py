@@ -8,7 +8,7 @@ an infeasible request (which depths fall short and by how much).
 from dataclasses import dataclass, field
 
 from tpk_opt.config.params import Launcher
-from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
+from tpk_opt.core.status import SPEED_TOLERANCE_MPS, DesignStatus, Status, safe_limit_g
 from tpk_opt.gas.thermo import stored_air_kg
 from tpk_opt.optimiser.table import build_table
 from tpk_opt.sizing.problem import DESIGN_KEYS
@@ -31,7 +31,7 @@ class DesignResult:
 
     Attributes
     ----------
-    status : str
+    status : DesignStatus
         ``"optimal"`` (solved, and every row of the table at the design is ``ok``),
         ``"table-short"`` (solved on the design path, but some row of the table at the design is
         not ``ok``: ``message`` names them) or ``"infeasible"`` (no design within the bounds serves
@@ -86,7 +86,7 @@ class DesignResult:
     @property
     def success(self):
         """True when the design serves every depth (``status == "optimal"``)."""
-        return self.status == "optimal"
+        return self.status == DesignStatus.OPTIMAL
 
     def to_dict(self):
         """JSON-ready: ``{"design", "objective", "binding", "rows", "status", ...}``."""
@@ -151,11 +151,11 @@ def solved(launcher, free, objective, bounds, base, depths, pressures, rows, sol
     """The :class:`DesignResult` of a solved sizing problem (with the table at the design if ``build``)."""
     design_launcher = launcher.replace(**{k: sol.values[k] for k in free})
     binding = _binding(sol, free, bounds, depths, pressures, rows, objective)
-    table, status, short = None, "optimal", []
+    table, status, short = None, DesignStatus.OPTIMAL, []
     if build:
         table = build_table(design_launcher, pressures_bar=pressures, robust=robust, progress=progress)
         short = [r for r in table.rows if r["status"] != Status.OK]
-        status = "table-short" if short else "optimal"
+        status = DesignStatus.TABLE_SHORT if short else DesignStatus.OPTIMAL
     value = _objective_value(objective, sol, design_launcher)
     text = ", ".join(f"{k} = {sol.values[k]:.6g} {UNITS[k]}" for k in free)
     if short:
@@ -196,8 +196,8 @@ def infeasible(free, objective, bounds, base, depths, pressures, rows, relaxed):
                    f"{_point(worst['depth_m'], worst['pressure_bar'])} reaches at best "
                    f"{worst['best_speed_mps']:.4f} m/s ({worst['miss_mps']:+.4f} m/s from {target:g} m/s, "
                    f"{worst['peak_overload_g']:.2f} g) (closest design: {near})")
-    return DesignResult("infeasible", message, free, _objective(objective, None), dict(relaxed.values), base, bounds,
-                        [], shortfalls, [float(d) for d in depths], [float(p) for p in pressures],
+    return DesignResult(DesignStatus.INFEASIBLE, message, free, _objective(objective, None), dict(relaxed.values), base,
+                        bounds, [], shortfalls, [float(d) for d in depths], [float(p) for p in pressures],
                         relaxed.speeds_mps.tolist(), relaxed.worst_g.tolist(), relaxed.ipopt_status,
                         relaxed.iterations)
 
@@ -225,7 +225,7 @@ def infeasible_alone(free, objective, bounds, base, depths, pressures, rows, sho
                f"short even with the design best for each alone, the shallowest {where}, which {best} (closest "
                f"design for the furthest short, {_point(depths[worst], pressures[worst])}: {near})")
     unsolved = [None] * len(depths)  # the joint problem was not solved: no per-depth figures of one design
-    return DesignResult("infeasible", message, free, _objective(objective, None), dict(short[worst].values), base,
-                        bounds, [],
+    return DesignResult(DesignStatus.INFEASIBLE, message, free, _objective(objective, None),
+                        dict(short[worst].values), base, bounds, [],
                         shortfalls, [float(d) for d in depths], [float(p) for p in pressures], unsolved, unsolved,
                         "not solved (depths out of reach alone)", 0)
