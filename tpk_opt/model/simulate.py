@@ -268,7 +268,12 @@ def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = N
 
 
 def _cvodes_failure(exc):
-    """One line from a CasADi integrator error: CVODES's return code where it has one."""
+    """One line from a CasADi integrator error: CVODES's return code where it has one. A signal that
+    arrived meanwhile is raised instead (CasADi reports an integration it interrupted as a failed one:
+    :mod:`tpk_opt.core.interrupt`)."""
+    from tpk_opt.core.interrupt import raise_if_received
+
+    raise_if_received()
     code = re.search(r'CVode returned "(\w+)"', str(exc))
     return code.group(1) if code else (str(exc).strip().splitlines() or ["failed"])[-1][:200]
 
