@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tpk_opt.config.params import USER_PARAMETERS
+from tpk_opt.config.keys import USER_PARAMETERS
 from tpk_opt.core.errors import ConfigError, InputError, SolverError
 from tpk_opt.model.sensitivity import figure_derivatives
 from tpk_opt.model.simulate import simulate

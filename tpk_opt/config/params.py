@@ -21,7 +21,6 @@ from tpk_opt.config.keys import (
     SECTION_PREFIX,
     SECTIONS,
     STRING_KEYS,
-    USER_PARAMETERS,  # noqa: F401 (calibration.residuals imports it from here)
     WHOLE_KEYS,
     flatten_sections,
     qualified_key,
