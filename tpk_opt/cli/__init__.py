@@ -4,21 +4,24 @@ Exit codes: 0 ok, 1 ``check`` found violations (``design``: infeasible,
 ``schedule``: not verified or out of reach), 2 bad input (one line that
 names the bad key or flag), 3 a solver failed (its message is printed; a
 table is still written complete, its failed rows flagged), 130 and 143
-after SIGINT and SIGTERM, 141 stdout was closed before the output was written.
+after SIGINT and SIGTERM, 141 stdout was closed before the output was written (its
+reader went away), 4 the result could not be written to stdout (full, closed, an I/O error). With
+``--json`` an exit 2 or 3 also prints an error object on stdout (``kind``, ``message``, ``flag`` or
+``key`` where there is one).
 """
 import argparse
 import contextlib
-import os
 import re
 import signal
 import sys
 import threading
 import warnings
 
+from tpk_opt.core import interrupt
 from tpk_opt.core.errors import SolverError, TpkError
 
 from . import calibration, schedule, sizing
-from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, finite
+from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, error_kind, failed, finite
 from .paths import Reads, Writes, WritesInto, refuse_overwrites
 
 #: Exit code when stdout is closed early (128 + SIGPIPE, as a shell reports it).
@@ -287,10 +290,6 @@ class Terminated(BaseException):
 #: exception raised inside one of its calls ("rhs failed: KeyboardInterrupt") and goes on.
 REPEAT_S = 0.05
 _pending = []
-#: The signal exception of this command, kept after it unwinds: an error that comes out of a
-#: library call the signal interrupted (a SolverError, or Python's SystemError from a C call) is
-#: the signal, not a failure of the command.
-_received = []
 
 
 def _repeat(signum, frame):
@@ -303,7 +302,8 @@ def _repeat(signum, frame):
 def _raise(exc_type):
     from tpk_opt.core.workers import cleaning
 
-    _pending[:] = _received[:] = [exc_type]
+    _pending[:] = [exc_type]
+    interrupt.record(exc_type)  # kept after it unwinds: an error of a call it interrupted is the signal
     signal.signal(signal.SIGALRM, _repeat)
     signal.setitimer(signal.ITIMER_REAL, REPEAT_S, REPEAT_S)
     if not cleaning():  # a second signal during the cleanup: the repeat raises once it is done
@@ -338,35 +338,49 @@ def _sigterm_unwinds():
 def main(argv=None):
     """Run ``tpk-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
-    SIGINT (exit 130) and SIGTERM (exit 143) stop the command: its worker processes are ended
-    and no output file is left half written or as a temporary file.
+    SIGINT (exit 130) and SIGTERM (exit 143) stop the command: its worker processes are ended, no
+    result is printed and no output file is left half written or as a temporary file. A result that
+    cannot be written to stdout exits 4 (:mod:`tpk_opt.cli.streams`).
     """
+    from .streams import StdoutError, command_streams, silence_stdout, stdout_failed
+
     parser = build_parser()
-    _received.clear()
+    interrupt.clear()
     argv = [str(a) for a in (sys.argv[1:] if argv is None else argv)]
+    with command_streams():
+        try:
+            code = _run(parser, argv)
+            sys.stdout.flush()  # a full stdout says so now, not at the interpreter's exit
+            return code
+        except StdoutError as exc:
+            return stdout_failed("tpk-opt", exc)
+        except BrokenPipeError:  # the reader of stdout went away (``| head``): no traceback, and no
+            silence_stdout()  # success claimed either, since the verdict may not have been read
+            return EXIT_BROKEN_PIPE
+
+
+def _run(parser, argv):
+    wants_json = "--json" in argv
     try:
         args = parser.parse_args(join_negative_values(parser, argv))
-        args.prog = f"tpk-opt {args.command}"
+        args.prog, wants_json = f"tpk-opt {args.command}", getattr(args, "json", False)
         refuse_overwrites(args)  # before any work: no output is an input or another output
         with warnings.catch_warnings(), _sigterm_unwinds():
             warnings.simplefilter("default")
             warnings.showwarning = _warning_printer(args)
-            return args.func(args)
+            code = args.func(args)
+            interrupt.raise_if_received()  # a command that took a call the signal interrupted for a failure
+            return code
     except UsageError as exc:
-        print(f"{exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return failed(wants_json, "usage", f"{exc}", EXIT_BAD_INPUT)
     except (KeyboardInterrupt, Terminated, SystemError, TpkError) as exc:
-        if _received or not isinstance(exc, (SystemError, TpkError)):
-            interrupted = (_received or [type(exc)])[0] is KeyboardInterrupt
+        received = interrupt.received()
+        if received or not isinstance(exc, (SystemError, TpkError)):
+            interrupted = (received or type(exc)) is KeyboardInterrupt
             print(f"tpk-opt: {'interrupted' if interrupted else 'terminated'}", file=sys.stderr)
             return EXIT_INTERRUPTED if interrupted else EXIT_TERMINATED
         if isinstance(exc, SolverError):
-            print(f"tpk-opt: solver failed: {exc}", file=sys.stderr)
-            return EXIT_SOLVER
+            return failed(wants_json, "solver", f"tpk-opt: solver failed: {exc}", EXIT_SOLVER)
         if isinstance(exc, TpkError):
-            print(f"tpk-opt: error: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+            return failed(wants_json, error_kind(exc), f"tpk-opt: error: {exc}", EXIT_BAD_INPUT)
         raise
-    except BrokenPipeError:  # the reader of stdout went away (``| head``): no traceback, and no success
-        sys.stdout = open(os.devnull, "w")  # claimed either, since the verdict may not have been read
-        return EXIT_BROKEN_PIPE

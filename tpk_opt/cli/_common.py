@@ -87,6 +87,40 @@ def progress(args):
     return None if getattr(args, "quiet", False) else Progress()
 
 
+#: The ``kind`` of a ``--json`` error object by exception class name (else ``"error"``).
+_KINDS = {"ConfigError": "config", "InputError": "input", "TableError": "table", "OutputError": "output",
+          "CacheError": "cache"}
+_FLAG = re.compile(r"\bargument (-{1,2}[\w-]+|[A-Za-z_][\w.]*)")
+_KEY = re.compile(r"(?:^|[\s(])([a-z][a-z0-9_]*\.[a-z][a-z0-9_]*)(?= = |:|\s|$)")
+
+
+def error_kind(exc):
+    """The ``kind`` of the error object of ``exc`` (a :class:`~tpk_opt.core.errors.TpkError`)."""
+    return next((_KINDS[c.__name__] for c in type(exc).__mro__ if c.__name__ in _KINDS), "error")
+
+
+def error_object(kind, line):
+    """The ``--json`` error object of a command that failed with ``line`` (its one line on stderr):
+    ``kind`` (usage, config, input, table, output, cache, solver, error), ``message`` and the ``flag``
+    or the configuration ``key`` the line names, where it names one."""
+    message = re.sub(r"^tpk-opt(?: [\w-]+)?: (?:error: )?", "", line)
+    out = {"kind": kind, "message": message}
+    if (flag := _FLAG.search(line)) is not None:
+        out["flag"] = flag.group(1)
+    elif kind == "config" and (key := _KEY.search(message)) is not None:
+        out["key"] = key.group(1)
+    return out
+
+
+def failed(wants_json, kind, line, code):
+    """A command that fails: ``line`` on stderr and, with ``--json``, the :func:`error_object` on stdout;
+    returns ``code``."""
+    print(line, file=sys.stderr)
+    if wants_json:
+        print(json.dumps({"error": error_object(kind, line)}, indent=2))
+    return code
+
+
 def emit(args, payload, text):
     """The result: JSON on stdout with ``--json``, else the text."""
     if args.json:
@@ -120,8 +154,10 @@ def output_path(args, flag, value):
 def write_output(args, path, data, what, flag="-o"):
     """Write ``data`` (text or bytes) to ``path`` by the one safe writer and say so; a failure is a
     usage error naming ``flag`` (one line, exit 2, no temporary file left)."""
+    from tpk_opt.core.interrupt import raise_if_received
     from tpk_opt.core.outfile import write_file
 
+    raise_if_received()  # an interrupted command writes no result (a call it interrupted may have "failed")
     try:
         write_file(path, data, flag)
     except OutputError as exc:
@@ -131,6 +167,9 @@ def write_output(args, path, data, what, flag="-o"):
 
 def write_table(args, table, path, fmt=None, flag="-o"):
     """:meth:`tpk_opt.config.tablefile.Table.write` with its failure as a usage error naming ``flag``."""
+    from tpk_opt.core.interrupt import raise_if_received
+
+    raise_if_received()  # the old file stays: an interrupted build is no table
     try:
         table.write(path, fmt)
     except OutputError as exc:
