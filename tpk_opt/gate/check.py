@@ -41,6 +41,7 @@ from tpk_opt.config.tablefile import ROBUST_COLUMNS, Table, validate
 from tpk_opt.core.errors import SolverError, TableError
 from tpk_opt.core.status import Status
 from tpk_opt.gate.claims import STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS, stated_figure_violations, status_violations
+from tpk_opt.gate.notes import one_line_per_kind
 from tpk_opt.gate.pinned_config import grid_differences, meta_differences, require_meta
 from tpk_opt.gate.points import check_points, complete_points, temperature_points
 from tpk_opt.gate.resimulator import Resimulator
@@ -124,11 +125,15 @@ class CheckReport:
         """``(point or None, line)`` of every violation, table-level problems first."""
         return [(None, v) for v in self.problems] + [(p, v) for p in self.points for v in p.violations]
 
-    def shown_notes(self):
-        """``(point or None, note)`` to show a reader: every point's notes, but those of the
-        ``step-bound`` corners of a 2-D ``every_step`` (thousands), which one line sums up."""
+    def shown_notes(self, every=False):
+        """``(point or None, note)`` to show a reader: one line per kind of note (notes that differ
+        only in their numbers), with the count and the depths where more than one point has it, the
+        first point's note as its example (``every``: each point's notes instead); the notes of the
+        ``step-bound`` corners of a 2-D ``every_step`` (thousands) summed up in one line."""
         bounds = [p for p in self.points if p.kind == "step-bound"]
         shown = [(p, n) for p in self.points if p.kind != "step-bound" for n in p.notes]
+        if not every:
+            shown = one_line_per_kind(shown)
         if bounds:
             shown.append((None, f"every step: {len(bounds)} step-bound corners certify the step counts of the "
                                 "cells between the single-column points (their notes in --json)"))
