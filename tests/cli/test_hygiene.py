@@ -36,12 +36,12 @@ def _own_entry(root, key, content=b"\x7fELF"):
     entry = root / key
     entry.mkdir()
     (entry / cache.LIBRARY).write_bytes(content)
-    (entry / cache.METADATA).write_text(json.dumps({"inputs": {}, "size": len(content),
+    (entry / cache.METADATA).write_text(json.dumps({"made_by": cache.MADE_BY, "inputs": {}, "size": len(content),
                                                     "sha256": hashlib.sha256(content).hexdigest()}))
     return entry
 
 
-def test_cache_clear_removes_only_its_own_entries_and_follows_no_symlink(capsys, monkeypatch, tmp_path):
+def test_cache_clear_removes_only_what_says_the_cache_made_it_and_follows_no_symlink(capsys, monkeypatch, tmp_path):
     root, outside = tmp_path / "cache", tmp_path / "outside"
     root.mkdir()
     outside.mkdir()
@@ -52,30 +52,39 @@ def test_cache_clear_removes_only_its_own_entries_and_follows_no_symlink(capsys,
     (root / ".git").mkdir()
     (root / ".git" / "HEAD").write_text("ref")
     _own_entry(root, "a" * 24)
-    (root / ("b" * 24)).mkdir()  # a broken entry of ours: a library, no metadata (info says CORRUPT)
-    (root / ("b" * 24) / cache.LIBRARY).write_bytes(b"")
+    (root / ("b" * 24)).mkdir()  # an entry's name and files, no metadata: a user's C code (issue 46)
+    (root / ("b" * 24) / "functions.c").write_text("int main(void) { return 0; }")
+    (root / ("3" * 24)).mkdir()  # an empty directory named like an entry
     (root / ("c" * 24)).mkdir()  # an entry's name, but holding a user's file
     (root / ("c" * 24) / "thesis.tex").write_text("x")
     (root / ("d" * 24)).mkdir()  # an entry's layout, but someone else's JSON
     (root / ("d" * 24) / cache.METADATA).write_text('{"name": "not a cache entry"}')
     victim = _own_entry(outside, "e" * 24)  # an entry outside the cache, linked in
     (root / ("e" * 24)).symlink_to(victim)
-    (root / ("f" * 24 + ".lock")).write_text("999999999 0\n")  # stale: its process is gone
+    (root / ("f" * 24 + ".lock")).write_text("my notes on the f key\n")  # a user's file named like a lock
+    (root / ("7" * 24 + ".lock")).write_text(f"999999999 0 {cache.MADE_BY}\n")  # ours, stale: its process is gone
     build = root / f".{'f' * 24}.k3j4h5g6"  # a killed build's temporary directory
     build.mkdir()
+    cache.mark_build(build, "f" * 24)
     (build / "functions.c").write_text("int x;")
+    backup = _own_entry(root, "5180ea444623f31b86e1e7db")  # a user's copy of an entry, named like a build
+    backup = backup.rename(root / ".5180ea444623f31b86e1e7db.mybackup")
     live = root / ("9" * 24 + ".lock")  # a running build: its lock stays
-    live.write_text(f"{os.getpid()} {time.time()}\n")
-    keep = {".git", "notes.txt", "projects", "c" * 24, "d" * 24, "e" * 24, live.name}
+    live.write_text(cache.lock_text())
+    keep = {".git", "notes.txt", "projects", "b" * 24, "3" * 24, "c" * 24, "d" * 24, "e" * 24, "f" * 24 + ".lock",
+            backup.name, live.name}
 
+    code, out, _ = run(capsys, "cache", "info", "--json")
+    assert code == 0 and [e["key"] for e in json.loads(out)["entries"]] == ["a" * 24]  # no user's item, no link
     code, out, err = run(capsys, "cache", "clear", "--json")
     done = json.loads(out)
-    assert code == 0 and set(done["removed"]) == {"a" * 24, "b" * 24, "f" * 24 + ".lock", build.name}
+    assert code == 0 and set(done["removed"]) == {"a" * 24, "7" * 24 + ".lock", build.name}
     assert set(done["left"]) == keep and {p.name for p in root.iterdir()} == keep
     assert (root / "projects" / "p" / "a.py").read_text() == "x" and (root / ".git" / "HEAD").read_text() == "ref"
     assert (victim / cache.LIBRARY).exists() and (victim / cache.METADATA).exists()
+    assert (root / ("b" * 24) / "functions.c").exists() and (backup / cache.LIBRARY).exists()
     code, out, _ = run(capsys, "cache", "clear")
-    assert code == 0 and out.startswith("removed 0 cache item(s)") and "left 7 item(s)" in out
+    assert code == 0 and out.startswith("removed 0 cache item(s)") and f"left {len(keep)} item(s)" in out
 
 
 # ---------------------------------------------------------------- signals and worker processes

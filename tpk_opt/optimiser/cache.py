@@ -55,6 +55,11 @@ LIBRARY = "functions.so"
 #: The file of an entry of serialised functions (:mod:`tpk_opt.optimiser.function_store`).
 SERIALISED = "functions.casadi"
 METADATA = "entry.json"
+#: What the cache writes into everything it makes (an entry's metadata, a build's temporary directory, a
+#: build lock): ``cache clear`` removes, and ``cache info`` lists, only what says so.
+MADE_BY = "tpk_opt compiled cache"
+#: The file a build's temporary directory holds from its start (``{"made_by", "key", "pid"}``).
+BUILDING = "building.json"
 #: A build lock older than this [s] is stale (its builder was killed).
 STALE_LOCK_S = 300.0
 _OFF = ("off", "0", "no", "false")
@@ -216,9 +221,19 @@ def _load_entry(entry, inputs, names):
         return None
 
 
+def lock_text():
+    """The content of a build lock: the builder's pid, its start time and :data:`MADE_BY`."""
+    return f"{os.getpid()} {time.time()} {MADE_BY}\n"
+
+
+def mark_build(directory, key_name):
+    """Write the :data:`BUILDING` file of a build's temporary directory."""
+    (directory / BUILDING).write_text(json.dumps({"made_by": MADE_BY, "key": key_name, "pid": os.getpid()}) + "\n")
+
+
 def lock_is_stale(lock):
     try:
-        pid, started = (float(v) for v in lock.read_text().split())
+        pid, started = (float(v) for v in lock.read_text().split()[:2])
     except (OSError, ValueError):
         return True
     if time.time() - started > STALE_LOCK_S:
@@ -243,7 +258,7 @@ def _acquire(lock):
             lock.unlink(missing_ok=True)
             continue
         with os.fdopen(fd, "w") as fh:
-            fh.write(f"{os.getpid()} {time.time()}\n")
+            fh.write(lock_text())
         return
     raise CacheError(f"{lock}: cannot take the build lock")
 
@@ -290,6 +305,7 @@ def build(functions, geometry=None, progress=None):
     tmp = None
     try:
         tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{entry.name}."))
+        mark_build(tmp, entry.name)
         say(f"cache: generating C code for {', '.join(f.name() for f in functions)}")
         gen = ca.CodeGenerator("functions.c")
         for f in functions:
@@ -304,11 +320,12 @@ def build(functions, geometry=None, progress=None):
             raise CacheError(f"{cc} failed: {(done.stderr.strip().splitlines() or ['no message'])[-1]}")
         version = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False).stdout
         lib = tmp / LIBRARY
-        meta = {"inputs": inputs, "compiler_version": (version.splitlines() or [""])[0],
+        meta = {"made_by": MADE_BY, "inputs": inputs, "compiler_version": (version.splitlines() or [""])[0],
                 "geometry": geometry, "size": lib.stat().st_size, "sha256": _sha256(lib),
                 "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         (tmp / METADATA).write_text(json.dumps(meta, indent=2) + "\n")
         (tmp / "functions.c").unlink()
+        (tmp / BUILDING).unlink()
         os.chmod(tmp, 0o755)
         if entry.exists():
             shutil.rmtree(entry)
@@ -322,26 +339,3 @@ def build(functions, geometry=None, progress=None):
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
         lock.unlink(missing_ok=True)
-
-
-def info():
-    """The cache's state: location, compiler, and every entry with its geometry and size (dict)."""
-    root = directory()
-    out = {"directory": None if root is None else str(root), "enabled": root is not None,
-           "compiler": compiler(), "entries": []}
-    if root is None or not root.is_dir():
-        return out
-    for entry in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        try:
-            meta = json.loads((entry / METADATA).read_text())
-            serialised = not (entry / LIBRARY).exists() and (entry / SERIALISED).exists()
-            lib = entry / (SERIALISED if serialised else LIBRARY)
-            valid = lib.is_file() and lib.stat().st_size == meta["size"] and _sha256(lib) == meta["sha256"]
-            out["entries"].append({"key": entry.name, "kind": "serialised" if serialised else "compiled",
-                                   "size_bytes": meta["size"], "valid": valid,
-                                   "geometry": meta.get("geometry"), "created": meta.get("created"),
-                                   "compiler_version": meta.get("compiler_version")})
-        except (OSError, ValueError, KeyError, TypeError):
-            out["entries"].append({"key": entry.name, "size_bytes": None, "valid": False, "geometry": None,
-                                   "created": None, "compiler_version": None})
-    return out

@@ -23,7 +23,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from tpk_opt.optimiser.cache import METADATA, SERIALISED, _sha256, _warn, directory
+from tpk_opt.optimiser.cache import MADE_BY, METADATA, SERIALISED, _sha256, _warn, directory, mark_build
 
 #: The serialised functions of an entry.
 FUNCTIONS = SERIALISED
@@ -93,15 +93,17 @@ def save(geometry, n_intervals, series, functions, extra):
     root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{entry.name}."))
     try:
+        mark_build(tmp, entry.name)
         path = tmp / FUNCTIONS
         s = ca.FileSerializer(str(path))
         for f in functions:
             s.pack(f)
         del s  # flushes and closes the file
-        meta = {"inputs": inputs, "extra": extra, "count": len(functions),
+        meta = {"made_by": MADE_BY, "inputs": inputs, "extra": extra, "count": len(functions),
                 "names": [f.name() for f in functions], "size": path.stat().st_size, "sha256": _sha256(path),
                 "geometry": geometry.to_dict()}
         (tmp / METADATA).write_text(json.dumps(meta, indent=2) + "\n")
+        (tmp / "building.json").unlink()
         os.chmod(tmp, 0o755)
         if entry.exists():
             shutil.rmtree(entry)
