@@ -160,3 +160,113 @@ def test_a_stiff_simulate_interrupted_prints_no_launch(stiff_toml):
         ["simulate", "--config", stiff_toml, "--depth", "20", "--area-mm2", "10"], 2)
     assert (rc, out, err) == (130, "", "tpk-opt: interrupted\n")
     assert seconds < 10.0
+
+
+# ------------------------------------------------------------------ streams
+def _tpk(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, timeout=120.0):
+    """``tpk-opt argv`` in a fresh process with the given streams (a file object, ``subprocess.DEVNULL``, or
+    ``None`` for a closed descriptor): ``(returncode, stdout, stderr)`` (text where piped)."""
+    def closed(fd):
+        return lambda: __import__("os").close(fd)
+
+    hooks = [closed(1)] * (stdout is None) + [closed(2)] * (stderr is None)
+    done = subprocess.run([sys.executable, "-m", "tpk_opt", *map(str, argv)], cwd=ROOT, timeout=timeout,
+                          stdout=subprocess.DEVNULL if stdout is None else stdout,
+                          stderr=subprocess.DEVNULL if stderr is None else stderr,
+                          preexec_fn=(lambda: [h() for h in hooks]) if hooks else None)
+    text = [v.decode() if isinstance(v, bytes) else v for v in (done.stdout, done.stderr)]
+    return done.returncode, *text
+
+
+#: A verdict that passes in under a second.
+QUICK_CHECK = ["check", "tables/default.csv", "--midpoints"]
+
+
+@pytest.mark.parametrize("argv", [["simulate", "--depth", "50"], ["simulate", "--depth", "50", "--json"],
+                                  QUICK_CHECK, ["table", "--json", "--depths", "10:30:10", "--no-refine"]],
+                         ids=["simulate", "simulate-json", "check", "table-json"])
+def test_a_full_stdout_is_one_line_and_exit_4(argv):
+    with open("/dev/full", "w") as full:
+        code, _, err = _tpk(argv, stdout=full)
+    assert code == 4, err
+    assert err.splitlines()[-1] == "tpk-opt: cannot write the result to stdout (No space left on device)"
+    assert "Traceback" not in err
+
+
+def test_a_closed_stdout_is_exit_4():
+    code, _, err = _tpk(["simulate", "--depth", "50"], stdout=None)
+    assert (code, err) == (4, "tpk-opt: cannot write the result to stdout (stdout is closed)\n")
+
+
+@pytest.mark.parametrize("stderr", ["closed", "full"])
+def test_a_closed_or_full_stderr_does_not_change_the_verdict_or_the_files(stderr, tmp_path):
+    with open("/dev/full", "w") as full:
+        err = None if stderr == "closed" else full
+        code, out, _ = _tpk(QUICK_CHECK, stderr=err)
+        assert code == 0 and out.splitlines()[-1].endswith(": PASS")
+        table = tmp_path / "x.csv"
+        code, out, _ = _tpk(["table", "--depths", "10:30:10", "-o", table], stderr=err)
+    assert code == 0 and out.startswith(f"3 rows (csv) in {table}: ")
+    assert table.read_text().count("\n") > 3 and [p.name for p in tmp_path.iterdir()] == ["x.csv"]
+
+
+# ------------------------------------------------------------------ --json always prints JSON
+def test_json_usage_config_and_input_errors_are_error_objects(capsys, tmp_path):
+    import json
+
+    from conftest import run_cli
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[launcher]\ncylinder_volume_m3 = -1\n")
+    cases = [(["table", "--json", "--depths", "1:2:0"], {"kind": "usage", "flag": "--depths"}),
+             (["simulate", "--json", "--depth", "5", "--config", bad], {"kind": "config",
+                                                                         "key": "launcher.cylinder_volume_m3"}),
+             (["simulate", "--json", "--depth", "5", "--area-mm2", "-3"], {"kind": "input"}),
+             (["simulate", "--json", "--depth", "5", "--bogus"], {"kind": "usage", "flag": "--bogus"})]
+    for argv, expected in cases:
+        code, out, err = run_cli(capsys, *argv)
+        error = json.loads(out)["error"]
+        assert code == 2 and {k: error.get(k) for k in expected} == expected, (argv, out)
+        assert error["message"] and error["message"] in err
+
+
+def test_json_solver_failure_is_an_error_object(capsys, monkeypatch):
+    import json
+
+    from conftest import run_cli
+
+    from tpk_opt.core.errors import SolverError
+    from tpk_opt.model import simulate
+
+    def fails(*args, **kwargs):
+        raise SolverError("CV_TOO_MUCH_WORK")
+
+    monkeypatch.setattr(simulate, "simulate", fails)
+    code, out, err = run_cli(capsys, "simulate", "--json", "--depth", "5")
+    assert code == 3 and json.loads(out) == {"error": {"kind": "solver", "message": "solver failed: CV_TOO_MUCH_WORK"}}
+    assert err == "tpk-opt: solver failed: CV_TOO_MUCH_WORK\n"
+
+
+def test_table_json_with_a_file_prints_the_summary_and_writes_the_files_format(capsys, tmp_path):
+    import json
+
+    from conftest import run_cli
+
+    path = tmp_path / "t.csv"
+    code, out, _ = run_cli(capsys, "table", "--json", "--depths", "10:30:10", "--no-refine", "-o", path, "-q")
+    summary = json.loads(out)
+    assert code == 0 and summary["file"] == str(path) and summary["format"] == "csv" and summary["rows"] == 3
+    assert sum(summary["statuses"].values()) == 3 and path.read_text().startswith("#")
+
+
+def test_export_json_puts_no_header_on_stdout(capsys, tmp_path):
+    import json
+
+    from conftest import SHIPPED_TABLE, run_cli
+
+    code, out, _ = run_cli(capsys, "export", SHIPPED_TABLE, "--json", "-q")
+    payload = json.loads(out)
+    assert code == 0 and payload["file"] is None and payload["text"].startswith("/*")
+    header = tmp_path / "t.h"
+    code, out, _ = run_cli(capsys, "export", SHIPPED_TABLE, "--json", "-q", "-o", header)
+    assert code == 0 and json.loads(out)["file"] == str(header) and header.read_text() == payload["text"]

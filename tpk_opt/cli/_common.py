@@ -90,8 +90,8 @@ def progress(args):
 #: The ``kind`` of a ``--json`` error object by exception class name (else ``"error"``).
 _KINDS = {"ConfigError": "config", "InputError": "input", "TableError": "table", "OutputError": "output",
           "CacheError": "cache"}
-_FLAG = re.compile(r"\bargument (-{1,2}[\w-]+|[A-Za-z_][\w.]*)")
-_KEY = re.compile(r"(?:^|[\s(])([a-z][a-z0-9_]*\.[a-z][a-z0-9_]*)(?= = |:|\s|$)")
+_FLAG = re.compile(r"\b(?:argument|unrecognized arguments:) (-{1,2}[\w-]+|[A-Za-z_][\w.]*)")
+_KEY = re.compile(r"(?:^|[\s(])([a-z][a-z0-9_]*\.[a-z][a-z0-9_]*)(?= = |[\s,;)]|$)")
 
 
 def error_kind(exc):

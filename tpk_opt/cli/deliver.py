@@ -119,11 +119,17 @@ def cmd_export(args):
     if args.self_test:  # before anything is written: a header that differs from the rule is not written
         ok, message = test(text if args.format == "c" else header(table.meta, *grid, limits=limits), *grid)
         if ok is False:
-            print(message)
+            emit(args, {"file": None, "format": args.format, "self_test": {"passed": False, "message": message}},
+                 message)
             return EXIT_VIOLATION
     if out is not None:
         write_output(args, out, text, f"{what} ({args.format})")
-    elif not args.self_test:
+    if args.json:  # JSON on stdout, always: the export's text in it when no -o names a file
+        emit(args, {"file": None if out is None else str(out), "format": args.format, "what": what,
+                    "self_test": None if message is None else {"passed": True, "message": message},
+                    **({"text": text} if out is None and not args.self_test else {})}, "")
+        return EXIT_OK
+    if out is None and not args.self_test:
         sys.stdout.write(text)
     if message is not None:
         print(message)

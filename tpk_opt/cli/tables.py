@@ -57,6 +57,20 @@ def table_summary(table):
             + (f"; no safe setting, do not fire, at {where(unsafe)}" if unsafe else ""))
 
 
+def table_file_summary(table, path, fmt):
+    """What ``table --json -o FILE`` prints: the file, its format, the rows, how many have each status, the
+    depths of the rows without a safe setting and of the solver-failed rows."""
+    from tpk_opt.optimiser.table import failed_rows, no_safe_setting_rows
+
+    counts = {}
+    for r in table.rows:
+        counts[str(r["status"])] = counts.get(str(r["status"]), 0) + 1
+    return {"file": str(path), "format": fmt, "rows": len(table.rows),
+            "depths_m": [min(r["depth_m"] for r in table.rows), max(r["depth_m"] for r in table.rows)],
+            "statuses": counts, "no_safe_setting_depths_m": [r["depth_m"] for r in no_safe_setting_rows(table)],
+            "solver_failed_depths_m": [r["depth_m"] for r in failed_rows(table)]}
+
+
 def _row_launches(la, table):
     """The launch of every row of a table (its figures), by the reference simulation."""
     from tpk_opt.model.simulate import simulate
@@ -73,7 +87,7 @@ def cmd_table(args):
     la = launcher(args)
     out = output_path(args, "-o", args.output)
     plot_directory(args)
-    fmt = "json" if args.json else args.format
+    fmt = "json" if args.json and out is None else args.format  # with -o, --json is stdout's (the summary)
     if out is not None and fmt is None:
         fmt = "json" if out.suffix.lower() == ".json" else "csv"
     if args.sensitivities and fmt != "json":  # refused before the work: only JSON holds them
@@ -105,8 +119,9 @@ def cmd_table(args):
     if out is not None:
         write_table(args, table, out, fmt)
         log(args, f"table: wrote {len(table.rows)} rows to {out}")
-        if not args.json:  # the file holds the table; stdout says what it holds
-            print(f"{len(table.rows)} rows ({fmt}) in {out}: " + table_summary(table))
+        # the file holds the table; stdout says what it holds (with --json as JSON)
+        emit(args, table_file_summary(table, out, fmt), f"{len(table.rows)} rows ({fmt}) in {out}: "
+             + table_summary(table))
     elif fmt == "json":
         print(table.to_json(), end="")
     elif fmt == "csv":
@@ -229,7 +244,9 @@ def cmd_cache(args):
                                 f"{g['compiled_ms']:.1f} ms compiled ({g['speedup']:.1f}x)"
                                 for grid, g in gain.items()) + f" for {GAIN_LAUNCHES} launches")
     elif args.action == "info":
-        info = cache.info()
+        from tpk_opt.optimiser.cache_clear import info as cache_info
+
+        info = cache_info()
         lines = [f"directory: {info['directory'] or 'none (disabled, or no HOME)'}",
                  f"compiler:  {info['compiler'] or 'not found'}",
                  f"entries:   {len(info['entries'])}"]
