@@ -270,3 +270,30 @@ def test_export_json_puts_no_header_on_stdout(capsys, tmp_path):
     header = tmp_path / "t.h"
     code, out, _ = run_cli(capsys, "export", SHIPPED_TABLE, "--json", "-q", "-o", header)
     assert code == 0 and json.loads(out)["file"] == str(header) and header.read_text() == payload["text"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_a_parallel_check_exits_130_every_time(tmp_path):
+    """``check --workers 2 --every-step --robust`` of an 89-row table, Ctrl-C (SIGINT to the process group)
+    10-15 s in: "interrupted" and no exit in 4 of 13 tries before (issue 46)."""
+    import os
+    import signal as signals
+
+    table = tmp_path / "t89.csv"
+    assert _tpk(["table", "--depths", "10:98:1", "-o", table, "-q"])[0] == 0
+    for delay in (10.0, 12.5, 15.0):
+        proc = subprocess.Popen([sys.executable, "-m", "tpk_opt", "check", "--workers", "2", "--every-step", "--robust",
+                                 str(table)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        try:
+            time.sleep(delay)
+            assert proc.poll() is None, "the check finished before the interrupt"
+            os.killpg(proc.pid, signals.SIGINT)
+            out, err = proc.communicate(timeout=30.0)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signals.SIGKILL)
+                proc.communicate()
+        lines = err.splitlines()
+        assert (proc.returncode, out, lines[-1]) == (130, "", "tpk-opt: interrupted"), err
+        assert all(line.startswith("check: ") for line in lines[:-1]), err  # progress lines at most
