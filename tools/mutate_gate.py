@@ -161,10 +161,10 @@ MUTANTS = (
     Mutant("path-no-slope", "tpk_opt/gate/path.py", "slope = SLOPE_FACTOR * max(abs(", "slope = 0 * max(abs("),
     Mutant("path-no-splitting", "tpk_opt/gate/path.py", "        if not split:\n", "        if True:\n"),
     # --- shared with the builder: the carrier's rule, the tolerance box, the margin
-    Mutant("carrier-off-by-one", "tpk_opt/config/tablefile.py",
+    Mutant("carrier-off-by-one", "tpk_opt/config/carrier.py",
            "num, span = (steps_b - steps_a) * (x - x_a), x_b - x_a",
            "num, span = (steps_b - steps_a) * (x - x_a + 1), x_b - x_a"),
-    Mutant("carrier-round-down", "tpk_opt/config/tablefile.py", "return (2 * num + den) // (2 * den)",
+    Mutant("carrier-round-down", "tpk_opt/config/carrier.py", "return (2 * num + den) // (2 * den)",
            "return num // den"),
     Mutant("box-discharge-half-width-halved", "tpk_opt/config/tolerances.py",
            'corner[si] = (centre + sign * launcher.tolerance(field)) * factor',

@@ -10,16 +10,31 @@ The metadata holds the complete configuration (``config``, the TOML keys), the
 limits, the motor, the valve characteristic (a measured one embedded with its
 points and SHA-256), the grid (requested and inserted depths), the
 interpolation rule, the tool and CasADi versions and :data:`FORMAT_VERSION`.
+
+The carrier's units and its rule between rows (:mod:`tpk_opt.config.carrier`) and what a table
+records of its launcher (:mod:`tpk_opt.config.digest`) are the carrier's contract; their names are
+re-exported here.
 """
-import hashlib
 import io
 import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from tpk_opt.config.carrier import (  # noqa: F401 (the carrier's names, re-exported where tables are read)
+    DK_PER_K,
+    INTERPOLATION,
+    MM_PER_M,
+    carrier_steps,
+    carrier_steps_2d,
+    depth_mm,
+    round_depth_m,
+    round_temperature_k,
+    temperature_dk,
+)
+from tpk_opt.config.digest import configuration_record, valve_meta  # noqa: F401 (valve_meta re-exported)
 from tpk_opt.config.environment import depth_to_pressure_bar
-from tpk_opt.config.keys import PLAUSIBLE_RANGES, without_unset_added_keys
+from tpk_opt.config.keys import PLAUSIBLE_RANGES
 from tpk_opt.core.errors import TableError
 from tpk_opt.core.outfile import write_file
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, parse_status
@@ -41,77 +56,8 @@ REQUIRED = COLUMNS[:-1]
 EXIT_FIGURES = ("exit_speed_mps", "exit_time_s")
 #: Numeric columns only a ``solver-failed`` row may leave empty.
 PEAK_FIGURES = ("peak_overload_g", "peak_pressure_bar")
-#: How the carrier is assumed to set the valve between two rows.
-INTERPOLATION = ("motor_steps interpolated linearly in depth [mm] between neighbouring rows "
-                 "(bilinearly in depth [mm] and air temperature [0.1 K] in a 2-D table), rounded half up to "
-                 "whole steps in integer arithmetic")
 #: Tolerance of the consistency of steps <-> angle <-> area and depth <-> pressure [-].
 CONSISTENCY_RTOL = 1e-8
-#: Row depths are whole millimetres and air temperatures whole tenths of a kelvin: the units the
-#: carrier's firmware works in (:mod:`tpk_opt.deliverables.firmware`), so the rule the gate certifies between
-#: rows is the one the carrier applies.
-MM_PER_M = 1000
-DK_PER_K = 10
-
-
-def _whole(value, per_unit):
-    """``value * per_unit`` as an int if it is whole (to 1e-6 of a unit), else ``None``."""
-    scaled = value * per_unit
-    whole = int(math.floor(scaled + 0.5))
-    return whole if abs(scaled - whole) <= 1e-6 else None
-
-
-def depth_mm(depth_m):
-    """A row depth [m] in whole millimetres (``None`` if it is not whole)."""
-    return _whole(depth_m, MM_PER_M)
-
-
-def temperature_dk(temperature_k):
-    """An air temperature [K] in whole tenths of a kelvin (``None`` if it is not whole)."""
-    return _whole(temperature_k, DK_PER_K)
-
-
-def round_depth_m(depth_m):
-    """A depth [m] rounded to the nearest whole millimetre, returned in metres."""
-    return math.floor(depth_m * MM_PER_M + 0.5) / MM_PER_M
-
-
-def round_temperature_k(temperature_k):
-    """An air temperature [K] rounded to the nearest tenth of a kelvin, returned in kelvin."""
-    return math.floor(temperature_k * DK_PER_K + 0.5) / DK_PER_K
-
-
-def _round_half_up(num, den):
-    """``num / den`` rounded half up, exactly, for integers with ``den > 0``."""
-    return (2 * num + den) // (2 * den)
-
-
-def carrier_steps(x, x_a, steps_a, x_b, steps_b, rounded=True):
-    """The motor steps the carrier applies at ``x`` between two rows (:data:`INTERPOLATION`).
-
-    ``x``, ``x_a``, ``x_b`` are whole carrier units (a depth [mm], or an air
-    temperature [0.1 K] along a row of a 2-D table); linear between
-    ``(x_a, steps_a)`` and ``(x_b, steps_b)``, rounded half up, in exact integer
-    arithmetic: ``steps_a + floor((2 (steps_b - steps_a) (x - x_a) + D) / (2 D))``
-    with ``D = x_b - x_a``. :mod:`tpk_opt.deliverables.firmware` exports the same rule in C.
-    ``rounded=False`` gives the interpolation before the rounding (a float).
-    """
-    num, span = (steps_b - steps_a) * (x - x_a), x_b - x_a
-    return steps_a + (_round_half_up(num, span) if rounded else num / span)
-
-
-def carrier_steps_2d(d, t, d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb, rounded=True):
-    """The motor steps the carrier applies in the cell ``[d_a, d_b] x [t_a, t_b]`` of a 2-D table.
-
-    Depths in whole millimetres, air temperatures in whole tenths of a kelvin;
-    ``s_xy`` the rows' steps at ``(d_x, t_y)``. Bilinear, rounded half up, in
-    exact integer arithmetic (on a cell edge it is :func:`carrier_steps`).
-    ``rounded=False`` gives the interpolation before the rounding (a float).
-    """
-    num = (s_aa * (d_b - d) * (t_b - t) + s_ab * (d_b - d) * (t - t_a)
-           + s_ba * (d - d_a) * (t_b - t) + s_bb * (d - d_a) * (t - t_a))
-    den = (d_b - d_a) * (t_b - t_a)
-    return _round_half_up(num, den) if rounded else num / den
 
 
 @dataclass
@@ -174,32 +120,21 @@ def _cell(value):
     return "" if value is None else f"{value:.10g}"
 
 
-def valve_meta(launcher):
-    """The valve characteristic as the metadata records it (a measured one with its points)."""
-    valve = launcher.valve
-    if launcher.characteristic == "geometric":
-        return {"characteristic": "geometric", "area_max_mm2": valve.area_max_mm2,
-                "closing_angle_deg": valve.closing_angle_deg}
-    points = {"angles_deg": list(valve.angles_deg), "areas_mm2": list(valve.areas_mm2)}
-    digest = hashlib.sha256(json.dumps(points, separators=(",", ":")).encode()).hexdigest()
-    return {"characteristic": "measured", **points, "sha256": digest}
-
-
 def table_meta(launcher, grid=None, method=None):
     """The metadata block of a table built with ``launcher`` (JSON-ready dict)."""
     import casadi
 
     from tpk_opt._version import __version__
 
-    motor = launcher.motor
+    motor, record = launcher.motor, configuration_record(launcher)
     meta = {
         "tool": "tpk_opt", "tool_version": __version__, "casadi_version": casadi.__version__,
         "format_version": FORMAT_VERSION,
-        "config": without_unset_added_keys(launcher.to_dict()),
+        "config": record["config"],
         "limits": {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,
                    "speed_tolerance_mps": SPEED_TOLERANCE_MPS},
         "motor": {"deg_per_step": motor.deg_per_step, "max_steps": launcher.max_motor_steps},
-        "valve": valve_meta(launcher),
+        "valve": record["valve"],
         "grid": grid or {},
         "interpolation": INTERPOLATION,
     }

@@ -3,7 +3,7 @@
 Integer units: row depths in millimetres, motor steps as whole numbers. A
 table's rows are written in these units already (:data:`tpk_opt.config.tablefile.FORMAT_VERSION`
 4), so nothing is rounded here and the header applies the rule the gate
-certified (:func:`tpk_opt.config.tablefile.carrier_steps`), in the same integer
+certified (:func:`tpk_opt.config.carrier.carrier_steps`), in the same integer
 arithmetic: between rows ``(d_a, s_a)`` and ``(d_b, s_b)``, ``D = d_b - d_a``::
 
     steps(d) = s_a + floor((2 (s_b - s_a) (d - d_a) + D) / (2 D))
@@ -17,7 +17,7 @@ in place of its steps, and the header returns :data:`DO_NOT_FIRE` at every depth
 whose setting would come from it: the row's own depth and every depth strictly
 between it and its neighbours (:func:`tpk_opt.core.status.withholds_fire`), never a
 step count. :func:`motor_steps` is the same rule on the exported rows (it calls the
-gate's :func:`~tpk_opt.config.tablefile.carrier_steps`), the reference of ``--self-test``.
+gate's :func:`~tpk_opt.config.carrier.carrier_steps`), the reference of ``--self-test``.
 """
 import bisect
 import json
@@ -28,9 +28,9 @@ import tempfile
 from pathlib import Path
 
 from tpk_opt._version import __version__
+from tpk_opt.config.carrier import INTERPOLATION, carrier_steps, linear_weights
+from tpk_opt.config.carrier import depth_mm as row_depth_mm
 from tpk_opt.config.digest import config_digest
-from tpk_opt.config.tablefile import INTERPOLATION, carrier_steps
-from tpk_opt.config.tablefile import depth_mm as row_depth_mm
 from tpk_opt.core.errors import InputError, TableError
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, withholds_fire
 
@@ -107,7 +107,7 @@ def motor_steps(depth_mm, depths_mm, steps):
     if i == 0:
         return steps[0]
     d_a, d_b = depths_mm[i - 1], depths_mm[i]
-    if not fires((d_b - depth_mm, depth_mm - d_a), (steps[i - 1], steps[i])):
+    if not fires(linear_weights(depth_mm, d_a, d_b), (steps[i - 1], steps[i])):
         return DO_NOT_FIRE
     return carrier_steps(depth_mm, d_a, steps[i - 1], d_b, steps[i])
 

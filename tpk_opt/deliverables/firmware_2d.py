@@ -2,7 +2,7 @@
 
 Integer units: depths in millimetres, air temperatures in tenths of a kelvin, motor steps whole.
 The header's ``tpk_motor_steps_2d(depth_mm, air_temperature_dk)`` applies the rule the gate
-certified (:func:`tpk_opt.config.tablefile.carrier_steps_2d`) in the same integer arithmetic: in
+certified (:func:`tpk_opt.config.carrier.carrier_steps_2d`) in the same integer arithmetic: in
 the cell ``[d_a, d_b] x [t_a, t_b]`` with corner steps ``s_xy`` at ``(d_x, t_y)``::
 
     num = s_aa (d_b - d)(t_b - t) + s_ab (d_b - d)(t - t_a) + s_ba (d - d_a)(t_b - t) + s_bb (d - d_a)(t - t_a)
@@ -25,7 +25,15 @@ import json
 import random
 
 from tpk_opt._version import __version__
-from tpk_opt.config.tablefile import INTERPOLATION, carrier_steps_2d, depth_mm, temperature_dk
+from tpk_opt.config.carrier import (
+    INTERPOLATION,
+    bilinear_weights,
+    carrier_steps_2d,
+    depth_mm,
+    midpoint,
+    temperature_dk,
+)
+from tpk_opt.config.digest import config_digest
 from tpk_opt.core.errors import TableError
 from tpk_opt.core.status import Status
 from tpk_opt.deliverables.firmware import (
@@ -35,7 +43,6 @@ from tpk_opt.deliverables.firmware import (
     JSON_FORMAT_VERSION,
     TOO_DEEP,
     TOO_SHALLOW,
-    config_digest,
     exported_steps,
     fires,
     withheld_note,
@@ -101,8 +108,7 @@ def motor_steps_2d(d, t, depths_mm, temperatures_dk, steps):
     i, j = _cell(d, depths_mm), _cell(t, temperatures_dk)
     d_a, d_b, t_a, t_b = depths_mm[i - 1], depths_mm[i], temperatures_dk[j - 1], temperatures_dk[j]
     corners = (steps[i - 1][j - 1], steps[i - 1][j], steps[i][j - 1], steps[i][j])
-    if not fires(((d_b - d) * (t_b - t), (d_b - d) * (t - t_a), (d - d_a) * (t_b - t), (d - d_a) * (t - t_a)),
-                 corners):
+    if not fires(bilinear_weights(d, t, d_a, d_b, t_a, t_b), corners):
         return DO_NOT_FIRE
     return carrier_steps_2d(d, t, d_a, d_b, t_a, t_b, *corners)
 
@@ -251,7 +257,7 @@ def probe_points(depths_mm, temperatures_dk, per_cell=200, seed=0):
             points.update((d + a, t + b) for a in (-1, 0, 1) for b in (-1, 0, 1))
     for d_a, d_b in zip(depths_mm, depths_mm[1:]):
         for t_a, t_b in zip(temperatures_dk, temperatures_dk[1:]):
-            md, mt = (d_a + d_b) // 2, (t_a + t_b) // 2
+            md, mt = midpoint(d_a, d_b), midpoint(t_a, t_b)
             points.update({(md, mt), (md, t_a), (md, t_b), (d_a, mt), (d_b, mt)})
             points.update((rng.randint(d_a, d_b), rng.randint(t_a, t_b)) for _ in range(per_cell))
     lo, hi = -(2 ** 31), 2 ** 31 - 1

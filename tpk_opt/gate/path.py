@@ -2,7 +2,7 @@
 
 Between two neighbouring rows ``a`` and ``b`` (depths ``d_a < d_b`` in whole
 millimetres) the carrier applies ``k(d)``, the rows' steps interpolated and
-rounded half up (:func:`tpk_opt.config.tablefile.carrier_steps`), at every whole
+rounded half up (:func:`tpk_opt.config.carrier.carrier_steps`), at every whole
 millimetre ``d``. The gate must know the peak overload ``n(d)`` and, where the
 target is claimed (both rows ``ok``), the exit speed ``v(d)`` of that setting at
 *every* millimetre, not only at the midpoint: a coarse motor, a light vehicle or
@@ -38,8 +38,8 @@ meet the target with room to spare, and single millimetres only near a limit.
 """
 import math
 
+from tpk_opt.config.carrier import carrier_steps, depth_mm, midpoint, mm_to_m
 from tpk_opt.config.environment import depth_to_pressure_bar
-from tpk_opt.config.tablefile import MM_PER_M, carrier_steps, depth_mm
 from tpk_opt.core.errors import SolverError
 from tpk_opt.gate.search import SLOPE_FACTOR
 from tpk_opt.gate.steps import claims_target, fire_withheld_between, point_spec, step_depths
@@ -62,7 +62,7 @@ class _Figures:
         self.n, self.v = {}, {}
 
     def pressure(self, d):
-        return float(depth_to_pressure_bar(d / MM_PER_M, *self.sea))
+        return float(depth_to_pressure_bar(mm_to_m(d), *self.sea))
 
     def launch(self, d, steps):
         try:
@@ -88,7 +88,7 @@ def step_effects(figures, d_a, s_a, d_b, s_b):
     if s_a == s_b:
         return 0.0, 0.0
     toward = 1 if s_b > s_a else -1
-    mid = (d_a + d_b) // 2
+    mid = midpoint(d_a, d_b)
     s_mid = carrier_steps(mid, d_a, s_a, d_b, s_b)
     dn = dv = 0.0
     for d, k, step in ((d_a, s_a, -1 if s_a > 0 else 1), (mid, s_mid, toward if s_mid != s_b else -toward),
@@ -160,7 +160,7 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
     target_claimed = claims_target([row_a, row_b])
     for i in range(INITIAL_PARTS + 1):
         f.add(d_a + (d_b - d_a) * i // INITIAL_PARTS)
-    f.add((d_a + d_b) // 2)  # the midpoint is one of the first samples
+    f.add(midpoint(d_a, d_b))  # the midpoint is one of the first samples
 
     def broken():
         over = any(n is not None and n > n_max for n in f.n.values())
@@ -207,12 +207,12 @@ def path_points(sim, rows, sea, speed_tol):
             break
         a, b = row, rows[i + 1]
         d_a, d_b = depth_mm(a["depth_m"]), depth_mm(b["depth_m"])
-        mid = (d_a + d_b) // 2
+        mid = midpoint(d_a, d_b)
         if fire_withheld_between([a, b]):  # the carrier does not fire in between: nothing to judge or simulate
             continue
         target_claimed = claims_target([a, b])
         for d in path_depths(sim, a, b, sea, speed_tol):
             steps = carrier_steps(d, d_a, a["motor_steps"], d_b, b["motor_steps"])
-            todo.append(point_spec("midpoint" if d == mid else "path", d / MM_PER_M, temp, steps, [a, b], sea,
+            todo.append(point_spec("midpoint" if d == mid else "path", mm_to_m(d), temp, steps, [a, b], sea,
                                    judge_speed=target_claimed or d == mid))
     return todo

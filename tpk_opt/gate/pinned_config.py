@@ -8,16 +8,16 @@ by its file path), and its rows must be exactly the grid ``meta.grid``
 declares: the requested depths plus the inserted ones.
 """
 import atexit
-import hashlib
-import json
 import math
 import shutil
 import tempfile
 from pathlib import Path
 
+from tpk_opt.config.carrier import INTERPOLATION
+from tpk_opt.config.digest import valve_meta, valve_points_sha256
 from tpk_opt.config.keys import ADDED_KEYS
 from tpk_opt.config.params import Launcher
-from tpk_opt.config.tablefile import FORMAT_VERSION, INTERPOLATION, valve_meta
+from tpk_opt.config.tablefile import FORMAT_VERSION
 from tpk_opt.core.errors import ConfigError, TableError
 
 #: Relative tolerance of a numeric key of the table's metadata against the configuration [-].
@@ -174,7 +174,7 @@ def table_launcher(table) -> Launcher:
         if not isinstance(angles, list) or not isinstance(areas, list) or len(angles) != len(areas):
             raise TableError("meta.valve: a measured characteristic needs angles_deg and areas_mm2 lists")
         points = {"angles_deg": angles, "areas_mm2": areas}
-        if hashlib.sha256(json.dumps(points, separators=(",", ":")).encode()).hexdigest() != valve.get("sha256"):
+        if valve_points_sha256(points) != valve.get("sha256"):
             raise TableError("meta.valve: the embedded characteristic does not match its SHA-256")
         if not _EMBEDDED:
             _EMBEDDED.append(Path(tempfile.mkdtemp(prefix="tpk_opt_valve_")))

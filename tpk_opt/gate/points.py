@@ -3,10 +3,18 @@ the points along the air temperature that bound the interpolation between column
 
 Each point is a dict (:func:`tpk_opt.gate.steps.point_spec`): where, at which
 whole motor steps (the carrier's own integer rule on the rows' whole
-millimetres and tenths of a kelvin, :func:`tpk_opt.config.tablefile.carrier_steps`),
+millimetres and tenths of a kelvin, :func:`tpk_opt.config.carrier.carrier_steps`),
 and how to judge it.
 """
-from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, temperature_dk
+from tpk_opt.config.carrier import (
+    carrier_steps,
+    carrier_steps_2d,
+    depth_mm,
+    dk_to_k,
+    midpoint,
+    mm_to_m,
+    temperature_dk,
+)
 from tpk_opt.gate.path import path_points
 from tpk_opt.gate.search import bounded_points
 from tpk_opt.gate.steps import claims_target, fire_withheld_between, point_spec
@@ -17,13 +25,13 @@ def _between(kind, rows, sea):
     d = [depth_mm(r["depth_m"]) for r in rows]
     if len(rows) == 2:
         a, b = rows
-        mid = (d[0] + d[1]) // 2
+        mid = midpoint(d[0], d[1])
         steps = carrier_steps(mid, d[0], a["motor_steps"], d[1], b["motor_steps"])
-        return point_spec(kind, mid / 1000.0, a.get("air_temperature_k"), steps, rows, sea)
+        return point_spec(kind, mm_to_m(mid), a.get("air_temperature_k"), steps, rows, sea)
     t = [temperature_dk(r["air_temperature_k"]) for r in rows]  # a cell: (d_a, t_a), (d_a, t_b), (d_b, t_a), (d_b, t_b)
-    mid_d, mid_t = (d[0] + d[3]) // 2, (t[0] + t[3]) // 2
+    mid_d, mid_t = midpoint(d[0], d[3]), midpoint(t[0], t[3])
     steps = carrier_steps_2d(mid_d, mid_t, d[0], d[3], t[0], t[3], *(r["motor_steps"] for r in rows))
-    return point_spec(kind, mid_d / 1000.0, mid_t / 10.0, steps, rows, sea)
+    return point_spec(kind, mm_to_m(mid_d), dk_to_k(mid_t), steps, rows, sea)
 
 
 def check_points(rows, sea):
@@ -89,7 +97,7 @@ def temperature_points(sim, rows, sea, speed_tol):
     """Points along the air temperature between neighbouring columns of a 2-D table (dicts).
 
     At every row depth the carrier's steps between two columns are linear in
-    the temperature [0.1 K], rounded (:func:`tpk_opt.config.tablefile.carrier_steps`).
+    the temperature [0.1 K], rounded (:func:`tpk_opt.config.carrier.carrier_steps`).
     The peak overload (and, between two ``ok`` rows, the speed's miss) along the
     segment is bounded by :func:`tpk_opt.gate.search.bounded_points`: points are
     added until no interval between them can exceed the limit (or the speed
@@ -117,7 +125,7 @@ def _temperature_segment(sim, a, b, sea, speed_tol):
         return carrier_steps(t, t_a, a["motor_steps"], t_b, b["motor_steps"])
 
     def figures(t):
-        res = sim.launch(pressure, steps_at(t), t / 10.0)
+        res = sim.launch(pressure, steps_at(t), dk_to_k(t))
         if res is None:
             return None, None
         miss = abs(res.exit_speed_mps - v_t) if res.success else None
@@ -129,5 +137,5 @@ def _temperature_segment(sim, a, b, sea, speed_tol):
         (_, n_hi), (_, miss_hi) = bounds
         return not n_hi <= sim.n_max or (both_ok and not speed_missed and not miss_hi <= speed_tol)
 
-    return [point_spec("temperature-point", a["depth_m"], t / 10.0, steps_at(t), [a, b], sea)
+    return [point_spec("temperature-point", a["depth_m"], dk_to_k(t), steps_at(t), [a, b], sea)
             for t in bounded_points(figures, t_a, t_b, exceeds)]

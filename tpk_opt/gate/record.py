@@ -4,8 +4,9 @@
 What a record holds (JSON, ``"kind": "tpk-opt check record"``, :data:`FORMAT_VERSION`): the
 verdict (``PASS`` or ``FAIL``); the table's SHA-256 (of the file's bytes, as read: a copy matches,
 an edit of one byte does not); the configuration the table was checked against by the one
-configuration digest (:func:`tpk_opt.config.digest.launcher_digest`: every key of the pinned
-configuration and its valve characteristic as a table records it) and, where the characteristic is
+configuration digest (:func:`tpk_opt.config.digest.launcher_digest`: the pinned configuration and
+its valve characteristic as a table records them, so the digest the header and the JSON export state
+of a table built with that configuration) and, where the characteristic is
 a measured CSV, that file's SHA-256; the options of the check that change its verdict (the mode:
 ``midpoints``, ``complete`` or ``every-step``; robust or not, after the automatic robustness of a
 robust table; the overload limit; the speed tolerance); tpk_opt's and CasADi's versions; the number

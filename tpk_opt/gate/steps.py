@@ -9,8 +9,8 @@ full, on top of the default check, whose bound of the carrier's path
 assumes no monotonicity. These points are real carrier points, more of them;
 they are not what the proof rests on. A 2-D table: :mod:`tpk_opt.gate.steps_2d`.
 """
+from tpk_opt.config.carrier import carrier_steps, depth_mm, mm_to_m
 from tpk_opt.config.environment import depth_to_pressure_bar
-from tpk_opt.config.tablefile import carrier_steps, depth_mm
 from tpk_opt.core.status import Status, withholds_fire
 
 
@@ -53,7 +53,7 @@ def _first(lo, hi, pred):
 def step_depths(row_a, row_b):
     """``(k, shallowest, deepest)`` depth [mm] of every step count the carrier applies between two rows.
 
-    The carrier's rule (:func:`tpk_opt.config.tablefile.carrier_steps`) on whole
+    The carrier's rule (:func:`tpk_opt.config.carrier.carrier_steps`) on whole
     millimetres is monotone in the depth, so each count's millimetres are found
     by bisection on the rule itself (exactly what the carrier applies).
     """
@@ -82,7 +82,7 @@ def step_points(rows, sea):
     todo, temp = [], rows[0].get("air_temperature_k")
     for a, b in zip(rows, rows[1:]):
         for k, lo, hi in step_depths(a, b):
-            todo.append(point_spec("step-shallow", lo / 1000.0, temp, k, [a, b], sea))
+            todo.append(point_spec("step-shallow", mm_to_m(lo), temp, k, [a, b], sea))
             if hi != lo:
-                todo.append(point_spec("step-deep", hi / 1000.0, temp, k, [a, b], sea))
+                todo.append(point_spec("step-deep", mm_to_m(hi), temp, k, [a, b], sea))
     return todo

@@ -2,7 +2,7 @@
 
 **The lattice.** The carrier's inputs are whole millimetres and whole tenths of a
 kelvin, so a cell ``[d_a, d_b] x [t_a, t_b]`` is a finite lattice. In one column
-(a fixed ``t``) its rule (:func:`tpk_opt.config.tablefile.carrier_steps_2d`) is
+(a fixed ``t``) its rule (:func:`tpk_opt.config.carrier.carrier_steps_2d`) is
 linear in the depth, then rounded half up: monotone in the depth. So for each
 count ``k`` the millimetres where the carrier applies ``k`` in column ``t`` are
 one run ``[lo_k(t), hi_k(t)]`` (possibly empty), and the runs of a column tile it.
@@ -63,7 +63,7 @@ import math
 
 import numpy as np
 
-from tpk_opt.config.tablefile import depth_mm, temperature_dk
+from tpk_opt.config.carrier import depth_mm, dk_to_k, mm_to_m, temperature_dk
 from tpk_opt.core.status import Status
 from tpk_opt.gate.steps import point_spec, step_points
 
@@ -194,7 +194,7 @@ class _Strip:
     def _spec(self, kind, d, i, j):
         t = int(self.temps[i])
         rows = self.edges.get(t, self.cells[self.cell_of[i]][0])  # on a row column: its two rows
-        return point_spec(kind, int(d) / 1000.0, t / 10.0, int(self.counts[j]), rows, self.sea)
+        return point_spec(kind, mm_to_m(d), dk_to_k(t), int(self.counts[j]), rows, self.sea)
 
     def _occurring(self, region):
         j0, j1, i0, i1 = region
@@ -284,10 +284,9 @@ class _Strip:
         j0, j1, i0, i1 = region
         d = self._depths(region)
         ks, ts = (int(self.counts[j0]), int(self.counts[j1])), (int(self.temps[i0]), int(self.temps[i1]))
-        return ({"figure": figure, "steps": list(ks), "depth_m": [int(d[0]) / 1000.0, int(d[1]) / 1000.0],
-                 "air_temperature_k": [ts[0] / 10.0, ts[1] / 10.0]},
-                f"{ks[0]}-{ks[1]} steps over {d[0] / 1000:.3f}-{d[1] / 1000:.3f} m x {ts[0] / 10:.1f}-"
-                f"{ts[1] / 10:.1f} K")
+        depths, temps = [mm_to_m(d[0]), mm_to_m(d[1])], [dk_to_k(ts[0]), dk_to_k(ts[1])]
+        return ({"figure": figure, "steps": list(ks), "depth_m": depths, "air_temperature_k": temps},
+                f"{ks[0]}-{ks[1]} steps over {depths[0]:.3f}-{depths[1]:.3f} m x {temps[0]:.1f}-{temps[1]:.1f} K")
 
     def _overload_holds(self, region):
         sim, (upper, _) = self.sim, self._corners(region)
@@ -345,6 +344,6 @@ def step_points_2d(sim, rows, sea, speed_tol, progress=None):
                 leaves.append(spec)
         if progress:
             d_a, d_b = cells[0][1][:2]
-            progress(f"check: every step, depths {n}/{len(strips)} ({d_a / 1000:g}-{d_b / 1000:g} m): "
+            progress(f"check: every step, depths {n}/{len(strips)} ({mm_to_m(d_a):g}-{mm_to_m(d_b):g} m): "
                      f"{len(strip.bounds)} bound points, {len(strip.leaves)} single-column points")
     return bounds, leaves

@@ -1,7 +1,7 @@
 """Rows inserted where the carrier's interpolation between two rows would miss.
 
 The carrier interpolates the motor steps linearly in depth between two rows
-(:func:`tpk_opt.config.tablefile.carrier_steps`). Between two rows far apart, or on
+(:func:`tpk_opt.config.carrier.carrier_steps`). Between two rows far apart, or on
 both sides of a change of regime (the depth where the open valve just reaches
 the target, the "saturation" depth), that can miss the target or exceed the
 overload limit. :func:`refine` makes a table that passes ``tpk-opt check``:
@@ -27,12 +27,11 @@ tolerance of the target it passes whatever its own best is, so its row is solved
 does not (in a fine table nearly every midpoint passes so: half the work of a refined table).
 """
 import dataclasses
-import math
 
 import numpy as np
 
+from tpk_opt.config.carrier import carrier_steps, depth_mm, floor_depth_m, midpoint_depth_m
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
-from tpk_opt.config.tablefile import carrier_steps, depth_mm, round_depth_m
 from tpk_opt.core.status import INTERPOLATION_MARGIN_G, Status, safe_limit_g
 from tpk_opt.optimiser.confirm import AdaptiveLaunches, is_slow, no_exit_point_fails, row_parameters_of
 from tpk_opt.optimiser.discretisation import T_REF_S
@@ -72,9 +71,9 @@ JUMP_FRACTION = 0.25
 JUMP_MIN_STEPS = 32
 
 
-def midpoint_m(a, b):
-    """The whole millimetre at (or just above) the middle of two row depths [m]."""
-    return round_depth_m(0.001 * ((depth_mm(a) + depth_mm(b)) // 2))
+#: The whole millimetre at (or just above) the middle of two row depths [m]: the carrier's midpoint,
+#: :func:`tpk_opt.config.carrier.midpoint_depth_m` (this name kept for the callers that know it).
+midpoint_m = midpoint_depth_m
 
 
 def solve_columns(variants, depths, robust, memo=None):
@@ -138,7 +137,7 @@ def saturation_depths(variants, columns):
             p_sat, _ = regula_falsi(_OpenValveShortfall(la, shooter), lo, -1.0, hi, 1.0,
                                     lambda g: -SATURATION_TOL_MPS <= g <= 0.0)
             # the whole millimetre at or above it: the open valve still reaches the target there
-            found.append(math.floor(float(pressure_to_depth_m(p_sat, *la.sea)) * 1000.0) / 1000.0)
+            found.append(floor_depth_m(float(pressure_to_depth_m(p_sat, *la.sea))))
     return sorted(set(found) - set(depths))
 
 
@@ -216,7 +215,7 @@ def passing_midpoints(variants, columns, pairs, tol):
     for j, la in enumerate(variants):
         jobs, steps = [], []
         for a, b in candidates:
-            m = midpoint_m(a, b)
+            m = midpoint_depth_m(a, b)
             (s_a, row_a), (s_b, row_b) = columns[a][j], columns[b][j]
             jobs.append(setting_at_depth(la, s_a, m, 0.5 * (s_a.nlp_exit_time_s + s_b.nlp_exit_time_s)))
             steps.append(carrier_steps(depth_mm(m), depth_mm(a), row_a["motor_steps"], depth_mm(b),
@@ -234,7 +233,7 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
     for j, la in enumerate(variants):
         jobs = []
         for a, b in pairs:
-            m = midpoint_m(a, b)
+            m = midpoint_depth_m(a, b)
             setting, row = candidates[m][j]
             if row["status"] == Status.SOLVER_FAILED:
                 continue  # nothing settles there: nothing to judge
@@ -325,12 +324,12 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
             break
         passing = set() if robust else passing_midpoints(variants, columns, pending, tol)
         judged = [pair for pair in pending if pair not in passing]
-        candidates = solve_columns(variants, [midpoint_m(a, b) for a, b in judged + jumps], robust, memo)
+        candidates = solve_columns(variants, [midpoint_depth_m(a, b) for a, b in judged + jumps], robust, memo)
         solved.update(candidates)
         bad = _judge(variants, columns, judged, candidates, robust, tol)
         halves, bracketing, ended = [], [], []
         for a, b in judged:
-            m = midpoint_m(a, b)
+            m = midpoint_depth_m(a, b)
             if m in bad and jump_side(variants, columns, a, b, candidates[m]) is not None:
                 jumps.append((a, b))  # bracketed below, its midpoint solved
             elif m in bad:
@@ -338,7 +337,7 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
                 inserted.append(m)
                 halves += [(a, m), (m, b)]
         for a, b in jumps:
-            m = midpoint_m(a, b)
+            m = midpoint_depth_m(a, b)
             side = jump_side(variants, solved, a, b, solved[m])
             if side is None:
                 ended.append((a, b))  # no longer a jump: its ends become rows, the interval judged as any

@@ -1,8 +1,8 @@
 """Refinement of a 2-D table (depth x air temperature) that keeps its grid rectangular.
 
 The carrier interpolates a 2-D table bilinearly in whole millimetres and tenths of a kelvin
-(:func:`tpk_opt.config.tablefile.carrier_steps_2d`; along a column or a row it is
-:func:`~tpk_opt.config.tablefile.carrier_steps`). Between the rows of one air temperature the
+(:func:`tpk_opt.config.carrier.carrier_steps_2d`; along a column or a row it is
+:func:`~tpk_opt.config.carrier.carrier_steps`). Between the rows of one air temperature the
 depth refinement (:func:`tpk_opt.optimiser.refine.refine`) already inserts depths, at every
 temperature. Between two temperature columns the carrier can still miss: the saturation depth
 (the open valve just at the target) moves with the temperature, so a cell that holds it at one
@@ -33,7 +33,16 @@ stairs' ends are judged against the same limit.
 
 import warnings
 
-from tpk_opt.config.tablefile import carrier_steps, carrier_steps_2d, depth_mm, round_depth_m, temperature_dk
+from tpk_opt.config.carrier import (
+    DK_PER_K,
+    carrier_steps,
+    carrier_steps_2d,
+    depth_mm,
+    dk_to_k,
+    midpoint,
+    mm_to_m,
+    temperature_dk,
+)
 from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import Status, safe_limit_g
 from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
@@ -64,22 +73,22 @@ def _between_columns(depths, temps, columns):
     out = []
     t_dk = [temperature_dk(t) for t in temps]
     for j in range(len(temps) - 1):
-        mid_t = (t_dk[j] + t_dk[j + 1]) // 2
+        mid_t = midpoint(t_dk[j], t_dk[j + 1])
         if mid_t in (t_dk[j], t_dk[j + 1]):
             continue  # columns a tenth of a kelvin apart leave no temperature between
         for i, d in enumerate(depths):
             a, b = columns[d][j], columns[d][j + 1]
             ends = (mid_t, t_dk[j], a[1]["motor_steps"], t_dk[j + 1], b[1]["motor_steps"])
-            out.append(("temperature", d, mid_t / 10.0, carrier_steps(*ends), (a, b),
+            out.append(("temperature", d, dk_to_k(mid_t), carrier_steps(*ends), (a, b),
                         carrier_steps(*ends, rounded=False)))
             if i + 1 == len(depths) or depth_mm(depths[i + 1]) - depth_mm(d) < 2:
                 continue
             e = depths[i + 1]
             c, f = columns[e][j], columns[e][j + 1]
-            mid_d = (depth_mm(d) + depth_mm(e)) // 2
+            mid_d = midpoint(depth_mm(d), depth_mm(e))
             cell = (mid_d, mid_t, depth_mm(d), depth_mm(e), t_dk[j], t_dk[j + 1],
                     *(x[1]["motor_steps"] for x in (a, b, c, f)))
-            out.append(("cell", round_depth_m(mid_d / 1000.0), mid_t / 10.0, carrier_steps_2d(*cell), (a, b, c, f),
+            out.append(("cell", mm_to_m(mid_d), dk_to_k(mid_t), carrier_steps_2d(*cell), (a, b, c, f),
                         carrier_steps_2d(*cell, rounded=False)))
     return out
 
@@ -116,7 +125,7 @@ def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=RE
 def carrier_runs(t_a, steps_a, t_b, steps_b):
     """``[(t, steps)]``: the first and the last temperature [0.1 K] of every run of equal steps the
     carrier applies strictly between two columns at ``t_a`` and ``t_b`` (its staircase along a row
-    depth, :func:`~tpk_opt.config.tablefile.carrier_steps`), where its rounding puts it furthest from
+    depth, :func:`~tpk_opt.config.carrier.carrier_steps`), where its rounding puts it furthest from
     its interpolation on either side of the run."""
     runs = {}
     for t in range(t_a + 1, t_b):
@@ -148,7 +157,7 @@ def judge_temperature_runs(at_temperature, depths, temps, columns):
 
     def moved(setting, d, t):
         if t not in launchers:
-            launchers[t] = at_temperature(t / 10.0)
+            launchers[t] = at_temperature(dk_to_k(t))
         return setting_at_depth(launchers[t], setting, d)
 
     segments = []
@@ -168,14 +177,15 @@ def judge_temperature_runs(at_temperature, depths, temps, columns):
             for t, k in carrier_runs(t_dk[j], s_a, t_dk[j + 1], s_b)]
     shots = evaluate(base, [job[4] for job in jobs], [job[3] for job in jobs], fine=[job[5] for job in jobs])
     failing = {}
-    closest = round(10 * MIN_TEMPERATURE_INTERVAL_K)  # a column inserted no closer to another [0.1 K]
+    closest = round(DK_PER_K * MIN_TEMPERATURE_INTERVAL_K)  # a column inserted no closer to another [0.1 K]
     for (j, d, t, k, setting, _), shot in zip(jobs, shots):
         if min(t - t_dk[j], t_dk[j + 1] - t) < closest:
             continue
         if shot is None or (shot.peak_overload_g > safe_limit_g(setting.max_overload_g)
                             and adaptive_peak_over(base, setting, k)):
             failing.setdefault(j, []).append((d, t))
-    return [("run", *min(((d, t / 10.0) for d, t in points), key=lambda p: abs(20 * p[1] - t_dk[j] - t_dk[j + 1])))
+    return [("run", *min(((d, dk_to_k(t)) for d, t in points),
+                         key=lambda p: abs(2 * DK_PER_K * p[1] - t_dk[j] - t_dk[j + 1])))
             for j, points in sorted(failing.items())]
 
 

@@ -22,10 +22,11 @@ from collections.abc import Callable
 
 import numpy as np
 
+from tpk_opt.config.carrier import round_depth_m, round_temperature_k
+from tpk_opt.config.digest import configuration_record
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
-from tpk_opt.config.keys import without_unset_added_keys
 from tpk_opt.config.params import Launcher
-from tpk_opt.config.tablefile import ALL_COLUMNS, MM_PER_M, Table, round_temperature_k, table_meta
+from tpk_opt.config.tablefile import ALL_COLUMNS, Table, table_meta
 from tpk_opt.core.errors import ConfigError, InputError, NoSafeSettingWarning
 from tpk_opt.core.status import Status
 from tpk_opt.optimiser.discretisation import N_INTERVALS
@@ -138,7 +139,7 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
     depths, _ = operating_points(launcher, pressures_bar, depths_m)
     # rows are written in the carrier's units (tablefile.FORMAT_VERSION): whole millimetres, the
     # pressures those of the rounded depths
-    depths = np.floor(depths * MM_PER_M + 0.5) / MM_PER_M
+    depths = round_depth_m(depths)
     if np.any(np.diff(depths) <= 0):
         raise InputError(f"{'depths_m' if depths_m is not None else 'pressures_bar'}: two operating points round to "
                          f"the same millimetre ({depths[np.argmax(np.diff(depths) <= 0)]:.3f} m)")
@@ -170,7 +171,7 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
                       METHOD)
     meta["robust"] = bool(robust)
     if robust:
-        meta["tolerances"] = without_unset_added_keys(launcher.to_dict())["tolerances"]
+        meta["tolerances"] = configuration_record(launcher)["config"]["tolerances"]
     if progress:
         counts = {}
         for r in rows:
