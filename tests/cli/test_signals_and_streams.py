@@ -297,3 +297,19 @@ def test_ctrl_c_during_a_parallel_check_exits_130_every_time(tmp_path):
         lines = err.splitlines()
         assert (proc.returncode, out, lines[-1]) == (130, "", "tpk-opt: interrupted"), err
         assert all(line.startswith("check: ") for line in lines[:-1]), err  # progress lines at most
+
+
+def test_the_signal_of_a_command_is_forgotten_when_it_returns(capsys, monkeypatch):
+    import signal as signals
+
+    from conftest import run_cli
+
+    from tpk_opt.core import interrupt
+    from tpk_opt.model import simulate
+
+    def interrupted(*args, **kwargs):
+        signals.raise_signal(signals.SIGINT)  # the command's handler raises KeyboardInterrupt
+
+    monkeypatch.setattr(simulate, "simulate", interrupted)
+    assert run_cli(capsys, "simulate", "--depth", "5")[:3:2] == (130, "tpk-opt: interrupted\n")
+    assert interrupt.received() is None  # a later library call's CasADi error is a SolverError again

@@ -357,6 +357,8 @@ def main(argv=None):
         except BrokenPipeError:  # the reader of stdout went away (``| head``): no traceback, and no
             silence_stdout()  # success claimed either, since the verdict may not have been read
             return EXIT_BROKEN_PIPE
+        finally:
+            interrupt.clear()  # the signal was this command's: a library call after it is not interrupted
 
 
 def _run(parser, argv):
