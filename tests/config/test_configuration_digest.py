@@ -111,10 +111,12 @@ def test_the_commands_state_one_digest(capsys, tmp_path):
     from conftest import run_cli as run
 
     record, header, exported, html = (tmp_path / n for n in ("check.json", "t.h", "t.json", "r.html"))
-    assert run(capsys, "check", SHIPPED_TABLE, "--record", record, "-q")[0] == 0
+    code, out, _ = run(capsys, "check", SHIPPED_TABLE, "--record", record, "--json", "-q")
+    assert code == 0
     for argv in (["export", SHIPPED_TABLE, "-o", header], ["export", SHIPPED_TABLE, "--format", "json", "-o", exported],
                  ["report", SHIPPED_TABLE, "-o", html]):
         assert run(capsys, *argv, "--check-record", record, "-q")[0] == 0
     stated = {_header_digest(header.read_text()), json.loads(exported.read_text())["config_sha256"],
-              _report_digest(html.read_text()), json.loads(record.read_text())["configuration"]["sha256"]}
+              _report_digest(html.read_text()), json.loads(record.read_text())["configuration"]["sha256"],
+              json.loads(out)["configuration_sha256"]}
     assert stated == {SHIPPED_DIGEST}

@@ -36,6 +36,7 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.params import Launcher
 from tpk_opt.config.tablefile import ROBUST_COLUMNS, Table, validate
 from tpk_opt.core.errors import SolverError, TableError
@@ -108,6 +109,9 @@ class CheckReport:
     every_step: bool = False
     trusted_table_config: bool = False
     complete: bool = True  # False: rows and midpoints only (``midpoints_only``), not a proof between them
+    #: The configuration's digest (:func:`tpk_opt.config.digest.launcher_digest`), the one the table's
+    #: header, its JSON export and the report state.
+    configuration_sha256: str | None = None
 
     @property
     def passed(self):
@@ -144,7 +148,7 @@ class CheckReport:
                 "trusted_table_config": self.trusted_table_config, "max_overload_g": self.max_overload_g,
                 "target_speed_mps": self.target_speed_mps, "speed_tol_mps": self.speed_tol_mps,
                 "n_points": len(self.points), "n_violations": len(self.violations()), "problems": self.problems,
-                "points": [p.to_dict() for p in self.points]}
+                "configuration_sha256": self.configuration_sha256, "points": [p.to_dict() for p in self.points]}
 
 
 def claims_robustness(table, rows):
@@ -232,7 +236,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
     _WORKER_SIM.clear()
     points += [_bound_point(sim, spec) for spec in bounds]
     return CheckReport(points, problems, n_max, launcher.target_speed_mps, speed_tol_mps, robust, every_step,
-                       trusted_table_config, not midpoints_only)
+                       trusted_table_config, not midpoints_only, launcher_digest(launcher))
 
 
 def judged_point(sim, spec, speed_tol_mps):

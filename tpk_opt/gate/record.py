@@ -343,4 +343,4 @@ def report_of(record):
     opts = record["options"]
     return CheckReport(points, list(record["problems"]), opts["max_overload_g"], record["target_speed_mps"],
                        opts["speed_tol_mps"], opts["robust"], opts["mode"] == "every-step",
-                       opts["trusted_table_config"], opts["mode"] != "midpoints")
+                       opts["trusted_table_config"], opts["mode"] != "midpoints", record["configuration"]["sha256"])
