@@ -27,11 +27,13 @@ tolerance of the target it passes whatever its own best is, so its row is solved
 does not (in a fine table nearly every midpoint passes so: half the work of a refined table).
 """
 import dataclasses
+import warnings
 
 import numpy as np
 
 from tpk_opt.config.carrier import carrier_steps, depth_mm, floor_depth_m, midpoint_depth_m
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
+from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import INTERPOLATION_MARGIN_G, Status, safe_limit_g
 from tpk_opt.optimiser.confirm import AdaptiveLaunches, is_slow, no_exit_point_fails, row_parameters_of
 from tpk_opt.optimiser.discretisation import T_REF_S
@@ -314,9 +316,12 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
                     inserted.append(d)
         return [pair for a, b in brackets for pair in _outer_intervals(columns, a, b)]
 
+    cut = 0  # intervals left unjudged by the budget
     for level in range(MAX_LEVELS):
-        pending = list(dict.fromkeys((a, b) for a, b in pending if depth_mm(b) - depth_mm(a) >= depth_mm(
-            MIN_INTERVAL_M)))[:max(budget - len(inserted), 0)]
+        wanted = list(dict.fromkeys((a, b) for a, b in pending if depth_mm(b) - depth_mm(a) >= depth_mm(
+            MIN_INTERVAL_M)))
+        pending = wanted[:max(budget - len(inserted), 0)]
+        cut += len(wanted) - len(pending)
         narrow = [(a, b) for a, b in jumps if depth_mm(b) - depth_mm(a) < depth_mm(MIN_INTERVAL_M)]
         jumps = [pair for pair in jumps if pair not in narrow]
         pending += write_ends(narrow)
@@ -348,8 +353,20 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
             progress(f"table: refinement level {level + 1}: {len(pending)} intervals, {len(bad)} rows failing, "
                      f"{len(bracketing)} jumps bracketed")
         jumps, pending = bracketing, halves
+    else:
+        if pending or jumps:
+            _stopped(f"at its limit of {MAX_LEVELS} levels with {len(pending) + len(jumps)} interval(s) not "
+                     "judged again")
+    if cut:
+        _stopped(f"at its budget of {budget} inserted rows ({INSERTED_PER_ROW} per requested row, at least "
+                 f"{MIN_INSERTED}) with {cut} interval(s) left unjudged")
     write_ends(jumps)  # out of levels: the jumps' brackets so far
     return sorted(inserted)
+
+
+def _stopped(why):
+    """Say that the 1-D refinement stopped short of judging every interval (as the 2-D one says)."""
+    warnings.warn(f"the refinement stopped {why}; tpk-opt check judges the table", RefinementWarning, stacklevel=4)
 
 
 def _outer_intervals(columns, a, b):
