@@ -25,6 +25,7 @@ import numpy as np
 
 from tpk_opt.config.keys import USER_PARAMETERS
 from tpk_opt.core.errors import ConfigError, InputError, SolverError
+from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.model.sensitivity import figure_derivatives
 from tpk_opt.model.simulate import simulate
 
@@ -214,6 +215,7 @@ class FitProblem:
             _, d = figure_derivatives(launcher, firing.pressure_bar, area, tuple(dict.fromkeys(names)), result,
                                       **physics)
         except RuntimeError as exc:  # CVODES failed on the sensitivities (at rare horizons; the launch ran)
+            raise_if_received()  # unless a signal interrupted them
             code = re.search(r'CVode returned "(\w+)"', str(exc))
             raise InputError(f"{self.label} at line {firing.line}: CVODES failed on the sensitivities "
                              f"({code.group(1) if code else 'no return code'})") from None

@@ -9,6 +9,8 @@ import functools
 import casadi as ca
 import numpy as np
 
+from tpk_opt.core.interrupt import raise_if_received
+
 
 class NamedIndex:
     """Positions of named entries of a vector: ``STATE.x_m == 4`` (no bare numbers in the code).
@@ -48,6 +50,7 @@ def call_arrays(function, *args):
         buffer.set_res(i, memoryview(a))
     evaluate()
     if buffer.ret():
+        raise_if_received()  # an evaluation a signal interrupted is the signal, not a failure
         raise RuntimeError(f"evaluating {function.name()} failed (return code {buffer.ret()})")
     return [a.reshape(function.size_out(i), order="F") for i, a in enumerate(out)]
 

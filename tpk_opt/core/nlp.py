@@ -14,6 +14,7 @@ import casadi as ca
 import numpy as np
 
 from tpk_opt.core.errors import SolverError
+from tpk_opt.core.interrupt import raise_if_received
 
 #: IPOPT's return statuses that are a solution.
 IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -121,6 +122,7 @@ def solve(solver, what, variables, constraints, x0, p=None, duals=None):
     try:
         sol = solver(**args)
     except RuntimeError as exc:
+        raise_if_received()  # an interrupted solve is the signal, not a failure
         raise SolverError(f"IPOPT failed on {what}: {exc}") from None
     stats = solver.stats()
     return NlpOutcome(x=np.asarray(sol["x"]).ravel(), status=stats["return_status"],

@@ -18,6 +18,7 @@ import numpy as np
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.errors import InputError, SolverError
+from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.core.status import LaunchStatus
 from tpk_opt.model.dynamics import PARAMETERS, parameter_vector
 from tpk_opt.model.schedule_model import OUTPUTS, SSTATE, scheduled_model
@@ -96,6 +97,7 @@ class _Run:
         try:
             return np.asarray(integrator(x0=y, p=self.p + [rate, h] + list(self.scale))["xf"])
         except RuntimeError as exc:
+            raise_if_received()  # an interrupted integration is the signal, not a failure
             raise SolverError(f"CVODES failed on a scheduled launch: {str(exc).splitlines()[-1][:200]}") from None
 
     def samples(self, y, rate, h):

@@ -28,6 +28,7 @@ leave the tube, else ``solver-failed`` (with ``fallback=False``: an error).
 import numpy as np
 
 from tpk_opt.core.errors import InputError, SolverError
+from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.core.nlp import IPOPT_OK
 from tpk_opt.core.status import Status
 from tpk_opt.model.dynamics import STATE
@@ -188,6 +189,7 @@ def scan(launcher, pressures, rows, settings, progress=None, warm_start=None, fa
         try:
             status, opening, shot = best_safe_opening(problem.shooter, rows[i].vector(), MIN_OPENING)
         except RuntimeError as exc:
+            raise_if_received()  # an interrupted scan is the signal, not a failed row
             if failures is not None:
                 failures[i] = f"{why}; the scan failed too ({exc})" if why else f"the scan failed ({exc})"
             continue
