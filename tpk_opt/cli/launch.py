@@ -75,22 +75,29 @@ def cmd_series1(args):
 def cmd_optimize(args):
     from tpk_opt.optimiser.optimize import optimize
     from tpk_opt.optimiser.rows import quantise
+    from tpk_opt.optimiser.setting import status_message
 
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
     setting = optimize(la, pressure)
     row = quantise(la, setting)
+    message = setting.message
+    if row["status"] != setting.status:  # the whole steps settled it otherwise: say what the row's status means
+        said = status_message(row["status"], row["exit_speed_mps"], row["peak_overload_g"], setting.target_speed_mps,
+                              setting.max_overload_g)
+        message = f"{said} at {row['motor_steps']} steps (the continuous optimum: {setting.status}, {setting.message})"
     if row["exit_speed_mps"] is None:
-        emit(args, {"depth_m": depth, **row, "message": setting.message}, f"P_out = {pressure:.4g} bar "
-             f"(depth {depth:.4g} m): {row['status']}: {setting.message}")
+        emit(args, {"depth_m": depth, **row, "message": message, "ipopt_status": setting.ipopt_status,
+                    "ipopt_iterations": setting.iterations}, f"P_out = {pressure:.4g} bar "
+             f"(depth {depth:.4g} m): {row['status']}: {message}")
         return EXIT_OK
-    payload = {"depth_m": depth, **row, "message": setting.message, "ipopt_status": setting.ipopt_status,
+    payload = {"depth_m": depth, **row, "message": message, "ipopt_status": setting.ipopt_status,
                "ipopt_iterations": setting.iterations, "target_speed_mps": setting.target_speed_mps,
                "max_overload_g": setting.max_overload_g}
     if args.json:
         from tpk_opt.model.sensitivity import row_sensitivities
         payload["sensitivities"] = row_sensitivities(la, row)
-    text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m): {row['status']} ({setting.message})\n"
+    text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m): {row['status']} ({message})\n"
             f"  optimal area    {row['optimal_area_mm2']:10.4f} mm2 (IPOPT: {setting.ipopt_status}, "
             f"{setting.iterations} iterations)\n"
             f"  motor steps     {row['motor_steps']:10d}     -> angle {row['angle_deg']:.5f} deg, "

@@ -36,7 +36,7 @@ from tpk_opt.model.simulate import simulate
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import ROW, ROW_PHYSICS, RowParameters, columns
 from tpk_opt.optimiser.scan import best_safe_opening
-from tpk_opt.optimiser.setting import MIN_OPENING, ValveSetting, classify, setting_problem
+from tpk_opt.optimiser.setting import MIN_OPENING, ValveSetting, classify, setting_problem, status_message
 
 #: The launch time may move within this factor of its guess per IPOPT solve.
 TIME_WINDOW = 2.0
@@ -124,21 +124,33 @@ def _time_guess(problem, par, opening, previous=None):
     return None if shot is None else shot.exit_time_s / T_REF_S
 
 
+class IpoptFailure(SolverError):
+    """IPOPT did not settle a row: its return status and iterations, for the method that settles the
+    row after it (its :class:`~tpk_opt.optimiser.setting.ValveSetting` reports what IPOPT did)."""
+
+    def __init__(self, message, ipopt_status, iterations):
+        super().__init__(message)
+        self.ipopt_status, self.iterations = ipopt_status, int(iterations)
+
+
 def _solve_windowed(problem, par, w, pressure_bar, duals=None):
     """IPOPT with the launch time kept within TIME_WINDOW of its guess (re-centred if it binds)."""
     for _ in range(4):
         bounds = (w[1] / TIME_WINDOW, w[1] * TIME_WINDOW)
         w, ipopt_status, iters, duals = problem.solve_nlp(par, list(w), bounds, duals)
         if ipopt_status not in IPOPT_OK:
-            raise SolverError(f"IPOPT: {ipopt_status} at P_out = {pressure_bar} bar after {iters} iterations")
+            raise IpoptFailure(f"IPOPT: {ipopt_status} at P_out = {pressure_bar} bar after {iters} iterations",
+                               ipopt_status, iters)
         if not (w[1] <= bounds[0] * (1 + 1e-6) or w[1] >= bounds[1] * (1 - 1e-6)):
             return w, ipopt_status, iters, duals
         duals = None
-    raise SolverError(f"IPOPT: the launch time keeps hitting its window at P_out = {pressure_bar} bar")
+    raise IpoptFailure(f"IPOPT: the launch time keeps hitting its window at P_out = {pressure_bar} bar",
+                       ipopt_status, iters)
 
 
 def ipopt_row(launcher, pressure, row, warm_start=None):
-    """``(setting or None, failure text or None)`` of one row by IPOPT."""
+    """``(setting or None, failure or None)`` of one row by IPOPT (the failure an :class:`IpoptFailure`,
+    or its text where IPOPT ended where no constraint explains it)."""
     problem = setting_problem(launcher)
     par = row.vector()
     starts = ([warm_start] if warm_start is not None else []) + [{"w": (1.0, None)}]
@@ -150,8 +162,8 @@ def ipopt_row(launcher, pressure, row, warm_start=None):
             continue
         try:
             w, ipopt_status, iters, duals = _solve_windowed(problem, par, [opening, tau], pressure, start.get("duals"))
-        except SolverError as exc:
-            failure = str(exc)
+        except IpoptFailure as exc:
+            failure = exc
             continue
         w[0] = min(w[0], 1.0)  # IPOPT relaxes bounds by 1e-8
         states, overload = problem.trajectory(w, par)
@@ -196,10 +208,12 @@ def scan(launcher, pressures, rows, settings, progress=None, warm_start=None, fa
         if status is None:
             continue
         v_t, n_max = rows[i].target_speed_mps, rows[i].max_overload_g
-        _, message = classify(opening, shot.exit_speed_mps, shot.peak_overload_g, v_t, n_max, unexplained=status)
+        message = status_message(status, shot.exit_speed_mps, shot.peak_overload_g, v_t, n_max)  # the scan's status
         message = f"{message}; found by a scan of the openings" + (f" ({why})" if why else "")
+        ran = isinstance(why, IpoptFailure)  # what IPOPT did before the scan, as IPOPT reported it
         settings[i] = _setting(launcher, pressures[i], rows[i], opening, status, message, shot.exit_speed_mps,
-                               shot.peak_overload_g, shot.exit_time_s, "scan", why.split(":")[0] if why else "not-run")
+                               shot.peak_overload_g, shot.exit_time_s, "scan", why.ipopt_status if ran else "not-run",
+                               why.iterations if ran else 0)
 
 
 def auto(launcher, pressures, rows, settings, progress=None, warm_start=None, failures=None):

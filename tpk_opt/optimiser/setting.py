@@ -105,9 +105,14 @@ class ValveSetting:
 
 
 def status_message(status, v_end, n_peak, v_t, n_max):
-    """The one-line explanation of a status (one format for every method)."""
+    """The one-line explanation of a status (one format for every method; ``v_end`` None: no exit)."""
+    if status == Status.NO_SAFE_SETTING:
+        return (f"no opening gets the vehicle out under the {n_max} g limit: do not fire (the most closed step that "
+                f"opens gives {'no exit' if v_end is None else f'{v_end:.3f} m/s'}, {n_peak:.3f} g)")
     miss = v_end - v_t
     return {
+        Status.QUANTISATION_LIMITED: f"no whole motor step meets the target within {SPEED_TOLERANCE_MPS} m/s: the "
+                                     f"closest safe step gives {v_end:.3f} m/s ({miss:+.4f} m/s), {n_peak:.3f} g",
         Status.OK: f"target {v_t} m/s met ({miss:+.4f} m/s), overload {n_peak:.3f} g <= {n_max} g",
         Status.OVERLOAD_LIMITED: f"the overload limit {n_max} g binds: {miss:+.3f} m/s from the target at the "
                                  "largest safe area",
