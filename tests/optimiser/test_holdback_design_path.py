@@ -77,3 +77,22 @@ def test_a_zero_release_force_in_a_holdback_geometry_is_the_seed_launch():
     seed = Shooter(plain.geometry, use_cache=False).figures(np.array([0.55]), np.ones(1), par)
     for key in ("exit_speed_mps", "peak_overload_g", "exit_time_s"):
         assert ours[key][0] == pytest.approx(seed[key][0], rel=1e-12), key
+
+
+def test_the_sizing_scenario_holds_as_the_design_path_does():
+    """``design``'s NLP integrates the hold as the design path does: at the launcher's own size its
+    graph gives the design path's end state and overload points (identical operations)."""
+    import casadi as ca
+
+    from tpk_opt.sizing.problem import sized_scenario
+
+    la = Launcher.default().replace(release_force_n=40000.0, friction_force_n=1000.0, opening_time_s=0.02)
+    par = columns([RowParameters.of(la, p) for p in (2.0, 6.0, 11.0)])
+    w = np.array([[0.3, 0.6, 1.0], [1.5, 1.4, 1.2]])
+    paths = Shooter(la.geometry, use_cache=False).trajectories(w[0], w[1], par)
+    size = ca.repmat(ca.DM([la.valve_area_max_m2, la.cylinder_volume_m3, la.chamber_volume_m3]), 1, 3)
+    x_end, v_end, points = (np.asarray(v) for v in sized_scenario(la.geometry).map(3)(w, par, size))
+    assert np.all(paths.release[0] == 1.0)  # every launch let go within its time
+    np.testing.assert_allclose(x_end.ravel(), paths.states[4, -1], rtol=1e-12)
+    np.testing.assert_allclose(v_end.ravel(), paths.states[5, -1], rtol=1e-12)
+    np.testing.assert_allclose(points, paths.overload_points, rtol=1e-12)

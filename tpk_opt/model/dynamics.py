@@ -226,6 +226,15 @@ def release_margin(geometry, s, p, p2=None):
     return (p2 - p[PARAM.pressure_out_pa]) * geometry.piston_area_m2 - p[PARAM.release_force_n]
 
 
+def motion_margin(geometry, s, p, p2=None):
+    """How far the vehicle on its stops is from moving, ``(P2 - P_out) F_p - max(R, F_f)`` [N]: the
+    holdback's release margin (:func:`release_margin`) where the release force is above the friction,
+    else the friction's (what the design path's hold lasts to, so that its motion starts without the
+    friction's corner)."""
+    return release_margin(geometry, s, p, p2) + p[PARAM.release_force_n] - bk.fmax(
+        p[PARAM.release_force_n], p[PARAM.friction_force_n])
+
+
 def held(p):
     """The parameter vector ``p`` with a latch that never lets go (release force infinite): the
     dynamics of the hold, the vehicle on its stops and the chamber filling."""

@@ -12,7 +12,6 @@ import casadi as ca
 from tpk_opt.config.environment import STANDARD_GRAVITY
 from tpk_opt.gas import dilute_air, isentrope_series
 from tpk_opt.model.dynamics import (
-    PARAM,
     PARAMETERS,
     STATE,
     STATES,
@@ -22,8 +21,8 @@ from tpk_opt.model.dynamics import (
     held,
     initial_state,
     mass_flow,
+    motion_margin,
     pressures,
-    release_margin,
     rhs,
     series_rhs,
 )
@@ -104,13 +103,12 @@ class LaunchModel:
         #: gas far cheaper than :attr:`outputs`, whose second derivative it would otherwise evaluate).
         self.overload = ca.Function("overload", [s, p_ext], [n, ndot], ["s", "p"], ["overload_g", "overload_rate_g_s"])
         #: ``(s, p) -> (g, dg/dt)``: how far the vehicle on its stops is from moving, the net pressure
-        #: force less the larger of the release force and the friction [N] (:func:`release_margin`; on
+        #: force less the larger of the release force and the friction [N] (:func:`motion_margin`; on
         #: the chamber pressure the model's acceleration uses), and its rate along the hold [N/s]: the
         #: design path's hold lasts until the vehicle moves, so its motion starts without a corner.
         rho2 = densities(geometry, s)[1]
         p2 = dilute_air.properties(rho2, s[STATE.t2_k])[0] if series else pressures(geometry, s)[1]
-        g = release_margin(geometry, s, p, p2) + p[PARAM.release_force_n] - ca.fmax(
-            p[PARAM.release_force_n], p[PARAM.friction_force_n])
+        g = motion_margin(geometry, s, p, p2)
         self.margin = ca.Function("margin", [s, p_ext], [g, ca.jtimes(g, s, self.ode(s, held(p_ext)))], ["s", "p"],
                                   ["margin_n", "margin_rate_n_s"])
         p_in = ca.SX.sym("p", len(PARAMETERS))

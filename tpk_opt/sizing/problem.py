@@ -36,10 +36,20 @@ from tpk_opt.core.backend import NamedIndex
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import safe_limit_g
 from tpk_opt.gas.thermo import stored_air_kg
-from tpk_opt.model.dynamics import PARAMETERS, STATE, STATES, acceleration, initial_state, rhs
+from tpk_opt.model.dynamics import (
+    PARAMETERS,
+    STATE,
+    STATES,
+    acceleration,
+    held,
+    initial_state,
+    motion_margin,
+    released,
+    rhs,
+)
 from tpk_opt.model.launch_model import state_scale
 from tpk_opt.optimiser.discretisation import N_INTERVALS, overload_points
-from tpk_opt.optimiser.graph import ROW, SCALE_REFERENCE, columns, ramp_corner, rk4_launch, row_inputs
+from tpk_opt.optimiser.graph import RELEASE, ROW, SCALE_REFERENCE, columns, ramp_corner, rk4_launch, row_inputs
 from tpk_opt.optimiser.setting import MIN_OPENING
 
 #: The launcher values a design may change (configuration keys, user units).
@@ -90,11 +100,24 @@ def _sized_scenario(geometry, n_intervals):
 
     size_in = sym.sym("size", len(SIZE))
     w, par, p_row, q_row = row_inputs(geometry, size_in[SIZE.valve_area_max_m2])
-    p_sized = ca.vertcat(p_row, size_in)
-    states, n_grid, ndot, _ = rk4_launch(scaled, initial(p_sized), ca.vertcat(q_row, size_in), scale_of(size_in),
-                                      overload, p_sized, n_intervals, ramp_corner(geometry, w, p_row))
+    p_sized, q_sized = ca.vertcat(p_row, size_in), ca.vertcat(q_row, size_in)
+    hold = None
+    if geometry.holdback:  # as the design path: the hold marched, the motion on the grid from the release
+        g = motion_margin(sized, s, p)
+        margin_of = ca.Function("margin_sized", [s, p_size], [g, ca.jtimes(g, s, ode(s, ca.vertcat(held(p), size)))])
+
+        def margin(y_k):
+            g_k, rate = margin_of(y_k * scale_of(size_in), p_sized)
+            return g_k, rate * q_row[-1]
+
+        hold = (held(q_sized), released(q_sized), margin)
+    states, n_grid, ndot, release = rk4_launch(scaled, initial(p_sized), q_sized, scale_of(size_in), overload,
+                                               p_sized if hold is None else released(p_sized), n_intervals,
+                                               ramp_corner(geometry, w, p_row), hold)
+    if release is not None:
+        n_grid, ndot = n_grid * release[RELEASE.let_go], ndot * release[RELEASE.let_go]
     return ca.Function("tpk_sized_scenario", [w, par, size_in],
-                       [states[STATE.x_m, -1], states[STATE.v_mps, -1], overload_points(n_grid, ndot, w[1])],
+                       [states[STATE.x_m, -1], states[STATE.v_mps, -1], overload_points(n_grid, ndot, w[1], release)],
                        ["w", "par", "size"], ["x_end_m", "v_end_mps", "overload_g"])
 
 
