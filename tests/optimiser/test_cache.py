@@ -256,7 +256,7 @@ def test_compiled_library_gives_the_same_numbers(capsys, monkeypatch, compiled_d
     par = columns([RowParameters.of(launcher, p) for p in (2.0, 6.0, 11.0)])
     a, tau = np.array([0.3, 0.6, 1.0]), np.array([1.0, 0.8, 0.75])
     for x, y in zip(vm.trajectories(a, tau, par), compiled.trajectories(a, tau, par)):
-        assert np.allclose(x, y, rtol=1e-12, atol=1e-12)
+        assert (x is None and y is None) or np.allclose(x, y, rtol=1e-12, atol=1e-12)  # None: no holdback
     code, out, err = run_table(capsys)
     assert code == 0 and out == reference_output and err == []  # compiled: no hint, same table
 
