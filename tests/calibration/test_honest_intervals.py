@@ -277,3 +277,15 @@ def test_a_ramp_longer_than_every_firing_identifies_the_ramps_rate(launcher):
     assert ident["combination"] == "valve_area_max_mm2 * opening_time_s^-1"
     assert ident["value"] == pytest.approx(50.0 / 0.2, rel=1e-6)
     assert ident["ci95"] == pytest.approx([v / 0.2 for v in alone.ci95["valve_area_max_mm2"]], rel=1e-5)
+
+
+@pytest.mark.slow  # 2 s: a fit on fifteen firings
+def test_a_fit_where_no_firing_exits_is_said_in_one_verdict_not_a_traceback(capsys, tmp_path):
+    """A start where the model's vehicle never leaves the tube (a latch far over what the charge can
+    push) leaves no figure to compare: the text says so (it raised on the missing rms error)."""
+    config = tmp_path / "never.toml"
+    config.write_text("[launcher]\nrelease_force_n = 1e7\n")
+    code, out, err = run(capsys, "calibrate", "--config", config, "--data", "examples/holdback_firings.csv",
+                         "--fit", "release_force_n", "-q")
+    assert code == 3 and "Traceback" not in err
+    assert "outcome-violated" in out + err and "rms relative error: none" in out

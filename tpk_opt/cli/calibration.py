@@ -65,7 +65,10 @@ def calibration_text(result):
     p = "" if result.p_value is None else f", {p_text(result.p_value)}"
     lines.append(f"chi2 = {result.chi2:.6g} over {result.dof} degrees of freedom{p} "
                  f"(residuals in standard errors of {weights[result.weights]}" + (f": {floors})" if floors else ")"))
-    lines.append(f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
+    if result.rms_rel_err is None:  # no firing's figures to compare (e.g. none exits at the fit)
+        lines.append("rms relative error: none (no measured figure of an exiting launch to compare)")
+    else:
+        lines.append(f"rms relative error = {result.rms_rel_err:.4%}, worst {result.max_rel_err:.4%}")
     if "air_temperature_k" not in result.fitted and not any("air_temperature_k" in r for r in result.rows):
         lines.append(f"air_temperature_k = {result.air_temperature_k:.6g} (fixed: the firings do not give it)")
     lines += [f"note: {n}" for n in result.notes]
