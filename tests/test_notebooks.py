@@ -68,7 +68,8 @@ def test_notebook_is_committed_with_its_outputs(path):
     assert sum(n for _, n in cell_texts(nb)) >= 7
 
 
-@pytest.mark.slow  # about 110 s: the sizing and schedule sections solve dozens of NLPs
+@pytest.mark.extended  # about 170 s: the sizing and schedule sections solve dozens of NLPs (run it, or
+# tools/execute_notebooks.py, after changing anything a notebook prints)
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
 def test_notebook_executes_and_its_committed_outputs_are_fresh(path, monkeypatch):
     sys.path.insert(0, str(ROOT / "tools"))

@@ -201,7 +201,7 @@ def test_the_95_percent_intervals_cover_the_truth_in_about_95_percent_of_campaig
     assert np.all(covered >= 0.93) and np.all(covered <= 0.97), covered
 
 
-@pytest.mark.slow
+@pytest.mark.extended  # about 40 s (the 200-campaign study is extended too)
 def test_the_95_percent_intervals_cover_the_truth_in_most_of_40_campaigns(launcher):
     # 40 campaigns: 3.4 % binomial spread (0.85: 3 of them below); the extended job runs 200
     hits, _ = coverage_campaigns(launcher, 40)
@@ -308,7 +308,7 @@ def test_a_fit_that_interpolates_its_firings_keeps_the_stated_errors(launcher):
     assert fit.standard_errors["valve_area_max_mm2"] == pytest.approx(float(np.sqrt(1 / (jac.T @ jac))[0, 0]), rel=1e-3)
 
 
-@pytest.mark.slow
+@pytest.mark.extended  # about 37 s: a robust table built and gated
 def test_the_box_the_firings_support_builds_a_robust_table_that_passes_the_gate(capsys, tmp_path):
     # examples/test_firings.csv -> the fitted configuration with its box -> table --robust -> check --robust
     from pathlib import Path

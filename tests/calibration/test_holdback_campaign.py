@@ -13,6 +13,7 @@ DATA = ["--data", "examples/holdback_firings.csv", "--fit", "valve_area_max_mm2"
 pytestmark = pytest.mark.slow
 
 
+@pytest.mark.extended  # 9 s; the misfit status itself is tested on smaller cases
 def test_without_the_release_force_the_campaign_is_a_misfit(capsys):
     code, out, _ = run(capsys, "calibrate", *DATA, "--json", "-q")
     result = json.loads(out)
@@ -28,6 +29,7 @@ def test_with_the_release_force_every_interval_holds_the_truth(capsys):
         assert low < truth < high, key
 
 
+@pytest.mark.extended  # 21 s: two variants fitted
 def test_compare_prefers_the_holdback(capsys):
     code, out, _ = run(capsys, "calibrate", *DATA, "--compare", "ideal,holdback", "--json", "-q")
     rows = {v["name"]: v for v in json.loads(out)["variants"]}

@@ -153,6 +153,7 @@ def test_a_process_pool_left_by_an_exception_ends_its_workers():
 
 
 # ---------------------------------------------------------------- a failed schedule is no schedule
+@pytest.mark.slow  # the default suite's time (2 minutes on two cores)
 def test_an_infeasible_schedule_prints_no_figures_and_writes_no_csv(capsys, tmp_path):
     out_csv = tmp_path / "schedule.csv"
     code, out, err = run(capsys, "schedule", "--pressure", "11", "--max-rate-deg-s", "300", "-o", out_csv)
@@ -303,6 +304,7 @@ def test_a_design_over_depths_out_of_reach_is_infeasible_without_the_joint_probl
     assert time.monotonic() - start < 20  # was > 590 s for 10:500:10 before the screening (about 13 s now)
 
 
+@pytest.mark.slow  # the default suite's time (2 minutes on two cores)
 def test_a_table_far_below_the_launcher_is_quick_and_all_no_exit(capsys, tmp_path):
     start = time.monotonic()
     code, out, err = run(capsys, "table", "--depths", "1200:2000:200", "-o", tmp_path / "deep.csv")
@@ -311,8 +313,8 @@ def test_a_table_far_below_the_launcher_is_quick_and_all_no_exit(capsys, tmp_pat
     assert "table: 5 rows (0 inserted): 5 no-exit" in err and time.monotonic() - start < 15
 
 
-@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated"),
-                                             pytest.param(signal.SIGINT, 130, "interrupted", marks=pytest.mark.slow)])
+@pytest.mark.slow  # 3 s each: the default suite's time (tests/cli/test_signals_and_streams.py runs the quick ones)
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")])
 def test_a_signal_stops_a_long_check_inside_the_integrator(tmp_path, sig, code, word):
     """CasADi catches an exception a signal raises inside one of its calls ("rhs failed:
     KeyboardInterrupt") and goes on; the CLI raises it again until it unwinds, so a long ``check``

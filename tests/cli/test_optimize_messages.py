@@ -4,7 +4,10 @@ reports IPOPT's own status and iterations (it said "IPOPT", 0 iterations, while 
 "Infeasible_Problem_Detected after 62 iterations")."""
 import json
 
+import pytest
 from conftest import run_cli as run
+
+pytestmark = pytest.mark.slow  # 3 s: the default suite's time
 
 
 def _optimize(capsys, tmp_path, limit_g, pressure):

@@ -78,7 +78,7 @@ PARSED_ONLY = {
         "(slow) compiles the default launcher once and runs a table on it; the page's cache info and clear run",
     "tpk-opt table --robust --config fitted_box.toml -o table.csv":
         "tests/calibration/test_firings_fit.py::test_the_box_the_firings_support_builds_a_robust_table_that_"
-        "passes_the_gate (slow) builds this robust table from the fitted box and gates it",
+        "passes_the_gate (-m extended) builds this robust table from the fitted box and gates it",
     "tpk-opt check table.csv --workers 2":
         "tests/gate/test_point_workers.py: the workers' report is the serial one, and (slow) check --every-step "
         "--workers 2 stopped by a signal",

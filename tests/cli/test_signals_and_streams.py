@@ -272,7 +272,7 @@ def test_export_json_puts_no_header_on_stdout(capsys, tmp_path):
     assert code == 0 and json.loads(out)["file"] == str(header) and header.read_text() == payload["text"]
 
 
-@pytest.mark.slow
+@pytest.mark.extended  # about 40 s: thirteen interrupted checks
 def test_ctrl_c_during_a_parallel_check_exits_130_every_time(tmp_path):
     """``check --workers 2 --every-step --robust`` of an 89-row table, Ctrl-C (SIGINT to the process group)
     10-15 s in: "interrupted" and no exit in 4 of 13 tries before (issue 46)."""

@@ -361,7 +361,7 @@ def test_shipped_table_passes_with_no_excused_point(capsys):
 @pytest.mark.parametrize("config, grid", [
     # slow: 15 inserted rows resolve a jump of the best setting between branches down to 1 mm (about 16 s)
     pytest.param("[mission]\nmax_overload_g = 30\n", ["--pressures", "7:11:2"], marks=pytest.mark.slow),
-    ("", ["--depths", "150:200:25"])])
+    pytest.param("", ["--depths", "150:200:25"], marks=pytest.mark.slow)])  # 5 s: the default suite's time
 def test_hard_tables_are_written_complete_and_pass(capsys, tmp_path, config, grid):
     cfg = _toml(tmp_path, config)
     path = tmp_path / "hard.csv"
@@ -371,6 +371,7 @@ def test_hard_tables_are_written_complete_and_pass(capsys, tmp_path, config, gri
     assert code == 0 and "PASS" in out, out
 
 
+@pytest.mark.slow  # the default suite's time (2 minutes on two cores)
 def test_every_step_certifies_the_intervals(capsys, launcher, tmp_path):
     from tpk_opt.config.tablefile import carrier_steps
     from tpk_opt.gate.steps import step_depths

@@ -89,6 +89,7 @@ def test_a_one_row_table_short_of_the_target_fails(la):
     assert any("but the gate's search finds a safe setting closer to the target here" in ln for ln in lines), lines
 
 
+@pytest.mark.slow  # the default suite's time (2 minutes on two cores)
 def test_every_row_more_closed_fails(la, shipped):
     table = copy.deepcopy(shipped)
     for i in range(9):  # the 2-10 bar rows

@@ -32,6 +32,7 @@ def single_volume_exit_speed(launcher, pressure_bar):
     return math.sqrt(2.0 * kinetic / launcher.vehicle_mass_kg)
 
 
+@pytest.mark.slow  # the default suite's time (2 minutes on two cores)
 @pytest.mark.parametrize("pressure_bar", [2.0, 11.0])
 def test_launch_tends_to_the_single_volume_expansion(launcher, pressure_bar):
     exact = single_volume_exit_speed(launcher, pressure_bar)

@@ -181,7 +181,9 @@ def _regressions():
 #: a minute, and gating their rows 10-40 s), and so do 4 and 5 (the default suite's time).
 DEFAULT_SEEDS = range(2, 4)
 #: Seeds of the seed model that the slow job runs (see DEFAULT_SEEDS).
-SLOW_SEED_MODEL_SEEDS = (0, 1, 4, 5)
+#: Seeds of slow launches in the slow job (0 and 1, 26-30 s each, with -m extended).
+SLOW_SEED_MODEL_SEEDS = (4, 5)
+EXTENDED_SLOW_SEEDS = (0, 1)
 
 
 @pytest.mark.parametrize("seed", DEFAULT_SEEDS)
@@ -204,23 +206,25 @@ def test_fuzzed_real_air_launchers(seed):
 #: Fuzzed launchers of the slow job (``TPK_OPT_FUZZ_CASES=400 python -m pytest -m slow -n 2`` for more);
 #: every second one refines its table.
 SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "4"))
+#: Of those, the ones beyond CI's budget (12-72 s each): run with -m extended.
+EXTENDED_CASES = (7, 8, 9)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", SLOW_SEED_MODEL_SEEDS)
+@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.slow) for s in SLOW_SEED_MODEL_SEEDS]
+                         + [pytest.param(s, marks=pytest.mark.extended) for s in EXTENDED_SLOW_SEEDS])
 def test_fuzzed_launchers_of_slow_launches(seed):
     run_case(random_launcher(seed, variants=False), refine=False)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", range(6, 6 + SLOW_CASES))
+@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.extended if s in EXTENDED_CASES
+                                               else pytest.mark.slow) for s in range(6, 6 + SLOW_CASES)])
 def test_fuzzed_launchers_many(seed):
     run_case(random_launcher(seed), refine=seed % 2 == 0)
 
 
 #: Regression cases beyond CI's budget (``-m extended``): the closure case's refined, confirmed and
 #: gated table costs about 100 s.
-EXTENDED_REGRESSIONS = ("the scan returned a closure-limited opening",)
+EXTENDED_REGRESSIONS = ("the scan returned a closure-limited opening", "refinement inserted rows without bound")
 
 
 def _regression_params():

@@ -119,7 +119,7 @@ def test_a_pair_of_columns_is_flagged_where_a_temperature_between_is_over_the_li
     assert 0 < len(pairs) < len(peaks), {j: max(n) for j, n in peaks.items()}
 
 
-@pytest.mark.slow
+@pytest.mark.extended  # about 70 s
 def test_a_45_g_2d_table_converges_and_passes_the_gate(la45):
     """58 and 66 m at 278 and 308 K under 45 g (every row overload-limited): the refinement ends
     with nothing failing before its last round, and ``tpk-opt check`` passes the table, its

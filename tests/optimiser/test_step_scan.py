@@ -118,8 +118,8 @@ def launches(monkeypatch):
     return count
 
 
-@pytest.mark.parametrize("depth_m, fewer", [(160.0, 0.75), (300.0, 0.75),
-                                             pytest.param(450.0, 0.95, marks=pytest.mark.slow)])  # 450 m: 4 s
+@pytest.mark.slow  # 2-8 s each: the default suite's time
+@pytest.mark.parametrize("depth_m, fewer", [(160.0, 0.75), (300.0, 0.75), (450.0, 0.95)])
 def test_the_pruned_scan_finds_the_full_scans_best_far_past_the_launcher(launcher, launches, monkeypatch, depth_m,
                                                                        fewer):
     """The default launcher at 160 m (speed-limited, 7.5 m/s), 300 m (valve-limited, 4.2 m/s) and

@@ -54,7 +54,7 @@ def _every_step_passed(report):
 EVERY_STEP_DEFAULT_2D = os.environ.get("TPK_OPT_EVERY_STEP_2D") == "1"
 
 
-@pytest.mark.slow
+@pytest.mark.extended  # about 55 s
 def test_the_default_2d_table_is_refined_until_it_passes_the_gate():
     """``tpk-opt table --temperatures 278:308:15`` (34 s): it once failed its own check at a cell
     centre (96.25 m) and between columns (99.35 m). With ``TPK_OPT_EVERY_STEP_2D=1`` the check

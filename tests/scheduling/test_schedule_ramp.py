@@ -5,6 +5,7 @@ import pytest
 from tpk_opt import schedule
 
 
+@pytest.mark.slow  # the default suite's time (2 minutes on two cores)
 def test_a_schedule_honours_the_opening_ramp(launcher):
     instant = schedule(launcher, 6.0, max_rate_deg_s=300.0)
     ramp = schedule(launcher.replace(opening_time_s=0.01), 6.0, max_rate_deg_s=300.0)

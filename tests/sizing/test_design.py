@@ -68,6 +68,7 @@ def designs(launcher):
     return {key: design(launcher, [key], key) for key in keys}
 
 
+@pytest.mark.slow  # the designs take 10 s: the default suite's time
 @pytest.mark.parametrize("key", ["cylinder_pressure_bar", "cylinder_volume_m3", "chamber_volume_m3", "stroke_m"])
 def test_single_key_design_is_minimal(launcher, designs, key):
     """The design serves every depth (its table all ok, passed by the gate), and 1 % less of the value
@@ -84,6 +85,7 @@ def test_single_key_design_is_minimal(launcher, designs, key):
     assert best_safe_speed(smaller, 11.0, launcher.max_overload_g) < launcher.target_speed_mps - REACH_MARGIN_MPS
 
 
+@pytest.mark.slow  # the designs fixture: the default suite's time
 def test_what_binds_each_design(designs):
     """The charge is held by the overload limit at 11 bar (the valve not fully open), the volumes and
     the stroke by the open valve there."""
