@@ -95,7 +95,7 @@ def validate_overrides(launcher, overrides, rules=True):
     not be). Without ``rules`` (the adaptive simulation, which reliability's FORM also evaluates
     beyond a key's range, where a normal law's tail lies) only the numbers are checked."""
     for name, value in overrides.items():
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        if not finite_real(value):
             raise InputError(f"{name} = {value!r}: must be a finite number")
         key = _CONFIGURATION_KEY.get(name) if rules else None
         if key is None:
@@ -107,6 +107,11 @@ def validate_overrides(launcher, overrides, rules=True):
             launcher.replace(**{field: float(value) / factor}, **alone)
         except ConfigError as exc:
             raise InputError(f"{name} = {value!r}: {exc}") from None
+
+
+def finite_real(value):
+    """True for a finite real number of any numeric type (``numpy.int64(6)`` too; not a bool)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 #: The overrides' configuration keys: SI name -> (key, factor from the key's unit to SI).

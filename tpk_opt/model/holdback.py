@@ -16,7 +16,7 @@ import numpy as np
 
 from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import SolverError
-from tpk_opt.model.dynamics import PARAM, held
+from tpk_opt.model.dynamics import held, release_margin
 
 #: Largest number of regula-falsi iterations that place the release between two samples.
 RELEASE_ITERATIONS = 100
@@ -26,10 +26,9 @@ def margins(run, ys, p):
     """The release margin ``(P2 - P_out) F_p - R`` [N] at the scaled states ``ys`` (columns) of a
     launch ``run`` (:class:`tpk_opt.model.simulate._Launch`) with the parameters ``p``."""
     model = run.model
-    p2 = call_columns(model.histories, ys * run.scale[:, None], np.asarray(p, float))[
-        model.HISTORY_OUTPUTS.index("p2_pa")]
-    drive = (np.asarray(p2, float).ravel() - p[PARAM.pressure_out_pa]) * model.geometry.piston_area_m2
-    return drive - p[PARAM.release_force_n]
+    s = ys * run.scale[:, None]
+    p2 = call_columns(model.histories, s, np.asarray(p, float))[model.HISTORY_OUTPUTS.index("p2_pa")]
+    return release_margin(model.geometry, s, p, np.asarray(p2, float).ravel())
 
 
 def holds(run, p):

@@ -16,7 +16,6 @@ CVODES runs Adams-Moulton with functional iteration at ``rtol = 1e-10`` and
 ``atol = 1e-12`` on states scaled to order one.
 """
 import math
-import numbers
 import re
 import threading
 
@@ -27,9 +26,19 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.config.valve import check_open_area
 from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
+from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.core.status import LaunchStatus
 from tpk_opt.model import holdback
-from tpk_opt.model.dynamics import PARAM, STATE, STATES, held, parameter_vector, released, validate_overrides
+from tpk_opt.model.dynamics import (
+    PARAM,
+    STATE,
+    STATES,
+    finite_real,
+    held,
+    parameter_vector,
+    released,
+    validate_overrides,
+)
 from tpk_opt.model.integrators import TimedIntegrator
 from tpk_opt.model.launch_model import launch_model
 from tpk_opt.model.launch_result import HISTORIES, LaunchResult
@@ -81,7 +90,7 @@ def validate_operating_point(launcher, pressure_bar, area_mm2):
     The pressure is the launcher's depth: at least the surface pressure (``sea.surface_pressure_bar``;
     below it is a depth above the sea) and below the cylinder charge. Any real number type is taken
     (``numpy.int64(6)`` too); a bool, a string or a non-finite value is not."""
-    if not _real(pressure_bar) or pressure_bar <= 0:
+    if not finite_real(pressure_bar) or pressure_bar <= 0:
         raise InputError(f"pressure_bar = {pressure_bar!r}: must be a finite number > 0")
     if pressure_bar < launcher.surface_pressure_bar:
         raise InputError(f"pressure_bar = {pressure_bar!r}: below the surface pressure sea.surface_pressure_bar = "
@@ -89,14 +98,9 @@ def validate_operating_point(launcher, pressure_bar, area_mm2):
     if pressure_bar >= launcher.cylinder_pressure_bar:
         raise InputError(f"pressure_bar = {pressure_bar!r}: must be below the cylinder charge "
                          f"launcher.cylinder_pressure_bar = {launcher.cylinder_pressure_bar!r}")
-    if not _real(area_mm2) or area_mm2 <= 0:
+    if not finite_real(area_mm2) or area_mm2 <= 0:
         raise InputError(f"area_mm2 = {area_mm2!r}: must be a finite number > 0")
     check_open_area(area_mm2, launcher.valve_area_max_mm2)
-
-
-def _real(value):
-    """True for a finite real number of any numeric type (not a bool)."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 class _Launch:
@@ -271,8 +275,6 @@ def _cvodes_failure(exc):
     """One line from a CasADi integrator error: CVODES's return code where it has one. A signal that
     arrived meanwhile is raised instead (CasADi reports an integration it interrupted as a failed one:
     :mod:`tpk_opt.core.interrupt`)."""
-    from tpk_opt.core.interrupt import raise_if_received
-
     raise_if_received()
     code = re.search(r'CVode returned "(\w+)"', str(exc))
     return code.group(1) if code else (str(exc).strip().splitlines() or ["failed"])[-1][:200]

@@ -75,19 +75,19 @@ def rk4_hold_states(ode, y0, hold, scale, grid, corner=None):
     """
     q_held, q_moving, margin = hold
     yk = y0 / scale
-    let_go = margin(yk)[0] >= 0.0
+    g0, rate0 = margin(yk)
+    let_go = g0 >= 0.0
     y_r, tau_r = yk, 0.0 * yk[0]
     for k in range(len(grid) - 1):
         h = float(grid[k + 1] - grid[k])
         at = None if corner is None else corner - float(grid[k])
-        g0, rate0 = margin(yk)
         trial = rk4_step(ode, yk, h, q_held, at)
         g1, rate1 = margin(trial)
         crossing = ca.logic_and(ca.logic_not(let_go), g1 >= 0.0)
         theta = hermite_root(g0, h * rate0, g1, h * rate1)
         y_r = ca.if_else(crossing, rk4_step(ode, yk, theta * h, q_held, at), ca.if_else(let_go, y_r, trial))
         tau_r = ca.if_else(crossing, float(grid[k]) + theta * h, ca.if_else(let_go, tau_r, float(grid[k + 1])))
-        let_go, yk = ca.logic_or(let_go, crossing), trial
+        let_go, yk, g0, rate0 = ca.logic_or(let_go, crossing), trial, g1, rate1  # the next step starts at the trial
     span, nodes, yk = 1.0 - tau_r, [y_r], y_r
     for k in range(len(grid) - 1):
         start = tau_r + span * float(grid[k])

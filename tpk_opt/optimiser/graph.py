@@ -154,26 +154,22 @@ def shooting_graph(geometry, n_intervals=N_INTERVALS, series=False, compiled=Fal
     :class:`Shooter`; ``compiled``: the form the compiled cache stores, see
     :meth:`~tpk_opt.gas.thermo.GasChoice.symbol_type`)."""
     model, ode, scale, w, par, p, p_ext, q_val = _extended_inputs(geometry, series, compiled)
-    if not geometry.holdback:
-        states, n, ndot, _ = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, p_ext, n_intervals,
-                                        ramp_corner(geometry, w, p))
-        return ShootingGraph(w, par, states[list(PHYSICAL), :], n, ndot, None)
-    states, n, ndot, release = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, released(p_ext),
-                                          n_intervals, ramp_corner(geometry, w, p), holdback(model, p_ext, q_val))
-    return ShootingGraph(w, par, states[list(PHYSICAL), :], n * release[RELEASE.let_go],
-                         ndot * release[RELEASE.let_go], release)
+    hold = holdback(model.margin, scale, p_ext, q_val, q_val[-1]) if geometry.holdback else None
+    states, n, ndot, release = rk4_launch(ode, model.initial(p), q_val, scale, model.overload, p_ext, n_intervals,
+                                          ramp_corner(geometry, w, p), hold)
+    return ShootingGraph(w, par, states[list(PHYSICAL), :], n, ndot, release)
 
 
-def holdback(model, p_ext, q):
+def holdback(margin_function, scale, p_ext, q, launch_time_s):
     """``(q_held, q_moving, margin)`` of :func:`~tpk_opt.optimiser.discretisation.rk4_hold_states`:
-    the scaled model's parameters ``q = [p_ext; T]`` with the latch holding and gone, and the release
-    margin of a scaled state with its rate per unit of the grid's ``tau`` (the launch time ``T``
-    times its rate in time)."""
-    scale = ca.DM(model.scale)
-
+    the scaled model's parameters ``q`` (``p_ext`` first) with the latch holding and gone, and the
+    margin until the vehicle moves of a scaled state (``margin_function(s, p_ext) -> (g, dg/dt)`` of
+    the unscaled state, :attr:`~tpk_opt.model.launch_model.LaunchModel.margin`, ``scale`` the states')
+    with its rate per unit of the grid's ``tau`` (the launch time ``launch_time_s`` [s] times its rate
+    in time)."""
     def margin(y):
-        g, rate = model.margin(y * scale, p_ext)
-        return g, rate * q[-1]
+        g, rate = margin_function(y * scale, p_ext)
+        return g, rate * launch_time_s
 
     return held(q), released(q), margin
 
@@ -194,15 +190,17 @@ def rk4_launch(ode, y0, q, scale, overload, p_overload, n_intervals=N_INTERVALS,
     ``overload(states, p_overload)`` at every point of the grid of ``n_intervals`` steps. With
     ``hold`` (:func:`holdback`) the launch starts on the holdback's latch, and the points are the
     motion's from the release (:func:`~tpk_opt.optimiser.discretisation.rk4_hold_states`, whose
-    ``release`` is returned; else ``None``)."""
+    ``release`` is returned; else ``None``): the overload is the motion's (the latch gone), 0 where
+    the latch has not let go within the launch time."""
     grid = time_grid(n_intervals)
-    if hold is None:
-        states, release = rk4_states(ode, y0, q, scale, grid, corner), None
-    else:
-        states, release = rk4_hold_states(ode, y0, hold, scale, grid, corner)
     nodes = len(grid)
-    n, ndot = overload.map(nodes)(states, ca.repmat(p_overload, 1, nodes))
-    return states, n, ndot, release
+    if hold is None:
+        states = rk4_states(ode, y0, q, scale, grid, corner)
+        n, ndot = overload.map(nodes)(states, ca.repmat(p_overload, 1, nodes))
+        return states, n, ndot, None
+    states, release = rk4_hold_states(ode, y0, hold, scale, grid, corner)
+    n, ndot = overload.map(nodes)(states, ca.repmat(released(p_overload), 1, nodes))
+    return states, n * release[RELEASE.let_go], ndot * release[RELEASE.let_go], release
 
 
 @functools.lru_cache(maxsize=8)

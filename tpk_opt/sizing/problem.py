@@ -44,12 +44,11 @@ from tpk_opt.model.dynamics import (
     held,
     initial_state,
     motion_margin,
-    released,
     rhs,
 )
 from tpk_opt.model.launch_model import state_scale
 from tpk_opt.optimiser.discretisation import N_INTERVALS, overload_points
-from tpk_opt.optimiser.graph import RELEASE, ROW, SCALE_REFERENCE, columns, ramp_corner, rk4_launch, row_inputs
+from tpk_opt.optimiser.graph import ROW, SCALE_REFERENCE, columns, holdback, ramp_corner, rk4_launch, row_inputs
 from tpk_opt.optimiser.setting import MIN_OPENING
 
 #: The launcher values a design may change (configuration keys, user units).
@@ -105,17 +104,9 @@ def _sized_scenario(geometry, n_intervals):
     if geometry.holdback:  # as the design path: the hold marched, the motion on the grid from the release
         g = motion_margin(sized, s, p)
         margin_of = ca.Function("margin_sized", [s, p_size], [g, ca.jtimes(g, s, ode(s, ca.vertcat(held(p), size)))])
-
-        def margin(y_k):
-            g_k, rate = margin_of(y_k * scale_of(size_in), p_sized)
-            return g_k, rate * q_row[-1]
-
-        hold = (held(q_sized), released(q_sized), margin)
+        hold = holdback(margin_of, scale_of(size_in), p_sized, q_sized, q_row[-1])
     states, n_grid, ndot, release = rk4_launch(scaled, initial(p_sized), q_sized, scale_of(size_in), overload,
-                                               p_sized if hold is None else released(p_sized), n_intervals,
-                                               ramp_corner(geometry, w, p_row), hold)
-    if release is not None:
-        n_grid, ndot = n_grid * release[RELEASE.let_go], ndot * release[RELEASE.let_go]
+                                               p_sized, n_intervals, ramp_corner(geometry, w, p_row), hold)
     return ca.Function("tpk_sized_scenario", [w, par, size_in],
                        [states[STATE.x_m, -1], states[STATE.v_mps, -1], overload_points(n_grid, ndot, w[1], release)],
                        ["w", "par", "size"], ["x_end_m", "v_end_mps", "overload_g"])
