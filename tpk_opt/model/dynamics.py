@@ -99,7 +99,7 @@ def validate_overrides(launcher, overrides, rules=True):
             raise InputError(f"{name} = {value!r}: must be a finite number")
         key = _CONFIGURATION_KEY.get(name) if rules else None
         if key is None:
-            continue  # not an override (parameter_vector says so) or the stroke (a geometry key, checked there)
+            continue  # not an override (parameter_vector says so)
         field, factor = key
         alone = {f"{prefix}{field}": 0.0 for prefix in ("tolerance_", "uncertainty_")
                  if hasattr(launcher, f"{prefix}{field}")}
@@ -114,9 +114,10 @@ def finite_real(value):
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
-#: The overrides' configuration keys: SI name -> (key, factor from the key's unit to SI).
-_CONFIGURATION_KEY = {spec.si_name: (key, spec.to_si) for key, spec in USER_PARAMETERS.items()
-                      if spec.si_name not in (None, "pressure_out_pa", "area_m2")}
+#: The overrides' configuration keys: SI name -> (key, factor from the key's unit to SI); the stroke,
+#: no entry of the parameter vector but an override of a row, by its own name.
+_CONFIGURATION_KEY = {spec.si_name or key: (key, spec.to_si) for key, spec in USER_PARAMETERS.items()
+                      if spec.si_name not in ("pressure_out_pa", "area_m2")}
 
 
 def initial_state(geometry, p):

@@ -7,7 +7,6 @@ neighbouring depth) with the scan as its fallback; a table solves all its
 rows together (``method="auto"``).
 """
 from tpk_opt.config.params import Launcher
-from tpk_opt.core.errors import ConfigError, InputError
 from tpk_opt.model.dynamics import validate_overrides
 from tpk_opt.model.simulate import validate_operating_point
 from tpk_opt.optimiser.methods import solve_settings
@@ -55,12 +54,7 @@ def optimize(launcher: Launcher, pressure_bar: float, target_speed_mps: float | 
         With ``fallback=False``: the method did not settle the row (IPOPT's status in the message).
     """
     validate_operating_point(launcher, pressure_bar, launcher.valve_area_max_mm2)
-    validate_overrides(launcher, {k: v for k, v in physics.items() if k != "stroke_m"})
-    if "stroke_m" in physics:  # a geometry key, not a parameter of the launch: checked as the configuration does
-        try:
-            launcher.replace(stroke_m=physics["stroke_m"])
-        except ConfigError as exc:
-            raise InputError(f"stroke_m = {physics['stroke_m']!r}: {exc}") from None
+    validate_overrides(launcher, physics)
     return solve_settings(launcher, [pressure_bar], method=method, fallback=fallback, warm_start=warm_start,
                           resimulate=resimulate, target_speed_mps=target_speed_mps, max_overload_g=max_overload_g,
                           **physics)[0]
