@@ -9,7 +9,14 @@ and JSON files hold the plain words.
 import enum
 
 
-class Status(enum.StrEnum):
+class _Words(enum.StrEnum):
+    """A vocabulary of statuses: plain words, shown as the words themselves (``'ok'``)."""
+
+    def __repr__(self):
+        return repr(self.value)
+
+
+class Status(_Words):
     """Status of a valve setting (a table row)."""
 
     #: The target exit speed is met within :data:`SPEED_TOLERANCE_MPS`, the overload under the limit.
@@ -39,11 +46,8 @@ class Status(enum.StrEnum):
     #: The optimiser failed on this row (its message says how); never safe to use.
     SOLVER_FAILED = "solver-failed"
 
-    def __repr__(self):
-        return repr(self.value)
 
-
-class LaunchStatus(enum.StrEnum):
+class LaunchStatus(_Words):
     """Status of one simulated launch (:class:`tpk_opt.model.launch_result.LaunchResult`)."""
 
     #: The vehicle left the tube.
@@ -51,11 +55,8 @@ class LaunchStatus(enum.StrEnum):
     #: It stopped or fell back before the stroke (or a holdback never let it go).
     NO_EXIT = "no-exit"
 
-    def __repr__(self):
-        return repr(self.value)
 
-
-class ScheduleStatus(enum.StrEnum):
+class ScheduleStatus(_Words):
     """Status of a valve schedule (:class:`tpk_opt.scheduling.valve_schedule.ScheduleResult`)."""
 
     #: Solved, and the adaptive re-simulation agrees.
@@ -69,11 +70,8 @@ class ScheduleStatus(enum.StrEnum):
     #: IPOPT failed (its status in the message).
     SOLVER_FAILED = "solver-failed"
 
-    def __repr__(self):
-        return repr(self.value)
 
-
-class DesignStatus(enum.StrEnum):
+class DesignStatus(_Words):
     """Status of a launcher design (:class:`tpk_opt.sizing.outcome.DesignResult`)."""
 
     #: Solved, and every row of the table at the design is ``ok``.
@@ -82,9 +80,6 @@ class DesignStatus(enum.StrEnum):
     TABLE_SHORT = "table-short"
     #: No design within the bounds serves every depth.
     INFEASIBLE = "infeasible"
-
-    def __repr__(self):
-        return repr(self.value)
 
 
 #: A setting meets the target when its exit speed is within this of it [m/s].
