@@ -10,7 +10,10 @@ used by the schedule optimiser and by its adaptive re-simulation alike. The main
 valve's opening ramp limits the flow area as in the fixed-setting launch
 (:func:`~tpk_opt.model.dynamics.flow_area`: the time since ignition is a state), in its
 smooth form in the optimiser (``smoothing``: the ramp's corner moves with the ball, so the RK4
-steps cannot be split at it as the design path's are).
+steps cannot be split at it as the design path's are). A holdback's hold is the same model with the
+latch that never lets go (:func:`~tpk_opt.model.dynamics.held`), its end where the release margin
+(:attr:`ScheduledModel.margin`) reaches 0, the motion after it the model with the latch gone
+(:func:`~tpk_opt.model.dynamics.released`).
 """
 import functools
 
@@ -24,9 +27,11 @@ from tpk_opt.model.dynamics import (
     STATES,
     acceleration,
     energy,
+    held,
     initial_state,
     mass_flow,
     pressures,
+    release_margin,
     rhs,
 )
 from tpk_opt.model.launch_model import state_scale
@@ -58,6 +63,10 @@ class ScheduledModel:
         ``(s, p, rate) ->`` :data:`OUTPUTS` (SI, n in g, area in mm^2).
     initial : casadi.Function
         ``(p, theta0) -> s(0)``.
+    margin : casadi.Function
+        ``(s, p, rate) -> (g, dg/dt)``: the holdback's release margin ``(P2 - P_out) F_p - R`` [N]
+        (:func:`~tpk_opt.model.dynamics.release_margin`) and its rate along the hold [N/s] (the
+        latch holding, the valve moving at ``rate``).
     """
 
     def __init__(self, geometry, valve, smoothing=0.0):
@@ -78,6 +87,9 @@ class ScheduledModel:
         self.outputs = ca.Function("outputs_scheduled", [s, p, rate],
                                    [pressures(geometry, launch)[1], mass_flow(geometry, launch, p_eff, None, smoothing),
                                     area_mm2, n, ndot, nddot, energy(geometry, launch, p_eff)])
+        g = release_margin(geometry, launch, p_eff)
+        f_held = ca.vertcat(*rhs(geometry, launch, held(p_eff), smoothing), rate)
+        self.margin = ca.Function("margin_scheduled", [s, p, rate], [g, ca.jtimes(g, s, f_held)])
         p0 = _with_area(p, valve.area_mm2(theta0) * 1e-6)
         self.initial = ca.Function("initial_scheduled", [p, theta0],
                                    [ca.vertcat(*initial_state(geometry, p0), theta0)])
