@@ -64,11 +64,30 @@ def test_export_json_of_a_structurally_failing_table_is_the_failure_object(capsy
     assert payload["violations"] == ["table: meta.grid declares a row at depth 49.61 m that the table does not have"]
 
 
-def test_check_finds_the_same_problems_export_names(capsys, tmp_path):
-    """The rule is check's: the same lines from ``check`` (which simulates the rest too)."""
-    for table, says in ((_without_a_declared_row(tmp_path),
-                         "table: meta.grid declares a row at depth 49.61 m that the table does not have"),
-                        (_with_meta_limit(tmp_path, 90.0),
-                         "table: meta.limits.max_overload_g: table 90.0, configuration 70.0")):
-        code, stdout, _ = run(capsys, "check", table, "--midpoints", "-q")
-        assert code == 1 and says in stdout.splitlines()
+@pytest.mark.parametrize("make, says", [
+    (_without_a_declared_row, "table: meta.grid declares a row at depth 49.61 m that the table does not have"),
+    (lambda tmp_path: _with_meta_limit(tmp_path, 90.0),
+     "table: meta.limits.max_overload_g: table 90.0, configuration 70.0"),
+])
+def test_check_finds_the_same_problems_export_names(capsys, tmp_path, make, says):
+    """The rule is check's: the same line from ``check`` (which simulates the rest too)."""
+    code, stdout, _ = run(capsys, "check", make(tmp_path), "--midpoints", "-q")
+    assert code == 1 and says in stdout.splitlines()
+
+
+@pytest.mark.parametrize("steps", [100, 600])  # at 10 bar: 100 steps puts 29 % of the launches over 70 g, 600 none
+def test_montecarlo_says_first_how_many_launches_are_over_the_limit(capsys, steps):
+    argv = ["montecarlo", "--pressure", "10", "--motor-steps", steps, "--samples", "400", "--workers", "1", "-q"]
+    code, out, _ = run(capsys, *argv, "--json")
+    res = json.loads(out)
+    over = round(res["fraction_over_limit"] * res["samples"])
+    assert code == 0 and (over > 100 if steps == 100 else over == 0)
+    code, out, _ = run(capsys, *argv)
+    first, *rest = out.splitlines()
+    low, high = (f"{100 * f:.3g} %" for f in res["fraction_over_limit_ci95"])
+    if over:
+        assert first == (f"over the 70 g limit: {100 * res['fraction_over_limit']:.3g} % of the launches ({over} of "
+                         f"400; 95 % interval {low} ... {high})")
+    else:
+        assert first == f"over the 70 g limit: none of the 400 launches (95 % interval {low} ... {high})"
+    assert not any("over the limit" in line for line in rest)  # said once, first

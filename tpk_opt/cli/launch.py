@@ -151,21 +151,30 @@ def cmd_montecarlo(args):
         res = montecarlo(la, pressure, steps, args.samples, args.seed, executor=pool, method=args.method)
     if samples_out is not None:
         write_output(args, samples_out, samples_csv(res), f"{res.samples} samples", "--samples-out")
-    low, high = res.fraction_over_limit_ci95
-    text = (f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps, {res.samples} launches "
-            f"(random seed {res.seed}, {res.method})\n"
-            f"  exit speed      {_fmt(res.speed_mean_mps, '.3f')} +- {_fmt(res.speed_std_mps, '.3f')} m/s "
-            f"(mean to +- {_fmt(res.speed_mean_standard_error_mps, '.1e')}; min {_fmt(res.speed_min_mps, '.3f')}, "
-            f"max {_fmt(res.speed_max_mps, '.3f')})\n"
-            f"  peak overload   mean {res.overload_mean_g:.3f} g, max {res.overload_max_g:.3f} g\n"
-            f"  over the limit  {res.fraction_over_limit:.3%} +- {res.fraction_over_limit_standard_error:.3%} of "
-            f"launches (95 % interval {low:.3%} ... {high:.3%}; limit {res.max_overload_g:g} g), "
-            f"no exit {res.fraction_no_exit:.2%}"
-            + (f"\n  {res.adaptive_fallbacks} launch(es) the design path could not settle were simulated "
-               "adaptively" if res.adaptive_fallbacks else ""))
+    text = "\n".join([_over_limit_line(res),
+                      f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps, {res.samples} launches "
+                      f"(random seed {res.seed}, {res.method})",
+                      f"  exit speed      {_fmt(res.speed_mean_mps, '.3f')} +- {_fmt(res.speed_std_mps, '.3f')} m/s "
+                      f"(mean to +- {_fmt(res.speed_mean_standard_error_mps, '.1e')}; "
+                      f"min {_fmt(res.speed_min_mps, '.3f')}, max {_fmt(res.speed_max_mps, '.3f')})",
+                      f"  peak overload   mean {res.overload_mean_g:.3f} g, max {res.overload_max_g:.3f} g",
+                      f"  no exit         {res.fraction_no_exit:.2%} of the launches"]
+                     + ([f"  {res.adaptive_fallbacks} launch(es) the design path could not settle were simulated "
+                         "adaptively"] if res.adaptive_fallbacks else []))
     emit(args, {"depth_m": depth, **res.to_dict()}, text)
     save_plots(args, lambda: plotting().montecarlo_figures(res))
     return EXIT_OK
+
+
+def _over_limit_line(res):
+    """The first line of ``montecarlo``'s text: the share of the launches over the limit, a safety figure
+    (with the count and the 95 % interval)."""
+    low, high = (f"{100 * f:.3g} %" for f in res.fraction_over_limit_ci95)
+    over, limit = round(res.fraction_over_limit * res.samples), f"over the {res.max_overload_g:g} g limit"
+    if not over:
+        return f"{limit}: none of the {res.samples} launches (95 % interval {low} ... {high})"
+    return (f"{limit}: {100 * res.fraction_over_limit:.3g} % of the launches ({over} of {res.samples}; 95 % interval "
+            f"{low} ... {high})")
 
 
 def cmd_reliability(args):
