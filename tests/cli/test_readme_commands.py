@@ -9,11 +9,13 @@ own repository) is not a bash block and is not run.
 
 * default suite: every line parses with the real parser (flags, choices), every file it reads is
   shipped or written by an earlier line, every line of the (short) README runs verbatim (about 8 s),
-  and so do the pages' short lines (:data:`QUICK`, about 3 s in all);
+  and what its lines print is what the README shows (:func:`shown_outputs`), and so do the pages'
+  short lines (:data:`QUICK`, about 3 s in all);
 * ``-m slow``: every line of every page runs verbatim, in order, one test per page (the longest,
   docs/gate.md's ``check table.csv --every-step`` and docs/calibration.md's fits, well under a
   minute each on the 2-core CI machine; ``cache build`` compiles into a temporary cache).
 """
+import difflib
 import os
 import shlex
 import shutil
@@ -112,6 +114,35 @@ def readme_commands(text=None):
     return out
 
 
+def shown_outputs(text=None):
+    """What the README shows its lines print: ``[(line number, (first, last), shown text)]``.
+
+    A plain fenced block (```` ``` ```` with no language) that follows a ``bash`` block, with nothing but
+    blank lines between, shows what the ``tpk-opt`` lines of that block (those between its fence lines
+    ``first`` and ``last``) print on stdout, one after the other (stderr, the progress, is not shown)."""
+    lines = (text if text is not None else README.read_text(encoding="utf-8")).splitlines()
+    out, bash, i = [], None, 0
+    while i < len(lines):
+        if not lines[i].startswith("```"):
+            i += 1
+            continue
+        end = next(k for k in range(i + 1, len(lines)) if lines[k].startswith("```"))
+        info = lines[i][3:].strip()
+        if info == "" and bash is not None and not any(ln.strip() for ln in lines[bash[1]:i]):
+            out.append((i + 1, bash, "\n".join(lines[i + 1:end]) + "\n"))
+        bash = (i + 1, end + 1) if info == "bash" else None
+        i = end + 1
+    return out
+
+
+def normalised(text):
+    """What a shown output and a printed one are compared as: the lines less their trailing spaces, less
+    blank lines at either end. Nothing else is normalised: the lines the README shows hold nothing that
+    differs between runs or machines (no timing, no absolute path, no date), so any other difference is
+    a README that shows what the command does not print."""
+    return [line.rstrip() for line in text.strip("\n").splitlines()]
+
+
 COMMANDS = readme_commands()
 #: Each page's command lines: ``{page name: [(line number, argv)]}`` (pages without any left out).
 PAGE_COMMANDS = {page.name: lines for page in PAGES if (lines := readme_commands(page.read_text(encoding="utf-8")))}
@@ -181,7 +212,8 @@ def _run(argv, capsys):
 
 
 def _run_lines(name, lines, directory, capsys, only=None, skip=()):
-    ran = set()
+    """Run the lines in order, each to its documented exit code: ``{line number: stdout}``."""
+    ran, printed = set(), {}
     for number, argv in lines:
         line = " ".join(argv)
         if (only is not None and line not in only) or line in skip or line in ran:
@@ -192,16 +224,36 @@ def _run_lines(name, lines, directory, capsys, only=None, skip=()):
         assert code == expected and says in err, f"{name}:{number}: {line}: exit {code}: {err}"
         for f in _writes(argv):
             assert (directory / f).is_file(), f"{name}:{number}: {f} not written"
+        printed[number] = out
+    return printed
 
 
 def _has_compiler():
     return shutil.which(os.environ.get("CC", "cc")) is not None or shutil.which("gcc") is not None
 
 
-def test_every_readme_line_runs_verbatim_in_order(workdir, capsys):
+def test_the_output_finder_pairs_each_shown_output_with_its_bash_block():
+    text = ("```bash\ntpk-opt a   # one\ntpk-opt b\n```\n\n```\nA\nB  \n```\n"
+            "```bash\ntpk-opt c\n```\ntext\n```\nnot an output\n```\n```python\nx\n```\n```\nnor this\n```\n")
+    assert shown_outputs(text) == [(6, (1, 4), "A\nB  \n")]
+    assert [n for n, _ in readme_commands(text)] == [2, 3, 11]
+    assert normalised("\nA\nB  \n\n") == ["A", "B"]
+
+
+def test_the_readme_shows_what_its_tour_prints():
+    shown = {argv[1] for _, (first, last), _ in shown_outputs() for n, argv in COMMANDS if first < n < last}
+    assert {"table", "check", "export", "report"} <= shown
+
+
+def test_every_readme_line_runs_verbatim_in_order_and_prints_what_the_readme_shows(workdir, capsys):
     if not _has_compiler():
         pytest.skip("export --self-test needs a C compiler")
-    _run_lines("README.md", COMMANDS, workdir, capsys)
+    printed = _run_lines("README.md", COMMANDS, workdir, capsys)
+    for number, (first, last), shown in shown_outputs():
+        got = "".join(printed[n] for n, _ in COMMANDS if first < n < last)
+        diff = "\n".join(difflib.unified_diff(normalised(shown), normalised(got), "README.md shows", "printed",
+                                               lineterm=""))
+        assert normalised(got) == normalised(shown), f"README.md:{number}: the output shown is not printed:\n{diff}"
 
 
 def test_the_pages_quick_lines_run_verbatim(workdir, capsys):
