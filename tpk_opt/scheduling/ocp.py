@@ -19,6 +19,32 @@ node but the first is a decision (multiple shooting)::
 States are scaled to order one, the angles by the closing angle, ``e`` by the
 limit. Built once per launcher geometry, valve, grid and objective; solved by
 IPOPT with exact derivatives.
+
+A launcher with a holdback (``release_force_n`` ``R`` > 0) launches in two phases. The hold: the
+vehicle on its stops and the chamber filling, over a free hold time ``t_h`` (in :data:`T_REF_S`,
+``>= 0``) with the valve at the schedule's first angle ``theta_0``, :func:`hold_segments` more
+segments of RK4 steps with the latch that never lets go (:func:`~tpk_opt.model.dynamics.held`),
+their end states decisions too. The release closes the hold, an equality::
+
+    ((P2 - P_out) F_p - R) / R = 0        at the hold's end (dynamics.release_margin)
+
+then the motion runs as above from the hold's end state with the latch gone
+(:func:`~tpk_opt.model.dynamics.released`), ``T`` its own time, and the overload at the release
+itself (the jump to ``(R - F_f) / m``) is one more constraint point. The schedule's nodes are
+``0``, then ``t_h + T k / K`` (the angle ``theta_0`` held until the release).
+
+Why the angle is held through the hold: with the vehicle at rest and adiabatic walls the state at
+the release does not depend on how the valve moved before it (the cylinder expands on its isentrope
+and the chamber's energy is the enthalpy it received, both functions of the mass moved alone, and
+the release is at a fixed chamber pressure); only the angle at the release matters, and
+``theta_0`` is free. A moving hold angle would leave IPOPT a flat valley of equal schedules (and
+long holds with the valve nearly shut, where coarse hold steps misplace the release); a held one
+leaves one. The margin then rises monotonically with ``t_h`` (the chamber fills at a fixed volume
+through a fixed opening), so the equality has one root and is differentiable: no complementarity,
+and no RK4 step sees the acceleration's jump. With wall heat the hold's path matters a little, and
+the held angle is a restriction of the schedule. A latch that never lets go (the chamber and
+cylinder level off below ``R``) makes the equality infeasible;
+:mod:`tpk_opt.scheduling.valve_schedule` finds that out before IPOPT is called.
 """
 import functools
 
@@ -26,7 +52,7 @@ import casadi as ca
 import numpy as np
 
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
-from tpk_opt.model.dynamics import PARAMETERS, RAMP_SMOOTHING, STATES
+from tpk_opt.model.dynamics import PARAM, PARAMETERS, RAMP_SMOOTHING, STATES, held, released
 from tpk_opt.model.schedule_model import SSTATE, scheduled_model
 from tpk_opt.optimiser.discretisation import T_REF_S, hermite_midpoints, rk4_states
 
@@ -39,6 +65,12 @@ IPOPT_OPTIONS = ipopt_options(tol=1e-10, acceptable_tol=1e-8, max_iter=500, cons
 #: Weight of the squared angle steps (as fractions of the closing angle) beside the objective.
 SMOOTHING = 1e-6
 N_LAUNCH = len(STATES)
+
+
+def hold_segments(segments):
+    """Segments of a holdback's hold beside the motion's ``segments``: a third as many, at least 2
+    (the hold, the valve's angle held, is smooth: only the gas moves)."""
+    return max(2, segments // 3)
 
 
 @functools.lru_cache(maxsize=8)
@@ -86,6 +118,8 @@ class ScheduleProblem:
         self.segments, self.closing = segments, float(launcher.valve.closing_angle_deg)
         self.limited = max_overload_g is not None
         self.p = [float(v) for v in p]
+        #: Segments of the holdback's hold (0: no holdback, the launch moves at once).
+        self.hold = kh = hold_segments(segments) if self.p[PARAM.release_force_n] > 0.0 else 0
         self.segment = seg = segment_function(launcher.geometry, launcher.valve, self.scale)
         scale = ca.DM(self.scale[:N_LAUNCH])
         tau, th = ca.MX.sym("tau"), ca.MX.sym("th", segments + 1)
@@ -94,10 +128,22 @@ class ScheduleProblem:
         angles = th * self.closing
         dt = tau * T_REF_S / segments
         y0 = model.initial(self.p, angles[0])[:N_LAUNCH] / scale
+        self.n_ref = float(max_overload_g or launcher.max_overload_g)
+        p_motion = self.p
+        if kh:  # the hold, then the motion from the release
+            tau_h, ys_h = ca.MX.sym("tau_h"), ca.MX.sym("y_h", N_LAUNCH, kh)
+            dt_h = tau_h * T_REF_S / kh
+            held_angle = ca.repmat(angles[0], 1, kh)
+            ends_h = seg.map(kh)(ca.horzcat(y0, ys_h[:, :-1]), held_angle, held_angle, dt_h,
+                                 ca.repmat(ca.DM(held(self.p)), 1, kh))[0]
+            p_motion, y0 = released(self.p), ys_h[:, -1]
+            release = ca.vertcat(y0 * scale, angles[0])
+            first_rate = (angles[1] - angles[0]) / dt
+            g_release = model.margin(release, self.p, first_rate)[0] / self.p[PARAM.release_force_n]
+            n_release = model.overload(release, p_motion, first_rate)[0]
         starts = ca.horzcat(y0, ys[:, :-1])
         ends, n_pts, speeds = seg.map(segments)(starts, angles[:-1].T, angles[1:].T, dt,
-                                                ca.repmat(ca.DM(self.p), 1, segments))
-        self.n_ref = float(max_overload_g or launcher.max_overload_g)
+                                                ca.repmat(ca.DM(p_motion), 1, segments))
         end = ys[:, -1] * scale
         speed_miss = end[SSTATE.v_mps] / target_speed_mps - 1.0
         step = angles[1:] - angles[:-1]
@@ -110,9 +156,20 @@ class ScheduleProblem:
         self.x = ca.vertcat(tau, th, ca.vec(ys), e)
         #: The launch time [T_REF_S], the angles at the nodes (fractions of the closing angle), the
         #: scaled launch states at the segments' ends, and the peak overload (a fraction of the limit)
-        #: when it is the objective.
+        #: when it is the objective; with a holdback then the hold's time [T_REF_S] and its states at
+        #: its segments' ends (the launch time the motion's, from the release).
         self.variables = (Blocks().add("tau", 1, 1e-3, 100.0).add("angle", segments + 1, 0.0, MAX_ANGLE_FRACTION)
                           .add("states", ys.numel()).add("e", e.numel(), 0.0, 10.0))
+        if kh:
+            g_cont = ca.vertcat(ca.vec(ends_h - ys_h), g_cont)
+            g_term = ca.vertcat(g_release, g_term)
+            g_over = ca.vertcat(n_release / self.n_ref - (1.0 if self.limited else e), g_over)
+            self.x = ca.vertcat(self.x, tau_h, ca.vec(ys_h))
+            # the vehicle on its stops, exactly: the latch holds it only at x <= 0, v <= 0, and a node a
+            # round-off off them would let the held dynamics move it
+            at_rest = np.isin(np.arange(ys_h.numel()) % N_LAUNCH, (SSTATE.x_m, SSTATE.v_mps))
+            self.variables.add("hold", 1, 0.0, 100.0).add("hold_states", ys_h.numel(), np.where(at_rest, 0.0, -np.inf),
+                                                          np.where(at_rest, 0.0, np.inf))
         self.g = ca.vertcat(g_cont, g_term, g_rate, g_over, g_back)
         n_ineq = g_rate.numel() + g_over.numel() + g_back.numel()
         self.constraints = (Blocks().add("continuity", g_cont.numel(), 0.0, 0.0)
@@ -122,18 +179,61 @@ class ScheduleProblem:
         f = (speed_miss ** 2 if self.limited else e) + smooth
         self.solver = ipopt("tpk_schedule", self.x, f, self.g, p=rate, options=IPOPT_OPTIONS)
         self._trajectory = ca.Function("trajectory", [self.x], [ca.horzcat(y0, ys) * ca.repmat(scale, 1, segments + 1),
-                                                                n_pts])
+                                                                ca.vertcat(n_release, ca.vec(n_pts)) if kh else n_pts])
+
+    def schedule(self, x):
+        """``(times [s], angles [deg])``: the schedule's nodes in a solution ``x`` (with a holdback,
+        ignition first, the angle held until the release)."""
+        times = np.linspace(0.0, x[self.variables["tau"]][0] * T_REF_S, self.segments + 1)
+        angles = x[self.variables["angle"]] * self.closing
+        if not self.hold:
+            return times, angles
+        return np.append(0.0, self.release_time_s(x) + times), np.append(angles[0], angles)
+
+    def release_time_s(self, x):
+        """When the latch lets go in a solution ``x`` [s] (``None`` without a holdback)."""
+        return float(x[self.variables["hold"]][0] * T_REF_S) if self.hold else None
 
     def start(self, angle_deg, tau):
-        """A start from a fixed setting: the angle held, the states of that launch at the nodes."""
+        """A start from a fixed setting: the angle held, the states of that launch at the nodes (``tau``
+        the motion's time; with a holdback the hold's time is where the held angle's RK4 hold lets go)."""
         th = np.full(self.segments + 1, angle_deg / self.closing)
         dt = tau * T_REF_S / self.segments
         y = np.asarray(self.model.initial(self.p, angle_deg)).ravel()[:N_LAUNCH] / np.asarray(self.scale[:N_LAUNCH])
+        hold, p = [], self.p
+        if self.hold:
+            tau_h, ys_h = self._held_release(angle_deg, y)
+            hold, p, y = [[tau_h], np.concatenate(ys_h)], released(self.p), ys_h[-1]
         ys = []
         for _ in range(self.segments):
-            y = np.asarray(self.segment(y, angle_deg, angle_deg, dt, self.p)[0]).ravel()
+            y = np.asarray(self.segment(y, angle_deg, angle_deg, dt, p)[0]).ravel()
             ys.append(y)
-        return np.concatenate([[tau], th, np.concatenate(ys), [] if self.limited else [1.0]])
+        return np.concatenate([[tau], th, np.concatenate(ys), [] if self.limited else [1.0], *hold])
+
+    def _held_release(self, angle_deg, y0):
+        """``(tau_h, states)``: the hold time [T_REF_S] at which the hold's RK4 segments with the angle
+        held end on the release (bisection on the release margin of their end; 0.1 ms first, doubled
+        until it lets go, at most the bound of 100) and the scaled states at the segments' ends."""
+        p_held, s_angle = held(self.p), np.asarray(self.scale)
+        force = self.p[PARAM.release_force_n]
+
+        def march(tau_h):
+            y, ys = y0, []
+            for _ in range(self.hold):
+                y = np.asarray(self.segment(y, angle_deg, angle_deg, tau_h * T_REF_S / self.hold, p_held)[0]).ravel()
+                ys.append(y)
+            s = np.append(y * s_angle[:N_LAUNCH], angle_deg)
+            return float(self.model.margin(s, self.p, 0.0)[0]) / force, ys
+
+        lo, hi = 0.0, 1e-3
+        while march(hi)[0] < 0.0 and hi < 100.0:
+            lo, hi = hi, min(2.0 * hi, 100.0)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if march(mid)[0] < 0.0 else (lo, mid)
+            if hi - lo <= 1e-12 * hi:
+                break
+        return hi, march(hi)[1]
 
     def solve(self, rate_deg_s, x0):
         """IPOPT from ``x0`` at a rate limit [deg/s]: ``(x, status, iterations, trajectory, overloads)``."""

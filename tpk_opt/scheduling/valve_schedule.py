@@ -9,6 +9,12 @@ Beside it stand the fixed setting's peak (the valve set before the launch,
 as in a table) and the constant-acceleration bound ``v^2 / (2 L g)``, which no
 schedule can beat. :func:`rate_tradeoff` gives the peak overload against the
 actuator's rate (one problem, solved rate after rate).
+
+A launcher with a holdback (``release_force_n`` > 0) is scheduled over its hold and its motion
+(:mod:`tpk_opt.scheduling.ocp`; the re-simulation integrates the hold too); the result carries the
+release time of both. Where the latch never lets the vehicle go, even with the valve fully open
+from ignition (the chamber filling fastest), the schedule is ``infeasible`` with the adaptive
+simulation's reason, and no problem is solved.
 """
 import math
 from collections.abc import Callable
@@ -24,7 +30,7 @@ from tpk_opt.core.status import SPEED_TOLERANCE_MPS, ScheduleStatus
 from tpk_opt.model.dynamics import parameter_vector
 from tpk_opt.model.schedule_model import SSTATE, constant_acceleration_bound_g
 from tpk_opt.model.schedule_sim import simulate_schedule
-from tpk_opt.model.simulate import validate_operating_point
+from tpk_opt.model.simulate import simulate, validate_operating_point
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.optimize import optimize
 from tpk_opt.scheduling.ocp import MAX_ANGLE_FRACTION, SEGMENTS, ScheduleProblem
@@ -65,6 +71,11 @@ class ScheduleResult:
     iterations : int
     launch : ScheduledLaunch
         The re-simulation (histories).
+    release_time_s, resim_release_time_s : float or None
+        With a holdback: when the latch lets go [s], the optimiser's and the re-simulation's (``None``
+        without one, or where there is no schedule or the re-simulated latch never lets go).
+    holdback : bool
+        The launcher has a holdback (then :meth:`to_dict` gives the release times).
     """
 
     status: str
@@ -87,6 +98,9 @@ class ScheduleResult:
     ipopt_status: str
     iterations: int
     launch: object = field(default=None, repr=False)
+    release_time_s: float | None = None
+    resim_release_time_s: float | None = None
+    holdback: bool = False
 
     @property
     def success(self):
@@ -111,11 +125,14 @@ class ScheduleResult:
             "status", "message", "pressure_bar", "depth_m", "max_rate_deg_s", "max_overload_g", "exit_speed_mps",
             "peak_overload_g", "resim_exit_speed_mps", "resim_peak_overload_g", "fixed_peak_overload_g",
             "fixed_angle_deg", "bound_overload_g", "ipopt_status", "iterations")}
-        out.update(success=self.success, largest_rate_deg_s=self.largest_rate_deg_s,
+        out.update(success=self.success, largest_rate_deg_s=self.largest_rate_deg_s if self.time_s.size > 1 else None,
                    schedule={c: [float(v) for v in getattr(self, c)] for c in SCHEDULE_COLUMNS})
         out["schedule"]["motor_steps"] = [int(v) for v in self.motor_steps]
         if not self.solved:  # IPOPT's last iterate is no schedule: no figures to quote
             out.update(exit_speed_mps=None, peak_overload_g=None, schedule=None, largest_rate_deg_s=None)
+        if self.holdback:
+            out.update(release_time_s=self.release_time_s if self.solved else None,
+                       resim_release_time_s=self.resim_release_time_s)
         return out
 
     def to_csv(self):
@@ -145,12 +162,21 @@ class _Solver:
         closing = launcher.valve.closing_angle_deg
         self.fixed_angle = float(min(launcher.angle_at_area_deg(fixed.optimal_area_mm2), closing * MAX_ANGLE_FRACTION))
         self.fixed_peak = float(fixed.launch.peak_overload_g) if fixed.launch is not None else math.nan
+        self.last, self.never = None, None
+        released = fixed.launch is not None and fixed.launch.release_time_s is not None
+        if launcher.release_force_n > 0.0 and not released:
+            wide = simulate(launcher, pressure_bar)  # the valve fully open: the chamber fills fastest
+            if wide.release_time_s is None:  # the latch never lets go: there is no schedule to look for
+                self.never = wide.message
+                return
         p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, 0.0)
         self.problem = ScheduleProblem(launcher, p, launcher.target_speed_mps, launcher.stroke_m, max_overload_g,
                                        segments)
-        tau = (fixed.nlp_exit_time_s or 0.1) / T_REF_S
+        if self.problem.hold and released and fixed.launch.exit_time_s is not None:  # the motion's time
+            tau = (fixed.launch.exit_time_s - fixed.launch.release_time_s) / T_REF_S
+        else:
+            tau = (fixed.nlp_exit_time_s or 0.1) / T_REF_S
         self.fixed_start = self.problem.start(self.fixed_angle, tau)
-        self.last = None
 
     def solve(self, rate):
         """The best of the solves from the last rate's answer and from the fixed setting."""
@@ -196,10 +222,6 @@ def rate_tradeoff(launcher: Launcher, pressure_bar: float, rates_deg_s, max_over
                   progress: Callable[[str], None] | None = None, segments: int = SEGMENTS) -> list:
     """:func:`schedule` at each of several actuator rates [deg/s] (one problem, warm-started rate by
     rate in increasing order; results in the order given)."""
-    if launcher.release_force_n > 0.0:
-        raise InputError(f"launcher.release_force_n = {launcher.release_force_n:g} N: the valve schedule's optimal "
-                         "control problem does not model a holdback (its launch starts moving at once); "
-                         "schedule a launcher without one, or use a fixed setting (tpk-opt table)")
     rates = [_positive(r, "rates_deg_s", "deg/s") for r in (rates_deg_s or [])]
     if any(r > MAX_RATE_DEG_S for r in rates):
         raise InputError(f"rates_deg_s: {max(rates):g} deg/s is beyond any actuator (at most {MAX_RATE_DEG_S:g})")
@@ -210,7 +232,7 @@ def rate_tradeoff(launcher: Launcher, pressure_bar: float, rates_deg_s, max_over
     solver = _Solver(launcher, pressure_bar, max_overload_g, segments)
     out = {}
     for i, rate in enumerate(sorted(set(rates)), 1):
-        out[rate] = _result(solver, rate, *solver.solve(rate))
+        out[rate] = _never(solver, rate) if solver.never else _result(solver, rate, *solver.solve(rate))
         if progress:
             progress(f"schedule: {i}/{len(set(rates))} rates")
     return [out[r] for r in rates]
@@ -226,21 +248,35 @@ def rate_limited(angles_deg, times_s, rate_deg_s):
     return out
 
 
+def _common(solver, rate):
+    """The figures of a result that describe its depth and rate."""
+    la = solver.launcher
+    return dict(pressure_bar=solver.pressure_bar, depth_m=float(pressure_to_depth_m(solver.pressure_bar, *la.sea)),
+                max_rate_deg_s=rate, max_overload_g=solver.limit, fixed_peak_overload_g=solver.fixed_peak,
+                fixed_angle_deg=solver.fixed_angle,
+                bound_overload_g=constant_acceleration_bound_g(la.target_speed_mps, la.stroke_m),
+                holdback=la.release_force_n > 0.0)
+
+
+def _never(solver, rate):
+    """The result where the holdback never lets go, whatever the valve does (no problem solved)."""
+    empty = np.zeros(0)
+    return ScheduleResult(ScheduleStatus.INFEASIBLE, f"no schedule: {solver.never}", time_s=empty, angle_deg=empty,
+                          area_mm2=empty, motor_steps=np.zeros(0, int), exit_speed_mps=math.nan,
+                          peak_overload_g=math.nan, resim_exit_speed_mps=None, resim_peak_overload_g=None,
+                          ipopt_status="not solved", iterations=0, **_common(solver, rate))
+
+
 def _result(solver, rate, x, status, iterations, states, n_pts):
     la, prob = solver.launcher, solver.problem
-    segments = prob.segments
-    time_s = np.linspace(0.0, x[prob.variables["tau"]][0] * T_REF_S, segments + 1)
-    angles = rate_limited(np.clip(x[prob.variables["angle"]] * prob.closing, 0.0, prob.closing * MAX_ANGLE_FRACTION),
-                          time_s, rate)
+    time_s, angles = prob.schedule(x)
+    angles = rate_limited(np.clip(angles, 0.0, prob.closing * MAX_ANGLE_FRACTION), time_s, rate)
     area = np.asarray(la.area_at_angle_mm2(angles), float)
     steps = np.rint(la.steps_at_angle(angles)).astype(int)
     speed, peak = float(states[SSTATE.v_mps, -1]), float(n_pts.max())
-    common = dict(pressure_bar=solver.pressure_bar, depth_m=float(pressure_to_depth_m(solver.pressure_bar, *la.sea)),
-                  max_rate_deg_s=rate, max_overload_g=solver.limit, time_s=time_s, angle_deg=angles, area_mm2=area,
-                  motor_steps=steps, exit_speed_mps=speed, peak_overload_g=peak,
-                  fixed_peak_overload_g=solver.fixed_peak, fixed_angle_deg=solver.fixed_angle,
-                  bound_overload_g=constant_acceleration_bound_g(la.target_speed_mps, la.stroke_m),
-                  ipopt_status=status, iterations=iterations)
+    common = dict(time_s=time_s, angle_deg=angles, area_mm2=area, motor_steps=steps, exit_speed_mps=speed,
+                  peak_overload_g=peak, ipopt_status=status, iterations=iterations,
+                  release_time_s=prob.release_time_s(x), **_common(solver, rate))
     if status == "Infeasible_Problem_Detected":
         limit = "" if solver.limit is None else f" under {solver.limit:g} g"
         message = f"no schedule within {rate:g} deg/s gets the vehicle out of the tube{limit} (IPOPT: {status})"
@@ -254,7 +290,7 @@ def _result(solver, rate, x, status, iterations, states, n_pts):
         return ScheduleResult(ScheduleStatus.UNVERIFIED,
                               f"the re-simulated vehicle does not leave the tube ({launch.message})",
                               resim_exit_speed_mps=None, resim_peak_overload_g=launch.peak_overload_g,
-                              launch=launch, **common)
+                              launch=launch, resim_release_time_s=launch.release_time_s, **common)
     dv, dn = launch.exit_speed_mps - speed, launch.peak_overload_g - peak
     if abs(dv) > AGREE_SPEED_MPS or abs(dn) > AGREE_OVERLOAD_G:
         status_, message = ScheduleStatus.UNVERIFIED, f"the re-simulation differs by {dv:+.4f} m/s and {dn:+.3f} g"
@@ -266,5 +302,9 @@ def _result(solver, rate, x, status, iterations, states, n_pts):
         status_, message = ScheduleStatus.OK, (f"peak {peak:.3f} g (fixed setting {solver.fixed_peak:.3f} g, bound "
                                   f"{common['bound_overload_g']:.3f} g) at {speed:.4f} m/s; re-simulated "
                                   f"{dv:+.1e} m/s, {dn:+.1e} g")
+    if prob.hold:
+        t_r = common["release_time_s"]
+        message += f"; the latch lets go at {t_r * 1e3:.3f} ms (re-simulated {launch.release_time_s - t_r:+.1e} s)"
     return ScheduleResult(status_, message, resim_exit_speed_mps=launch.exit_speed_mps,
-                          resim_peak_overload_g=launch.peak_overload_g, launch=launch, **common)
+                          resim_peak_overload_g=launch.peak_overload_g, launch=launch,
+                          resim_release_time_s=launch.release_time_s, **common)
