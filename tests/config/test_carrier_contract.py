@@ -236,9 +236,9 @@ def test_the_places_use_the_contracts_own_functions():
     from tpk_opt.optimiser import refine, refine_2d, table
 
     uses = {points: ("carrier_steps", "carrier_steps_2d", "midpoint", "mm_to_m", "dk_to_k"),
-            path: ("carrier_steps", "midpoint", "mm_to_m"), steps: ("carrier_steps", "mm_to_m"),
+            path: ("carrier_steps", "midpoint", "mm_to_m"), steps: ("stairs", "mm_to_m"),
             steps_2d: ("mm_to_m", "dk_to_k"), refine: ("carrier_steps", "midpoint_depth_m", "floor_depth_m"),
-            refine_2d: ("carrier_steps", "carrier_steps_2d", "midpoint", "mm_to_m", "dk_to_k"),
+            refine_2d: ("carrier_steps", "carrier_steps_2d", "midpoint", "mm_to_m", "dk_to_k", "stairs"),
             table: ("round_depth_m", "round_temperature_k"), firmware: ("carrier_steps", "linear_weights"),
             firmware_2d: ("carrier_steps_2d", "bilinear_weights", "midpoint"),
             tablefile: ("carrier_steps", "carrier_steps_2d", "depth_mm", "temperature_dk", "round_depth_m")}

@@ -1,10 +1,10 @@
-"""A zoo of twelve launchers far from the thesis's, each built by ``build_table`` and checked end to end.
+"""A zoo of thirteen launchers far from the thesis's, each built by ``build_table`` and checked end to end.
 
 For each: the table passes its own default (complete) check, and an independent spot check agrees:
 at 40 millimetres between rows drawn at random (seeded), the adaptive simulation of the steps the
 carrier applies there (:func:`tpk_opt.config.tablefile.carrier_steps`, computed here) is under the
 overload limit, and between two ``ok`` rows within the gate's speed tolerance of the target. The
-default suite holds the three quickest; three in the slow job, six with -m extended.
+default suite holds the three quickest; four in the slow job, six with -m extended.
 """
 import random
 
@@ -17,7 +17,7 @@ from tpk_opt.core.status import Status
 from tpk_opt.gate.check import check_table
 from tpk_opt.optimiser.table import build_table
 
-#: name -> (overrides of the embedded defaults, depths [m]): twelve launchers.
+#: name -> (overrides of the embedded defaults, depths [m]): thirteen launchers.
 ZOO = {
     "short-stroke-12mps": (dict(stroke_m=0.5, target_speed_mps=12.0), range(10, 101, 10)),
     "small-100mm-8kg": (dict(caliber_m=0.1, vehicle_mass_kg=8.0, stroke_m=0.8, max_overload_g=120.0),
@@ -33,6 +33,10 @@ ZOO = {
     # a latch that lets go at 8 kN: the overload jumps at the release (the first peak raised)
     "holdback-8kN-ramp-10ms": (dict(release_force_n=8000.0, friction_force_n=300.0, opening_time_s=0.01),
                                range(10, 101, 10)),
+    # overload-limited rows a hundredth of a g under the limit, 0.03 g a step: the carrier's stairs next
+    # to them are over the limit 60 mm from a row unless the builder judges the stairs' ends
+    "light-8kg-90g-holdback-4kN": (dict(vehicle_mass_kg=8.0, target_speed_mps=25.0, max_overload_g=90.0,
+                                        release_force_n=4000.0), range(0, 91, 30)),
     # no safe setting at 250-270 m (do not fire), a stall fully open at 240 m: about 5 min
     "tube-324mm": (dict(caliber_m=0.324, vehicle_mass_kg=250.0, cylinder_volume_m3=0.06, cylinder_pressure_bar=200.0,
                         chamber_volume_m3=0.025, stroke_m=3.0, valve_area_max_mm2=900.0, target_speed_mps=12.0,

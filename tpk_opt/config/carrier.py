@@ -15,7 +15,8 @@ mirrors these functions) call it:
   (:func:`carrier_steps`), bilinear in a cell of a 2-D table (:func:`carrier_steps_2d`), with
   the weights the do-not-fire rule reads (:func:`linear_weights`, :func:`bilinear_weights`),
   rounded half up exactly (:func:`round_half_up`);
-* the midpoint between two rows or columns (:func:`midpoint`, :func:`midpoint_depth_m`).
+* the midpoint between two rows or columns (:func:`midpoint`, :func:`midpoint_depth_m`), and the
+  staircase the rule makes between them (:func:`stairs`: each step count's first and last unit).
 
 Which launcher the carrier's table is for is the contract's other half, in
 :mod:`tpk_opt.config.digest` (a function of the configuration, not of the units): the one
@@ -300,3 +301,49 @@ def carrier_steps_2d(d, t, d_a, d_b, t_a, t_b, s_aa, s_ab, s_ba, s_bb, rounded=T
     num = s_aa * w_aa + s_ab * w_ab + s_ba * w_ba + s_bb * w_bb
     den = (d_b - d_a) * (t_b - t_a)
     return round_half_up(num, den) if rounded else num / den
+
+
+def stairs(x_a, steps_a, x_b, steps_b):
+    """The carrier's staircase between two rows: every step count it applies on ``[x_a, x_b]`` with the
+    first and the last whole unit where it applies it (:func:`carrier_steps`).
+
+    The rule is monotone in ``x``, so each count's first unit is found by bisection on the rule itself
+    (exactly what the carrier applies); the cost grows with the number of counts, not of units.
+
+    Parameters
+    ----------
+    x_a, x_b : int
+        Whole carrier units (depths [mm] or air temperatures [0.1 K]), ``x_a < x_b``.
+    steps_a, steps_b : int
+        The rows' motor steps [-].
+
+    Returns
+    -------
+    list of (int, int, int)
+        ``(steps, first, last)`` in the order of ``x`` (``first <= last``, both in ``[x_a, x_b]``).
+    """
+    if steps_a == steps_b:
+        return [(steps_a, x_a, x_b)]
+    rising = steps_b > steps_a
+
+    def reached(k, x):
+        got = carrier_steps(x, x_a, steps_a, x_b, steps_b)
+        return got >= k if rising else got <= k
+
+    def first(k):  # the first unit at which the rule has reached k (in its direction), else x_b + 1
+        lo, hi = x_a, x_b
+        while lo <= hi:
+            mid = (lo + hi) // 2
+            if reached(k, mid):
+                hi = mid - 1
+            else:
+                lo = mid + 1
+        return lo
+
+    step = 1 if rising else -1
+    out = []
+    for k in range(steps_a, steps_b + step, step):
+        lo, hi = first(k), first(k + step) - 1
+        if lo <= hi:
+            out.append((k, lo, hi))
+    return out

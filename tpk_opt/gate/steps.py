@@ -9,7 +9,7 @@ full, on top of the default check, whose bound of the carrier's path
 assumes no monotonicity. These points are real carrier points, more of them;
 they are not what the proof rests on. A 2-D table: :mod:`tpk_opt.gate.steps_2d`.
 """
-from tpk_opt.config.carrier import carrier_steps, depth_mm, mm_to_m
+from tpk_opt.config.carrier import depth_mm, mm_to_m, stairs
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.core.status import Status, withholds_fire
 
@@ -39,40 +39,11 @@ def fire_withheld_between(rows):
     return withholds_fire([1] * len(rows), [r["status"] for r in rows])
 
 
-def _first(lo, hi, pred):
-    """The smallest whole ``x`` in ``[lo, hi]`` with ``pred(x)`` (``pred`` monotone), else ``hi + 1``."""
-    while lo <= hi:
-        mid = (lo + hi) // 2
-        if pred(mid):
-            hi = mid - 1
-        else:
-            lo = mid + 1
-    return lo
-
-
 def step_depths(row_a, row_b):
-    """``(k, shallowest, deepest)`` depth [mm] of every step count the carrier applies between two rows.
-
-    The carrier's rule (:func:`tpk_opt.config.carrier.carrier_steps`) on whole
-    millimetres is monotone in the depth, so each count's millimetres are found
-    by bisection on the rule itself (exactly what the carrier applies).
-    """
-    d_a, s_a, d_b, s_b = depth_mm(row_a["depth_m"]), row_a["motor_steps"], depth_mm(row_b["depth_m"]), row_b[
-        "motor_steps"]
-    if s_a == s_b:
-        return [(s_a, d_a, d_b)]
-    rising = s_b > s_a
-
-    def reaches(k):  # the first millimetre at which the rule has reached k (in its direction)
-        return _first(d_a, d_b, lambda d: (carrier_steps(d, d_a, s_a, d_b, s_b) >= k) if rising
-                      else (carrier_steps(d, d_a, s_a, d_b, s_b) <= k))
-
-    out = []
-    for k in range(min(s_a, s_b), max(s_a, s_b) + 1):
-        lo, hi = reaches(k), reaches(k + 1 if rising else k - 1) - 1
-        if lo <= hi:
-            out.append((k, lo, hi))
-    return out
+    """``(k, shallowest, deepest)`` depth [mm] of every step count the carrier applies between two rows,
+    in the order of ``k``: the carrier's staircase (:func:`tpk_opt.config.carrier.stairs`)."""
+    return sorted(stairs(depth_mm(row_a["depth_m"]), row_a["motor_steps"], depth_mm(row_b["depth_m"]),
+                         row_b["motor_steps"]))
 
 
 def step_points(rows, sea):

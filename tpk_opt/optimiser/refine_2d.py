@@ -41,6 +41,7 @@ from tpk_opt.config.carrier import (
     dk_to_k,
     midpoint,
     mm_to_m,
+    stairs,
     temperature_dk,
 )
 from tpk_opt.core.errors import RefinementWarning
@@ -51,10 +52,10 @@ from tpk_opt.optimiser.refine import (
     REFINE_SPEED_TOL_MPS,
     adaptive_peak_over,
     interpolated_point_fails,
-    refine,
     setting_at_depth,
     solve_columns,
 )
+from tpk_opt.optimiser.refine_stairs import refine_depths
 from tpk_opt.optimiser.rows import evaluate
 
 #: Rounds of depth refinement and judgement of the points between columns at most.
@@ -125,13 +126,10 @@ def judge_between_columns(at_temperature, depths, temps, columns, robust, tol=RE
 def carrier_runs(t_a, steps_a, t_b, steps_b):
     """``[(t, steps)]``: the first and the last temperature [0.1 K] of every run of equal steps the
     carrier applies strictly between two columns at ``t_a`` and ``t_b`` (its staircase along a row
-    depth, :func:`~tpk_opt.config.carrier.carrier_steps`), where its rounding puts it furthest from
+    depth, :func:`~tpk_opt.config.carrier.stairs`), where its rounding puts it furthest from
     its interpolation on either side of the run."""
-    runs = {}
-    for t in range(t_a + 1, t_b):
-        k = carrier_steps(t, t_a, steps_a, t_b, steps_b)
-        runs[k] = (runs.get(k, (t, t))[0], t)
-    return sorted({(t, k) for k, ends in runs.items() for t in ends})
+    inner = [(k, max(lo, t_a + 1), min(hi, t_b - 1)) for k, lo, hi in stairs(t_a, steps_a, t_b, steps_b)]
+    return sorted({(t, k) for k, lo, hi in inner if lo <= hi for t in (lo, hi)})
 
 
 def judge_temperature_runs(at_temperature, depths, temps, columns):
@@ -210,7 +208,7 @@ def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=N
     """
     depths_in, temps_in, memo = [], [], {}
     for round_no in range(MAX_ROUNDS):
-        depths_in += refine(variants, columns, robust, progress, memo=memo)
+        depths_in += refine_depths(variants, columns, robust, progress, memo=memo)
         depths = sorted(columns)
         bad = judge_between_columns(at_temperature, depths, temps, columns, robust, memo=memo)
         if not robust:

@@ -30,9 +30,9 @@ from tpk_opt.config.tablefile import ALL_COLUMNS, Table, table_meta
 from tpk_opt.core.errors import ConfigError, InputError, NoSafeSettingWarning
 from tpk_opt.core.status import Status
 from tpk_opt.optimiser.discretisation import N_INTERVALS
-from tpk_opt.optimiser.refine import refine as refine_columns
 from tpk_opt.optimiser.refine import solve_columns
 from tpk_opt.optimiser.refine_2d import refine_2d
+from tpk_opt.optimiser.refine_stairs import refine_depths
 from tpk_opt.optimiser.row_workers import building_with
 
 #: How the rows were found (recorded in ``meta.method``).
@@ -157,7 +157,7 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
             inserted, inserted_temps = refine_2d(lambda t: _at_temperature(launcher, t), variants, temps, columns,
                                                  robust, progress)
         else:
-            inserted = refine_columns(variants, columns, robust, progress) if refine else []
+            inserted = refine_depths(variants, columns, robust, progress) if refine else []
     rows = []
     for d in sorted(columns):
         for j, (_, row) in enumerate(columns[d]):
