@@ -20,30 +20,31 @@ States are scaled to order one, the angles by the closing angle, ``e`` by the
 limit. Built once per launcher geometry, valve, grid and objective; solved by
 IPOPT with exact derivatives.
 
-A launcher with a holdback (``release_force_n`` ``R`` > 0) launches in two phases. The hold: the
-vehicle on its stops and the chamber filling, over a free hold time ``t_h`` (in :data:`T_REF_S`,
-``>= 0``) with the valve at the schedule's first angle ``theta_0``, :func:`hold_segments` more
-segments of RK4 steps with the latch that never lets go (:func:`~tpk_opt.model.dynamics.held`),
-their end states decisions too. The release closes the hold, an equality::
+A launcher with a holdback (``release_force_n`` ``F_R`` > 0; ``R`` above is the actuator's rate)
+launches in two phases. The hold: the vehicle on its stops and the chamber filling,
+:func:`hold_segments` more segments ``K_h`` of a free hold time ``t_h`` (in :data:`T_REF_S`, ``>=
+0``), RK4 steps with the latch that never lets go (:func:`~tpk_opt.model.dynamics.held`); their end
+states are decisions too, with the vehicle's travel and speed fixed at 0 (the latch holds only on
+the stops: a node a round-off off them would let the held dynamics move the vehicle). The angle
+runs through the hold under the same rate limit, so the schedule's nodes are ``t_h k / K_h`` and
+then ``t_h + T k / K``. The release closes the hold, an equality::
 
-    ((P2 - P_out) F_p - R) / R = 0        at the hold's end (dynamics.release_margin)
+    ((P2 - P_out) F_p - F_R) / F_R = 0        at the hold's end (dynamics.release_margin)
 
 then the motion runs as above from the hold's end state with the latch gone
 (:func:`~tpk_opt.model.dynamics.released`), ``T`` its own time, and the overload at the release
-itself (the jump to ``(R - F_f) / m``) is one more constraint point. The schedule's nodes are
-``0``, then ``t_h + T k / K`` (the angle ``theta_0`` held until the release).
-
-Why the angle is held through the hold: with the vehicle at rest and adiabatic walls the state at
-the release does not depend on how the valve moved before it (the cylinder expands on its isentrope
-and the chamber's energy is the enthalpy it received, both functions of the mass moved alone, and
-the release is at a fixed chamber pressure); only the angle at the release matters, and
-``theta_0`` is free. A moving hold angle would leave IPOPT a flat valley of equal schedules (and
-long holds with the valve nearly shut, where coarse hold steps misplace the release); a held one
-leaves one. The margin then rises monotonically with ``t_h`` (the chamber fills at a fixed volume
-through a fixed opening), so the equality has one root and is differentiable: no complementarity,
-and no RK4 step sees the acceleration's jump. With wall heat the hold's path matters a little, and
-the held angle is a restriction of the schedule. A latch that never lets go (the chamber and
-cylinder level off below ``R``) makes the equality infeasible;
+itself (the jump to ``(F_R - F_f) / m``) is one more constraint point. The objective gains
+``1e-6 t_h`` (:data:`SMOOTHING`, ``t_h`` in :data:`T_REF_S`), a tie-break: with the vehicle at rest
+and adiabatic walls the state at the release does not depend on how the valve moved before it (the
+cylinder expands on its isentrope, the chamber's energy is the enthalpy it received, both functions
+of the mass moved alone, and the release is at a fixed chamber pressure), so the hold's angles only
+decide how long the hold lasts and how far the rate limit lets the valve be at the release. The
+peak is blind to the hold's length: without the tie-break IPOPT is left a flat valley of equal
+schedules (a hold of seconds with the valve nearly shut is one of them); with it, the shortest
+hold among the best. The margin rises monotonically along the hold while the valve is open (the
+chamber fills at a fixed volume), so the equality has one root in ``t_h`` and is differentiable:
+no complementarity, and no RK4 step sees the acceleration's jump. A latch that never lets go (the
+chamber and cylinder level off below ``F_R``) makes it infeasible;
 :mod:`tpk_opt.scheduling.valve_schedule` finds that out before IPOPT is called.
 """
 import functools
@@ -69,7 +70,7 @@ N_LAUNCH = len(STATES)
 
 def hold_segments(segments):
     """Segments of a holdback's hold beside the motion's ``segments``: a third as many, at least 2
-    (the hold, the valve's angle held, is smooth: only the gas moves)."""
+    (the hold is smooth: only the gas moves)."""
     return max(2, segments // 3)
 
 
@@ -122,7 +123,7 @@ class ScheduleProblem:
         self.hold = kh = hold_segments(segments) if self.p[PARAM.release_force_n] > 0.0 else 0
         self.segment = seg = segment_function(launcher.geometry, launcher.valve, self.scale)
         scale = ca.DM(self.scale[:N_LAUNCH])
-        tau, th = ca.MX.sym("tau"), ca.MX.sym("th", segments + 1)
+        tau, th = ca.MX.sym("tau"), ca.MX.sym("th", kh + segments + 1)
         ys, e = ca.MX.sym("y", N_LAUNCH, segments), ca.MX.sym("e", 0 if self.limited else 1)
         rate = ca.MX.sym("rate")
         angles = th * self.closing
@@ -133,21 +134,20 @@ class ScheduleProblem:
         if kh:  # the hold, then the motion from the release
             tau_h, ys_h = ca.MX.sym("tau_h"), ca.MX.sym("y_h", N_LAUNCH, kh)
             dt_h = tau_h * T_REF_S / kh
-            held_angle = ca.repmat(angles[0], 1, kh)
-            ends_h = seg.map(kh)(ca.horzcat(y0, ys_h[:, :-1]), held_angle, held_angle, dt_h,
+            ends_h = seg.map(kh)(ca.horzcat(y0, ys_h[:, :-1]), angles[:kh].T, angles[1:kh + 1].T, dt_h,
                                  ca.repmat(ca.DM(held(self.p)), 1, kh))[0]
             p_motion, y0 = released(self.p), ys_h[:, -1]
-            release = ca.vertcat(y0 * scale, angles[0])
-            first_rate = (angles[1] - angles[0]) / dt
+            release = ca.vertcat(y0 * scale, angles[kh])
+            first_rate = (angles[kh + 1] - angles[kh]) / dt
             g_release = model.margin(release, self.p, first_rate)[0] / self.p[PARAM.release_force_n]
             n_release = model.overload(release, p_motion, first_rate)[0]
         starts = ca.horzcat(y0, ys[:, :-1])
-        ends, n_pts, speeds = seg.map(segments)(starts, angles[:-1].T, angles[1:].T, dt,
+        ends, n_pts, speeds = seg.map(segments)(starts, angles[kh:-1].T, angles[kh + 1:].T, dt,
                                                 ca.repmat(ca.DM(p_motion), 1, segments))
         end = ys[:, -1] * scale
         speed_miss = end[SSTATE.v_mps] / target_speed_mps - 1.0
         step = angles[1:] - angles[:-1]
-        reach = rate * dt
+        reach = rate * dt if not kh else rate * ca.vertcat(ca.repmat(dt_h, kh, 1), ca.repmat(dt, segments, 1))
         g_cont = ca.vec(ends - ys)
         g_term = ca.vertcat(end[SSTATE.x_m] / stroke_m - 1.0, *([] if self.limited else [speed_miss]))
         g_rate = ca.vertcat((step - reach) / self.closing, (-step - reach) / self.closing)
@@ -158,7 +158,7 @@ class ScheduleProblem:
         #: scaled launch states at the segments' ends, and the peak overload (a fraction of the limit)
         #: when it is the objective; with a holdback then the hold's time [T_REF_S] and its states at
         #: its segments' ends (the launch time the motion's, from the release).
-        self.variables = (Blocks().add("tau", 1, 1e-3, 100.0).add("angle", segments + 1, 0.0, MAX_ANGLE_FRACTION)
+        self.variables = (Blocks().add("tau", 1, 1e-3, 100.0).add("angle", kh + segments + 1, 0.0, MAX_ANGLE_FRACTION)
                           .add("states", ys.numel()).add("e", e.numel(), 0.0, 10.0))
         if kh:
             g_cont = ca.vertcat(ca.vec(ends_h - ys_h), g_cont)
@@ -177,6 +177,8 @@ class ScheduleProblem:
         # a faint preference for smooth schedules (it picks one of the equally good ones)
         smooth = SMOOTHING * ca.sumsqr(th[1:] - th[:-1])
         f = (speed_miss ** 2 if self.limited else e) + smooth
+        if kh:  # the tie-break: the shortest of the equally good holds
+            f = f + SMOOTHING * tau_h
         self.solver = ipopt("tpk_schedule", self.x, f, self.g, p=rate, options=IPOPT_OPTIONS)
         self._trajectory = ca.Function("trajectory", [self.x], [ca.horzcat(y0, ys) * ca.repmat(scale, 1, segments + 1),
                                                                 ca.vertcat(n_release, ca.vec(n_pts)) if kh else n_pts])
@@ -188,7 +190,8 @@ class ScheduleProblem:
         angles = x[self.variables["angle"]] * self.closing
         if not self.hold:
             return times, angles
-        return np.append(0.0, self.release_time_s(x) + times), np.append(angles[0], angles)
+        t_h = self.release_time_s(x)
+        return np.concatenate([np.linspace(0.0, t_h, self.hold + 1), t_h + times[1:]]), angles
 
     def release_time_s(self, x):
         """When the latch lets go in a solution ``x`` [s] (``None`` without a holdback)."""
@@ -197,7 +200,7 @@ class ScheduleProblem:
     def start(self, angle_deg, tau):
         """A start from a fixed setting: the angle held, the states of that launch at the nodes (``tau``
         the motion's time; with a holdback the hold's time is where the held angle's RK4 hold lets go)."""
-        th = np.full(self.segments + 1, angle_deg / self.closing)
+        th = np.full(self.hold + self.segments + 1, angle_deg / self.closing)
         dt = tau * T_REF_S / self.segments
         y = np.asarray(self.model.initial(self.p, angle_deg)).ravel()[:N_LAUNCH] / np.asarray(self.scale[:N_LAUNCH])
         hold, p = [], self.p
