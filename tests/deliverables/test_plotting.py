@@ -66,7 +66,8 @@ def test_only_plotting_and_cli_know_matplotlib():
     from pathlib import Path
     package = Path(plotting.__file__).parents[1]
     users = sorted(str(p.relative_to(package)) for p in package.rglob("*.py") if "import matplotlib" in p.read_text())
-    assert users == ["cli/_common.py", "deliverables/calibration_plots.py", "deliverables/plotting.py"]
+    assert users == ["cli/_common.py", "deliverables/calibration_plots.py", "deliverables/check_plots.py",
+                     "deliverables/figure_layout.py", "deliverables/plotting.py"]
 
 
 def test_cli_plot_dirs(tmp_path, capsys):

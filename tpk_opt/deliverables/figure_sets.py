@@ -52,9 +52,10 @@ def table_figures(launcher, table, launches):
             "lookup_table": plot_table(table)[0]}
 
 
-def montecarlo_figures(result):
-    """``{"montecarlo": fig}``: the peak overloads of a Monte Carlo run (``montecarlo --plot``)."""
-    return {"montecarlo": plot_montecarlo(result)[0]}
+def montecarlo_figures(result, depth_m=None):
+    """``{"montecarlo": fig}``: the peak overloads of a Monte Carlo run (``montecarlo --plot``), titled
+    with its depth [m] where given."""
+    return {"montecarlo": plot_montecarlo(result, depth_m=depth_m)[0]}
 
 
 def schedule_figures(results):

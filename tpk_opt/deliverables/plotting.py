@@ -1,14 +1,18 @@
-"""Figures of launches, series and lookup tables (matplotlib only here).
+"""Figures of launches, series and lookup tables.
 
 Every function takes an optional ``ax`` (or ``axes``) to draw into and returns
 ``(fig, ax)``. Axis labels carry units; legends name the depth / pressure.
 The thesis's figures: 9-14 and 16-21 are :func:`plot_histories` of series 1 and
-series 2, 15 and 22 are :func:`plot_summary`.
+series 2, 15 and 22 are :func:`plot_summary`. The figures of the gate's verdict,
+:func:`~tpk_opt.deliverables.check_plots.plot_check` and
+:func:`~tpk_opt.deliverables.check_plots.plot_table_2d`, are in
+:mod:`tpk_opt.deliverables.check_plots` and are names of this module too.
 """
 import matplotlib.pyplot as plt
 import numpy as np
 
-from tpk_opt.deliverables.figure_layout import cluster_labels, place_line
+from tpk_opt.deliverables.check_plots import plot_check, plot_table_2d  # noqa: F401 (names of tpk_opt.plotting)
+from tpk_opt.deliverables.figure_layout import cluster_labels, figure_of, place_line
 
 #: Panels of :func:`plot_histories`: (result attribute, y label, scale).
 HISTORY_PANELS = (
@@ -19,13 +23,6 @@ HISTORY_PANELS = (
     ("v_mps", "speed v [m/s]", 1.0),
     ("overload_g", "acceleration [g]", 1.0),
 )
-
-
-def _figure(ax):
-    """``(fig, ax)``: the given axes' figure, or a new single-panel figure."""
-    if ax is None:
-        return plt.subplots(figsize=(7, 4.5), constrained_layout=True)
-    return ax.figure, ax
 
 
 def _label(result):
@@ -96,7 +93,7 @@ def plot_summary(rows, ax=None, thesis_rows=None, max_overload_g=None, target_sp
     -------
     fig, (ax_speed, ax_overload)
     """
-    fig, ax = _figure(ax)
+    fig, ax = figure_of(ax)
     xs = [r[x] for r in rows]
     speeds = [np.nan if r["exit_speed_mps"] is None else r["exit_speed_mps"] for r in rows]
     ax.plot(xs, speeds, "o-", color="tab:blue", label="exit speed (model)")
@@ -138,7 +135,7 @@ def plot_valve_characteristic(valve, table=None, ax=None):
     -------
     fig, ax
     """
-    fig, ax = _figure(ax)
+    fig, ax = figure_of(ax)
     angles = np.linspace(0, valve.closing_angle_deg, 400)
     ax.plot(angles, valve.area_mm2(angles), color="k", label="characteristic")
     if table is not None:
@@ -160,7 +157,7 @@ def plot_table(table, ax=None):
     -------
     fig, (ax_angle, ax_steps)
     """
-    fig, ax = _figure(ax)
+    fig, ax = figure_of(ax)
     depth = [r["depth_m"] for r in table.rows]
     ax.plot(depth, [r["angle_deg"] for r in table.rows], "o-", color="tab:green")
     flagged = [r for r in table.rows if r["status"] != "ok"]
@@ -177,40 +174,6 @@ def plot_table(table, ax=None):
     ax2.set_ylabel("motor steps from fully open [-]")
     ax.grid(True, alpha=0.3)
     return fig, (ax, ax2)
-
-
-def plot_table_2d(table, check=None, ax=None, worst=8):
-    """A 2-D table's motor steps as a heat map over depth and air temperature.
-
-    Parameters
-    ----------
-    table : Table
-        With an ``air_temperature_k`` column (a row per depth and temperature).
-    check : CheckReport, optional
-        The gate's result on the table: its violations (red crosses) and its ``worst`` points by
-        peak overload (white triangles) are marked.
-    ax : Axes, optional
-
-    Returns
-    -------
-    fig, ax
-    """
-    fig, ax = _figure(ax)
-    depths, temps = (sorted({r[k] for r in table.rows}) for k in ("depth_m", "air_temperature_k"))
-    steps = {(r["depth_m"], r["air_temperature_k"]): r["motor_steps"] for r in table.rows}
-    grid = np.array([[steps[d, t] for d in depths] for t in temps], float)
-    fig.colorbar(ax.pcolormesh(depths, temps, grid, shading="gouraud", cmap="viridis"), ax=ax,
-                 label="motor steps from fully open [-]")
-    ax.plot(np.repeat(depths, len(temps)), np.tile(temps, len(depths)), ".", color="k", ms=2, label="rows")
-    pts = [] if check is None else [p for p in check.points if p.air_temperature_k is not None]
-    top = sorted((p for p in pts if p.peak_overload_g is not None), key=lambda p: -p.peak_overload_g)[:worst]
-    for marks, style, label in ((top, dict(marker="v", color="w", mec="k", ms=7), "highest peak overloads checked"),
-                                ([p for p in pts if not p.passed], dict(marker="x", color="r", ms=9), "violation")):
-        if marks:
-            ax.plot([p.depth_m for p in marks], [p.air_temperature_k for p in marks], ls="none", label=label, **style)
-    ax.set(xlabel="depth [m]", ylabel="air temperature [K]")
-    ax.legend(fontsize=8, loc="upper left")
-    return fig, ax
 
 
 def _unit_of(key):
@@ -234,7 +197,7 @@ def plot_design_tradeoff(curve, x_key, y_key, designs=None, ax=None):
     -------
     fig, ax
     """
-    fig, ax = _figure(ax)
+    fig, ax = figure_of(ax)
     served = [r for r in curve if r.success]
     ax.plot([r.design[x_key] for r in served], [r.design[y_key] for r in served], "o-", color="tab:blue",
             label=f"smallest {y_key} that serves every depth")
@@ -252,66 +215,7 @@ def plot_design_tradeoff(curve, x_key, y_key, designs=None, ax=None):
     return fig, ax
 
 
-def plot_check(report, axes=None):
-    """What the gate re-simulated: peak overload and exit speed against depth.
-
-    Rows are dots, points between rows (midpoints, cell centres, ``--every-step`` ends, not its
-    bounding corners) small marks, violations red crosses; the limit and the target as lines,
-    the worst case over the tolerance box where the check was robust.
-
-    Parameters
-    ----------
-    report : CheckReport
-    axes : pair of Axes, optional
-
-    Returns
-    -------
-    fig, (ax_overload, ax_speed)
-    """
-    if axes is None:
-        fig, axes = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True, constrained_layout=True)
-    else:
-        fig = axes[0].figure
-    ax_n, ax_v = axes
-    groups = {"rows": [p for p in report.points if p.kind == "row"],
-              "between rows": [p for p in report.points if p.kind not in ("row", "step-bound")]}
-    styles = {"rows": dict(marker="o", ms=5, ls="none"), "between rows": dict(marker=".", ms=3, ls="none")}
-    for name, pts in groups.items():
-        if not pts:
-            continue
-        ax_n.plot([p.depth_m for p in pts], [p.peak_overload_g for p in pts], color="tab:orange", label=name,
-                  **styles[name])
-        exits = [p for p in pts if p.exit_speed_mps is not None]
-        ax_v.plot([p.depth_m for p in exits], [p.exit_speed_mps for p in exits], color="tab:blue", label=name,
-                  **styles[name])
-    worst = [p for p in sum(groups.values(), []) if p.worst_overload_g is not None and np.isfinite(p.worst_overload_g)]
-    if worst:
-        ax_n.plot([p.depth_m for p in worst], [p.worst_overload_g for p in worst], "v", color="tab:red", ms=4,
-                  label="worst tolerance corner")
-    judged = [p for p in report.points if p.exit_speed_mps is not None and p.expected_speed_mps is not None
-              and abs(p.expected_speed_mps - report.target_speed_mps) > report.speed_tol_mps]
-    if judged:  # outside the target band, but judged against the best safe speed there: show it
-        ax_v.errorbar([p.depth_m for p in judged], [p.expected_speed_mps for p in judged], yerr=report.speed_tol_mps,
-                      fmt="_", ms=14, color="tab:green", capsize=3, label="best safe speed there (judged against)")
-    bad = [p for p in report.points if not p.passed]
-    if bad:
-        ax_n.plot([p.depth_m for p in bad], [p.peak_overload_g or 0.0 for p in bad], "rx", ms=10, label="violation")
-        ax_v.plot([p.depth_m for p in bad if p.exit_speed_mps is not None],
-                  [p.exit_speed_mps for p in bad if p.exit_speed_mps is not None], "rx", ms=10, label="violation")
-    ax_n.axhline(report.max_overload_g, color="r", ls="--", lw=1, label=f"limit {report.max_overload_g:g} g")
-    ax_v.axhline(report.target_speed_mps, color="k", ls="--", lw=1, label=f"target {report.target_speed_mps:g} m/s")
-    for lim in (-report.speed_tol_mps, report.speed_tol_mps):
-        ax_v.axhline(report.target_speed_mps + lim, color="k", ls=":", lw=0.8)
-    ax_n.set_ylabel("peak overload [g]")
-    ax_v.set_ylabel("exit speed [m/s]")
-    ax_v.set_xlabel("depth [m]")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    return fig, (ax_n, ax_v)
-
-
-def plot_montecarlo(results, labels=None, ax=None, bins=60):
+def plot_montecarlo(results, labels=None, ax=None, bins=60, depth_m=None):
     """Histograms of the peak overload [g] of Monte Carlo runs, with the limit and each run's share
     over it (its 95 % interval in the legend).
 
@@ -321,13 +225,16 @@ def plot_montecarlo(results, labels=None, ax=None, bins=60):
         Of :func:`tpk_opt.montecarlo` (the limit is the first run's ``max_overload_g``).
     labels : list of str, optional
         One per run (default: its motor steps).
+    depth_m : float, optional
+        The depth of the runs' outboard pressure [m], for the title (which gives the pressure in bar
+        beside it; without it, the pressure alone).
 
     Returns
     -------
     fig, ax
     """
     results = [results] if not isinstance(results, (list, tuple)) else list(results)
-    fig, ax = _figure(ax)
+    fig, ax = figure_of(ax)
     peaks = [np.asarray(r.peak_overloads_g, float) for r in results]
     edges = np.histogram_bin_edges(np.concatenate(peaks), bins=bins)
     for i, (r, n) in enumerate(zip(results, peaks)):
@@ -338,7 +245,8 @@ def plot_montecarlo(results, labels=None, ax=None, bins=60):
     ax.axvline(results[0].max_overload_g, color="r", ls="--", label=f"limit {results[0].max_overload_g:g} g")
     ax.set_xlabel("peak overload [g]")
     ax.set_ylabel(f"launches (of {results[0].samples})")
-    ax.set_title(f"{results[0].pressure_bar:g} bar: launches drawn from the tolerance box")
+    where = f"{results[0].pressure_bar:.4g} bar outboard"
+    ax.set_title(f"{where if depth_m is None else f'{depth_m:.4g} m ({where})'}: launches drawn from the tolerance box")
     ax.legend(fontsize=8, loc="upper left")
     return fig, ax
 
@@ -357,7 +265,7 @@ def plot_schedule_tradeoff(results, ax=None):
     -------
     fig, ax
     """
-    fig, ax = _figure(ax)
+    fig, ax = figure_of(ax)
     good = [r for r in results if r.success]
     head = results[0]
     line, = ax.semilogx([r.max_rate_deg_s for r in good], [r.resim_peak_overload_g for r in good], "o-",

@@ -3,8 +3,9 @@
 Everything is inside the file (figures as PNG data, inline styles): it opens
 offline in any browser and can be archived with the review. Contents: the
 verdict of ``tpk-opt check`` with every violation (and the check record it
-came from, where it did), the configuration it was checked against and its
-digest, the rows, the figures (settings against depth, what the gate
+came from, where it did; a PASS says which rows fall short of the target,
+:func:`verdict_words`), the configuration it was checked against and its
+digest, the rows (a row the gate failed marked), the figures (settings against depth, what the gate
 re-simulated, the exit speeds and overloads of the rows, the valve
 characteristic with the operating points, and the robust margins where the
 check was robust), versions and the date.
@@ -13,12 +14,14 @@ import base64
 import datetime
 import html
 import io
+import math
 
 import casadi
 
 from tpk_opt._version import __version__
 from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.tablefile import ALL_COLUMNS, Table, validate
+from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
 
 _STYLE = """
 body { font-family: system-ui, -apple-system, Segoe UI, sans-serif; margin: 2em auto; max-width: 1100px;
@@ -26,6 +29,7 @@ body { font-family: system-ui, -apple-system, Segoe UI, sans-serif; margin: 2em 
 h1 { font-size: 1.6em; margin-bottom: 0.2em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
 .verdict { font-size: 1.3em; font-weight: bold; padding: 0.5em 1em; border-radius: 4px; display: inline-block; }
 .pass { background: #e3f4e3; color: #1d6b1d; } .fail { background: #fbe3e3; color: #9b1c1c; }
+.pass.short { background: #fff0d0; color: #7a4a00; } p.shortfall { font-size: 0.9em; max-width: 90ch; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em 0; max-width: 100%; }
 th, td { border: 1px solid #ddd; padding: 0.2em 0.45em; text-align: right; }
 td { font-variant-numeric: tabular-nums; white-space: nowrap; }
@@ -34,6 +38,7 @@ th .unit { display: block; font-weight: normal; color: #555; }
 td.text, th.text { text-align: left; white-space: normal; }
 table.rows { font-size: 0.78em; width: 100%; }
 tr.flag td { background: #fff7e0; } li.violation { color: #9b1c1c; }
+tr.fail td { background: #fbe3e3; color: #9b1c1c; } tr.fail td:first-child { border-left: 3px solid #9b1c1c; }
 .meta td { text-align: left; white-space: normal; overflow-wrap: anywhere; }
 figure { margin: 1em 0; } figcaption { font-size: 0.9em; color: #555; max-width: 75ch; }
 img { max-width: 100%; } .scroll { overflow-x: auto; }
@@ -68,13 +73,77 @@ def _cell(value, spec=None):
     return html.escape(str(value))
 
 
-def _rows_table(table):
+def failing_rows(table, check):
+    """``{index of a row: its violations}``: the rows whose own point the gate failed."""
+    out = {}
+    for p in check.points:
+        if p.kind != "row" or p.passed:
+            continue
+        for i, r in enumerate(table.rows):
+            t = r.get("air_temperature_k")
+            if math.isclose(r["depth_m"], p.depth_m, rel_tol=0.0, abs_tol=5e-4) and (
+                    (t is None and p.air_temperature_k is None)
+                    or (t is not None and p.air_temperature_k is not None and abs(t - p.air_temperature_k) < 5e-3)):
+                out.setdefault(i, []).extend(p.violations)
+    return out
+
+
+def shortfalls(rows, target_speed_mps):
+    """``[(what, rows)]``: the rows that do not meet the target, by what they do instead: ``"short of
+    the target"`` or ``"over the target"`` (by more than the statuses' tolerance,
+    :data:`~tpk_opt.core.status.SPEED_TOLERANCE_MPS`), ``"do not fire"`` (``no-safe-setting``) or
+    ``"with no exit"``; only the kinds that occur, in that order."""
+    kinds = {"short of the target": [], "over the target": [], "do not fire": [], "with no exit": []}
+    for r in rows:
+        v = r.get("exit_speed_mps")
+        if r["status"] == Status.NO_SAFE_SETTING:
+            kinds["do not fire"].append(r)
+        elif v is None:
+            kinds["with no exit"].append(r)
+        elif v < target_speed_mps - SPEED_TOLERANCE_MPS:
+            kinds["short of the target"].append(r)
+        elif v > target_speed_mps + SPEED_TOLERANCE_MPS:
+            kinds["over the target"].append(r)
+    return [(what, found) for what, found in kinds.items() if found]
+
+
+def _words(items):
+    items = sorted(set(items))
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def verdict_words(table, check):
+    """The badge (``"PASS: 1 row short of the target, valve-limited"``; ``"PASS"`` where every row
+    meets the target; ``"FAIL: n violation(s)"``) and the rows behind it, one phrase each."""
+    if not check.passed:
+        return f"FAIL: {len(check.violations())} violation(s)", []
+    found, v_t = shortfalls(table.rows, check.target_speed_mps), check.target_speed_mps
+    badge = "; ".join(f"{len(rows)} row{'s' if len(rows) > 1 else ''} {what}, {_words(r['status'] for r in rows)}"
+                      for what, rows in found)
+    details = []
+    for what, rows in found:
+        for r in rows:
+            v, where = r.get("exit_speed_mps"), f"{r['depth_m']:.3f} m"
+            if "air_temperature_k" in r:
+                where += f", {r['air_temperature_k']:.1f} K"
+            if what == "short of the target":
+                details.append(f"{where}: {r['status']}, {v:.3f} m/s, {v_t - v:.3f} m/s short of {v_t:g} m/s")
+            elif what == "over the target":
+                details.append(f"{where}: {r['status']}, {v:.3f} m/s, {v - v_t:.3f} m/s over {v_t:g} m/s")
+            else:
+                details.append(f"{where}: {r['status']} ({what})")
+    return ("PASS: " + badge if badge else "PASS"), details
+
+
+def _rows_table(table, failing):
     cols = [c for c in ALL_COLUMNS if c in table.columns]
     head = "".join(f"<th{' class=text' if c == 'status' else ''} title=\"{c}\">{ROW_COLUMNS[c][0]}"
                    f"<span class=unit>{ROW_COLUMNS[c][1] and '[' + ROW_COLUMNS[c][1] + ']'}</span></th>" for c in cols)
     body = []
-    for r in table.rows:
+    for i, r in enumerate(table.rows):
         flag = ' class="flag"' if str(r["status"]) != "ok" else ""
+        if i in failing:  # the gate failed the row's own point: marked, its violations as the row's title
+            flag = f' class="fail" title="{html.escape("; ".join(failing[i]))}"'
         body.append(f"<tr{flag}>" + "".join(f"<td{' class=text' if c == 'status' else ''}>"
                                             f"{_cell(r.get(c), ROW_COLUMNS[c][2])}</td>" for c in cols) + "</tr>")
     return f"<div class=scroll><table class=rows><tr>{head}</tr>{''.join(body)}</table></div>"
@@ -112,7 +181,7 @@ def _config_table(config):
 
 
 def _figures(table, launcher, check):
-    from tpk_opt.deliverables import plotting
+    from tpk_opt.deliverables import check_plots, plotting
 
     outside = outside_band(check)
     band = (f" {len(outside)} point(s) lie outside the target band of +- {check.speed_tol_mps:g} m/s; each is "
@@ -120,13 +189,13 @@ def _figures(table, launcher, check):
     if "air_temperature_k" in table.rows[0]:
         first = ("Motor steps over depth and air temperature (the carrier interpolates bilinearly between the "
                  "rows, dots); the gate's highest peak overloads and any violation marked.",
-                 plotting.plot_table_2d(table, check)[0])
+                 check_plots.plot_table_2d(table, check)[0])
     else:
         first = ("Settings against depth: ball rotation and motor steps (flagged rows marked).",
                  plotting.plot_table(table)[0])
     figs = [first,
             ("What the gate re-simulated: peak overload and exit speed of every row and every point between "
-             "rows, against the limit and the target." + band, plotting.plot_check(check)[0])]
+             "rows, against the limit and the target." + band, check_plots.plot_check(check)[0])]
     exiting = [r for r in table.rows if r.get("exit_speed_mps") is not None]
     if exiting:
         figs.append(("Exit speed and peak overload of the rows (the design path's figures at the motor steps).",
@@ -163,7 +232,7 @@ def report_html(table, launcher, check, source, path=None, verdict_from=None):
         ``tpk-opt check``; said in the report).
     """
     table = Table(table.meta, validate(table, launcher))  # numbers, whatever file it came from
-    verdict = "PASS" if check.passed else f"FAIL: {len(check.violations())} violation(s)"
+    verdict, short = verdict_words(table, check)
     lines = []
     for p, v in check.violations():
         where = "table" if p is None else f"{p.kind} at {p.depth_m:.2f} m ({p.motor_steps} steps)"
@@ -183,12 +252,15 @@ def report_html(table, launcher, check, source, path=None, verdict_from=None):
              ("report made by", f"tpk_opt {__version__}, CasADi {casadi.__version__}, {now}")]
     fact_rows = "".join(f"<tr><th class=text>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>"
                         for k, v in facts)
-    cls = "pass" if check.passed else "fail"
+    cls = ("pass short" if short else "pass") if check.passed else "fail"
+    short_text = (f'<p class="shortfall">Rows that do not meet the target: {html.escape("; ".join(short))}.</p>'
+                  if short else "")
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>tpk_opt valve table report</title>
 <style>{_STYLE}</style></head><body>
 <h1>Valve-angle lookup table: review report</h1>
 <p class="verdict {cls}">check: {html.escape(verdict)}</p>
+{short_text}
 <table class="meta">{fact_rows}</table>
 <h2>Verdict of the gate</h2>
 {"<ul>" + "".join(lines) + "</ul>" if lines else "<p>No violation: every row and every point between rows stays "
@@ -196,7 +268,7 @@ def report_html(table, launcher, check, source, path=None, verdict_from=None):
  "and status agrees with the independent re-simulation.</p>"}
 {"<h3>Notes</h3><ul>" + "".join(notes) + "</ul>" if notes else ""}
 <h2>Rows ({len(table.rows)})</h2>
-{_rows_table(table)}
+{_rows_table(table, failing_rows(table, check))}
 <h2>Figures</h2>
 {"".join(_figures(table, launcher, check))}
 <h2>Configuration</h2>
