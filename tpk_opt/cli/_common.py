@@ -261,11 +261,17 @@ def table_and_configuration(args):
 
 def operating_pressure(args, la):
     """``(pressure_bar, depth_m)`` from ``--pressure`` or ``--depth``, both checked."""
-    sea = la.sea
+    sea, charge = la.sea, la.cylinder_pressure_bar
     if args.depth is not None:
         if args.depth < 0:
             raise UsageError(f"{args.prog}: argument --depth: must be >= 0, got {args.depth!r}")
-        return float(depth_to_pressure_bar(args.depth, *sea)), args.depth
+        pressure = float(depth_to_pressure_bar(args.depth, *sea))
+        if pressure >= charge:
+            raise UsageError(f"{args.prog}: argument --depth: {args.depth:g} m is an outboard pressure of "
+                             f"{pressure:.4g} bar, not below the cylinder charge launcher.cylinder_pressure_bar = "
+                             f"{charge:g} bar (the outboard pressure reaches it at "
+                             f"{float(pressure_to_depth_m(charge, *sea)):.4g} m)")
+        return pressure, args.depth
     if args.pressure < la.surface_pressure_bar:
         raise UsageError(f"{args.prog}: argument --pressure: {args.pressure!r} bar is below the surface pressure "
                          f"sea.surface_pressure_bar = {la.surface_pressure_bar!r} (a depth above the sea)")

@@ -194,6 +194,10 @@ def _read_csv(text, path):
     if not lines:
         raise TableError(f"{path}: no header row and no data")
     header = [h.strip() for h in lines[0].split(",")]
+    if not set(header) & set(ALL_COLUMNS):
+        raise TableError(f"{path}: not a table file: its first line that is not a comment, {lines[0][:40]!r}, is no "
+                         f"header of a table's columns ({', '.join(REQUIRED[:3])}, ...); give the CSV or JSON "
+                         "that tpk-opt table wrote")
     if len(set(header)) != len(header):
         raise TableError(f"{path}: the header repeats a column")
     rows = []
