@@ -162,7 +162,7 @@ def cmd_montecarlo(args):
                      + ([f"  {res.adaptive_fallbacks} launch(es) the design path could not settle were simulated "
                          "adaptively"] if res.adaptive_fallbacks else []))
     emit(args, {"depth_m": depth, **res.to_dict()}, text)
-    save_plots(args, lambda: plotting().montecarlo_figures(res))
+    save_plots(args, lambda: plotting().montecarlo_figures(res, depth))
     return EXIT_OK
 
 
@@ -179,17 +179,22 @@ def _over_limit_line(res):
 
 def cmd_reliability(args):
     from tpk_opt.config.tolerances import distributions
-    from tpk_opt.uncertainty.reliability import reliability
+    from tpk_opt.uncertainty.reliability import check_arguments, reliability
 
+    flags = {"samples": "--samples", "seed": "--seed", "min_speed_mps": "--min-speed", "launcher": "--config"}
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
-    steps = _setting_steps(args, la, pressure)
-    log(args, f"reliability: FORM and importance sampling at {steps} steps")
     try:
+        check_arguments(la, args.samples, args.seed, args.min_speed)  # before any work
+        steps = _setting_steps(args, la, pressure)
+        log(args, f"reliability: FORM and importance sampling at {steps} steps")
         res = reliability(la, pressure, steps, samples=args.samples, seed=args.seed, min_speed_mps=args.min_speed)
     except InputError as exc:
-        raise flag_error(args, exc, {"samples": "--samples", "seed": "--seed", "min_speed_mps": "--min-speed",
-                                     "launcher": "--config"}) from None
+        raise flag_error(args, exc, flags) from None
+    if not res.exits:  # a result: such a setting is never fired
+        emit(args, {"depth_m": depth, **res.to_dict()},
+             f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps: {res.message}")
+        return EXIT_OK
     laws = distributions(la)
     lines = [f"P_out = {pressure:.4g} bar (depth {depth:.4g} m), {steps} steps; uncertain: "
              + ", ".join(f"{v} ({'normal, std' if laws[v][0] == 'normal' else 'uniform +-'} {laws[v][2]:g})"

@@ -31,6 +31,7 @@ from tpk_opt.config.keys import USER_PARAMETERS
 from tpk_opt.config.tolerances import TOLERANCED, distributions, toleranced
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model.sensitivity import launch_sensitivities
+from tpk_opt.model.simulate import simulate
 from tpk_opt.uncertainty.montecarlo import Z95, batch_figures
 
 #: Iterations at most, and the step in ``u`` below which they have converged (beta then to ~1e-5).
@@ -66,18 +67,29 @@ class EventProbability:
 
 @dataclass
 class ReliabilityResult:
-    """Rare-event probabilities of a setting (see the module docstring)."""
+    """Rare-event probabilities of a setting (see the module docstring).
+
+    A setting whose nominal launch does not leave the tube has no launch to judge: ``exits`` is False,
+    ``over_limit`` None and ``message`` says so (a result, not a failure: such a setting is never fired).
+    """
 
     pressure_bar: float
     motor_steps: int
     samples: int
     seed: int
     variables: tuple
-    over_limit: EventProbability
+    over_limit: EventProbability | None
     below_speed: EventProbability | None = None
+    exits: bool = True
+    message: str = ""
 
     def to_dict(self):
-        """JSON-ready, with ``probability_over_limit``, its ``_standard_error``, ``beta``, ``design_point``."""
+        """JSON-ready, with ``exits``, ``probability_over_limit``, its ``_standard_error``, ``beta``,
+        ``design_point`` (None where the nominal launch does not exit) and ``message``."""
+        if not self.exits:
+            return {"pressure_bar": self.pressure_bar, "motor_steps": self.motor_steps, "samples": self.samples,
+                    "seed": self.seed, "variables": list(self.variables), "exits": False, "message": self.message,
+                    "probability_over_limit": None, "beta": None, "design_point": None}
         def finite(value):  # an infinite beta (the event out of reach) is null in JSON
             return value if math.isfinite(value) else None
 
@@ -88,7 +100,8 @@ class ReliabilityResult:
                     f"probability_{name}_form": e.probability_form, f"beta_{name}": finite(e.beta),
                     f"design_point_{name}": e.design_point, f"per_step_{name}": steps}
         out = {"pressure_bar": self.pressure_bar, "motor_steps": self.motor_steps, "samples": self.samples,
-               "seed": self.seed, "variables": list(self.variables), **event(self.over_limit, "over_limit")}
+               "seed": self.seed, "variables": list(self.variables), "exits": True, "message": self.message,
+               **event(self.over_limit, "over_limit")}
         out.update(beta=finite(self.over_limit.beta), design_point=self.over_limit.design_point)
         if self.below_speed is not None:
             out.update(event(self.below_speed, "below_speed"))
@@ -105,7 +118,7 @@ class _Space:
         self.fields = [(f, si, factor) for f, si, factor in toleranced(launcher) if laws[f][2] > 0]
         if not self.fields:
             raise InputError("launcher: nothing is uncertain (every [tolerances] delta and [uncertainty] standard "
-                             "deviation is 0)")
+                             "deviation of a launcher value is 0)")
         self.normal = np.array([laws[f][0] == "normal" for f, _, _ in self.fields])
         self.centre = np.array([laws[f][1] for f, _, _ in self.fields])
         self.width = np.array([laws[f][2] for f, _, _ in self.fields])
@@ -126,6 +139,14 @@ class _Space:
         return {si: float(v) * factor for (_, si, factor), v in zip(self.fields, x)}
 
 
+class _NoExit(SolverError):
+    """A launch of the limit state does not exit (at ``at``: the parameters, as text)."""
+
+    def __init__(self, at):
+        super().__init__(f"the vehicle does not exit at {at}")
+        self.at = at
+
+
 def _limit_state(space, pressure_bar, area_mm2, u, event, threshold):
     """``(g, dg/du)`` at ``u``: exact, through the adaptive simulation's sensitivities."""
     names = [f for f, _, _ in space.fields]
@@ -135,7 +156,7 @@ def _limit_state(space, pressure_bar, area_mm2, u, event, threshold):
         res, d_speed, d_over = launch_sensitivities(space.launcher, pressure_bar, area_mm2, names,
                                                     **space.physics(x))
     except InputError:  # the launch does not exit there: for both events a failure far inside
-        raise SolverError(f"FORM left the region where the vehicle exits (at {dict(zip(names, x))})") from None
+        raise _NoExit(", ".join(f"{n} = {float(v):.4g}" for n, v in zip(names, np.ravel(x)))) from None
     if event == "over_limit":
         g, grad = threshold - res.peak_overload_g, -np.array([d_over[n] for n in names])
     else:
@@ -219,6 +240,18 @@ def _importance(space, launcher, pressure_bar, steps, u_star, event, threshold, 
     return float(values.mean()), float(values.std(ddof=1) / math.sqrt(samples))
 
 
+def check_arguments(launcher, samples, seed, min_speed_mps):
+    """The arguments of :func:`reliability` checked before any work (each error names its parameter;
+    ``launcher`` where nothing is uncertain); returns the standard-normal space of the launcher."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 10 <= samples <= 10 ** 7:
+        raise InputError(f"samples = {samples!r}: must be a whole number in 10 ... 10000000")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed = {seed!r}: must be a whole number >= 0")
+    if min_speed_mps is not None and not (math.isfinite(min_speed_mps) and min_speed_mps > 0):
+        raise InputError(f"min_speed_mps = {min_speed_mps!r}: must be a finite speed > 0 [m/s]")
+    return _Space(launcher)
+
+
 def reliability(launcher, pressure_bar, motor_steps, samples=4000, seed=0, min_speed_mps=None):
     """The probabilities that a setting's launch exceeds the overload limit (and falls below a speed).
 
@@ -240,14 +273,30 @@ def reliability(launcher, pressure_bar, motor_steps, samples=4000, seed=0, min_s
     Returns
     -------
     ReliabilityResult
+        With ``exits`` False (and no probabilities) where the setting's nominal launch does not leave
+        the tube.
     """
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not 10 <= samples <= 10 ** 7:
-        raise InputError(f"samples = {samples!r}: must be a whole number in 10 ... 10000000")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError(f"seed = {seed!r}: must be a whole number >= 0")
-    if min_speed_mps is not None and not (math.isfinite(min_speed_mps) and min_speed_mps > 0):
-        raise InputError(f"min_speed_mps = {min_speed_mps!r}: must be a finite speed > 0 [m/s]")
-    space = _Space(launcher)
+    space = check_arguments(launcher, samples, seed, min_speed_mps)
+    nominal_launch = simulate(launcher, pressure_bar, float(launcher.area_at_steps_mm2(motor_steps)))
+    variables = tuple(f for f, _, _ in space.fields)
+    if not nominal_launch.success:
+        return ReliabilityResult(float(pressure_bar), int(motor_steps), int(samples), int(seed), variables, None,
+                                 exits=False, message=f"the vehicle does not leave the tube at {motor_steps} steps "
+                                 f"({nominal_launch.status}: {nominal_launch.message}): no launch to judge")
+    try:
+        found = _events(space, launcher, pressure_bar, motor_steps, samples, seed, min_speed_mps)
+    except _NoExit as exc:
+        return ReliabilityResult(float(pressure_bar), int(motor_steps), int(samples), int(seed), variables, None,
+                                 exits=False, message=f"the vehicle does not leave the tube over part of the "
+                                 f"tolerance box (at {exc.at}): FORM and importance sampling judge launches that "
+                                 "exit; `tpk-opt montecarlo` gives the fraction that does not")
+    return ReliabilityResult(float(pressure_bar), int(motor_steps), int(samples), int(seed), variables,
+                             found["over_limit"], found.get("below_speed"))
+
+
+def _events(space, launcher, pressure_bar, motor_steps, samples, seed, min_speed_mps):
+    """``{event: EventProbability}`` of the setting (:func:`reliability`'s work); :class:`_NoExit` where a
+    launch FORM or the box's corner needs does not exit."""
     rng = np.random.default_rng(seed)
     tol, top = launcher.tolerance_motor_steps, launcher.max_motor_steps
     offsets = sorted({min(max(motor_steps + k, 0), top) - motor_steps for k in range(-tol, tol + 1)})
@@ -282,5 +331,4 @@ def reliability(launcher, pressure_bar, motor_steps, samples=4000, seed=0, min_s
             probability_standard_error=se, probability_ci95=(max(0.0, p - Z95 * se), p + Z95 * se),
             design_point=nominal["design_point"], per_step=[{k: v for k, v in r.items() if k != "design_point"}
                                                             for r in rows])
-    return ReliabilityResult(float(pressure_bar), int(motor_steps), int(samples), int(seed),
-                             tuple(f for f, _, _ in space.fields), found["over_limit"], found.get("below_speed"))
+    return found
