@@ -37,6 +37,13 @@ from tpk_opt.core.errors import InputError
 
 #: Standard deviations assumed for a measured figure when none is given (one shot) [its unit].
 DEFAULT_STD = {"exit_speed_mps": 0.1, "peak_overload_g": 1.0, "peak_pressure_bar": 0.5, "exit_time_s": 0.001}
+#: A stated standard deviation may lie this factor either side of :data:`DEFAULT_STD` (a deviation
+#: beyond it is no instrument's, and its weight ``1 / std^2`` overflows the information).
+STD_RANGE = 1e6
+#: Candidate firings at most (each is one launch with its sensitivities, and the search compares them
+#: all per planned firing: a plan of 10000 candidates runs for minutes).
+MAX_CANDIDATES = 10000
+CHUNK = 250  # candidates per call of the model when their information is taken (a progress line each)
 #: Ridge (relative to the candidates' mean information) that keeps a singular start invertible.
 RIDGE = 1e-10
 #: Exchange passes at most.
@@ -98,18 +105,42 @@ def _finite(value):
     return float(value) if math.isfinite(value) else None
 
 
-def candidate_information(launcher, candidates, keys, measure, std):
-    """``(infos, kept)``: per candidate that exits the ``(k, k)`` information, and the candidates kept."""
-    firings = [Firing(c.line, c.pressure_bar, c.depth_m, c.launcher_values, c.valve,
-                      {f: Measurement(1.0, std[f]) for f in measure}) for c in candidates]
-    ev = FitProblem(launcher, firings, keys, "candidate").evaluate([getattr(launcher, k) for k in keys])
+def check_std(std):
+    """A :class:`InputError` naming ``std`` for a deviation outside :data:`STD_RANGE` of its default."""
+    from tpk_opt.config.keys import key_unit
+
+    for name, value in (std or {}).items():
+        low, high = DEFAULT_STD[name] / STD_RANGE, DEFAULT_STD[name] * STD_RANGE
+        if not low <= value <= high:
+            raise InputError(f"std: {name}={value:g}: no measurement of it is that "
+                             f"{'precise' if value < low else 'imprecise'} (from {low:g} to {high:g} "
+                             f"{key_unit(name)})")
+
+
+def check_candidates(count, what="candidates"):
+    """A :class:`InputError` naming ``what`` for more than :data:`MAX_CANDIDATES` candidates."""
+    if count > MAX_CANDIDATES:
+        raise InputError(f"{what}: {count} candidate firings is too many (at most {MAX_CANDIDATES}: a coarser grid "
+                         "or fewer candidates)")
+
+
+def candidate_information(launcher, candidates, keys, measure, std, progress=None):
+    """``(infos, kept)``: per candidate that exits the ``(k, k)`` information, and the candidates kept
+    (taken :data:`CHUNK` candidates at a time, a ``progress`` line each)."""
     infos, kept = [], []
-    for i, c in enumerate(candidates):
-        rows = ev.owners == i
-        if rows.any():
-            j = ev.jacobian[rows]
-            infos.append(j.T @ j)
-            kept.append(c)
+    for start in range(0, len(candidates), CHUNK):
+        chunk = candidates[start:start + CHUNK]
+        firings = [Firing(c.line, c.pressure_bar, c.depth_m, c.launcher_values, c.valve,
+                          {f: Measurement(1.0, std[f]) for f in measure}) for c in chunk]
+        ev = FitProblem(launcher, firings, keys, "candidate").evaluate([getattr(launcher, k) for k in keys])
+        for i, c in enumerate(chunk):
+            rows = ev.owners == i
+            if rows.any():
+                j = ev.jacobian[rows]
+                infos.append(j.T @ j)
+                kept.append(c)
+        if progress:
+            progress(f"calibrate --plan: sensitivities of {start + len(chunk)}/{len(candidates)} candidates")
     return np.array(infos).reshape(len(infos), len(keys), len(keys)), kept
 
 
@@ -164,18 +195,22 @@ def _score(name, infos_by_corner, base_by_corner, design, weights, ridge, how):
     return max(values) if how == "worst" else float(np.mean(values))
 
 
-def choose(infos_by_corner, base_by_corner, weights, n, name="d", how="worst"):
+def choose(infos_by_corner, base_by_corner, weights, n, name="d", how="worst", progress=None):
     """Greedy then exchange: the positions of ``n`` candidates (repeats allowed) that minimise the
-    criterion (over corners: the worst or the average)."""
+    criterion (over corners: the worst or the average); a ``progress`` line per firing and pass."""
     scale = np.mean([np.trace(i) for i in infos_by_corner[0]]) or 1.0
     ridge = RIDGE * scale * np.eye(infos_by_corner[0].shape[1])
     m = infos_by_corner[0].shape[0]
     design = []
-    for _ in range(n):
+    for k in range(n):
         scores = [_score(name, infos_by_corner, base_by_corner, design + [c], weights, ridge, how) for c in range(m)]
         design.append(int(np.argmin(scores)))
+        if progress:
+            progress(f"calibrate --plan: firing {k + 1}/{n} chosen from {m} candidates")
     best = _score(name, infos_by_corner, base_by_corner, design, weights, ridge, how)
-    for _ in range(MAX_PASSES):
+    for passes in range(MAX_PASSES):
+        if progress:
+            progress(f"calibrate --plan: exchange pass {passes + 1}/{MAX_PASSES} at most")
         improved = False
         for i, c in itertools.product(range(n), range(m)):
             if design[i] == c:
@@ -253,6 +288,8 @@ def grid_candidates(launcher, pressures_bar=None, depths_m=None, charges_bar=Non
         if bad:
             raise InputError(f"valve_steps {bad[0]:g}: a setting is a whole number of motor steps in 0 ... "
                              f"{launcher.max_motor_steps} (closed)")
+    check_candidates(len(depths) * (1 if charges_bar is None else len(charges_bar))
+                     * (1 if motor_steps is None else len(motor_steps)))
     out = []
     for (d, p), charge, steps in itertools.product(zip(depths, pressures), charges_bar if charges_bar is not None
                                                    else [None], motor_steps if motor_steps is not None else [None]):
@@ -305,6 +342,8 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
     """
     from tpk_opt.optimiser.table import build_table
 
+    check_std(std)
+    check_candidates(len(candidates))
     std = {**DEFAULT_STD, **(std or {})}
     validate_plan(n, keys, measure, data)
     if "opening_time_s" in keys and launcher.opening_time_s == 0:
@@ -325,7 +364,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
     for i, la in enumerate(points):
         if progress and robust:
             progress(f"calibrate --plan: information at corner {i + 1}/{len(points)}")
-        info, kept_here = candidate_information(la, candidates, keys, measure, std)
+        info, kept_here = candidate_information(la, candidates, keys, measure, std, None if robust else progress)
         if kept is None:
             kept = kept_here
         elif [c.line for c in kept_here] != [c.line for c in kept]:
@@ -338,7 +377,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
         weights.append(sum((np.outer(g, g) for _, g in grads if g is not None), np.zeros((len(keys), len(keys)))))
     if not kept:
         raise InputError("candidates: no candidate firing leaves the tube (nothing could be measured)")
-    picked, value = choose(infos, bases, weights, n, criterion, robust or "worst")
+    picked, value = choose(infos, bases, weights, n, criterion, robust or "worst", progress)
     even = even_spread(len(kept), n)
     even_value = _score(criterion, infos, bases, even, weights, 0.0, robust or "worst")
     nominal_info, nominal_base = infos[0], bases[0]

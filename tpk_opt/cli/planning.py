@@ -15,6 +15,7 @@ _FLAGS = {"path": "--candidates", "candidates": "--candidates", "--plan": "--pla
 def parse_std(args):
     """``--std NAME=VALUE`` (repeatable) -> ``{figure: std}``."""
     from tpk_opt.calibration.firings import MEASURABLE
+    from tpk_opt.calibration.plan import check_std
 
     out = {}
     for text in args.std or []:
@@ -27,6 +28,10 @@ def parse_std(args):
             raise UsageError(f"{args.prog}: argument --std: expected NAME=VALUE with NAME one of "
                              f"{', '.join(MEASURABLE)} and VALUE > 0, got {text!r}")
         out[name] = number
+    try:
+        check_std(out)
+    except InputError as exc:
+        raise flag_error(args, exc, {"std": "--std"}) from None
     return out
 
 
@@ -44,7 +49,7 @@ def parse_measure(args):
 
 def _candidates(args, la):
     from tpk_opt.calibration.firings import read_candidates
-    from tpk_opt.calibration.plan import grid_candidates
+    from tpk_opt.calibration.plan import check_candidates, grid_candidates
     from tpk_opt.optimiser.table import parse_range
 
     grid = [args.pressures, args.depths, args.charges, args.valve_steps]
@@ -52,12 +57,19 @@ def _candidates(args, la):
         if any(g is not None for g in grid):
             raise UsageError(f"{args.prog}: argument --candidates: not allowed with a grid "
                              "(--pressures, --depths, --charges, --valve-steps)")
-        return read_candidates(args.candidates, la.sea)
-    return grid_candidates(
-        la, pressures_bar=None if args.pressures is None else parse_range(args.pressures, "pressures_bar"),
-        depths_m=None if args.depths is None else parse_range(args.depths, "depths_m"),
-        charges_bar=None if args.charges is None else parse_range(args.charges, "charges"),
-        motor_steps=None if args.valve_steps is None else parse_range(args.valve_steps, "valve_steps"))
+        candidates = read_candidates(args.candidates, la.sea)
+        check_candidates(len(candidates))  # names --candidates
+        return candidates
+    axes = {"--pressures": (args.pressures, "pressures_bar"), "--depths": (args.depths, "depths_m"),
+            "--charges": (args.charges, "charges"), "--valve-steps": (args.valve_steps, "valve_steps")}
+    values = {flag: None if text is None else parse_range(text, name) for flag, (text, name) in axes.items()}
+    given = [flag for flag, v in values.items() if v is not None]
+    try:  # the grid's size before any of its firings is made
+        check_candidates(math.prod(len(v) for v in values.values() if v is not None) if given else 0, "grid")
+    except InputError as exc:
+        raise UsageError(f"{args.prog}: argument {', '.join(given)}: {str(exc)[len('grid: '):]}") from None
+    return grid_candidates(la, pressures_bar=values["--pressures"], depths_m=values["--depths"],
+                           charges_bar=values["--charges"], motor_steps=values["--valve-steps"])
 
 
 def plan_text(result, keys):
