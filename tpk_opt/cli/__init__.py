@@ -134,7 +134,7 @@ def build_parser():
     p.add_argument("--max-overload", type=finite, metavar="G", help="limit [g] (default: the configuration's)")
     p.add_argument("--speed-tol", type=finite, metavar="V", default=0.1,
                    help="allowed exit-speed miss of points judged against the target or the best reachable "
-                        "speed [m/s] (default 0.1)")
+                        "speed [m/s] (default 0.1; at most a tenth of the target speed)")
     p.add_argument("--robust", action="store_true",
                    help="also check every point at all corners of the [tolerances] box (automatic for robust "
                         "tables)")

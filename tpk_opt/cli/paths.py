@@ -99,9 +99,13 @@ def _files(args):
 def refuse_overwrites(args):
     """A :class:`~tpk_opt.cli._common.UsageError` (one line, exit 2) where an output of the command is
     the same file as one of its inputs or as an earlier output, or where ``--plot DIR`` would write
-    its PNG files over one of them: checked before any work, so nothing is computed or written."""
+    its PNG files over one of them, or where a file's name ends in a separator (a directory): checked before
+    any work, so nothing is computed or written."""
     inputs, outputs = _files(args)
     for i, (name, value, kind) in enumerate(outputs):
+        if kind == Writes.kind and str(value).endswith(tuple(s for s in (os.sep, os.altsep) if s)):
+            raise UsageError(f"{args.prog}: argument {name}: {str(value)!r} ends in a separator: it names a "
+                             "directory, and the command writes a file (give the file's name)")
         here = _identity(value)
         if here is None:
             continue

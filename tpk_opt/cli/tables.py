@@ -148,6 +148,10 @@ def cmd_table(args):
     return EXIT_OK
 
 
+#: The widest ``check --speed-tol`` as a fraction of the target speed: a wider one passes misses by far.
+MAX_SPEED_TOL_FRACTION = 0.1
+
+
 def cmd_check(args):
     from tpk_opt.gate.check import check_table
     from tpk_opt.gate.record import make_record, read_digested, record_text, summary
@@ -158,6 +162,10 @@ def cmd_check(args):
         raise UsageError(f"{args.prog}: argument --workers: must be in [1, 1024], got {args.workers}")
     record_out = output_path(args, "--record", args.record)  # never an input (cli.paths, before any work)
     (table, la, source), table_sha256 = read_digested(args.file, lambda: table_and_configuration(args))
+    cap = MAX_SPEED_TOL_FRACTION * la.target_speed_mps
+    if args.speed_tol > cap:
+        raise UsageError(f"{args.prog}: argument --speed-tol: {args.speed_tol:g} m/s would pass launches that miss "
+                         f"the target {la.target_speed_mps:g} m/s by far; at most {cap:.3g} m/s (a tenth of it)")
     try:
         report = check_table(table, la, args.max_overload, args.speed_tol, progress=progress(args),
                              robust=args.robust, every_step=args.every_step,

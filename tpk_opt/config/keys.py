@@ -6,6 +6,7 @@ strings, the range a value must lie in, and the mapping of ``{section: {key: val
 field names with one-line errors for unknown sections and keys.
 """
 import difflib
+import math
 from typing import NamedTuple
 
 from tpk_opt.config.environment import PA_PER_BAR
@@ -55,15 +56,53 @@ EQUATIONS_OF_STATE = ("ideal", "real-air")
 #: Plausible ranges ``(low, high)`` of the physical keys, wide enough for any launcher of
 #: the field; a value outside is a typo or a unit error, refused with the key named.
 PLAUSIBLE_RANGES = {
-    "caliber_m": (0.0, 5.0), "vehicle_mass_kg": (0.0, 1e5), "cylinder_volume_m3": (0.0, 100.0),
-    "cylinder_pressure_bar": (0.0, 2000.0), "chamber_volume_m3": (0.0, 100.0), "stroke_m": (0.0, 100.0),
-    "valve_area_max_mm2": (0.0, 1e6), "air_temperature_k": (100.0, 1000.0), "gas_constant_j_kg_k": (0.0, 1e4),
+    "caliber_m": (0.0, 5.0), "vehicle_mass_kg": (0.0, 1e5), "cylinder_volume_m3": (0.0, 2.0),
+    "cylinder_pressure_bar": (0.0, 2000.0), "chamber_volume_m3": (0.0, 2.0), "stroke_m": (0.0, 100.0),
+    "valve_area_max_mm2": (0.01, 1e6), "air_temperature_k": (100.0, 1000.0), "gas_constant_j_kg_k": (0.0, 1e4),
     "gamma": (0.0, 2.0), "target_speed_mps": (0.0, 1000.0), "max_overload_g": (0.0, 1e4),
     "water_density_kg_m3": (500.0, 2000.0), "surface_pressure_bar": (0.0, 10.0), "step_angle_deg": (0.0, 90.0),
     "microsteps": (0.0, 1024.0), "gear_ratio": (0.0, 1e4), "tolerance_motor_steps": (-1.0, 1000.0),
     "friction_force_n": (-1.0, 1e8), "wall_heat_transfer_w_m2_k": (-1.0, 1e5), "cylinder_wall_area_m2": (-1.0, 1e4),
     "chamber_wall_area_m2": (-1.0, 1e4), "opening_time_s": (-1.0, 1.0), "release_force_n": (-1.0, 1e8),
 }
+#: The unit a value outside its plausible range was likely given in: ``key -> {"small" | "large": unit}``
+#: (a valve area in m2 is far too small for mm2, a volume in litres far too large for m3).
+UNIT_SLIPS = {
+    "valve_area_max_mm2": {"small": "m2"}, "cylinder_volume_m3": {"large": "litres"},
+    "chamber_volume_m3": {"large": "litres"}, "caliber_m": {"large": "millimetres"},
+    "stroke_m": {"large": "millimetres"}, "vehicle_mass_kg": {"large": "grams"},
+    "air_temperature_k": {"small": "degrees Celsius"}, "cylinder_pressure_bar": {"large": "Pa or psi"},
+    "surface_pressure_bar": {"large": "Pa"}, "water_density_kg_m3": {"small": "g/cm3"},
+}
+#: The unit of a key by the end of its name (units in the names), for messages.
+_UNIT_SUFFIXES = (("_w_m2_k", "W/(m2 K)"), ("_j_kg_k", "J/(kg K)"), ("_kg_m3", "kg/m3"), ("_mm2", "mm2"),
+                  ("_m2", "m2"), ("_m3", "m3"), ("_mps", "m/s"), ("_bar", "bar"), ("_deg", "deg"),
+                  ("_kg", "kg"), ("_m", "m"), ("_k", "K"), ("_n", "N"), ("_s", "s"), ("_g", "g"))
+
+
+def key_unit(name):
+    """The unit of a configuration field by its name (``"mm2"`` for ``valve_area_max_mm2``; ``""`` for a
+    dimensionless key)."""
+    if name.endswith("_steps") or name in ("microsteps", "gear_ratio", "gamma"):
+        return ""
+    return next((unit for suffix, unit in _UNIT_SUFFIXES if name.endswith(suffix)), "")
+
+
+def implausible(name, value):
+    """The one-line complaint about a value outside its key's plausible range, or ``None`` inside it:
+    the range in the key's unit and, where the value is far off the way a unit slip puts it, the unit
+    it was likely given in."""
+    low, high = PLAUSIBLE_RANGES.get(name, (-math.inf, math.inf))
+    if low < value <= high:
+        return None
+    unit = key_unit(name)
+    shown = f"[0, {high:g}]" if name in NON_NEGATIVE_KEYS and low < 0 else f"({low:g}, {high:g}]"
+    text = f"outside the plausible range {shown}" + (f" {unit}" if unit else "")
+    side = "small" if value <= low else "large"
+    slip = UNIT_SLIPS.get(name, {}).get(side)
+    return text + (f": implausibly {side} for {unit} (did you give {slip}?)" if slip else "")
+
+
 NON_NEGATIVE_KEYS = {SECTION_PREFIX[s] + k for s in ("tolerances", "uncertainty") for k in SECTIONS[s]} | {
     "friction_force_n", "wall_heat_transfer_w_m2_k", "cylinder_wall_area_m2", "chamber_wall_area_m2", "opening_time_s",
     "release_force_n"}

@@ -16,13 +16,13 @@ from tpk_opt.config.geometry import GEOMETRY_FIELDS, Geometry
 from tpk_opt.config.keys import (
     EQUATIONS_OF_STATE,
     NON_NEGATIVE_KEYS,
-    PLAUSIBLE_RANGES,
     POSITIVE_KEYS,
     SECTION_PREFIX,
     SECTIONS,
     STRING_KEYS,
     WHOLE_KEYS,
     flatten_sections,
+    implausible,
     qualified_key,
 )
 from tpk_opt.config.valve import motor_of, read_characteristic_csv, valve_of
@@ -173,10 +173,9 @@ class Launcher:
                 raise ConfigError(f"{key} = {value!r}: must be > 0")
             if name in NON_NEGATIVE_KEYS and value < 0:
                 raise ConfigError(f"{key} = {value!r}: must be >= 0")
-            low, high = PLAUSIBLE_RANGES.get(name, (-math.inf, math.inf))
-            if not low < value <= high:
-                shown = f"[0, {high:g}]" if name in NON_NEGATIVE_KEYS and low < 0 else f"({low:g}, {high:g}]"
-                raise ConfigError(f"{key} = {value!r}: outside the plausible range {shown}")
+            complaint = implausible(name, value)
+            if complaint is not None:
+                raise ConfigError(f"{key} = {value!r}: {complaint}")
             if name in WHOLE_KEYS:
                 if value != int(value):
                     raise ConfigError(f"{key} = {value!r}: must be a whole number")

@@ -1,0 +1,130 @@
+"""Messages that name the right thing, results that say what they know, refusals before the work
+(issue 46: what a new user meets with a launcher of their own). In-process CLI calls."""
+import json
+import re
+
+import pytest
+from conftest import run_cli as run
+
+
+def _toml(tmp_path, text, name="la.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+# ---------------------------------------------------------------- plausible ranges and units
+@pytest.mark.parametrize("section, key, value, says", [
+    ("launcher", "valve_area_max_mm2", "4.69e-5", "implausibly small for mm2 (did you give m2?)"),
+    ("launcher", "cylinder_volume_m3", "6", "implausibly large for m3 (did you give litres?)"),
+    ("launcher", "chamber_volume_m3", "2.5", "implausibly large for m3 (did you give litres?)"),
+    ("launcher", "caliber_m", "125", "implausibly large for m (did you give millimetres?)"),
+    ("launcher", "air_temperature_k", "20", "implausibly small for K (did you give degrees Celsius?)"),
+    ("sea", "surface_pressure_bar", "101325", "implausibly large for bar (did you give Pa?)"),
+])
+def test_a_value_in_the_wrong_unit_is_refused_naming_the_key_and_its_unit(capsys, tmp_path, section, key, value,
+                                                                          says):
+    cfg = _toml(tmp_path, f"[{section}]\n{key} = {value}\n")
+    code, out, err = run(capsys, "simulate", "--pressure", "5", "--config", cfg)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert f"{section}.{key} = " in err and "outside the plausible range" in err and says in err
+
+
+def test_check_refuses_a_speed_tolerance_that_passes_every_miss(capsys):
+    from conftest import SHIPPED_TABLE
+
+    code, out, err = run(capsys, "check", SHIPPED_TABLE, "--speed-tol", "100")
+    assert code == 2 and out == ""
+    assert err.startswith("tpk-opt check: argument --speed-tol: ") and "at most 1.89 m/s" in err
+
+
+@pytest.mark.parametrize("name", ["newdir/", "newdir//"])
+def test_an_output_named_with_a_trailing_separator_is_refused(capsys, tmp_path, monkeypatch, name):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, "table", "--pressures", "5:6:1", "--no-refine", "-o", name)
+    assert code == 2 and out == ""
+    assert err.startswith("tpk-opt table: argument -o: ") and "a directory" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------- messages that name the right thing
+def test_simulate_at_a_depth_beyond_the_charge_names_the_depth(capsys):
+    code, out, err = run(capsys, "simulate", "--depth", "1e9")
+    assert code == 2 and out == ""
+    assert err.startswith("tpk-opt simulate: argument --depth: 1e+09 m")
+    assert not re.search(r"(?<![\w.])pressure_bar", err)  # only the configuration key of the charge
+    assert "cylinder charge" in err
+
+
+def test_a_c_header_given_as_a_table_is_not_a_table_file(capsys, tmp_path):
+    header = tmp_path / "T.h"
+    header.write_text("/*\n * tpk_valve_table.h: valve-angle lookup table\n * Rows: 11, depths 9817 ... 99353 mm.\n"
+                      " */\n#include <stdint.h>\nstatic const int32_t tpk_depth_mm[11] = {9817, 19635};\n")
+    code, out, err = run(capsys, "check", header)
+    assert code == 2 and out == ""
+    assert "not a table file" in err and "cells" not in err
+
+
+# ---------------------------------------------------------------- reliability
+def test_reliability_of_a_setting_that_does_not_exit_is_a_one_line_result(capsys):
+    code, out, err = run(capsys, "reliability", "--pressure", "5", "--motor-steps", "5333", "-q")
+    assert code == 0 and "np.float64" not in out + err
+    assert out.strip().count("\n") == 0 and "does not leave the tube" in out and "5333 steps" in out
+    code, out, _ = run(capsys, "reliability", "--pressure", "5", "--motor-steps", "5333", "-q", "--json")
+    result = json.loads(out)
+    assert code == 0 and result["exits"] is False and result["probability_over_limit"] is None
+
+
+def test_reliability_where_part_of_the_box_does_not_exit_says_so_in_one_line(capsys):
+    code, out, err = run(capsys, "reliability", "--depth", "400", "--motor-steps", "0", "-q")
+    assert code == 0 and err == "" and "np.float64" not in out and out.strip().count("\n") == 0
+    assert "does not leave the tube over part of the tolerance box (at air_temperature_k = 308.1, " in out
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--samples", "0"], "--samples"), (["--min-speed", "-1"], "--min-speed"), (["--seed", "-1"], "--seed")])
+def test_reliability_refuses_bad_flags_before_its_work(capsys, monkeypatch, argv, flag):
+    import tpk_opt.optimiser.optimize as optimize
+
+    def never(*a, **k):
+        raise AssertionError("the work started")
+
+    monkeypatch.setattr(optimize, "optimize", never)
+    code, out, err = run(capsys, "reliability", "--pressure", "5", *argv)
+    assert code == 2 and out == "" and err.startswith(f"tpk-opt reliability: argument {flag}: ")
+
+
+def test_reliability_refuses_an_all_zero_tolerance_box_before_its_work(capsys, monkeypatch, tmp_path):
+    import tpk_opt.optimiser.optimize as optimize
+
+    monkeypatch.setattr(optimize, "optimize", lambda *a, **k: pytest.fail("the work started"))
+    cfg = _toml(tmp_path, "[tolerances]\nair_temperature_k = 0\ncylinder_pressure_bar = 0\nvehicle_mass_kg = 0\n"
+                          "discharge_coefficient = 0\nmotor_steps = 0\n")
+    code, out, err = run(capsys, "reliability", "--pressure", "5", "--config", cfg)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert err.startswith("tpk-opt reliability: argument --config: nothing is uncertain")
+
+
+# ---------------------------------------------------------------- calibrate --plan
+@pytest.mark.parametrize("std", ["exit_speed_mps=1e-300", "exit_speed_mps=1e300"])
+def test_plan_refuses_a_deviation_no_measurement_has(capsys, std):
+    code, out, err = run(capsys, "calibrate", "--plan", "3", "--std", std)
+    assert code == 2 and out == "" and "warning" not in err and err.count("\n") == 1
+    assert err.startswith("tpk-opt calibrate: argument --std: ")
+
+
+def test_plan_refuses_too_many_candidates_before_its_work(capsys):
+    code, out, err = run(capsys, "calibrate", "--plan", "3", "--pressures", "2:11:0.001", "--charges", "100:200:1")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert err.startswith("tpk-opt calibrate: argument --pressures, --charges: 909101 candidate firings is too many")
+
+
+def test_a_long_plan_shows_its_progress(capsys, monkeypatch):
+    from tpk_opt.cli import _common
+
+    monkeypatch.setattr(_common.Progress, "QUIET_S", 0.0)  # a long plan's progress, here on a short one
+    code, _, err = run(capsys, "calibrate", "--plan", "2", "--pressures", "4:8:1")
+    assert code == 0
+    assert "calibrate --plan: sensitivities of 5/5 candidates" in err
+    assert "calibrate --plan: firing 2/2 chosen from 5 candidates" in err
