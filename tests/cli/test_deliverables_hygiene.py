@@ -91,3 +91,22 @@ def test_montecarlo_says_first_how_many_launches_are_over_the_limit(capsys, step
     else:
         assert first == f"over the 70 g limit: none of the 400 launches (95 % interval {low} ... {high})"
     assert not any("over the limit" in line for line in rest)  # said once, first
+
+
+def test_montecarlos_figure_is_titled_with_the_depth_asked_for(capsys, tmp_path, monkeypatch):
+    from tpk_opt.deliverables import figure_sets
+
+    titles, drawn = [], figure_sets.plot_montecarlo
+
+    def plot(*args, **kwargs):
+        fig, ax = drawn(*args, **kwargs)
+        titles.append(ax.get_title())
+        return fig, ax
+
+    monkeypatch.setattr(figure_sets, "plot_montecarlo", plot)
+    code, out, err = run(capsys, "montecarlo", "--depth", "50", "--motor-steps", "1500", "--samples", "40",
+                         "--workers", "1", "--json", "--plot", tmp_path)
+    assert code == 0, err
+    pressure = json.loads(out)["pressure_bar"]
+    assert titles == [f"50 m ({pressure:.4g} bar outboard): launches drawn from the tolerance box"]
+    assert (tmp_path / "montecarlo.png").is_file()
