@@ -51,6 +51,8 @@ def _row(r):
 
 def _text(results):
     head = results[0]
+    if not head.let_go:  # the holdback never lets go at this depth: one line says so, whatever the rates
+        return f"{head.pressure_bar:g} bar ({head.depth_m:.1f} m): {head.message}"
     lines = [f"{head.pressure_bar:g} bar ({head.depth_m:.1f} m): fixed setting {head.fixed_peak_overload_g:.3f} g, "
              f"constant-acceleration bound {head.bound_overload_g:.3f} g"]
     lines.append(f"{'rate deg/s':>10} {'peak g':>8} {'v_exit m/s':>10} {'resim g':>8}  status")

@@ -22,8 +22,8 @@ IPOPT with exact derivatives.
 
 A launcher with a holdback (``release_force_n`` ``F_R`` > 0; ``R`` above is the actuator's rate)
 launches in two phases. The hold: the vehicle on its stops and the chamber filling,
-:func:`hold_segments` more segments ``K_h`` of a free hold time ``t_h`` (in :data:`T_REF_S`, ``>=
-0``), RK4 steps with the latch that never lets go (:func:`~tpk_opt.model.dynamics.held`); their end
+:func:`hold_segments` more segments ``K_h`` of a free hold time ``t_h`` (in :data:`T_REF_S`, at
+least 0), RK4 steps with the latch that never lets go (:func:`~tpk_opt.model.dynamics.held`); their end
 states are decisions too, with the vehicle's travel and speed fixed at 0 (the latch holds only on
 the stops: a node a round-off off them would let the held dynamics move the vehicle). The angle
 runs through the hold under the same rate limit, so the schedule's nodes are ``t_h k / K_h`` and

@@ -76,6 +76,9 @@ class ScheduleResult:
         without one, or where there is no schedule or the re-simulated latch never lets go).
     holdback : bool
         The launcher has a holdback (then :meth:`to_dict` gives the release times).
+    let_go : bool
+        False where the holdback never lets the vehicle go at this depth, whatever the valve does
+        (``infeasible``; no problem was solved, ``message`` says why).
     """
 
     status: str
@@ -101,6 +104,7 @@ class ScheduleResult:
     release_time_s: float | None = None
     resim_release_time_s: float | None = None
     holdback: bool = False
+    let_go: bool = True
 
     @property
     def success(self):
@@ -264,7 +268,7 @@ def _never(solver, rate):
     return ScheduleResult(ScheduleStatus.INFEASIBLE, f"no schedule: {solver.never}", time_s=empty, angle_deg=empty,
                           area_mm2=empty, motor_steps=np.zeros(0, int), exit_speed_mps=math.nan,
                           peak_overload_g=math.nan, resim_exit_speed_mps=None, resim_peak_overload_g=None,
-                          ipopt_status="not solved", iterations=0, **_common(solver, rate))
+                          ipopt_status="not solved", iterations=0, let_go=False, **_common(solver, rate))
 
 
 def _result(solver, rate, x, status, iterations, states, n_pts):
