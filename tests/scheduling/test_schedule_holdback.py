@@ -15,7 +15,7 @@ pytestmark = pytest.mark.xdist_group("schedule")
 
 #: The optimiser's release against the re-simulation's [s]. The OCP's hold is RK4 (a third as many
 #: segments as the motion's, four steps each) with the release an equality at its end; CVODES's hold
-#: (rtol 1e-10) places it by Newton's method on the margin. Measured at 6 bar, 5 kN: 2e-12 s (300
+#: (rtol 1e-10) places it by Newton's method on the margin. Measured at 6 bar, 5 kN: 3e-11 s (300
 #: deg/s) to 1e-8 s (1000 deg/s, the valve moving fast in the hold); 1e-6 s is a hundred times that
 #: and 1e-4 of the hold.
 AGREE_RELEASE_S = 1e-6
@@ -34,7 +34,7 @@ def test_a_constant_schedule_with_a_holdback_is_the_fixed_setting(launcher, rele
     launch at that angle with the same holdback: two integrations of the hold, the release placed
     by Newton's method (schedule_sim) and by regula falsi (model/holdback.py). The tolerances are
     the held-angle test's without a holdback (test_schedule.py: both CVODES at rtol 1e-10); measured
-    at most 2e-8 m/s, 1e-8 g, 1.3e-11 s of release and 6e-11 s of exit."""
+    at most 2e-8 m/s, 1.1e-8 g, 1.3e-11 s of release and 6e-11 s of exit."""
     la = launcher.replace(release_force_n=release, friction_force_n=friction)
     ref = simulate(la, pressure, float(la.valve.area_mm2(angle_deg)))
     held = simulate_schedule(la, pressure, times, [angle_deg] * len(times))
