@@ -128,3 +128,73 @@ def test_a_long_plan_shows_its_progress(capsys, monkeypatch):
     assert code == 0
     assert "calibrate --plan: sensitivities of 5/5 candidates" in err
     assert "calibrate --plan: firing 2/2 chosen from 5 candidates" in err
+
+
+# ---------------------------------------------------------------- design
+FIVE_KEYS = ["--free", "valve_area_max_mm2", "--free", "cylinder_pressure_bar", "--free", "cylinder_volume_m3",
+             "--free", "chamber_volume_m3", "--free", "stroke_m", "--minimize", "air_mass_kg"]
+
+
+def test_a_free_charge_gets_a_default_lower_bound_above_the_deepest_outboard_pressure(launcher):
+    from tpk_opt.core.errors import InputError
+    from tpk_opt.sizing.launcher_design import CHARGE_FLOOR, charge_bounds, validate_design_request
+
+    free, bounds = validate_design_request(launcher, ["cylinder_pressure_bar"], "cylinder_pressure_bar", {})
+    assert bounds["cylinder_pressure_bar"][0] == pytest.approx(22.0)  # 0.1 x 220 bar: below 190 m's 20.1 bar + 10
+    low, high = charge_bounds(launcher, free, bounds, {}, 20.1117)["cylinder_pressure_bar"]
+    assert low == pytest.approx(CHARGE_FLOOR * (20.1117 + 10.0)) and high == bounds["cylinder_pressure_bar"][1]
+    with pytest.raises(InputError, match=r"^bounds: cylinder_pressure_bar's lower bound 22 bar"):  # the user's
+        charge_bounds(launcher, free, bounds, {"cylinder_pressure_bar": (22.0, 300.0)}, 20.1117)
+    with pytest.raises(InputError, match=r"^free: cylinder_pressure_bar's default bounds \(the tool's"):
+        charge_bounds(launcher, free, {"cylinder_pressure_bar": (22.0, 30.0)}, {}, 40.0)
+
+
+@pytest.mark.slow
+def test_five_free_keys_without_bounds_design(capsys):
+    code, out, err = run(capsys, "design", *FIVE_KEYS, "--depths", "10:190:60", "-q")
+    assert code == 0 and out.startswith("design: optimal") and "argument --bounds" not in err
+
+
+def _design_result(status, launcher, **kw):
+    from tpk_opt.sizing.outcome import DesignResult
+
+    keys = ("valve_area_max_mm2",)
+    base = {"valve_area_max_mm2": launcher.valve_area_max_mm2}
+    fields = dict(status=status, message=kw.pop("message", "a message"), free=keys,
+                  objective={"name": keys[0], "value": 30.0, "unit": "mm2", "meaning": "the smallest"},
+                  design={keys[0]: 30.0}, base=base, bounds={keys[0]: (4.7, 469.0)}, binding=[], shortfalls=[],
+                  depths_m=[10.0, 100.0, 190.0], pressures_bar=[2.04, 11.07, 20.11], speeds_mps=[18.9] * 3,
+                  peaks_g=[50.0] * 3, ipopt_status="Solve_Succeeded", iterations=9,
+                  launcher=launcher.replace(valve_area_max_mm2=30.0), table=None)
+    fields.update(kw)
+    return DesignResult(**fields)
+
+
+def test_a_table_short_design_writes_its_configuration_saying_what_falls_short(capsys, tmp_path, monkeypatch, launcher):
+    import tpk_opt.sizing.launcher_design as launcher_design
+    from tpk_opt import Launcher
+
+    said = "the table at it has 1 row not ok: 190 m valve-limited 0.2 m/s short"
+    monkeypatch.setattr(launcher_design, "design",
+                        lambda *a, **k: _design_result("table-short", launcher, message=said))
+    cfg, table = tmp_path / "sized.toml", tmp_path / "t.csv"
+    code, out, err = run(capsys, "design", "--free", "valve_area_max_mm2", "--minimize", "valve_area_max_mm2",
+                         "--config-out", cfg, "-o", table)
+    assert code == 1 and out.startswith("design: table-short")
+    text = cfg.read_text()
+    assert text.startswith("# tpk-opt design: table-short") and said in text
+    assert Launcher.from_toml(cfg).valve_area_max_mm2 == 30.0
+    assert not table.exists() and "the table at the design not written (-o)" in err
+
+
+def test_design_says_its_scenarios_are_the_grids_depths(capsys, monkeypatch, launcher):
+    import tpk_opt.sizing.launcher_design as launcher_design
+
+    short = [{"depth_m": 100.0, "pressure_bar": 11.07, "best_speed_mps": 18.7, "miss_mps": -0.2,
+              "peak_overload_g": 70.0}]
+    monkeypatch.setattr(launcher_design, "design", lambda *a, **k: _design_result("infeasible", launcher,
+                                                                                   shortfalls=short))
+    code, out, _ = run(capsys, "design", "--free", "valve_area_max_mm2", "--minimize", "valve_area_max_mm2")
+    assert code == 1
+    assert ("scenarios: the grid's 3 depth(s), 10 ... 190 m; the design is sized and judged at these depths only "
+            "(nothing is claimed between them: another grid gives other scenarios, and other depths short)") in out

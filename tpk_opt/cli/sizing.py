@@ -43,6 +43,25 @@ def parse_bounds(args):
     return out
 
 
+def scenarios_line(result):
+    """What the design is claimed for: the grid's depths, each a scenario, and nothing between them."""
+    depths = result.depths_m
+    span = f"{min(depths):g} ... {max(depths):g} m" if len(depths) > 1 else f"{depths[0]:g} m"
+    return (f"scenarios: the grid's {len(depths)} depth(s), {span}; the design is sized and judged at these "
+            "depths only (nothing is claimed between them: another grid gives other scenarios"
+            + (", and other depths short" if result.shortfalls else "") + ")")
+
+
+def short_configuration(result):
+    """The sized configuration of a ``table-short`` design as TOML, headed by comments saying what falls
+    short."""
+    head = ["# tpk-opt design: table-short: this configuration serves every depth of the grid on the design",
+            "# path, but the lookup table at it does not meet the target everywhere:",
+            f"# {result.message}",
+            "# judge it with tpk-opt table and check before using it"]
+    return "\n".join(head) + "\n" + result.launcher.to_toml()
+
+
 def design_text(result):
     """The result as text for the terminal."""
     from tpk_opt.sizing.outcome import UNITS
@@ -55,6 +74,7 @@ def design_text(result):
         obj = result.objective
         lines.append(f"objective: {obj['name']} = {obj['value']:.6g} {obj['unit']} ({obj['meaning']})")
         lines.append("binding: " + ("; ".join(b["text"] for b in result.binding) or "none"))
+    lines.append(scenarios_line(result))
     for short in result.shortfalls:
         where = f"  {short['pressure_bar']:g} bar ({short['depth_m']:.1f} m): "
         lines.append(where + ("does not leave the tube" if short["best_speed_mps"] is None else
@@ -89,8 +109,15 @@ def cmd_design(args):
             log(args, f"design: wrote the table at the design ({len(result.table.rows)} rows) to {out}")
         if config_out is not None:
             write_output(args, config_out, result.launcher.to_toml(), "the design's configuration", "--config-out")
+    elif result.status == "table-short" and result.launcher is not None:
+        if config_out is not None:  # the sizing is a result; what its table misses is said in the file
+            write_output(args, config_out, short_configuration(result),
+                         "the sized configuration (its head says what falls short)", "--config-out")
+        if out is not None:
+            log(args, "design: the table at the design not written (-o): some of its rows do not meet the target "
+                      "(table-short); `tpk-opt table --config` of the sized configuration builds it")
     elif out is not None or config_out is not None:
-        log(args, "design: nothing written (the design does not serve every depth)")
+        log(args, "design: nothing written: no design within the bounds serves every depth (infeasible)")
     emit(args, result.to_dict(), design_text(result))
     return EXIT_OK if result.success else EXIT_VIOLATION
 

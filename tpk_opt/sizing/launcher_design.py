@@ -50,6 +50,9 @@ from tpk_opt.sizing.problem import DESIGN_KEYS, SizingProblem
 
 #: Default bounds of a free value, as multiples of the launcher's own (within the key's plausible range).
 DEFAULT_RANGE = (0.1, 10.0)
+#: The default lower bound of a free charge, as a multiple of the deepest outboard pressure plus the
+#: charge's tolerance (where it is above :data:`DEFAULT_RANGE`'s): a charge at that pressure moves nothing.
+CHARGE_FLOOR = 1.1
 #: Rounds of the robust design's active set of tolerance corners at most.
 MAX_CORNER_ROUNDS = 6
 
@@ -89,6 +92,32 @@ def default_bounds(launcher, key):
     base = float(getattr(launcher, key))
     high = min(base * DEFAULT_RANGE[1], PLAUSIBLE_RANGES[key][1])
     return _valid_extent(launcher, key, base * DEFAULT_RANGE[0]), _valid_extent(launcher, key, high)
+
+
+def charge_bounds(launcher, free, bounds, given, deepest_bar):
+    """``bounds`` with a free charge's default lower bound (the tool's, where ``given`` has none) raised
+    to :data:`CHARGE_FLOOR` times the deepest outboard pressure plus the charge's tolerance; an
+    :class:`InputError` where the charge less its tolerance can still be at or below that pressure
+    (naming ``bounds`` for a bound the user gave, else the configuration or the grid)."""
+    tol, key = launcher.tolerance_cylinder_pressure_bar, "cylinder_pressure_bar"
+    floor = deepest_bar + tol
+    if key in free and key not in given:
+        low, high = bounds[key]
+        low = max(low, CHARGE_FLOOR * floor)
+        if low >= high:
+            raise InputError(f"free: cylinder_pressure_bar's default bounds (the tool's: {DEFAULT_RANGE[0]:g} ... "
+                             f"{DEFAULT_RANGE[1]:g} times the configured {launcher.cylinder_pressure_bar:g} bar, above "
+                             f"{CHARGE_FLOOR:g} times the deepest outboard pressure plus the charge's tolerance, "
+                             f"{floor:g} bar) are empty; give --bounds cylinder_pressure_bar=LO:HI")
+        bounds = {**bounds, key: (low, high)}
+    low = bounds[key][0] if key in free else launcher.cylinder_pressure_bar
+    if low - tol <= deepest_bar:
+        if key in free:
+            raise InputError(f"bounds: cylinder_pressure_bar's lower bound {low:g} bar (less its tolerance) is not "
+                             f"above the deepest outboard pressure {deepest_bar:g} bar")
+        raise InputError(f"depths_m: the deepest outboard pressure {deepest_bar:g} bar is not below the configured "
+                         f"charge less its tolerance, launcher.cylinder_pressure_bar = {low:g} bar - {tol:g} bar")
+    return bounds
 
 
 def hold_to_bounds(sol, bounds):
@@ -181,12 +210,10 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
     SolverError
         IPOPT failed on a problem it neither solved nor proved infeasible.
     """
+    given = dict(bounds or {})
     free, bounds = validate_design_request(launcher, free, objective, bounds)
     depths, pressures = operating_points(launcher, pressures_bar, depths_m)
-    low_p10 = bounds.get("cylinder_pressure_bar", (launcher.cylinder_pressure_bar,))[0]
-    if low_p10 - launcher.tolerance_cylinder_pressure_bar <= pressures.max():
-        raise InputError(f"bounds: cylinder_pressure_bar's lower bound {low_p10:g} bar (less its tolerance) is "
-                         f"not above the deepest outboard pressure {pressures.max():g} bar")
+    bounds = charge_bounds(launcher, free, bounds, given, float(pressures.max()))
     base = {k: float(getattr(launcher, k)) for k in DESIGN_KEYS}
     z_lo = np.array([bounds[k][0] / base[k] for k in free])
     z_hi = np.array([bounds[k][1] / base[k] for k in free])
