@@ -111,14 +111,16 @@ def build_parser():
 
     p = sub.add_parser("table", parents=[common, plot], help="the valve-angle lookup table (default 2:11:1 bar)")
     grid = p.add_mutually_exclusive_group()
-    grid.add_argument("--pressures", metavar="LO:HI:STEP", help="outboard pressures [bar]")
-    grid.add_argument("--depths", metavar="LO:HI:STEP", help="depths [m]")
+    grid.add_argument("--pressures", metavar="LO:HI:STEP",
+                      help="outboard pressures [bar] (default: --config's [table], else 2:11:1)")
+    grid.add_argument("--depths", metavar="LO:HI:STEP", help="depths [m] (default: --config's [table])")
     p.add_argument("-o", "--output", metavar="FILE", action=Writes, help="write the table to FILE (atomically)")
     p.add_argument("--format", choices=("csv", "json"), help="file/stdout format (default: from -o's suffix, "
                    "csv; a text table on the terminal)")
     p.add_argument("--robust", action="store_true",
                    help="keep every corner of the [tolerances] box under the overload limit")
-    p.add_argument("--temperatures", metavar="LO:HI:STEP", help="2-D table: cylinder air temperatures [K]")
+    p.add_argument("--temperatures", metavar="LO:HI:STEP",
+                   help="2-D table: cylinder air temperatures [K] (default: --config's [table])")
     p.add_argument("--sensitivities", action="store_true",
                    help="add exact d(exit speed)/d(p) and d(peak overload)/d(p) to each row (JSON only)")
     p.add_argument("--no-refine", action="store_true",

@@ -245,6 +245,45 @@ def launcher(args):
         raise
 
 
+#: The library's names of a grid -> the ``[table]`` key and the flag that give it.
+GRID_NAMES = {"depths_m": ("depths", "--depths"), "pressures_bar": ("pressures", "--pressures"),
+              "temperatures_k": ("temperatures", "--temperatures")}
+
+
+def grid_of(args, temperatures=True):
+    """``{library name: "LO:HI:STEP"}`` of the command's grid: ``--depths`` or ``--pressures`` (and
+    ``--temperatures``) where given, else ``--config``'s ``[table]`` section (a flag overrides its key;
+    either grid flag both grid keys). Records in ``args.grid_origin`` which came from the section."""
+    from tpk_opt.config.table_section import read_table_section
+
+    section = read_table_section(args.config) if getattr(args, "config", None) else {}
+    out, args.grid_origin = {}, {}
+    if args.depths is not None or args.pressures is not None:
+        out = {"depths_m": args.depths} if args.depths is not None else {"pressures_bar": args.pressures}
+    elif "depths" in section or "pressures" in section:
+        name = "depths_m" if "depths" in section else "pressures_bar"
+        out[name] = section[GRID_NAMES[name][0]]
+        args.grid_origin[name] = f"table.{GRID_NAMES[name][0]}"
+    if temperatures and getattr(args, "temperatures", None) is not None:
+        out["temperatures_k"] = args.temperatures
+    elif temperatures and "temperatures" in section:
+        out["temperatures_k"] = section["temperatures"]
+        args.grid_origin["temperatures_k"] = "table.temperatures"
+    return out
+
+
+def grid_error(args, exc, flags):
+    """A library error about the grid as a usage error naming what gave it: the flag, or the
+    configuration's ``[table]`` key (``--config FILE: table.depths = '...': ...``)."""
+    text = str(exc)
+    for name, key in getattr(args, "grid_origin", {}).items():
+        if text.startswith((f"{name} ", f"{name}: ")):
+            rest = text[len(name):].lstrip(": ")
+            sep = " = " if rest[:1] in ("'", '"') else ": "
+            return UsageError(f"{args.prog}: {args.config}: {key}{sep}{rest}")
+    return flag_error(args, exc, flags)
+
+
 def table_and_configuration(args):
     """``(table, launcher, source)`` of a command that reads a table and pins a configuration:
     ``--config`` (or the embedded defaults), or with ``--trust-table-config`` the table's own."""

@@ -8,7 +8,8 @@ from ._common import (
     EXIT_VIOLATION,
     UsageError,
     emit,
-    flag_error,
+    grid_error,
+    grid_of,
     launcher,
     log,
     output_path,
@@ -94,15 +95,11 @@ def cmd_design(args):
     config_out = output_path(args, "--config-out", args.config_out)
     bounds = parse_bounds(args)
     try:
-        grid = {}
-        if args.depths is not None:
-            grid["depths_m"] = parse_range(args.depths, "depths_m")
-        elif args.pressures is not None:
-            grid["pressures_bar"] = parse_range(args.pressures, "pressures_bar")
+        grid = {name: parse_range(text, name) for name, text in grid_of(args, temperatures=False).items()}
         result = design(la, args.free, args.minimize, bounds=bounds, robust=args.robust, progress=progress(args),
                         **grid)
     except InputError as exc:
-        raise flag_error(args, exc, _FLAGS) from None
+        raise grid_error(args, exc, _FLAGS) from None
     if result.status == "optimal":
         if out is not None:
             write_table(args, result.table, out)
@@ -140,8 +137,9 @@ def _add_arguments(p):
                    help="a free key (its smallest value that works), air_mass_kg (the stored air) or "
                         "peak_overload_g (the largest peak over the range)")
     grid = p.add_mutually_exclusive_group()
-    grid.add_argument("--pressures", metavar="LO:HI:STEP", help="outboard pressures [bar] (default 2:11:1)")
-    grid.add_argument("--depths", metavar="LO:HI:STEP", help="depths [m]")
+    grid.add_argument("--pressures", metavar="LO:HI:STEP",
+                      help="outboard pressures [bar] (default: --config's [table], else 2:11:1)")
+    grid.add_argument("--depths", metavar="LO:HI:STEP", help="depths [m] (default: --config's [table])")
     p.add_argument("--bounds", action="append", metavar="KEY=LO:HI",
                    help="bounds of a free key in its own unit (repeatable; default 0.1 ... 10 times the "
                         "configured value)")

@@ -10,6 +10,8 @@ from ._common import (
     UsageError,
     emit,
     flag_error,
+    grid_error,
+    grid_of,
     launcher,
     log,
     output_path,
@@ -95,21 +97,15 @@ def cmd_table(args):
                  f"--format is {fmt}" if fmt else "stdout gets the text table")
         raise UsageError(f"{args.prog}: argument --sensitivities: only the JSON form holds them, and {where} "
                          "(use -o FILE.json, --format json or --json)")
+    grid = grid_of(args)  # the flags, else --config's [table], else 2:11:1 bar
+    if "depths_m" not in grid and "pressures_bar" not in grid:
+        grid = {"pressures_bar": "2:11:1", **grid}
     try:
-        if args.depths is not None:
-            grid = {"depths_m": args.depths}
-            kwargs = {"depths_m": parse_range(args.depths, "depths_m")}
-        else:
-            text = args.pressures or "2:11:1"
-            grid = {"pressures_bar": text}
-            kwargs = {"pressures_bar": parse_range(text, "pressures_bar")}
-        if args.temperatures is not None:
-            grid["temperatures_k"] = args.temperatures
-            kwargs["temperatures_k"] = parse_range(args.temperatures, "temperatures_k")
+        kwargs = {name: parse_range(text, name) for name, text in grid.items()}
         table = build_table(la, progress=progress(args), grid=grid, robust=args.robust, refine=not args.no_refine,
                             workers=args.workers, **kwargs)
     except InputError as exc:
-        raise flag_error(args, exc, _FLAGS) from None
+        raise grid_error(args, exc, _FLAGS) from None
     if args.sensitivities:
         from tpk_opt.model.sensitivity import row_sensitivities
         for i, row in enumerate(table.rows, 1):
@@ -148,6 +144,36 @@ def cmd_table(args):
     return EXIT_OK
 
 
+def configured_coverage(args, table, la):
+    """Whether the table's rows cover ``--config``'s ``[table]`` range (its depths or pressures, as
+    depths, and its temperatures): ``{"key", "value", "covered", "text"}`` of the first range they do
+    not cover (else of the grid's), or ``None`` without a ``[table]`` range."""
+    from tpk_opt.config.environment import pressure_to_depth_m
+    from tpk_opt.config.table_section import read_table_section
+
+    section = read_table_section(args.config) if args.config else {}
+    found = None
+    for key, column, unit in (("depths", "depth_m", "m"), ("pressures", "depth_m", "m"),
+                              ("temperatures", "air_temperature_k", "K")):
+        if key not in section:
+            continue
+        low, high = (float(v) for v in section[key].split(":")[:2])
+        if key == "pressures":
+            low, high = (float(pressure_to_depth_m(v, *la.sea)) for v in (low, high))
+        values = [float(r[column]) for r in table.rows if r.get(column) not in (None, "")]
+        covered = bool(values) and min(values) <= low + 5e-4 and max(values) >= high - 5e-4
+        span = f"{min(values):.4g} ... {max(values):.4g} {unit}" if values else f"no {column} (a 1-D table)"
+        text = (f"the table's rows span {span}, {'covering' if covered else 'short of'} --config's [table] "
+                f"{key} = {section[key]!r} ({low:.4g} ... {high:.4g} {unit})"
+                + ("" if covered else ": the carrier has no setting outside the rows"))
+        entry = {"key": f"table.{key}", "value": section[key], "covered": covered, "text": text}
+        if found is None or not covered:
+            found = entry
+        if not covered:
+            break
+    return found
+
+
 #: The widest ``check --speed-tol`` as a fraction of the target speed: a wider one passes misses by far.
 MAX_SPEED_TOL_FRACTION = 0.1
 
@@ -176,6 +202,9 @@ def cmd_check(args):
     lines = violation_lines(report)
     notes = [f"note: {p.kind} at depth {p.depth_m:.2f} m ({p.motor_steps} steps): {n}" if p else f"note: {n}"
              for p, n in report.shown_notes()]
+    coverage = None if args.trust_table_config else configured_coverage(args, table, la)
+    if coverage is not None and not coverage["covered"]:
+        notes.append(f"note: {coverage['text']}")
     verdict = "PASS" if report.passed else f"FAIL: {len(lines)} violation(s)"
     text = "\n".join(notes + lines + [
         f"check {args.file} against {source}: {len(report.points)} points ({report.judged_what()}), "
@@ -184,7 +213,7 @@ def cmd_check(args):
     if record_out is not None:  # once the check has finished, PASS or FAIL
         record = make_record(report, args.file, table_sha256, la, source)
         write_output(args, record_out, record_text(record), f"the check record ({summary(record)})", "--record")
-    emit(args, {"file": str(args.file), "configuration": source,
+    emit(args, {"file": str(args.file), "configuration": source, **({"configured_range": coverage} if coverage else {}),
                 "record": None if record_out is None else str(record_out), **report.to_dict()}, text)
     return EXIT_OK if report.passed else EXIT_VIOLATION
 

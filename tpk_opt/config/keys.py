@@ -128,7 +128,7 @@ def flatten_sections(data, source):
     flat = {}
     for sec, body in data.items():
         if sec not in SECTIONS:
-            hint = difflib.get_close_matches(sec, SECTIONS, n=1)
+            hint = difflib.get_close_matches(sec, [*SECTIONS, "table"], n=1)  # [table]: config.table_section
             raise ConfigError(f"{source}: unknown section [{sec}]"
                               + (f" (did you mean [{hint[0]}]?)" if hint else ""))
         if not isinstance(body, dict):

@@ -25,6 +25,7 @@ from tpk_opt.config.keys import (
     implausible,
     qualified_key,
 )
+from tpk_opt.config.table_section import table_section
 from tpk_opt.config.valve import motor_of, read_characteristic_csv, valve_of
 from tpk_opt.core.errors import ConfigError
 
@@ -254,11 +255,15 @@ class Launcher:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "configuration") -> "Launcher":
-        """Build from a nested ``{section: {key: value}}`` mapping over the defaults.
+        """Build from a nested ``{section: {key: value}}`` mapping over the defaults (a ``[table]``
+        section is validated, and is not part of the launcher: :mod:`tpk_opt.config.table_section`).
 
         With ``[gas] equation_of_state = "real-air"`` the ideal gas's ``gamma`` and
         ``gas_constant_j_kg_k`` are not used: a mapping that sets them is refused.
         """
+        if "table" in data:  # where the launcher is used (tpk_opt.config.table_section), not the launcher
+            table_section(data["table"], source)
+            data = {k: v for k, v in data.items() if k != "table"}
         flat = flatten_sections(data, source)
         if flat.get("equation_of_state") == "real-air":
             unused = [k for k in ("gamma", "gas_constant_j_kg_k") if k in flat]
