@@ -198,3 +198,39 @@ def test_design_says_its_scenarios_are_the_grids_depths(capsys, monkeypatch, lau
     assert code == 1
     assert ("scenarios: the grid's 3 depth(s), 10 ... 190 m; the design is sized and judged at these depths only "
             "(nothing is claimed between them: another grid gives other scenarios, and other depths short)") in out
+
+
+# ---------------------------------------------------------------- progress on long work
+def test_work_that_says_nothing_for_a_while_says_it_is_still_going(capsys, monkeypatch, tmp_path):
+    import io
+    import time
+
+    from tpk_opt.cli import _common
+
+    monkeypatch.setattr(_common.Progress, "HEARTBEAT_S", 0.05)
+    sink = io.StringIO()
+    live = _common.Progress(sink, label="table")
+    live("table: 3 depths x 1 air temperature(s) solved")
+    time.sleep(0.3)
+    live.stop()
+    said = sink.getvalue().splitlines()
+    assert said[0] == "table: 3 depths x 1 air temperature(s) solved"
+    assert said[1].startswith("table: still working, 0 s so far (last: table: 3 depths x 1 air temperature(s) solved)")
+    time.sleep(0.2)
+    assert sink.getvalue().splitlines() == said  # stopped: nothing more
+    code, _, err = run(capsys, "table", "--pressures", "5:6:1", "--robust", "-o", tmp_path / "t.csv")  # silent solves
+    assert code == 0 and "table: still working, " in err and _common._LIVE == []  # ended with the command
+
+
+def test_short_work_gets_no_heartbeat(capsys, tmp_path):
+    code, _, err = run(capsys, "table", "--pressures", "5:6:1", "--no-refine", "-o", tmp_path / "t.csv")
+    assert code == 0 and "still working" not in err
+
+
+def test_montecarlo_by_the_adaptive_integrator_shows_its_progress(capsys, monkeypatch):
+    from tpk_opt.cli import _common
+
+    monkeypatch.setattr(_common.Progress, "QUIET_S", 0.0)
+    code, _, err = run(capsys, "montecarlo", "--pressure", "5", "--samples", "4", "--motor-steps", "300",
+                       "--method", "adaptive", "--workers", "1")
+    assert code == 0 and "montecarlo: 4/4 chunks, 4 of 4 launches (adaptive)" in err

@@ -241,7 +241,6 @@ def build_parser():
     return parser
 
 
-
 def _warning_printer(args):
     def show(message, category, filename, lineno, file=None, line=None):
         args.warned = True
@@ -337,6 +336,17 @@ def _sigterm_unwinds():
         signal.signal(signal.SIGINT, previous[1])
 
 
+@contextlib.contextmanager
+def _progress_stops():
+    """The command's progress lines (and their heartbeat) end with it, however it ends."""
+    from ._common import stop_progress
+
+    try:
+        yield
+    finally:
+        stop_progress()
+
+
 def main(argv=None):
     """Run ``tpk-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
@@ -369,7 +379,7 @@ def _run(parser, argv):
         args = parser.parse_args(join_negative_values(parser, argv))
         args.prog, wants_json = f"tpk-opt {args.command}", getattr(args, "json", False)
         refuse_overwrites(args)  # before any work: no output is an input or another output
-        with warnings.catch_warnings(), _sigterm_unwinds():
+        with warnings.catch_warnings(), _sigterm_unwinds(), _progress_stops():
             warnings.simplefilter("default")
             warnings.showwarning = _warning_printer(args)
             code = args.func(args)

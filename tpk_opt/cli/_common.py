@@ -1,10 +1,12 @@
 """What every ``tpk-opt`` command shares: usage errors, output, the launcher, the operating point."""
 import argparse
+import contextlib
 import json
 import math
 import os
 import re
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -43,19 +45,32 @@ class Progress:
     terminal they redraw one line with a bar; off a terminal only about every
     tenth of the job is printed, and nothing at all for a job that is over
     within :data:`QUIET_S` seconds. Other lines are printed as they come.
+    Work that says nothing for :data:`HEARTBEAT_S` seconds (a long solve or integration inside the
+    library) gets a line saying it is still going, how long it has run and what it last said.
     """
 
     QUIET_S = 1.0
+    HEARTBEAT_S = 15.0
     _COUNT = re.compile(r"(\d+)/(\d+)")
 
-    def __init__(self, stream=None):
+    def __init__(self, stream=None, label="tpk-opt"):
         self.stream = stream or sys.stderr
         self.tty = self.stream.isatty()
-        self.start = time.monotonic()
+        self.start = self.heard = time.monotonic()
         self.drawn = False
         self.shown = False
+        self.label, self.last = label, None
+        self.lock = threading.Lock()
+        self.stopped = threading.Event()
+        _LIVE.append(self)
+        threading.Thread(target=self._heartbeat, name="tpk-opt progress", daemon=True).start()
 
     def __call__(self, line):
+        with self.lock:
+            self.heard, self.last = time.monotonic(), line
+            self._line(line)
+
+    def _line(self, line):
         m = self._COUNT.search(line)
         if m is None:
             self._end_bar()
@@ -76,15 +91,42 @@ class Progress:
         elif done == total or done % max(1, total // 10) == 0:
             print(line, file=self.stream, flush=True)
 
+    def _heartbeat(self):
+        while not self.stopped.wait(min(1.0, self.HEARTBEAT_S)):
+            with self.lock:
+                now = time.monotonic()
+                if now - self.heard < self.HEARTBEAT_S or self.stopped.is_set():
+                    continue
+                self.heard = now
+                self._end_bar()
+                print(f"{self.label}: still working, {now - self.start:.0f} s so far"
+                      + (f" (last: {self.last})" if self.last else ""), file=self.stream, flush=True)
+
+    def stop(self):
+        """No more heartbeat lines (the command is over)."""
+        self.stopped.set()
+        with contextlib.suppress(ValueError):
+            _LIVE.remove(self)
+
     def _end_bar(self):
         if self.drawn:
             self.stream.write("\n")
             self.drawn = False
 
 
+#: The :class:`Progress` of the running command (stopped when it ends: :func:`stop_progress`).
+_LIVE = []
+
+
+def stop_progress():
+    """Stop every :class:`Progress` the command made (``tpk_opt.cli.main`` calls it as a command ends)."""
+    for live in list(_LIVE):
+        live.stop()
+
+
 def progress(args):
     """The progress callback of a command (``None`` with ``--quiet``)."""
-    return None if getattr(args, "quiet", False) else Progress()
+    return None if getattr(args, "quiet", False) else Progress(label=f"{getattr(args, 'command', 'tpk-opt')}")
 
 
 #: The ``kind`` of a ``--json`` error object by exception class name (else ``"error"``).

@@ -148,7 +148,8 @@ def cmd_montecarlo(args):
     steps = _setting_steps(args, la, pressure)
     log(args, f"montecarlo: {args.samples} launches at {steps} steps ({args.method})")
     with process_pool(args.workers) as pool:  # SIGINT/SIGTERM end its workers too
-        res = montecarlo(la, pressure, steps, args.samples, args.seed, executor=pool, method=args.method)
+        res = montecarlo(la, pressure, steps, args.samples, args.seed, executor=pool, method=args.method,
+                         progress=progress(args))
     if samples_out is not None:
         write_output(args, samples_out, samples_csv(res), f"{res.samples} samples", "--samples-out")
     text = "\n".join([_over_limit_line(res),

@@ -179,7 +179,7 @@ def samples_csv(result):
 
 
 def montecarlo(launcher: Launcher, pressure_bar: float, motor_steps: int, samples: int, seed: int = 0,
-               executor=None, chunks: int | None = None, method: str = "batch") -> MonteCarloResult:
+               executor=None, chunks: int | None = None, method: str = "batch", progress=None) -> MonteCarloResult:
     """Launches drawn from the tolerance box at one setting.
 
     Parameters
@@ -200,6 +200,8 @@ def montecarlo(launcher: Launcher, pressure_bar: float, motor_steps: int, sample
         Number of chunks (default 4 per worker).
     method : str
         ``"batch"`` (the design path, many launches per call) or ``"adaptive"``.
+    progress : callable, optional
+        Called with a line ``montecarlo: k/N chunks ...`` as each chunk of launches is done.
 
     Returns
     -------
@@ -223,13 +225,23 @@ def montecarlo(launcher: Launcher, pressure_bar: float, motor_steps: int, sample
     jobs = [(launcher, float(pressure_bar), {k: v[a:b] for k, v in params.items()}, reference)
             for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     work = _batch_chunk if method == "batch" else _simulate_chunk
+
+    def gathered(results):
+        parts, done = [], 0
+        for part in results:  # in the jobs' order, as each is done
+            parts.append(part)
+            done += len(part[0])
+            if progress:
+                progress(f"montecarlo: {len(parts)}/{len(jobs)} chunks, {done} of {samples} launches ({method})")
+        return parts
+
     if in_process:
-        parts = [work(job) for job in jobs]
+        parts = gathered(work(job) for job in jobs)
     elif executor is None:  # our own workers, ended with the call whatever ends it (workers.process_pool)
         with process_pool(workers) as pool:
-            parts = list(pool.map(work, jobs))
+            parts = gathered(pool.map(work, jobs))
     else:
-        parts = list(executor.map(work, jobs))
+        parts = gathered(executor.map(work, jobs))
     speeds = np.concatenate([p[0] for p in parts])
     peaks = np.concatenate([p[1] for p in parts])
     return _statistics(launcher, pressure_bar, motor_steps, samples, seed, method, params, speeds, peaks,
