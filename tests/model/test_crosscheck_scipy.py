@@ -56,10 +56,12 @@ def test_no_exit_agrees_with_scipy():
     assert ours.status == ref["status"] == "no-exit"
     assert ours.exit_speed_mps is None and ours.exit_time_s is None
     assert ours.peak_overload_g == pytest.approx(ref["peak_overload"], rel=1e-5)
-    # both stop at the same travel (scipy's stop event is exact; ours is the first sample moving back)
+    # both stall at the same travel (scipy's stop event is exact, and so is ours: tpk_opt.model.events);
+    # ours follows the launch on (tpk_opt.model.stall): the frictionless vehicle oscillates in the tube
     x_stop_ref = ref["sol"].y[4, -1]
-    assert ours.x_m.max() == pytest.approx(x_stop_ref, rel=1e-3)
-    assert ours.x_m.max() < la.stroke_m
+    first_back = np.nonzero(ours.v_mps < 0)[0][0]
+    assert ours.x_m[:first_back].max() == pytest.approx(x_stop_ref, rel=1e-8)
+    assert ours.stalls > 1 and ours.x_m.max() < la.stroke_m
 
 
 def test_reference_model_is_the_same_flow_law():

@@ -3,7 +3,9 @@ import pytest
 from scipy_reference import Plain, launch
 
 from tpk_opt import InputError, simulate
-from tpk_opt.config.environment import STANDARD_GRAVITY
+from tpk_opt.config.environment import STANDARD_GRAVITY, depth_to_pressure_bar
+from tpk_opt.model.sensitivity import figure_derivatives
+from tpk_opt.model.stall import MAX_STALLS
 
 LAUNCHES = [(2.0, None), (11.0, None), (6.0, 20.0), (2.0, 5.0)]
 
@@ -76,7 +78,27 @@ def test_no_exit_has_no_exit_speed(launcher):
     assert r.status == "no-exit" and not r.success
     assert r.exit_speed_mps is None and r.exit_time_s is None
     assert r.to_dict()["exit_speed_mps"] is None
-    assert "stops before the stroke" in r.message
+    # frictionless, the vehicle oscillates in the tube: followed for MAX_STALLS stalls, then no-exit
+    assert r.stalls == MAX_STALLS and "still in the tube after 50 stalls" in r.message
+    assert r.to_dict()["stalls"] == MAX_STALLS and r.travel_ratio < 1.0
+
+
+def test_a_stall_is_followed_to_the_exit(launcher):
+    """Fully open at 430 m the default launcher stalls at 0.964 m, slides back and leaves after all
+    (issue 42: an independent integration that follows the stall gives about 2.85 m/s after 0.47 s;
+    tests/model/test_stall_reference.py compares with the scipy reference to 1e-6)."""
+    r = simulate(launcher, float(depth_to_pressure_bar(430.0, *launcher.sea)))
+    assert r.success and r.stalls >= 1 and "after 2 stall(s)" in r.message
+    assert r.exit_speed_mps == pytest.approx(2.85, abs=0.01) and r.exit_time_s == pytest.approx(0.47, abs=0.01)
+    assert np.any(r.v_mps < 0) and max(r.mass_residual, r.energy_residual) < 1e-9
+    with pytest.raises(InputError, match="no sensitivities of a launch that stalls"):
+        figure_derivatives(launcher, r.pressure_bar, result=r)
+
+
+def test_friction_brings_a_stalled_vehicle_to_rest_for_good(launcher):
+    r = simulate(launcher.replace(friction_force_n=500.0), float(depth_to_pressure_bar(600.0, *launcher.sea)))
+    assert r.status == "no-exit" and r.stalls >= 1
+    assert "comes to rest for good at 0.8961 m of 1.029 m" in r.message
 
 
 @pytest.mark.parametrize("kwargs, fragment", [

@@ -7,7 +7,8 @@ own, with a latch that never lets go (:func:`tpk_opt.model.dynamics.held`: the v
 acceleration is 0, the right-hand side smooth), and places the release exactly, as an event:
 the first sample at which the margin ``(P2 - P_out) F_p - R``
 (:func:`tpk_opt.model.dynamics.release_margin`) is no longer negative brackets it, and the
-Illinois variant of regula falsi on the margin narrows the bracket to round-off. The motion then
+Illinois variant of regula falsi on the margin narrows the bracket to round-off
+(:func:`tpk_opt.model.events.locate`). The motion then
 starts from the state at the release with the latch gone
 (:func:`tpk_opt.model.dynamics.released`), so no integrator step ever crosses the jump of the
 acceleration from 0 to ``(R - F_f) / m``.
@@ -15,11 +16,8 @@ acceleration from 0 to ``(R - F_f) / m``.
 import numpy as np
 
 from tpk_opt.core.backend import call_columns
-from tpk_opt.core.errors import SolverError
+from tpk_opt.model import events
 from tpk_opt.model.dynamics import held, release_margin
-
-#: Largest number of regula-falsi iterations that place the release between two samples.
-RELEASE_ITERATIONS = 100
 
 
 def margins(run, ys, p):
@@ -74,7 +72,8 @@ def find_release(run, p, max_time_s, samples):
             states.append(ys[:, :k])
             start = y if k == 0 else ys[:, k - 1]
             t_start = t0 + k * dt
-            delta, y_release = _regula_falsi(run, start, dt, p, p_held, t_start)
+            delta, y_release = events.locate(run, start, t_start, dt, p_held,
+                                             lambda y: margins(run, y[:, None], p)[0], "the holdback's release")
             times.append(np.array([t_start + delta]))
             states.append(y_release[:, None])
             return np.concatenate(times), np.hstack(states), True
@@ -82,36 +81,3 @@ def find_release(run, p, max_time_s, samples):
         states.append(ys)
         t0, y, horizon = t0 + horizon, ys[:, -1], 2.0 * horizon
     return np.concatenate(times), np.hstack(states), False
-
-
-def _regula_falsi(run, start, dt, p, p_held, t_start):
-    """``(delta, y)``: the time after ``start`` (the scaled state at ``t_start`` [s], margin < 0) at
-    which the margin reaches 0 within ``(0, dt]`` [s], and the held state there (margin >= 0)."""
-    def margin(delta):
-        y = run.advance(start, delta, p_held)
-        return float(margins(run, y[:, None], p)[0]), y
-
-    lo, hi = 0.0, dt
-    g_lo = float(margins(run, start[:, None], p)[0])
-    g_hi, y_hi = margin(hi)
-    side = 0
-    for _ in range(RELEASE_ITERATIONS):
-        if hi - lo <= 1e-14 * (t_start + hi):
-            return hi, y_hi
-        c = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-        if not lo < c < hi:
-            c = 0.5 * (lo + hi)
-        g_c, y_c = margin(c)
-        if g_c >= 0.0:
-            hi, g_hi, y_hi = c, g_c, y_c
-            if side == 1:
-                g_lo *= 0.5
-            side = 1
-        else:
-            lo, g_lo = c, g_c
-            if side == -1:
-                g_hi *= 0.5
-            side = -1
-        if g_c == 0.0:
-            return hi, y_hi
-    raise SolverError("the holdback's release could not be located (regula falsi did not converge)")

@@ -18,8 +18,9 @@ class LaunchResult:
     Attributes
     ----------
     status : LaunchStatus
-        ``"ok"`` (the vehicle left the tube) or ``"no-exit"`` (it stopped or fell
-        back before the stroke; then the exit figures are ``None``).
+        ``"ok"`` (the vehicle left the tube) or ``"no-exit"`` (it came to rest for good in the tube
+        or on its stops, or was still in the tube at the time limit; then the exit figures are
+        ``None``).
     message : str
         One line explaining the status.
     pressure_bar, area_mm2 : float
@@ -43,6 +44,10 @@ class LaunchResult:
         When the holdback let the vehicle go [s] (``None``: no holdback, ``release_force_n = 0``, or
         one that never let go, ``no-exit``). The histories then hold the sample at the release twice,
         held (acceleration 0) and released.
+    stalls : int
+        How often the vehicle came to rest in the tube (or turned from sliding back, or fell back onto
+        its stops) and the launch was followed on (:mod:`tpk_opt.model.stall`): 0 for a launch that
+        leaves in one stroke.
     time_s, p1_bar, p2_bar, t1_k, t2_k, m1_kg, m2_kg, mass_flow_kg_s, x_m, v_mps,
     acceleration_mps2, overload_g, energy_j : ndarray
         Time histories from 0 to the exit (or the stop) [s, bar, bar, K, K, kg,
@@ -77,6 +82,7 @@ class LaunchResult:
     overload_g: np.ndarray = field(repr=False)
     energy_j: np.ndarray = field(repr=False)
     release_time_s: float | None = None
+    stalls: int = 0
 
     @property
     def success(self):
@@ -101,4 +107,5 @@ class LaunchResult:
                 "peak_pressure_bar": self.peak_pressure_bar, "exit_time_s": self.exit_time_s,
                 "status": self.status, "mass_residual": self.mass_residual,
                 "energy_residual": self.energy_residual, "integrator": self.integrator,
-                **({} if self.release_time_s is None else {"release_time_s": self.release_time_s})}
+                **({} if self.release_time_s is None else {"release_time_s": self.release_time_s}),
+                **({"stalls": self.stalls} if self.stalls else {})}

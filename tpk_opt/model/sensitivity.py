@@ -159,6 +159,9 @@ def figure_derivatives(launcher: Launcher, pressure_bar: float, area_mm2: float 
         result = simulate(launcher, pressure_bar, area_mm2, **physics)
     if not result.success:
         raise InputError(f"no sensitivities of a launch with status {result.status!r} (it does not exit)")
+    if result.stalls:
+        raise InputError(f"no sensitivities of a launch that stalls and is driven out again ({result.stalls} "
+                         "stall(s) at this setting: its figures jump where a stall begins or ends)")
     model = launch_model(launcher)
     p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, area_mm2 * 1e-6, **physics)
     peak, t_r = _peak_jacobian(launcher), result.release_time_s

@@ -28,7 +28,7 @@ from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.core.status import LaunchStatus
-from tpk_opt.model import holdback
+from tpk_opt.model import holdback, stall
 from tpk_opt.model.dynamics import (
     PARAM,
     STATE,
@@ -113,6 +113,8 @@ class _Launch:
         self.grid, self.step = _integrators(launcher, method)
         self.y0 = np.asarray(self.model.initial(list(p))).ravel() / self.scale
         self.before = None
+        #: A launch followed past a stall (:func:`tpk_opt.model.stall.follow`), else ``None``.
+        self.followed = None
         #: The parameters of the motion (the latch gone, :func:`released`) and the hold before it
         #: (:func:`tpk_opt.model.holdback.find_release`: times, scaled states, whether it let go).
         self.p, self.hold = list(p), None
@@ -165,9 +167,14 @@ class _Launch:
             dt = horizon / N_SAMPLES
             crossed = np.nonzero(ys[x] >= x_l)[0]
             back = np.nonzero((ys[v] < 0.0) & (ys[x] > 0.0))[0]
-            if back.size and (not crossed.size or back[0] < crossed[0]):
+            if back.size and (not crossed.size or back[0] < crossed[0]):  # a stall: followed to the end
                 k = back[0]
-                return None, (t0 + (k + 1) * dt, ys[:, k])
+                t_all = np.concatenate([[self.start()[0]], *times, t0 + dt * np.arange(1, k + 1)])
+                y_all = np.hstack([self.start()[1][:, None], *states, ys[:, :k]])
+                self.followed = stall.follow(self, t0 + k * dt, y if k == 0 else ys[:, k - 1], dt, (t_all, y_all),
+                                             MAX_LAUNCH_TIME_S, N_SAMPLES)
+                end = self.followed.exit
+                return (None, (t_all[-1], y_all[:, -1])) if end is None else end
             if crossed.size:
                 k = crossed[0]
                 times.append(t0 + dt * np.arange(1, k + 1))
@@ -193,13 +200,15 @@ class _Launch:
                 return t_prev + delta, y
         raise SolverError("exit-time Newton iteration did not converge")
 
-    def refine_peak(self, ts, ys, n):
+    def refine_peak(self, ts, ys, n, p=None):
         """True maximum ``(t, y, n)`` of the overload near the largest sample (the first sample, the
-        start of the motion, where the overload falls from it, as after a holdback's release)."""
+        start of the motion, where the overload falls from it, as after a holdback's release), with the
+        parameters ``p`` (default the motion's)."""
+        p = self.p if p is None else p
         k = int(np.argmax(n))
         i_rate = self.model.output_index("overload_rate_g_s")
         i_curv = self.model.output_index("overload_curvature_g_s2")
-        rising_start = k == 0 and len(n) > 1 and float(self.model.outputs(ys[:, 0] * self.scale, self.p)[i_rate]) > 0
+        rising_start = k == 0 and len(n) > 1 and float(self.model.outputs(ys[:, 0] * self.scale, p)[i_rate]) > 0
         if k == len(n) - 1 or (k == 0 and not rising_start):
             return ts[k], ys[:, k], float(n[k])
         first = max(k - 1, 0)  # the bracket: the samples either side of the largest
@@ -207,8 +216,8 @@ class _Launch:
         y_lo = ys[:, first]
         delta = 0.5 * hi if k == 0 else ts[k] - ts[first]
         for _ in range(60):
-            y = self.advance(y_lo, delta)
-            out = self.model.outputs(y * self.scale, self.p)
+            y = self.advance(y_lo, delta, p)
+            out = self.model.outputs(y * self.scale, p)
             rate, curv = float(out[i_rate]), float(out[i_curv])
             if rate > 0:
                 lo = delta
@@ -222,8 +231,8 @@ class _Launch:
             delta = new
             if converged or hi - lo <= 1e-13 * ts[-1]:
                 break
-        y = self.advance(y_lo, delta)
-        n_star = self.out(y, "overload_g")
+        y = self.advance(y_lo, delta, p)
+        n_star = float(self.model.outputs(y * self.scale, p)[self.model.output_index("overload_g")])
         if n_star < n[k]:  # cannot happen for a smooth hump; keep the honest sample
             return ts[k], ys[:, k], float(n[k])
         return ts[first] + delta, y, n_star
@@ -304,6 +313,8 @@ def _simulate(run, pressure_bar, area_mm2):
         return _never_let_go(run, pressure_bar, area_mm2)
     t_start, y_start = run.start()
     t_end, y_end = run.find_exit()
+    if run.followed is not None:
+        return _followed(run, pressure_bar, area_mm2)
     if t_end is None:
         t_end, y_end = y_end
         status, message = LaunchStatus.NO_EXIT, (f"the vehicle stops before the stroke "
@@ -333,6 +344,42 @@ def _simulate(run, pressure_bar, area_mm2):
                    peak_overload_g=n_pk, peak_time_s=float(t_pk),
                    peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, integrator=run.method, travel_ratio=travel,
                    release_time_s=None if run.hold is None else t_start)
+
+
+def _followed(run, pressure_bar, area_mm2):
+    """The result of a launch followed past a stall (:func:`tpk_opt.model.stall.follow`): its phases'
+    histories joined, the peak overload the largest of the moving phases' refined peaks."""
+    launcher, followed = run.launcher, run.followed
+    params = stall.phase_parameters(run.p)
+    hists, peaks = [], []
+    for seg in followed.segments:
+        if seg.phase == stall.STUCK:  # at rest: no acceleration (the integration's infinite mass, not the history's)
+            hist = _histories(run, seg.times, seg.states)
+            hist["acceleration_mps2"], hist["overload_g"] = np.zeros_like(seg.times), np.zeros_like(seg.times)
+        else:
+            hist = _histories(run, seg.times, seg.states, params[seg.phase])
+            peaks.append(run.refine_peak(seg.times, seg.states, hist["overload_g"], params[seg.phase])
+                         + (params[seg.phase],))
+        hists.append(hist)
+    hist = {name: np.concatenate([h[name] for h in hists]) for name in hists[0]}
+    t_pk, y_pk, n_pk, p_pk = max(peaks, key=lambda e: e[2])
+    if run.hold is not None:  # the hold's samples first, its last (the release) held
+        hold = _histories(run, run.hold[0], run.hold[1], run.held_p)
+        hist = {name: np.concatenate([hold[name], hist[name]]) for name in hist}
+    exited = followed.exit is not None
+    if exited:
+        t_end, y_end = followed.exit
+        status, message = LaunchStatus.OK, (f"the vehicle left the tube after {followed.stalls} stall(s) (it came "
+                                            "to rest in the tube and was driven out again)")
+    else:
+        status, message = LaunchStatus.NO_EXIT, followed.why
+    p2_pk = float(run.model.outputs(y_pk * run.scale, p_pk)[run.model.output_index("p2_pa")])
+    travel = 1.0 if exited else min(float(np.max(hist["x_m"])) / launcher.stroke_m, math.nextafter(1.0, 0.0))
+    return _result(run, hist, status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
+                   exit_speed_mps=float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if exited else None,
+                   exit_time_s=float(t_end) if exited else None, peak_overload_g=n_pk, peak_time_s=float(t_pk),
+                   peak_pressure_bar=p2_pk / PA_PER_BAR, integrator=run.method, travel_ratio=travel,
+                   release_time_s=None if run.hold is None else run.start()[0], stalls=followed.stalls)
 
 
 def _never_let_go(run, pressure_bar, area_mm2):

@@ -1,0 +1,200 @@
+"""A launch followed past a stall: the vehicle pushed back, at rest in the tube, back on its stops.
+
+A slow, deep launch can stall: the chamber's pressure falls behind the outboard pressure and the
+vehicle comes to rest before the muzzle. That is not the end of the launch. The valve still fills
+the chamber, and the sea pushes the vehicle back, compressing the chamber's gas, so the vehicle can
+turn round and leave after all (the default launcher fully open at 430 m: it stalls at 0.964 m,
+slides back, and leaves at about 2.85 m/s after about 0.47 s). With the net pressure force on the
+piston ``D = (P2 - P_out) F_p`` [N] and the Coulomb friction ``F_f`` (the holdback's latch, if
+any, gone since its release), the vehicle is in one of three phases, each a smooth right-hand side
+integrated on its own (:mod:`tpk_opt.model.events` places the switches exactly):
+
+* **forward** (``v > 0``, or on its stops waiting for ``D > F_f``): ``m a = D - F_f``, the motion
+  of :func:`tpk_opt.model.dynamics.acceleration`;
+* **back** (``v < 0``): ``m a = D + F_f`` (the friction turned round; the model's parameters with
+  the friction's sign reversed, its work still dissipated);
+* **stuck** (at rest in the tube, ``-F_f <= D <= F_f``): ``a = 0`` while the chamber fills (the
+  vehicle's mass taken infinite in the integration: nothing moves it).
+
+At a stall (the speed reaches 0 inside the tube) the vehicle moves on forward where ``D > F_f``,
+back where ``D < -F_f``, else it is stuck; a stuck vehicle moves when ``D`` leaves ``[-F_f, F_f]``.
+A vehicle sliding back onto its stops stops there (an inelastic stop: its kinetic energy
+``m v^2 / 2`` is lost, booked as dissipated) and starts again once ``D > F_f``. The launch ends
+when the vehicle leaves the tube, when it comes to rest for good (stuck, or on its stops, with a
+drive that changes by less than :data:`REST_CHANGE` of ``max(F_f, 1 N)`` over a whole search
+segment: the cylinder and the chamber have equalised), after :data:`MAX_STALLS` stalls (a
+frictionless vehicle oscillating in the tube turns twice a period and never rests) or at
+:data:`tpk_opt.model.simulate.MAX_LAUNCH_TIME_S`; the last three are ``no-exit``.
+"""
+import math
+
+import numpy as np
+
+from tpk_opt.model import events, holdback
+from tpk_opt.model.dynamics import PARAM, STATE
+
+#: Stalls followed at most: the vehicle coming to rest in the tube, turning from back to forward or
+#: returning to its stops (each an event of the search).
+MAX_STALLS = 50
+#: A vehicle at rest whose drive changes by less than this share of ``max(F_f, 1 N)`` over a whole
+#: search segment without moving has come to rest for good.
+REST_CHANGE = 1e-9
+FORWARD, BACK, STUCK = "forward", "back", "stuck"
+
+
+class Segment:
+    """One phase's samples: ``times`` [s], the scaled ``states`` (columns) and the ``phase``."""
+
+    def __init__(self, phase, times, states):
+        self.phase, self.times, self.states = phase, np.asarray(times, float), np.asarray(states, float)
+
+
+class Followed:
+    """How a followed launch ended: ``segments`` (every phase's samples, the first the motion up to the
+    first stall), ``stalls``, ``exit`` (``(t, y)`` at the stroke, else ``None``) and ``why`` (a
+    no-exit's reason)."""
+
+    def __init__(self, segments, stalls, exit_state=None, why=""):
+        self.segments, self.stalls, self.exit, self.why = segments, stalls, exit_state, why
+
+
+def phase_parameters(p):
+    """``{phase: parameters}``: the motion's parameters ``p`` (latch gone) forward, with the friction
+    reversed back, with an infinite vehicle mass stuck."""
+    def changed(index, value):
+        out = list(p)
+        out[index] = value
+        return out
+
+    return {FORWARD: list(p), BACK: changed(PARAM.friction_force_n, -p[PARAM.friction_force_n]),
+            STUCK: changed(PARAM.vehicle_mass_kg, math.inf)}
+
+
+def _drive(run, ys):
+    """The net pressure force on the piston ``(P2 - P_out) F_p`` [N] at scaled states ``ys`` (columns)."""
+    return holdback.margins(run, ys, run.p)  # the motion's release force is 0: the margin is the drive
+
+
+def _events(run, phase):
+    """``{name: y-columns -> values}``: the phase's event functions (an event where a value is >= 0)."""
+    x, v, friction = STATE.x_m, STATE.v_mps, run.p[PARAM.friction_force_n]
+    x_l = run.launcher.stroke_m / run.scale[x]
+    if phase == FORWARD:
+        return {"exit": lambda ys: ys[x] - x_l, "stall": lambda ys: np.where(ys[x] > 0.0, -ys[v], -1.0)}
+    if phase == BACK:
+        return {"turn": lambda ys: ys[v], "stops": lambda ys: -ys[x]}
+    return {"push": lambda ys: _drive(run, ys) - friction, "pull": lambda ys: -_drive(run, ys) - friction}
+
+
+def _decide(run, y):
+    """The phase of a vehicle at rest in the tube with scaled state ``y``."""
+    drive, friction = float(_drive(run, y[:, None])[0]), run.p[PARAM.friction_force_n]
+    return FORWARD if drive > friction else BACK if drive < -friction else STUCK
+
+
+def _at_rest(run, y, stops=False):
+    """The scaled state ``y`` with the vehicle at rest (and on its stops): the kinetic energy it had
+    booked as dissipated (an inelastic stop; at a stall it is round-off)."""
+    y, s = np.array(y), run.scale
+    v = y[STATE.v_mps] * s[STATE.v_mps]
+    y[STATE.exchanged_j] -= 0.5 * run.p[PARAM.vehicle_mass_kg] * v * v / s[STATE.exchanged_j]
+    y[STATE.v_mps] = 0.0
+    if stops:
+        y[STATE.x_m] = 0.0
+    return y
+
+
+def _resting(run, phase, y_from, y_to):
+    """Whether a vehicle at rest over a whole segment (stuck, or on its stops) has come to rest for good."""
+    at_rest = phase == STUCK or (y_to[STATE.x_m] <= 0.0 and y_to[STATE.v_mps] <= 0.0)
+    if not at_rest:
+        return False
+    change = abs(float(np.diff(_drive(run, np.column_stack([y_from, y_to])))[0]))
+    return change < REST_CHANGE * max(run.p[PARAM.friction_force_n], 1.0)
+
+
+def _phase(run, phase, p, t0, y, max_time_s, samples):
+    """``(segment, t, y, what)``: one phase integrated from ``(t0, y)`` to its first event (``what``:
+    the event's name), or to rest for good (``"rest"``) or the time limit (``"time"``)."""
+    checks, horizon = _events(run, phase), run.horizon_guess()
+    times, states = [np.array([t0])], [y[:, None]]
+    while t0 < max_time_s:
+        ys = run.samples(y, horizon, p)
+        dt = horizon / samples
+        found = {name: np.nonzero(g(ys) >= 0.0)[0] for name, g in checks.items()}
+        first = min((idx[0] for idx in found.values() if idx.size), default=None)
+        if first is not None:
+            times.append(t0 + dt * np.arange(1, first + 1))
+            states.append(ys[:, :first])
+            start, t_start = (y if first == 0 else ys[:, first - 1]), t0 + first * dt
+            placed = []
+            for name, idx in found.items():
+                if idx.size and idx[0] == first:
+                    if name == "exit":
+                        t_e, y_e = run._newton_exit(start, t_start, dt)
+                        placed.append((t_e - t_start, y_e, name))
+                    else:
+                        g = checks[name]
+                        placed.append((*events.locate(run, start, t_start, dt, p, lambda z, g=g: g(z[:, None])[0],
+                                                      f"the launch's {name} event"), name))
+            delta, y_event, name = min(placed, key=lambda e: e[0])
+            times.append(np.array([t_start + delta]))
+            states.append(y_event[:, None])
+            return Segment(phase, np.concatenate(times), np.hstack(states)), t_start + delta, y_event, name
+        times.append(t0 + dt * np.arange(1, samples + 1))
+        states.append(ys)
+        if _resting(run, phase, y, ys[:, -1]):
+            return Segment(phase, np.concatenate(times), np.hstack(states)), t0 + horizon, ys[:, -1], "rest"
+        t0, y, horizon = t0 + horizon, ys[:, -1], 2.0 * horizon
+    return Segment(phase, np.concatenate(times), np.hstack(states)), t0, y, "time"
+
+
+def follow(run, t_prev, y_prev, dt, motion, max_time_s, samples):
+    """Follow a launch from its first stall, between ``t_prev`` [s] (scaled state ``y_prev``, still moving
+    forward) and ``t_prev + dt``, to its end (see module docstring).
+
+    Parameters
+    ----------
+    run : tpk_opt.model.simulate._Launch
+    motion : (ndarray, ndarray)
+        The motion's samples (times [s] and scaled states, columns) from its start to ``t_prev``, both
+        included.
+    max_time_s : float
+        The launch's time limit [s].
+    samples : int
+        Samples of each search segment.
+
+    Returns
+    -------
+    Followed
+    """
+    params = phase_parameters(run.p)
+    stall = _events(run, FORWARD)["stall"]
+    delta, y = events.locate(run, y_prev, t_prev, dt, run.p, lambda z: stall(z[:, None])[0], "the launch's stall")
+    t, y = t_prev + delta, _at_rest(run, y)
+    segments = [Segment(FORWARD, np.append(motion[0], t), np.column_stack([motion[1], y]))]
+    stalls, phase = 1, _decide(run, y)
+    while True:
+        segment, t, y, what = _phase(run, phase, params[phase], t, y, max_time_s, samples)
+        segments.append(segment)
+        if what == "exit":
+            return Followed(segments, stalls, (t, y))
+        x_m = y[STATE.x_m] * run.scale[STATE.x_m]
+        if what == "rest":
+            where = "on its stops" if x_m <= 0.0 else f"at {x_m:.4g} m of {run.launcher.stroke_m:.4g} m"
+            return Followed(segments, stalls, why=f"the vehicle comes to rest for good {where} after {stalls} "
+                                                  f"stall(s): the net pressure force no longer overcomes the "
+                                                  f"friction of {run.p[PARAM.friction_force_n]:.4g} N")
+        if what == "time":
+            return Followed(segments, stalls, why=f"the vehicle is still in the tube after {max_time_s:g} s "
+                                                  f"({stalls} stall(s) followed)")
+        if what in ("push", "pull"):
+            phase = FORWARD if what == "push" else BACK
+            continue
+        stalls += 1
+        if stalls > MAX_STALLS:
+            return Followed(segments, stalls - 1, why=f"the vehicle is still in the tube after {MAX_STALLS} stalls "
+                                                      f"(it oscillates about {x_m:.4g} m; the limit of "
+                                                      "tpk_opt.model.stall.MAX_STALLS)")
+        y = _at_rest(run, y, stops=what == "stops")
+        phase = FORWARD if what == "stops" else _decide(run, y)
