@@ -66,6 +66,29 @@ def test_a_c_header_given_as_a_table_is_not_a_table_file(capsys, tmp_path):
     assert "not a table file" in err and "cells" not in err
 
 
+def test_a_computed_value_is_shown_in_three_significant_digits_not_float_noise(launcher):
+    from tpk_opt.core.errors import ConfigError
+
+    with pytest.raises(ConfigError) as caught:
+        launcher.replace(valve_area_max_mm2=4.46659567273357e-05)  # a fit's or a design's value, not typed
+    assert str(caught.value).startswith("launcher.valve_area_max_mm2 = 4.47e-05: outside the plausible range")
+    with pytest.raises(ConfigError, match=r"^launcher.release_force_n = 1000000000.0: outside"):  # as written
+        launcher.replace(release_force_n=1e9)
+
+
+def test_a_tiny_mismatch_in_a_table_row_is_shown_in_three_significant_digits(capsys, tmp_path):
+    from conftest import SHIPPED_TABLE, edit_csv
+
+    def tiny_angle(header, rows):
+        rows[-1][header.index("angle_deg")] = "5.2443651e-08"  # the deepest row, fully open at 0 steps
+        return header, rows
+
+    table = edit_csv(SHIPPED_TABLE, tmp_path / "t.csv", tiny_angle)
+    code, out, err = run(capsys, "check", table)
+    assert code == 2 and out == ""
+    assert "angle_deg = 5.24e-08 does not match motor_steps = 0 (0 deg at 0.01125 deg/step)" in err
+
+
 # ---------------------------------------------------------------- reliability
 def test_reliability_of_a_setting_that_does_not_exit_is_a_one_line_result(capsys):
     code, out, err = run(capsys, "reliability", "--pressure", "5", "--motor-steps", "5333", "-q")

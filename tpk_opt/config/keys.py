@@ -80,6 +80,16 @@ _UNIT_SUFFIXES = (("_w_m2_k", "W/(m2 K)"), ("_j_kg_k", "J/(kg K)"), ("_kg_m3", "
                   ("_kg", "kg"), ("_m", "m"), ("_k", "K"), ("_n", "N"), ("_s", "s"), ("_g", "g"))
 
 
+def shown(value, digits=None):
+    """A number for a message: as written (``repr``, or ``digits`` significant digits), but three
+    significant digits for a magnitude below 1e-3, where more only show noise (``5.24e-08``, not
+    ``5.2443651e-08``)."""
+    x = float(value)
+    if x != 0 and abs(x) < 1e-3 and math.isfinite(x):
+        return f"{x:.3g}"
+    return repr(value) if digits is None else f"{x:.{digits}g}"
+
+
 def key_unit(name):
     """The unit of a configuration field by its name (``"mm2"`` for ``valve_area_max_mm2``; ``""`` for a
     dimensionless key)."""

@@ -24,6 +24,7 @@ from tpk_opt.config.keys import (
     flatten_sections,
     implausible,
     qualified_key,
+    shown,
 )
 from tpk_opt.config.table_section import table_section
 from tpk_opt.config.valve import motor_of, read_characteristic_csv, valve_of
@@ -171,15 +172,15 @@ class Launcher:
             if not math.isfinite(value):
                 raise ConfigError(f"{key} = {value!r}: must be finite")
             if name in POSITIVE_KEYS and value <= 0:
-                raise ConfigError(f"{key} = {value!r}: must be > 0")
+                raise ConfigError(f"{key} = {shown(value)}: must be > 0")
             if name in NON_NEGATIVE_KEYS and value < 0:
-                raise ConfigError(f"{key} = {value!r}: must be >= 0")
+                raise ConfigError(f"{key} = {shown(value)}: must be >= 0")
             complaint = implausible(name, value)
             if complaint is not None:
-                raise ConfigError(f"{key} = {value!r}: {complaint}")
+                raise ConfigError(f"{key} = {shown(value)}: {complaint}")
             if name in WHOLE_KEYS:
                 if value != int(value):
-                    raise ConfigError(f"{key} = {value!r}: must be a whole number")
+                    raise ConfigError(f"{key} = {shown(value)}: must be a whole number")
                 object.__setattr__(self, name, int(value))
             else:
                 object.__setattr__(self, name, float(value))

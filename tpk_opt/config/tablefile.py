@@ -34,7 +34,7 @@ from tpk_opt.config.carrier import (  # noqa: F401 (the carrier's names, re-expo
 )
 from tpk_opt.config.digest import configuration_record, valve_meta  # noqa: F401 (valve_meta re-exported)
 from tpk_opt.config.environment import depth_to_pressure_bar
-from tpk_opt.config.keys import PLAUSIBLE_RANGES
+from tpk_opt.config.keys import PLAUSIBLE_RANGES, shown
 from tpk_opt.core.errors import TableError
 from tpk_opt.core.outfile import write_file
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, parse_status
@@ -275,13 +275,18 @@ def validate(table, launcher):
         _check_setting(r, i, launcher, top)
         p = float(depth_to_pressure_bar(r["depth_m"], *launcher.sea))
         if not math.isclose(r["pressure_bar"], p, rel_tol=CONSISTENCY_RTOL):
-            raise TableError(f"row {i}: pressure_bar = {r['pressure_bar']:.10g} does not match depth_m = "
-                             f"{r['depth_m']:.10g} ({p:.10g} bar)")
+            raise TableError(f"row {i}: pressure_bar = {_g(r['pressure_bar'])} does not match depth_m = "
+                             f"{_g(r['depth_m'])} ({_g(p)} bar)")
         _check_order(out, r, i)
         out.append(r)
     if "air_temperature_k" in out[0]:
         _check_full_grid(out)
     return out
+
+
+def _g(value):
+    """A row's number in a message: ten significant digits, three below 1e-3 (:func:`~tpk_opt.config.keys.shown`)."""
+    return shown(value, 10)
 
 
 def _check_units(r, i):
@@ -307,11 +312,11 @@ def _check_setting(r, i, launcher, top):
     r["motor_steps"] = int(steps)
     angle, area = launcher.setting_at_steps(r["motor_steps"])
     if not math.isclose(r["angle_deg"], angle, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
-        raise TableError(f"row {i}: angle_deg = {r['angle_deg']:.10g} does not match motor_steps = "
-                         f"{r['motor_steps']} ({angle:.10g} deg at {launcher.motor.deg_per_step:.10g} deg/step)")
+        raise TableError(f"row {i}: angle_deg = {_g(r['angle_deg'])} does not match motor_steps = "
+                         f"{r['motor_steps']} ({_g(angle)} deg at {_g(launcher.motor.deg_per_step)} deg/step)")
     if not math.isclose(r["area_mm2"], area, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
-        raise TableError(f"row {i}: area_mm2 = {r['area_mm2']:.10g} does not match angle_deg = "
-                         f"{r['angle_deg']:.10g} ({area:.10g} mm2 by the valve characteristic)")
+        raise TableError(f"row {i}: area_mm2 = {_g(r['area_mm2'])} does not match angle_deg = "
+                         f"{_g(r['angle_deg'])} ({_g(area)} mm2 by the valve characteristic)")
 
 
 def _check_order(previous, r, i):
