@@ -71,16 +71,6 @@ def _verdict(args, record, table, la, table_sha256, robust=False):
     return check_table(table, la, progress=progress(args), robust=robust), None
 
 
-def _structural_problems(table, rows, la):
-    """What the gate finds wrong with a table before it simulates anything, by the gate's own rules
-    (:func:`~tpk_opt.gate.pinned_config.meta_differences`, robust as the gate judges it, and
-    :func:`~tpk_opt.gate.pinned_config.grid_differences`): the lines ``check`` lists as ``table:``."""
-    from tpk_opt.gate.check import claims_robustness
-    from tpk_opt.gate.pinned_config import grid_differences, meta_differences
-
-    return meta_differences(table.meta, la, claims_robustness(table, rows)) + grid_differences(table.meta, rows)
-
-
 def _structural_failure(args, problems):
     """Refuse a table whose structure fails the gate, in one line naming the first problem (``--json``:
     the failure object, every problem in it); exit 1, as for any table that fails the gate."""
@@ -111,6 +101,7 @@ def _gate_failure(args, report, what):
 def cmd_export(args):
     from tpk_opt.config.tablefile import read_table, validate
     from tpk_opt.deliverables import firmware, firmware_2d
+    from tpk_opt.gate.pinned_config import structural_problems
     from tpk_opt.gate.record import read_digested
 
     out = output_path(args, "-o", args.output)
@@ -118,7 +109,7 @@ def cmd_export(args):
     table, table_sha256 = read_digested(args.file, lambda: read_table(args.file))
     la = _export_configuration(args, table)
     rows = validate(table, la)
-    problems = _structural_problems(table, rows, la)
+    problems = structural_problems(table, rows, la)
     if problems:  # the rows are not the grid they declare, or meta is not the configuration's: no gate needed
         return _structural_failure(args, problems)
     if "air_temperature_k" in rows[0]:  # a depth x air temperature grid: tpk_motor_steps_2d

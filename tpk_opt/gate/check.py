@@ -38,19 +38,16 @@ from dataclasses import asdict, dataclass, field
 
 from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.params import Launcher
-from tpk_opt.config.tablefile import ROBUST_COLUMNS, Table, validate
+from tpk_opt.config.tablefile import Table, validate
 from tpk_opt.core.errors import SolverError, TableError
 from tpk_opt.core.status import Status
 from tpk_opt.gate.claims import STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS, stated_figure_violations, status_violations
 from tpk_opt.gate.notes import one_line_per_kind
-from tpk_opt.gate.pinned_config import grid_differences, meta_differences, require_meta
+from tpk_opt.gate.pinned_config import claims_robustness, meta_differences, require_meta, structural_problems
 from tpk_opt.gate.points import check_points, complete_points, temperature_points
 from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.steps import step_points
 from tpk_opt.gate.steps_2d import step_points_2d
-
-#: Statuses that only a robust table writes.
-ROBUST_STATUSES = (Status.ROBUST_LIMITED, Status.ROBUST_INFEASIBLE)
 
 
 @dataclass
@@ -151,12 +148,6 @@ class CheckReport:
                 "configuration_sha256": self.configuration_sha256, "points": [p.to_dict() for p in self.points]}
 
 
-def claims_robustness(table, rows):
-    """True when the table says it is robust (meta, a robust column in any row, or a status)."""
-    return bool(table.meta.get("robust")) or any(c in r for r in rows for c in ROBUST_COLUMNS) or any(
-        r["status"] in ROBUST_STATUSES for r in rows)
-
-
 def check_table(table: Table, launcher: Launcher, max_overload_g: float | None = None, speed_tol_mps: float = 0.1,
                 progress: Callable[[str], None] | None = None, robust: bool = False, every_step: bool = False,
                 trusted_table_config: bool = False, workers: int = 1, midpoints_only: bool = False) -> CheckReport:
@@ -206,7 +197,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         more = f" and {len(differences) - 1} more" if len(differences) > 1 else ""
         raise TableError(f"{exc}: the table was built for another configuration ({differences[0]}{more})") from None
     robust = robust or claims_robustness(table, rows)
-    problems = meta_differences(table.meta, launcher, robust) + grid_differences(table.meta, rows)
+    problems = structural_problems(table, rows, launcher, robust)
     n_max = float(launcher.max_overload_g if max_overload_g is None else max_overload_g)
     sim = Resimulator(launcher, n_max, robust)
     todo = (check_points(rows, launcher.sea) if midpoints_only else complete_points(

@@ -17,8 +17,9 @@ from tpk_opt.config.carrier import INTERPOLATION
 from tpk_opt.config.digest import valve_meta, valve_points_sha256
 from tpk_opt.config.keys import ADDED_KEYS
 from tpk_opt.config.params import Launcher
-from tpk_opt.config.tablefile import FORMAT_VERSION
+from tpk_opt.config.tablefile import FORMAT_VERSION, ROBUST_COLUMNS
 from tpk_opt.core.errors import ConfigError, TableError
+from tpk_opt.core.status import Status
 
 #: Relative tolerance of a numeric key of the table's metadata against the configuration [-].
 META_RTOL = 1e-12
@@ -186,3 +187,22 @@ def table_launcher(table) -> Launcher:
         return Launcher.from_dict(config, source="the table's meta.config")
     except (ConfigError, TypeError) as exc:
         raise TableError(str(exc)) from None
+
+
+#: Statuses that only a robust table writes.
+ROBUST_STATUSES = (Status.ROBUST_LIMITED, Status.ROBUST_INFEASIBLE)
+
+
+def claims_robustness(table, rows):
+    """True when the table says it is robust (meta, a robust column in any row, or a status)."""
+    return bool(table.meta.get("robust")) or any(c in r for r in rows for c in ROBUST_COLUMNS) or any(
+        r["status"] in ROBUST_STATUSES for r in rows)
+
+
+def structural_problems(table, rows, launcher, robust=False):
+    """What the gate finds wrong with a table before it simulates anything (one line each): its ``meta``
+    against the pinned configuration (:func:`meta_differences`, robust where asked or where the table
+    claims it, :func:`claims_robustness`) and its rows against ``meta.grid`` (:func:`grid_differences`).
+    ``check`` lists them as ``table:`` lines; ``export`` refuses a table that has any."""
+    robust = robust or claims_robustness(table, rows)
+    return meta_differences(table.meta, launcher, robust) + grid_differences(table.meta, rows)

@@ -40,7 +40,8 @@ from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.tablefile import validate
 from tpk_opt.core.errors import InputError, TableError
 from tpk_opt.core.textfile import read_text
-from tpk_opt.gate.check import CheckPoint, CheckReport, check_table, claims_robustness, json_figure
+from tpk_opt.gate.check import CheckPoint, CheckReport, check_table, json_figure
+from tpk_opt.gate.pinned_config import claims_robustness
 
 #: The record's ``kind``: what says a JSON file is a check record.
 KIND = "tpk-opt check record"
