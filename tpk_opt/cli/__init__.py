@@ -21,7 +21,7 @@ from tpk_opt.core import interrupt
 from tpk_opt.core.errors import SolverError, TpkError
 
 from . import calibration, schedule, sizing
-from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, error_kind, failed, finite
+from ._common import EXIT_BAD_INPUT, EXIT_SOLVER, UsageError, error_kind, failed, finite, progress_stops
 from .paths import Reads, Writes, WritesInto, refuse_overwrites
 
 #: Exit code when stdout is closed early (128 + SIGPIPE, as a shell reports it).
@@ -336,17 +336,6 @@ def _sigterm_unwinds():
         signal.signal(signal.SIGINT, previous[1])
 
 
-@contextlib.contextmanager
-def _progress_stops():
-    """The command's progress lines (and their heartbeat) end with it, however it ends."""
-    from ._common import stop_progress
-
-    try:
-        yield
-    finally:
-        stop_progress()
-
-
 def main(argv=None):
     """Run ``tpk-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
@@ -379,8 +368,9 @@ def _run(parser, argv):
         args = parser.parse_args(join_negative_values(parser, argv))
         args.prog, wants_json = f"tpk-opt {args.command}", getattr(args, "json", False)
         refuse_overwrites(args)  # before any work: no output is an input or another output
-        with warnings.catch_warnings(), _sigterm_unwinds(), _progress_stops():
-            warnings.simplefilter("default")
+        with warnings.catch_warnings(), _sigterm_unwinds(), progress_stops():
+            warnings.simplefilter("default")  # but a fork beside the progress heartbeat is safe (cli._common)
+            warnings.filterwarnings("ignore", r"This process .* is multi-threaded", DeprecationWarning)
             warnings.showwarning = _warning_printer(args)
             code = args.func(args)
             interrupt.raise_if_received()  # a command that took a call the signal interrupted for a failure

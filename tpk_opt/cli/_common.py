@@ -118,10 +118,36 @@ class Progress:
 _LIVE = []
 
 
+def _hold_progress():
+    """Before a fork (a worker process): no heartbeat is halfway through a line, whose stream lock the
+    child would inherit held."""
+    for live in list(_LIVE):
+        live.lock.acquire()
+
+
+def _release_progress():
+    for live in list(_LIVE):
+        with contextlib.suppress(RuntimeError):
+            live.lock.release()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(before=_hold_progress, after_in_parent=_release_progress, after_in_child=_release_progress)
+
+
 def stop_progress():
     """Stop every :class:`Progress` the command made (``tpk_opt.cli.main`` calls it as a command ends)."""
     for live in list(_LIVE):
         live.stop()
+
+
+@contextlib.contextmanager
+def progress_stops():
+    """The command's progress lines (and their heartbeat) end with it, however it ends."""
+    try:
+        yield
+    finally:
+        stop_progress()
 
 
 def progress(args):
