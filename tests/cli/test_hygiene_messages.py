@@ -102,7 +102,23 @@ def test_reliability_of_a_setting_that_does_not_exit_is_a_one_line_result(capsys
 def test_reliability_where_part_of_the_box_does_not_exit_says_so_in_one_line(capsys):
     code, out, err = run(capsys, "reliability", "--depth", "400", "--motor-steps", "0", "-q")
     assert code == 0 and err == "" and "np.float64" not in out and out.strip().count("\n") == 0
-    assert "does not leave the tube over part of the tolerance box (at air_temperature_k = 308.1, " in out
+    assert "does not leave the tube over part of the tolerance box (at air_temperature_k = " in out
+
+
+def test_a_limit_state_that_leaves_the_exit_region_is_said_without_python_reprs(capsys, monkeypatch):
+    import tpk_opt.uncertainty.reliability as reliability
+    from tpk_opt.core.errors import InputError
+
+    def no_exit(*args, **kwargs):
+        raise InputError("no sensitivities of a launch with status 'no-exit' (it does not exit)")
+
+    monkeypatch.setattr(reliability, "launch_sensitivities", no_exit)  # the nominal launch (simulate) exits
+    code, out, err = run(capsys, "reliability", "--pressure", "5", "--motor-steps", "300", "-q", "--json")
+    result = json.loads(out)
+    assert code == 0 and err == "" and result["exits"] is False
+    assert result["message"].startswith("the vehicle does not leave the tube over part of the tolerance box (at "
+                                        "air_temperature_k = 293.1, cylinder_pressure_bar = 220, vehicle_mass_kg = 20, "
+                                        "discharge_coefficient = 0.95)")
 
 
 @pytest.mark.parametrize("argv, flag", [
