@@ -51,7 +51,7 @@ def _row(r):
 
 def _text(results):
     head = results[0]
-    if not head.let_go:  # the holdback never lets go at this depth: one line says so, whatever the rates
+    if head.screened:  # the holdback never lets go at this depth, or over the limit: one line, whatever the rates
         return f"{head.pressure_bar:g} bar ({head.depth_m:.1f} m): {head.message}"
     lines = [f"{head.pressure_bar:g} bar ({head.depth_m:.1f} m): fixed setting {head.fixed_peak_overload_g:.3f} g, "
              f"constant-acceleration bound {head.bound_overload_g:.3f} g"]

@@ -115,3 +115,10 @@ def constant_acceleration_bound_g(target_speed_mps, stroke_m):
     """The overload of a vehicle accelerated evenly over the stroke to the target, ``v^2 / (2 L g)``
     [g]: no schedule can launch with a lower peak."""
     return target_speed_mps ** 2 / (2.0 * stroke_m * STANDARD_GRAVITY)
+
+
+def release_overload_g(release_force_n, friction_force_n, vehicle_mass_kg):
+    """The overload as a holdback lets go, ``(R - F_f) / (m g)`` [g] (0 without one, or where the
+    friction holds the vehicle beyond the release): the net force at the release is ``R`` whatever
+    the valve does, so no schedule launches under a limit below it."""
+    return max(release_force_n - friction_force_n, 0.0) / (vehicle_mass_kg * STANDARD_GRAVITY)

@@ -46,6 +46,21 @@ chamber fills at a fixed volume), so the equality has one root in ``t_h`` and is
 no complementarity, and no RK4 step sees the acceleration's jump. A latch that never lets go (the
 chamber and cylinder level off below ``F_R``) makes it infeasible;
 :mod:`tpk_opt.scheduling.valve_schedule` finds that out before IPOPT is called.
+
+Under a limit the objective is the squared speed miss, a few 1e-3 at most and with no gradient at
+the target, while IPOPT's barrier starts at ``mu = 0.1`` over some 350 inequalities (the overload
+points, the rates, the speeds). Its first iterations then follow the barrier alone, away from the
+limit and from a feasible start (at 6 bar, 5 kN, 300 deg/s the unlimited optimum, 41.5 g at the
+target, is left for a speed miss of 80 % within four iterations), and the central path ends in a
+spurious local minimum where the valve closes mid-stroke and the vehicle nearly stalls between
+RK4 nodes (17.31 m/s, 26.27 g; the re-simulated vehicle stops in the tube), whatever the start and
+the limit. The limited problem with a holdback therefore has a second solver whose barrier starts
+at :data:`LIMITED_MU_INIT`, below the objective's own scale (at 6 bar, 5 kN, 300 deg/s every
+``mu_init`` from 1e-4 to 1e-8 gives the same schedules, 18.9 m/s under 44.996 and 49.991 g, from the
+fixed setting's start and from the unlimited optimum's). Neither barrier is best everywhere (the
+problem has other local minima: at 10 bar, 1000 deg/s, 45 g only the default finds the target), so
+:mod:`tpk_opt.scheduling.valve_schedule` solves with both and keeps the best re-simulated answer.
+Without a holdback, or without a limit, there is one solver with IPOPT_OPTIONS as before.
 """
 import functools
 
@@ -63,6 +78,9 @@ SEGMENTS, STEPS_PER_SEGMENT = 24, 4
 MAX_ANGLE_FRACTION = 1.0 - 1e-3
 #: IPOPT on the multiple-shooting problem (continuity constraints at every node, held to 1e-10).
 IPOPT_OPTIONS = ipopt_options(tol=1e-10, acceptable_tol=1e-8, max_iter=500, constr_viol_tol=1e-10)
+#: IPOPT's first barrier parameter of the second solver of a limited problem with a holdback (the
+#: default 0.1 outweighs its objective, the squared speed miss: see the module's docstring).
+LIMITED_MU_INIT = 1e-6
 #: Weight of the squared angle steps (as fractions of the closing angle) beside the objective.
 SMOOTHING = 1e-6
 N_LAUNCH = len(STATES)
@@ -179,7 +197,12 @@ class ScheduleProblem:
         f = (speed_miss ** 2 if self.limited else e) + smooth
         if kh:  # the tie-break: the shortest of the equally good holds
             f = f + SMOOTHING * tau_h
-        self.solver = ipopt("tpk_schedule", self.x, f, self.g, p=rate, options=IPOPT_OPTIONS)
+        #: IPOPT on the problem: with a holdback under a limit, also with the barrier from LIMITED_MU_INIT
+        self.solvers = [ipopt("tpk_schedule", self.x, f, self.g, p=rate, options=IPOPT_OPTIONS)]
+        if kh and self.limited:
+            self.solvers.append(ipopt("tpk_schedule_low_barrier", self.x, f, self.g, p=rate,
+                                      options={**IPOPT_OPTIONS, "ipopt.mu_init": LIMITED_MU_INIT}))
+        self.solver = self.solvers[0]
         self._trajectory = ca.Function("trajectory", [self.x], [ca.horzcat(y0, ys) * ca.repmat(scale, 1, segments + 1),
                                                                 ca.vertcat(n_release, ca.vec(n_pts)) if kh else n_pts])
 
@@ -238,9 +261,11 @@ class ScheduleProblem:
                 break
         return hi, march(hi)[1]
 
-    def solve(self, rate_deg_s, x0):
-        """IPOPT from ``x0`` at a rate limit [deg/s]: ``(x, status, iterations, trajectory, overloads)``."""
-        out = solve(self.solver, "the schedule problem", self.variables, self.constraints, x0, p=rate_deg_s)
+    def solve(self, rate_deg_s, x0, barrier=0):
+        """IPOPT from ``x0`` at a rate limit [deg/s]: ``(x, status, iterations, trajectory, overloads)``
+        (``barrier``: which of :attr:`solvers`)."""
+        out = solve(self.solvers[barrier], "the schedule problem", self.variables, self.constraints, x0,
+                    p=rate_deg_s)
         x = out.x
         states, n_pts = (np.asarray(v) for v in self._trajectory(x))
         return x, out.status, out.iterations, states, n_pts

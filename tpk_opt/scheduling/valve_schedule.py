@@ -14,7 +14,9 @@ A launcher with a holdback (``release_force_n`` > 0) is scheduled over its hold 
 (:mod:`tpk_opt.scheduling.ocp`; the re-simulation integrates the hold too); the result carries the
 release time of both. Where the latch never lets the vehicle go, even with the valve fully open
 from ignition (the chamber filling fastest), the schedule is ``infeasible`` with the adaptive
-simulation's reason, and no problem is solved.
+simulation's reason, and no problem is solved; so is a limit below the overload of the release
+itself, ``(R - F_f) / (m g)`` (:func:`~tpk_opt.model.schedule_model.release_overload_g`: the net force
+as the latch lets go is ``R`` whatever the valve does).
 """
 import math
 from collections.abc import Callable
@@ -28,7 +30,7 @@ from tpk_opt.core.errors import InputError
 from tpk_opt.core.nlp import IPOPT_OK
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, ScheduleStatus
 from tpk_opt.model.dynamics import parameter_vector
-from tpk_opt.model.schedule_model import SSTATE, constant_acceleration_bound_g
+from tpk_opt.model.schedule_model import SSTATE, constant_acceleration_bound_g, release_overload_g
 from tpk_opt.model.schedule_sim import simulate_schedule
 from tpk_opt.model.simulate import simulate, validate_operating_point
 from tpk_opt.optimiser.discretisation import T_REF_S
@@ -39,6 +41,8 @@ from tpk_opt.scheduling.ocp import MAX_ANGLE_FRACTION, SEGMENTS, ScheduleProblem
 AGREE_SPEED_MPS, AGREE_OVERLOAD_G = 0.01, 0.1
 #: The largest actuator rate accepted [deg/s] (the ball's whole travel in 0.1 ms).
 MAX_RATE_DEG_S = 1e6
+#: IPOPT's status of a result where no problem was solved (:attr:`ScheduleResult.screened`).
+NOT_SOLVED = "not solved"
 #: CSV columns of a schedule.
 SCHEDULE_COLUMNS = ("time_s", "angle_deg", "area_mm2", "motor_steps")
 
@@ -112,6 +116,12 @@ class ScheduleResult:
         return self.status in (ScheduleStatus.OK, ScheduleStatus.SPEED_LIMITED)
 
     @property
+    def screened(self):
+        """True where the depth was ruled out before any problem was solved (the latch never lets go,
+        or the limit is below the release's own overload): ``message`` says why, in one line."""
+        return self.ipopt_status == NOT_SOLVED
+
+    @property
     def largest_rate_deg_s(self):
         """The largest rate the schedule uses [deg/s]."""
         return float(np.max(np.abs(np.diff(self.angle_deg) / np.diff(self.time_s))))
@@ -166,13 +176,19 @@ class _Solver:
         closing = launcher.valve.closing_angle_deg
         self.fixed_angle = float(min(launcher.angle_at_area_deg(fixed.optimal_area_mm2), closing * MAX_ANGLE_FRACTION))
         self.fixed_peak = float(fixed.launch.peak_overload_g) if fixed.launch is not None else math.nan
-        self.last, self.never = None, None
+        self.last, self.never, self.below_release = None, None, None
         released = fixed.launch is not None and fixed.launch.release_time_s is not None
         if launcher.release_force_n > 0.0 and not released:
             wide = simulate(launcher, pressure_bar)  # the valve fully open: the chamber fills fastest
             if wide.release_time_s is None:  # the latch never lets go: there is no schedule to look for
                 self.never = wide.message
                 return
+        released_g = release_overload_g(launcher.release_force_n, launcher.friction_force_n, launcher.vehicle_mass_kg)
+        if max_overload_g is not None and max_overload_g < released_g:  # the release alone exceeds the limit
+            self.below_release = (f"the holdback lets the vehicle go at {released_g:.4g} g, over the limit of "
+                                  f"{max_overload_g:g} g whatever the valve does ((R - F_f) / (m g), "
+                                  f"launcher.release_force_n = {launcher.release_force_n:g} N)")
+            return
         p = parameter_vector(launcher, pressure_bar * PA_PER_BAR, 0.0)
         self.problem = ScheduleProblem(launcher, p, launcher.target_speed_mps, launcher.stroke_m, max_overload_g,
                                        segments)
@@ -194,6 +210,22 @@ class _Solver:
         if best[1] in IPOPT_OK:
             self.last = best[0]
         return best[:5]
+
+    def verified(self, rate):
+        """The result of a problem with several barriers (a holdback under a limit: ocp.LIMITED_MU_INIT): every
+        start with every barrier, each re-simulated, the best by its status (``ok``, ``speed-limited``,
+        then ``unverified``) and then by the speed miss (an unverified schedule's the optimiser's)."""
+        best, rank = None, {ScheduleStatus.OK: 3, ScheduleStatus.SPEED_LIMITED: 2, ScheduleStatus.UNVERIFIED: 1}
+        for x0 in [x for x in (self.last, self.fixed_start) if x is not None]:
+            for barrier in range(len(self.problem.solvers)):
+                x, *rest = self.problem.solve(rate, x0, barrier)
+                r = _result(self, rate, x, *rest)
+                key = (rank.get(r.status, 0), -abs(r.exit_speed_mps - self.launcher.target_speed_mps))
+                if best is None or key > best[0]:
+                    best = (key, x, r)
+        if best[2].ipopt_status in IPOPT_OK:
+            self.last = best[1]
+        return best[2]
 
 
 def schedule(launcher: Launcher, pressure_bar: float, max_rate_deg_s: float, max_overload_g: float | None = None,
@@ -236,7 +268,12 @@ def rate_tradeoff(launcher: Launcher, pressure_bar: float, rates_deg_s, max_over
     solver = _Solver(launcher, pressure_bar, max_overload_g, segments)
     out = {}
     for i, rate in enumerate(sorted(set(rates)), 1):
-        out[rate] = _never(solver, rate) if solver.never else _result(solver, rate, *solver.solve(rate))
+        if solver.never or solver.below_release:
+            out[rate] = _never(solver, rate)
+        elif len(solver.problem.solvers) > 1:
+            out[rate] = solver.verified(rate)
+        else:
+            out[rate] = _result(solver, rate, *solver.solve(rate))
         if progress:
             progress(f"schedule: {i}/{len(set(rates))} rates")
     return [out[r] for r in rates]
@@ -263,12 +300,14 @@ def _common(solver, rate):
 
 
 def _never(solver, rate):
-    """The result where the holdback never lets go, whatever the valve does (no problem solved)."""
+    """The result where the holdback never lets go, or lets go over the limit, whatever the valve does
+    (no problem solved)."""
     empty = np.zeros(0)
-    return ScheduleResult(ScheduleStatus.INFEASIBLE, f"no schedule: {solver.never}", time_s=empty, angle_deg=empty,
-                          area_mm2=empty, motor_steps=np.zeros(0, int), exit_speed_mps=math.nan,
-                          peak_overload_g=math.nan, resim_exit_speed_mps=None, resim_peak_overload_g=None,
-                          ipopt_status="not solved", iterations=0, let_go=False, **_common(solver, rate))
+    return ScheduleResult(ScheduleStatus.INFEASIBLE, f"no schedule: {solver.never or solver.below_release}",
+                          time_s=empty, angle_deg=empty, area_mm2=empty, motor_steps=np.zeros(0, int),
+                          exit_speed_mps=math.nan, peak_overload_g=math.nan, resim_exit_speed_mps=None,
+                          resim_peak_overload_g=None, ipopt_status=NOT_SOLVED, iterations=0,
+                          let_go=solver.never is None, **_common(solver, rate))
 
 
 def _result(solver, rate, x, status, iterations, states, n_pts):
