@@ -54,13 +54,15 @@ limit and from a feasible start (at 6 bar, 5 kN, 300 deg/s the unlimited optimum
 target, is left for a speed miss of 80 % within four iterations), and the central path ends in a
 spurious local minimum where the valve closes mid-stroke and the vehicle nearly stalls between
 RK4 nodes (17.31 m/s, 26.27 g; the re-simulated vehicle stops in the tube), whatever the start and
-the limit. The limited problem with a holdback therefore has a second solver whose barrier starts
+the limit. A limited problem therefore has a second solver whose barrier starts
 at :data:`LIMITED_MU_INIT`, below the objective's own scale (at 6 bar, 5 kN, 300 deg/s every
 ``mu_init`` from 1e-4 to 1e-8 gives the same schedules, 18.9 m/s under 44.996 and 49.991 g, from the
 fixed setting's start and from the unlimited optimum's). Neither barrier is best everywhere (the
 problem has other local minima: at 10 bar, 1000 deg/s, 45 g only the default finds the target), so
-:mod:`tpk_opt.scheduling.valve_schedule` solves with both and keeps the best re-simulated answer.
-Without a holdback, or without a limit, there is one solver with IPOPT_OPTIONS as before.
+:mod:`tpk_opt.scheduling.valve_schedule` solves a holdback's with both and keeps the best
+re-simulated answer. Without a holdback the same stall appears (6 bar, 300 deg/s, 40 and 45 g: 17.07
+m/s at 24.31 g); there the second solver is tried only where the default's answer is not ``ok``, so
+every schedule the default solves is as before. Without a limit there is one solver.
 """
 import functools
 
@@ -78,7 +80,7 @@ SEGMENTS, STEPS_PER_SEGMENT = 24, 4
 MAX_ANGLE_FRACTION = 1.0 - 1e-3
 #: IPOPT on the multiple-shooting problem (continuity constraints at every node, held to 1e-10).
 IPOPT_OPTIONS = ipopt_options(tol=1e-10, acceptable_tol=1e-8, max_iter=500, constr_viol_tol=1e-10)
-#: IPOPT's first barrier parameter of the second solver of a limited problem with a holdback (the
+#: IPOPT's first barrier parameter of the second solver of a limited problem (the
 #: default 0.1 outweighs its objective, the squared speed miss: see the module's docstring).
 LIMITED_MU_INIT = 1e-6
 #: Weight of the squared angle steps (as fractions of the closing angle) beside the objective.
@@ -197,9 +199,9 @@ class ScheduleProblem:
         f = (speed_miss ** 2 if self.limited else e) + smooth
         if kh:  # the tie-break: the shortest of the equally good holds
             f = f + SMOOTHING * tau_h
-        #: IPOPT on the problem: with a holdback under a limit, also with the barrier from LIMITED_MU_INIT
+        #: IPOPT on the problem: under a limit, also with the barrier from LIMITED_MU_INIT
         self.solvers = [ipopt("tpk_schedule", self.x, f, self.g, p=rate, options=IPOPT_OPTIONS)]
-        if kh and self.limited:
+        if self.limited:
             self.solvers.append(ipopt("tpk_schedule_low_barrier", self.x, f, self.g, p=rate,
                                       options={**IPOPT_OPTIONS, "ipopt.mu_init": LIMITED_MU_INIT}))
         self.solver = self.solvers[0]

@@ -211,21 +211,48 @@ class _Solver:
             self.last = best[0]
         return best[:5]
 
+    def starts(self):
+        """The starts of a solve: the last rate's answer (if any) and the fixed setting."""
+        return [x for x in (self.last, self.fixed_start) if x is not None]
+
     def verified(self, rate):
-        """The result of a problem with several barriers (a holdback under a limit: ocp.LIMITED_MU_INIT): every
-        start with every barrier, each re-simulated, the best by its status (``ok``, ``speed-limited``,
-        then ``unverified``) and then by the speed miss (an unverified schedule's the optimiser's)."""
-        best, rank = None, {ScheduleStatus.OK: 3, ScheduleStatus.SPEED_LIMITED: 2, ScheduleStatus.UNVERIFIED: 1}
-        for x0 in [x for x in (self.last, self.fixed_start) if x is not None]:
-            for barrier in range(len(self.problem.solvers)):
+        """The result of a limited problem (two barriers: ocp.LIMITED_MU_INIT), each answer re-simulated
+        and the best kept by :func:`_rank`. With a holdback every start with both barriers (the default
+        barrier's answers with one were all spurious stalls); without one the default barrier's result
+        as without the second (:meth:`solve`), and only where it is not ``ok`` the second barrier from
+        the same starts, its best kept if better (so a schedule that was ``ok`` with one barrier is
+        unchanged, and the warm start of the next rate stays the default barrier's)."""
+        starts = self.starts()
+        if self.problem.hold:
+            return self._best(rate, starts, range(len(self.problem.solvers)), None, True)
+        first = _result(self, rate, *self.solve(rate))
+        if first.status == ScheduleStatus.OK:
+            return first
+        return self._best(rate, starts, range(1, len(self.problem.solvers)), (_rank(self, first), None, first), False)
+
+    def _best(self, rate, starts, barriers, best, warm):
+        """The best re-simulated result of every start with every one of ``barriers`` beside ``best``
+        (``(rank, x, result)`` or ``None``); ``warm``: its answer is the next rate's start."""
+        for x0 in starts:
+            for barrier in barriers:
                 x, *rest = self.problem.solve(rate, x0, barrier)
                 r = _result(self, rate, x, *rest)
-                key = (rank.get(r.status, 0), -abs(r.exit_speed_mps - self.launcher.target_speed_mps))
+                key = _rank(self, r)
                 if best is None or key > best[0]:
                     best = (key, x, r)
-        if best[2].ipopt_status in IPOPT_OK:
+        if warm and best[2].ipopt_status in IPOPT_OK:
             self.last = best[1]
         return best[2]
+
+
+#: The order of a limited problem's results (:func:`_rank`), the best last.
+_RANKS = {ScheduleStatus.OK: 3, ScheduleStatus.SPEED_LIMITED: 2, ScheduleStatus.UNVERIFIED: 1}
+
+
+def _rank(solver, r):
+    """A limited result's rank: by its status (``ok``, ``speed-limited``, then ``unverified``), then by the
+    speed miss (an unverified schedule's the optimiser's)."""
+    return _RANKS.get(r.status, 0), -abs(r.exit_speed_mps - solver.launcher.target_speed_mps)
 
 
 def schedule(launcher: Launcher, pressure_bar: float, max_rate_deg_s: float, max_overload_g: float | None = None,
