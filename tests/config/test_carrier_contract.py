@@ -170,7 +170,7 @@ def test_the_gate_and_the_builder_judge_the_same_midpoints_at_the_carriers_steps
     rng = random.Random(7)
     for _ in range(40):
         rows = _random_1d(rng)
-        got = [(p["depth"], p["steps"]) for p in check_points(rows, SEA) if p["kind"] == "midpoint"]
+        got = [(p.depth, p.steps) for p in check_points(rows, SEA) if p.kind == "midpoint"]
         want = []
         for a, b in zip(rows, rows[1:]):
             d_a, d_b = depth_mm(a["depth_m"]), depth_mm(b["depth_m"])
@@ -216,7 +216,7 @@ def test_the_gate_the_builder_and_the_firmware_take_the_same_cell_centres_at_the
                 s = [grid[d, x]["motor_steps"] for d in (a, b) for x in (t, u)]  # (a, t), (a, u), (b, t), (b, u)
                 m_d, m_t = _middle(*units[:2]), _middle(*units[2:])
                 want.append((m_d / 1000, m_t / 10, _half_up(_bilinear(m_d, m_t, *units, *s))))
-        gate = sorted((p["depth"], p["temp"], p["steps"]) for p in cell_centres(rows, SEA))
+        gate = sorted((p.depth, p.temp, p.steps) for p in cell_centres(rows, SEA))
         columns = {d: [(None, grid[d, t]) for t in temps] for d in depths}
         builder = sorted(p[1:4] for p in _between_columns(depths, temps, columns) if p[0] == "cell")
         assert gate == builder == sorted(want)

@@ -127,7 +127,7 @@ def test_a_small_2d_table_passes_every_step_and_every_count_is_bounded(capsys, l
     t_lo, t_hi = (temperature_dk(t) for t in upper["bounds"]["air_temperature_k"])
     for (k, t), (d, _) in sorted(lattice.items()):
         if k_lo <= k <= k_hi and t_lo <= t <= t_hi and (k + t) % 7 == 0:
-            res = sim.launch(point_spec("x", d / 1000.0, None, k, [], launcher.sea)["pressure"], k, t / 10.0)
+            res = sim.launch(point_spec("row", d / 1000.0, None, k, [], launcher.sea).pressure, k, t / 10.0)
             assert res.exit_speed_mps <= upper["exit_speed_mps"] and res.peak_overload_g <= upper["peak_overload_g"]
     code, out, _ = run(capsys, "check", path, "--every-step")
     assert code == 0 and f"{len(points)} points (rows and the carrier's path at every millimetre, every step)" in out
@@ -145,7 +145,7 @@ def test_every_step_catches_a_point_inside_a_2d_cell_that_the_standard_points_mi
     sim = Resimulator(launcher, launcher.max_overload_g, robust=False)
 
     def peak(d, t, k):
-        return sim.launch(point_spec("x", d / 1000.0, None, k, [], launcher.sea)["pressure"], k, t / 10.0)
+        return sim.launch(point_spec("row", d / 1000.0, None, k, [], launcher.sea).pressure, k, t / 10.0)
     # candidates: in every column between the rows' temperatures, the count the carrier applies at the
     # deeper rows' depth, at the shallowest millimetre of its run (above that depth)
     inner = [(k, t) for (k, t), (lo, hi) in lattice.items() if t_a < t < t_b and hi == d_b and d_a < lo < d_b]

@@ -168,7 +168,7 @@ def test_2d_columns_far_apart_fail_where_the_interpolation_exceeds_the_limit(la)
     rows = validate(table, la)
     sim = Resimulator(la, la.max_overload_g, robust=False)
     mid = check_points(rows, la.sea)  # rows only: the 2-D points along temperature come from the bound
-    assert [p["kind"] for p in mid] == ["row", "row"]
+    assert [p.kind for p in mid] == ["row", "row"]
     a, b = rows
     p = a["pressure_bar"]
 
@@ -200,8 +200,8 @@ def test_the_header_applies_the_gates_rule_at_every_millimetre(request, la, whic
     assert depths == [round(r["depth_m"] * 1000) for r in rows]  # rows are whole millimetres already
     # the gate's midpoints are at the steps the firmware applies there
     for spec in check_points(rows, la.sea):
-        if spec["kind"] == "midpoint":
-            assert motor_steps(depth_mm(spec["depth"]), depths, steps) == spec["steps"]
+        if spec.kind == "midpoint":
+            assert motor_steps(depth_mm(spec.depth), depths, steps) == spec.steps
     ok, message = self_test(_header(table, depths, steps), depths, steps)
     if ok is None:
         pytest.skip(message)

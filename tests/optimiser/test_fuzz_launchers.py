@@ -92,11 +92,11 @@ def gated_rows(table, la):
     sim = Resimulator(la, la.max_overload_g, robust=False)
     out = []
     for spec in check_points(validate(table, la), la.sea):
-        if spec["kind"] != "row":
+        if spec.kind != "row":
             continue
-        row = spec["row"]
+        row = spec.row
         try:
-            launch = sim.launch(spec["pressure"], spec["steps"], spec["temp"])
+            launch = sim.launch(spec.pressure, spec.steps, spec.temp)
         except SolverError as exc:  # the gate fails such a point (check_table: "cannot re-simulate")
             out.append([f"the gate cannot re-simulate this point: {exc}"])
             continue

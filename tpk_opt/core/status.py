@@ -1,22 +1,23 @@
-"""The vocabularies of the results' statuses, one per kind of result.
+"""The vocabularies of the results' statuses, one per kind of result, and of the gate's points.
 
 :class:`Status` is a valve setting's (a table row's): which case holds for a setting, a claim
 ``tpk-opt check`` verifies against its own re-simulation (see :mod:`tpk_opt.gate.claims`).
 :class:`LaunchStatus` is a simulated launch's, :class:`ScheduleStatus` a valve schedule's and
-:class:`DesignStatus` a launcher design's. The values are strings (``Status.OK == "ok"``), so CSV
-and JSON files hold the plain words.
+:class:`DesignStatus` a launcher design's; :class:`PointKind` says what a point the gate judges
+is. The values are strings (``Status.OK == "ok"``), so CSV and JSON files hold the plain words.
 """
 import enum
 
 
-class _Words(enum.StrEnum):
-    """A vocabulary of statuses: plain words, shown as the words themselves (``'ok'``)."""
+class Words(enum.StrEnum):
+    """A vocabulary of plain words (the statuses here, the gate's point kinds), shown as the words
+    themselves (``'ok'``)."""
 
     def __repr__(self):
         return repr(self.value)
 
 
-class Status(_Words):
+class Status(Words):
     """Status of a valve setting (a table row)."""
 
     #: The target exit speed is met within :data:`SPEED_TOLERANCE_MPS`, the overload under the limit.
@@ -47,7 +48,27 @@ class Status(_Words):
     SOLVER_FAILED = "solver-failed"
 
 
-class LaunchStatus(_Words):
+class PointKind(Words):
+    """What a point ``tpk-opt check`` judges is (:attr:`tpk_opt.gate.check.CheckPoint.kind`)."""
+
+    #: A row of the table, at its own steps.
+    ROW = "row"
+    #: The carrier's point halfway between two rows (or two columns' rows at one temperature).
+    MIDPOINT = "midpoint"
+    #: A millimetre of the carrier's path between two rows that its bound needs (:mod:`tpk_opt.gate.path`).
+    PATH = "path"
+    #: The centre of a cell of a 2-D table, at the carrier's bilinear steps.
+    CELL_CENTRE = "cell-centre"
+    #: A tenth of a kelvin between two columns at a row depth that its bound needs.
+    TEMPERATURE_POINT = "temperature-point"
+    #: ``--every-step``: the shallowest and the deepest millimetre of a step count's run.
+    STEP_SHALLOW = "step-shallow"
+    STEP_DEEP = "step-deep"
+    #: ``--every-step`` of a 2-D table: a corner that bounds a region of step counts and columns.
+    STEP_BOUND = "step-bound"
+
+
+class LaunchStatus(Words):
     """Status of one simulated launch (:class:`tpk_opt.model.launch_result.LaunchResult`)."""
 
     #: The vehicle left the tube.
@@ -56,7 +77,7 @@ class LaunchStatus(_Words):
     NO_EXIT = "no-exit"
 
 
-class ScheduleStatus(_Words):
+class ScheduleStatus(Words):
     """Status of a valve schedule (:class:`tpk_opt.scheduling.valve_schedule.ScheduleResult`)."""
 
     #: Solved, and the adaptive re-simulation agrees.
@@ -71,7 +92,7 @@ class ScheduleStatus(_Words):
     SOLVER_FAILED = "solver-failed"
 
 
-class DesignStatus(_Words):
+class DesignStatus(Words):
     """Status of a launcher design (:class:`tpk_opt.sizing.outcome.DesignResult`)."""
 
     #: Solved, and every row of the table at the design is ``ok``.

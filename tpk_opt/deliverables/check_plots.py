@@ -8,6 +8,7 @@ import math
 import matplotlib.pyplot as plt
 import numpy as np
 
+from tpk_opt.core.status import PointKind
 from tpk_opt.deliverables.figure_layout import figure_of
 
 #: How the gate's violations of the overload open (``tpk_opt.gate.check``, ``tpk_opt.gate.claims``), and
@@ -106,8 +107,8 @@ def plot_check(report, axes=None):
     else:
         fig = axes[0].figure
     ax_n, ax_v = axes
-    groups = {"rows": [p for p in report.points if p.kind == "row"],
-              "between rows": [p for p in report.points if p.kind not in ("row", "step-bound")]}
+    groups = {"rows": [p for p in report.points if p.kind == PointKind.ROW],
+              "between rows": [p for p in report.points if p.kind not in (PointKind.ROW, PointKind.STEP_BOUND)]}
     styles = {"rows": dict(marker="o", ms=5, ls="none"), "between rows": dict(marker=".", ms=3, ls="none")}
     for name, pts in groups.items():
         if not pts:

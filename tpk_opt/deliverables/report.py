@@ -21,7 +21,7 @@ import casadi
 from tpk_opt._version import __version__
 from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.tablefile import ALL_COLUMNS, Table, validate
-from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
+from tpk_opt.core.status import SPEED_TOLERANCE_MPS, PointKind, Status
 
 _STYLE = """
 body { font-family: system-ui, -apple-system, Segoe UI, sans-serif; margin: 2em auto; max-width: 1100px;
@@ -77,7 +77,7 @@ def failing_rows(table, check):
     """``{index of a row: its violations}``: the rows whose own point the gate failed."""
     out = {}
     for p in check.points:
-        if p.kind != "row" or p.passed:
+        if p.kind != PointKind.ROW or p.passed:
             continue
         for i, r in enumerate(table.rows):
             t = r.get("air_temperature_k")

@@ -40,7 +40,7 @@ from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.params import Launcher
 from tpk_opt.config.tablefile import Table, validate
 from tpk_opt.core.errors import SolverError, TableError
-from tpk_opt.core.status import Status
+from tpk_opt.core.status import PointKind, Status
 from tpk_opt.gate.claims import STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS, stated_figure_violations, status_violations
 from tpk_opt.gate.notes import one_line_per_kind
 from tpk_opt.gate.pinned_config import claims_robustness, meta_differences, require_meta, structural_problems
@@ -60,7 +60,7 @@ class CheckPoint:
     point meets the target and no search was needed).
     """
 
-    kind: str  # "row", "midpoint", "cell-centre", "temperature-point", "step-shallow", "step-deep", "step-bound"
+    kind: PointKind
     depth_m: float
     pressure_bar: float
     motor_steps: int
@@ -131,8 +131,8 @@ class CheckReport:
         only in their numbers), with the count and the depths where more than one point has it, the
         first point's note as its example (``every``: each point's notes instead); the notes of the
         ``step-bound`` corners of a 2-D ``every_step`` (thousands) summed up in one line."""
-        bounds = [p for p in self.points if p.kind == "step-bound"]
-        shown = [(p, n) for p in self.points if p.kind != "step-bound" for n in p.notes]
+        bounds = [p for p in self.points if p.kind == PointKind.STEP_BOUND]
+        shown = [(p, n) for p in self.points if p.kind != PointKind.STEP_BOUND for n in p.notes]
         if not every:
             shown = one_line_per_kind(shown)
         if bounds:
@@ -208,7 +208,7 @@ def check_table(table: Table, launcher: Launcher, max_overload_g: float | None =
         todo += leaves
     elif every_step:
         todo += step_points(rows, launcher.sea)
-    todo = [spec for spec in todo if not spec["withheld"]]  # the carrier does not fire there
+    todo = [spec for spec in todo if not spec.withheld]  # the carrier does not fire there
     points = []
     if workers > 1 and len(todo) > 1:  # shared out in runs of neighbouring points, back in order
         from tpk_opt.core.workers import ordered_map
@@ -235,8 +235,8 @@ def judged_point(sim, spec, speed_tol_mps):
     try:
         return _check_point(sim, spec, speed_tol_mps)
     except SolverError as exc:  # nothing the point states can be verified: it fails
-        return CheckPoint(spec["kind"], spec["depth"], spec["pressure"], spec["steps"], sim.area(spec["steps"]),
-                          None, None, spec["temp"], violations=[f"the gate cannot re-simulate this point: {exc}"])
+        return CheckPoint(spec.kind, spec.depth, spec.pressure, spec.steps, sim.area(spec.steps),
+                          None, None, spec.temp, violations=[f"the gate cannot re-simulate this point: {exc}"])
 
 
 #: Runs of neighbouring points per worker process that ``check --workers`` shares the points out in
@@ -263,24 +263,24 @@ class _RowContext:
     def __init__(self, sim, spec):
         self.sim, self.spec = sim, spec
         self.n_max, self.v_t, self.top = sim.n_max, sim.launcher.target_speed_mps, sim.top
-        self.robust_worst = (lambda k: sim.worst(spec["pressure"], k, spec["temp"])[0]) if sim.robust else None
+        self.robust_worst = (lambda k: sim.worst(spec.pressure, k, spec.temp)[0]) if sim.robust else None
 
     def launch_at(self, steps):
         """The launch at other ``steps`` of the point (``None`` where the integrator cannot follow it:
         unknown, never a safe setting, as in the search)."""
         try:
-            return self.sim.launch(self.spec["pressure"], steps, self.spec["temp"])
+            return self.sim.launch(self.spec.pressure, steps, self.spec.temp)
         except SolverError:
             return None
 
 
 def _check_point(sim, spec, speed_tol):
-    steps, row = spec["steps"], spec["row"]
-    res = sim.launch(spec["pressure"], steps, spec["temp"])
+    steps, row = spec.steps, spec.row
+    res = sim.launch(spec.pressure, steps, spec.temp)
     exits = res is not None and res.success
-    pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], steps, sim.area(steps),
-                    res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g, spec["temp"],
-                    speed_judged=spec["judge_speed"])
+    pt = CheckPoint(spec.kind, spec.depth, spec.pressure, steps, sim.area(steps),
+                    res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g, spec.temp,
+                    speed_judged=spec.judge_speed)
     # a row with no safe setting is never fired (the firmware's do-not-fire code): its claim is verified
     # by claims.py (over the limit or no exit at its steps, and no safe step count by the search)
     fired = row is None or row["status"] not in (Status.SOLVER_FAILED, Status.NO_SAFE_SETTING)
@@ -293,7 +293,7 @@ def _check_point(sim, spec, speed_tol):
     if row is not None and row["status"] == Status.NO_SAFE_SETTING:
         pt.notes.append("no safe setting: the carrier does not fire here nor between this row and its "
                         "neighbours (the firmware's do-not-fire code); those points are not judged")
-    if fired and spec["judge_speed"]:
+    if fired and spec.judge_speed:
         _judge_speed(sim, pt, spec, exits, speed_tol)
     if fired and sim.robust:
         _check_corners(sim, pt, row, spec)
@@ -302,14 +302,14 @@ def _check_point(sim, spec, speed_tol):
 
 def _bound_point(sim, spec):
     """A corner that bounded a step count over part of a 2-D cell (it passed; its note says what it bounds)."""
-    res = sim.launch(spec["pressure"], spec["steps"], spec["temp"])
+    res = sim.launch(spec.pressure, spec.steps, spec.temp)
     exits = res is not None and res.success
-    pt = CheckPoint(spec["kind"], spec["depth"], spec["pressure"], spec["steps"], sim.area(spec["steps"]),
+    pt = CheckPoint(spec.kind, spec.depth, spec.pressure, spec.steps, sim.area(spec.steps),
                     res.exit_speed_mps if exits else None, None if res is None else res.peak_overload_g,
-                    spec["temp"], notes=[spec["note"]])
-    pt.bounds = spec["bounds"]
+                    spec.temp, notes=[spec.note])
+    pt.bounds = spec.bounds
     if sim.robust and pt.bounds["figure"] == "overload":
-        pt.worst_overload_g = sim.worst(spec["pressure"], spec["steps"], spec["temp"], exit_needed=False)[0]
+        pt.worst_overload_g = sim.worst(spec.pressure, spec.steps, spec.temp, exit_needed=False)[0]
     if pt.bounds["figure"] != "overload":
         pt.expected_speed_mps = sim.launcher.target_speed_mps
     return pt
@@ -319,9 +319,9 @@ def _judge_speed(sim, pt, spec, exits, speed_tol):
     """Against the target where the point claims it (an ``ok`` row, between two ``ok`` rows), and
     everywhere against the best safe setting the gate finds: none may come closer to the target by
     more than ``speed_tol``."""
-    v_t, row = sim.launcher.target_speed_mps, spec["row"]
+    v_t, row = sim.launcher.target_speed_mps, spec.row
     what = "exit speed" if row is None else f"status {row['status']}: exit speed"
-    claims_target = spec["both_ok"]  # an ok row, or a point between two ok rows
+    claims_target = spec.both_ok  # an ok row, or a point between two ok rows
     miss = abs(pt.exit_speed_mps - v_t) if exits else None
     if exits and miss <= speed_tol:
         pt.expected_speed_mps = v_t
@@ -332,7 +332,7 @@ def _judge_speed(sim, pt, spec, exits, speed_tol):
                              f"{pt.exit_speed_mps - v_t:+.3f} m/s (tolerance {speed_tol:g})")
         return
     beat = miss - speed_tol if exits else math.inf  # any safe count that exits disproves a no-exit point
-    best = sim.best(spec["pressure"], spec["temp"], beat, (pt.motor_steps,))
+    best = sim.best(spec.pressure, spec.temp, beat, (pt.motor_steps,))
     pt.best_setting = {"steps": best.steps, "exit_speed_mps": best.exit_speed_mps,
                        "peak_overload_g": best.peak_overload_g, "launches": best.evaluations}
     if best.exhausted:
@@ -360,7 +360,7 @@ def _check_corners(sim, pt, row, spec):
     A ``no-exit`` row claims no exit, so there its corners' peaks count whether they exit or not.
     """
     no_exit = row is not None and row["status"] == Status.NO_EXIT
-    worst, k, corner = sim.worst(spec["pressure"], pt.motor_steps, spec["temp"], exit_needed=not no_exit)
+    worst, k, corner = sim.worst(spec.pressure, pt.motor_steps, spec.temp, exit_needed=not no_exit)
     pt.worst_overload_g = worst
     desc = ", ".join(f"{name} = {value:.6g}" for name, value in corner.items())
     if math.isinf(worst):
@@ -375,7 +375,7 @@ def _check_corners(sim, pt, row, spec):
         pt.violations.append(f"stated worst-case overload {stated:.3f} g differs from the re-simulated "
                              f"{worst:.3f} g")
     for column, actual in zip(("speed_min_mps", "speed_max_mps"),
-                              sim.speed_range(spec["pressure"], pt.motor_steps, spec["temp"])):
+                              sim.speed_range(spec.pressure, pt.motor_steps, spec.temp)):
         if column not in row:
             continue
         stated = row[column]

@@ -157,7 +157,7 @@ def _search(ctx, beat_mps, steps, nominal=False, margin_g=0.0):
     sim = ctx.sim
     if (nominal and sim.robust) or margin_g:
         sim = _View(sim, robust=sim.robust and not nominal, n_max=sim.n_max - margin_g)
-    return best_safe_setting(sim, ctx.spec["pressure"], ctx.spec["temp"], beat_mps, (steps,))
+    return best_safe_setting(sim, ctx.spec.pressure, ctx.spec.temp, beat_mps, (steps,))
 
 
 def _searched_claim(ctx, status, what, beat_mps, steps, **search):

@@ -41,6 +41,7 @@ import math
 from tpk_opt.config.carrier import carrier_steps, depth_mm, midpoint, mm_to_m
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.core.errors import SolverError
+from tpk_opt.core.status import PointKind
 from tpk_opt.gate.search import SLOPE_FACTOR
 from tpk_opt.gate.steps import claims_target, fire_withheld_between, point_spec, step_depths
 
@@ -202,7 +203,7 @@ def path_points(sim, rows, sea, speed_tol):
     todo = []
     for i, row in enumerate(rows):
         temp = row.get("air_temperature_k")
-        todo.append(point_spec("row", row["depth_m"], temp, row["motor_steps"], [row], sea, row))
+        todo.append(point_spec(PointKind.ROW, row["depth_m"], temp, row["motor_steps"], [row], sea, row))
         if i + 1 == len(rows):
             break
         a, b = row, rows[i + 1]
@@ -213,6 +214,6 @@ def path_points(sim, rows, sea, speed_tol):
         target_claimed = claims_target([a, b])
         for d in path_depths(sim, a, b, sea, speed_tol):
             steps = carrier_steps(d, d_a, a["motor_steps"], d_b, b["motor_steps"])
-            todo.append(point_spec("midpoint" if d == mid else "path", mm_to_m(d), temp, steps, [a, b], sea,
-                                   judge_speed=target_claimed or d == mid))
+            kind = PointKind.MIDPOINT if d == mid else PointKind.PATH
+            todo.append(point_spec(kind, mm_to_m(d), temp, steps, [a, b], sea, judge_speed=target_claimed or d == mid))
     return todo

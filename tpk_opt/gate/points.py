@@ -15,6 +15,7 @@ from tpk_opt.config.carrier import (
     mm_to_m,
     temperature_dk,
 )
+from tpk_opt.core.status import PointKind
 from tpk_opt.gate.path import path_points
 from tpk_opt.gate.search import bounded_points
 from tpk_opt.gate.steps import claims_target, fire_withheld_between, point_spec
@@ -40,19 +41,19 @@ def check_points(rows, sea):
     Along the air temperature of a 2-D table the points depend on the
     re-simulation (:func:`temperature_points`).
     """
-    row_specs = [point_spec("row", r["depth_m"], r.get("air_temperature_k"), r["motor_steps"], [r], sea, r)
+    row_specs = [point_spec(PointKind.ROW, r["depth_m"], r.get("air_temperature_k"), r["motor_steps"], [r], sea, r)
                  for r in rows]
     if "air_temperature_k" not in rows[0]:
         todo = []
         for i, spec in enumerate(row_specs):
             todo.append(spec)
             if i + 1 < len(rows) and depth_mm(rows[i + 1]["depth_m"]) - depth_mm(rows[i]["depth_m"]) > 1:
-                todo.append(_between("midpoint", rows[i:i + 2], sea))  # rows 1 mm apart leave no depth between
+                todo.append(_between(PointKind.MIDPOINT, rows[i:i + 2], sea))  # rows 1 mm apart leave no depth between
         return todo
     depths, temps, grid = _grid(rows)
     todo = row_specs
     for a, b in zip(depths, depths[1:]):
-        todo += [_between("midpoint", [grid[a, t], grid[b, t]], sea) for t in temps]
+        todo += [_between(PointKind.MIDPOINT, [grid[a, t], grid[b, t]], sea) for t in temps]
         todo += _band_centres(grid, a, b, temps, sea)
     return todo
 
@@ -71,7 +72,7 @@ def cell_centres(rows, sea):
 
 def _band_centres(grid, a, b, temps, sea):
     """The centres of the cells between row depths ``a`` and ``b``."""
-    return [_between("cell-centre", [grid[a, t], grid[a, u], grid[b, t], grid[b, u]], sea)
+    return [_between(PointKind.CELL_CENTRE, [grid[a, t], grid[a, u], grid[b, t], grid[b, u]], sea)
             for t, u in zip(temps, temps[1:])]
 
 
@@ -89,8 +90,8 @@ def complete_points(sim, rows, sea, speed_tol):
     for r in sorted(rows, key=lambda r: (r["air_temperature_k"], r["depth_m"])):
         columns.setdefault(r["air_temperature_k"], []).append(r)
     along = [spec for column in columns.values() for spec in path_points(sim, column, sea, speed_tol)]
-    return ([spec for spec in along if spec["kind"] == "row"] + [spec for spec in along if spec["kind"] != "row"]
-            + cell_centres(rows, sea))
+    rows_first = sorted(along, key=lambda spec: spec.kind != PointKind.ROW)  # stable: each in its order
+    return rows_first + cell_centres(rows, sea)
 
 
 def temperature_points(sim, rows, sea, speed_tol):
@@ -114,7 +115,7 @@ def temperature_points(sim, rows, sea, speed_tol):
 
 def _temperature_segment(sim, a, b, sea, speed_tol):
     """The points :func:`temperature_points` judges between two columns ``a`` and ``b`` of one depth."""
-    v_t, pressure = sim.launcher.target_speed_mps, point_spec("row", a["depth_m"], None, 0, [], sea)["pressure"]
+    v_t, pressure = sim.launcher.target_speed_mps, point_spec(PointKind.ROW, a["depth_m"], None, 0, [], sea).pressure
     t_a, t_b = temperature_dk(a["air_temperature_k"]), temperature_dk(b["air_temperature_k"])
     if fire_withheld_between([a, b]):  # the carrier does not fire in between
         return []
@@ -137,5 +138,5 @@ def _temperature_segment(sim, a, b, sea, speed_tol):
         (_, n_hi), (_, miss_hi) = bounds
         return not n_hi <= sim.n_max or (both_ok and not speed_missed and not miss_hi <= speed_tol)
 
-    return [point_spec("temperature-point", a["depth_m"], dk_to_k(t), steps_at(t), [a, b], sea)
+    return [point_spec(PointKind.TEMPERATURE_POINT, a["depth_m"], dk_to_k(t), steps_at(t), [a, b], sea)
             for t in bounded_points(figures, t_a, t_b, exceeds)]

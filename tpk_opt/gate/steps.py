@@ -9,13 +9,38 @@ full, on top of the default check, whose bound of the carrier's path
 assumes no monotonicity. These points are real carrier points, more of them;
 they are not what the proof rests on. A 2-D table: :mod:`tpk_opt.gate.steps_2d`.
 """
+from dataclasses import dataclass
+
 from tpk_opt.config.carrier import depth_mm, mm_to_m, stairs
 from tpk_opt.config.environment import depth_to_pressure_bar
-from tpk_opt.core.status import Status, withholds_fire
+from tpk_opt.core.status import PointKind, Status, withholds_fire
+
+
+@dataclass(frozen=True)
+class PointSpec:
+    """A point for the gate to simulate: where, at which steps, and how to judge it (:func:`point_spec`).
+
+    ``depth`` [m], ``pressure`` [bar] (outboard), ``temp`` [K] (a 2-D table's air temperature, else
+    ``None``), ``steps`` (the carrier's), ``both_ok`` (every row it lies between or at is ``ok``: it
+    claims the target), ``row`` (the row at a row point, else ``None``), ``judge_speed``, ``withheld``
+    (the carrier does not fire there); a ``step-bound`` corner's ``note`` and ``bounds`` (what it bounds).
+    """
+
+    kind: PointKind
+    depth: float
+    pressure: float
+    temp: float | None
+    steps: int
+    both_ok: bool
+    row: dict | None
+    judge_speed: bool
+    withheld: bool
+    note: str | None = None
+    bounds: dict | None = None
 
 
 def point_spec(kind, depth, temp, steps, neighbours, sea, row=None, judge_speed=True):
-    """A point for the gate to simulate (dict): where, at which steps, and how to judge it.
+    """A point for the gate to simulate (:class:`PointSpec`): where, at which steps, and how to judge it.
 
     ``withheld``: the point lies strictly between rows one of which is ``no-safe-setting``; the carrier
     does not fire there (:func:`tpk_opt.core.status.withholds_fire`), and the gate does not judge it.
@@ -23,9 +48,8 @@ def point_spec(kind, depth, temp, steps, neighbours, sea, row=None, judge_speed=
     not both claim the target, and its speed is judged at the rows and the midpoint only
     (:mod:`tpk_opt.gate.path`).
     """
-    return {"kind": kind, "depth": depth, "pressure": float(depth_to_pressure_bar(depth, *sea)), "temp": temp,
-            "steps": steps, "both_ok": claims_target(neighbours), "row": row, "judge_speed": judge_speed,
-            "withheld": row is None and fire_withheld_between(neighbours)}
+    return PointSpec(PointKind(kind), depth, float(depth_to_pressure_bar(depth, *sea)), temp, steps,
+                     claims_target(neighbours), row, judge_speed, row is None and fire_withheld_between(neighbours))
 
 
 def claims_target(rows):
@@ -53,7 +77,7 @@ def step_points(rows, sea):
     todo, temp = [], rows[0].get("air_temperature_k")
     for a, b in zip(rows, rows[1:]):
         for k, lo, hi in step_depths(a, b):
-            todo.append(point_spec("step-shallow", mm_to_m(lo), temp, k, [a, b], sea))
+            todo.append(point_spec(PointKind.STEP_SHALLOW, mm_to_m(lo), temp, k, [a, b], sea))
             if hi != lo:
-                todo.append(point_spec("step-deep", mm_to_m(hi), temp, k, [a, b], sea))
+                todo.append(point_spec(PointKind.STEP_DEEP, mm_to_m(hi), temp, k, [a, b], sea))
     return todo

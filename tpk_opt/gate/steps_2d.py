@@ -59,12 +59,13 @@ and at the single-column points the overload's search reaches, as the 1-D check
 judges it at its step ends. That every corner of the tolerance box leaves the
 tube is judged at the points only.
 """
+import dataclasses
 import math
 
 import numpy as np
 
 from tpk_opt.config.carrier import depth_mm, dk_to_k, mm_to_m, temperature_dk
-from tpk_opt.core.status import Status
+from tpk_opt.core.status import PointKind, Status
 from tpk_opt.gate.steps import point_spec, step_points
 
 #: Exit speeds above this are on the fast branch, where the speed is monotone in depth and
@@ -224,9 +225,9 @@ class _Strip:
         j0, j1, i0, i1 = region
         if j0 == j1 and i0 == i1:  # one count in one column: the 1-D case, its run's two ends
             lo, hi = self.lo[i0, j0], self.hi[i0, j0]
-            self.leaves.append(self._spec("step-shallow", lo, i0, j0))
+            self.leaves.append(self._spec(PointKind.STEP_SHALLOW, lo, i0, j0))
             if hi != lo:
-                self.leaves.append(self._spec("step-deep", hi, i0, j0))
+                self.leaves.append(self._spec(PointKind.STEP_DEEP, hi, i0, j0))
             return
         passed, used = holds(region)
         if passed is not None:
@@ -278,7 +279,7 @@ class _Strip:
         most closed."""
         j0, j1, i0, i1 = region
         d_top, d_bottom = self._depths(region)
-        return self._spec("step-bound", d_top, i1, j0), self._spec("step-bound", d_bottom, i0, j1)
+        return self._spec(PointKind.STEP_BOUND, d_top, i1, j0), self._spec(PointKind.STEP_BOUND, d_bottom, i0, j1)
 
     def _describe(self, region, figure):
         j0, j1, i0, i1 = region
@@ -290,16 +291,15 @@ class _Strip:
 
     def _overload_holds(self, region):
         sim, (upper, _) = self.sim, self._corners(region)
-        res = sim.launch(upper["pressure"], upper["steps"], upper["temp"])
+        res = sim.launch(upper.pressure, upper.steps, upper.temp)
         if res is not None and res.peak_overload_g > sim.n_max:
             return None, None
-        if sim.robust and sim.worst(upper["pressure"], upper["steps"], upper["temp"], exit_needed=False)[0] > \
+        if sim.robust and sim.worst(upper.pressure, upper.steps, upper.temp, exit_needed=False)[0] > \
                 sim.n_max:
             return None, None
         bounds, text = self._describe(region, "overload")
         what = "peak overload" + (" (its worst over the tolerance box)" if sim.robust else "")
-        upper.update(note=f"bounds the {what} of {text} from above", bounds=bounds)
-        return [upper], None
+        return [dataclasses.replace(upper, note=f"bounds the {what} of {text} from above", bounds=bounds)], None
 
     def _faster_holds(self, region):
         return self._speed_holds(region, 0, 1.0, "speed-max", "above")
@@ -310,15 +310,14 @@ class _Strip:
     def _speed_holds(self, region, corner, sign, figure, side):
         """The exit speed of a region bounded on one side (each side splits by its own slack)."""
         spec = self._corners(region)[corner]
-        res = self.sim.launch(spec["pressure"], spec["steps"], spec["temp"])
+        res = self.sim.launch(spec.pressure, spec.steps, spec.temp)
         if res is None or not res.success:
             return None, None
         used = sign * (res.exit_speed_mps - self.v_t) / self.tol  # past the target, on this side
         if used > 1.0:
             return None, used
         bounds, text = self._describe(region, figure)
-        spec.update(note=f"bounds the exit speed of {text} from {side}", bounds=bounds)
-        return [spec], used
+        return [dataclasses.replace(spec, note=f"bounds the exit speed of {text} from {side}", bounds=bounds)], used
 
 
 def step_points_2d(sim, rows, sea, speed_tol, progress=None):
@@ -338,7 +337,7 @@ def step_points_2d(sim, rows, sea, speed_tol, progress=None):
         strip.search()
         bounds += strip.bounds
         for spec in strip.leaves:
-            key = (spec["depth"], spec["temp"], spec["steps"])
+            key = (spec.depth, spec.temp, spec.steps)
             if key not in seen:
                 seen.add(key)
                 leaves.append(spec)
