@@ -45,10 +45,11 @@ def test_exact_firings_recover_area_and_friction(launcher):
 
 
 def test_a_firing_that_stayed_in_the_tube_is_honoured(launcher):
-    # at 400 m the true launcher's vehicle does not leave the tube: the fit keeps it so
-    p400 = float(depth_to_pressure_bar(400, *launcher.sea))
-    assert not simulate(launcher.replace(**TRUTH), p400).success
-    firings = campaign(launcher) + [Firing(20, p400, 400.0, exited=0)]
+    # at 600 m the true launcher's vehicle does not leave the tube (it stalls and comes to rest for good at
+    # 0.89 m; at 400-500 m it stalls and is driven out again, tpk_opt.model.stall): the fit keeps it so
+    p600 = float(depth_to_pressure_bar(600, *launcher.sea))
+    assert not simulate(launcher.replace(**TRUTH), p600).success
+    firings = campaign(launcher) + [Firing(20, p600, 600.0, exited=0)]
     fit = calibrate(launcher, firings, list(TRUTH), scan=False)  # the scan's 25 points: the tests beside
     assert fit.success
     assert fit.rows[-1]["exited"] == 0 and fit.rows[-1]["model_status"] == "no-exit"

@@ -4,10 +4,11 @@ fire), and the gate verifies that claim and the claims of the statuses it checke
 ``quantisation-limited`` (no whole step count meets the target).
 
 The launcher without a safe setting is a 324 mm tube (250 kg, 60 L at 200 bar, 25 L chamber, 3 m
-stroke, 900 mm2 open, 12 m/s, 40 g) on a motor of 34 whole steps (1.8 deg, no gearing), at 240-260 m:
-every opening that gets the vehicle out there is over 40 g (a heavy vehicle on a long stroke against
-25-27 bar; the more closed openings stall). Its rows are re-simulated here step count by step count
-with :func:`tpk_opt.model.simulate.simulate`.
+stroke, 900 mm2 open, 12 m/s, 40 g) on a motor of 34 whole steps (1.8 deg, no gearing) held by a latch
+that lets go at 120 kN: its release alone is 48.9 g, so every opening that gets the vehicle out is over
+40 g. (Without the latch, at 240-260 m the more closed openings were thought to stall; followed past the
+stall, tpk_opt.model.stall, they leave slowly and under the limit.) Its rows are re-simulated here step
+count by step count with :func:`tpk_opt.model.simulate.simulate`.
 """
 import copy
 
@@ -29,7 +30,7 @@ pytestmark = [pytest.mark.usefixtures("shared_launches"), pytest.mark.xdist_grou
 
 TUBE = {"launcher": {"caliber_m": 0.324, "vehicle_mass_kg": 250.0, "cylinder_volume_m3": 0.060,
                      "cylinder_pressure_bar": 200.0, "chamber_volume_m3": 0.025, "stroke_m": 3.0,
-                     "valve_area_max_mm2": 900.0},
+                     "valve_area_max_mm2": 900.0, "release_force_n": 120000.0},
         "mission": {"target_speed_mps": 12.0, "max_overload_g": 40.0}}
 COARSE = {"motor": {"step_angle_deg": 1.8, "microsteps": 1, "gear_ratio": 1.0}}
 
@@ -196,7 +197,7 @@ def test_a_step_that_meets_the_target_within_the_builders_margin_does_not_dispro
 
 @pytest.mark.slow
 def test_the_tube_goes_from_table_to_export_with_do_not_fire_codes(capsys, tmp_path):
-    """The chain of issue 42 on the coarse tube at 240-260 m: the table names the depths without a safe
+    """The chain of issue 42 on the coarse tube at 230-250 m: the table names the depths without a safe
     setting (stderr and summary), passes its gate, and the header returns the do-not-fire code at
     every millimetre whose setting would come from them; every step count there re-simulated exits
     over the limit or not at all."""
@@ -206,7 +207,7 @@ def test_the_tube_goes_from_table_to_export_with_do_not_fire_codes(capsys, tmp_p
     cfg = tmp_path / "tube.toml"
     cfg.write_text(la.to_toml())
     path = tmp_path / "t.csv"
-    code, out, err = run(capsys, "table", "--config", cfg, "--depths", "240:260:10", "-o", path, "-q")
+    code, out, err = run(capsys, "table", "--config", cfg, "--depths", "230:250:10", "-o", path, "-q")
     assert code == 0, err
     table = read_table(path)
     unsafe = [r for r in table.rows if r["status"] == "no-safe-setting"]

@@ -1,11 +1,12 @@
 """The gate's search does not stop at the no-exit boundary (issue 42).
 
-A launcher with a 3.0 m stroke, 180 m deep: fully open the vehicle stalls in the tube, and so it
-does at every one of the search's first samples; a few dozen steps more closed it leaves the tube
-at a few m/s under the limit. A no-exit count is not an exit speed of 0 in a Lipschitz bound (the
-speed jumps at the boundary): the search bounds the launch's travel ratio (largest travel over the
-stroke, 1 when it leaves) between no-exit samples and bisects where one end exits and the other
-does not.
+A launcher with a 3.0 m stroke, 222.7 m deep: fully open the vehicle swings in the tube for good (its
+stalls followed, tpk_opt.model.stall), and so it does at every one of the search's first samples;
+about 100-230 steps more closed it leaves the tube at a few tenths of a m/s under the limit (at 180 m,
+the recipe before the stalls were followed, every count now leaves). A no-exit count is not an exit
+speed of 0 in a Lipschitz bound (the speed jumps at the boundary): the search bounds the launch's
+travel ratio (largest travel over the stroke, 1 when it leaves) between no-exit samples and bisects
+where one end exits and the other does not.
 """
 import json
 import math
@@ -18,7 +19,7 @@ from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import Table, table_meta
 from tpk_opt.gate.search import INITIAL_SAMPLES, best_safe_setting
 
-DEPTH_M = 180.0
+DEPTH_M = 222.7
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +45,7 @@ class Launches:
 
 @pytest.fixture(scope="module")
 def searched(long_stroke):
-    """The search at 180 m for any safe exiting count (a no-exit point's threshold: the target less
+    """The search at 222.7 m for any safe exiting count (a no-exit point's threshold: the target less
     the tolerance), and the launches it made."""
     sim = Launches(long_stroke)
     p = float(depth_to_pressure_bar(DEPTH_M, *long_stroke.sea))
@@ -120,13 +121,13 @@ def test_a_no_exit_row_at_the_open_valve_fails_where_a_more_closed_count_exits_s
 
 def test_a_no_exit_claim_fails_whatever_the_speed_tolerance_where_a_safe_count_exits(long_stroke):
     """Any safe count that gets the vehicle out disproves a ``no-exit`` point, however far from the target:
-    with a tolerance wider than the target less that count's speed (3.8 m/s against 18.9), the point
+    with a tolerance wider than the target less that count's speed (0.35 m/s against 18.9), the point
     fails all the same (it passed when a no-exit point searched only for speeds within the target less
     the tolerance)."""
     from tpk_opt.gate.check import check_table
 
     table = _one_row_table(long_stroke, DEPTH_M, 0)
-    report = check_table(table, long_stroke, speed_tol_mps=16.0)
+    report = check_table(table, long_stroke, speed_tol_mps=18.7)
     assert not report.passed
     assert any("no exit: the vehicle does not leave the tube, but the gate's search finds a safe setting" in v
                for _, v in report.violations())

@@ -78,9 +78,10 @@ def test_no_exit_has_no_exit_speed(launcher):
     assert r.status == "no-exit" and not r.success
     assert r.exit_speed_mps is None and r.exit_time_s is None
     assert r.to_dict()["exit_speed_mps"] is None
-    # frictionless, the vehicle oscillates in the tube: followed for MAX_STALLS stalls, then no-exit
-    assert r.stalls == MAX_STALLS and "still in the tube after 50 stalls" in r.message
-    assert r.to_dict()["stalls"] == MAX_STALLS and r.travel_ratio < 1.0
+    # frictionless, the vehicle swings in the tube: followed until no gas crosses the valve over a swing
+    # and its turning point repeats (tpk_opt.model.stall), then no-exit
+    assert 1 < r.stalls < MAX_STALLS and "oscillates in the tube for good between 0.0588 and 0.1016 m" in r.message
+    assert r.to_dict()["stalls"] == r.stalls and r.travel_ratio < 1.0
 
 
 def test_a_stall_is_followed_to_the_exit(launcher):

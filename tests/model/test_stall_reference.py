@@ -323,11 +323,9 @@ def test_simulate_follows_stalls_as_the_reference(name):
     ours = simulate(la, pressure, area)
     assert ours.status == ref["status"], ours.message
     if ref["end"] == "time-limit":
-        # a frictionless vehicle oscillating in the tube: the reference follows it to 60 s (2396 stalls),
-        # tpk_opt to its documented limit of stalls (tpk_opt.model.stall.MAX_STALLS), both no-exit
-        from tpk_opt.model.stall import MAX_STALLS
-
-        assert ours.stalls == MAX_STALLS < ref["stalls"] and "still in the tube after" in ours.message
+        # a frictionless vehicle swinging in the tube: the reference follows it to 60 s (2396 stalls),
+        # tpk_opt until its swing repeats with no gas crossing the valve (it can never reach the muzzle)
+        assert ours.stalls < ref["stalls"] and "oscillates in the tube for good" in ours.message
         return
     assert ours.stalls == ref["stalls"], ours.message
     if ref["status"] == "ok":

@@ -2,8 +2,9 @@
 
 Deep rows of the default launcher are slow launches that nearly come to rest before the muzzle:
 the design path's default RK4 grid (32 intervals) gets their figures wrong by more than the gate
-allows and, between 400 and 560 m, even claims an exit the adaptive launch (CVODES, the gate's
-re-simulation) does not make. The references here are that adaptive launch (``simulate``), an
+allows and, between 400 and 560 m, launches that stall in the tube, which the adaptive launch (CVODES,
+the gate's re-simulation) follows until the vehicle is driven out again (tpk_opt.model.stall) and the
+design path does not. The references here are that adaptive launch (``simulate``), an
 implementation independent of the design path's fixed grid.
 """
 import dataclasses
@@ -11,6 +12,7 @@ import dataclasses
 import pytest
 
 from tpk_opt import build_table, check_table, simulate
+from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.core.status import Status
 from tpk_opt.optimiser import confirm
 from tpk_opt.optimiser.graph import RowParameters
@@ -25,7 +27,7 @@ pytestmark = pytest.mark.xdist_group("deep-table")
 def deep_table(launcher):
     """Rows the default grid got wrong: 300 m (its exit time by 1.2e-4 s), 350 m (its speed by
     0.03 m/s), 400 m (an exit at 598 steps CVODES does not make, while the open valve exits at
-    2.99 m/s), 450 m (an exit that is none)."""
+    2.99 m/s), 450 m (a launch that stalls)."""
     return build_table(launcher, depths_m=list(DEPTHS_M), refine=False)
 
 
@@ -34,13 +36,18 @@ def rows(deep_table):
     return {r["depth_m"]: r for r in deep_table.rows}
 
 
-def test_a_deep_row_the_default_grid_says_exits_is_no_exit_as_the_adaptive_launch_says(launcher, rows):
-    # 450 m: on 32 RK4 intervals the open valve exits at 0.86 m/s; CVODES stops the vehicle at 0.895 m
+def test_a_deep_row_whose_launch_stalls_is_set_from_adaptive_launches(launcher, rows):
+    # 450 m: on 32 RK4 intervals the open valve exits at 0.86 m/s; CVODES stalls the vehicle at 0.895 m and
+    # follows it (tpk_opt.model.stall) until it is driven out again. The design path does not follow a stall,
+    # so it cannot rank the openings there: the row is set from adaptive launches and states their figures
     row = rows[450.0]
-    reference = simulate(launcher, row["pressure_bar"])
-    assert not reference.success and "stops before the stroke" in reference.message
-    assert row["status"] == Status.NO_EXIT and row["exit_speed_mps"] is None and row["exit_time_s"] is None
-    assert row["peak_overload_g"] == pytest.approx(reference.peak_overload_g, abs=1e-9)
+    open_valve = simulate(launcher, row["pressure_bar"])
+    assert open_valve.success and open_valve.stalls > 0
+    reference = simulate(launcher, row["pressure_bar"], row["area_mm2"])
+    assert row["status"] not in (Status.NO_EXIT, Status.OK) and reference.success
+    for name, tol in confirm.AGREE.items():
+        assert row[name] == pytest.approx(getattr(reference, name), abs=tol), name
+    assert row["exit_speed_mps"] >= open_valve.exit_speed_mps - confirm.AGREE["exit_speed_mps"]
 
 
 @pytest.mark.parametrize("depth_m", [300.0, 350.0, 400.0])
@@ -73,7 +80,9 @@ def test_a_row_whose_figures_disagree_states_the_adaptive_ones(launcher, rows):
 
 
 def test_a_row_claiming_an_exit_the_adaptive_launch_does_not_make_is_set_again(launcher, rows):
-    row = rows[450.0]  # no exit anywhere (the gate proves it in test_deep_rows_pass_the_gate)
+    # 600 m: no exit anywhere (fully open the vehicle swings in the tube for good, tpk_opt.model.stall)
+    row = dict(rows[450.0], pressure_bar=float(depth_to_pressure_bar(600.0, *launcher.sea)))
+    assert not simulate(launcher, row["pressure_bar"]).success
     claimed = dict(row, exit_speed_mps=0.86, exit_time_s=0.49, status=Status.VALVE_LIMITED)
     scans = []
 
@@ -94,9 +103,11 @@ def test_a_row_claiming_an_exit_the_adaptive_launch_does_not_make_is_set_again(l
                                    row_at=lambda s, k, shot, status: dict(row, motor_steps=k, status=status))[0]
     finally:
         confirm.AdaptiveLaunches.__call__ = original
-    assert scans == [row["pressure_bar"]]
-    # bounded: the row's own launch, the candidate, the probes spread over the range (memoised)
-    assert 1285 in launched and len(set(launched)) <= 2 + confirm.PROBES
+    # the launch stalls in the tube: the design path, which follows no stall, ranks nothing (no scan)
+    assert scans == []
+    # bounded: the row's own launch and the probes spread over the range (memoised; the denser ones where
+    # the launches stall); nothing exits, so there is no pattern search
+    assert 1285 not in launched and len(set(launched)) <= 1 + confirm.PROBES + confirm.STALL_PROBES
     assert out["status"] == Status.NO_EXIT and out["motor_steps"] == 0
 
 

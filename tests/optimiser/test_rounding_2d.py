@@ -138,7 +138,7 @@ def test_a_setting_moved_to_another_depth_launches_there(la45, columns):
     adaptive launches of the moved setting are those at the new depth, not the carried one."""
     import dataclasses
 
-    from tpk_opt.optimiser.confirm import AdaptiveLaunches, row_parameters_of
+    from tpk_opt.optimiser.adaptive_launches import AdaptiveLaunches, row_parameters_of
 
     setting = columns[DEPTHS_M[0]][0][0]
     la = la45.replace(air_temperature_k=TEMPS_K[0])

@@ -124,7 +124,7 @@ def cmd_table(args):
         print(table.to_csv(), end="")
     else:
         print(table_text(table))
-    from tpk_opt.optimiser.confirm import is_slow
+    from tpk_opt.optimiser.adaptive_launches import is_slow
 
     slow = any(is_slow(r, la.target_speed_mps) for r in table.rows)  # those ran on the fine grid
     if not (runs_compiled(la) and (not slow or runs_compiled(la, fine=True))) and not getattr(args, "warned", False):

@@ -1,10 +1,15 @@
-"""The result of one simulated launch (:class:`LaunchResult`) and the names of its time histories."""
+"""The result of one simulated launch (:class:`LaunchResult`), the names of its time histories, and how a
+launch's samples become one (:func:`histories_of`, :func:`checked_result`: its drift checked)."""
 import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from tpk_opt.config.environment import PA_PER_BAR
+from tpk_opt.core.backend import call_columns
+from tpk_opt.core.errors import SolverError
 from tpk_opt.core.status import LaunchStatus
+from tpk_opt.model.dynamics import STATES
 
 #: The time histories of a launch, in the order :class:`LaunchResult` holds them.
 HISTORIES = ("time_s", "p1_bar", "p2_bar", "t1_k", "t2_k", "m1_kg", "m2_kg", "mass_flow_kg_s", "x_m", "v_mps",
@@ -109,3 +114,35 @@ class LaunchResult:
                 "energy_residual": self.energy_residual, "integrator": self.integrator,
                 **({} if self.release_time_s is None else {"release_time_s": self.release_time_s}),
                 **({"stalls": self.stalls} if self.stalls else {})}
+
+#: Largest relative drift of the total gas mass or the energy a launch may show.
+MAX_RESIDUAL = 1e-6
+
+
+def drift_residuals(mass_kg, energy_j):
+    """Largest relative drift of the total gas mass and of the energy along a launch's histories [-]."""
+    return (float(np.max(np.abs(mass_kg - mass_kg[0])) / mass_kg[0]),
+            float(np.max(np.abs(energy_j - energy_j[0])) / abs(energy_j[0])))
+
+
+def checked_result(run, hist, **figures):
+    """The :class:`LaunchResult` of a launch's histories and figures, once its drift is checked."""
+    mass_residual, energy_residual = drift_residuals(hist["m1_kg"] + hist["m2_kg"], hist["energy_j"])
+    if max(mass_residual, energy_residual) > MAX_RESIDUAL:
+        raise SolverError(f"the launch drifts: gas mass by {mass_residual:.2e}, energy by {energy_residual:.2e} "
+                          f"(relative; at most {MAX_RESIDUAL:g} is accepted)")
+    return LaunchResult(**figures, mass_residual=mass_residual, energy_residual=energy_residual, **hist)
+
+
+def histories_of(run, ts, ys, p=None):
+    """The time histories (:data:`HISTORIES`) of a launch ``run`` (:class:`tpk_opt.model.simulate._Launch`) at
+    times ``ts`` [s] and scaled states ``ys`` (columns), with the parameters ``p`` (default the motion's)."""
+    s = ys * run.scale[:, None]
+    out = call_columns(run.model.histories, s, np.asarray(run.p if p is None else p, float))
+    vals = {name: np.asarray(o).ravel() for name, o in zip(run.model.HISTORY_OUTPUTS, out)}
+    return {
+        "time_s": ts, **{name: s[i] for i, name in enumerate(STATES) if name in HISTORIES},
+        "p1_bar": vals["p1_pa"] / PA_PER_BAR, "p2_bar": vals["p2_pa"] / PA_PER_BAR,
+        "mass_flow_kg_s": vals["mass_flow_kg_s"], "acceleration_mps2": vals["acceleration_mps2"],
+        "overload_g": vals["overload_g"], "energy_j": vals["energy_j"],
+    }

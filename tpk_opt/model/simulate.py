@@ -24,7 +24,6 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.params import Launcher
 from tpk_opt.config.valve import check_open_area
-from tpk_opt.core.backend import call_columns
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.core.status import LaunchStatus
@@ -32,7 +31,6 @@ from tpk_opt.model import holdback, stall
 from tpk_opt.model.dynamics import (
     PARAM,
     STATE,
-    STATES,
     finite_real,
     held,
     parameter_vector,
@@ -41,7 +39,13 @@ from tpk_opt.model.dynamics import (
 )
 from tpk_opt.model.integrators import TimedIntegrator
 from tpk_opt.model.launch_model import launch_model
-from tpk_opt.model.launch_result import HISTORIES, LaunchResult
+from tpk_opt.model.launch_result import (  # noqa: F401 (MAX_RESIDUAL, drift_residuals: schedule_sim's)
+    MAX_RESIDUAL,
+    LaunchResult,
+    checked_result,
+    drift_residuals,
+    histories_of,
+)
 
 #: Number of output samples of a launch's time histories.
 N_SAMPLES = 400
@@ -54,8 +58,6 @@ CVODES_METHODS = {
     "bdf": {**_TOLERANCES, "linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton"},
 }
 CVODES_OPTIONS = CVODES_METHODS["adams"]
-#: Largest relative drift of the total gas mass or the energy a launch may show.
-MAX_RESIDUAL = 1e-6
 #: Longest launch searched before a launch is declared ``no-exit`` [s].
 MAX_LAUNCH_TIME_S = 60.0
 
@@ -301,12 +303,6 @@ def natural_launch_time_s(launcher, pressure_out_pa, vehicle_mass_kg=None):
     return math.sqrt(2.0 * la.stroke_m / (max(dp, 1e3) * la.piston_area_m2 / mass))
 
 
-def drift_residuals(mass_kg, energy_j):
-    """Largest relative drift of the total gas mass and of the energy along a launch's histories [-]."""
-    return (float(np.max(np.abs(mass_kg - mass_kg[0])) / mass_kg[0]),
-            float(np.max(np.abs(energy_j - energy_j[0])) / abs(energy_j[0])))
-
-
 def _simulate(run, pressure_bar, area_mm2):
     launcher = run.launcher
     if run.hold is not None and not run.hold[2]:
@@ -314,7 +310,7 @@ def _simulate(run, pressure_bar, area_mm2):
     t_start, y_start = run.start()
     t_end, y_end = run.find_exit()
     if run.followed is not None:
-        return _followed(run, pressure_bar, area_mm2)
+        return stall.followed_result(run, pressure_bar, area_mm2)
     if t_end is None:
         t_end, y_end = y_end
         status, message = LaunchStatus.NO_EXIT, (f"the vehicle stops before the stroke "
@@ -331,87 +327,30 @@ def _simulate(run, pressure_bar, area_mm2):
         if status == LaunchStatus.OK:
             ys[:, -1] = y_end
         ts = np.linspace(t_start, t_end, N_SAMPLES + 1)
-    hist = _histories(run, ts, ys)
+    hist = histories_of(run, ts, ys)
     t_pk, y_pk, n_pk = run.refine_peak(ts, ys, hist["overload_g"])
     if run.hold is not None:  # the hold's samples first, its last (the release) held
-        hold = _histories(run, run.hold[0], run.hold[1], run.held_p)
+        hold = histories_of(run, run.hold[0], run.hold[1], run.held_p)
         hist = {name: np.concatenate([hold[name], hist[name]]) for name in hist}
     exited = status == LaunchStatus.OK
     exit_speed = float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if exited else None
     travel = 1.0 if exited else min(float(np.max(hist["x_m"])) / launcher.stroke_m, math.nextafter(1.0, 0.0))
-    return _result(run, hist, status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
+    return checked_result(run, hist, status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
                    exit_speed_mps=exit_speed, exit_time_s=float(t_end) if exited else None,
                    peak_overload_g=n_pk, peak_time_s=float(t_pk),
                    peak_pressure_bar=run.out(y_pk, "p2_pa") / PA_PER_BAR, integrator=run.method, travel_ratio=travel,
                    release_time_s=None if run.hold is None else t_start)
 
 
-def _followed(run, pressure_bar, area_mm2):
-    """The result of a launch followed past a stall (:func:`tpk_opt.model.stall.follow`): its phases'
-    histories joined, the peak overload the largest of the moving phases' refined peaks."""
-    launcher, followed = run.launcher, run.followed
-    params = stall.phase_parameters(run.p)
-    hists, peaks = [], []
-    for seg in followed.segments:
-        if seg.phase == stall.STUCK:  # at rest: no acceleration (the integration's infinite mass, not the history's)
-            hist = _histories(run, seg.times, seg.states)
-            hist["acceleration_mps2"], hist["overload_g"] = np.zeros_like(seg.times), np.zeros_like(seg.times)
-        else:
-            hist = _histories(run, seg.times, seg.states, params[seg.phase])
-            peaks.append(run.refine_peak(seg.times, seg.states, hist["overload_g"], params[seg.phase])
-                         + (params[seg.phase],))
-        hists.append(hist)
-    hist = {name: np.concatenate([h[name] for h in hists]) for name in hists[0]}
-    t_pk, y_pk, n_pk, p_pk = max(peaks, key=lambda e: e[2])
-    if run.hold is not None:  # the hold's samples first, its last (the release) held
-        hold = _histories(run, run.hold[0], run.hold[1], run.held_p)
-        hist = {name: np.concatenate([hold[name], hist[name]]) for name in hist}
-    exited = followed.exit is not None
-    if exited:
-        t_end, y_end = followed.exit
-        status, message = LaunchStatus.OK, (f"the vehicle left the tube after {followed.stalls} stall(s) (it came "
-                                            "to rest in the tube and was driven out again)")
-    else:
-        status, message = LaunchStatus.NO_EXIT, followed.why
-    p2_pk = float(run.model.outputs(y_pk * run.scale, p_pk)[run.model.output_index("p2_pa")])
-    travel = 1.0 if exited else min(float(np.max(hist["x_m"])) / launcher.stroke_m, math.nextafter(1.0, 0.0))
-    return _result(run, hist, status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
-                   exit_speed_mps=float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if exited else None,
-                   exit_time_s=float(t_end) if exited else None, peak_overload_g=n_pk, peak_time_s=float(t_pk),
-                   peak_pressure_bar=p2_pk / PA_PER_BAR, integrator=run.method, travel_ratio=travel,
-                   release_time_s=None if run.hold is None else run.start()[0], stalls=followed.stalls)
-
-
 def _never_let_go(run, pressure_bar, area_mm2):
     """The launch of a holdback that never lets the vehicle go (a ``no-exit`` at rest on its stops)."""
     times, states, _ = run.hold
-    hist = _histories(run, times, states, run.held_p)
+    hist = histories_of(run, times, states, run.held_p)
     force = float(np.max(holdback.margins(run, states, run.p)))  # released: the margin is the net force itself
     message = (f"the holdback never lets go: the net pressure force reaches {force:.4g} N of the release force "
                f"{run.release_force_n:.4g} N (launcher.release_force_n)")
-    return _result(run, hist, status=LaunchStatus.NO_EXIT, message=message, pressure_bar=pressure_bar,
+    return checked_result(run, hist, status=LaunchStatus.NO_EXIT, message=message, pressure_bar=pressure_bar,
                    area_mm2=area_mm2, exit_speed_mps=None, exit_time_s=None,
                    peak_overload_g=float(np.max(hist["overload_g"])), peak_time_s=0.0,
                    peak_pressure_bar=float(hist["p2_bar"][0]), integrator=run.method, travel_ratio=0.0,
                    release_time_s=None)
-
-
-def _result(run, hist, **figures):
-    """The :class:`LaunchResult` of a launch's histories and figures, once its drift is checked."""
-    mass_residual, energy_residual = drift_residuals(hist["m1_kg"] + hist["m2_kg"], hist["energy_j"])
-    if max(mass_residual, energy_residual) > MAX_RESIDUAL:
-        raise SolverError(f"the launch drifts: gas mass by {mass_residual:.2e}, energy by {energy_residual:.2e} "
-                          f"(relative; at most {MAX_RESIDUAL:g} is accepted)")
-    return LaunchResult(**figures, mass_residual=mass_residual, energy_residual=energy_residual, **hist)
-
-
-def _histories(run, ts, ys, p=None):
-    s = ys * run.scale[:, None]
-    out = call_columns(run.model.histories, s, np.asarray(run.p if p is None else p, float))
-    vals = {name: np.asarray(o).ravel() for name, o in zip(run.model.HISTORY_OUTPUTS, out)}
-    return {
-        "time_s": ts, **{name: s[i] for i, name in enumerate(STATES) if name in HISTORIES},
-        "p1_bar": vals["p1_pa"] / PA_PER_BAR, "p2_bar": vals["p2_pa"] / PA_PER_BAR,
-        "mass_flow_kg_s": vals["mass_flow_kg_s"], "acceleration_mps2": vals["acceleration_mps2"],
-        "overload_g": vals["overload_g"], "energy_j": vals["energy_j"],
-    }

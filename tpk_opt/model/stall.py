@@ -22,20 +22,24 @@ A vehicle sliding back onto its stops stops there (an inelastic stop: its kineti
 ``m v^2 / 2`` is lost, booked as dissipated) and starts again once ``D > F_f``. The launch ends
 when the vehicle leaves the tube, when it comes to rest for good (stuck, or on its stops, with a
 drive that changes by less than :data:`REST_CHANGE` of ``max(F_f, 1 N)`` over a whole search
-segment: the cylinder and the chamber have equalised), after :data:`MAX_STALLS` stalls (a
-frictionless vehicle oscillating in the tube turns twice a period and never rests) or at
-:data:`tpk_opt.model.simulate.MAX_LAUNCH_TIME_S`; the last three are ``no-exit``.
+segment: the cylinder and the chamber have equalised), when it swings for good (a frictionless
+vehicle whose turning point repeats with no gas crossing the valve over the swing, :func:`_repeats`:
+it never rests and never reaches the muzzle), after :data:`MAX_STALLS` stalls or at
+:data:`tpk_opt.model.simulate.MAX_LAUNCH_TIME_S`; all but the first are ``no-exit``.
 """
 import math
 
 import numpy as np
 
+from tpk_opt.config.environment import PA_PER_BAR
+from tpk_opt.core.status import LaunchStatus
 from tpk_opt.model import events, holdback
 from tpk_opt.model.dynamics import PARAM, STATE
+from tpk_opt.model.launch_result import checked_result, histories_of
 
 #: Stalls followed at most: the vehicle coming to rest in the tube, turning from back to forward or
-#: returning to its stops (each an event of the search).
-MAX_STALLS = 50
+#: returning to its stops (each an event of the search; about 6 ms each).
+MAX_STALLS = 1000
 #: A vehicle at rest whose drive changes by less than this share of ``max(F_f, 1 N)`` over a whole
 #: search segment without moving has come to rest for good.
 REST_CHANGE = 1e-9
@@ -102,6 +106,15 @@ def _at_rest(run, y, stops=False):
     if stops:
         y[STATE.x_m] = 0.0
     return y
+
+
+def _repeats(run, before, now):
+    """Whether a turning point repeats the one of the same kind before it: the same travel (to 1e-9 of
+    the stroke) with the same gas in the cylinder and the chamber (to 1e-12): no gas has crossed the
+    valve over a whole swing, so the launch has become a periodic swing that never reaches the muzzle."""
+    x, scale = STATE.x_m, run.scale
+    same_gas = all(abs(now[i] - before[i]) <= 1e-12 * abs(now[i]) for i in (STATE.m1_kg, STATE.m2_kg))
+    return same_gas and abs(now[x] - before[x]) * scale[x] <= 1e-9 * run.launcher.stroke_m
 
 
 def _resting(run, phase, y_from, y_to):
@@ -173,7 +186,7 @@ def follow(run, t_prev, y_prev, dt, motion, max_time_s, samples):
     delta, y = events.locate(run, y_prev, t_prev, dt, run.p, lambda z: stall(z[:, None])[0], "the launch's stall")
     t, y = t_prev + delta, _at_rest(run, y)
     segments = [Segment(FORWARD, np.append(motion[0], t), np.column_stack([motion[1], y]))]
-    stalls, phase = 1, _decide(run, y)
+    stalls, phase, last = 1, _decide(run, y), {"stall": y}
     while True:
         segment, t, y, what = _phase(run, phase, params[phase], t, y, max_time_s, samples)
         segments.append(segment)
@@ -192,9 +205,52 @@ def follow(run, t_prev, y_prev, dt, motion, max_time_s, samples):
             phase = FORWARD if what == "push" else BACK
             continue
         stalls += 1
+        if what in last and _repeats(run, last[what], y):
+            turn = last.get("turn" if what == "stall" else "stall", y)
+            ends = sorted(float(z[STATE.x_m] * run.scale[STATE.x_m]) for z in (y, turn))
+            return Followed(segments, stalls, why=f"the vehicle oscillates in the tube for good between {ends[0]:.4g} "
+                                                  f"and {ends[1]:.4g} m of {run.launcher.stroke_m:.4g} m (the "
+                                                  "cylinder and the chamber no longer exchange gas)")
+        last[what] = y
         if stalls > MAX_STALLS:
             return Followed(segments, stalls - 1, why=f"the vehicle is still in the tube after {MAX_STALLS} stalls "
                                                       f"(it oscillates about {x_m:.4g} m; the limit of "
                                                       "tpk_opt.model.stall.MAX_STALLS)")
         y = _at_rest(run, y, stops=what == "stops")
         phase = FORWARD if what == "stops" else _decide(run, y)
+
+
+def followed_result(run, pressure_bar, area_mm2):
+    """The result of a launch followed past a stall (:func:`tpk_opt.model.follow`): its phases'
+    histories joined, the peak overload the largest of the moving phases' refined peaks."""
+    launcher, followed = run.launcher, run.followed
+    params = phase_parameters(run.p)
+    hists, peaks = [], []
+    for seg in followed.segments:
+        if seg.phase == STUCK:  # at rest: no acceleration (the integration's infinite mass, not the history's)
+            hist = histories_of(run, seg.times, seg.states)
+            hist["acceleration_mps2"], hist["overload_g"] = np.zeros_like(seg.times), np.zeros_like(seg.times)
+        else:
+            hist = histories_of(run, seg.times, seg.states, params[seg.phase])
+            peaks.append(run.refine_peak(seg.times, seg.states, hist["overload_g"], params[seg.phase])
+                         + (params[seg.phase],))
+        hists.append(hist)
+    hist = {name: np.concatenate([h[name] for h in hists]) for name in hists[0]}
+    t_pk, y_pk, n_pk, p_pk = max(peaks, key=lambda e: e[2])
+    if run.hold is not None:  # the hold's samples first, its last (the release) held
+        hold = histories_of(run, run.hold[0], run.hold[1], run.held_p)
+        hist = {name: np.concatenate([hold[name], hist[name]]) for name in hist}
+    exited = followed.exit is not None
+    if exited:
+        t_end, y_end = followed.exit
+        status, message = LaunchStatus.OK, (f"the vehicle left the tube after {followed.stalls} stall(s) (it came "
+                                            "to rest in the tube and was driven out again)")
+    else:
+        status, message = LaunchStatus.NO_EXIT, followed.why
+    p2_pk = float(run.model.outputs(y_pk * run.scale, p_pk)[run.model.output_index("p2_pa")])
+    travel = 1.0 if exited else min(float(np.max(hist["x_m"])) / launcher.stroke_m, math.nextafter(1.0, 0.0))
+    return checked_result(run, hist, status=status, message=message, pressure_bar=pressure_bar, area_mm2=area_mm2,
+                   exit_speed_mps=float(y_end[STATE.v_mps] * run.scale[STATE.v_mps]) if exited else None,
+                   exit_time_s=float(t_end) if exited else None, peak_overload_g=n_pk, peak_time_s=float(t_pk),
+                   peak_pressure_bar=p2_pk / PA_PER_BAR, integrator=run.method, travel_ratio=travel,
+                   release_time_s=None if run.hold is None else run.start()[0], stalls=followed.stalls)

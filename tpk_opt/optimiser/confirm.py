@@ -19,44 +19,24 @@ adaptive launches (the fine grid's :data:`VERIFIED` best step counts and :data:`
 the range), and states its adaptive figures. A row whose own adaptive launch the integrator cannot
 follow is ``solver-failed``: nothing the gate could re-simulate is stated.
 """
-from tpk_opt.core.errors import SolverError
+import math
+
 from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.model.simulate import natural_launch_time_s, simulate
-from tpk_opt.optimiser.graph import ROW_PHYSICS, RowParameters
+from tpk_opt.optimiser.adaptive_launches import (
+    AGREE,
+    AdaptiveLaunches,
+    agrees,
+    is_slow,
+    is_throttled,
+    row_parameters_of,
+)
 from tpk_opt.optimiser.step_scan import miss_mps, status_of
 
-#: Half the gate's stated-figure tolerances (:mod:`tpk_opt.gate.claims`): a row whose design-path
-#: figures are within these of its adaptive launch keeps them [m/s], [g], [bar], [s].
-AGREE = {"exit_speed_mps": 0.005, "peak_overload_g": 0.025, "peak_pressure_bar": 0.025, "exit_time_s": 5e-5}
 #: The fine grid's best safe step counts a row set again launches adaptively (adaptive launches cost
 #: 10-600 ms each, the design path's batch microseconds: a bounded number of them, not a scan).
 VERIFIED = 5
 #: Step counts spread evenly over the range launched adaptively too where a row is set again.
 PROBES = 17
-#: A row is slow when the vehicle leaves the tube at under this fraction of the target speed, or
-#: does not leave it: the open valve cannot drive it, the vehicle decelerates before the muzzle and
-#: may come to rest, where the default grid errs (on the default launcher, 0.2-0.5 m/s at 360 m,
-#: 3-9 m/s; an exit that is none at 450 m). Faster rows (at the target, or just short of it fully
-#: open) are the launches the default grid resolves, and are left as they are.
-SLOW_FRACTION = 0.75
-
-
-#: A launch that takes longer than this many natural times (:func:`~tpk_opt.model.simulate.natural_launch_time_s`)
-#: is throttled (a nearly closed valve fills the chamber slowly): the design path's 32 intervals are
-#: long against its filling, and its rows are confirmed whatever their speed. The default launcher's
-#: rows that meet the target take 5-7 natural times (there the grid is within 3e-5 m/s of CVODES);
-#: a fuzzed launcher's row at 57 stated its exit time 4.8e-4 s off (the gate allows 1e-4 s).
-THROTTLED_LAUNCHES = 20.0
-
-
-def is_throttled(launcher, setting, row):
-    """Whether a row's launch is throttled (:data:`THROTTLED_LAUNCHES`)."""
-    if row.get("exit_time_s") is None:
-        return False
-    mass = row_parameters_of(launcher, setting).vehicle_mass_kg
-    return row["exit_time_s"] > THROTTLED_LAUNCHES * natural_launch_time_s(launcher, setting.pressure_bar * 1e5, mass)
-
-
 def needs_confirmation(launcher, setting, row):
     """Whether the builder confirms a row adaptively: a slow row that misses the target
     (:func:`is_slow`), a throttled one (:func:`is_throttled`), and one whose status is a claim about
@@ -68,60 +48,10 @@ def needs_confirmation(launcher, setting, row):
             launcher, setting, row))
 
 
-def is_slow(row, target_mps):
-    """Whether a row's launch is slow (:data:`SLOW_FRACTION`): confirmed, and scanned on the fine grid
-    (a row that meets the target is not)."""
-    if row.get("status") in (Status.OK, Status.QUANTISATION_LIMITED):
-        return False
-    speed = row.get("exit_speed_mps")
-    return speed is None or speed < SLOW_FRACTION * target_mps
-
-
 #: Statuses confirmed (of slow rows): every row that does not meet the target (an ``ok`` row's launch is the fast
 #: one the grid resolves; a ``solver-failed`` row has no figures).
 CONFIRMED = (Status.VALVE_LIMITED, Status.SPEED_LIMITED, Status.OVERLOAD_LIMITED, Status.CLOSURE_LIMITED,
              Status.NO_EXIT)
-
-
-class AdaptiveLaunches:
-    """Memoised adaptive launches of one setting by whole motor steps (calling it: the launch, or
-    ``None`` where the integrator cannot follow it; :meth:`shot`: ``None`` also where the vehicle
-    does not leave the tube). A launch the integrator cannot follow is never a safe setting."""
-
-    def __init__(self, launcher, setting, row_parameters):
-        self.launcher, self.setting = launcher, setting
-        self.physics = {name: getattr(row_parameters, name) for name in ROW_PHYSICS}
-        self.launches = {}
-        known = getattr(setting, "launch", None)  # the setting's own adaptive launch, if it has one
-        if known is not None:  # simulated under the row the setting was solved under
-            for k in {0, launcher.max_motor_steps - 1}:
-                if abs(float(launcher.area_at_steps_mm2(k)) - known.area_mm2) <= 1e-9 * max(known.area_mm2, 1.0):
-                    self.launches[k] = known
-
-    def __call__(self, steps):
-        if steps not in self.launches:
-            area = float(self.launcher.area_at_steps_mm2(steps))
-            try:
-                self.launches[steps] = simulate(self.launcher, self.setting.pressure_bar, area, **self.physics)
-            except SolverError:
-                self.launches[steps] = None
-        return self.launches[steps]
-
-    def shot(self, steps):
-        """The launch at ``steps`` if the vehicle leaves the tube, else ``None``."""
-        launch = self(steps)
-        return launch if launch is not None and launch.success else None
-
-
-def agrees(row, launch):
-    """Whether a row's stated figures are its adaptive launch's within :data:`AGREE`."""
-    if launch is None:
-        return False
-    if row["exit_speed_mps"] is None or not launch.success:
-        return row["exit_speed_mps"] is None and not launch.success and (
-            row["peak_overload_g"] is None or launch.peak_overload_g is None
-            or abs(row["peak_overload_g"] - launch.peak_overload_g) <= AGREE["peak_overload_g"])
-    return all(abs(row[name] - getattr(launch, name)) <= tol for name, tol in AGREE.items())
 
 
 def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
@@ -151,7 +81,9 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
             continue
         launches = AdaptiveLaunches(launcher, s, row_of(s))
         launch = launches(row["motor_steps"])
-        if agrees(row, launch):
+        if launch is not None and launch.stalls and row["status"] != Status.CLOSURE_LIMITED:
+            out[i] = _rescanned(launcher, s, launches, lambda _: [], row_at)  # the design path follows no stall
+        elif agrees(row, launch):
             if row["status"] == Status.NO_EXIT:  # the peaks of the launch that does not exit
                 out[i] = no_exit_row(launcher, s, launches, row_at)
             elif row["status"] in NEIGHBOUR_CLAIMS and miss_mps(
@@ -225,17 +157,56 @@ def _closure_holds(launcher, launches, row):
 def _rescanned(launcher, setting, launches, scan, row_at):
     """The row of ``setting`` from adaptive launches: at the
     :data:`VERIFIED` best safe step counts of the fine grid's scan and at :data:`PROBES` step counts
-    spread over the range; the safe one nearest the target, with its adaptive figures."""
+    spread over the range; the safe one nearest the target, with its adaptive figures. Where a launch
+    among them stalls in the tube (:mod:`tpk_opt.model.stall`: the speed then rises and falls with the
+    opening, and the design path, which does not follow a stall, ranks nothing), :data:`STALL_PROBES`
+    step counts are spread instead and the best few refined (:func:`_pattern_search`)."""
     top = launcher.max_motor_steps - 1
     ranked = scan(setting)
     for k in [k for _, k in ranked[:VERIFIED]] + [round(j * top / (PROBES - 1)) for j in range(PROBES)]:
         launches(k)
+    stalling = any(launch is not None and launch.stalls for launch in launches.launches.values())
+    if stalling:
+        for k in (round(j * top / (STALL_PROBES - 1)) for j in range(STALL_PROBES)):
+            launches(k)
     judged = {k: (miss_mps(launches.shot(k), setting.target_speed_mps, setting.max_overload_g), launches.shot(k))
               for k in launches.launches}
-    safe = [(miss, k) for k, (miss, _) in judged.items() if miss is not None]
+    safe = sorted((miss, k) for k, (miss, _) in judged.items() if miss is not None)
     if not safe:  # nothing safe exits: no exit fully open, or the most closed exiting step
         return _without_safe_setting(launcher, setting, launches, row_at)
-    return _settled(launcher, setting, launches, min(safe)[1], row_at)
+    if stalling:
+        spacing = max(top // (STALL_PROBES - 1), 1)
+        safe = sorted(_pattern_search(launcher, setting, launches, k, spacing) for _, k in safe[:STALL_REFINED])
+    return _settled(launcher, setting, launches, safe[0][1], row_at)
+
+
+#: Step counts spread over the range where a row's launches stall (each an adaptive launch), and how many
+#: of the best are refined by :func:`_pattern_search`.
+STALL_PROBES = 33
+STALL_REFINED = 2
+
+
+def _pattern_search(launcher, setting, launches, steps, spacing):
+    """``(miss, steps)``: a local best safe step count near ``steps``, by a pattern search of the adaptive
+    launches: a step of ``spacing`` counts either way taken while it comes closer to the target, then
+    halved, down to single counts (a speed that rises and falls with the opening has many local bests;
+    this one is the best near its start, which the probes chose)."""
+    top, target, limit = launcher.max_motor_steps - 1, setting.target_speed_mps, setting.max_overload_g
+
+    def miss(k):
+        found = miss_mps(launches.shot(k), target, limit)
+        return math.inf if found is None else found
+
+    best = miss(steps)
+    while spacing >= 1:
+        moved = False
+        for k in (steps - spacing, steps + spacing):
+            if 0 <= k <= top and miss(k) < best:
+                steps, best, moved = k, miss(k), True
+                break
+        if not moved:
+            spacing //= 2
+    return best, steps
 
 
 #: Statuses whose claim is about the neighbouring step counts (the gate launches them): a row with one is
@@ -369,11 +340,3 @@ def no_exit_point_fails(launcher, setting, row, steps):
         return False
     launch = AdaptiveLaunches(launcher, setting, row_parameters_of(launcher, setting))(steps)
     return launch is None or launch.peak_overload_g > limit
-
-
-def row_parameters_of(launcher, setting):
-    """The row parameters a setting was solved under (its overrides included), or a plain row of the
-    launcher at its pressure, target and limit."""
-    if setting.row is not None:
-        return setting.row
-    return RowParameters.of(launcher, setting.pressure_bar, setting.target_speed_mps, setting.max_overload_g)

@@ -35,7 +35,8 @@ from tpk_opt.config.carrier import carrier_steps, depth_mm, floor_depth_m, midpo
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import INTERPOLATION_MARGIN_G, Status, safe_limit_g
-from tpk_opt.optimiser.confirm import AdaptiveLaunches, is_slow, no_exit_point_fails, row_parameters_of
+from tpk_opt.optimiser.adaptive_launches import AdaptiveLaunches, is_slow, row_parameters_of
+from tpk_opt.optimiser.confirm import no_exit_point_fails
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import RowParameters
 from tpk_opt.optimiser.graph import columns as parameter_columns

@@ -46,7 +46,8 @@ from tpk_opt.config.carrier import (
 )
 from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.optimiser.confirm import is_slow, no_exit_point_fails
+from tpk_opt.optimiser.adaptive_launches import is_slow
+from tpk_opt.optimiser.confirm import no_exit_point_fails
 from tpk_opt.optimiser.refine import (
     MIN_INTERVAL_M,
     REFINE_SPEED_TOL_MPS,

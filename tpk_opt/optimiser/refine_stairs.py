@@ -27,7 +27,7 @@ import warnings
 from tpk_opt.config.carrier import depth_mm, midpoint, mm_to_m, stairs
 from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import Status, safe_limit_g
-from tpk_opt.optimiser.confirm import is_slow
+from tpk_opt.optimiser.adaptive_launches import is_slow
 from tpk_opt.optimiser.refine import adaptive_peak_over, refine, setting_at_depth, solve_columns
 from tpk_opt.optimiser.rows import evaluate
 

@@ -10,7 +10,8 @@ import math
 import numpy as np
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
-from tpk_opt.optimiser.confirm import AdaptiveLaunches, confirm_rows, is_slow, over_safe_limit, row_parameters_of
+from tpk_opt.optimiser.adaptive_launches import AdaptiveLaunches, is_slow, row_parameters_of
+from tpk_opt.optimiser.confirm import confirm_rows, over_safe_limit
 from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.graph import columns
 from tpk_opt.optimiser.shooting import shooter_of
@@ -116,7 +117,7 @@ def _best_by_scan(launcher, settings, rows):
     row against the best safe setting it finds itself. A row without figures (the
     most closed step does not exit) gets any safe setting the scan finds. The scan
     runs on the fine grid for slow rows (``evaluate(..., fine=...)``,
-    :func:`tpk_opt.optimiser.confirm.is_slow`); its own step count is one of the scanned.
+    :func:`tpk_opt.optimiser.adaptive_launches.is_slow`); its own step count is one of the scanned.
     """
     top = launcher.max_motor_steps - 1
     live = [i for i, r in enumerate(rows) if r["status"] not in _SETTLED and (
@@ -207,7 +208,7 @@ def _verified_best(setting, row, scanned, launches, skip=frozenset()):
     """``((miss, steps, launch) or None, rejected)``: the safe scanned step closest to the target that
     the adaptive launch confirms (it exits under the limit, at a speed within :data:`VERIFY_SPEED_MPS`
     of the scan's), with the adaptive launch's figures, and the set of closer step counts it rejected
-    (``launches``: the setting's memoised :class:`~tpk_opt.optimiser.confirm.AdaptiveLaunches`;
+    (``launches``: the setting's memoised :class:`~tpk_opt.optimiser.adaptive_launches.AdaptiveLaunches`;
     ``skip``: step counts rejected before, not tried again).
 
     Far from the target (a slow launch that stalls on its stops and re-accelerates) the fixed RK4

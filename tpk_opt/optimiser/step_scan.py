@@ -19,7 +19,7 @@ from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 #: Strides of the scan of every row that misses the target [steps], coarse to fine: each level
 #: scans, at its stride, the ranges the previous level found promising.
 SCAN_STRIDES = (64, 8, 1)
-#: The strides of a row whose launch is fast (not :func:`~tpk_opt.optimiser.confirm.is_slow`: a
+#: The strides of a row whose launch is fast (not :func:`~tpk_opt.optimiser.adaptive_launches.is_slow`: a
 #: ``valve-limited`` row near the depth where the open valve just reaches the target): its speed is
 #: smooth in the opening away from the closed end, so a level coarser than 64 steps finds the ranges
 #: worth scanning at 64 (a third of the launches of the default launcher's ``valve-limited`` rows).

@@ -229,7 +229,7 @@ def fine_grid_needed(launcher, depth_m):
     launcher's reach), judged by its deepest row alone (solved here, about a second): a guess for
     what to compile, never a proof (a launcher slow at an intermediate depth only is missed, and then
     runs that grid in the virtual machine: slower, the same table)."""
-    from tpk_opt.optimiser.confirm import is_slow
+    from tpk_opt.optimiser.adaptive_launches import is_slow
 
     row = build_table(launcher, depths_m=[float(depth_m)], refine=False).rows[0]
     speed = "" if row["exit_speed_mps"] is None else f" at {row['exit_speed_mps']:.2f} m/s"
