@@ -300,6 +300,7 @@ def deep(la):
     return build_table(la, depths_m=[587.0])
 
 
+@pytest.mark.slow  # about 40 s: the 587 m row's launches stall and are followed (tpk_opt.model.stall)
 def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la, deep):
     table = deep
     assert table.rows[0]["status"] == "no-exit" and table.rows[0]["peak_overload_g"] > 30.0

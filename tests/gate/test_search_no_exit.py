@@ -19,6 +19,9 @@ from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import Table, table_meta
 from tpk_opt.gate.search import INITIAL_SAMPLES, best_safe_setting
 
+#: About 25 s in all: every first sample's launch stalls and is followed (tpk_opt.model.stall).
+pytestmark = pytest.mark.slow
+
 DEPTH_M = 222.7
 
 
@@ -100,7 +103,6 @@ def _one_row_table(launcher, depth_m, steps):
     return Table(table_meta(launcher, grid), [row])
 
 
-@pytest.mark.slow  # about 4 s; the check of the same row is in the default suite (the test below)
 def test_a_no_exit_row_at_the_open_valve_fails_where_a_more_closed_count_exits_safely(capsys, tmp_path,
                                                                                      long_stroke):
     config = tmp_path / "stroke3.toml"

@@ -154,6 +154,7 @@ def test_never_released_is_no_exit():
     assert ours.peak_overload_g == pytest.approx(0.0, abs=1e-9)
 
 
+@pytest.mark.slow  # about 9 s: the stall is followed to the end (tpk_opt.model.stall)
 def test_released_but_stops_in_the_tube():
     """A small cylinder at 11 bar (without a holdback it stops at 9 cm): released at 4.5 kN of the 4.9 kN
     it can reach, the vehicle still stops in the tube; the peak agrees within 1e-6."""

@@ -77,8 +77,8 @@ def test_every_launch_reports_its_residuals(capsys, launcher):
 
 
 def test_a_drifting_launch_is_an_error(launcher, monkeypatch):
-    sim = sys.modules["tpk_opt.model.simulate"]
-    monkeypatch.setattr(sim, "MAX_RESIDUAL", 1e-18)  # stricter than round-off: every launch "drifts"
+    result = sys.modules["tpk_opt.model.launch_result"]  # where a launch's drift is checked
+    monkeypatch.setattr(result, "MAX_RESIDUAL", 1e-18)  # stricter than round-off: every launch "drifts"
     with pytest.raises(SolverError, match=r"the launch drifts: gas mass by .*, energy by .* \(relative"):
         simulate(launcher, 6.0, 20.0)
 

@@ -36,6 +36,7 @@ def rows(deep_table):
     return {r["depth_m"]: r for r in deep_table.rows}
 
 
+@pytest.mark.slow  # the deep table: about 14 s (its 450 m row stalls and is followed)
 def test_a_deep_row_whose_launch_stalls_is_set_from_adaptive_launches(launcher, rows):
     # 450 m: on 32 RK4 intervals the open valve exits at 0.86 m/s; CVODES stalls the vehicle at 0.895 m and
     # follows it (tpk_opt.model.stall) until it is driven out again. The design path does not follow a stall,
@@ -50,6 +51,7 @@ def test_a_deep_row_whose_launch_stalls_is_set_from_adaptive_launches(launcher, 
     assert row["exit_speed_mps"] >= open_valve.exit_speed_mps - confirm.AGREE["exit_speed_mps"]
 
 
+@pytest.mark.slow  # the deep table: about 14 s (its 450 m row stalls and is followed)
 @pytest.mark.parametrize("depth_m", [300.0, 350.0, 400.0])
 def test_a_slow_row_states_its_adaptive_figures_at_its_setting(launcher, rows, depth_m):
     row = rows[depth_m]
@@ -68,6 +70,7 @@ def test_deep_rows_pass_the_gate(launcher, deep_table):
     assert len(row_points) == len(DEPTHS_M) and all(p.passed for p in row_points), [p.violations for p in row_points]
 
 
+@pytest.mark.slow  # the deep table: about 14 s (its 450 m row stalls and is followed)
 def test_a_row_whose_figures_disagree_states_the_adaptive_ones(launcher, rows):
     row = rows[300.0]
     wrong = dict(row, exit_speed_mps=row["exit_speed_mps"] + 0.3, exit_time_s=row["exit_time_s"] - 0.01)
@@ -79,6 +82,7 @@ def test_a_row_whose_figures_disagree_states_the_adaptive_ones(launcher, rows):
     assert fixed["exit_time_s"] == pytest.approx(row["exit_time_s"], abs=confirm.AGREE["exit_time_s"])
 
 
+@pytest.mark.slow  # about 21 s: the 600 m launches stall and are followed (tpk_opt.model.stall)
 def test_a_row_claiming_an_exit_the_adaptive_launch_does_not_make_is_set_again(launcher, rows):
     # 600 m: no exit anywhere (fully open the vehicle swings in the tube for good, tpk_opt.model.stall)
     row = dict(rows[450.0], pressure_bar=float(depth_to_pressure_bar(600.0, *launcher.sea)))

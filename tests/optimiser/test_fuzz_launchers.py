@@ -180,13 +180,17 @@ def _regressions():
 #: launchers make slow). Seeds 0 and 1 run in the slow job (one adaptive launch of theirs takes up to
 #: a minute, and gating their rows 10-40 s), and so do 4 and 5 (the default suite's time).
 DEFAULT_SEEDS = range(2, 4)
+#: Of those, the seeds whose deep rows stall in the tube: followed to their end (tpk_opt.model.stall), the
+#: rows are set from adaptive launches (about 40 s): in the slow job.
+STALLING_SEEDS = (2,)
 #: Seeds of the seed model that the slow job runs (see DEFAULT_SEEDS).
 #: Seeds of slow launches in the slow job (0 and 1, 26-30 s each, with -m extended).
 SLOW_SEED_MODEL_SEEDS = (4, 5)
 EXTENDED_SLOW_SEEDS = (0, 1)
 
 
-@pytest.mark.parametrize("seed", DEFAULT_SEEDS)
+@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.slow) if s in STALLING_SEEDS else s
+                                  for s in DEFAULT_SEEDS])
 def test_fuzzed_launchers(seed):
     """The default run's cases: the seed model, unrefined tables (a variant can make one case cost
     a minute: a wall-heated launch that never exits runs to its time limit); the slow job draws the

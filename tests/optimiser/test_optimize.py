@@ -129,6 +129,7 @@ def test_ipopt_failure_falls_back_to_the_scan_and_says_so(launcher, monkeypatch)
     assert setting.optimal_area_mm2 == pytest.approx(reference.optimal_area_mm2, rel=2e-3)
 
 
+@pytest.mark.slow  # about 8 s
 def test_a_scan_that_fails_too_is_a_solver_failed_row_and_the_table_is_written(launcher, monkeypatch, tmp_path):
     import sys
 

@@ -33,8 +33,9 @@ from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.core.status import LaunchStatus
 from tpk_opt.model.dynamics import PARAM, PARAMETERS, held, parameter_vector, released
+from tpk_opt.model.launch_result import MAX_RESIDUAL, drift_residuals
 from tpk_opt.model.schedule_model import OUTPUTS, SSTATE, scheduled_model
-from tpk_opt.model.simulate import CVODES_OPTIONS, MAX_LAUNCH_TIME_S, MAX_RESIDUAL, drift_residuals
+from tpk_opt.model.simulate import CVODES_OPTIONS, MAX_LAUNCH_TIME_S
 
 #: Samples per schedule segment.
 SAMPLES_PER_SEGMENT = 40

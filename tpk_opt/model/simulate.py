@@ -39,13 +39,7 @@ from tpk_opt.model.dynamics import (
 )
 from tpk_opt.model.integrators import TimedIntegrator
 from tpk_opt.model.launch_model import launch_model
-from tpk_opt.model.launch_result import (  # noqa: F401 (MAX_RESIDUAL, drift_residuals: schedule_sim's)
-    MAX_RESIDUAL,
-    LaunchResult,
-    checked_result,
-    drift_residuals,
-    histories_of,
-)
+from tpk_opt.model.launch_result import LaunchResult, checked_result, histories_of
 
 #: Number of output samples of a launch's time histories.
 N_SAMPLES = 400

@@ -24,8 +24,8 @@ when the vehicle leaves the tube, when it comes to rest for good (stuck, or on i
 drive that changes by less than :data:`REST_CHANGE` of ``max(F_f, 1 N)`` over a whole search
 segment: the cylinder and the chamber have equalised), when it swings for good (a frictionless
 vehicle whose turning point repeats with no gas crossing the valve over the swing, :func:`_repeats`:
-it never rests and never reaches the muzzle), after :data:`MAX_STALLS` stalls or at
-:data:`tpk_opt.model.simulate.MAX_LAUNCH_TIME_S`; all but the first are ``no-exit``.
+it never rests and never reaches the muzzle), after :data:`MAX_STALLS` stalls or
+:data:`FOLLOW_TIME_S` after its first stall; all but the first are ``no-exit``.
 """
 import math
 
@@ -40,6 +40,10 @@ from tpk_opt.model.launch_result import checked_result, histories_of
 #: Stalls followed at most: the vehicle coming to rest in the tube, turning from back to forward or
 #: returning to its stops (each an event of the search; about 6 ms each).
 MAX_STALLS = 1000
+#: A launch is followed for at most this long after its first stall [s]: a vehicle still in the tube then
+#: (one that swings for seconds while a nearly closed valve fills the chamber, and may leave much later at
+#: a few cm/s) is ``no-exit``; about 0.15 s of computing for the longest such launches.
+FOLLOW_TIME_S = 5.0
 #: A vehicle at rest whose drive changes by less than this share of ``max(F_f, 1 N)`` over a whole
 #: search segment without moving has come to rest for good.
 REST_CHANGE = 1e-9
@@ -185,6 +189,7 @@ def follow(run, t_prev, y_prev, dt, motion, max_time_s, samples):
     stall = _events(run, FORWARD)["stall"]
     delta, y = events.locate(run, y_prev, t_prev, dt, run.p, lambda z: stall(z[:, None])[0], "the launch's stall")
     t, y = t_prev + delta, _at_rest(run, y)
+    max_time_s = min(max_time_s, t + FOLLOW_TIME_S)
     segments = [Segment(FORWARD, np.append(motion[0], t), np.column_stack([motion[1], y]))]
     stalls, phase, last = 1, _decide(run, y), {"stall": y}
     while True:
@@ -199,8 +204,9 @@ def follow(run, t_prev, y_prev, dt, motion, max_time_s, samples):
                                                   f"stall(s): the net pressure force no longer overcomes the "
                                                   f"friction of {run.p[PARAM.friction_force_n]:.4g} N")
         if what == "time":
-            return Followed(segments, stalls, why=f"the vehicle is still in the tube after {max_time_s:g} s "
-                                                  f"({stalls} stall(s) followed)")
+            return Followed(segments, stalls, why=f"the vehicle is still in the tube {FOLLOW_TIME_S:g} s after it "
+                                                  f"first stalled ({stalls} stall(s) followed; the limit of "
+                                                  "tpk_opt.model.stall.FOLLOW_TIME_S)")
         if what in ("push", "pull"):
             phase = FORWARD if what == "push" else BACK
             continue
