@@ -64,6 +64,7 @@ def every_250(coarse_tube, row_250):
     return launches_at_every_step(coarse_tube, row_250.rows[0])
 
 
+@pytest.mark.slow  # with the next: about 15 s (a 120 kN latch's solvers, every step count re-simulated)
 def test_a_depth_where_every_exit_is_over_the_limit_is_no_safe_setting(coarse_tube, row_250, every_250):
     la, row, every = coarse_tube, row_250.rows[0], every_250
     top = la.max_motor_steps - 1
@@ -79,6 +80,7 @@ def test_a_depth_where_every_exit_is_over_the_limit_is_no_safe_setting(coarse_tu
     assert point.passed, point.violations
 
 
+@pytest.mark.slow
 def test_a_no_safe_setting_row_at_another_step_or_with_a_safe_setting_fails(coarse_tube, row_250, every_250):
     la, row = coarse_tube, row_250.rows[0]
     sim = Resimulator(la, la.max_overload_g, robust=False)
