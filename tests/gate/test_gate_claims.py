@@ -376,3 +376,14 @@ def test_closure_limited_claims_too_fast_or_over_the_limit(speed, peak, fails):
     lines = status_violations({"status": Status.CLOSURE_LIMITED, "motor_steps": 5333}, launch, ctx)
     assert bool(lines) == fails
     assert all("neither too fast" in ln for ln in lines)
+
+
+def test_a_stated_figure_against_none_is_shown_in_six_digits_and_its_unit(launcher):
+    """Issue 46: figures in the gate's messages were Python reprs (4.46659567273357e-05)."""
+    from tpk_opt.gate.claims import stated_figure_violations
+
+    launch = simulate(launcher, 6.0, 20.0)
+    lines = stated_figure_violations({"exit_speed_mps": None, "peak_overload_g": launch.peak_overload_g,
+                                      "peak_pressure_bar": launch.peak_pressure_bar,
+                                      "exit_time_s": launch.exit_time_s}, launch)
+    assert lines == [f"stated exit_speed_mps = none but the re-simulation gives {launch.exit_speed_mps:.6g} m/s"]

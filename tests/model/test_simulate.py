@@ -1,9 +1,12 @@
+import sys
+
 import numpy as np
 import pytest
 from scipy_reference import Plain, launch
 
 from tpk_opt import InputError, simulate
 from tpk_opt.config.environment import STANDARD_GRAVITY, depth_to_pressure_bar
+from tpk_opt.core.errors import SolverError
 from tpk_opt.model.sensitivity import figure_derivatives
 from tpk_opt.model.stall import MAX_STALLS
 
@@ -146,3 +149,19 @@ def test_the_histories_function_gives_the_outputs_numbers(launcher):
     for name, values in kept.items():
         assert np.array_equal(values, full[name]), name
     assert model.histories.n_instructions() < 0.5 * model.outputs.n_instructions()
+
+
+def test_a_launch_no_method_integrates_blames_the_smaller_volume(launcher, monkeypatch):
+    """The message names the volume that makes the launch stiff (issue 46: a 1e-9 m3 cylinder was
+    blamed on "a chamber of 2.5 L")."""
+    sim = sys.modules["tpk_opt.model.simulate"]
+
+    def fails(run, pressure_bar, area_mm2):
+        raise SolverError("CV_TOO_MUCH_WORK")
+
+    monkeypatch.setattr(sim, "_simulate", fails)
+    with pytest.raises(SolverError) as exc:
+        simulate(launcher.replace(cylinder_volume_m3=1e-6), 6.0, 20.0)
+    assert "a valve of 20 mm2 between a cylinder of 0.001 L and the other volume" in str(exc.value)
+    with pytest.raises(SolverError, match="between a chamber of 2.5 L"):
+        simulate(launcher, 6.0, 20.0)

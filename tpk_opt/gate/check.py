@@ -41,7 +41,13 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.config.tablefile import Table, validate
 from tpk_opt.core.errors import SolverError, TableError
 from tpk_opt.core.status import PointKind, Status
-from tpk_opt.gate.claims import STATED_OVERLOAD_TOL_G, STATED_SPEED_TOL_MPS, stated_figure_violations, status_violations
+from tpk_opt.gate.claims import (
+    STATED_OVERLOAD_TOL_G,
+    STATED_SPEED_TOL_MPS,
+    figure_text,
+    stated_figure_violations,
+    status_violations,
+)
 from tpk_opt.gate.notes import one_line_per_kind
 from tpk_opt.gate.pinned_config import claims_robustness, meta_differences, require_meta, structural_problems
 from tpk_opt.gate.points import check_points, complete_points, temperature_points
@@ -381,5 +387,6 @@ def _check_corners(sim, pt, row, spec):
         stated = row[column]
         if (stated is None) != (actual is None) or (
                 stated is not None and abs(stated - actual) > STATED_SPEED_TOL_MPS):
-            pt.violations.append(f"stated {column} = {stated!r} differs from the re-simulated {actual!r} "
-                                 f"over the tolerance box (tolerance {STATED_SPEED_TOL_MPS:g} m/s)")
+            pt.violations.append(f"stated {column} = {figure_text(stated, 'm/s')} differs from the re-simulated "
+                                 f"{figure_text(actual, 'm/s')} over the tolerance box (tolerance "
+                                 f"{STATED_SPEED_TOL_MPS:g} m/s)")

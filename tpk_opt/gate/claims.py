@@ -58,6 +58,11 @@ TARGET_MET_SLACK_MPS = 1e-4
 EXIT_ONLY = ("exit_speed_mps", "exit_time_s")
 
 
+def figure_text(value, unit):
+    """A stated or re-simulated figure in a message: six significant digits and its unit, or ``none``."""
+    return "none" if value is None else f"{value:.6g} {unit}"
+
+
 def stated_figure_violations(row, launch):
     """Stated figures that differ from the re-simulated launch (``None``: no launch at all).
 
@@ -71,7 +76,8 @@ def stated_figure_violations(row, launch):
         if stated is None and actual is None:
             continue
         if stated is None or actual is None:
-            out.append(f"stated {column} = {stated!r} but the re-simulation gives {actual!r}")
+            out.append(f"stated {column} = {figure_text(stated, unit)} but the re-simulation gives "
+                       f"{figure_text(actual, unit)}")
         elif abs(stated - actual) > tol:
             out.append(f"stated {column} {stated:.6g} {unit} differs from the re-simulated {actual:.6g} {unit} "
                        f"(tolerance {tol:g} {unit})")

@@ -271,9 +271,10 @@ def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = N
             return _simulate(_Launch(launcher, p, method), float(pressure_bar), float(area_mm2))
         except SolverError as exc:
             failures.append(f"{method}: {exc}")
+    volume, name = min((launcher.cylinder_volume_m3, "a cylinder"), (launcher.chamber_volume_m3, "a chamber"))
     raise SolverError(f"CVODES could not integrate the launch at {pressure_bar:g} bar, {area_mm2:g} mm2 "
-                      f"({'; '.join(failures)}); a valve of {area_mm2:g} mm2 filling a chamber of "
-                      f"{launcher.chamber_volume_m3 * 1e3:g} L is what makes a launch stiff")
+                      f"({'; '.join(failures)}); a valve of {area_mm2:.3g} mm2 between {name} of "
+                      f"{volume * 1e3:.3g} L and the other volume is what makes a launch stiff")
 
 
 def _cvodes_failure(exc):
