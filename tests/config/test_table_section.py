@@ -89,3 +89,16 @@ def test_check_says_where_the_table_does_not_cover_the_sections_range(capsys, tm
     cfg = _config(tmp_path, 'pressures = "5:6:1"\n', "covered.toml")
     code, out, _ = run(capsys, "check", table, "--config", cfg, "--midpoints", "-q")
     assert code == 0 and "note: the table's rows span" not in out
+
+
+@pytest.mark.slow  # about 6 s: two reports, each with its complete check
+def test_report_says_where_the_table_does_not_cover_the_sections_range(capsys, tmp_path):
+    """The [table] section is read by report too (issue 46): its note is the check's, before its line."""
+    table = tmp_path / "t.csv"
+    assert run(capsys, "table", "--pressures", "5:6:1", "--no-refine", "-o", table, "-q")[0] == 0
+    cfg = _config(tmp_path, 'pressures = "4:6:1"\n')
+    code, out, _ = run(capsys, "report", table, "--config", cfg, "-o", tmp_path / "r.html", "-q")
+    assert code == 0 and out.splitlines()[-1].startswith("report ") and out.splitlines()[-1].endswith("check PASS")
+    assert out.startswith("note: the table's rows span 39.66 ... 49.61 m, short of --config's [table] pressures")
+    code, out, _ = run(capsys, "report", table, "--config", cfg, "-o", tmp_path / "r2.html", "-q", "--json")
+    assert json.loads(out)["configured_range"]["covered"] is False

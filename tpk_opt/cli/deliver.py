@@ -153,6 +153,7 @@ def cmd_export(args):
 
 
 def cmd_report(args):
+    from tpk_opt.cli.tables import configured_coverage
     from tpk_opt.deliverables.report import report_html
     from tpk_opt.gate.record import read_digested
 
@@ -164,7 +165,10 @@ def cmd_report(args):
         return _gate_failure(args, check, "the report (--write-failing writes one that says FAIL)")
     text = report_html(table, la, check, source, str(args.file), verdict_from)
     write_output(args, out, text, "the report")
+    coverage = None if getattr(args, "trust_table_config", False) else configured_coverage(args, table, la)
+    note = f"note: {coverage['text']}\n" if coverage is not None and not coverage["covered"] else ""
     emit(args, {"report": str(out), "passed": check.passed, "n_violations": len(check.violations()),
-                "check_record": None if verdict_from is None else str(args.check_record)},
-         f"report {out}: check {'PASS' if check.passed else 'FAIL'}")
+                "check_record": None if verdict_from is None else str(args.check_record),
+                **({"configured_range": coverage} if coverage else {})},
+         f"{note}report {out}: check {'PASS' if check.passed else 'FAIL'}")
     return EXIT_OK if check.passed else EXIT_VIOLATION
