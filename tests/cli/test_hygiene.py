@@ -310,7 +310,9 @@ def test_a_table_far_below_the_launcher_is_quick_and_all_no_exit(capsys, tmp_pat
     code, out, err = run(capsys, "table", "--depths", "1200:2000:200", "-o", tmp_path / "deep.csv")
     rows = read_table(tmp_path / "deep.csv").rows
     assert code == 0 and [r["status"] for r in rows] == ["no-exit"] * 5
-    assert "table: 5 rows (0 inserted): 5 no-exit" in err and time.monotonic() - start < 15
+    # each row's launches stall and are followed to their end (up to 2 s of launch each,
+    # tpk_opt.model.stall): about 37 s on two cores, where a launch ended at its first stall took under 15 s
+    assert "table: 5 rows (0 inserted): 5 no-exit" in err and time.monotonic() - start < 60
 
 
 @pytest.mark.slow  # 3 s each: the default suite's time (tests/cli/test_signals_and_streams.py runs the quick ones)

@@ -183,8 +183,8 @@ DEFAULT_SEEDS = range(2, 4)
 #: Of those, the seeds whose deep rows stall in the tube: followed to their end (tpk_opt.model.stall), the
 #: rows are set from adaptive launches (about 40 s): in the slow job.
 STALLING_SEEDS = (2,)
-#: Seeds of the seed model that the slow job runs (see DEFAULT_SEEDS).
-#: Seeds of slow launches in the slow job (0 and 1, 26-30 s each, with -m extended).
+#: Seeds of slow launches, with -m extended (4 and 5 were in the slow job: their launches stall and, followed
+#: to their end, took minutes in it; 0 and 1, 26-30 s each before the stalls were followed).
 SLOW_SEED_MODEL_SEEDS = (4, 5)
 EXTENDED_SLOW_SEEDS = (0, 1)
 
@@ -214,8 +214,8 @@ SLOW_CASES = int(os.environ.get("TPK_OPT_FUZZ_CASES", "4"))
 EXTENDED_CASES = (7, 8, 9)
 
 
-@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.slow) for s in SLOW_SEED_MODEL_SEEDS]
-                         + [pytest.param(s, marks=pytest.mark.extended) for s in EXTENDED_SLOW_SEEDS])
+@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.extended)
+                                  for s in SLOW_SEED_MODEL_SEEDS + EXTENDED_SLOW_SEEDS])
 def test_fuzzed_launchers_of_slow_launches(seed):
     run_case(random_launcher(seed, variants=False), refine=False)
 

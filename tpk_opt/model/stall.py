@@ -42,8 +42,8 @@ from tpk_opt.model.launch_result import checked_result, histories_of
 MAX_STALLS = 1000
 #: A launch is followed for at most this long after its first stall [s]: a vehicle still in the tube then
 #: (one that swings for seconds while a nearly closed valve fills the chamber, and may leave much later at
-#: a few cm/s) is ``no-exit``; about 0.15 s of computing for the longest such launches.
-FOLLOW_TIME_S = 5.0
+#: a few cm/s: a launch that failed) is ``no-exit``; about 0.3 s of computing for the longest such launches.
+FOLLOW_TIME_S = 2.0
 #: A vehicle at rest whose drive changes by less than this share of ``max(F_f, 1 N)`` over a whole
 #: search segment without moving has come to rest for good.
 REST_CHANGE = 1e-9

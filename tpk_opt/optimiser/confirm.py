@@ -81,7 +81,7 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
             continue
         launches = AdaptiveLaunches(launcher, s, row_of(s))
         launch = launches(row["motor_steps"])
-        if launch is not None and launch.stalls and row["status"] != Status.CLOSURE_LIMITED:
+        if launch is not None and launch.success and launch.stalls and row["status"] != Status.CLOSURE_LIMITED:
             out[i] = _rescanned(launcher, s, launches, lambda _: [], row_at)  # the design path follows no stall
         elif agrees(row, launch):
             if row["status"] == Status.NO_EXIT:  # the peaks of the launch that does not exit
