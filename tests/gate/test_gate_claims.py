@@ -279,8 +279,8 @@ def test_a_robust_tables_speed_range_is_re_simulated(la, robust_two):
         r.update(speed_min_mps=18.85, speed_max_mps=18.95)  # the box really spans about 17.5-20.3 m/s
     report = check_table(table, la)
     lines = [v for _, v in report.violations()]
-    assert sum("stated speed_min_mps = 18.85 differs" in v for v in lines) == 2
-    assert sum("stated speed_max_mps = 18.95 differs" in v for v in lines) == 2
+    assert sum("stated speed_min_mps = 18.85 m/s differs" in v for v in lines) == 2
+    assert sum("stated speed_max_mps = 18.95 m/s differs" in v for v in lines) == 2
 
 
 def test_a_robust_column_in_any_row_makes_the_check_robust(la, tmp_path):
