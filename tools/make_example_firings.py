@@ -2,8 +2,9 @@
 
 The "true" launcher is the embedded defaults with A_max = 50 mm2 and a Coulomb friction of 600 N;
 each firing's mean speed and peak chamber pressure are the model's plus normal noise of the mean
-of its shots (seeded, so the file is the same every run). One firing at 450 m is recorded as a
-vehicle that stayed in the tube (the true launcher's does). Run: python tools/make_example_firings.py
+of its shots (seeded, so the file is the same every run). One firing at 600 m is recorded as a
+vehicle that stayed in the tube (the true launcher's does: followed past its stalls, it comes to rest
+for good). Run: python tools/make_example_firings.py
 """
 from pathlib import Path
 
@@ -35,9 +36,9 @@ def main():
         v = r.exit_speed_mps + rng.normal(0, SPEED_STD / np.sqrt(shots))
         p = r.peak_pressure_bar + rng.normal(0, PRESSURE_STD / np.sqrt(shots))
         lines.append(f"{depth},{charge},{temp},{mass},{steps},{shots},{v:.3f},{SPEED_STD},{p:.2f},{PRESSURE_STD},1")
-    stuck = float(depth_to_pressure_bar(450, *la.sea))
+    stuck = float(depth_to_pressure_bar(600, *la.sea))
     assert not simulate(true, stuck).success
-    lines.append("450,220,283.0,20.0,0,1,,,,,0")
+    lines.append("600,220,283.0,20.0,0,1,,,,,0")
     path = Path(__file__).resolve().parents[1] / "examples" / "test_firings.csv"
     path.write_text("\n".join(lines) + "\n")
     print(f"wrote {path}")

@@ -215,13 +215,13 @@ def test_three_firings_of_a_324_mm_tube_give_intervals_that_hold_the_truth(capsy
     # failed on a normal of s.e. 8600 N
     truth = Launcher.default().replace(**{**TUBE, **TUBE_TRUTH})
     r10, r20 = simulate(truth, 10.0), simulate(truth, 20.0)
-    assert not simulate(truth, 30.0).success
+    assert not simulate(truth, 40.0).success  # at 30 bar it stalls and leaves after all (tpk_opt.model.stall)
     config = _file(tmp_path, "tube.toml", "[launcher]\n" + "".join(f"{k} = {v}\n" for k, v in TUBE.items()))
     data = _file(tmp_path, "firings.csv", "pressure_bar,exit_speed_mps,exit_speed_mps_std,peak_overload_g,"
                  "peak_pressure_bar,exited\n"
                  f"10,{r10.exit_speed_mps * 1.001:.2f},0.1,,,1\n"
                  f"20,{r20.exit_speed_mps * 0.998:.2f},0.1,{r20.peak_overload_g * 1.005:.1f},"
-                 f"{r20.peak_pressure_bar * 0.996:.2f},1\n30,,,,,0\n")
+                 f"{r20.peak_pressure_bar * 0.996:.2f},1\n40,,,,,0\n")
     box = tmp_path / "box.toml"
     code, out, err = run(capsys, "calibrate", "--config", config, "--data", data, "--fit", "valve_area_max_mm2",
                          "--fit", "friction_force_n", "--uncertainty-out", str(box), "--json", "-q")

@@ -304,7 +304,7 @@ def test_a_design_over_depths_out_of_reach_is_infeasible_without_the_joint_probl
     assert time.monotonic() - start < 20  # was > 590 s for 10:500:10 before the screening (about 13 s now)
 
 
-@pytest.mark.slow  # the default suite's time (2 minutes on two cores)
+@pytest.mark.extended  # about 37 s, beyond CI's ten minutes (its rows' launches stall and are followed)
 def test_a_table_far_below_the_launcher_is_quick_and_all_no_exit(capsys, tmp_path):
     start = time.monotonic()
     code, out, err = run(capsys, "table", "--depths", "1200:2000:200", "-o", tmp_path / "deep.csv")

@@ -300,7 +300,7 @@ def deep(la):
     return build_table(la, depths_m=[587.0])
 
 
-@pytest.mark.slow  # about 40 s: the 587 m row's launches stall and are followed (tpk_opt.model.stall)
+@pytest.mark.extended  # about 40 s: the 587 m row's launches stall and are followed (tpk_opt.model.stall)
 def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la, deep):
     table = deep
     assert table.rows[0]["status"] == "no-exit" and table.rows[0]["peak_overload_g"] > 30.0
@@ -316,7 +316,7 @@ def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la, deep):
     assert any("stated peak_overload_g" in v for _, v in check_table(tampered, la).violations())
 
 
-@pytest.mark.slow  # about 35 s: the deep rows' launches stall and are followed (tpk_opt.model.stall)
+@pytest.mark.extended  # about 35 s: the deep rows' launches stall and are followed (tpk_opt.model.stall)
 @pytest.mark.parametrize("side", ["claim-holds", "claim-false"])
 def test_a_closed_down_no_exit_row_holds_only_where_the_open_valve_is_over_the_limit_less_the_margin(
         la, deep, side):

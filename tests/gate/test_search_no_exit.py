@@ -20,7 +20,7 @@ from tpk_opt.config.tablefile import Table, table_meta
 from tpk_opt.gate.search import INITIAL_SAMPLES, best_safe_setting
 
 #: About 25 s in all: every first sample's launch stalls and is followed (tpk_opt.model.stall).
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.extended  # beyond CI's ten minutes
 
 DEPTH_M = 222.7
 

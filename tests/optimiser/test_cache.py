@@ -281,12 +281,12 @@ def test_fine_build_compiles_and_stores_both_grids(monkeypatch, tmp_path, launch
 @pytest.mark.slow  # 2.5 s: a row at 420 m
 def test_cache_build_compiles_the_fine_grid_only_for_a_table_that_needs_it(launcher):
     """The default launcher's table to 98 m (its deepest row valve-limited at 18.6 m/s, fast) is served by
-    the default grid; one to 420 m (fully open the vehicle stalls in the tube: no exit) runs the fine grid."""
+    the default grid; one to 420 m (fully open the vehicle stalls in the tube and leaves slowly) runs the fine grid."""
     from tpk_opt.optimiser.table import fine_grid_needed
 
     assert fine_grid_needed(launcher, 98.0)[0] is False
     needed, reason = fine_grid_needed(launcher, 420.0)
-    assert needed and "no-exit" in reason
+    assert needed and "slow rows run the fine grid too" in reason  # 420 m: it stalls and leaves, slowly
 
 
 def test_cache_depths_only_with_build(capsys):

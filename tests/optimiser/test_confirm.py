@@ -82,7 +82,7 @@ def test_a_row_whose_figures_disagree_states_the_adaptive_ones(launcher, rows):
     assert fixed["exit_time_s"] == pytest.approx(row["exit_time_s"], abs=confirm.AGREE["exit_time_s"])
 
 
-@pytest.mark.slow  # about 21 s: the 600 m launches stall and are followed (tpk_opt.model.stall)
+@pytest.mark.extended  # about 21 s: the 600 m launches stall and are followed (tpk_opt.model.stall)
 def test_a_row_claiming_an_exit_the_adaptive_launch_does_not_make_is_set_again(launcher, rows):
     # 600 m: no exit anywhere (fully open the vehicle swings in the tube for good, tpk_opt.model.stall)
     row = dict(rows[450.0], pressure_bar=float(depth_to_pressure_bar(600.0, *launcher.sea)))
@@ -222,7 +222,7 @@ def test_a_throttled_launch_is_confirmed_whatever_its_speed(launcher):
     assert not confirm.is_throttled(launcher, setting, dict(row, exit_time_s=None))
 
 
-@pytest.mark.slow  # about 30 s: the launches stall and are followed (tpk_opt.model.stall)
+@pytest.mark.extended  # about 30 s: the launches stall and are followed (tpk_opt.model.stall)
 @pytest.mark.xfail(strict=True, reason="a known gap (issue 42): the builder's no-exit row looks for a more closed "
                    "count that gets the vehicle out only where the open valve is over the limit "
                    "(optimiser.confirm.most_open_safe_exit); here it is under it, and the gate's search finds "

@@ -181,7 +181,7 @@ def _regressions():
 #: a minute, and gating their rows 10-40 s), and so do 4 and 5 (the default suite's time).
 DEFAULT_SEEDS = range(2, 4)
 #: Of those, the seeds whose deep rows stall in the tube: followed to their end (tpk_opt.model.stall), the
-#: rows are set from adaptive launches (about 40 s): in the slow job.
+#: rows are set from adaptive launches (about 40 s): with -m extended.
 STALLING_SEEDS = (2,)
 #: Seeds of slow launches, with -m extended (4 and 5 were in the slow job: their launches stall and, followed
 #: to their end, took minutes in it; 0 and 1, 26-30 s each before the stalls were followed).
@@ -189,7 +189,7 @@ SLOW_SEED_MODEL_SEEDS = (4, 5)
 EXTENDED_SLOW_SEEDS = (0, 1)
 
 
-@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.slow) if s in STALLING_SEEDS else s
+@pytest.mark.parametrize("seed", [pytest.param(s, marks=pytest.mark.extended) if s in STALLING_SEEDS else s
                                   for s in DEFAULT_SEEDS])
 def test_fuzzed_launchers(seed):
     """The default run's cases: the seed model, unrefined tables (a variant can make one case cost
