@@ -44,7 +44,8 @@ ZOO = {
 }
 QUICK = ("short-stroke-12mps", "small-100mm-8kg", "slow-6mps")
 #: Beyond CI's budget (about 1-2 min each on this machine): run with -m extended.
-LONG = ("light-8kg-90g-holdback-4kN", "limit-30g", "light-5kg-200g", "past-the-reach", "coarse-motor-60g", "tube-324mm", "real-air")
+LONG = ("light-8kg-90g-holdback-4kN", "limit-30g", "light-5kg-200g", "past-the-reach", "coarse-motor-60g",
+        "tube-324mm", "real-air")
 #: The builder's known failures on its own complete check, with the reason (strict: a fix makes them fail).
 KNOWN = {"coarse-motor-60g": "the 1-D refinement's insertion budget (4 rows per requested row) runs out: a motor "
                              "whose step is worth 0.5 m/s needs two rows at every change of the best step count, "
