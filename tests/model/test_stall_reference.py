@@ -96,7 +96,7 @@ CASES = {
     "holdback-50kN-450m": (dict(release_force_n=50000.0), 450.0),
     "light-5kg-550m-time-limit": (dict(vehicle_mass_kg=5.0), 550.0),
 }
-SLOW_CASES = ("light-5kg-550m-time-limit",)
+EXTENDED_CASES = ("light-5kg-550m-time-limit",)
 #: What the reference gives (rtol 1e-12): status, stalls, exit speed [m/s] (None: no exit), how it ends.
 EXPECTED = {
     "open-380m": ("ok", 0, 2.9070, "exit"),
@@ -122,7 +122,7 @@ def plain(name):
 
 
 def params(names):
-    return [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_CASES else n for n in names]
+    return [pytest.param(n, marks=pytest.mark.extended) if n in EXTENDED_CASES else n for n in names]
 
 
 _CACHE = {}

@@ -60,7 +60,7 @@ def _flow(step, y, p, t_from, t_to):
 def _flow_jacobian(launcher):
     """``(p, H) -> (s(H), ds(H)/dp)`` from the initial state, a CasADi Function."""
     model = launch_model(launcher)
-    _, step = _integrators(launcher)
+    _, step = _integrators(launcher, bounded=False)
     p = ca.MX.sym("p", len(PARAMETERS))
     h = ca.MX.sym("h")
     scale = ca.DM(model.scale)
@@ -73,7 +73,7 @@ def _held_flow_jacobian(launcher):
     """``(p, t_r, H) -> (s(H), ds(H)/dp, dt_r/dp)``: the flow of a launch whose holdback lets go at
     ``t_r`` [s] (the hold, then the motion for ``H - t_r``), with the release's own sensitivity."""
     model = launch_model(launcher)
-    _, step = _integrators(launcher)
+    _, step = _integrators(launcher, bounded=False)
     p, t_r, h = ca.MX.sym("p", len(PARAMETERS)), ca.MX.sym("t_r"), ca.MX.sym("h")
     scale = ca.DM(model.scale)
     y_r = _flow(step, model.initial(p) / scale, held(p), 0.0, t_r)

@@ -45,13 +45,20 @@ from tpk_opt.model.launch_result import LaunchResult, checked_result, histories_
 N_SAMPLES = 400
 #: Integrator settings of every simulation (adaptive, tight).
 _TOLERANCES = {"abstol": 1e-12, "reltol": 1e-10, "max_num_steps": 200000, "disable_internal_warnings": True}
-#: CVODES settings by method: Adams-Moulton with functional iteration (non-stiff, tried first) and
-#: BDF with Newton iteration (stiff launches: a valve far larger than the chamber it fills).
+#: Steps Adams may take between two samples of a launch's search before the launch is taken as stiff
+#: and integrated by BDF from its start (the launchers of the tests' zoo take at most about 40; a stiff
+#: one, a valve far larger than a small cylinder, took a few hundred to tens of thousands, 17 s a launch
+#: where BDF takes 0.4 s).
+ADAMS_MAX_STEPS_PER_SAMPLE = 500
+#: Adams-Moulton with functional iteration over a whole integration, unbounded but by the tolerances'
+#: step limit (the schedule's simulation and the sensitivities integrate a launch in one interval).
+CVODES_OPTIONS = {**_TOLERANCES, "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"}
+#: CVODES settings of the adaptive launch by method, tried in order: Adams (non-stiff) with at most
+#: :data:`ADAMS_MAX_STEPS_PER_SAMPLE` steps between two samples, then BDF with Newton iteration.
 CVODES_METHODS = {
-    "adams": {**_TOLERANCES, "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"},
+    "adams": {**CVODES_OPTIONS, "max_num_steps": ADAMS_MAX_STEPS_PER_SAMPLE},
     "bdf": {**_TOLERANCES, "linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton"},
 }
-CVODES_OPTIONS = CVODES_METHODS["adams"]
 #: Longest launch searched before a launch is declared ``no-exit`` [s].
 MAX_LAUNCH_TIME_S = 60.0
 
@@ -59,17 +66,20 @@ MAX_LAUNCH_TIME_S = 60.0
 _THREAD = threading.local()
 
 
-def _integrators(launcher, method="adams"):
+def _integrators(launcher, method="adams", bounded=True):
     """The launch's CVODES integrators, built once per launcher, method and thread
-    (a CasADi integrator's memory must not be shared by concurrent calls)."""
+    (a CasADi integrator's memory must not be shared by concurrent calls); ``bounded=False``: without
+    the search's step limit between samples (an integration over a whole launch in one interval)."""
     cache = getattr(_THREAD, "integrators", None)
     if cache is None:
         cache = _THREAD.integrators = {}
-    key = (launcher, method)
+    key = (launcher, method, bounded)
     if key not in cache:
         if len(cache) >= 16:
             cache.pop(next(iter(cache)))
-        cache[key] = _build_integrators(launcher, CVODES_METHODS[method])
+        options = CVODES_METHODS[method] if bounded else {**CVODES_METHODS[method],
+                                                           "max_num_steps": _TOLERANCES["max_num_steps"]}
+        cache[key] = _build_integrators(launcher, options)
     return cache[key]
 
 

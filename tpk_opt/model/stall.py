@@ -45,8 +45,19 @@ MAX_STALLS = 1000
 #: a few cm/s: a launch that failed) is ``no-exit``; about 0.3 s of computing for the longest such launches.
 FOLLOW_TIME_S = 2.0
 #: A vehicle at rest whose drive changes by less than this share of ``max(F_f, 1 N)`` over a whole
-#: search segment without moving has come to rest for good.
+#: search segment (of at least the launch's first horizon) without moving has come to rest for good.
 REST_CHANGE = 1e-9
+#: A turning point repeats the one of its kind before it where the travel agrees to this share of the
+#: stroke and the cylinder's and the chamber's gas to this share of their mass: twenty times the
+#: integration's own scatter of a swing (about 5e-11 at the tolerances of
+#: :data:`tpk_opt.model.simulate.CVODES_METHODS`), so that the swing is caught where the valve's
+#: exchange has decayed to it, whatever the method or the search's samples. A vehicle whose turning
+#: point moves by less than that each swing stays at least ``1 - 1e-6`` of the stroke from the
+#: muzzle within :data:`MAX_STALLS` swings.
+REPEAT_TOLERANCE = 1e-9
+#: A phase after the first is searched from this many times the duration of the phase before it on (at
+#: most the launch's first horizon), doubled until an event is found.
+PHASE_HORIZON_FACTOR = 4.0
 FORWARD, BACK, STUCK = "forward", "back", "stuck"
 
 
@@ -113,27 +124,29 @@ def _at_rest(run, y, stops=False):
 
 
 def _repeats(run, before, now):
-    """Whether a turning point repeats the one of the same kind before it: the same travel (to 1e-9 of
-    the stroke) with the same gas in the cylinder and the chamber (to 1e-12): no gas has crossed the
-    valve over a whole swing, so the launch has become a periodic swing that never reaches the muzzle."""
+    """Whether a turning point repeats the one of the same kind before it: the same travel and the same
+    gas in the cylinder and the chamber (to :data:`REPEAT_TOLERANCE`): no gas has crossed the valve over
+    a whole swing, so the launch has become a periodic swing that never reaches the muzzle."""
     x, scale = STATE.x_m, run.scale
-    same_gas = all(abs(now[i] - before[i]) <= 1e-12 * abs(now[i]) for i in (STATE.m1_kg, STATE.m2_kg))
-    return same_gas and abs(now[x] - before[x]) * scale[x] <= 1e-9 * run.launcher.stroke_m
+    same_gas = all(abs(now[i] - before[i]) <= REPEAT_TOLERANCE * abs(now[i]) for i in (STATE.m1_kg, STATE.m2_kg))
+    return same_gas and abs(now[x] - before[x]) * scale[x] <= REPEAT_TOLERANCE * run.launcher.stroke_m
 
 
-def _resting(run, phase, y_from, y_to):
-    """Whether a vehicle at rest over a whole segment (stuck, or on its stops) has come to rest for good."""
+def _resting(run, phase, y_from, y_to, horizon):
+    """Whether a vehicle at rest over a whole segment of ``horizon`` [s] (stuck, or on its stops) has come
+    to rest for good (judged on segments at least as long as the launch's first horizon)."""
     at_rest = phase == STUCK or (y_to[STATE.x_m] <= 0.0 and y_to[STATE.v_mps] <= 0.0)
-    if not at_rest:
+    if not at_rest or horizon < run.horizon_guess():
         return False
     change = abs(float(np.diff(_drive(run, np.column_stack([y_from, y_to])))[0]))
     return change < REST_CHANGE * max(run.p[PARAM.friction_force_n], 1.0)
 
 
-def _phase(run, phase, p, t0, y, max_time_s, samples):
+def _phase(run, phase, p, t0, y, max_time_s, samples, horizon):
     """``(segment, t, y, what)``: one phase integrated from ``(t0, y)`` to its first event (``what``:
-    the event's name), or to rest for good (``"rest"``) or the time limit (``"time"``)."""
-    checks, horizon = _events(run, phase), run.horizon_guess()
+    the event's name), or to rest for good (``"rest"``) or the time limit (``"time"``), searched over
+    segments of ``samples`` samples from ``horizon`` [s] on, each twice the one before."""
+    checks = _events(run, phase)
     times, states = [np.array([t0])], [y[:, None]]
     while t0 < max_time_s:
         ys = run.samples(y, horizon, p)
@@ -160,7 +173,7 @@ def _phase(run, phase, p, t0, y, max_time_s, samples):
             return Segment(phase, np.concatenate(times), np.hstack(states)), t_start + delta, y_event, name
         times.append(t0 + dt * np.arange(1, samples + 1))
         states.append(ys)
-        if _resting(run, phase, y, ys[:, -1]):
+        if _resting(run, phase, y, ys[:, -1], horizon):
             return Segment(phase, np.concatenate(times), np.hstack(states)), t0 + horizon, ys[:, -1], "rest"
         t0, y, horizon = t0 + horizon, ys[:, -1], 2.0 * horizon
     return Segment(phase, np.concatenate(times), np.hstack(states)), t0, y, "time"
@@ -192,9 +205,14 @@ def follow(run, t_prev, y_prev, dt, motion, max_time_s, samples):
     max_time_s = min(max_time_s, t + FOLLOW_TIME_S)
     segments = [Segment(FORWARD, np.append(motion[0], t), np.column_stack([motion[1], y]))]
     stalls, phase, last = 1, _decide(run, y), {"stall": y}
+    horizon = run.horizon_guess()
     while True:
-        segment, t, y, what = _phase(run, phase, params[phase], t, y, max_time_s, samples)
+        t_from = t
+        segment, t, y, what = _phase(run, phase, params[phase], t, y, max_time_s, samples, horizon)
         segments.append(segment)
+        # the next phase searched from about as long as this one lasted (a swing repeats its length)
+        horizon = min(run.horizon_guess(), max(PHASE_HORIZON_FACTOR * (t - t_from),
+                                               run.horizon_guess() / samples))
         if what == "exit":
             return Followed(segments, stalls, (t, y))
         x_m = y[STATE.x_m] * run.scale[STATE.x_m]
