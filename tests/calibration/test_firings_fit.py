@@ -44,6 +44,7 @@ def test_exact_firings_recover_area_and_friction(launcher):
     assert fit.rows[0]["model_status"] == "ok" and fit.rows[0]["cylinder_pressure_bar"] == 220
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_firing_that_stayed_in_the_tube_is_honoured(launcher):
     # at 600 m the true launcher's vehicle does not leave the tube (it stalls and comes to rest for good at
     # 0.89 m; at 400-500 m it stalls and is driven out again, tpk_opt.model.stall): the fit keeps it so
@@ -65,6 +66,7 @@ def test_a_contradicted_outcome_is_reported_not_hidden(launcher):
     assert "line 21: the vehicle stayed in the tube" in fit.message
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_pair_the_flow_cannot_separate_is_reported(launcher):
     # fully open, the flow depends on mu*A only: the data identify the product
     fit = calibrate(launcher, campaign(launcher, {"valve_area_max_mm2": 52.0}),
@@ -120,6 +122,7 @@ def _write(tmp_path, firings):
     return path
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_cli_fits_a_firings_file_and_writes_the_box_it_supports(capsys, tmp_path, launcher):
     data = _write(tmp_path, campaign(launcher))
     box = tmp_path / "box.toml"
@@ -156,6 +159,7 @@ def test_cli_bad_fit_requests(capsys, argv, fragment):
     assert code == 2 and fragment in err, err
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_cli_reports_a_non_identifiable_fit_and_writes_nothing(capsys, tmp_path):
     out_file = tmp_path / "c.toml"
     code, out, err = run(capsys, "calibrate", "--fit", "valve_area_max_mm2", "--fit", "discharge_coefficient",

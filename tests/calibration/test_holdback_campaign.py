@@ -20,6 +20,7 @@ def test_without_the_release_force_the_campaign_is_a_misfit(capsys):
     assert code == 1 and result["status"] == "misfit" and result["chi2"] > 1000
 
 
+@pytest.mark.extended  # CI's budget (10 minutes): -m extended
 def test_with_the_release_force_every_interval_holds_the_truth(capsys):
     code, out, _ = run(capsys, "calibrate", *DATA, "--fit", "release_force_n", "--json", "-q")
     result = json.loads(out)

@@ -259,6 +259,7 @@ def test_cli_noise_flag_and_its_errors(capsys, tmp_path, launcher):
     assert code == 2 and "argument --noise: with --plan only for the firings already made (--data)" in err
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_ramp_longer_than_every_firing_identifies_the_ramps_rate(launcher):
     # every firing ends before the main valve is fully open (0.2 s ramp, exits at 0.13-0.17 s): the flow
     # area is A_max t / T, so the firings identify A_max / T, with the interval of A_max fitted alone at T

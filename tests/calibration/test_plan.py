@@ -92,6 +92,7 @@ def _speed(launcher, firing, **change):
     return simulate(la, firing.pressure_bar, area).exit_speed_mps
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_the_next_firing_is_the_one_a_brute_force_search_picks(launcher, candidates):
     # two firings made already; the plan's next one must maximise det(F0 + F_c) over the candidates,
     # each information computed here by central differences of the adaptive simulation
@@ -119,6 +120,7 @@ def test_bad_plans_are_one_line_errors(launcher, candidates):
         plan_firings(launcher, candidates, KEYS, 0)
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_cli_writes_a_plan_to_fill_in_and_the_filled_plan_calibrates(capsys, tmp_path, launcher):
     out = tmp_path / "plan.csv"
     code, text, err = run(capsys, "calibrate", "--plan", "4", "--valve-steps", "0:2000:1000", "--measure",

@@ -197,6 +197,7 @@ def test_the_answer_is_held_exactly_to_its_bounds_and_reported_binding():
                                             "chamber_volume_m3 at its upper bound 0.005 m3"]
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_design_at_the_plausible_limit_is_held_there_not_blamed_on_the_user(capsys):
     code, out, err = run(capsys, "design", "--free", "cylinder_pressure_bar", "--free", "chamber_volume_m3",
                          "--minimize", "chamber_volume_m3", "--pressures", "2:2:1", "--json", "-q")
@@ -291,6 +292,7 @@ def test_a_negative_range_gets_its_own_message(capsys, argv, message):
 
 
 # ---------------------------------------------------------------- bounded work far past the launcher
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_design_over_depths_out_of_reach_is_infeasible_without_the_joint_problem(capsys):
     start = time.monotonic()
     code, out, err = run(capsys, "design", "--free", "chamber_volume_m3", "--minimize", "chamber_volume_m3",

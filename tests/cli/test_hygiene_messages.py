@@ -188,7 +188,7 @@ def test_a_free_charge_gets_a_default_lower_bound_above_the_deepest_outboard_pre
         charge_bounds(launcher, free, {"cylinder_pressure_bar": (22.0, 30.0)}, {}, 40.0)
 
 
-@pytest.mark.slow
+@pytest.mark.extended  # CI's budget (10 minutes): -m extended
 def test_five_free_keys_without_bounds_design(capsys):
     code, out, err = run(capsys, "design", *FIVE_KEYS, "--depths", "10:190:60", "-q")
     assert code == 0 and out.startswith("design: optimal") and "argument --bounds" not in err

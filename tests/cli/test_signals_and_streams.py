@@ -198,6 +198,7 @@ def test_a_closed_stdout_is_exit_4():
     assert (code, err) == (4, "tpk-opt: cannot write the result to stdout (stdout is closed)\n")
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 @pytest.mark.parametrize("stderr", ["closed", "full"])
 def test_a_closed_or_full_stderr_does_not_change_the_verdict_or_the_files(stderr, tmp_path):
     with open("/dev/full", "w") as full:
@@ -259,6 +260,7 @@ def test_table_json_with_a_file_prints_the_summary_and_writes_the_files_format(c
     assert sum(summary["statuses"].values()) == 3 and path.read_text().startswith("#")
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_export_json_puts_no_header_on_stdout(capsys, tmp_path):
     import json
 

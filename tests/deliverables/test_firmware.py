@@ -89,6 +89,7 @@ def test_a_broken_header_fails_the_self_test():
     assert ok is False and "differ" in message
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_2d_table_goes_from_table_to_check_export_and_report(capsys, tmp_path):
     """The chain a user runs: a depth x temperature table, its check, the C header with its
     self-test, the JSON grid and the report (with the heat map)."""

@@ -70,6 +70,7 @@ def test_only_plotting_and_cli_know_matplotlib():
                      "deliverables/figure_layout.py", "deliverables/plotting.py"]
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_cli_plot_dirs(tmp_path, capsys):
     assert main(["simulate", "--pressure", "5", "--plot", str(tmp_path / "s")]) == 0
     assert main(["table", "--pressures", "4:5:1", "--plot", str(tmp_path / "t")]) == 0

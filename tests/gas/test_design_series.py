@@ -169,7 +169,7 @@ def test_the_compiled_form_computes_the_same_numbers():
     assert np.array_equal(c, shooter.with_series(columns([RowParameters.of(REAL, 2.0)]))[-len(c):, 0])
 
 
-@pytest.mark.slow
+@pytest.mark.extended  # CI's budget (10 minutes): -m extended
 def test_a_table_on_the_series_has_the_exact_models_settings(monkeypatch):
     """The same motor steps and statuses at 2, 6 and 10 bar as a table on the exact model, its
     figures within 2e-5 m/s and 1e-4 g (slow: the valve-limited 10 bar row is scanned over the

@@ -225,6 +225,7 @@ def edit_meta(src, dst, change):
     return dst
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_table_built_for_other_limits_fails_against_the_pinned_config(capsys, tmp_path):
     loose = _toml(tmp_path, "[mission]\nmax_overload_g = 200\ntarget_speed_mps = 30\n", "loose.toml")
     path = tmp_path / "loose.csv"
@@ -248,7 +249,7 @@ def test_editing_only_the_meta_line_does_not_loosen_the_gate(capsys, fresh, tmp_
     assert "meta.limits.max_overload_g: table 200.0, configuration 70.0" in out
 
 
-@pytest.mark.slow  # the default suite's time: 4-7 s here
+@pytest.mark.extended  # CI's budget (10 minutes): -m extended
 def test_zeroed_tolerances_do_not_pass_the_robust_check(capsys, fresh, tmp_path):
     def zero(meta):
         meta["config"]["tolerances"] = {k: 0 for k in meta["config"]["tolerances"]}
@@ -359,8 +360,8 @@ def test_shipped_table_passes_with_no_excused_point(capsys):
 
 
 @pytest.mark.parametrize("config, grid", [
-    # slow: 15 inserted rows resolve a jump of the best setting between branches down to 1 mm (about 16 s)
-    pytest.param("[mission]\nmax_overload_g = 30\n", ["--pressures", "7:11:2"], marks=pytest.mark.slow),
+    # extended: 15 inserted rows resolve a jump of the best setting between branches down to 1 mm (about 22 s)
+    pytest.param("[mission]\nmax_overload_g = 30\n", ["--pressures", "7:11:2"], marks=pytest.mark.extended),
     pytest.param("", ["--depths", "150:200:25"], marks=pytest.mark.slow)])  # 5 s: the default suite's time
 def test_hard_tables_are_written_complete_and_pass(capsys, tmp_path, config, grid):
     cfg = _toml(tmp_path, config)

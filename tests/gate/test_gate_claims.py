@@ -100,6 +100,7 @@ def test_every_row_more_closed_fails(la, shipped):
     assert failing_rows == {r["depth_m"] for r in table.rows[:9]}
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_check_and_report_give_the_same_verdict(capsys, la, three_rows, tmp_path):
     table = copy.deepcopy(three_rows)
     for i in range(3):
@@ -114,6 +115,7 @@ def test_check_and_report_give_the_same_verdict(capsys, la, three_rows, tmp_path
     assert code == 1 and "FAIL: 8 violation(s)" in html.read_text()  # the report shows check's verdict
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_rows_far_too_fast_fail_whatever_they_claim(la, shipped):
     table = copy.deepcopy(shipped)
     sim = Resimulator(la, la.max_overload_g, robust=False)
@@ -150,6 +152,7 @@ def test_the_shipped_tables_pass_with_nothing_excused(la, shipped):
     assert all(p.motor_steps == 0 for p in searched)
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_the_search_finds_the_best_safe_setting_of_a_dense_scan(la):
     """Where the speed is not monotone in the opening (30 g limit, 7.52 bar: a slow launch stalls and
     re-accelerates) the branch and bound finds the best safe step of a scan of every third step."""
@@ -163,6 +166,7 @@ def test_the_search_finds_the_best_safe_setting_of_a_dense_scan(la):
     assert best.evaluations < 120  # a few dozen launches, not a scan
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_2d_columns_far_apart_fail_where_the_interpolation_exceeds_the_limit(la):
     table = build_table(la, depths_m=[60.0], temperatures_k=[250.0, 390.0], refine=False)
     rows = validate(table, la)
@@ -234,7 +238,7 @@ SEARCH_FUZZ = [f"fuzz {s}" for s in os.environ.get("TPK_OPT_SEARCH_FUZZ", "").sp
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["30 g, 7.52 bar"] + SEARCH_FUZZ)
+@pytest.mark.parametrize("case", [pytest.param("30 g, 7.52 bar", marks=pytest.mark.extended)] + SEARCH_FUZZ)
 def test_the_search_is_never_beaten_by_a_scan_of_every_fourth_step(case):
     """The branch and bound against a scan of every fourth step count of the whole range (about
     1,300 launches a case; fuzzed launchers 3 and 7 passed at every second step): no scanned safe

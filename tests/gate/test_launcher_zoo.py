@@ -4,7 +4,7 @@ For each: the table passes its own default (complete) check, and an independent 
 at 40 millimetres between rows drawn at random (seeded), the adaptive simulation of the steps the
 carrier applies there (:func:`tpk_opt.config.tablefile.carrier_steps`, computed here) is under the
 overload limit, and between two ``ok`` rows within the gate's speed tolerance of the target. The
-default suite holds the three quickest; three in the slow job, seven with -m extended.
+default suite holds the three quickest; two in the slow job, eight with -m extended.
 """
 import random
 
@@ -44,8 +44,8 @@ ZOO = {
 }
 QUICK = ("short-stroke-12mps", "small-100mm-8kg", "slow-6mps")
 #: Beyond CI's budget (about 1-2 min each on this machine): run with -m extended.
-LONG = ("light-8kg-90g-holdback-4kN", "limit-30g", "light-5kg-200g", "past-the-reach", "coarse-motor-60g",
-        "tube-324mm", "real-air")
+LONG = ("holdback-8kN-ramp-10ms", "light-8kg-90g-holdback-4kN", "limit-30g", "light-5kg-200g", "past-the-reach",
+        "coarse-motor-60g", "tube-324mm", "real-air")
 #: The builder's known failures on its own complete check, with the reason (strict: a fix makes them fail).
 KNOWN = {"coarse-motor-60g": "the 1-D refinement's insertion budget (4 rows per requested row) runs out: a motor "
                              "whose step is worth 0.5 m/s needs two rows at every change of the best step count, "

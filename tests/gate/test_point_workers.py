@@ -31,6 +31,7 @@ def _tampered(tmp_path):
     return edit_csv(DEFAULT_TABLE, tmp_path / "tampered.csv", change)
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 @pytest.mark.parametrize("tampered", [False, True])
 def test_the_workers_report_is_the_serial_report(launcher, tmp_path, tampered):
     table = read_table(_tampered(tmp_path) if tampered else DEFAULT_TABLE)

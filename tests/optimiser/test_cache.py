@@ -38,6 +38,7 @@ def fake_entry(root, launcher, content=b"\x7fELF not really a library", **meta_c
     return entry
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_key_depends_on_the_geometry_not_on_the_parameters(launcher):
     base = cache.key(functions(launcher))
     for change in (dict(vehicle_mass_kg=25.0), dict(cylinder_pressure_bar=200.0), dict(stroke_m=0.9),

@@ -222,11 +222,7 @@ def test_a_throttled_launch_is_confirmed_whatever_its_speed(launcher):
     assert not confirm.is_throttled(launcher, setting, dict(row, exit_time_s=None))
 
 
-@pytest.mark.extended  # about 30 s: the launches stall and are followed (tpk_opt.model.stall)
-@pytest.mark.xfail(strict=True, reason="a known gap (issue 42): the builder's no-exit row looks for a more closed "
-                   "count that gets the vehicle out only where the open valve is over the limit "
-                   "(optimiser.confirm.most_open_safe_exit); here it is under it, and the gate's search finds "
-                   "such a count")
+@pytest.mark.slow  # about 10 s: the launches stall and are followed (tpk_opt.model.stall)
 def test_a_row_whose_open_valve_stalls_is_settled_where_a_more_closed_valve_gets_the_vehicle_out():
     """A 3.0 m stroke at 222.7 m: fully open the vehicle swings in the tube for good (its stalls followed,
     tpk_opt.model.stall), while at about 100-230 steps it leaves at a few tenths of a m/s under the limit

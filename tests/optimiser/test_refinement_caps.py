@@ -10,6 +10,7 @@ from tpk_opt.optimiser import refine
 from tpk_opt.optimiser.table import build_table
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_budget_that_cuts_the_refinement_short_is_said(monkeypatch):
     """The default launcher between 10 and 98 m every 44 m needs rows inserted (its midpoints miss the
     target by more than the tolerance); with no budget for them the refinement stops and says so."""

@@ -21,6 +21,7 @@ def test_robust_table_safe_at_every_corner_by_independent_resimulation(launcher,
         assert row["worst_overload_g"] == pytest.approx(pt.worst_overload_g, abs=0.05)
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_robustness_costs_speed_where_the_margin_is_small(launcher, robust_table):
     nominal = {r["pressure_bar"]: r for r in build_table(launcher, refine=False).rows}
     requested = robust_table.meta["grid"]["requested_depths_m"]
@@ -43,7 +44,7 @@ def test_nominal_table_fails_the_robust_check(capsys):
     assert code == 1 and "robust: peak overload" in out and "at 277 steps" in out
 
 
-@pytest.mark.slow  # the default suite's time: 4-7 s here
+@pytest.mark.extended  # CI's budget (10 minutes): -m extended
 def test_robust_table_cli_and_check_cli(capsys, tmp_path):
     path = tmp_path / "robust.csv"
     assert run(capsys, "table", "--pressures", "9:10:1", "--robust", "-o", path)[0] == 0

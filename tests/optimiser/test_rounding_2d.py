@@ -94,6 +94,7 @@ def test_points_between_columns_pass_only_where_the_adaptive_launch_is_under_the
     assert over_margin > 0
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_pair_of_columns_is_flagged_where_a_temperature_between_is_over_the_limit(la45, columns):
     """Along each row depth between two columns, the adaptive launch at the carrier's steps at every
     tenth of a kelvin (what the gate bounds): :func:`judge_temperature_runs` flags every pair of

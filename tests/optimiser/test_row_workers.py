@@ -8,6 +8,7 @@ from tpk_opt.optimiser import row_workers
 from tpk_opt.optimiser.table import validate_workers
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_the_workers_table_is_the_one_process_table(launcher, monkeypatch):
     """Depths 10, 40, 70, 98 m (rows inserted where the carrier would miss: batches of several depths
     at the requested grid and the first levels): the same depths, steps and statuses, and the figures

@@ -78,6 +78,7 @@ def test_a_slow_actuator_tends_to_the_fixed_setting_and_faster_is_better(six_bar
     assert fast.peak_overload_g < 0.4 * fast.fixed_peak_overload_g
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_fast_actuator_approaches_the_constant_acceleration_bound(launcher):
     bound = constant_acceleration_bound_g(launcher.target_speed_mps, launcher.stroke_m)
     assert bound == pytest.approx(18.9 ** 2 / (2 * launcher.stroke_m * 9.80665))
@@ -86,6 +87,7 @@ def test_a_fast_actuator_approaches_the_constant_acceleration_bound(launcher):
     assert bound - 0.01 <= r.resim_peak_overload_g <= bound + 0.1
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_under_a_limit_the_schedule_comes_closest_to_the_target(launcher):
     capped = schedule(launcher, 6.0, 100.0, max_overload_g=40.0)
     assert capped.status == "speed-limited"

@@ -58,6 +58,7 @@ def test_without_a_holdback_there_is_no_release(launcher):
     assert launch.success and launch.release_time_s is None
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_latch_that_never_lets_go(launcher, capsys, tmp_path):
     """R above what the charge can push (the chamber and cylinder level off at 1.85e5 N at 6 bar): the
     re-simulation is a no-exit saying so, the schedule infeasible without a problem solved, the command

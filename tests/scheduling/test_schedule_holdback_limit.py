@@ -25,6 +25,7 @@ def test_the_release_overload(launcher):
     assert release_overload_g(0.0, 0.0, 20.0) == 0.0
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 @pytest.mark.parametrize("limit", [25.0])
 def test_a_limit_below_the_release_overload_is_infeasible_in_one_line(launcher, capsys, tmp_path, limit):
     """5 kN lets the 20 kg vehicle go at 25.49 g whatever the valve does: a limit of 25 g is

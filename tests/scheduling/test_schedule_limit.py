@@ -57,7 +57,7 @@ def test_an_ok_schedule_never_tries_the_second_barrier(launcher, barriers):
     assert r.resim_peak_overload_g == pytest.approx(47.919, abs=0.01)
 
 
-@pytest.mark.slow  # 5 s
+@pytest.mark.extended  # CI's budget (10 minutes): -m extended
 def test_a_trade_off_keeps_the_default_barriers_warm_start(launcher, barriers):
     """The second barrier's answer is no rate's warm start: a trade-off's 1000 deg/s row (ok with the
     default barrier from the 300 deg/s row's default answer) is as it was, the 300 deg/s row now ok."""

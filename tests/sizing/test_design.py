@@ -117,6 +117,7 @@ def test_valve_area_alone_cannot_serve_11_bar(launcher):
     assert "11 bar" in result.message and "reaches at best" in result.message
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_bounds_that_bind(launcher):
     """A lower bound above the smallest stroke that works holds the design (still optimal); an upper
     bound below the chamber volume that works makes the request infeasible at 11 bar."""
@@ -176,6 +177,7 @@ def test_measured_valve_keeps_its_area(tmp_path):
         design(Launcher.from_toml(toml), ["valve_area_max_mm2"], "valve_area_max_mm2")
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_cli_design_writes_table_and_configuration_the_gate_passes(capsys, tmp_path):
     table, config = tmp_path / "d.csv", tmp_path / "d.toml"
     code, out, _ = run(capsys, "design", "--free", "chamber_volume_m3", "--minimize", "chamber_volume_m3",
@@ -212,7 +214,7 @@ def test_cli_bad_input_exit_2(capsys, argv, fragment):
     assert code == 2 and fragment in err and len(err.strip().splitlines()) == 1 and out == ""
 
 
-@pytest.mark.slow
+@pytest.mark.extended  # CI's budget (10 minutes): -m extended
 def test_robust_design_keeps_every_corner(launcher):
     """With --robust the charge and the chamber together serve the range at every tolerance corner:
     the robust table at the design is all ok and the gate's corner check passes."""

@@ -115,6 +115,7 @@ def test_montecarlo_plot(capsys, tmp_path):
     assert code == 2 and "argument --plot" in err and "is a file" in err and out == ""
 
 
+@pytest.mark.slow  # CI's budget: the default suite runs in 2 minutes
 def test_a_dask_cluster_runs_the_chunks(launcher):
     """With the dask extra: a real LocalCluster of two worker processes gives the same samples."""
     distributed = pytest.importorskip("distributed")

@@ -159,25 +159,43 @@ def _rescanned(launcher, setting, launches, scan, row_at):
     :data:`VERIFIED` best safe step counts of the fine grid's scan and at :data:`PROBES` step counts
     spread over the range; the safe one nearest the target, with its adaptive figures. Where a launch
     among them stalls in the tube (:mod:`tpk_opt.model.stall`: the speed then rises and falls with the
-    opening, and the design path, which does not follow a stall, ranks nothing), :data:`STALL_PROBES`
-    step counts are spread instead and the best few refined (:func:`_pattern_search`)."""
+    opening, and the design path, which does not follow a stall, ranks nothing), the best is searched
+    for by :func:`_best_of_stalling` instead."""
     top = launcher.max_motor_steps - 1
     ranked = scan(setting)
     for k in [k for _, k in ranked[:VERIFIED]] + [round(j * top / (PROBES - 1)) for j in range(PROBES)]:
         launches(k)
-    stalling = any(launch is not None and launch.stalls for launch in launches.launches.values())
-    if stalling:
-        for k in (round(j * top / (STALL_PROBES - 1)) for j in range(STALL_PROBES)):
-            launches(k)
-    judged = {k: (miss_mps(launches.shot(k), setting.target_speed_mps, setting.max_overload_g), launches.shot(k))
-              for k in launches.launches}
-    safe = sorted((miss, k) for k, (miss, _) in judged.items() if miss is not None)
-    if not safe:  # nothing safe exits: no exit fully open, or the most closed exiting step
+    if any(launch is not None and launch.stalls for launch in launches.launches.values()):
+        best = _best_of_stalling(launcher, setting, launches)
+        if best is None:  # nothing safe exits: no exit fully open, or the most closed exiting step
+            return _without_safe_setting(launcher, setting, launches, row_at)
+        return _settled(launcher, setting, launches, best, row_at)
+    safe = _safe_launched(setting, launches)
+    if not safe:
         return _without_safe_setting(launcher, setting, launches, row_at)
-    if stalling:
-        spacing = max(top // (STALL_PROBES - 1), 1)
-        safe = sorted(_pattern_search(launcher, setting, launches, k, spacing) for _, k in safe[:STALL_REFINED])
     return _settled(launcher, setting, launches, safe[0][1], row_at)
+
+
+def _safe_launched(setting, launches):
+    """``[(miss, steps)]`` of the step counts launched so far that exit under the limit, nearest the target first."""
+    target, limit = setting.target_speed_mps, setting.max_overload_g
+    judged = ((miss_mps(launches.shot(k), target, limit), k) for k in launches.launches)
+    return sorted((miss, k) for miss, k in judged if miss is not None)
+
+
+def _best_of_stalling(launcher, setting, launches):
+    """The best safe step count of a setting whose launches stall, else ``None``: :data:`STALL_PROBES`
+    step counts spread over the range (the speed rises and falls with the opening, and the design path,
+    which does not follow a stall, ranks nothing), the best :data:`STALL_REFINED` of those that exit under
+    the limit refined by :func:`_pattern_search`."""
+    top = launcher.max_motor_steps - 1
+    for k in (round(j * top / (STALL_PROBES - 1)) for j in range(STALL_PROBES)):
+        launches(k)
+    safe = _safe_launched(setting, launches)
+    if not safe:
+        return None
+    spacing = max(top // (STALL_PROBES - 1), 1)
+    return min(_pattern_search(launcher, setting, launches, k, spacing) for _, k in safe[:STALL_REFINED])[1]
 
 
 #: Step counts spread over the range where a row's launches stall (each an adaptive launch), and how many
@@ -309,18 +327,24 @@ def most_open_safe_exit(launcher, setting, launches):
 def no_exit_row(launcher, setting, launches, row_at):
     """The row of a setting whose open valve does not get the vehicle out of the tube.
 
-    Where a more closed step count gets the vehicle out under the limit (:func:`most_open_safe_exit`),
-    the row is settled there (:func:`_settled`). Otherwise it is ``no-exit``, at the setting that harms
-    least if the carrier fires anyway:
+    Where a more closed step count gets the vehicle out under the limit (:func:`most_open_safe_exit`
+    where the open valve is over the limit; where it is under it and the vehicle stalls, the probes of
+    :func:`_best_of_stalling`: a valve that fills the chamber more slowly can keep it moving), the row is
+    settled there (:func:`_settled`). Otherwise it is ``no-exit``, at the setting that harms least if
+    the carrier fires anyway:
     the open valve where its peak overload is under the limit (less the builder's margin), else the
     most closed step count that opens (the peak falls as the valve closes; rows there interpolate to
     it, and between them the carrier applies it too). The figures are the adaptive launch's peaks
     (no exit figures).
     """
     exiting = most_open_safe_exit(launcher, setting, launches)
+    top, open_launch = launcher.max_motor_steps - 1, launches(0)
+    if exiting is None and open_launch is not None and open_launch.stalls and (
+            open_launch.peak_overload_g <= safe_limit_g(setting.max_overload_g)
+            and open_launch.travel_ratio >= NEAR_EXIT_TRAVEL):
+        exiting = _best_of_stalling(launcher, setting, launches)
     if exiting is not None:
         return _settled(launcher, setting, launches, exiting, row_at)
-    top, open_launch = launcher.max_motor_steps - 1, launches(0)
     steps = 0 if open_launch.peak_overload_g <= safe_limit_g(setting.max_overload_g) else top
     launch = launches(steps)
     if launch is None or launch.success:  # only the open valve's verdict holds there
