@@ -244,20 +244,22 @@ def motion_margin(geometry, s, p, p2=None):
 def held(p):
     """The parameter vector ``p`` with a latch that never lets go (release force infinite): the
     dynamics of the hold, the vehicle on its stops and the chamber filling."""
-    return _with_release(p, math.inf)
+    return with_parameter(p, PARAM.release_force_n, math.inf)
 
 
 def released(p):
     """The parameter vector ``p`` once the latch has let go (release force 0): the motion after the
     release, the vehicle held by nothing but its friction."""
-    return _with_release(p, 0.0)
+    return with_parameter(p, PARAM.release_force_n, 0.0)
 
 
-def _with_release(p, value):
+def with_parameter(p, index, value):
+    """A copy of the parameter vector ``p`` (numbers or a CasADi symbol) with entry ``index`` (of
+    :data:`PARAM`) set to ``value``."""
     if isinstance(p, (ca.SX, ca.MX)):
-        return ca.vertcat(p[:PARAM.release_force_n], value, p[PARAM.release_force_n + 1:])
+        return ca.vertcat(p[:index], value, p[index + 1:])
     out = [float(v) for v in p]
-    out[PARAM.release_force_n] = value
+    out[index] = value
     return out
 
 

@@ -60,24 +60,13 @@ def find_release(run, p, max_time_s, samples):
         level off below the release force: the vehicle never leaves).
     """
     p_held = held(p)
-    t0, y, horizon = 0.0, run.y0, run.horizon_guess()
-    times, states = [np.zeros(1)], [run.y0[:, None]]
-    while t0 < max_time_s:
-        ys = run.samples(y, horizon, p_held)
-        dt = horizon / samples
-        above = np.nonzero(margins(run, ys, p) >= 0.0)[0]
-        if above.size:
-            k = above[0]
-            times.append(t0 + dt * np.arange(1, k + 1))
-            states.append(ys[:, :k])
-            start = y if k == 0 else ys[:, k - 1]
-            t_start = t0 + k * dt
-            delta, y_release = events.locate(run, start, t_start, dt, p_held,
-                                             lambda y: margins(run, y[:, None], p)[0], "the holdback's release")
-            times.append(np.array([t_start + delta]))
-            states.append(y_release[:, None])
-            return np.concatenate(times), np.hstack(states), True
-        times.append(t0 + dt * np.arange(1, samples + 1))
-        states.append(ys)
-        t0, y, horizon = t0 + horizon, ys[:, -1], 2.0 * horizon
-    return np.concatenate(times), np.hstack(states), False
+    found = events.search(run, run.y0, 0.0, run.horizon_guess(), p_held, {"release": lambda ys: margins(run, ys, p)},
+                          samples, max_time_s)
+    times, states = [np.zeros(1), *found.times], [run.y0[:, None], *found.states]
+    if not found.names:
+        return np.concatenate(times), np.hstack(states), False
+    delta, y_release = events.locate(run, found.before, found.t_before, found.dt, p_held,
+                                     lambda y: margins(run, y[:, None], p)[0], "the holdback's release")
+    times.append(np.array([found.t_before + delta]))
+    states.append(y_release[:, None])
+    return np.concatenate(times), np.hstack(states), True

@@ -27,7 +27,7 @@ from tpk_opt.config.valve import check_open_area
 from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.core.status import LaunchStatus
-from tpk_opt.model import holdback, stall
+from tpk_opt.model import events, holdback, stall
 from tpk_opt.model.dynamics import (
     PARAM,
     STATE,
@@ -164,34 +164,20 @@ class _Launch:
         Keeps the samples before the exit (``self.before``: times and scaled
         states) for the histories.
         """
-        x, v = STATE.x_m, STATE.v_mps
-        x_l = self.launcher.stroke_m / self.scale[x]
-        (t0, y), horizon = self.start(), self.horizon_guess()
-        times, states = [], []
-        while t0 < MAX_LAUNCH_TIME_S:
-            ys = self.samples(y, horizon)
-            dt = horizon / N_SAMPLES
-            crossed = np.nonzero(ys[x] >= x_l)[0]
-            back = np.nonzero((ys[v] < 0.0) & (ys[x] > 0.0))[0]
-            if back.size and (not crossed.size or back[0] < crossed[0]):  # a stall: followed to the end
-                k = back[0]
-                t_all = np.concatenate([[self.start()[0]], *times, t0 + dt * np.arange(1, k + 1)])
-                y_all = np.hstack([self.start()[1][:, None], *states, ys[:, :k]])
-                self.followed = stall.follow(self, t0 + k * dt, y if k == 0 else ys[:, k - 1], dt, (t_all, y_all),
-                                             MAX_LAUNCH_TIME_S, N_SAMPLES)
-                end = self.followed.exit
-                return (None, (t_all[-1], y_all[:, -1])) if end is None else end
-            if crossed.size:
-                k = crossed[0]
-                times.append(t0 + dt * np.arange(1, k + 1))
-                states.append(ys[:, :k])
-                self.before = (np.concatenate(times), np.hstack(states))
-                y_prev = y if k == 0 else ys[:, k - 1]
-                return self._newton_exit(y_prev, t0 + k * dt, dt)
-            times.append(t0 + dt * np.arange(1, N_SAMPLES + 1))
-            states.append(ys)
-            t0, y, horizon = t0 + horizon, ys[:, -1], 2.0 * horizon
-        return None, (t0, y)
+        t0, y = self.start()
+        found = events.search(self, y, t0, self.horizon_guess(), self.p, stall.forward_events(self), N_SAMPLES,
+                              MAX_LAUNCH_TIME_S)
+        if "exit" in found.names:  # at the same sample as a stall too: the vehicle is out first
+            self.before = (np.concatenate(found.times), np.hstack(found.states))
+            return self._newton_exit(found.before, found.t_before, found.dt)
+        if found.names:  # a stall: followed to the end
+            t_all = np.concatenate([[t0], *found.times])
+            y_all = np.hstack([y[:, None], *found.states])
+            self.followed = stall.follow(self, found.t_before, found.before, found.dt, (t_all, y_all),
+                                         MAX_LAUNCH_TIME_S, N_SAMPLES)
+            end = self.followed.exit
+            return (None, (t_all[-1], y_all[:, -1])) if end is None else end
+        return None, (found.t_before, found.before)
 
     def _newton_exit(self, y_prev, t_prev, dt):
         x_l, s, x, v = self.launcher.stroke_m, self.scale, STATE.x_m, STATE.v_mps

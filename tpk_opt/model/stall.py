@@ -34,7 +34,7 @@ import numpy as np
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.status import LaunchStatus
 from tpk_opt.model import events, holdback
-from tpk_opt.model.dynamics import PARAM, STATE
+from tpk_opt.model.dynamics import PARAM, STATE, with_parameter
 from tpk_opt.model.launch_result import checked_result, histories_of
 
 #: Stalls followed at most: the vehicle coming to rest in the tube, turning from back to forward or
@@ -80,13 +80,8 @@ class Followed:
 def phase_parameters(p):
     """``{phase: parameters}``: the motion's parameters ``p`` (latch gone) forward, with the friction
     reversed back, with an infinite vehicle mass stuck."""
-    def changed(index, value):
-        out = list(p)
-        out[index] = value
-        return out
-
-    return {FORWARD: list(p), BACK: changed(PARAM.friction_force_n, -p[PARAM.friction_force_n]),
-            STUCK: changed(PARAM.vehicle_mass_kg, math.inf)}
+    return {FORWARD: list(p), BACK: with_parameter(p, PARAM.friction_force_n, -p[PARAM.friction_force_n]),
+            STUCK: with_parameter(p, PARAM.vehicle_mass_kg, math.inf)}
 
 
 def _drive(run, ys):
@@ -94,12 +89,19 @@ def _drive(run, ys):
     return holdback.margins(run, ys, run.p)  # the motion's release force is 0: the margin is the drive
 
 
+def forward_events(run):
+    """``{name: y-columns -> values}``: the events of the vehicle moving forward, ``exit`` (the travel
+    reaches the stroke) and ``stall`` (the speed reaches 0 in the tube)."""
+    x, v = STATE.x_m, STATE.v_mps
+    x_l = run.launcher.stroke_m / run.scale[x]
+    return {"exit": lambda ys: ys[x] - x_l, "stall": lambda ys: np.where(ys[x] > 0.0, -ys[v], -1.0)}
+
+
 def _events(run, phase):
     """``{name: y-columns -> values}``: the phase's event functions (an event where a value is >= 0)."""
     x, v, friction = STATE.x_m, STATE.v_mps, run.p[PARAM.friction_force_n]
-    x_l = run.launcher.stroke_m / run.scale[x]
     if phase == FORWARD:
-        return {"exit": lambda ys: ys[x] - x_l, "stall": lambda ys: np.where(ys[x] > 0.0, -ys[v], -1.0)}
+        return forward_events(run)
     if phase == BACK:
         return {"turn": lambda ys: ys[v], "stops": lambda ys: -ys[x]}
     return {"push": lambda ys: _drive(run, ys) - friction, "pull": lambda ys: -_drive(run, ys) - friction}
@@ -147,36 +149,25 @@ def _phase(run, phase, p, t0, y, max_time_s, samples, horizon):
     the event's name), or to rest for good (``"rest"``) or the time limit (``"time"``), searched over
     segments of ``samples`` samples from ``horizon`` [s] on, each twice the one before."""
     checks = _events(run, phase)
-    times, states = [np.array([t0])], [y[:, None]]
-    while t0 < max_time_s:
-        ys = run.samples(y, horizon, p)
-        dt = horizon / samples
-        found = {name: np.nonzero(g(ys) >= 0.0)[0] for name, g in checks.items()}
-        first = min((idx[0] for idx in found.values() if idx.size), default=None)
-        if first is not None:
-            times.append(t0 + dt * np.arange(1, first + 1))
-            states.append(ys[:, :first])
-            start, t_start = (y if first == 0 else ys[:, first - 1]), t0 + first * dt
-            placed = []
-            for name, idx in found.items():
-                if idx.size and idx[0] == first:
-                    if name == "exit":
-                        t_e, y_e = run._newton_exit(start, t_start, dt)
-                        placed.append((t_e - t_start, y_e, name))
-                    else:
-                        g = checks[name]
-                        placed.append((*events.locate(run, start, t_start, dt, p, lambda z, g=g: g(z[:, None])[0],
-                                                      f"the launch's {name} event"), name))
-            delta, y_event, name = min(placed, key=lambda e: e[0])
-            times.append(np.array([t_start + delta]))
-            states.append(y_event[:, None])
-            return Segment(phase, np.concatenate(times), np.hstack(states)), t_start + delta, y_event, name
-        times.append(t0 + dt * np.arange(1, samples + 1))
-        states.append(ys)
-        if _resting(run, phase, y, ys[:, -1], horizon):
-            return Segment(phase, np.concatenate(times), np.hstack(states)), t0 + horizon, ys[:, -1], "rest"
-        t0, y, horizon = t0 + horizon, ys[:, -1], 2.0 * horizon
-    return Segment(phase, np.concatenate(times), np.hstack(states)), t0, y, "time"
+    found = events.search(run, y, t0, horizon, p, checks, samples, max_time_s,
+                          settled=lambda y_from, y_to, h: _resting(run, phase, y_from, y_to, h))
+    times, states = [np.array([t0]), *found.times], [y[:, None], *found.states]
+    if not found.names or found.names == [events.SETTLED]:
+        what = "rest" if found.names else "time"
+        return Segment(phase, np.concatenate(times), np.hstack(states)), found.t_before, found.before, what
+    placed = []
+    for name in found.names:
+        if name == "exit":
+            t_e, y_e = run._newton_exit(found.before, found.t_before, found.dt)
+            placed.append((t_e - found.t_before, y_e, name))
+        else:
+            g = checks[name]
+            placed.append((*events.locate(run, found.before, found.t_before, found.dt, p,
+                                          lambda z, g=g: g(z[:, None])[0], f"the launch's {name} event"), name))
+    delta, y_event, name = min(placed, key=lambda e: e[0])
+    times.append(np.array([found.t_before + delta]))
+    states.append(y_event[:, None])
+    return Segment(phase, np.concatenate(times), np.hstack(states)), found.t_before + delta, y_event, name
 
 
 def follow(run, t_prev, y_prev, dt, motion, max_time_s, samples):
