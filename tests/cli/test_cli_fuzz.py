@@ -220,7 +220,7 @@ def test_a_bom_is_only_a_bom(capsys, tmp_path, table_json):
     assert code == 0, err
 
 
-@pytest.mark.extended  # about 27 s: every launch of the sample stalls and is followed (tpk_opt.model.stall)
+@pytest.mark.slow  # about 3 s: every launch of the sample stalls and is followed (tpk_opt.model.stall)
 def test_montecarlo_json_is_valid_when_nothing_exits(capsys, tmp_path):
     cfg = tmp_path / "weak.toml"
     cfg.write_text("[launcher]\ncylinder_pressure_bar = 25\ncylinder_volume_m3 = 0.001\n")

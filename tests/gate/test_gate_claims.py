@@ -320,7 +320,7 @@ def test_a_fresh_no_exit_row_passes_and_its_corners_are_judged(la, deep):
     assert any("stated peak_overload_g" in v for _, v in check_table(tampered, la).violations())
 
 
-@pytest.mark.extended  # about 35 s: the deep rows' launches stall and are followed (tpk_opt.model.stall)
+@pytest.mark.slow  # 2-5 s: the deep rows' launches stall and are followed (tpk_opt.model.stall)
 @pytest.mark.parametrize("side", ["claim-holds", "claim-false"])
 def test_a_closed_down_no_exit_row_holds_only_where_the_open_valve_is_over_the_limit_less_the_margin(
         la, deep, side):

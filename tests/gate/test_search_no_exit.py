@@ -20,7 +20,7 @@ from tpk_opt.config.tablefile import Table, table_meta
 from tpk_opt.gate.search import INITIAL_SAMPLES, best_safe_setting
 
 #: About 25 s in all: every first sample's launch stalls and is followed (tpk_opt.model.stall).
-pytestmark = pytest.mark.extended  # beyond CI's ten minutes
+pytestmark = pytest.mark.slow  # every launch of the first samples stalls and is followed (about 20 s)
 
 DEPTH_M = 222.7
 
@@ -121,6 +121,7 @@ def test_a_no_exit_row_at_the_open_valve_fails_where_a_more_closed_count_exits_s
     assert res.success and res.peak_overload_g <= long_stroke.max_overload_g and math.isfinite(res.exit_speed_mps)
 
 
+@pytest.mark.extended  # about 15 s: CI's ten minutes
 def test_a_no_exit_claim_fails_whatever_the_speed_tolerance_where_a_safe_count_exits(long_stroke):
     """Any safe count that gets the vehicle out disproves a ``no-exit`` point, however far from the target:
     with a tolerance wider than the target less that count's speed (0.35 m/s against 18.9), the point
