@@ -29,6 +29,7 @@ import numpy as np
 
 from tpk_opt.calibration import fit_statistics as stats
 from tpk_opt.calibration.intervals import confidence_intervals, fisher_intervals
+from tpk_opt.calibration.status import FitStatus
 
 #: Confidence level of the intervals [-].
 LEVEL = 0.95
@@ -54,7 +55,7 @@ class Assessment:
     methods: list
     sources: list
     correlation: np.ndarray | None
-    status: str
+    status: FitStatus
     message: str
     notes: list = field(default_factory=list)
     identified: dict | None = None
@@ -152,9 +153,9 @@ def _held(keys, values, binding, valid):
 
 def _verdict(sol, ev, null, dof, keys, free, values, scales, valid, p, identified):
     if ev.violations:
-        return "outcome-violated", "the fit contradicts firing outcomes: " + "; ".join(ev.violations)
+        return FitStatus.OUTCOME_VIOLATED, "the fit contradicts firing outcomes: " + "; ".join(ev.violations)
     if not sol.converged:
-        return "not-converged", sol.message
+        return FitStatus.NOT_CONVERGED, sol.message
     if null is not None:
         text = stats.describe_null([keys[i] for i in free], null, values[free], scales)
         if identified is not None:
@@ -162,18 +163,18 @@ def _verdict(sol, ev, null, dof, keys, free, values, scales, valid, p, identifie
             if identified["ci95"] is not None:
                 text += f" (95 % [{identified['ci95'][0]:.6g}, {identified['ci95'][1]:.6g}])"
             text += ": fix one of them (in --config) and fit the other"
-        return "not-identifiable", text
+        return FitStatus.NOT_IDENTIFIABLE, text
     held = _held(keys, values, sol.binding, valid)
-    parts, status = [], "ok"
+    parts, status = [], FitStatus.OK
     if p is not None and p < MISFIT_P:
-        status = "misfit"
+        status = FitStatus.MISFIT
         parts.append(f"chi2 = {ev.cost:.4g} over {dof} degrees of freedom ({p_text(p)}): the firings scatter far "
                      "beyond their deviations")
         worst = _worst(ev)
         if worst:
             parts.append("the worst, " + worst)
     if held:
-        status = "at-bound" if status == "ok" else status
+        status = FitStatus.AT_BOUND if status == FitStatus.OK else status
         parts.append("held at a bound: " + "; ".join(held) + "; no interval for it")
     parts.append(sol.message)
     if dof <= 0:

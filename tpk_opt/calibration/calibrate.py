@@ -23,6 +23,7 @@ from tpk_opt.calibration.firings import Firing, Measurement, parse_firings, read
 from tpk_opt.calibration.least_squares import default_bounds, solve, valid_range
 from tpk_opt.calibration.noise import prepare
 from tpk_opt.calibration.residuals import FitProblem, exact_keys
+from tpk_opt.calibration.status import FitStatus
 from tpk_opt.config.keys import POSITIVE_KEYS, SECTIONS
 from tpk_opt.config.params import DATA_DIR, Launcher
 from tpk_opt.core.errors import ConfigError, InputError
@@ -60,7 +61,7 @@ class CalibrationResult:
     rows : list of dict
         Per firing: inputs, measured and model figures, residuals (and each figure's deviation with
         ``<figure>_std_from``: ``stated``, ``floor`` or ``repeats``), ``exited``, ``model_status``.
-    status : str
+    status : FitStatus
         ``"ok"``; ``"misfit"`` (chi-squared far beyond its degrees of freedom) or ``"at-bound"`` (a key
         held at a bound of the search): converged, but not to be trusted; ``"not-identifiable"``,
         ``"outcome-violated"`` or ``"not-converged"``: failed.
@@ -95,7 +96,7 @@ class CalibrationResult:
     rms_rel_err: float
     max_rel_err: float
     rows: list
-    status: str
+    status: FitStatus
     message: str
     iterations: int
     launcher: object
@@ -112,7 +113,7 @@ class CalibrationResult:
     @property
     def success(self):
         """True when the fit converged, identifies every key and honours every outcome."""
-        return self.status == "ok"
+        return self.status == FitStatus.OK
 
     valve_area_max_mm2 = property(lambda self: self.launcher.valve_area_max_mm2, doc="A_max of the fit [mm^2].")
     stroke_m = property(lambda self: self.launcher.stroke_m, doc="L of the fit [m].")

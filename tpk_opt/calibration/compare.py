@@ -22,6 +22,7 @@ import numpy as np
 from tpk_opt.calibration.calibrate import calibrate
 from tpk_opt.calibration.noise import prepare
 from tpk_opt.calibration.residuals import FitProblem
+from tpk_opt.calibration.status import FITTED, FitStatus
 from tpk_opt.core.errors import InputError
 
 #: The variants by name: a change of the configuration and the keys fitted besides the user's.
@@ -45,7 +46,7 @@ class VariantFit:
     aic: float
     bic: float
     loo_rms: float | None
-    status: str
+    status: FitStatus
     fitted: dict
 
     def to_dict(self):
@@ -110,7 +111,7 @@ def compare(launcher, firings, keys, variants, bounds=None, progress=None, noise
         fit = calibrate(la, firings, fit_keys, bounds, intervals=False)
         n = len([1 for r in fit.rows for k in r if k.startswith("residual_")])
         aic, bic = information_criteria(fit.chi2, n, len(fit_keys))
-        fitted = fit.status in ("ok", "misfit", "at-bound")
+        fitted = fit.status in FITTED
         try:
             loo = leave_one_out(la, firings, fit_keys, fit.bounds, fit.fitted, fit.binding) if fitted else None
         except InputError:  # the one-step fit without a firing is a launcher the model cannot simulate

@@ -33,7 +33,9 @@ import numpy as np
 from tpk_opt.calibration.firings import Firing, Measurement
 from tpk_opt.calibration.noise import prepare
 from tpk_opt.calibration.residuals import FitProblem
+from tpk_opt.calibration.status import MOVING_ROWS, PlanStatus
 from tpk_opt.core.errors import InputError
+from tpk_opt.core.status import Status
 
 #: Standard deviations assumed for a measured figure when none is given (one shot) [its unit].
 DEFAULT_STD = {"exit_speed_mps": 0.1, "peak_overload_g": 1.0, "peak_pressure_bar": 0.5, "exit_time_s": 0.001}
@@ -83,12 +85,12 @@ class PlanResult:
     even_criterion: float
     criterion_name: str
     message: str
-    status: str = "ok"
+    status: PlanStatus = PlanStatus.OK
 
     @property
     def success(self):
         """True when the planned firings identify every key."""
-        return self.status == "ok"
+        return self.status == PlanStatus.OK
 
     def to_dict(self):
         return {"firings": [f.inputs() for f in self.firings], "standard_errors": self.standard_errors,
@@ -159,11 +161,10 @@ def step_gradients(launcher, table, keys):
     """Per table row ``(row, g)``: ``g = d motor_steps / d key`` at the row (None: the row does not move)."""
     out = []
     for row in table.rows:
-        status = row["status"]
-        if status not in ("ok", "overload-limited", "robust-limited") or row.get("exit_speed_mps") is None:
+        if (status := row["status"]) not in MOVING_ROWS or row.get("exit_speed_mps") is None:
             out.append((row, None))
             continue
-        figure = "exit_speed_mps" if status == "ok" else "peak_overload_g"
+        figure = "exit_speed_mps" if status == Status.OK else "peak_overload_g"
         s = int(row["motor_steps"])
         probe = Firing(0, row["pressure_bar"], None, {}, ("motor_steps", s), {figure: Measurement(1.0, 1.0)})
         ev = FitProblem(launcher, [probe], keys).evaluate([getattr(launcher, k) for k in keys])
@@ -396,4 +397,4 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
                       step_errors(grads, nominal_base + nominal_info[picked].sum(axis=0), scales),
                       step_errors(grads, nominal_base + nominal_info[even].sum(axis=0), scales),
                       float(value), float(even_value), criterion, message,
-                      "ok" if all(v is not None for v in se.values()) else "not-identifiable")
+                      PlanStatus.OK if all(v is not None for v in se.values()) else PlanStatus.NOT_IDENTIFIABLE)

@@ -11,6 +11,7 @@ series 2, 15 and 22 are :func:`plot_summary`. The figures of the gate's verdict,
 import matplotlib.pyplot as plt
 import numpy as np
 
+from tpk_opt.core.status import DesignStatus, Status
 from tpk_opt.deliverables.check_plots import plot_check, plot_table_2d  # noqa: F401 (names of tpk_opt.plotting)
 from tpk_opt.deliverables.figure_layout import cluster_labels, figure_of, place_line
 
@@ -160,7 +161,7 @@ def plot_table(table, ax=None):
     fig, ax = figure_of(ax)
     depth = [r["depth_m"] for r in table.rows]
     ax.plot(depth, [r["angle_deg"] for r in table.rows], "o-", color="tab:green")
-    flagged = [r for r in table.rows if r["status"] != "ok"]
+    flagged = [r for r in table.rows if r["status"] != Status.OK]
     if flagged:
         ax.plot([r["depth_m"] for r in flagged], [r["angle_deg"] for r in flagged], "rx", ms=10,
                 label="flagged: " + ", ".join(sorted({r["status"] for r in flagged})))
@@ -201,7 +202,7 @@ def plot_design_tradeoff(curve, x_key, y_key, designs=None, ax=None):
     served = [r for r in curve if r.success]
     ax.plot([r.design[x_key] for r in served], [r.design[y_key] for r in served], "o-", color="tab:blue",
             label=f"smallest {y_key} that serves every depth")
-    short = [r for r in curve if r.status == "infeasible"]
+    short = [r for r in curve if r.status == DesignStatus.INFEASIBLE]
     if short:
         ax.plot([r.design[x_key] for r in short], [min(r.design[y_key] for r in served)] * len(short)
                 if served else [0.0] * len(short), "x", color="tab:red", ms=9,

@@ -141,7 +141,7 @@ def _rows_table(table, failing):
                    f"<span class=unit>{ROW_COLUMNS[c][1] and '[' + ROW_COLUMNS[c][1] + ']'}</span></th>" for c in cols)
     body = []
     for i, r in enumerate(table.rows):
-        flag = ' class="flag"' if str(r["status"]) != "ok" else ""
+        flag = ' class="flag"' if str(r["status"]) != Status.OK else ""
         if i in failing:  # the gate failed the row's own point: marked, its violations as the row's title
             flag = f' class="fail" title="{html.escape("; ".join(failing[i]))}"'
         body.append(f"<tr{flag}>" + "".join(f"<td{' class=text' if c == 'status' else ''}>"

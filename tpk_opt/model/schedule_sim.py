@@ -48,7 +48,7 @@ BACK_TOL_MPS = 1e-6
 class ScheduledLaunch:
     """One launch under a valve schedule (figures [m/s, s, g] and histories)."""
 
-    status: str
+    status: LaunchStatus
     message: str
     pressure_bar: float
     exit_speed_mps: float | None

@@ -85,7 +85,7 @@ class ScheduleResult:
         (``infeasible``; no problem was solved, ``message`` says why).
     """
 
-    status: str
+    status: ScheduleStatus
     message: str
     pressure_bar: float
     depth_m: float
