@@ -6,7 +6,6 @@ The scan reads every module's syntax tree and fails on a string constant equal t
 vocabularies' own definitions, unless the allow-list below says why the word is text there.
 """
 import ast
-import collections
 import json
 import pathlib
 
@@ -20,17 +19,6 @@ ROOT = pathlib.Path(tpk_opt.__file__).parent
 #: Where a status word is text, not a status: ``(module, word) -> why``.
 ALLOWED = {
     ("gate/check.py", "ok"): "check's listing marks a passed point 'ok' beside 'VIOLATION'",
-}
-#: Bare status literals outside the files of the change that brought this test (the CLI's), with
-#: how many each module holds: to be replaced by the members (and their entries removed) there.
-PENDING = {
-    ("cli/calibration.py", "ok"): 1,        # f.status != "ok": FitStatus.OK
-    ("cli/calibration.py", "misfit"): 1,    # VERDICTS: tpk_opt.calibration.status.VERDICTS
-    ("cli/calibration.py", "at-bound"): 1,
-    ("cli/schedule.py", "solver-failed"): 1,  # ScheduleStatus.SOLVER_FAILED
-    ("cli/sizing.py", "infeasible"): 1,       # DesignStatus.INFEASIBLE
-    ("cli/sizing.py", "optimal"): 1,          # DesignStatus.OPTIMAL
-    ("cli/sizing.py", "table-short"): 1,      # DesignStatus.TABLE_SHORT
 }
 
 
@@ -91,17 +79,13 @@ def test_the_vocabularies_are_found():
 
 
 def test_no_bare_status_literal():
-    found = bare_status_literals()
-    counts = collections.Counter((m, w) for m, _, w in found)
-    bare = [f"tpk_opt/{m}:{line}: {w!r}" for m, line, w in found
-            if (m, w) not in ALLOWED and counts[m, w] != PENDING.get((m, w))]
+    bare = [f"tpk_opt/{m}:{line}: {w!r}" for m, line, w in bare_status_literals() if (m, w) not in ALLOWED]
     assert not bare, "bare status literals (use the vocabulary's member):\n" + "\n".join(bare)
 
 
-def test_the_lists_are_not_stale():
-    counts = collections.Counter((m, w) for m, _, w in bare_status_literals())
-    assert [k for k in ALLOWED if k not in counts] == []
-    assert {k: counts[k] for k in PENDING if counts[k] != PENDING[k]} == {}
+def test_the_allow_list_is_not_stale():
+    found = {(m, w) for m, _, w in bare_status_literals()}
+    assert [k for k in ALLOWED if k not in found] == []
 
 
 def test_the_scan_finds_a_status_compared_set_or_returned(tmp_path):

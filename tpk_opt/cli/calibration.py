@@ -23,9 +23,6 @@ from .sizing import parse_bounds
 
 _FLAGS = {"path": "--data", "data": "--data", "--fit": "--fit", "--bounds": "--bounds", "--compare": "--compare",
           "--uncertainty-out": "--uncertainty-out", "--noise": "--noise"}
-#: Statuses of a fit that converged but is not to be trusted (exit 1, as a check that finds violations);
-#: every other status but ok is a failed fit (exit 3).
-VERDICTS = ("misfit", "at-bound")
 
 
 def calibration_text(result):
@@ -88,6 +85,7 @@ def cmd_calibrate(args):
     from tpk_opt.calibration.calibrate import calibrate, table1_firings
     from tpk_opt.calibration.firings import read_firings
     from tpk_opt.calibration.noise import parse_noise, prepare
+    from tpk_opt.calibration.status import VERDICTS  # converged, not to be trusted: exit 1 (a failed fit 3)
 
     _check_flags(args)
     la = launcher(args)
@@ -171,12 +169,13 @@ def _write_configurations(args, result, source, config_out, box_out):
 def _compare(args, la, firings, bounds, noise):
     from tpk_opt.calibration.calibrate import DEFAULT_KEYS
     from tpk_opt.calibration.compare import compare, parse_variants
+    from tpk_opt.calibration.status import VERDICTS, FitStatus
 
     fits = compare(la, firings, args.fit or DEFAULT_KEYS, parse_variants(args.compare), bounds, progress(args),
                    noise=noise)
     emit(args, {"variants": [f.to_dict() for f in fits]}, comparison_text(fits))
     # a misfit or a key at a bound is the variant's verdict (what the comparison is for), not a failure
-    failed = [f"{f.name} ({f.status})" for f in fits if f.status != "ok" and f.status not in VERDICTS]
+    failed = [f"{f.name} ({f.status})" for f in fits if f.status not in (FitStatus.OK, *VERDICTS)]
     if failed:
         log(args, "calibrate --compare: not every variant fitted: " + ", ".join(failed))
         return EXIT_SOLVER

@@ -2,6 +2,7 @@
 import argparse
 
 from tpk_opt.core.errors import InputError
+from tpk_opt.core.status import ScheduleStatus
 
 from ._common import (
     EXIT_OK,
@@ -96,7 +97,7 @@ def cmd_schedule(args):
         write_output(args, out, text, "the schedule" if args.rates is None else "the trade-off")
     payload = results[0].to_dict() if args.rates is None else {"rates": [r.to_dict() for r in results]}
     emit(args, payload, _text(results))
-    if any(r.status == "solver-failed" for r in results):
+    if any(r.status == ScheduleStatus.SOLVER_FAILED for r in results):
         return EXIT_SOLVER
     return EXIT_OK if all(r.success for r in results) else EXIT_VIOLATION
 

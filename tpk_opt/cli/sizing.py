@@ -2,6 +2,7 @@
 import math
 
 from tpk_opt.core.errors import InputError
+from tpk_opt.core.status import DesignStatus
 
 from ._common import (
     EXIT_OK,
@@ -68,7 +69,7 @@ def design_text(result):
     from tpk_opt.sizing.outcome import UNITS
 
     lines = [f"design: {result.status}" + ("" if result.success else f": {result.message}")]
-    if result.status != "infeasible":
+    if result.status != DesignStatus.INFEASIBLE:
         for key in result.free:
             lines.append(f"  {key:<22} {result.base[key]:>12.6g} -> {result.design[key]:<12.6g} {UNITS[key]}"
                          f"   (bounds {result.bounds[key][0]:g} ... {result.bounds[key][1]:g})")
@@ -100,13 +101,13 @@ def cmd_design(args):
                         **grid)
     except InputError as exc:
         raise grid_error(args, exc, _FLAGS) from None
-    if result.status == "optimal":
+    if result.status == DesignStatus.OPTIMAL:
         if out is not None:
             write_table(args, result.table, out)
             log(args, f"design: wrote the table at the design ({len(result.table.rows)} rows) to {out}")
         if config_out is not None:
             write_output(args, config_out, result.launcher.to_toml(), "the design's configuration", "--config-out")
-    elif result.status == "table-short" and result.launcher is not None:
+    elif result.status == DesignStatus.TABLE_SHORT and result.launcher is not None:
         if config_out is not None:  # the sizing is a result; what its table misses is said in the file
             write_output(args, config_out, short_configuration(result),
                          "the sized configuration (its head says what falls short)", "--config-out")

@@ -65,7 +65,7 @@ class DesignResult:
         The lookup table at the design.
     """
 
-    status: str
+    status: DesignStatus
     message: str
     free: tuple
     objective: dict
