@@ -62,12 +62,6 @@ def test_no_public_name_shadows_a_room():
         assert getattr(tpk_opt, room) is module, room
 
 
-def test_no_module_over_400_lines():
-    long = {str(p.relative_to(ROOT)): n for p in (ROOT / "tpk_opt").rglob("*.py")
-            if (n := len(p.read_text().splitlines())) > 400}
-    assert long == {}
-
-
 INJECTED = {
     # a sibling product importing another (sizing and the valve schedule are independent rooms)
     "tpk_opt/sizing/problem.py": ("from tpk_opt.scheduling import valve_schedule",

@@ -33,7 +33,7 @@ import numpy as np
 from tpk_opt.calibration.firings import Firing, Measurement
 from tpk_opt.calibration.noise import prepare
 from tpk_opt.calibration.residuals import FitProblem
-from tpk_opt.calibration.status import MOVING_ROWS, PlanStatus
+from tpk_opt.calibration.status import PlanStatus
 from tpk_opt.core.errors import InputError
 from tpk_opt.core.status import Status
 
@@ -155,6 +155,12 @@ def data_information(launcher, data, keys):
     data, _, _ = prepare(data)
     ev = FitProblem(launcher, data, keys).evaluate([getattr(launcher, k) for k in keys])
     return ev.jacobian.T @ ev.jacobian
+
+
+#: The table rows whose motor steps move with the fitted keys in the ``table`` criterion
+#: (:func:`step_gradients`): a row on the target speed (``ok``) or held at the overload limit; every
+#: other row is taken not to move.
+MOVING_ROWS = frozenset({Status.OK, Status.OVERLOAD_LIMITED, Status.ROBUST_LIMITED})
 
 
 def step_gradients(launcher, table, keys):

@@ -1,11 +1,10 @@
-"""The vocabularies of the calibration room's outcomes (a fit's and a plan's), and the table statuses
-whose rows a plan's ``table`` criterion moves with the keys.
+"""The vocabularies of the calibration room's outcomes: a fit's and a plan's.
 
 They are words of their own (a fit is ``misfit`` or ``at-bound``, never ``overload-limited``), on the
 :class:`~tpk_opt.core.status.Words` base of the table statuses: the values are strings
 (``FitStatus.OK == "ok"``), so the JSON, CSV and text outputs hold the plain words.
 """
-from tpk_opt.core.status import Status, Words
+from tpk_opt.core.status import Words
 
 
 class FitStatus(Words):
@@ -42,7 +41,3 @@ class PlanStatus(Words):
     NOT_IDENTIFIABLE = "not-identifiable"
 
 
-#: The table rows whose motor steps move with the fitted keys in a plan's ``table`` criterion
-#: (:func:`tpk_opt.calibration.plan.step_gradients`): a row on the target speed (``ok``) or held at the
-#: overload limit (see :mod:`tpk_opt.calibration.plan`); every other row is taken not to move.
-MOVING_ROWS = frozenset({Status.OK, Status.OVERLOAD_LIMITED, Status.ROBUST_LIMITED})
