@@ -240,3 +240,24 @@ def test_a_row_whose_open_valve_stalls_is_settled_where_a_more_closed_valve_gets
     res = simulate(la, row["pressure_bar"], float(la.area_at_steps_mm2(row["motor_steps"])))
     assert res.success and res.peak_overload_g <= la.max_overload_g
     assert check_table(table, la).passed
+
+
+def test_a_no_exit_row_whose_open_valve_the_integrator_cannot_follow_is_solver_failed(launcher):
+    """Where no launch of the row can be followed (every adaptive launch a solver failure) the row
+    states nothing: ``solver-failed`` at the most closed step, not a ``no-exit`` with the open valve's
+    figures (which do not exist)."""
+    from types import SimpleNamespace
+
+    class NothingFollows:
+        launches = {}
+
+        def __call__(self, steps):
+            return None
+
+        def shot(self, steps):
+            return None
+
+    setting = SimpleNamespace(pressure_bar=50.0, target_speed_mps=18.9, max_overload_g=70.0, row=None)
+    row = confirm.no_exit_row(launcher, setting, NothingFollows(),
+                              lambda s, steps, shot, status: {"motor_steps": steps, "status": status})
+    assert row == {"motor_steps": launcher.max_motor_steps - 1, "status": Status.SOLVER_FAILED}

@@ -345,6 +345,8 @@ def no_exit_row(launcher, setting, launches, row_at):
         exiting = _best_of_stalling(launcher, setting, launches)
     if exiting is not None:
         return _settled(launcher, setting, launches, exiting, row_at)
+    if open_launch is None:  # the integrator cannot follow the open valve's launch: nothing to state
+        return row_at(setting, top, None, Status.SOLVER_FAILED)
     steps = 0 if open_launch.peak_overload_g <= safe_limit_g(setting.max_overload_g) else top
     launch = launches(steps)
     if launch is None or launch.success:  # only the open valve's verdict holds there
