@@ -267,12 +267,10 @@ def _without_safe_setting(launcher, setting, launches, row_at, most_closed=True)
     the open valve exits and the most closed step does not, or it would be safe), or with
     ``most_closed`` False at the open valve (a ``closure-limited`` row whose step count does not
     exit: no setting is safe there, and the gate fails the row whatever it states); ``solver-failed``
-    where the integrator cannot follow the open valve's launch."""
+    where the integrator cannot follow the open valve's launch (:func:`no_exit_row`)."""
     top = launcher.max_motor_steps - 1
     open_launch = launches(0)
-    if open_launch is None:  # nothing to state
-        return row_at(setting, top, None, Status.SOLVER_FAILED)
-    if not open_launch.success:
+    if open_launch is None or not open_launch.success:
         return no_exit_row(launcher, setting, launches, row_at)
     if not most_closed:
         return row_at(setting, 0, open_launch, Status.CLOSURE_LIMITED)
