@@ -3,7 +3,8 @@
 Nothing here imports the optimiser: the gate (:mod:`tpk_opt.gate.check`) reads
 tables through this module alone.
 
-A table is ``meta`` (a dict) and ``rows`` (dicts of :data:`ALL_COLUMNS`). CSV:
+A table is ``meta`` (a dict) and ``rows`` (:class:`TableRow`: dicts of :data:`ALL_COLUMNS`, the same
+numbers whatever the file format, :func:`read_table` types the cells). CSV:
 ``#`` comment lines on top, one of them ``# meta: {...}`` (the full JSON
 metadata), then a header and the rows. JSON: ``{"meta": ..., "rows": [...]}``.
 The metadata holds the complete configuration (``config``, the TOML keys), the
@@ -15,11 +16,14 @@ The carrier's units and its rule between rows (:mod:`tpk_opt.config.carrier`) an
 records of its launcher (:mod:`tpk_opt.config.digest`) are the carrier's contract; their names are
 re-exported here.
 """
+from __future__ import annotations
+
 import io
 import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, NotRequired, TypedDict, cast
 
 from tpk_opt.config.carrier import (  # noqa: F401 (the carrier's names, re-exported where tables are read)
     DK_PER_K,
@@ -39,6 +43,9 @@ from tpk_opt.core.errors import TableError
 from tpk_opt.core.outfile import write_file
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, parse_status
 from tpk_opt.core.textfile import read_text
+
+if TYPE_CHECKING:
+    from tpk_opt.config.params import Launcher
 
 #: Version of the metadata layout; the gate refuses other versions (4: rows at whole millimetres
 #: and tenths of a kelvin, the carrier's units).
@@ -60,24 +67,55 @@ PEAK_FIGURES = ("peak_overload_g", "peak_pressure_bar")
 CONSISTENCY_RTOL = 1e-8
 
 
+class TableRow(TypedDict):
+    """A row of a table as every room reads it: the same numbers whatever the file it came from.
+
+    The keys are the columns (:data:`ALL_COLUMNS`): every figure a ``float``, ``None`` where the row
+    leaves it empty (:data:`EXIT_FIGURES` where the vehicle does not exit, :data:`PEAK_FIGURES` in a
+    ``solver-failed`` row); ``motor_steps`` an ``int``; ``status`` a
+    :class:`~tpk_opt.core.status.Status` (which equals its word, ``"ok"``). ``air_temperature_k``
+    only in a 2-D table, ``optimal_area_mm2`` where the builder gave it, :data:`ROBUST_COLUMNS` only
+    in a robust table.
+
+    :func:`read_table` gives rows of this type (the cells typed, nothing checked against a
+    launcher); :func:`validate` checks them against one (columns, statuses, order, steps,
+    consistency) and returns them so typed."""
+
+    depth_m: float
+    pressure_bar: float
+    air_temperature_k: NotRequired[float]
+    area_mm2: float
+    angle_deg: float
+    motor_steps: int
+    exit_speed_mps: float | None
+    peak_overload_g: float | None
+    peak_pressure_bar: float | None
+    exit_time_s: float | None
+    status: Status
+    optimal_area_mm2: NotRequired[float | None]
+    worst_overload_g: NotRequired[float | None]
+    speed_min_mps: NotRequired[float | None]
+    speed_max_mps: NotRequired[float | None]
+
+
 @dataclass
 class Table:
-    """A lookup table: ``meta`` (everything to reproduce it) and ``rows`` (dicts of columns)."""
+    """A lookup table: ``meta`` (everything to reproduce it) and ``rows`` (:class:`TableRow`)."""
 
-    meta: dict
-    rows: list
+    meta: dict[str, Any]
+    rows: list[TableRow]
 
     @property
-    def columns(self):
+    def columns(self) -> list[str]:
         """The columns present, in the standard order."""
         present = set(self.rows[0]) if self.rows else set(COLUMNS)
         return [c for c in ALL_COLUMNS if c in present]
 
-    def to_json(self):
+    def to_json(self) -> str:
         """The JSON form ``{"meta": ..., "rows": [...]}`` (text)."""
         return json.dumps({"meta": self.meta, "rows": self.rows}, indent=2, allow_nan=False) + "\n"
 
-    def to_csv(self):
+    def to_csv(self) -> str:
         """The CSV form with its comment lines (text)."""
         out = io.StringIO()
         lim, mot = self.meta["limits"], self.meta["motor"]
@@ -93,7 +131,7 @@ class Table:
             out.write(",".join(_cell(row.get(c)) for c in self.columns) + "\n")
         return out.getvalue()
 
-    def write(self, path, fmt=None):
+    def write(self, path: str | Path, fmt: str | None = None) -> None:
         """Write as ``csv`` or ``json`` by the one safe writer (:func:`tpk_opt.core.outfile.write_file`:
         atomic, regular files only, symlinks followed, no temporary file left on failure).
 
@@ -110,17 +148,17 @@ class Table:
         write_file(path, self.to_json() if fmt == "json" else self.to_csv(), "path")
 
 
-def _cell(value):
+def _cell(value: object) -> str:
     if isinstance(value, str):
         return str(value)
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, int):
         return str(value)
-    return "" if value is None else f"{value:.10g}"
+    return "" if value is None else f"{cast(float, value):.10g}"
 
 
-def table_meta(launcher, grid=None, method=None):
+def table_meta(launcher: Launcher, grid: dict[str, Any] | None = None, method: str | None = None) -> dict[str, Any]:
     """The metadata block of a table built with ``launcher`` (JSON-ready dict)."""
     import casadi
 
@@ -144,14 +182,20 @@ def table_meta(launcher, grid=None, method=None):
 
 
 # ----------------------------------------------------------------------------- reading
-def read_table(path: "str | Path") -> Table:
+def read_table(path: str | Path) -> Table:
     """Read a table in CSV or JSON (as written by ``tpk-opt table``).
+
+    The rows are :class:`TableRow`, the same numbers from either format: a figure a ``float``
+    (an empty CSV cell or a JSON ``null`` is ``None``), ``motor_steps`` an ``int``, ``status`` a
+    :class:`~tpk_opt.core.status.Status`; a column the format does not know is kept as it is.
+    Nothing is checked against a launcher here (:func:`validate` does that).
 
     Raises
     ------
     TableError
         Unreadable, binary or non-UTF-8 file, invalid JSON, malformed metadata,
-        ragged CSV rows (the message names the file and the row).
+        ragged CSV rows, a cell that is no finite number, a fractional step count or an unknown
+        status (the message names the file, the row and the column).
     """
     path = Path(path)
     text = read_text(path, "path", TableError)
@@ -167,11 +211,31 @@ def read_table(path: "str | Path") -> Table:
         for i, row in enumerate(data["rows"], 1):
             if not isinstance(row, dict):
                 raise TableError(f"{path}: row {i} is not an object")
-        return Table(_meta_dict(data.get("meta"), path), data["rows"])
+        return Table(_meta_dict(data.get("meta"), path), _typed_rows(data["rows"], path))
     return _read_csv(text, path)
 
 
-def _meta_dict(meta, path):
+def _typed_rows(rows: list[dict[str, Any]], path: Path) -> list[TableRow]:
+    """The rows of a file with their cells typed (:class:`TableRow`), one rule for CSV and JSON."""
+    try:
+        return [_typed_row(row, i) for i, row in enumerate(rows, 1)]
+    except TableError as exc:
+        raise TableError(f"{path}: {exc}") from None
+
+
+def _typed_row(row: dict[str, Any], i: int) -> TableRow:
+    out = dict(row)
+    for key in ALL_COLUMNS:
+        if key == "status" and key in row:
+            out[key] = _status(row, i)
+        elif key in row:
+            out[key] = _number(row, key, i, optional=True)
+    if out.get("motor_steps") is not None:
+        out["motor_steps"] = _whole_steps(out["motor_steps"], i)
+    return cast(TableRow, out)
+
+
+def _meta_dict(meta: object, path: Path) -> dict[str, Any]:
     if meta is None:
         return {}
     if not isinstance(meta, dict):
@@ -179,7 +243,7 @@ def _meta_dict(meta, path):
     return meta
 
 
-def _read_csv(text, path):
+def _read_csv(text: str, path: Path) -> Table:
     meta, lines = None, []
     for ln in text.splitlines():
         if ln.startswith("# meta:"):
@@ -206,11 +270,11 @@ def _read_csv(text, path):
         if len(cells) != len(header):
             raise TableError(f"{path}: row {i} has {len(cells)} cells, the header {len(header)}")
         rows.append(dict(zip(header, cells)))
-    return Table(meta or {}, rows)
+    return Table(meta or {}, _typed_rows(rows, path))
 
 
 # ----------------------------------------------------------------------------- validation
-def _number(row, key, i, optional=False):
+def _number(row: Any, key: str, i: int, optional: bool = False) -> float | None:
     value = row.get(key)
     if optional and value in (None, ""):
         return None
@@ -225,7 +289,20 @@ def _number(row, key, i, optional=False):
     return x
 
 
-def validate(table, launcher):
+def _status(row: Any, i: int) -> Status:
+    status = parse_status(row["status"]) if isinstance(row["status"], str) else None
+    if status is None:
+        raise TableError(f"row {i}: status {row['status']!r} is not one of {', '.join(s.value for s in Status)}")
+    return status
+
+
+def _whole_steps(steps: float, i: int) -> int:
+    if steps != int(steps):
+        raise TableError(f"row {i}: motor_steps = {steps:.10g} is not a whole number")
+    return int(steps)
+
+
+def validate(table: Table, launcher: Launcher) -> list[TableRow]:
     """Check columns, numbers, statuses, order, step range and consistency.
 
     Parameters
@@ -236,8 +313,9 @@ def validate(table, launcher):
 
     Returns
     -------
-    list of dict
-        The rows as numbers (``motor_steps`` int, ``status`` a :class:`Status`).
+    list of TableRow
+        The rows as numbers (``motor_steps`` int, ``status`` a :class:`Status`), every cell checked
+        again: a table made in memory is trusted no more than one read from a file.
 
     Raises
     ------
@@ -253,15 +331,14 @@ def validate(table, launcher):
             hint = f" (found {unit_less!r}: a column name must carry its unit)" if unit_less in present else ""
             raise TableError(f"missing column {col!r}{hint}")
     top = launcher.max_motor_steps
-    out = []
+    out: list[TableRow] = []
     for i, row in enumerate(table.rows, 1):
         missing = [c for c in REQUIRED if c not in row]
         if missing:
             raise TableError(f"row {i}: no {missing[0]!r}")
-        status = parse_status(row["status"]) if isinstance(row["status"], str) else None
-        if status is None:
-            raise TableError(f"row {i}: status {row['status']!r} is not one of {', '.join(s.value for s in Status)}")
-        r = {k: _number(row, k, i) for k in ("depth_m", "pressure_bar", "area_mm2", "angle_deg", "motor_steps")}
+        status = _status(row, i)
+        r: dict[str, Any] = {k: _number(row, k, i) for k in ("depth_m", "pressure_bar", "area_mm2", "angle_deg",
+                                                             "motor_steps")}
         r["status"] = status
         for key in PEAK_FIGURES:
             r[key] = _number(row, key, i, optional=status == Status.SOLVER_FAILED)
@@ -278,7 +355,7 @@ def validate(table, launcher):
             raise TableError(f"row {i}: pressure_bar = {_g(r['pressure_bar'])} does not match depth_m = "
                              f"{_g(r['depth_m'])} ({_g(p)} bar)")
         _check_order(out, r, i)
-        out.append(r)
+        out.append(cast(TableRow, r))
     if "air_temperature_k" in out[0]:
         _check_full_grid(out)
     return out
@@ -304,12 +381,10 @@ def _check_units(r, i):
 
 
 def _check_setting(r, i, launcher, top):
-    steps = r["motor_steps"]
-    if steps != int(steps):
-        raise TableError(f"row {i}: motor_steps = {steps:.10g} is not a whole number")
+    steps = _whole_steps(r["motor_steps"], i)
     if not 0 <= steps <= top:
-        raise TableError(f"row {i}: motor_steps = {int(steps)} outside the motor's range 0...{top}")
-    r["motor_steps"] = int(steps)
+        raise TableError(f"row {i}: motor_steps = {steps} outside the motor's range 0...{top}")
+    r["motor_steps"] = steps
     angle, area = launcher.setting_at_steps(r["motor_steps"])
     if not math.isclose(r["angle_deg"], angle, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-9):
         raise TableError(f"row {i}: angle_deg = {_g(r['angle_deg'])} does not match motor_steps = "

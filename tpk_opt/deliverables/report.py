@@ -20,7 +20,7 @@ import casadi
 
 from tpk_opt._version import __version__
 from tpk_opt.config.digest import launcher_digest
-from tpk_opt.config.tablefile import ALL_COLUMNS, Table, validate
+from tpk_opt.config.tablefile import ALL_COLUMNS
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, PointKind, Status
 
 _STYLE = """
@@ -219,6 +219,8 @@ def report_html(table, launcher, check, source, path=None, verdict_from=None):
     Parameters
     ----------
     table : Table
+        The table ``check`` is of (its rows :class:`~tpk_opt.config.tablefile.TableRow`, numbers
+        whatever file they were read from).
     launcher : Launcher
         The configuration the table was checked against.
     check : CheckReport
@@ -231,7 +233,6 @@ def report_html(table, launcher, check, source, path=None, verdict_from=None):
         Where ``check`` came from when not from a run of the gate by this report (a check record of
         ``tpk-opt check``; said in the report).
     """
-    table = Table(table.meta, validate(table, launcher))  # numbers, whatever file it came from
     verdict, short = verdict_words(table, check)
     lines = []
     for p, v in check.violations():
