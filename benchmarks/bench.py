@@ -54,7 +54,7 @@ from scipy_reference import Plain, launch  # noqa: E402
 
 from tpk_opt import Launcher, build_table, simulate  # noqa: E402
 from tpk_opt.config.environment import depth_to_pressure_bar  # noqa: E402
-from tpk_opt.optimiser.shooting import compile_batch_functions, runs_compiled, shooter_of  # noqa: E402
+from tpk_opt.designpath.shooting import compile_batch_functions, runs_compiled, shooter_of  # noqa: E402
 
 
 def median_time(fn, repeats):

@@ -18,7 +18,7 @@ from tpk_opt.cli import main  # noqa: E402
 #: comes after every room's tests) keeps one worker busy after the other has finished.
 LONGEST_FIRST = (
     "tests/test_notebooks.py::test_notebook_executes",
-    "tests/optimiser/test_table_2d_refine.py",
+    "tests/tables/test_table_2d_refine.py",
 )
 
 
@@ -71,7 +71,7 @@ CACHE_TABLE = ["table", "--pressures", "4:6:1", "--no-refine", "-q"]
 @pytest.fixture
 def fresh_shooters():
     """No design-path shooter of an earlier test (each cache state builds or loads its own)."""
-    from tpk_opt.optimiser.shooting import shooter_of
+    from tpk_opt.designpath.shooting import shooter_of
 
     shooter_of.cache_clear()
     yield
@@ -86,7 +86,7 @@ def reference_output():
     from io import StringIO
 
     from tpk_opt.cli import main
-    from tpk_opt.optimiser.shooting import shooter_of
+    from tpk_opt.designpath.shooting import shooter_of
 
     os.environ["TPK_OPT_CACHE"] = "off"
     shooter_of.cache_clear()
@@ -104,7 +104,7 @@ def compiled_default_cache(tmp_path_factory):
     import os
 
     from tpk_opt import Launcher
-    from tpk_opt.optimiser.shooting import compile_batch_functions
+    from tpk_opt.designpath.shooting import compile_batch_functions
 
     directory, before, lines = tmp_path_factory.mktemp("compiled"), os.environ.get("TPK_OPT_CACHE"), []
     os.environ["TPK_OPT_CACHE"] = str(directory)
@@ -121,7 +121,7 @@ def compiled_default_cache(tmp_path_factory):
 def run_cache_table(capsys):
     """The cache tests' table by the CLI with fresh shooters: ``(code, stdout, stderr lines)``."""
     from tpk_opt.cli import main
-    from tpk_opt.optimiser.shooting import shooter_of
+    from tpk_opt.designpath.shooting import shooter_of
 
     shooter_of.cache_clear()
     code = main(CACHE_TABLE)

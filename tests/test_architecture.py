@@ -2,7 +2,7 @@
 
 The contracts name subpackages, so a module is placed by the folder it lies in; these tests keep
 that true (no module outside a room of the layers) and show that the contracts catch an import
-the wrong way (lint-imports run on a copy of the package with three bad imports injected).
+the wrong way (lint-imports run on a copy of the package with wrong imports injected).
 """
 import os
 import pkgutil
@@ -67,11 +67,16 @@ INJECTED = {
     "tpk_opt/sizing/problem.py": ("from tpk_opt.scheduling import valve_schedule",
                                   "tpk_opt.sizing is not allowed to import tpk_opt.scheduling"),
     # the model importing the design path above it
-    "tpk_opt/model/simulate.py": ("from tpk_opt.optimiser import table",
-                                  "tpk_opt.model is not allowed to import tpk_opt.optimiser"),
-    # the gate importing the optimiser
-    "tpk_opt/gate/check.py": ("from tpk_opt.optimiser import shooting",
-                              "tpk_opt.gate.check -> tpk_opt.optimiser.shooting"),
+    "tpk_opt/model/simulate.py": ("from tpk_opt.designpath import shooting",
+                                  "tpk_opt.model is not allowed to import tpk_opt.designpath"),
+    # the table's builder importing the gate that re-checks it (siblings on one floor)
+    "tpk_opt/tables/refine.py": ("from tpk_opt.gate import claims",
+                                 "tpk_opt.tables is not allowed to import tpk_opt.gate"),
+    # the gate importing the design path, or the table's builder
+    "tpk_opt/gate/check.py": ("from tpk_opt.designpath import shooting",
+                              "tpk_opt.gate.check -> tpk_opt.designpath.shooting"),
+    "tpk_opt/gate/claims.py": ("from tpk_opt.tables import rows",
+                               "tpk_opt.gate.claims -> tpk_opt.tables.rows"),
     # a figure computing what it draws
     "tpk_opt/deliverables/plotting.py": ("from tpk_opt.model.simulate import simulate",
                                          "tpk_opt.deliverables.plotting -> tpk_opt.model.simulate"),
@@ -93,8 +98,8 @@ def test_an_import_the_wrong_way_breaks_the_contracts(tmp_path):
     assert broken.returncode == 1
     for _, message in INJECTED.values():
         assert message in broken.stdout
-    # all four contracts: the layers (sizing -> scheduling, model -> optimiser), the gate's and the
-    # deliverables' forbidden lists, and the cycles (model -> optimiser -> model)
+    # all four contracts: the layers (sizing -> scheduling, model -> design path, builder <-> gate), the
+    # gate's and the deliverables' forbidden lists, and the cycles (model -> design path -> model)
     assert "Contracts: 0 kept, 4 broken." in broken.stdout
     assert str(tmp_path) in subprocess.run([sys.executable, "-c", "import tpk_opt; print(tpk_opt.__file__)"],
                                            cwd=tmp_path, env=env, capture_output=True, text=True).stdout

@@ -6,8 +6,8 @@ import sys
 import tpk_opt
 
 #: Rooms a bare ``import tpk_opt`` must not import (the numerics, the products, the figures).
-HEAVY = ("calibration", "sizing", "scheduling", "uncertainty", "deliverables", "optimiser", "gate", "model",
-         "gas", "config", "cli")
+HEAVY = ("calibration", "sizing", "scheduling", "uncertainty", "deliverables", "tables", "optimiser", "designpath",
+         "compiled", "gate", "model", "gas", "config", "cli")
 
 
 def _fresh_modules(code):
@@ -28,7 +28,8 @@ def test_a_public_name_imports_only_its_owner():
     modules = _fresh_modules("from tpk_opt import Launcher")
     assert "tpk_opt.config.params" in modules
     assert not [m for m in modules if m.split(".")[1:2] and m.split(".")[1] in
-                ("calibration", "sizing", "scheduling", "uncertainty", "deliverables", "optimiser", "gate")]
+                ("calibration", "sizing", "scheduling", "uncertainty", "deliverables", "tables", "optimiser",
+                 "designpath", "compiled", "gate")]
 
 
 def test_every_public_name_is_importable_and_listed():
@@ -59,6 +60,7 @@ def test_the_version_is_the_installed_metadata():
 
 def test_the_command_line_imports_per_command():
     modules = _fresh_modules("from tpk_opt.cli import build_parser; build_parser().parse_args(['check', 'x.csv'])")
-    assert not [m for m in modules if m.startswith(("tpk_opt.gate", "tpk_opt.optimiser", "tpk_opt.calibration.",
+    assert not [m for m in modules if m.startswith(("tpk_opt.gate", "tpk_opt.tables", "tpk_opt.optimiser",
+                                                    "tpk_opt.designpath", "tpk_opt.compiled", "tpk_opt.calibration.",
                                                     "tpk_opt.sizing.", "tpk_opt.deliverables", "matplotlib",
                                                     "importlib.metadata"))]

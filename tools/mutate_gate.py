@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The gate's tests, the fast boundary tests first (``-x`` stops at the first failure).
 TEST_FILES = ("tests/gate/test_path.py", "tests/gate/test_gate_thresholds.py", "tests/gate/test_search_no_exit.py",
               "tests/gate/test_check.py",
-              "tests/optimiser/test_robust.py", "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py",
+              "tests/tables/test_robust.py", "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py",
               "tests/gate/test_no_safe_setting.py")
 
 

@@ -44,7 +44,7 @@ _LAZY = {
     **dict.fromkeys(("LaunchResult", "simulate"), "tpk_opt.model.simulate"),
     "optimize": "tpk_opt.optimiser.optimize",
     "ValveSetting": "tpk_opt.optimiser.setting",
-    "build_table": "tpk_opt.optimiser.table",
+    "build_table": "tpk_opt.tables.table",
     **dict.fromkeys(("ScheduleResult", "rate_tradeoff", "schedule"), "tpk_opt.scheduling.valve_schedule"),
     **dict.fromkeys(("design", "tradeoff"), "tpk_opt.sizing.launcher_design"),
     "DesignResult": "tpk_opt.sizing.outcome",

@@ -224,7 +224,7 @@ def test_the_tables_step_gradients_match_tables_rebuilt_with_the_key_moved(launc
     # the table criterion's d steps / d key (implicit function theorem at each row) against the rows'
     # continuous optima of two tables built with A_max moved by +-0.5 mm2 (central difference)
     from tpk_opt.calibration.plan import step_gradients
-    from tpk_opt.optimiser.table import build_table
+    from tpk_opt.tables.table import build_table
 
     pressures = [3.0, 6.0, 9.0]
     grads = step_gradients(launcher, build_table(launcher, pressures_bar=pressures, refine=False), KEYS)

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from conftest import run_cli as run
 
+from tpk_opt.compiled import cache
 from tpk_opt.config.tablefile import Table, read_table
-from tpk_opt.optimiser import cache
 from tpk_opt.sizing.launcher_design import default_bounds, hold_to_bounds
 from tpk_opt.sizing.outcome import _binding
 

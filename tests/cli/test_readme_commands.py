@@ -65,18 +65,18 @@ PARSED_ONLY = {
         _COMPARE,
     "tpk-opt table --temperatures 278:308:15 -o table2d.csv":
         "the default 2-D table refined until it passes; "
-        "tests/optimiser/test_table_2d_refine.py::test_the_default_2d_table_is_refined_until_it_passes_the_gate (slow)",
+        "tests/tables/test_table_2d_refine.py::test_the_default_2d_table_is_refined_until_it_passes_the_gate (slow)",
     "tpk-opt table --robust -o robust.csv":
-        "the robust default table: the robust_table fixture of tests/conftest.py (tests/optimiser/test_robust.py), "
+        "the robust default table: the robust_table fixture of tests/conftest.py (tests/tables/test_robust.py), "
         "and test_robust_table_cli_and_check_cli (slow) runs both lines on 9-10 bar",
     "tpk-opt check --robust robust.csv":
-        "tests/optimiser/test_robust.py::test_robust_table_cli_and_check_cli; the robust gate on the default "
+        "tests/tables/test_robust.py::test_robust_table_cli_and_check_cli; the robust gate on the default "
         "table: test_robust.py::test_nominal_table_fails_the_robust_check and test_robust_table_safe_at_every_"
         "corner_by_independent_resimulation (all slow)",
     "tpk-opt check table.csv --every-step":
         "tests/gate/test_check.py::test_every_step_certifies_the_intervals runs check --every-step on a table",
     "tpk-opt cache build --config examples/launcher.toml":
-        "compiles for about 27 s: tests/optimiser/test_cache.py::test_compiled_library_gives_the_same_numbers "
+        "compiles for about 27 s: tests/compiled/test_cache.py::test_compiled_library_gives_the_same_numbers "
         "(slow) compiles the default launcher once and runs a table on it; the page's cache info and clear run",
     "tpk-opt table --robust --config fitted_box.toml -o table.csv":
         "tests/calibration/test_firings_fit.py::test_the_box_the_firings_support_builds_a_robust_table_that_"

@@ -20,7 +20,7 @@ from tpk_opt.config.tablefile import depth_mm, read_table, validate
 from tpk_opt.config.valve import OPEN_AREA_RTOL, valve_of
 from tpk_opt.core.errors import ConfigError, TableError
 from tpk_opt.gate.steps import step_depths
-from tpk_opt.optimiser.table import build_table
+from tpk_opt.tables.table import build_table
 
 
 def _one_line_error(code, out, err, *fragments):

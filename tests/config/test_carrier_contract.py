@@ -165,7 +165,7 @@ def _random_2d(rng):
 
 def test_the_gate_and_the_builder_judge_the_same_midpoints_at_the_carriers_steps():
     from tpk_opt.gate.points import check_points
-    from tpk_opt.optimiser.refine import midpoint_m
+    from tpk_opt.tables.refine import midpoint_m
 
     rng = random.Random(7)
     for _ in range(40):
@@ -201,7 +201,7 @@ def test_the_firmware_applies_the_rule_at_every_millimetre_and_the_gates_steps_b
 def test_the_gate_the_builder_and_the_firmware_take_the_same_cell_centres_at_the_same_steps():
     from tpk_opt.deliverables.firmware_2d import integer_grid, motor_steps_2d, probe_points
     from tpk_opt.gate.points import cell_centres
-    from tpk_opt.optimiser.refine_2d import _between_columns
+    from tpk_opt.tables.refine_2d import _between_columns
 
     rng = random.Random(9)
     for _ in range(30):
@@ -233,7 +233,7 @@ def test_the_places_use_the_contracts_own_functions():
     from tpk_opt.config import tablefile
     from tpk_opt.deliverables import firmware, firmware_2d
     from tpk_opt.gate import path, points, steps, steps_2d
-    from tpk_opt.optimiser import refine, refine_2d, table
+    from tpk_opt.tables import refine, refine_2d, table
 
     uses = {points: ("carrier_steps", "carrier_steps_2d", "midpoint", "mm_to_m", "dk_to_k"),
             path: ("carrier_steps", "midpoint", "mm_to_m"), steps: ("stairs", "mm_to_m"),

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from tpk_opt import Launcher
+from tpk_opt.designpath.graph import RowParameters, columns
+from tpk_opt.designpath.shooting import Shooter
 from tpk_opt.gas import dilute_air, isentrope_series, real_air
 from tpk_opt.gas.thermo import GasChoice
 from tpk_opt.model.dynamics import STATE
-from tpk_opt.optimiser.graph import RowParameters, columns
-from tpk_opt.optimiser.shooting import Shooter
 
 REAL = Launcher.default().replace(equation_of_state="real-air")
 CHARGES = [(220e5, 293.15), (250e5, 350.0), (100e5, 250.0), (30e5, 300.0)]
@@ -175,7 +175,7 @@ def test_a_table_on_the_series_has_the_exact_models_settings(monkeypatch):
     figures within 2e-5 m/s and 1e-4 g (slow: the valve-limited 10 bar row is scanned over the
     whole step range, on the exact model about 30 s)."""
     from tpk_opt import build_table
-    from tpk_opt.optimiser import shooting
+    from tpk_opt.designpath import shooting
 
     pressures = [2.0, 6.0, 10.0]
     on = build_table(REAL, pressures_bar=pressures, refine=False)

@@ -10,7 +10,7 @@ from scipy_reference import Plain, launch
 from tpk_opt.config.tablefile import read_table
 from tpk_opt.config.valve import motor_of, valve_of
 from tpk_opt.gate.check import check_table
-from tpk_opt.optimiser.table import build_table
+from tpk_opt.tables.table import build_table
 
 #: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker
 #: (``--dist loadgroup``), so each launch is simulated once.

@@ -13,7 +13,7 @@ from tpk_opt.gate.check import check_table
 from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.steps import point_spec
 from tpk_opt.gate.steps_2d import FAST_MPS, _strips, column_runs
-from tpk_opt.optimiser.table import build_table
+from tpk_opt.tables.table import build_table
 
 #: The module's checks share their launches (tests/conftest.py's shared_launches).
 pytestmark = pytest.mark.usefixtures("shared_launches")

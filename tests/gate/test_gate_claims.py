@@ -19,7 +19,7 @@ from tpk_opt.gate.check import check_table
 from tpk_opt.gate.points import check_points
 from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.search import best_safe_setting
-from tpk_opt.optimiser.table import build_table
+from tpk_opt.tables.table import build_table
 
 #: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker
 #: (``--dist loadgroup``), so each launch is simulated once.

@@ -15,7 +15,7 @@ from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.config.tablefile import carrier_steps, depth_mm, validate
 from tpk_opt.core.status import Status
 from tpk_opt.gate.check import check_table
-from tpk_opt.optimiser.table import build_table
+from tpk_opt.tables.table import build_table
 
 #: name -> (overrides of the embedded defaults, depths [m]): thirteen launchers.
 ZOO = {

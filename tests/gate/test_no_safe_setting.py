@@ -23,7 +23,7 @@ from tpk_opt.core.status import OVERLOAD_MARGIN_G, SPEED_TOLERANCE_MPS, Status
 from tpk_opt.gate.check import check_table, judged_point
 from tpk_opt.gate.resimulator import Resimulator
 from tpk_opt.gate.steps import point_spec
-from tpk_opt.optimiser.table import build_table
+from tpk_opt.tables.table import build_table
 
 #: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker.
 pytestmark = [pytest.mark.usefixtures("shared_launches"), pytest.mark.xdist_group("no-safe-setting")]

@@ -8,7 +8,7 @@ from conftest import run_cli as run
 
 from tpk_opt.config.tablefile import read_table
 from tpk_opt.gate.check import check_table
-from tpk_opt.optimiser.table import build_table
+from tpk_opt.tables.table import build_table
 
 #: The module's checks share their launches (tests/conftest.py's shared_launches).
 pytestmark = pytest.mark.usefixtures("shared_launches")

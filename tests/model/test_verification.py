@@ -8,8 +8,8 @@ import pytest
 from conftest import run_cli as run
 
 from tpk_opt import SolverError, simulate
-from tpk_opt.optimiser.graph import RowParameters, columns
-from tpk_opt.optimiser.shooting import Shooter
+from tpk_opt.designpath.graph import RowParameters, columns
+from tpk_opt.designpath.shooting import Shooter
 
 #: One worker runs the module (``--dist loadgroup``), so the stiff launch two tests judge is simulated once.
 pytestmark = pytest.mark.xdist_group("verification")

@@ -12,7 +12,7 @@ from tpk_opt import SolverError, simulate
 from tpk_opt.config.environment import depth_to_pressure_bar
 from tpk_opt.optimiser.optimize import optimize
 from tpk_opt.optimiser.setting import SettingProblem
-from tpk_opt.optimiser.table import build_table
+from tpk_opt.tables.table import build_table
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,7 @@ def test_valve_limited_case(launcher):
 
 
 def test_overload_limited_row_rounds_to_the_safe_side(launcher):
-    from tpk_opt.optimiser.rows import quantise
+    from tpk_opt.tables.rows import quantise
     setting = optimize(launcher, 2.0, target_speed_mps=60.0)
     row = quantise(launcher, setting)
     assert row["peak_overload_g"] <= 70.0
@@ -195,7 +195,7 @@ def test_every_override_reaches_the_reported_launch(override):
     assert abs(s.nlp_exit_speed_mps - ref.exit_speed_mps) < 0.01
     assert abs(s.nlp_peak_overload_g - ref.peak_overload_g) < 0.05
     # the setting keeps its overrides: rounded to whole motor steps it is still the overridden launcher's
-    from tpk_opt.optimiser.rows import quantise
+    from tpk_opt.tables.rows import quantise
     row = quantise(la, s)
     row_ref = (simulate(la.replace(stroke_m=value), 6.0, row["area_mm2"]) if key == "stroke_m"
                else simulate(la, 6.0, row["area_mm2"], **override))

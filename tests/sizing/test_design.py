@@ -10,8 +10,8 @@ from conftest import run_cli as run
 from tpk_opt import Launcher, check_table, simulate
 from tpk_opt.core.errors import InputError
 from tpk_opt.core.status import safe_limit_g
-from tpk_opt.optimiser.graph import RowParameters, columns
-from tpk_opt.optimiser.shooting import Shooter
+from tpk_opt.designpath.graph import RowParameters, columns
+from tpk_opt.designpath.shooting import Shooter
 from tpk_opt.sizing.launcher_design import design
 from tpk_opt.sizing.outcome import air_mass_kg
 from tpk_opt.sizing.problem import sized_scenario

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from tpk_opt.core.backend import call_arrays
-from tpk_opt.optimiser import shooting
-from tpk_opt.optimiser.graph import ROW, RowParameters
+from tpk_opt.designpath import shooting
+from tpk_opt.designpath.graph import ROW, RowParameters
 from tpk_opt.uncertainty.launch_prediction import PREDICTION_TOL, Reference, figures_near
 
 montecarlo_module = importlib.import_module("tpk_opt.uncertainty.montecarlo")

@@ -280,7 +280,7 @@ def validate_plan(n, keys, measure, data):
 def grid_candidates(launcher, pressures_bar=None, depths_m=None, charges_bar=None, motor_steps=None):
     """Candidate firings on a grid: every operating point (pressures or depths; default the table's
     2 ... 11 bar) with every charge (default the configured one) and valve setting (default fully open)."""
-    from tpk_opt.optimiser.table import operating_points
+    from tpk_opt.tables.table import operating_points
 
     depths, pressures = operating_points(launcher, pressures_bar, depths_m)
     given_depths = depths_m is not None
@@ -347,7 +347,7 @@ def plan_firings(launcher, candidates, keys, n, measure=("exit_speed_mps",), std
     -------
     PlanResult
     """
-    from tpk_opt.optimiser.table import build_table
+    from tpk_opt.tables.table import build_table
 
     check_std(std)
     check_candidates(len(candidates))

@@ -74,8 +74,8 @@ def cmd_series1(args):
 
 def cmd_optimize(args):
     from tpk_opt.optimiser.optimize import optimize
-    from tpk_opt.optimiser.rows import quantise
     from tpk_opt.optimiser.setting import status_message
+    from tpk_opt.tables.rows import quantise
 
     la = launcher(args)
     pressure, depth = operating_pressure(args, la)
@@ -116,8 +116,8 @@ def _fmt(value, spec):
 def _setting_steps(args, la, pressure):
     """``--motor-steps``, checked, or the (robust with ``--robust``) optimum's steps at the pressure."""
     from tpk_opt.optimiser.optimize import optimize
-    from tpk_opt.optimiser.robust import robust_rows
-    from tpk_opt.optimiser.rows import quantise
+    from tpk_opt.tables.robust import robust_rows
+    from tpk_opt.tables.rows import quantise
 
     steps, top = args.motor_steps, la.max_motor_steps
     if steps is not None and not 0 <= steps < top:

@@ -50,7 +50,7 @@ def parse_measure(args):
 def _candidates(args, la):
     from tpk_opt.calibration.firings import read_candidates
     from tpk_opt.calibration.plan import check_candidates, grid_candidates
-    from tpk_opt.optimiser.table import parse_range
+    from tpk_opt.tables.table import parse_range
 
     grid = [args.pressures, args.depths, args.charges, args.valve_steps]
     if args.candidates:

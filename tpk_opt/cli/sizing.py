@@ -88,8 +88,8 @@ def design_text(result):
 
 
 def cmd_design(args):
-    from tpk_opt.optimiser.table import parse_range
     from tpk_opt.sizing.launcher_design import design
+    from tpk_opt.tables.table import parse_range
 
     la = launcher(args)
     out = output_path(args, "-o", args.output)

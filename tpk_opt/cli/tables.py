@@ -47,7 +47,7 @@ def table_text(table):
 def table_summary(table):
     """One line: the rows' depth range, how many rows have each status, and where there is no safe
     setting (the carrier must not fire there)."""
-    from tpk_opt.optimiser.table import no_safe_setting_rows, where
+    from tpk_opt.tables.table import no_safe_setting_rows, where
 
     counts = {}
     for r in table.rows:
@@ -62,7 +62,7 @@ def table_summary(table):
 def table_file_summary(table, path, fmt):
     """What ``table --json -o FILE`` prints: the file, its format, the rows, how many have each status, the
     depths of the rows without a safe setting and of the solver-failed rows."""
-    from tpk_opt.optimiser.table import failed_rows, no_safe_setting_rows
+    from tpk_opt.tables.table import failed_rows, no_safe_setting_rows
 
     counts = {}
     for r in table.rows:
@@ -83,8 +83,8 @@ def _row_launches(la, table):
 
 
 def cmd_table(args):
-    from tpk_opt.optimiser.shooting import runs_compiled
-    from tpk_opt.optimiser.table import build_table, failed_rows, parse_range
+    from tpk_opt.designpath.shooting import runs_compiled
+    from tpk_opt.tables.table import build_table, failed_rows, parse_range
 
     la = launcher(args)
     out = output_path(args, "-o", args.output)
@@ -124,11 +124,11 @@ def cmd_table(args):
         print(table.to_csv(), end="")
     else:
         print(table_text(table))
-    from tpk_opt.optimiser.adaptive_launches import is_slow
+    from tpk_opt.tables.adaptive_launches import is_slow
 
     slow = any(is_slow(r, la.target_speed_mps) for r in table.rows)  # those ran on the fine grid
     if not (runs_compiled(la) and (not slow or runs_compiled(la, fine=True))) and not getattr(args, "warned", False):
-        from tpk_opt.optimiser import cache
+        from tpk_opt.compiled import cache
 
         if cache.directory() is not None and cache.compiler() is not None:
             what = f" --depths {args.depths}" if slow and args.depths else ""
@@ -231,8 +231,8 @@ def _compiled_gain(la, fine):
     import numpy as np
 
     from tpk_opt.config.environment import depth_to_pressure_bar
-    from tpk_opt.optimiser.graph import RowParameters, columns
-    from tpk_opt.optimiser.shooting import FINE_INTERVALS, Shooter, shooter_of
+    from tpk_opt.designpath.graph import RowParameters, columns
+    from tpk_opt.designpath.shooting import FINE_INTERVALS, Shooter, shooter_of
 
     pressure = min(float(depth_to_pressure_bar(50.0, *la.sea)), 0.5 * la.cylinder_pressure_bar)
     par = columns([RowParameters.of(la, pressure)] * GAIN_LAUNCHES)
@@ -255,13 +255,13 @@ def _compiled_gain(la, fine):
 
 
 def cmd_cache(args):
-    from tpk_opt.optimiser import cache
+    from tpk_opt.compiled import cache
 
     if args.depths is not None and args.action != "build":
         raise UsageError(f"{args.prog}: argument --depths: only with build (the table whose rows to compile for)")
     if args.action == "build":
-        from tpk_opt.optimiser.shooting import compile_batch_functions
-        from tpk_opt.optimiser.table import fine_grid_needed, parse_range
+        from tpk_opt.designpath.shooting import compile_batch_functions
+        from tpk_opt.tables.table import fine_grid_needed, parse_range
 
         la, fine, reason = launcher(args), False, None
         if args.depths is not None:
@@ -281,7 +281,7 @@ def cmd_cache(args):
                                 f"{g['compiled_ms']:.1f} ms compiled ({g['speedup']:.1f}x)"
                                 for grid, g in gain.items()) + f" for {GAIN_LAUNCHES} launches")
     elif args.action == "info":
-        from tpk_opt.optimiser.cache_clear import info as cache_info
+        from tpk_opt.compiled.cache_clear import info as cache_info
 
         info = cache_info()
         lines = [f"directory: {info['directory'] or 'none (disabled, or no HOME)'}",
@@ -295,7 +295,7 @@ def cmd_cache(args):
                          f"{'valid' if e['valid'] else 'CORRUPT'}  {geo}")
         emit(args, info, "\n".join(lines))
     else:
-        from tpk_opt.optimiser.cache_clear import clear
+        from tpk_opt.compiled.cache_clear import clear
 
         done = clear()
         left = done["left"]

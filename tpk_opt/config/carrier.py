@@ -2,8 +2,8 @@
 
 The carrier's firmware works in whole millimetres of depth, whole tenths of a kelvin of air
 temperature and whole motor steps, in integer arithmetic. This module is the one place that
-says so; the builder (:mod:`tpk_opt.optimiser.table`, :mod:`~tpk_opt.optimiser.refine`,
-:mod:`~tpk_opt.optimiser.refine_2d`), the gate (:mod:`tpk_opt.gate`), the export
+says so; the builder (:mod:`tpk_opt.tables.table`, :mod:`~tpk_opt.tables.refine`,
+:mod:`~tpk_opt.tables.refine_2d`), the gate (:mod:`tpk_opt.gate`), the export
 (:mod:`tpk_opt.deliverables.firmware`, :mod:`~tpk_opt.deliverables.firmware_2d`, whose C
 mirrors these functions) call it:
 

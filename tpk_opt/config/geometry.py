@@ -40,11 +40,11 @@ class Geometry:
     chamber_wall_area_m2: float = 0.0
     #: The main valve opens in finite time somewhere in the launcher's box (its opening time, its
     #: tolerance or its standard deviation > 0): the design path then splits its RK4 steps at the
-    #: ramp's corner (:func:`tpk_opt.optimiser.graph.ramp_corner`).
+    #: ramp's corner (:func:`tpk_opt.designpath.graph.ramp_corner`).
     opening_ramp: bool = False
     #: A holdback somewhere in the launcher's box (its release force, its tolerance or its standard
     #: deviation > 0): the design path then splits the RK4 step in which the latch lets go at the
-    #: release (:func:`tpk_opt.optimiser.discretisation.rk4_hold_step`).
+    #: release (:func:`tpk_opt.designpath.discretisation.rk4_hold_step`).
     holdback: bool = False
 
     @property

@@ -1,2 +1,3 @@
-"""The design path: the RK4 shooting graphs, the setting problem per depth and its methods, rows at
-whole motor steps, robust rows, the lookup table and its refinement, and the optional compiled cache."""
+"""The setting problem: at one depth, the valve opening that reaches the target speed under the
+overload limit (the NLP per geometry, ``ValveSetting`` and its one classifier), the methods that solve
+it by name (Newton, IPOPT, the scan, ``auto``), and ``optimize()``. Built on the design path."""

@@ -31,10 +31,10 @@ from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.core.interrupt import raise_if_received
 from tpk_opt.core.nlp import IPOPT_OK
 from tpk_opt.core.status import Status
+from tpk_opt.designpath.discretisation import T_REF_S
+from tpk_opt.designpath.graph import ROW, ROW_PHYSICS, RowParameters, columns
 from tpk_opt.model.dynamics import STATE
 from tpk_opt.model.simulate import simulate
-from tpk_opt.optimiser.discretisation import T_REF_S
-from tpk_opt.optimiser.graph import ROW, ROW_PHYSICS, RowParameters, columns
 from tpk_opt.optimiser.scan import best_safe_opening
 from tpk_opt.optimiser.setting import MIN_OPENING, ValveSetting, classify, setting_problem, status_message
 

@@ -22,8 +22,8 @@ status says which case holds (see :class:`tpk_opt.core.status.Status`):
 import numpy as np
 
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
-from tpk_opt.optimiser.discretisation import T_REF_S
-from tpk_opt.optimiser.graph import ROW
+from tpk_opt.designpath.discretisation import T_REF_S
+from tpk_opt.designpath.graph import ROW
 
 #: Openings scanned, geometrically spaced from the smallest opening to 1.
 SCAN_POINTS = 97
@@ -117,9 +117,9 @@ def best_safe_opening(shooter, par, min_opening):
 
     Parameters
     ----------
-    shooter : tpk_opt.optimiser.shooting.Shooter
+    shooter : tpk_opt.designpath.shooting.Shooter
     par : sequence of float
-        The row's NLP parameters (in the order of :class:`tpk_opt.optimiser.graph.RowParameters`).
+        The row's NLP parameters (in the order of :class:`tpk_opt.designpath.graph.RowParameters`).
     min_opening : float
         Smallest opening considered [-].
     """

@@ -4,8 +4,8 @@ Problem (series 2 of the thesis, for every depth)
 -------------------------------------------------
 Decision ``w = (a, tau)``: valve opening ``a = A / A_max`` in ``[MIN_OPENING, 1]``
 and the free launch time ``T = tau * T_REF_S``. Dynamics: the RK4 shooting of
-:mod:`tpk_opt.optimiser.shooting` (one SX graph, exact first and second derivatives).
-Parameters: the row's :class:`~tpk_opt.optimiser.graph.RowParameters` (outboard
+:mod:`tpk_opt.designpath.shooting` (one SX graph, exact first and second derivatives).
+Parameters: the row's :class:`~tpk_opt.designpath.graph.RowParameters` (outboard
 pressure, target speed, overload limit and the physics ``mu, m, T0, P10, L``),
 so one problem serves every depth, mission and tolerance corner of a
 geometry::
@@ -27,10 +27,10 @@ import numpy as np
 
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status
+from tpk_opt.designpath.discretisation import overload_points
+from tpk_opt.designpath.graph import ROW, shooting_graph
+from tpk_opt.designpath.shooting import shooter_of
 from tpk_opt.model.dynamics import STATE
-from tpk_opt.optimiser.discretisation import overload_points
-from tpk_opt.optimiser.graph import ROW, shooting_graph
-from tpk_opt.optimiser.shooting import shooter_of
 
 #: Smallest opening any method may choose, as a fraction of A_max [-].
 MIN_OPENING = 1e-4
@@ -88,7 +88,7 @@ class ValveSetting:
     max_overload_g: float
     launch: object = field(repr=False, default=None)
     warm_start: dict | None = field(repr=False, default=None)
-    #: The row's parameters (SI, :class:`~tpk_opt.optimiser.graph.RowParameters`) with every override
+    #: The row's parameters (SI, :class:`~tpk_opt.designpath.graph.RowParameters`) with every override
     #: the setting was solved under: what every later evaluation of the setting starts from.
     row: object = field(repr=False, default=None)
 
@@ -183,7 +183,7 @@ class SettingProblem:
 
     @property
     def shooter(self):
-        """The geometry's current :class:`~tpk_opt.optimiser.shooting.Shooter` (compiled once the cache holds it)."""
+        """The geometry's current :class:`~tpk_opt.designpath.shooting.Shooter` (compiled once the cache holds it)."""
         return shooter_of(self.geometry)
 
     @functools.cached_property

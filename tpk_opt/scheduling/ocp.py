@@ -70,9 +70,9 @@ import casadi as ca
 import numpy as np
 
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
+from tpk_opt.designpath.discretisation import T_REF_S, hermite_midpoints, rk4_states
 from tpk_opt.model.dynamics import PARAM, PARAMETERS, RAMP_SMOOTHING, STATES, held, released
 from tpk_opt.model.schedule_model import SSTATE, scheduled_model
-from tpk_opt.optimiser.discretisation import T_REF_S, hermite_midpoints, rk4_states
 
 #: Segments of the schedule and RK4 steps per segment.
 SEGMENTS, STEPS_PER_SEGMENT = 24, 4

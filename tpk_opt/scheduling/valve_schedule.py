@@ -29,11 +29,11 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.core.errors import InputError
 from tpk_opt.core.nlp import IPOPT_OK
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, ScheduleStatus
+from tpk_opt.designpath.discretisation import T_REF_S
 from tpk_opt.model.dynamics import parameter_vector
 from tpk_opt.model.schedule_model import SSTATE, constant_acceleration_bound_g, release_overload_g
 from tpk_opt.model.schedule_sim import simulate_schedule
 from tpk_opt.model.simulate import simulate, validate_operating_point
-from tpk_opt.optimiser.discretisation import T_REF_S
 from tpk_opt.optimiser.optimize import optimize
 from tpk_opt.scheduling.ocp import MAX_ANGLE_FRACTION, SEGMENTS, ScheduleProblem
 

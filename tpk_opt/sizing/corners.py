@@ -12,12 +12,12 @@ import numpy as np
 
 from tpk_opt.config.tolerances import corners
 from tpk_opt.core.status import Status
-from tpk_opt.optimiser.discretisation import T_REF_S
-from tpk_opt.optimiser.graph import RowParameters, columns
+from tpk_opt.designpath.discretisation import T_REF_S
+from tpk_opt.designpath.graph import RowParameters, columns
+from tpk_opt.designpath.shooting import shooter_of
 from tpk_opt.optimiser.methods import solve_settings
-from tpk_opt.optimiser.robust import robust_rows
-from tpk_opt.optimiser.rows import quantise
-from tpk_opt.optimiser.shooting import shooter_of
+from tpk_opt.tables.robust import robust_rows
+from tpk_opt.tables.rows import quantise
 
 #: Rows whose robust setting is no start (nothing safe, no exit, failed: a ``no-safe-setting`` row's
 #: most closed step usually has no exit figures).

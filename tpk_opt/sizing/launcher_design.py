@@ -34,8 +34,7 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.config.tolerances import corners
 from tpk_opt.core.errors import ConfigError, InputError, SolverError
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, safe_limit_g
-from tpk_opt.optimiser.graph import RowParameters
-from tpk_opt.optimiser.table import operating_points
+from tpk_opt.designpath.graph import RowParameters
 from tpk_opt.sizing.corners import corner_overloads, start_point
 from tpk_opt.sizing.outcome import (
     ACTIVE_TOL,
@@ -47,6 +46,7 @@ from tpk_opt.sizing.outcome import (
     solved,
 )
 from tpk_opt.sizing.problem import DESIGN_KEYS, SizingProblem
+from tpk_opt.tables.table import operating_points
 
 #: Default bounds of a free value, as multiples of the launcher's own (within the key's plausible range).
 DEFAULT_RANGE = (0.1, 10.0)
@@ -189,7 +189,7 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
     objective : str
         A key of :data:`OBJECTIVES`.
     pressures_bar, depths_m : sequence of float, optional
-        The range (default 2, 3, ..., 11 bar), as for :func:`tpk_opt.optimiser.table.build_table`.
+        The range (default 2, 3, ..., 11 bar), as for :func:`tpk_opt.tables.table.build_table`.
     bounds : dict, optional
         ``{key: (low, high)}`` in user units (default :data:`DEFAULT_RANGE` times the launcher's
         value).

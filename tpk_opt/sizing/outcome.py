@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 from tpk_opt.config.params import Launcher
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, DesignStatus, Status, safe_limit_g
 from tpk_opt.gas.thermo import stored_air_kg
-from tpk_opt.optimiser.table import build_table
 from tpk_opt.sizing.problem import DESIGN_KEYS
+from tpk_opt.tables.table import build_table
 
 #: Unit of every design key and objective.
 UNITS = {"valve_area_max_mm2": "mm2", "cylinder_pressure_bar": "bar", "cylinder_volume_m3": "m3",

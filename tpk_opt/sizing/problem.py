@@ -13,7 +13,7 @@ and for the ``peak_overload_g`` objective an epigraph variable ``e``::
                 midpoint of every launch                           (the limit)
                 MIN_OPENING <= a_j <= 1,  z within its bounds
 
-Every launch is the design path's RK4 shooting (:mod:`tpk_opt.optimiser.discretisation`)
+Every launch is the design path's RK4 shooting (:mod:`tpk_opt.designpath.discretisation`)
 of the same model (:mod:`tpk_opt.model.dynamics`), here with the valve's full-open
 area and the two volumes as inputs of the graph instead of constants
 (:func:`sized_scenario`); the charge pressure and the stroke are already
@@ -35,6 +35,8 @@ from tpk_opt.config.environment import PA_PER_BAR, STANDARD_GRAVITY
 from tpk_opt.core.backend import NamedIndex
 from tpk_opt.core.nlp import Blocks, ipopt, ipopt_options, solve
 from tpk_opt.core.status import safe_limit_g
+from tpk_opt.designpath.discretisation import N_INTERVALS, overload_points
+from tpk_opt.designpath.graph import ROW, SCALE_REFERENCE, columns, holdback, ramp_corner, rk4_launch, row_inputs
 from tpk_opt.gas.thermo import stored_air_kg
 from tpk_opt.model.dynamics import (
     PARAMETERS,
@@ -47,8 +49,6 @@ from tpk_opt.model.dynamics import (
     rhs,
 )
 from tpk_opt.model.launch_model import state_scale
-from tpk_opt.optimiser.discretisation import N_INTERVALS, overload_points
-from tpk_opt.optimiser.graph import ROW, SCALE_REFERENCE, columns, holdback, ramp_corner, rk4_launch, row_inputs
 from tpk_opt.optimiser.setting import MIN_OPENING
 
 #: The launcher values a design may change (configuration keys, user units).

@@ -2,7 +2,7 @@
 
 Monte Carlo and importance sampling evaluate launches that differ from a reference
 launch by a few per cent in their parameters. Solving every launch time by Newton's
-method (:meth:`tpk_opt.optimiser.shooting.Shooter.figures`) costs two to three evaluations of
+method (:meth:`tpk_opt.designpath.shooting.Shooter.figures`) costs two to three evaluations of
 the shooting and its derivative per launch. Here the launch time ``T`` of each is
 predicted to first order from the reference's exact sensitivities
 (:class:`Reference`: CasADi's algorithmic differentiation of ``x(T) = L`` in the
@@ -13,12 +13,12 @@ the last node by the cubic Taylor expansion of the trajectory there (``x``, ``v`
 ``a = n g``, ``da/dt = (dn/dt) g``, all outputs of that evaluation): with the
 predicted end ``|x_N / L - 1| <=`` :data:`PREDICTION_TOL` the step is under
 about ``1e-2 T`` and the expansion's error is far below the RK4 solution's own.
-The peak overload is found on the grid as by :meth:`~tpk_opt.optimiser.shooting.Shooter.peaks`.
+The peak overload is found on the grid as by :meth:`~tpk_opt.designpath.shooting.Shooter.peaks`.
 
 A launch whose predicted end misses the stroke by more than that, whose overload
 peaks at the last node (the exit), or that does not integrate or slides back, is
 solved by Newton's method instead. Measured against
-:meth:`~tpk_opt.optimiser.shooting.Shooter.figures` on the 10 bar tolerance box (test): exit
+:meth:`~tpk_opt.designpath.shooting.Shooter.figures` on the 10 bar tolerance box (test): exit
 speed within 8e-7 m/s and peak overload within 7e-7 g. That is the difference of
 two RK4 grids up to 1 % apart in step; each is within 3e-5 of the adaptive
 simulation.
@@ -30,9 +30,9 @@ import casadi as ca
 import numpy as np
 
 from tpk_opt.config.environment import STANDARD_GRAVITY
+from tpk_opt.designpath.discretisation import T_REF_S
+from tpk_opt.designpath.graph import ROW, shooting_graph
 from tpk_opt.model.dynamics import STATE
-from tpk_opt.optimiser.discretisation import T_REF_S
-from tpk_opt.optimiser.graph import ROW, shooting_graph
 
 #: Largest relative miss ``|x_N / L - 1|`` of a predicted launch time taken without Newton's method.
 PREDICTION_TOL = 1e-2
@@ -51,7 +51,7 @@ def _end_sensitivity(geometry):
 @dataclass(frozen=True)
 class Reference:
     """The launch the others are predicted from: its opening ``a = A / A_max``, row parameters
-    (:data:`~tpk_opt.optimiser.shooting.ROW` order), launch time ``tau`` [T_REF_S] and the gradient of the
+    (:data:`~tpk_opt.designpath.shooting.ROW` order), launch time ``tau`` [T_REF_S] and the gradient of the
     launch time in ``[a; par]`` (``None`` when the reference does not exit: then every launch is
     solved by Newton's method from ``tau``)."""
 
@@ -97,7 +97,7 @@ def _taylor_exit(states, n, ndot, stroke):
 
 
 def figures_near(shooter, reference, openings, par):
-    """The launches' figures (as :meth:`tpk_opt.optimiser.shooting.Shooter.figures`), launch times predicted
+    """The launches' figures (as :meth:`tpk_opt.designpath.shooting.Shooter.figures`), launch times predicted
     from the :class:`Reference` and the exit placed by a Taylor step; launches the prediction does
     not serve are solved by Newton's method."""
     openings, par = np.asarray(openings, float), np.asarray(par, float)

@@ -31,9 +31,9 @@ from tpk_opt.config.params import Launcher
 from tpk_opt.config.tolerances import TOLERANCED, distributions
 from tpk_opt.core.errors import InputError
 from tpk_opt.core.workers import process_pool
+from tpk_opt.designpath.graph import ROW, RowParameters
+from tpk_opt.designpath.shooting import shooter_of
 from tpk_opt.model.simulate import simulate
-from tpk_opt.optimiser.graph import ROW, RowParameters
-from tpk_opt.optimiser.shooting import shooter_of
 from tpk_opt.uncertainty.launch_prediction import Reference, figures_near
 
 #: Evaluation methods of :func:`montecarlo`.
