@@ -46,7 +46,7 @@ def _read_version():
         return "0+unknown"
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> str:
     """``__version__``, read on first use and kept."""
     if name == "__version__":
         value = _read_version()

@@ -13,8 +13,10 @@ rows), :mod:`~tpk_opt.calibration.residuals` (exact derivatives),
 :mod:`~tpk_opt.calibration.intervals` (what the data pin down, how well, and whether to trust it).
 """
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,8 +58,9 @@ class CalibrationResult:
         Residuals less free keys (repeated rows of one operating point are one firing).
     weights : str
         ``"std"`` (every deviation stated), ``"floor"`` (every one a noise floor) or ``"mixed"``.
-    rms_rel_err, max_rel_err : float
-        Root-mean-square and worst ``model/measured - 1`` over every measured figure [-].
+    rms_rel_err, max_rel_err : float or None
+        Root-mean-square and worst ``model/measured - 1`` over every measured figure [-] (None
+        where no figure is measured).
     rows : list of dict
         Per firing: inputs, measured and model figures, residuals (and each figure's deviation with
         ``<figure>_std_from``: ``stated``, ``floor`` or ``repeats``), ``exited``, ``model_status``.
@@ -93,13 +96,13 @@ class CalibrationResult:
     correlation: list | None
     chi2: float
     dof: int
-    rms_rel_err: float
-    max_rel_err: float
+    rms_rel_err: float | None
+    max_rel_err: float | None
     rows: list
     status: FitStatus
     message: str
     iterations: int
-    launcher: object
+    launcher: Launcher
     bounds: dict = field(default_factory=dict)
     binding: list = field(default_factory=list)
     weights: str = "std"
@@ -111,7 +114,7 @@ class CalibrationResult:
     noise: dict = field(default_factory=dict)
 
     @property
-    def success(self):
+    def success(self) -> bool:
         """True when the fit converged, identifies every key and honours every outcome."""
         return self.status == FitStatus.OK
 
@@ -119,7 +122,7 @@ class CalibrationResult:
     stroke_m = property(lambda self: self.launcher.stroke_m, doc="L of the fit [m].")
     air_temperature_k = property(lambda self: self.launcher.air_temperature_k, doc="T0 of the fit [K].")
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the fit, its uncertainty, the rows and the status (the former top-level
         ``valve_area_max_mm2``, ``stroke_m`` and ``air_temperature_k`` beside them)."""
         return {"fitted": self.fitted, "standard_errors": self.standard_errors, "ci95": self.ci95,
@@ -139,13 +142,13 @@ def thesis_table1() -> np.ndarray:
     return _as_array(table1_firings())
 
 
-def table1_firings():
+def table1_firings() -> list[Firing]:
     """The thesis's Table 1 as firings (the valve fully open, relative errors)."""
     path = DATA_DIR / "table1.csv"
     return parse_firings(path.read_text().splitlines(), "Table 1")
 
 
-def read_series1_csv(path) -> np.ndarray:
+def read_series1_csv(path: str | Path) -> np.ndarray:
     """Read a series-1 data set ``pressure_bar,exit_speed_mps,peak_overload_g`` (a firings file of
     these columns) as an ``(n, 3)`` array. Raises :class:`InputError` naming the line and column."""
     firings = read_firings(path)
@@ -198,9 +201,11 @@ def validate_fit(launcher, keys, bounds):
     return keys, out
 
 
-def calibrate(launcher: Launcher, data=None, fit=None, bounds=None, max_iterations: int = 50, tol: float = 1e-8,
+def calibrate(launcher: Launcher, data: Sequence[Firing] | np.ndarray | None = None, fit: Sequence[str] | None = None,
+              bounds: Mapping[str, tuple[float, float]] | None = None, max_iterations: int = 50, tol: float = 1e-8,
               progress: Callable[[str], None] | None = None, scan: bool = True,
-              intervals: bool = True, noise=None) -> CalibrationResult:
+              intervals: bool = True, noise: Mapping[str, str | float] | Sequence[str] | None = None,
+              ) -> CalibrationResult:
     """Fit keys of the launcher to test firings by weighted least squares.
 
     Parameters

@@ -76,7 +76,7 @@ class Solution:
     converged: bool
     message: str
     starts: int = 1
-    binding: list = None
+    binding: list | None = None
 
 
 def _feasible(ev):

@@ -80,9 +80,9 @@ class Evaluation:
     rows: list
     violations: list
     relative_errors: np.ndarray
-    owners: np.ndarray = None
-    sources: np.ndarray = None
-    figures: np.ndarray = None
+    owners: np.ndarray | None = None
+    sources: np.ndarray | None = None
+    figures: np.ndarray | None = None
 
     @property
     def cost(self):

@@ -1,9 +1,19 @@
 """Series 1 of the seed: the valve fully open at every depth, beside Table 1."""
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
 from tpk_opt.calibration.calibrate import thesis_table1
 from tpk_opt.model.simulate import simulate
 
+if TYPE_CHECKING:
+    from tpk_opt.config.params import Launcher
+    from tpk_opt.model.launch_result import LaunchResult
 
-def series1_launches(launcher, pressures_bar=None, progress=None):
+
+def series1_launches(launcher: Launcher, pressures_bar: Sequence[float] | None = None,
+                     progress: Callable[[str], None] | None = None) -> list[LaunchResult]:
     """The series-1 launches (valve fully open) as LaunchResults, for their histories.
 
     ``pressures_bar`` defaults to the thesis's Table 1 pressures 2...11 [bar].
@@ -18,7 +28,9 @@ def series1_launches(launcher, pressures_bar=None, progress=None):
     return out
 
 
-def series1(launcher, pressures_bar=None, progress=None, launches=None) -> list:
+def series1(launcher: Launcher, pressures_bar: Sequence[float] | None = None,
+            progress: Callable[[str], None] | None = None,
+            launches: list[LaunchResult] | None = None) -> list[dict[str, Any]]:
     """Simulate the unregulated launcher (A = A_max) at each outboard pressure.
 
     Parameters

@@ -11,13 +11,21 @@ for a table built with that configuration the two are one digest.
 What a table leaves out, the digest leaves out: the keys added after tables were first written, at
 the value their absence means (:data:`tpk_opt.config.keys.ADDED_KEYS`).
 """
+from __future__ import annotations
+
 import hashlib
 import json
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 from tpk_opt.config.keys import without_unset_added_keys
+from tpk_opt.config.valve import GeometricValve
+
+if TYPE_CHECKING:
+    from tpk_opt.config.params import Launcher
 
 
-def valve_points_sha256(points):
+def valve_points_sha256(points: Mapping[str, Any]) -> str:
     """SHA-256 of a measured valve characteristic's points as a table embeds them.
 
     Parameters
@@ -33,7 +41,7 @@ def valve_points_sha256(points):
     return hashlib.sha256(json.dumps(points, separators=(",", ":")).encode()).hexdigest()
 
 
-def valve_meta(launcher):
+def valve_meta(launcher: Launcher) -> dict[str, Any]:
     """The valve characteristic as a table's metadata records it (a measured one by its points and
     their :func:`valve_points_sha256`).
 
@@ -46,14 +54,14 @@ def valve_meta(launcher):
     dict
     """
     valve = launcher.valve
-    if launcher.characteristic == "geometric":
+    if isinstance(valve, GeometricValve):  # launcher.characteristic == "geometric"
         return {"characteristic": "geometric", "area_max_mm2": valve.area_max_mm2,
                 "closing_angle_deg": valve.closing_angle_deg}
     points = {"angles_deg": list(valve.angles_deg), "areas_mm2": list(valve.areas_mm2)}
     return {"characteristic": "measured", **points, "sha256": valve_points_sha256(points)}
 
 
-def configuration_record(launcher):
+def configuration_record(launcher: Launcher) -> dict[str, Any]:
     """What a table records of the launcher it is built for: ``meta.config`` and ``meta.valve``.
 
     ``config`` is every key of ``launcher.to_dict()`` but the keys added after tables were first
@@ -72,7 +80,7 @@ def configuration_record(launcher):
     return {"config": without_unset_added_keys(launcher.to_dict()), "valve": valve_meta(launcher)}
 
 
-def config_digest(meta):
+def config_digest(meta: Mapping[str, Any]) -> str:
     """The configuration digest: SHA-256 of the canonical JSON (sorted keys, no spaces) of a table's
     ``config`` and ``valve``; it names the launcher a table is for.
 
@@ -91,7 +99,7 @@ def config_digest(meta):
     return hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def launcher_digest(launcher):
+def launcher_digest(launcher: Launcher) -> str:
     """:func:`config_digest` of a configuration: of its :func:`configuration_record`, so it equals the
     digest of the metadata of a table built with it (the header's, the JSON export's).
 

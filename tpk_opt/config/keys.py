@@ -7,7 +7,7 @@ field names with one-line errors for unknown sections and keys.
 """
 import difflib
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.core.errors import ConfigError
@@ -80,7 +80,7 @@ _UNIT_SUFFIXES = (("_w_m2_k", "W/(m2 K)"), ("_j_kg_k", "J/(kg K)"), ("_kg_m3", "
                   ("_kg", "kg"), ("_m", "m"), ("_k", "K"), ("_n", "N"), ("_s", "s"), ("_g", "g"))
 
 
-def shown(value, digits=None):
+def shown(value: float, digits: int | None = None) -> str:
     """A number for a message: as written (``repr``, or ``digits`` significant digits), but three
     significant digits for a magnitude below 1e-3, where more only show noise (``5.24e-08``, not
     ``5.2443651e-08``)."""
@@ -90,7 +90,7 @@ def shown(value, digits=None):
     return repr(value) if digits is None else f"{x:.{digits}g}"
 
 
-def key_unit(name):
+def key_unit(name: str) -> str:
     """The unit of a configuration field by its name (``"mm2"`` for ``valve_area_max_mm2``; ``""`` for a
     dimensionless key)."""
     if name.endswith("_steps") or name in ("microsteps", "gear_ratio", "gamma"):
@@ -98,7 +98,7 @@ def key_unit(name):
     return next((unit for suffix, unit in _UNIT_SUFFIXES if name.endswith(suffix)), "")
 
 
-def implausible(name, value):
+def implausible(name: str, value: float) -> str | None:
     """The one-line complaint about a value outside its key's plausible range, or ``None`` inside it:
     the range in the key's unit and, where the value is far off the way a unit slip puts it, the unit
     it was likely given in."""
@@ -119,14 +119,14 @@ NON_NEGATIVE_KEYS = {SECTION_PREFIX[s] + k for s in ("tolerances", "uncertainty"
 WHOLE_KEYS = {"microsteps", "tolerance_motor_steps"}
 
 
-def without_unset_added_keys(sections):
+def without_unset_added_keys(sections: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """A ``{section: {key: value}}`` mapping without the :data:`ADDED_KEYS` at the value their absence
     means (what a table records: a seed-model table stays as it was written before them)."""
     return {sec: {k: v for k, v in body.items() if ADDED_KEYS.get((sec, k), object()) != v}
             for sec, body in sections.items()}
 
 
-def qualified_key(name):
+def qualified_key(name: str) -> str:
     for sec, keys in SECTIONS.items():
         prefix = SECTION_PREFIX.get(sec, "")
         if name.startswith(prefix) and name[len(prefix):] in keys:
@@ -134,7 +134,7 @@ def qualified_key(name):
     return name
 
 
-def flatten_sections(data, source):
+def flatten_sections(data: dict[str, Any], source: str) -> dict[str, Any]:
     flat = {}
     for sec, body in data.items():
         if sec not in SECTIONS:

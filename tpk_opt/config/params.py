@@ -4,12 +4,15 @@ Field names are the TOML keys (units in the names); each section of the TOML
 file (``[launcher]``, ``[gas]``, ``[mission]``, ``[sea]``, ...) lists its keys in
 :data:`SECTIONS`. Derived SI quantities are properties (``cylinder_pressure_pa``).
 """
+from __future__ import annotations
+
 import dataclasses
 import json
 import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from tpk_opt.config.environment import PA_PER_BAR
 from tpk_opt.config.geometry import GEOMETRY_FIELDS, Geometry
@@ -29,6 +32,11 @@ from tpk_opt.config.keys import (
 from tpk_opt.config.table_section import table_section
 from tpk_opt.config.valve import motor_of, read_characteristic_csv, valve_of
 from tpk_opt.core.errors import ConfigError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from tpk_opt.config.valve import StepperMotor, Valve
 
 #: The package's data files (embedded defaults, the thesis's Table 1).
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
@@ -228,13 +236,13 @@ class Launcher:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def default(cls) -> "Launcher":
+    def default(cls) -> Launcher:
         """The embedded defaults: the thesis's launcher with the calibrated A_max and L."""
         text = (DATA_DIR / "defaults.toml").read_text()
         return cls(**flatten_sections(tomllib.loads(text), source="embedded defaults"))
 
     @classmethod
-    def from_toml(cls, path: "str | Path") -> "Launcher":
+    def from_toml(cls, path: str | Path) -> Launcher:
         """Load a TOML file; any subset of keys overrides the embedded defaults.
 
         Raises
@@ -255,7 +263,7 @@ class Launcher:
         return cls.from_dict(data, source=str(path))
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = "configuration") -> "Launcher":
+    def from_dict(cls, data: dict[str, Any], source: str = "configuration") -> Launcher:
         """Build from a nested ``{section: {key: value}}`` mapping over the defaults (a ``[table]``
         section is validated, and is not part of the launcher: :mod:`tpk_opt.config.table_section`).
 
@@ -273,7 +281,7 @@ class Launcher:
                                   "\"real-air\" (real-gas air has its own equation); remove it")
         return dataclasses.replace(cls.default(), **flat)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, dict[str, Any]]:
         """The configuration as ``{section: {key: value}}`` (the TOML layout)."""
         return {sec: {k: getattr(self, SECTION_PREFIX.get(sec, "") + k) for k in keys}
                 for sec, keys in SECTIONS.items()}
@@ -288,49 +296,49 @@ class Launcher:
                       if not (sec == "gas" and k in unused)]
         return "\n".join(lines) + "\n"
 
-    def replace(self, **changes) -> "Launcher":
+    def replace(self, **changes: Any) -> Launcher:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
     # ------------------------------------------------------------------ derived
     @property
-    def geometry(self):
+    def geometry(self) -> Geometry:
         """The :class:`Geometry`: what the model's equations are built from."""
         ramp = max(self.opening_time_s, self.tolerance_opening_time_s, self.uncertainty_opening_time_s) > 0
         holdback = max(self.release_force_n, self.tolerance_release_force_n, self.uncertainty_release_force_n) > 0
         return Geometry(**{k: getattr(self, k) for k in GEOMETRY_FIELDS}, opening_ramp=ramp, holdback=holdback)
 
     @property
-    def sea(self):
+    def sea(self) -> tuple[float, float]:
         """``(water_density_kg_m3, surface_pressure_bar)``: the arguments of the hydrostatics."""
         return (self.water_density_kg_m3, self.surface_pressure_bar)
 
     @property
-    def cylinder_pressure_pa(self):
+    def cylinder_pressure_pa(self) -> float:
         """Cylinder charge pressure P10 [Pa]."""
         return self.cylinder_pressure_bar * PA_PER_BAR
 
     @property
-    def valve(self):
+    def valve(self) -> Valve:
         """The configured ball-valve characteristic (:func:`tpk_opt.config.valve.valve_of`)."""
         return valve_of(self)
 
     @property
-    def motor(self):
+    def motor(self) -> StepperMotor:
         """The configured stepper motor (:func:`tpk_opt.config.valve.motor_of`)."""
         return motor_of(self)
 
     @property
-    def max_motor_steps(self):
+    def max_motor_steps(self) -> int:
         """Steps from fully open to closed: the motor's range is ``0 ... max_motor_steps`` [-]."""
         return self.motor.max_steps(self.valve.closing_angle_deg)
 
-    def tolerance(self, key):
+    def tolerance(self, key: str) -> float:
         """The half-width of the tolerance box of an uncertain parameter (``[tolerances] key``, in
         the key's unit), e.g. ``tolerance("air_temperature_k")`` [K]."""
         return getattr(self, SECTION_PREFIX["tolerances"] + _uncertain(key, "tolerances"))
 
-    def uncertainty(self, key):
+    def uncertainty(self, key: str) -> float:
         """The standard deviation of an uncertain parameter (``[uncertainty] key``, in the key's
         unit; 0: drawn uniformly over the tolerance box)."""
         return getattr(self, SECTION_PREFIX["uncertainty"] + _uncertain(key, "uncertainty"))
@@ -338,40 +346,40 @@ class Launcher:
     # The one conversion of a valve setting: motor steps <-> ball angle <-> flow area <-> opening.
     # Each takes a number or an array; steps are counted from fully open, an opening is the flow
     # area as a fraction of A_max (the design path's variable).
-    def angle_at_steps_deg(self, steps):
+    def angle_at_steps_deg(self, steps: float | np.ndarray) -> float | np.ndarray:
         """The ball's rotation from fully open [deg] with the motor at ``steps``."""
         return self.motor.angle_deg(steps)
 
-    def steps_at_angle(self, angle_deg):
+    def steps_at_angle(self, angle_deg: float | np.ndarray) -> float | np.ndarray:
         """Motor steps [-] (not rounded) that turn the ball ``angle_deg`` from fully open."""
         return self.motor.steps(angle_deg)
 
-    def area_at_angle_mm2(self, angle_deg):
+    def area_at_angle_mm2(self, angle_deg: float | np.ndarray) -> float | np.ndarray:
         """The valve's flow area [mm^2] at a ball rotation [deg] (its characteristic)."""
         return self.valve.area_mm2(angle_deg)
 
-    def angle_at_area_deg(self, area_mm2):
+    def angle_at_area_deg(self, area_mm2: float | np.ndarray) -> float | np.ndarray:
         """The ball rotation [deg] that gives a flow area [mm^2] (the characteristic inverted)."""
         return self.valve.angle_deg(area_mm2)
 
-    def area_at_steps_mm2(self, steps):
+    def area_at_steps_mm2(self, steps: float | np.ndarray) -> float | np.ndarray:
         """The valve's flow area [mm^2] with the motor at ``steps`` from fully open."""
         return self.area_at_angle_mm2(self.angle_at_steps_deg(steps))
 
-    def steps_at_area(self, area_mm2):
+    def steps_at_area(self, area_mm2: float | np.ndarray) -> float | np.ndarray:
         """Motor steps [-] (not rounded) that give a flow area [mm^2]."""
         return self.steps_at_angle(self.angle_at_area_deg(area_mm2))
 
-    def setting_at_steps(self, steps):
+    def setting_at_steps(self, steps: int) -> tuple[float, float]:
         """``(angle_deg, area_mm2)`` of the valve with the motor at a whole step count (floats)."""
         angle = float(self.angle_at_steps_deg(steps))
         return angle, float(self.area_at_angle_mm2(angle))
 
-    def opening_at_area(self, area_mm2):
+    def opening_at_area(self, area_mm2: float | np.ndarray) -> float | np.ndarray:
         """The opening [-]: a flow area [mm^2] as a fraction of the full-open area A_max."""
         return area_mm2 / self.valve_area_max_mm2
 
-    def area_at_opening_mm2(self, opening):
+    def area_at_opening_mm2(self, opening: float | np.ndarray) -> float | np.ndarray:
         """The flow area [mm^2] of an opening [-] (a fraction of A_max)."""
         return opening * self.valve_area_max_mm2
 

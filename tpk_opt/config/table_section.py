@@ -18,7 +18,7 @@ TABLE_KEYS = {"depths": ("--depths", "m"), "pressures": ("--pressures", "bar"),
               "temperatures": ("--temperatures", "K")}
 
 
-def table_section(body, source):
+def table_section(body: object, source: str) -> dict[str, str]:
     """``{key: "LO:HI:STEP"}`` of a ``[table]`` section, validated (a :class:`ConfigError` in one line
     naming ``table.<key>``: an unknown key, a value that is not ``LO:HI:STEP``, depths and pressures
     both given)."""
@@ -51,7 +51,7 @@ def _span(key, value):
     return value.strip()
 
 
-def read_table_section(path):
+def read_table_section(path: str | Path) -> dict[str, str]:
     """The ``[table]`` section of the TOML file ``path`` (``{}`` without one), validated."""
     from tpk_opt.core.textfile import read_text
 

@@ -160,13 +160,12 @@ def _cell(value: object) -> str:
 
 def table_meta(launcher: Launcher, grid: dict[str, Any] | None = None, method: str | None = None) -> dict[str, Any]:
     """The metadata block of a table built with ``launcher`` (JSON-ready dict)."""
-    import casadi
-
     from tpk_opt._version import __version__
+    from tpk_opt.core.backend import casadi_version
 
     motor, record = launcher.motor, configuration_record(launcher)
     meta = {
-        "tool": "tpk_opt", "tool_version": __version__, "casadi_version": casadi.__version__,
+        "tool": "tpk_opt", "tool_version": __version__, "casadi_version": casadi_version(),
         "format_version": FORMAT_VERSION,
         "config": record["config"],
         "limits": {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,

@@ -21,8 +21,15 @@ class Toleranced(NamedTuple):
     to_si: float
 
 
+def _toleranced(key: str) -> Toleranced:
+    si_name, to_si = USER_PARAMETERS[key]
+    if si_name is None:  # the stroke (no entry of the model's parameter vector) is no toleranced key
+        raise ValueError(f"{key}: a toleranced key must be a parameter of the model")
+    return Toleranced(key, si_name, to_si)
+
+
 #: The toleranced parameters, in the order of their corners.
-TOLERANCED = tuple(Toleranced(name, *USER_PARAMETERS[name]) for name in UNCERTAIN_KEYS)
+TOLERANCED = tuple(_toleranced(name) for name in UNCERTAIN_KEYS)
 
 
 def toleranced(launcher):

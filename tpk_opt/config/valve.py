@@ -27,11 +27,14 @@ Columns ``angle_deg,area_mm2``: angles strictly increasing from 0, areas
 strictly decreasing from A_max (which must match ``valve_area_max_mm2``) to
 0 at the closing angle; piecewise-linear interpolation and its exact inverse.
 """
+from __future__ import annotations
+
 import csv
 import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -71,11 +74,11 @@ class GeometricValve:
     area_max_mm2: float
     closing_angle_deg: float
 
-    def area_mm2(self, angle_deg):
-        """Flow area at a rotation [mm^2]."""
+    def area_mm2(self, angle_deg: Any) -> Any:
+        """Flow area at a rotation [mm^2] (of a number, an array or a CasADi symbol)."""
         return ball_valve_area_mm2(angle_deg, self.area_max_mm2, self.closing_angle_deg)
 
-    def angle_deg(self, area_mm2):
+    def angle_deg(self, area_mm2: float | np.ndarray) -> float | np.ndarray:
         """Rotation giving a flow area [deg] (bisection to machine precision)."""
         target = np.clip(np.asarray(area_mm2, float), 0.0, self.area_max_mm2)
         lo, hi = np.zeros_like(target), np.full_like(target, self.closing_angle_deg)
@@ -92,25 +95,25 @@ class GeometricValve:
 class MeasuredValve:
     """A measured characteristic, interpolated piecewise-linearly."""
 
-    angles_deg: tuple
-    areas_mm2: tuple
+    angles_deg: tuple[float, ...]
+    areas_mm2: tuple[float, ...]
     source: str = "measured"
 
     @property
-    def area_max_mm2(self):
+    def area_max_mm2(self) -> float:
         return self.areas_mm2[0]
 
     @property
-    def closing_angle_deg(self):
+    def closing_angle_deg(self) -> float:
         return self.angles_deg[-1]
 
-    def area_mm2(self, angle_deg):
+    def area_mm2(self, angle_deg: Any) -> Any:
         """Flow area at a rotation [mm^2] (also of a CasADi symbol)."""
         out = bk.interp_linear(angle_deg, self.angles_deg, self.areas_mm2)
         return out if bk.is_symbolic(out) else out[()]
 
-    def angle_deg(self, area_mm2):
-        return np.interp(area_mm2, self.areas_mm2[::-1], self.angles_deg[::-1])[()]
+    def angle_deg(self, area_mm2: float | np.ndarray) -> float | np.ndarray:
+        return np.interp(area_mm2, self.areas_mm2[::-1], self.angles_deg[::-1])
 
 
 #: How closely a measured characteristic's open end must equal ``valve_area_max_mm2`` [-] (relative; what
@@ -120,14 +123,14 @@ class MeasuredValve:
 OPEN_AREA_RTOL = 1e-9
 
 
-def check_open_area(area_mm2, area_max_mm2):
+def check_open_area(area_mm2: float, area_max_mm2: float) -> None:
     """Raise InputError if a valve area [mm^2] is past the fully open one (within :data:`OPEN_AREA_RTOL`)."""
     if area_mm2 > area_max_mm2 * (1 + OPEN_AREA_RTOL):
         raise InputError(f"area_mm2 = {area_mm2!r}: exceeds the fully open valve, "
                          f"launcher.valve_area_max_mm2 = {area_max_mm2!r}")
 
 
-def read_characteristic_csv(path, area_max_mm2=None):
+def read_characteristic_csv(path: str | Path, area_max_mm2: float | None = None) -> MeasuredValve:
     """Read and validate a measured characteristic ``angle_deg,area_mm2``.
 
     Raises
@@ -185,24 +188,28 @@ class StepperMotor:
     gear_ratio: float
 
     @property
-    def deg_per_step(self):
+    def deg_per_step(self) -> float:
         """Ball rotation per (micro)step [deg]."""
         return self.step_angle_deg / self.microsteps / self.gear_ratio
 
-    def steps(self, angle_deg):
+    def steps(self, angle_deg: float | np.ndarray) -> float | np.ndarray:
         """Steps from the fully open reference, as a float [-]."""
         return np.asarray(angle_deg, float)[()] / self.deg_per_step
 
-    def angle_deg(self, steps):
+    def angle_deg(self, steps: float | np.ndarray) -> float | np.ndarray:
         """Ball rotation after a number of steps [deg]."""
         return np.asarray(steps, float)[()] * self.deg_per_step
 
-    def max_steps(self, closing_angle_deg):
+    def max_steps(self, closing_angle_deg: float) -> int:
         """Steps to the closed valve (the motor's range is 0 ... this) [-]."""
         return int(math.ceil(closing_angle_deg / self.deg_per_step - 1e-9))
 
 
-def valve_of(launcher):
+#: A valve characteristic: the geometric one or a measured one (:func:`valve_of`).
+Valve = GeometricValve | MeasuredValve
+
+
+def valve_of(launcher) -> Valve:  # a Launcher (config.params, which imports this module)
     """The valve characteristic configured in a launcher (a measured one read once per file version)."""
     if launcher.characteristic == "geometric":
         return GeometricValve(launcher.valve_area_max_mm2, launcher.closing_angle_deg)
@@ -220,6 +227,6 @@ def _measured(path, version, area_max_mm2):
     return read_characteristic_csv(path, area_max_mm2)
 
 
-def motor_of(launcher):
+def motor_of(launcher) -> StepperMotor:  # a Launcher
     """The stepper motor configured in a launcher."""
     return StepperMotor(launcher.step_angle_deg, launcher.microsteps, launcher.gear_ratio)

@@ -12,6 +12,11 @@ import numpy as np
 from tpk_opt.core.interrupt import raise_if_received
 
 
+def casadi_version() -> str:
+    """The version of CasADi in use (``"3.6.7"``), as a table's metadata and the report state it."""
+    return ca.__version__  # type: ignore[attr-defined]  # not in CasADi's type stubs
+
+
 class NamedIndex:
     """Positions of named entries of a vector: ``STATE.x_m == 4`` (no bare numbers in the code).
 
@@ -22,6 +27,11 @@ class NamedIndex:
         self.names = tuple(names)
         for i, name in enumerate(self.names):
             setattr(self, name, i)
+
+    def __getattr__(self, name: str) -> int:
+        """Reached for a name that is none of the entries (theirs are attributes); says to a type
+        checker that an entry is an ``int``."""
+        raise AttributeError(f"no entry {name!r} among {type(self).__name__}'s names")
 
     def __len__(self):
         return len(self.names)

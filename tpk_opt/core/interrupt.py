@@ -12,7 +12,7 @@ Nothing here installs a handler: without the command's (a library call, Python's
 :func:`received` is ``None`` and the translation is unchanged.
 """
 
-_received = []
+_received: list[type[BaseException]] = []
 
 
 def record(exc_type):

@@ -2,6 +2,7 @@
 launch's samples become one (:func:`histories_of`, :func:`checked_result`: its drift checked)."""
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -60,7 +61,7 @@ class LaunchResult:
         time on each search segment (the last interval ends at the exit).
     """
 
-    status: str
+    status: LaunchStatus
     message: str
     pressure_bar: float
     area_mm2: float
@@ -90,22 +91,22 @@ class LaunchResult:
     stalls: int = 0
 
     @property
-    def success(self):
+    def success(self) -> bool:
         """True when the vehicle left the tube."""
         return self.status == LaunchStatus.OK
 
     @property
-    def histories(self):
+    def histories(self) -> dict[str, np.ndarray]:
         """The time histories as ``{name: array}`` (:data:`HISTORIES`)."""
         return {name: getattr(self, name) for name in HISTORIES}
 
-    def figures_only(self):
+    def figures_only(self) -> "LaunchResult":
         """A copy with the scalar figures and empty time histories: what a caller that keeps many
         launches needs (a launch's histories hold some 40 kB)."""
-        empty = np.zeros(0)
-        return dataclasses.replace(self, **{name: empty for name in HISTORIES})
+        empty: dict[str, Any] = {name: np.zeros(0) for name in HISTORIES}
+        return dataclasses.replace(self, **empty)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """The scalar figures as a JSON-ready dict (the interface's names)."""
         return {"pressure_bar": self.pressure_bar, "area_mm2": self.area_mm2,
                 "exit_speed_mps": self.exit_speed_mps, "peak_overload_g": self.peak_overload_g,

@@ -20,10 +20,14 @@ runs from the state there with the latch gone (:func:`~tpk_opt.model.dynamics.re
 of that segment first. No integration crosses the release. The histories hold the hold's samples
 (its last the release, held) and then the motion's (its first the release again, moving).
 """
+from __future__ import annotations
+
 import functools
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -36,6 +40,9 @@ from tpk_opt.model.dynamics import PARAM, PARAMETERS, held, parameter_vector, re
 from tpk_opt.model.launch_result import MAX_RESIDUAL, drift_residuals
 from tpk_opt.model.schedule_model import OUTPUTS, SSTATE, scheduled_model
 from tpk_opt.model.simulate import CVODES_OPTIONS, MAX_LAUNCH_TIME_S
+
+if TYPE_CHECKING:
+    from tpk_opt.config.params import Launcher
 
 #: Samples per schedule segment.
 SAMPLES_PER_SEGMENT = 40
@@ -67,7 +74,7 @@ class ScheduledLaunch:
     release_time_s: float | None = None
 
     @property
-    def success(self):
+    def success(self) -> bool:
         """True when the vehicle left the tube."""
         return self.status == LaunchStatus.OK
 
@@ -186,7 +193,8 @@ class _Run:
         return delta, float(self.outputs(self.advance(y_lo, rate, delta)[:, None], rate)["overload_g"][0])
 
 
-def simulate_schedule(launcher, pressure_bar, times_s, angles_deg, **parameters) -> ScheduledLaunch:
+def simulate_schedule(launcher: Launcher, pressure_bar: float, times_s: Sequence[float] | np.ndarray,
+                      angles_deg: Sequence[float] | np.ndarray, **parameters: float) -> ScheduledLaunch:
     """Simulate one launch with the ball angle moving linearly between schedule nodes.
 
     Parameters

@@ -22,6 +22,7 @@ overload then falls) moves with it: ``dn*/dp`` gains ``dn/dt(t_r+) dt_r/dp``.
 No finite differences anywhere.
 """
 import functools
+from collections.abc import Sequence
 
 import casadi as ca
 import numpy as np
@@ -104,7 +105,8 @@ FIGURES = ("exit_speed_mps", "peak_overload_g", "peak_pressure_bar", "exit_time_
 
 
 def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
-                         parameters=("area_mm2", "stroke_m"), result: LaunchResult | None = None, **physics):
+                         parameters: Sequence[str] = ("area_mm2", "stroke_m"), result: LaunchResult | None = None,
+                         **physics: float) -> tuple[LaunchResult, dict[str, float], dict[str, float]]:
     """Derivatives of exit speed and peak overload with respect to parameters.
 
     Parameters
@@ -135,7 +137,8 @@ def launch_sensitivities(launcher: Launcher, pressure_bar: float, area_mm2: floa
 
 
 def figure_derivatives(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
-                       parameters=("area_mm2", "stroke_m"), result: LaunchResult | None = None, **physics):
+                       parameters: Sequence[str] = ("area_mm2", "stroke_m"), result: LaunchResult | None = None,
+                       **physics: float) -> tuple[LaunchResult, dict[str, dict[str, float]]]:
     """Derivatives of every figure of a launch (:data:`FIGURES`) with respect to parameters.
 
     Same arguments as :func:`launch_sensitivities`. The peak chamber pressure is the chamber
@@ -159,6 +162,8 @@ def figure_derivatives(launcher: Launcher, pressure_bar: float, area_mm2: float 
         result = simulate(launcher, pressure_bar, area_mm2, **physics)
     if not result.success:
         raise InputError(f"no sensitivities of a launch with status {result.status!r} (it does not exit)")
+    t_exit = result.exit_time_s
+    assert t_exit is not None  # a launch that exits has its exit time
     if result.stalls:
         raise InputError(f"no sensitivities of a launch that stalls and is driven out again ({result.stalls} "
                          "stall(s) at this setting: its figures jump where a stall begins or ends)")
@@ -175,14 +180,14 @@ def figure_derivatives(launcher: Launcher, pressure_bar: float, area_mm2: float 
             return tuple(np.asarray(x) for x in _held_flow_jacobian(launcher)(p, t_r, t))
         p_motion = released(p)
 
-    s_t, j_t, dtr_dp = flow(result.exit_time_s)
+    s_t, j_t, dtr_dp = flow(t_exit)
     s_t = s_t.ravel()
     f_t = np.asarray(model.ode(s_t, p_motion)).ravel()
     v, a = s_t[STATE.v_mps], f_t[STATE.v_mps]
     dtdp = -j_t[STATE.x_m] / v
     dvdp = j_t[STATE.v_mps] + a * dtdp
 
-    at_exit = result.peak_time_s >= result.exit_time_s * (1 - 1e-12)
+    at_exit = result.peak_time_s >= t_exit * (1 - 1e-12)
     at_release = t_r is not None and result.peak_time_s <= t_r * (1 + 1e-12)
     moving_end = dtdp if at_exit else dtr_dp if at_release else 0.0  # a peak at an end moves with it
     s_k, j_k, _ = flow(result.peak_time_s)
@@ -191,7 +196,7 @@ def figure_derivatives(launcher: Launcher, pressure_bar: float, area_mm2: float 
     dndp = (dn_ds @ j_k + dn_dp).ravel() + ndot * moving_end
     dp2dp = ((dp2_ds @ j_k + dp2_dp).ravel() + p2dot * moving_end) / PA_PER_BAR
 
-    out = {figure: {} for figure in FIGURES}
+    out: dict[str, dict[str, float]] = {figure: {} for figure in FIGURES}
     for name in parameters:
         key, factor = USER_PARAMETERS[name]
         if key is None:  # the stroke: only the exit time moves, by 1/v per metre

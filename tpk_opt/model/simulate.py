@@ -230,7 +230,8 @@ class _Launch:
         return ts[first] + delta, y, n_star
 
 
-def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None, **parameters) -> LaunchResult:
+def simulate(launcher: Launcher, pressure_bar: float, area_mm2: float | None = None,
+             **parameters: float) -> LaunchResult:
     """Simulate one launch.
 
     Parameters

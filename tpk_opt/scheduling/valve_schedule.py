@@ -19,8 +19,9 @@ itself, ``(R - F_f) / (m g)`` (:func:`~tpk_opt.model.schedule_model.release_over
 as the latch lets go is ``R`` whatever the valve does).
 """
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -111,28 +112,28 @@ class ScheduleResult:
     let_go: bool = True
 
     @property
-    def success(self):
+    def success(self) -> bool:
         """True for ``ok`` (and ``speed-limited``, an honest answer of a limited problem)."""
         return self.status in (ScheduleStatus.OK, ScheduleStatus.SPEED_LIMITED)
 
     @property
-    def screened(self):
+    def screened(self) -> bool:
         """True where the depth was ruled out before any problem was solved (the latch never lets go,
         or the limit is below the release's own overload): ``message`` says why, in one line."""
         return self.ipopt_status == NOT_SOLVED
 
     @property
-    def largest_rate_deg_s(self):
+    def largest_rate_deg_s(self) -> float:
         """The largest rate the schedule uses [deg/s]."""
         return float(np.max(np.abs(np.diff(self.angle_deg) / np.diff(self.time_s))))
 
     @property
-    def solved(self):
+    def solved(self) -> bool:
         """True when IPOPT returned a schedule (every status but ``infeasible`` and ``solver-failed``):
         only then do the optimiser's figures and the schedule mean anything."""
         return self.status not in (ScheduleStatus.INFEASIBLE, ScheduleStatus.SOLVER_FAILED)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the figures and the schedule as lists (``None`` where IPOPT found none:
         :attr:`solved`)."""
         out = {k: getattr(self, k) for k in (
@@ -149,7 +150,7 @@ class ScheduleResult:
                        resim_release_time_s=self.resim_release_time_s)
         return out
 
-    def to_csv(self):
+    def to_csv(self) -> str:
         """The schedule as CSV text (:data:`SCHEDULE_COLUMNS`)."""
         lines = [",".join(SCHEDULE_COLUMNS)]
         lines += [f"{t:.9g},{a:.9g},{s:.9g},{int(k)}" for t, a, s, k in
@@ -281,8 +282,9 @@ def schedule(launcher: Launcher, pressure_bar: float, max_rate_deg_s: float, max
     return rate_tradeoff(launcher, pressure_bar, [rate], max_overload_g, segments=segments)[0]
 
 
-def rate_tradeoff(launcher: Launcher, pressure_bar: float, rates_deg_s, max_overload_g: float | None = None,
-                  progress: Callable[[str], None] | None = None, segments: int = SEGMENTS) -> list:
+def rate_tradeoff(launcher: Launcher, pressure_bar: float, rates_deg_s: Sequence[float],
+                  max_overload_g: float | None = None, progress: Callable[[str], None] | None = None,
+                  segments: int = SEGMENTS) -> list[ScheduleResult]:
     """:func:`schedule` at each of several actuator rates [deg/s] (one problem, warm-started rate by
     rate in increasing order; results in the order given)."""
     rates = [_positive(r, "rates_deg_s", "deg/s") for r in (rates_deg_s or [])]

@@ -25,7 +25,8 @@ The launch tube's length is not modelled beyond the stroke; minimise
 stay as configured when the volumes change.
 """
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -176,7 +177,8 @@ def validate_design_request(launcher, free, objective, bounds):
     return free, out
 
 
-def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_m=None, bounds: dict | None = None,
+def design(launcher: Launcher, free: Sequence[str], objective: str, pressures_bar: Sequence[float] | None = None,
+           depths_m: Sequence[float] | None = None, bounds: Mapping[str, tuple[float, float]] | None = None,
            robust: bool = False, build: bool = True, progress: Callable[[str], None] | None = None) -> DesignResult:
     """The launcher design that serves every depth of a range, minimising an objective.
 
@@ -224,7 +226,7 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
                                                                         pressures, robust)
     # robust: the corners enter the NLP as they bind (each depth's worst at the start first; then any
     # corner the solution takes over the limit), an active set that ends with every corner checked
-    active = [[int(np.argmax(peaks))] for peaks in corner_peaks] if robust else None
+    active = [[int(np.argmax(peaks))] for peaks in corner_peaks] if robust else []  # nominal: no corners
     if progress:
         progress(f"design: {len(free)} free value(s), {len(pressures)} depths"
                  + (f" x {len(box)} tolerance corners" if robust else "") + f", minimising {objective}")
@@ -234,7 +236,7 @@ def design(launcher: Launcher, free, objective: str, pressures_bar=None, depths_
     for _ in range(MAX_CORNER_ROUNDS):
         corner_rows = [[all_corner_rows[j][c] for c in cs] for j, cs in enumerate(active)] if robust else None
         problem = SizingProblem(launcher, free, objective, rows, corner_rows)
-        x0 = problem.start(z, openings, taus, [corner_taus[j][c] for j, cs in enumerate(active or []) for c in cs])
+        x0 = problem.start(z, openings, taus, [corner_taus[j][c] for j, cs in enumerate(active) for c in cs])
         # first a design near the start that meets every depth (or how close one comes), then the optimum
         relaxed = hold_to_bounds(problem.solve((z_lo, z_hi), x0, relaxed=True), bounds)
         misses = relaxed.speeds_mps - np.array([r.target_speed_mps for r in rows])
@@ -292,8 +294,8 @@ def short_alone(launcher, free, rows, z_bounds, z, openings, taus, screen, bound
     return out
 
 
-def tradeoff(launcher: Launcher, x_key: str, x_values, y_key: str, progress: Callable[[str], None] | None = None,
-             **kwargs) -> list:
+def tradeoff(launcher: Launcher, x_key: str, x_values: Sequence[float], y_key: str,
+             progress: Callable[[str], None] | None = None, **kwargs: Any) -> list[DesignResult]:
     """A trade-off curve: for each value of ``x_key`` the smallest ``y_key`` that serves the range.
 
     Parameters

@@ -6,12 +6,16 @@ minimised peak, by depth), the table at a solved design and the report of
 an infeasible request (which depths fall short and by how much).
 """
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from tpk_opt.config.params import Launcher
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, DesignStatus, Status, safe_limit_g
 from tpk_opt.gas.thermo import stored_air_kg
 from tpk_opt.sizing.problem import DESIGN_KEYS
 from tpk_opt.tables.table import build_table
+
+if TYPE_CHECKING:
+    from tpk_opt.config.tablefile import Table
 
 #: Unit of every design key and objective.
 UNITS = {"valve_area_max_mm2": "mm2", "cylinder_pressure_bar": "bar", "cylinder_volume_m3": "m3",
@@ -81,14 +85,14 @@ class DesignResult:
     ipopt_status: str
     iterations: int
     launcher: Launcher | None = field(default=None, repr=False)
-    table: object = field(default=None, repr=False)
+    table: "Table | None" = field(default=None, repr=False)
 
     @property
-    def success(self):
+    def success(self) -> bool:
         """True when the design serves every depth (``status == "optimal"``)."""
         return self.status == DesignStatus.OPTIMAL
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready: ``{"design", "objective", "binding", "rows", "status", ...}``."""
         return {"status": self.status, "success": self.success, "message": self.message, "free": list(self.free),
                 "design": self.design, "base": self.base,

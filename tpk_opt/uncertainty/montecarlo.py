@@ -22,7 +22,9 @@ mean exit speed with its standard error.
 """
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +37,9 @@ from tpk_opt.designpath.graph import ROW, RowParameters
 from tpk_opt.designpath.shooting import shooter_of
 from tpk_opt.model.simulate import simulate
 from tpk_opt.uncertainty.launch_prediction import Reference, figures_near
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
 
 #: Evaluation methods of :func:`montecarlo`.
 METHODS = ("batch", "adaptive")
@@ -79,7 +84,7 @@ class MonteCarloResult:
     #: The sampled parameters by configuration key, ``motor_steps`` and ``area_mm2``.
     parameters: dict = field(repr=False, default_factory=dict)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         out = {k: v for k, v in self.__dict__.items() if not isinstance(v, (np.ndarray, dict))}
         out["fraction_over_limit_ci95"] = list(self.fraction_over_limit_ci95)
         return out
@@ -179,7 +184,8 @@ def samples_csv(result):
 
 
 def montecarlo(launcher: Launcher, pressure_bar: float, motor_steps: int, samples: int, seed: int = 0,
-               executor=None, chunks: int | None = None, method: str = "batch", progress=None) -> MonteCarloResult:
+               executor: "Executor | None" = None, chunks: int | None = None, method: str = "batch",
+               progress: Callable[[str], None] | None = None) -> MonteCarloResult:
     """Launches drawn from the tolerance box at one setting.
 
     Parameters

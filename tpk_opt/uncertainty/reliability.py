@@ -22,8 +22,11 @@ given a minimum, the exit speed below it, ``g(u) = v(x(u)) - v_min <= 0``.
   error and a 95 % interval. Exact for any shape of the failure domain, so it
   checks FORM's linearisation.
 """
+from __future__ import annotations
+
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +36,9 @@ from tpk_opt.core.errors import InputError, SolverError
 from tpk_opt.model.sensitivity import launch_sensitivities
 from tpk_opt.model.simulate import simulate
 from tpk_opt.uncertainty.montecarlo import Z95, batch_figures
+
+if TYPE_CHECKING:
+    from tpk_opt.config.params import Launcher
 
 #: Iterations at most, and the step in ``u`` below which they have converged (beta then to ~1e-5).
 FORM_MAX_ITER, FORM_TOL = 60, 1e-5
@@ -83,7 +89,7 @@ class ReliabilityResult:
     exits: bool = True
     message: str = ""
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready, with ``exits``, ``probability_over_limit``, its ``_standard_error``, ``beta``,
         ``design_point`` (None where the nominal launch does not exit) and ``message``."""
         if not self.exits:
@@ -99,10 +105,12 @@ class ReliabilityResult:
                     e.probability_standard_error, f"probability_{name}_ci95": list(e.probability_ci95),
                     f"probability_{name}_form": e.probability_form, f"beta_{name}": finite(e.beta),
                     f"design_point_{name}": e.design_point, f"per_step_{name}": steps}
+        over = self.over_limit
+        assert over is not None  # a setting whose launch exits has the probability of its overload
         out = {"pressure_bar": self.pressure_bar, "motor_steps": self.motor_steps, "samples": self.samples,
                "seed": self.seed, "variables": list(self.variables), "exits": True, "message": self.message,
-               **event(self.over_limit, "over_limit")}
-        out.update(beta=finite(self.over_limit.beta), design_point=self.over_limit.design_point)
+               **event(over, "over_limit")}
+        out.update(beta=finite(over.beta), design_point=over.design_point)
         if self.below_speed is not None:
             out.update(event(self.below_speed, "below_speed"))
         return out
@@ -252,7 +260,8 @@ def check_arguments(launcher, samples, seed, min_speed_mps):
     return _Space(launcher)
 
 
-def reliability(launcher, pressure_bar, motor_steps, samples=4000, seed=0, min_speed_mps=None):
+def reliability(launcher: Launcher, pressure_bar: float, motor_steps: int, samples: int = 4000, seed: int = 0,
+                min_speed_mps: float | None = None) -> ReliabilityResult:
     """The probabilities that a setting's launch exceeds the overload limit (and falls below a speed).
 
     Parameters
