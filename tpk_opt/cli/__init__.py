@@ -290,7 +290,7 @@ class Terminated(BaseException):
 #: After a signal, its exception is raised again this often [s] until it unwinds: CasADi catches an
 #: exception raised inside one of its calls ("rhs failed: KeyboardInterrupt") and goes on.
 REPEAT_S = 0.05
-_pending = []
+_pending: list[type[BaseException]] = []
 
 
 def _repeat(signum, frame):

@@ -1,4 +1,6 @@
 """What every ``tpk-opt`` command shares: usage errors, output, the launcher, the operating point."""
+from __future__ import annotations
+
 import argparse
 import contextlib
 import json
@@ -8,11 +10,17 @@ import re
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
 
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.config.params import Launcher
 from tpk_opt.core.errors import ConfigError, OutputError
+
+if TYPE_CHECKING:
+    from tpk_opt.config.tablefile import Table
+    from tpk_opt.gate.check import CheckReport
 
 EXIT_OK, EXIT_VIOLATION, EXIT_BAD_INPUT, EXIT_SOLVER = 0, 1, 2, 3
 
@@ -21,7 +29,7 @@ class UsageError(Exception):
     """A bad flag or flag value: one line on stderr, exit 2."""
 
 
-def finite(text):
+def finite(text: str) -> float:
     """argparse type: a finite float."""
     try:
         value = float(text)
@@ -32,7 +40,7 @@ def finite(text):
     return value
 
 
-def log(args, line):
+def log(args: argparse.Namespace, line: str) -> None:
     """A progress line on stderr (silent with ``--quiet``)."""
     if not getattr(args, "quiet", False):
         print(line, file=sys.stderr, flush=True)
@@ -53,19 +61,20 @@ class Progress:
     HEARTBEAT_S = 15.0
     _COUNT = re.compile(r"(\d+)/(\d+)")
 
-    def __init__(self, stream=None, label="tpk-opt"):
+    def __init__(self, stream: IO[str] | None = None, label: str = "tpk-opt") -> None:
         self.stream = stream or sys.stderr
         self.tty = self.stream.isatty()
         self.start = self.heard = time.monotonic()
         self.drawn = False
         self.shown = False
-        self.label, self.last = label, None
+        self.label = label
+        self.last: str | None = None  # the last line heard
         self.lock = threading.Lock()
         self.stopped = threading.Event()
         _LIVE.append(self)
         threading.Thread(target=self._heartbeat, name="tpk-opt progress", daemon=True).start()
 
-    def __call__(self, line):
+    def __call__(self, line: str) -> None:
         with self.lock:
             self.heard, self.last = time.monotonic(), line
             self._line(line)
@@ -102,7 +111,7 @@ class Progress:
                 print(f"{self.label}: still working, {now - self.start:.0f} s so far"
                       + (f" (last: {self.last})" if self.last else ""), file=self.stream, flush=True)
 
-    def stop(self):
+    def stop(self) -> None:
         """No more heartbeat lines (the command is over)."""
         self.stopped.set()
         with contextlib.suppress(ValueError):
@@ -115,7 +124,7 @@ class Progress:
 
 
 #: The :class:`Progress` of the running command (stopped when it ends: :func:`stop_progress`).
-_LIVE = []
+_LIVE: list[Progress] = []
 
 
 def _hold_progress():
@@ -135,14 +144,14 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(before=_hold_progress, after_in_parent=_release_progress, after_in_child=_release_progress)
 
 
-def stop_progress():
+def stop_progress() -> None:
     """Stop every :class:`Progress` the command made (``tpk_opt.cli.main`` calls it as a command ends)."""
     for live in list(_LIVE):
         live.stop()
 
 
 @contextlib.contextmanager
-def progress_stops():
+def progress_stops() -> Iterator[None]:
     """The command's progress lines (and their heartbeat) end with it, however it ends."""
     try:
         yield
@@ -150,7 +159,7 @@ def progress_stops():
         stop_progress()
 
 
-def progress(args):
+def progress(args: argparse.Namespace) -> Progress | None:
     """The progress callback of a command (``None`` with ``--quiet``)."""
     return None if getattr(args, "quiet", False) else Progress(label=f"{getattr(args, 'command', 'tpk-opt')}")
 
@@ -162,12 +171,12 @@ _FLAG = re.compile(r"\b(?:argument|unrecognized arguments:) (-{1,2}[\w-]+|[A-Za-
 _KEY = re.compile(r"(?:^|[\s(])([a-z][a-z0-9_]*\.[a-z][a-z0-9_]*)(?= = |[\s,;)]|$)")
 
 
-def error_kind(exc):
+def error_kind(exc: BaseException) -> str:
     """The ``kind`` of the error object of ``exc`` (a :class:`~tpk_opt.core.errors.TpkError`)."""
     return next((_KINDS[c.__name__] for c in type(exc).__mro__ if c.__name__ in _KINDS), "error")
 
 
-def error_object(kind, line):
+def error_object(kind: str, line: str) -> dict[str, str]:
     """The ``--json`` error object of a command that failed with ``line`` (its one line on stderr):
     ``kind`` (usage, config, input, table, output, cache, solver, error), ``message`` and the ``flag``
     or the configuration ``key`` the line names, where it names one."""
@@ -180,7 +189,7 @@ def error_object(kind, line):
     return out
 
 
-def failed(wants_json, kind, line, code):
+def failed(wants_json: bool, kind: str, line: str, code: int) -> int:
     """A command that fails: ``line`` on stderr and, with ``--json``, the :func:`error_object` on stdout;
     returns ``code``."""
     print(line, file=sys.stderr)
@@ -189,7 +198,7 @@ def failed(wants_json, kind, line, code):
     return code
 
 
-def emit(args, payload, text):
+def emit(args: argparse.Namespace, payload: Any, text: str) -> None:
     """The result: JSON on stdout with ``--json``, else the text."""
     if args.json:
         print(json.dumps(payload, indent=2, allow_nan=False))
@@ -197,7 +206,7 @@ def emit(args, payload, text):
         print(text)
 
 
-def violation_lines(report):
+def violation_lines(report: CheckReport) -> list[str]:
     """The lines of a :class:`~tpk_opt.gate.check.CheckReport`'s violations, as ``check`` lists them: the
     point (kind, depth, pressure, temperature, steps), or ``table:`` for a table-level problem."""
     return [(f"{p.kind} at depth {p.depth_m:.2f} m ({p.pressure_bar:.4g} bar, "
@@ -205,7 +214,7 @@ def violation_lines(report):
              + f"{p.motor_steps} steps): " if p else "table: ") + v for p, v in report.violations()]
 
 
-def output_path(args, flag, value):
+def output_path(args: argparse.Namespace, flag: str, value: str | Path | None) -> Path | None:
     """``value`` (a file to write) checked before any work (:func:`tpk_opt.core.outfile.check_target`):
     not a directory, FIFO or device, in a directory that exists and is writable."""
     from tpk_opt.core.outfile import check_target
@@ -219,7 +228,7 @@ def output_path(args, flag, value):
     return Path(value)
 
 
-def write_output(args, path, data, what, flag="-o"):
+def write_output(args: argparse.Namespace, path: str | Path, data: str | bytes, what: str, flag: str = "-o") -> None:
     """Write ``data`` (text or bytes) to ``path`` by the one safe writer and say so; a failure is a
     usage error naming ``flag`` (one line, exit 2, no temporary file left)."""
     from tpk_opt.core.interrupt import raise_if_received
@@ -233,7 +242,8 @@ def write_output(args, path, data, what, flag="-o"):
     log(args, f"{args.command}: wrote {what} to {path}")
 
 
-def write_table(args, table, path, fmt=None, flag="-o"):
+def write_table(args: argparse.Namespace, table: Table, path: str | Path, fmt: str | None = None,
+                flag: str = "-o") -> None:
     """:meth:`tpk_opt.config.tablefile.Table.write` with its failure as a usage error naming ``flag``."""
     from tpk_opt.core.interrupt import raise_if_received
 
@@ -244,7 +254,7 @@ def write_table(args, table, path, fmt=None, flag="-o"):
         raise flag_error(args, exc, {"path": flag}) from None
 
 
-def plot_directory(args):
+def plot_directory(args: argparse.Namespace) -> Path | None:
     """``--plot DIR`` checked before any work: a directory or a path that can become one."""
     value = getattr(args, "plot", None)
     if not value:
@@ -262,7 +272,7 @@ def plot_directory(args):
     return path
 
 
-def save_plots(args, figures):
+def save_plots(args: argparse.Namespace, figures: Callable[[], Mapping[str, Any]]) -> None:
     """Write ``{name: matplotlib figure}`` as PNGs into ``--plot DIR`` (created if missing), each by
     the safe writer (a figure is rendered in memory first: a failed write leaves no partial PNG)."""
     import io
@@ -290,7 +300,7 @@ def plotting():
     return figure_sets
 
 
-def flag_error(args, exc, flags):
+def flag_error(args: argparse.Namespace, exc: BaseException, flags: Mapping[str, str]) -> UsageError:
     """A library error that names a Python parameter (``name = ...`` or ``name:``), as a usage
     error naming the command-line flag that set it (``flags``: parameter -> flag)."""
     text = str(exc)
@@ -301,7 +311,7 @@ def flag_error(args, exc, flags):
     return UsageError(f"{args.prog}: {text}")
 
 
-def launcher(args):
+def launcher(args: argparse.Namespace) -> Launcher:
     """The configured launcher (``--config`` over the embedded defaults)."""
     if not args.config:
         return Launcher.default()
@@ -318,7 +328,7 @@ GRID_NAMES = {"depths_m": ("depths", "--depths"), "pressures_bar": ("pressures",
               "temperatures_k": ("temperatures", "--temperatures")}
 
 
-def grid_of(args, temperatures=True):
+def grid_of(args: argparse.Namespace, temperatures: bool = True) -> dict[str, str]:
     """``{library name: "LO:HI:STEP"}`` of the command's grid: ``--depths`` or ``--pressures`` (and
     ``--temperatures``) where given, else ``--config``'s ``[table]`` section (a flag overrides its key;
     either grid flag both grid keys). Records in ``args.grid_origin`` which came from the section."""
@@ -340,7 +350,7 @@ def grid_of(args, temperatures=True):
     return out
 
 
-def grid_error(args, exc, flags):
+def grid_error(args: argparse.Namespace, exc: BaseException, flags: Mapping[str, str]) -> UsageError:
     """A library error about the grid as a usage error naming what gave it: the flag, or the
     configuration's ``[table]`` key (``--config FILE: table.depths = '...': ...``)."""
     text = str(exc)
@@ -352,7 +362,7 @@ def grid_error(args, exc, flags):
     return flag_error(args, exc, flags)
 
 
-def table_and_configuration(args):
+def table_and_configuration(args: argparse.Namespace) -> tuple[Table, Launcher, str]:
     """``(table, launcher, source)`` of a command that reads a table and pins a configuration:
     ``--config`` (or the embedded defaults), or with ``--trust-table-config`` the table's own."""
     from tpk_opt.config.tablefile import read_table
@@ -366,7 +376,7 @@ def table_and_configuration(args):
     return table, launcher(args), args.config or "the embedded defaults"
 
 
-def operating_pressure(args, la):
+def operating_pressure(args: argparse.Namespace, la: Launcher) -> tuple[float, float]:
     """``(pressure_bar, depth_m)`` from ``--pressure`` or ``--depth``, both checked."""
     sea, charge = la.sea, la.cylinder_pressure_bar
     if args.depth is not None:

@@ -22,7 +22,8 @@ class _File(argparse._StoreAction):
     """A flag (or positional) whose value names a file; ``label`` names it in messages (default its
     first option string)."""
 
-    kind = None
+    #: What the command does with the file (``"reads"``, ``"writes"``; the subclasses').
+    kind: str | None = None
 
     def __init__(self, option_strings, dest, label=None, **kwargs):
         super().__init__(option_strings, dest, **kwargs)

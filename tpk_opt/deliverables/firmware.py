@@ -19,13 +19,17 @@ between it and its neighbours (:func:`tpk_opt.core.status.withholds_fire`), neve
 step count. :func:`motor_steps` is the same rule on the exported rows (it calls the
 gate's :func:`~tpk_opt.config.carrier.carrier_steps`), the reference of ``--self-test``.
 """
+from __future__ import annotations
+
 import bisect
 import json
 import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from tpk_opt._version import __version__
 from tpk_opt.config.carrier import INTERPOLATION, carrier_steps, linear_weights
@@ -33,6 +37,10 @@ from tpk_opt.config.carrier import depth_mm as row_depth_mm
 from tpk_opt.config.digest import config_digest
 from tpk_opt.core.errors import InputError, TableError
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, withholds_fire
+
+if TYPE_CHECKING:
+    from tpk_opt.config.params import Launcher
+    from tpk_opt.config.tablefile import TableRow
 
 #: Returned for a depth shallower than the first row.
 TOO_SHALLOW = -1
@@ -56,19 +64,19 @@ static inline int64_t tpk_floor_div(int64_t num, int64_t den)
 C_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1")
 
 
-def exported_steps(row):
+def exported_steps(row: TableRow) -> int:
     """A validated row's steps as the carrier receives them: :data:`DO_NOT_FIRE` for a
     ``no-safe-setting`` row (the carrier never applies its steps), else its motor steps."""
     return DO_NOT_FIRE if row["status"] == Status.NO_SAFE_SETTING else int(row["motor_steps"])
 
 
-def fires(weights, steps):
+def fires(weights: Sequence[float], steps: Sequence[int]) -> bool:
     """Whether the carrier fires at a point it interpolates from exported ``steps`` with ``weights``
     (the one rule, :func:`tpk_opt.core.status.withholds_fire`, on the exported integers)."""
     return not withholds_fire(weights, [Status.NO_SAFE_SETTING if s == DO_NOT_FIRE else None for s in steps])
 
 
-def integer_rows(rows):
+def integer_rows(rows: Sequence[TableRow]) -> tuple[list[int], list[int]]:
     """``(depths_mm, steps)`` of validated table rows, in integer units (a ``no-safe-setting`` row's
     steps :data:`DO_NOT_FIRE`, :func:`exported_steps`).
 
@@ -95,7 +103,7 @@ def integer_rows(rows):
     return depths, steps
 
 
-def motor_steps(depth_mm, depths_mm, steps):
+def motor_steps(depth_mm: int, depths_mm: Sequence[int], steps: Sequence[int]) -> int:
     """The rule of the exported table at an integer depth [mm] (Python reference of the C function):
     the carrier's interpolation, :data:`DO_NOT_FIRE` where it would come from a ``no-safe-setting``
     row, the out-of-range codes outside the rows."""
@@ -124,14 +132,15 @@ def _c_array(values):
     return "\n".join(lines)
 
 
-def pinned_limits(launcher):
+def pinned_limits(launcher: Launcher) -> dict[str, float]:
     """The limits an export states: the pinned configuration's (``launcher``), never the table's
     ``meta.limits`` (which the gate does not trust)."""
     return {"target_speed_mps": launcher.target_speed_mps, "max_overload_g": launcher.max_overload_g,
             "speed_tolerance_mps": SPEED_TOLERANCE_MPS}
 
 
-def c_header(meta, depths_mm, steps, limits=None):
+def c_header(meta: Mapping[str, Any], depths_mm: Sequence[int], steps: Sequence[int],
+             limits: Mapping[str, float] | None = None) -> str:
     """A self-contained C99 header with the table and ``tpk_motor_steps`` (text).
 
     ``limits`` (:func:`pinned_limits`) are stated in its comment; default the table's ``meta.limits``.
@@ -210,7 +219,8 @@ static inline int32_t tpk_motor_steps(int32_t depth_mm)
 """
 
 
-def json_export(meta, depths_mm, steps, limits=None):
+def json_export(meta: Mapping[str, Any], depths_mm: Sequence[int], steps: Sequence[int],
+                limits: Mapping[str, float] | None = None) -> str:
     """The compact, versioned JSON form (text; layout in ``docs/firmware.md``); ``limits`` as in
     :func:`c_header`."""
     return json.dumps({
@@ -244,7 +254,7 @@ int main(void)
 MAX_SELF_TEST_PROBES = 10_000_000
 
 
-def check_self_test_size(depths_mm, margin_mm=5, probe_mm=None):
+def check_self_test_size(depths_mm: Sequence[int], margin_mm: int = 5, probe_mm: Sequence[int] | None = None) -> None:
     """Raise :class:`InputError` (naming ``depths_mm``) before anything is allocated if the
     self-test would probe more than :data:`MAX_SELF_TEST_PROBES` depths."""
     count = len(probe_mm) if probe_mm is not None else depths_mm[-1] - depths_mm[0] + 2 * margin_mm + 1
@@ -296,7 +306,7 @@ def self_test(header, depths_mm, steps, margin_mm=5, probe_mm=None):
                   f"tpk_opt's rule ({' '.join(C_FLAGS)})" + withheld_note(expected.count(DO_NOT_FIRE), "depth"))
 
 
-def withheld_note(count, what):
+def withheld_note(count: int, what: str) -> str:
     """The self-test's words on the do-not-fire points it compared (none: nothing)."""
     return f"; do not fire at {count:,} {what}(s) (no safe setting)" if count else ""
 

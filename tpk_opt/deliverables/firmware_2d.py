@@ -20,9 +20,13 @@ The products are formed in 64 bits, and
 deeper than about 4,000 km at 300 K of span): no ``int32_t`` input overflows.
 :func:`motor_steps_2d` is the Python reference of ``--self-test``.
 """
+from __future__ import annotations
+
 import bisect
 import json
 import random
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from tpk_opt._version import __version__
 from tpk_opt.config.carrier import (
@@ -49,6 +53,9 @@ from tpk_opt.deliverables.firmware import (
 )
 from tpk_opt.deliverables.firmware import compile_and_run as _compile_and_run
 
+if TYPE_CHECKING:
+    from tpk_opt.config.tablefile import TableRow
+
 #: Returned for an air temperature colder than the first column.
 TOO_COLD = -3
 #: Returned for an air temperature warmer than the last column.
@@ -56,7 +63,7 @@ TOO_HOT = -4
 _INT64 = 2 ** 63
 
 
-def integer_grid(rows):
+def integer_grid(rows: Sequence[TableRow]) -> tuple[list[int], list[int], list[list[int]]]:
     """``(depths_mm, temperatures_dk, steps)`` of a validated 2-D table, ``steps[i][j]`` at depth ``i``
     and temperature ``j`` (a ``no-safe-setting`` row's :data:`~tpk_opt.deliverables.firmware.DO_NOT_FIRE`).
 
@@ -95,7 +102,8 @@ def _cell(x, grid):
     return min(max(bisect.bisect_left(grid, x), 1), len(grid) - 1)
 
 
-def motor_steps_2d(d, t, depths_mm, temperatures_dk, steps):
+def motor_steps_2d(d: int, t: int, depths_mm: Sequence[int], temperatures_dk: Sequence[int],
+                   steps: Sequence[Sequence[int]]) -> int:
     """The rule of the exported grid at an integer depth [mm] and air temperature [0.1 K]."""
     if d < depths_mm[0]:
         return TOO_SHALLOW
@@ -117,7 +125,8 @@ def _c_rows(values, indent="    "):
     return ",\n".join(indent + "{" + ", ".join(str(v) for v in line) + "}" for line in values)
 
 
-def c_header_2d(meta, depths_mm, temperatures_dk, steps, limits=None):
+def c_header_2d(meta: Mapping[str, Any], depths_mm: Sequence[int], temperatures_dk: Sequence[int],
+                steps: Sequence[Sequence[int]], limits: Mapping[str, float] | None = None) -> str:
     """A self-contained C99 header with the grid and ``tpk_motor_steps_2d`` (text); ``limits`` as in
     :func:`tpk_opt.deliverables.firmware.c_header`."""
     lim = meta.get("limits", {}) if limits is None else limits
@@ -215,7 +224,8 @@ static inline int32_t tpk_motor_steps_2d(int32_t depth_mm, int32_t air_temperatu
 """
 
 
-def json_export_2d(meta, depths_mm, temperatures_dk, steps, limits=None):
+def json_export_2d(meta: Mapping[str, Any], depths_mm: Sequence[int], temperatures_dk: Sequence[int],
+                   steps: Sequence[Sequence[int]], limits: Mapping[str, float] | None = None) -> str:
     """The compact, versioned JSON form of the grid (text; layout in ``docs/firmware.md``); ``limits`` as
     in :func:`tpk_opt.deliverables.firmware.c_header`."""
     return json.dumps({
@@ -246,12 +256,13 @@ int main(void)
 """
 
 
-def probe_points(depths_mm, temperatures_dk, per_cell=200, seed=0):
+def probe_points(depths_mm: Sequence[int], temperatures_dk: Sequence[int], per_cell: int = 200,
+                 seed: int = 0) -> list[tuple[int, int]]:
     """The self-test's points: every grid point and its neighbours, every cell's centre and edge
     midpoints and ``per_cell`` random points in it, and points just outside the grid and at the
     ends of ``int32_t``."""
     rng = random.Random(seed)
-    points = set()
+    points: set[tuple[int, int]] = set()
     for d in depths_mm:
         for t in temperatures_dk:
             points.update((d + a, t + b) for a in (-1, 0, 1) for b in (-1, 0, 1))

@@ -10,18 +10,28 @@ re-simulated, the exit speeds and overloads of the rows, the valve
 characteristic with the operating points, and the robust margins where the
 check was robust), versions and the date.
 """
+from __future__ import annotations
+
 import base64
 import datetime
 import html
 import io
 import math
-
-import casadi
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from tpk_opt._version import __version__
 from tpk_opt.config.digest import launcher_digest
 from tpk_opt.config.tablefile import ALL_COLUMNS
+from tpk_opt.core.backend import casadi_version
 from tpk_opt.core.status import SPEED_TOLERANCE_MPS, PointKind, Status
+
+if TYPE_CHECKING:
+    from tpk_opt.config.params import Launcher
+    from tpk_opt.config.tablefile import Table, TableRow
+
+# ``check`` below is a tpk_opt.gate.check.CheckReport, typed Any: the deliverables import nothing of
+# the gate, not even for its type (the contracts in pyproject.toml)
 
 _STYLE = """
 body { font-family: system-ui, -apple-system, Segoe UI, sans-serif; margin: 2em auto; max-width: 1100px;
@@ -73,9 +83,9 @@ def _cell(value, spec=None):
     return html.escape(str(value))
 
 
-def failing_rows(table, check):
+def failing_rows(table: Table, check: Any) -> dict[int, list[str]]:
     """``{index of a row: its violations}``: the rows whose own point the gate failed."""
-    out = {}
+    out: dict[int, list[str]] = {}
     for p in check.points:
         if p.kind != PointKind.ROW or p.passed:
             continue
@@ -88,12 +98,13 @@ def failing_rows(table, check):
     return out
 
 
-def shortfalls(rows, target_speed_mps):
+def shortfalls(rows: Sequence[TableRow], target_speed_mps: float) -> list[tuple[str, list[TableRow]]]:
     """``[(what, rows)]``: the rows that do not meet the target, by what they do instead: ``"short of
     the target"`` or ``"over the target"`` (by more than the statuses' tolerance,
     :data:`~tpk_opt.core.status.SPEED_TOLERANCE_MPS`), ``"do not fire"`` (``no-safe-setting``) or
     ``"with no exit"``; only the kinds that occur, in that order."""
-    kinds = {"short of the target": [], "over the target": [], "do not fire": [], "with no exit": []}
+    kinds: dict[str, list[TableRow]] = {"short of the target": [], "over the target": [], "do not fire": [],
+                                        "with no exit": []}
     for r in rows:
         v = r.get("exit_speed_mps")
         if r["status"] == Status.NO_SAFE_SETTING:
@@ -112,7 +123,7 @@ def _words(items):
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
-def verdict_words(table, check):
+def verdict_words(table: Table, check: Any) -> tuple[str, list[str]]:
     """The badge (``"PASS: 1 row short of the target, valve-limited"``; ``"PASS"`` where every row
     meets the target; ``"FAIL: n violation(s)"``) and the rows behind it, one phrase each."""
     if not check.passed:
@@ -149,7 +160,7 @@ def _rows_table(table, failing):
     return f"<div class=scroll><table class=rows><tr>{head}</tr>{''.join(body)}</table></div>"
 
 
-def outside_band(check):
+def outside_band(check: Any) -> list[str]:
     """One line of text per re-simulated point whose exit speed lies outside the target band, saying
     what the gate judged it against (the figure shows these points outside the band)."""
     out = []
@@ -213,7 +224,8 @@ def _figures(table, launcher, check):
     return out
 
 
-def report_html(table, launcher, check, source, path=None, verdict_from=None):
+def report_html(table: Table, launcher: Launcher, check: Any, source: str, path: str | None = None,
+                verdict_from: str | None = None) -> str:
     """The report as HTML text.
 
     Parameters
@@ -250,7 +262,7 @@ def report_html(table, launcher, check, source, path=None, verdict_from=None):
              *([("verdict from", verdict_from)] if verdict_from else []),
              ("carrier's interpolation", meta.get("interpolation", "")),
              ("table made by", f"tpk_opt {meta.get('tool_version', '?')}, CasADi {meta.get('casadi_version', '?')}"),
-             ("report made by", f"tpk_opt {__version__}, CasADi {casadi.__version__}, {now}")]
+             ("report made by", f"tpk_opt {__version__}, CasADi {casadi_version()}, {now}")]
     fact_rows = "".join(f"<tr><th class=text>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>"
                         for k, v in facts)
     cls = ("pass short" if short else "pass") if check.passed else "fail"
