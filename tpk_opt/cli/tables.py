@@ -160,7 +160,7 @@ def configured_coverage(args, table, la):
         low, high = (float(v) for v in section[key].split(":")[:2])
         if key == "pressures":
             low, high = (float(pressure_to_depth_m(v, *la.sea)) for v in (low, high))
-        values = [float(r[column]) for r in table.rows if r.get(column) not in (None, "")]
+        values = [r[column] for r in table.rows if r.get(column) is not None]  # numbers (tablefile.TableRow)
         covered = bool(values) and min(values) <= low + 5e-4 and max(values) >= high - 5e-4
         span = f"{min(values):.4g} ... {max(values):.4g} {unit}" if values else f"no {column} (a 1-D table)"
         text = (f"the table's rows span {span}, {'covering' if covered else 'short of'} --config's [table] "
