@@ -37,8 +37,8 @@ class OutputError(TpkError, OSError):
 
 
 class RefinementWarning(UserWarning):
-    """A table's refinement stopped at its caps with points between rows still failing its judgement
-    (``tpk-opt check`` judges them)."""
+    """A table's refinement stopped at a cap with points still failing its judgement, or not judged
+    again (:mod:`tpk_opt.tables.stop_policy`; ``tpk-opt check`` judges the table)."""
 
 
 class NoSafeSettingWarning(UserWarning):

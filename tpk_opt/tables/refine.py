@@ -14,8 +14,10 @@ overload limit. :func:`refine` makes a table that passes ``tpk-opt check``:
    where that point exceeds the limit, or misses the best speed by more than
    :data:`REFINE_SPEED_TOL_MPS` (the target where the midpoint's own row meets
    it), the midpoint becomes a row and both halves are examined again, down to
-   :data:`MIN_INTERVAL_M`, and at most :data:`INSERTED_PER_ROW` rows per requested row
-   (where the best setting jumps between branches, no number of rows resolves the jump).
+   :data:`MIN_INTERVAL_M`, for at most :data:`MAX_LEVELS` levels and :data:`INSERTED_PER_ROW` rows
+   per requested row (where the best setting jumps between branches, no number of rows resolves the
+   jump); where it stops at a cap with intervals not judged it says so
+   (:mod:`tpk_opt.tables.stop_policy`).
 
 All midpoints of one level are solved and evaluated together (one batch per
 air temperature of a 2-D table; a 2-D table inserts a depth at every
@@ -27,13 +29,11 @@ tolerance of the target it passes whatever its own best is, so its row is solved
 does not (in a fine table nearly every midpoint passes so: half the work of a refined table).
 """
 import dataclasses
-import warnings
 
 import numpy as np
 
 from tpk_opt.config.carrier import carrier_steps, depth_mm, floor_depth_m, midpoint_depth_m
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
-from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import INTERPOLATION_MARGIN_G, Status, safe_limit_g
 from tpk_opt.designpath.discretisation import T_REF_S
 from tpk_opt.designpath.graph import RowParameters
@@ -46,6 +46,7 @@ from tpk_opt.tables.confirm import no_exit_point_fails
 from tpk_opt.tables.robust import robust_results, robust_rows
 from tpk_opt.tables.row_workers import solved_in_runs
 from tpk_opt.tables.rows import evaluate, quantise
+from tpk_opt.tables.stop_policy import StopPolicy, intervals_m
 
 #: Speed miss of an interpolated midpoint that makes it a row [m/s] (the gate allows 0.1).
 REFINE_SPEED_TOL_MPS = 0.05
@@ -300,7 +301,8 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
     list of float
         The inserted depths [m], sorted.
     """
-    budget = max(MIN_INSERTED, INSERTED_PER_ROW * len(columns))
+    policy = StopPolicy("the depth refinement", MAX_LEVELS, "level", max(MIN_INSERTED, INSERTED_PER_ROW * len(columns)),
+                        f"inserted rows ({INSERTED_PER_ROW} per requested row, at least {MIN_INSERTED})")
     inserted = saturation_depths(variants, columns)
     columns.update(solve_columns(variants, inserted, robust, memo))
     depths = sorted(columns)
@@ -317,12 +319,10 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
                     inserted.append(d)
         return [pair for a, b in brackets for pair in _outer_intervals(columns, a, b)]
 
-    cut = 0  # intervals left unjudged by the budget
-    for level in range(MAX_LEVELS):
+    for level in policy.rounds():
         wanted = list(dict.fromkeys((a, b) for a, b in pending if depth_mm(b) - depth_mm(a) >= depth_mm(
             MIN_INTERVAL_M)))
-        pending = wanted[:max(budget - len(inserted), 0)]
-        cut += len(wanted) - len(pending)
+        pending = policy.admit(wanted, len(inserted))  # the rest left unjudged
         narrow = [(a, b) for a, b in jumps if depth_mm(b) - depth_mm(a) < depth_mm(MIN_INTERVAL_M)]
         jumps = [pair for pair in jumps if pair not in narrow]
         pending += write_ends(narrow)
@@ -355,19 +355,11 @@ def refine(variants, columns, robust=False, progress=None, tol=REFINE_SPEED_TOL_
                      f"{len(bracketing)} jumps bracketed")
         jumps, pending = bracketing, halves
     else:
-        if pending or jumps:
-            _stopped(f"at its limit of {MAX_LEVELS} levels with {len(pending) + len(jumps)} interval(s) not "
-                     "judged again")
-    if cut:
-        _stopped(f"at its budget of {budget} inserted rows ({INSERTED_PER_ROW} per requested row, at least "
-                 f"{MIN_INSERTED}) with {cut} interval(s) left unjudged")
+        left = sorted(set(pending + jumps))
+        policy.at_rounds(len(left), "interval(s) not judged again", intervals_m(left))
+    policy.at_budget(len(policy.turned_away), "interval(s) not judged", intervals_m(sorted(policy.turned_away)))
     write_ends(jumps)  # out of levels: the jumps' brackets so far
     return sorted(inserted)
-
-
-def _stopped(why):
-    """Say that the 1-D refinement stopped short of judging every interval (as the 2-D one says)."""
-    warnings.warn(f"the refinement stopped {why}; tpk-opt check judges the table", RefinementWarning, stacklevel=4)
 
 
 def _outer_intervals(columns, a, b):

@@ -19,7 +19,9 @@ side does not at the other. :func:`refine_2d` repeats, until nothing fails or :d
 3. a failing cell centre inserts its depth (a row at every temperature), or its temperature when
    the cell is already :data:`~tpk_opt.tables.refine.MIN_INTERVAL_M` deep; a failing point
    between columns inserts its temperature (a row at every depth), down to
-   :data:`MIN_TEMPERATURE_INTERVAL_K`.
+   :data:`MIN_TEMPERATURE_INTERVAL_K`, at most :data:`MAX_INSERTED_TEMPERATURES` temperatures; where
+   it stops at a cap with points failing or insertions not judged again it says so
+   (:mod:`tpk_opt.tables.stop_policy`).
 
 Rows at the overload limit: one motor step moves the peak by about 0.018 g near a 45 g limit, more
 than the builder's margin at its rows (:data:`~tpk_opt.core.status.OVERLOAD_MARGIN_G`), so the
@@ -30,8 +32,6 @@ therefore passes when its interpolation before rounding is within the margin and
 launch (the gate's) is under the limit by :data:`~tpk_opt.core.status.INTERPOLATION_MARGIN_G`; the
 stairs' ends are judged against the same limit.
 """
-
-import warnings
 
 from tpk_opt.config.carrier import (
     DK_PER_K,
@@ -44,7 +44,6 @@ from tpk_opt.config.carrier import (
     stairs,
     temperature_dk,
 )
-from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import Status, safe_limit_g
 from tpk_opt.tables.adaptive_launches import is_slow
 from tpk_opt.tables.confirm import no_exit_point_fails
@@ -58,6 +57,7 @@ from tpk_opt.tables.refine import (
 )
 from tpk_opt.tables.refine_stairs import refine_depths
 from tpk_opt.tables.rows import evaluate
+from tpk_opt.tables.stop_policy import StopPolicy
 
 #: Rounds of depth refinement and judgement of the points between columns at most.
 MAX_ROUNDS = 6
@@ -207,8 +207,11 @@ def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=N
     (list of float, list of float)
         The inserted depths [m] and air temperatures [K], sorted.
     """
-    depths_in, temps_in, memo = [], [], {}
-    for round_no in range(MAX_ROUNDS):
+    policy = StopPolicy("the 2-D refinement", MAX_ROUNDS, "round", MAX_INSERTED_TEMPERATURES,
+                        f"temperatures; columns {MIN_TEMPERATURE_INTERVAL_K:g} K and rows "
+                        f"{depth_mm(MIN_INTERVAL_M)} mm apart at the finest")
+    depths_in, temps_in, memo, new = [], [], {}, []
+    for round_no in policy.rounds():
         depths_in += refine_depths(variants, columns, robust, progress, memo=memo)
         depths = sorted(columns)
         bad = judge_between_columns(at_temperature, depths, temps, columns, robust, memo=memo)
@@ -223,16 +226,12 @@ def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=N
                 new_depths.add(d)
             elif split_t:
                 new_temps.add(t)
-        new_temps = sorted(new_temps)[:max(MAX_INSERTED_TEMPERATURES - len(temps_in), 0)]
+        new_temps = policy.admit(sorted(new_temps), len(temps_in))
         if progress:
             progress(f"table: between temperature columns, round {round_no + 1}: {len(bad)} points fail; "
                      f"{len(new_depths)} depths and {len(new_temps)} temperatures inserted")
         if not new_depths and not new_temps:
-            if bad:
-                warnings.warn(f"the 2-D refinement stopped with {len(bad)} points between columns still failing its "
-                              f"judgement and nothing left to insert (at most {MAX_INSERTED_TEMPERATURES} "
-                              f"temperatures, columns {MIN_TEMPERATURE_INTERVAL_K:g} K apart); tpk-opt check "
-                              "judges the table", RefinementWarning, stacklevel=3)
+            policy.at_nothing_to_insert(len(bad), "point(s) between columns still failing", _points(bad))
             break
         for t in new_temps:
             la = at_temperature(t)
@@ -245,7 +244,12 @@ def refine_2d(at_temperature, variants, temps, columns, robust=False, progress=N
         columns.update(solve_columns(variants, sorted(new_depths), robust, memo))
         depths_in += sorted(new_depths)
         temps_in += new_temps
+        new = [f"{d:.3f} m" for d in sorted(new_depths)] + [f"{t:.1f} K" for t in new_temps]
     else:
-        warnings.warn(f"the 2-D refinement stopped at its limit of {MAX_ROUNDS} round(s), its last insertions "
-                      "not judged again; tpk-opt check judges the table", RefinementWarning, stacklevel=3)
+        policy.at_rounds(len(new), "insertion(s) of its last round not judged again", new)
     return sorted(depths_in), sorted(temps_in)
+
+
+def _points(points):
+    """Points ``(kind, depth [m], temperature [K])`` between columns as a warning names them."""
+    return [f"{d:.3f} m at {t:.1f} K" for _, d, t in sorted(points, key=lambda p: p[1:])]

@@ -19,17 +19,16 @@ and the adaptive launch (the gate's) is over the limit less
 :func:`refine_depths` repeats the refinement by midpoints and this judgement, each failing stair end
 becoming a row (its own best setting there: a row at the depth where the carrier was more open
 than safe), until nothing fails, for at most :data:`MAX_STAIR_ROUNDS` rounds and
-:data:`STAIR_ROWS_PER_ROW` rows per requested row. Robust tables are not judged so (their rows carry
+:data:`STAIR_ROWS_PER_ROW` rows per requested row (where it stops at a cap with stair ends failing or
+rows not judged again it says so, :mod:`tpk_opt.tables.stop_policy`). Robust tables are not judged so (their rows carry
 the tolerance box's margin; the gate judges their path at every corner).
 """
-import warnings
-
 from tpk_opt.config.carrier import depth_mm, midpoint, mm_to_m, stairs
-from tpk_opt.core.errors import RefinementWarning
 from tpk_opt.core.status import Status, safe_limit_g
 from tpk_opt.tables.adaptive_launches import is_slow
 from tpk_opt.tables.refine import adaptive_peak_over, refine, setting_at_depth, solve_columns
 from tpk_opt.tables.rows import evaluate
+from tpk_opt.tables.stop_policy import StopPolicy, depths_m
 
 #: Rounds of refinement by midpoints and judgement of the stairs at most.
 MAX_STAIR_ROUNDS = 6
@@ -126,28 +125,24 @@ def refine_depths(variants, columns, robust=False, progress=None, memo=None):
     inserted = refine(variants, columns, robust, progress, memo=memo)
     if robust:
         return inserted
-    budget = max(MIN_STAIR_ROWS, STAIR_ROWS_PER_ROW * (len(columns) - len(inserted)))
-    added, judged = [], {}
-    for round_no in range(MAX_STAIR_ROUNDS):
+    policy = StopPolicy("the judgement of the carrier's stairs", MAX_STAIR_ROUNDS, "round",
+                        max(MIN_STAIR_ROWS, STAIR_ROWS_PER_ROW * (len(columns) - len(inserted))),
+                        "rows at failing stairs")
+    added, judged, new = [], {}, []
+    for round_no in policy.rounds():
         failing = judge_depth_stairs(variants, columns, judged)
-        new = sorted({d for found in failing.values() for d in found[:STAIR_ROWS_PER_INTERVAL]} - set(columns))
-        new = new[:max(budget - len(added), 0)]
+        ends = sorted(d for found in failing.values() for d in found)
+        new = policy.admit(sorted({d for found in failing.values() for d in found[:STAIR_ROWS_PER_INTERVAL]}
+                                  - set(columns)), len(added))
         if progress:
-            progress(f"table: the carrier's stairs, round {round_no + 1}: {sum(map(len, failing.values()))} stair "
+            progress(f"table: the carrier's stairs, round {round_no + 1}: {len(ends)} stair "
                      f"ends over the limit in {len(failing)} intervals; {len(new)} rows inserted")
         if not new:
-            if failing:
-                _stopped(f"with {sum(map(len, failing.values()))} stair end(s) over the limit and its budget of "
-                         f"{budget} rows at failing stairs spent")
+            policy.at_nothing_to_insert(len(ends), "stair end(s) over the limit", depths_m(ends))
             break
         columns.update(solve_columns(variants, new, robust, memo))
         added += new
         inserted += refine(variants, columns, robust, progress, memo=memo)
     else:
-        _stopped(f"at its limit of {MAX_STAIR_ROUNDS} rounds at the carrier's stairs, its last rows not judged again")
+        policy.at_rounds(len(new), "row(s) inserted in its last round not judged again", depths_m(new))
     return sorted(set(inserted) | set(added))
-
-
-def _stopped(why):
-    """Say that the judgement of the stairs stopped short (as the refinement by midpoints says)."""
-    warnings.warn(f"the refinement stopped {why}; tpk-opt check judges the table", RefinementWarning, stacklevel=4)
