@@ -156,7 +156,7 @@ MUTANTS = (
     Mutant("target-met-no-margin", "tpk_opt/gate/claims.py", "steps, margin_g=OVERLOAD_MARGIN_G)",
            "steps, margin_g=0.0)"),
     # --- the carrier's path between rows (the default check's bound)
-    Mutant("path-no-step-jump", "tpk_opt/gate/path.py", "    jump_n, jump_v = step_effects(f, d_a, s_a, d_b, s_b)",
+    Mutant("path-no-step-jump", "tpk_opt/gate/path.py", "    jump_n, jump_v = step_effects(f, d_a, d_b)",
            "    jump_n, jump_v = 0.0, 0.0"),
     Mutant("path-no-slope", "tpk_opt/gate/path.py", "slope = SLOPE_FACTOR * max(abs(", "slope = 0 * max(abs("),
     Mutant("path-no-splitting", "tpk_opt/gate/path.py", "        if not split:\n", "        if True:\n"),

@@ -130,15 +130,17 @@ def test_a_small_2d_table_passes_every_step_and_every_count_is_bounded(capsys, l
             res = sim.launch(point_spec("row", d / 1000.0, None, k, [], launcher.sea).pressure, k, t / 10.0)
             assert res.exit_speed_mps <= upper["exit_speed_mps"] and res.peak_overload_g <= upper["peak_overload_g"]
     code, out, _ = run(capsys, "check", path, "--every-step")
-    assert code == 0 and f"{len(points)} points (rows and the carrier's path at every millimetre, every step)" in out
+    what = "rows and the carrier's path at every millimetre and tenth of a kelvin, every step"
+    assert code == 0 and f"{len(points)} points ({what})" in out
     assert f"note: every step: {len(bounds)} step-bound corners certify" in out and "bounds the" not in out
 
 
-def test_every_step_catches_a_point_inside_a_2d_cell_that_the_standard_points_miss(launcher, tiny):
+def test_a_point_inside_a_2d_cell_that_the_standard_points_miss_is_caught(launcher, tiny):
     """Under a limit lowered just below the peak of a point inside the cell (the shallowest
     millimetre of a count's run, in a column between the rows' temperatures) the rows, midpoints,
-    cell centre and points along the temperature all pass; --every-step finds the point, at the
-    steps the carrier applies there."""
+    cell centre and points along the temperature all pass (``--midpoints``); the default check's
+    bound inside the cell (``cell-point``) and --every-step's step ends each find a point over the
+    limit there, at the steps the carrier applies."""
     table, _ = tiny
     units, rows, lattice = _lattice(table)
     d_a, d_b, t_a, t_b = units
@@ -151,13 +153,14 @@ def test_every_step_catches_a_point_inside_a_2d_cell_that_the_standard_points_mi
     inner = [(k, t) for (k, t), (lo, hi) in lattice.items() if t_a < t < t_b and hi == d_b and d_a < lo < d_b]
     k, t = max(inner, key=lambda kt: peak(lattice[kt][0], kt[1], kt[0]).peak_overload_g)
     limit = peak(lattice[k, t][0], t, k).peak_overload_g - 2e-4
-    assert check_table(table, launcher, max_overload_g=limit).passed
-    report = check_table(table, launcher, max_overload_g=limit, every_step=True)
-    bad = [p for p, _ in report.violations()]
-    assert bad and {p.kind for p in bad} == {"step-shallow"}
+    assert check_table(table, launcher, max_overload_g=limit, midpoints_only=True).passed
     steps = [r["motor_steps"] for r in rows]
-    for p in bad:  # real carrier points, over the limit
-        d, u = depth_mm(p.depth_m), temperature_dk(p.air_temperature_k)
-        assert carrier_steps_2d(d, u, *units, *steps) == p.motor_steps and p.peak_overload_g > limit
-        assert d_a < d < d_b and t_a < u < t_b
+    for every_step, kinds in ((False, {"cell-point"}), (True, {"cell-point", "step-shallow"})):
+        report = check_table(table, launcher, max_overload_g=limit, every_step=every_step)
+        bad = [p for p, _ in report.violations()]
+        assert bad and {p.kind for p in bad} == kinds
+        for p in bad:  # real carrier points, over the limit
+            d, u = depth_mm(p.depth_m), temperature_dk(p.air_temperature_k)
+            assert carrier_steps_2d(d, u, *units, *steps) == p.motor_steps and p.peak_overload_g > limit
+            assert d_a < d < d_b and t_a < u < t_b
     assert (lattice[k, t][0], t) in {(depth_mm(p.depth_m), temperature_dk(p.air_temperature_k)) for p in bad}

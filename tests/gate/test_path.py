@@ -84,12 +84,17 @@ def test_a_smooth_excursion_between_samples_is_bounded_by_the_local_slope():
     assert max(sim.figures(d, 7)[0] - 18.9 for d in path_depths(sim, a, b, sim.sea, 0.1)) > 0.1
 
 
+def _figures(sim, d_a, s_a, d_b, s_b):
+    """The launches of a path between rows ``(d_a, s_a)`` and ``(d_b, s_b)`` [mm, steps] at the carrier's steps."""
+    return types.SimpleNamespace(launch=lambda d, k: sim.launch(float(depth_to_pressure_bar(d / 1000, *sim.sea)), k),
+                                 steps_at=lambda d: carrier_steps(d, d_a, s_a, d_b, s_b))
+
+
 def test_the_step_effect_is_measured_towards_the_other_row():
     sim = SawtoothSim(0.3, b_g=0.5)
-    f = types.SimpleNamespace(launch=lambda d, k: sim.launch(float(depth_to_pressure_bar(d / 1000, *sim.sea)), k))
-    dn, dv = step_effects(f, 10000, 0, 11000, 4)
+    dn, dv = step_effects(_figures(sim, 10000, 0, 11000, 4), 10000, 11000)
     assert dv == pytest.approx(0.3) and dn == pytest.approx(0.5)
-    assert step_effects(f, 10000, 4, 11000, 4) == (0.0, 0.0)  # one step count throughout: no stairs
+    assert step_effects(_figures(sim, 10000, 4, 11000, 4), 10000, 11000) == (0.0, 0.0)  # one count: no stairs
 
 
 def test_the_step_effect_is_the_largest_of_the_rows_and_the_midpoint():
@@ -97,8 +102,7 @@ def test_the_step_effect_is_the_largest_of_the_rows_and_the_midpoint():
     counts (as where the valve's area changes little per step): the allowance is the middle's."""
     sim = SawtoothSim(0.0)
     sim.figures = lambda d_mm, k: (18.9 + sum(0.3 if j == 2 else 0.01 for j in range(k)), 40.0)
-    f = types.SimpleNamespace(launch=lambda d, k: sim.launch(float(depth_to_pressure_bar(d / 1000, *sim.sea)), k))
-    assert step_effects(f, 10000, 0, 11000, 4)[1] == pytest.approx(0.3)
+    assert step_effects(_figures(sim, 10000, 0, 11000, 4), 10000, 11000)[1] == pytest.approx(0.3)
 
 
 def test_the_overload_over_the_limit_between_samples_is_found():

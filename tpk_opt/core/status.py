@@ -59,6 +59,9 @@ class PointKind(Words):
     PATH = "path"
     #: The centre of a cell of a 2-D table, at the carrier's bilinear steps.
     CELL_CENTRE = "cell-centre"
+    #: A lattice point inside a cell of a 2-D table that the bound of its bilinear steps needs
+    #: (:mod:`tpk_opt.gate.cells`).
+    CELL_POINT = "cell-point"
     #: A tenth of a kelvin between two columns at a row depth that its bound needs.
     TEMPERATURE_POINT = "temperature-point"
     #: ``--every-step``: the shallowest and the deepest millimetre of a step count's run.

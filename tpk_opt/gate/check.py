@@ -125,7 +125,9 @@ class CheckReport:
         if not self.complete:
             what = "rows and midpoints only: not a proof of the steps between rows"
         else:
-            what = "rows and the carrier's path at every millimetre" + (", every step" if self.every_step else "")
+            two_d = any(p.air_temperature_k is not None for p in self.points)
+            what = "rows and the carrier's path at every millimetre" + (
+                " and tenth of a kelvin" if two_d else "") + (", every step" if self.every_step else "")
         return what + (", every tolerance corner" if self.robust else "")
 
     def violations(self):

@@ -79,18 +79,18 @@ class _Figures:
         return d
 
 
-def step_effects(figures, d_a, s_a, d_b, s_b):
-    """``(overload, speed)``: the largest change one whole step makes at the interval's two rows (one step
+def step_effects(figures, d_a, d_b):
+    """``(overload, speed)``: the largest change one whole step makes at the interval's two ends (one step
     more open, where the peak rises: the same launch for both intervals of a row) and at its midpoint
     (one step towards the deeper row's count) [g, m/s] (``inf`` where a launch there does not exit or
     cannot be followed; ``0`` where both rows have the same steps, so the path has no jump). The step's
     effect changes along the opening (a step moves the area more in some parts of the valve's travel than
     in others): three places, and the bound's factor over the largest."""
+    mid = midpoint(d_a, d_b)
+    s_a, s_mid, s_b = (figures.steps_at(d) for d in (d_a, mid, d_b))
     if s_a == s_b:
         return 0.0, 0.0
     toward = 1 if s_b > s_a else -1
-    mid = midpoint(d_a, d_b)
-    s_mid = carrier_steps(mid, d_a, s_a, d_b, s_b)
     dn = dv = 0.0
     for d, k, step in ((d_a, s_a, -1 if s_a > 0 else 1), (mid, s_mid, toward if s_mid != s_b else -toward),
                        (d_b, s_b, -1 if s_b > 0 else 1)):
@@ -149,16 +149,45 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
     """
     d_a, d_b = depth_mm(row_a["depth_m"]), depth_mm(row_b["depth_m"])
     s_a, s_b = row_a["motor_steps"], row_b["motor_steps"]
-    if d_b - d_a < 2:
-        return []
 
     def steps_at(d):
         return carrier_steps(d, d_a, s_a, d_b, s_b)
 
-    f = _Figures(sim, sea, row_a.get("air_temperature_k"), steps_at)
-    jump_n, jump_v = step_effects(f, d_a, s_a, d_b, s_b)
+    return column_path_depths(sim, sea, row_a.get("air_temperature_k"), d_a, d_b, steps_at,
+                              lambda: step_depths(row_a, row_b), claims_target([row_a, row_b]), speed_tol)
+
+
+def column_path_depths(sim, sea, temp, d_a, d_b, steps_at, runs, target_claimed, speed_tol):
+    """The millimetres of ``(d_a, d_b)`` (exclusive) that bound a path of the carrier along the depth at one
+    air temperature: between two rows (:func:`path_depths`), or along a column inside a cell of a 2-D
+    table (:mod:`tpk_opt.gate.cells`).
+
+    Parameters
+    ----------
+    sim, sea, speed_tol
+        As :func:`path_depths`.
+    temp : float or None
+        The air temperature of the path [K] (``None`` in a 1-D table).
+    d_a, d_b : int
+        The path's two ends [mm] (simulated and judged by the caller).
+    steps_at : callable
+        ``steps_at(d)``: the motor steps the carrier applies at ``d`` [mm]: monotone in ``d``.
+    runs : callable
+        ``runs()``: every ``(steps, first, last)`` run of the carrier's staircase on ``[d_a, d_b]``
+        (called at most once, where a bound first needs the stairs' ends).
+    target_claimed : bool
+        Whether the path claims the target (its speed is bounded within ``speed_tol`` of it).
+
+    Returns
+    -------
+    list of int
+        The interior depths [mm], sorted (:func:`path_depths`).
+    """
+    if d_b - d_a < 2:
+        return []
+    f = _Figures(sim, sea, temp, steps_at)
+    jump_n, jump_v = step_effects(f, d_a, d_b)
     v_t, n_max = sim.launcher.target_speed_mps, sim.n_max
-    target_claimed = claims_target([row_a, row_b])
     for i in range(INITIAL_PARTS + 1):
         f.add(d_a + (d_b - d_a) * i // INITIAL_PARTS)
     f.add(midpoint(d_a, d_b))  # the midpoint is one of the first samples
@@ -168,13 +197,13 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
         missed = not target_claimed or any(v is None or abs(v - v_t) > speed_tol for v in f.v.values())
         return over, missed
 
-    runs = {}  # every step count's run of millimetres in the interval, found when first needed
+    ends = {}  # every step count's run of millimetres in the interval, found when first needed
 
     def stair_ends(a, b):
-        if not runs:
-            runs.update((k, (lo, hi)) for k, lo, hi in step_depths(row_a, row_b))
+        if not ends:
+            ends.update((k, (lo, hi)) for k, lo, hi in runs())
         ks = sorted((steps_at(a), steps_at(b)))  # a count the rule skips (more than a step a millimetre) has no run
-        return [d for k in range(ks[0], ks[1] + 1) for d in runs.get(k, ()) if a < d < b]
+        return [d for k in range(ks[0], ks[1] + 1) for d in ends.get(k, ()) if a < d < b]
 
     while True:
         over, missed = broken()
@@ -185,8 +214,8 @@ def path_depths(sim, row_a, row_b, sea, speed_tol):
             if b - a < 2:
                 continue
             stairs, secants = abs(counts[i] - counts[i + 1]), _secants(counts, i)
-            n = None if over else _range(f.n, keys, i, jump_n if stairs else 0.0, secants)
-            v = None if missed else _range(f.v, keys, i, jump_v if stairs else 0.0, secants)
+            n = None if over else _range(f.n, keys, i, SLOPE_FACTOR * jump_n if stairs else 0.0, secants)
+            v = None if missed else _range(f.v, keys, i, SLOPE_FACTOR * jump_v if stairs else 0.0, secants)
             if (not over and (n is None or not n[1] <= n_max)) or (
                     not missed and (v is None or not v_t - speed_tol <= v[0] <= v[1] <= v_t + speed_tol)):
                 split += stair_ends(a, b) if 0 < stairs <= STAIRS_AT_ONCE else [(a + b) // 2]

@@ -16,6 +16,7 @@ from tpk_opt.config.carrier import (
     temperature_dk,
 )
 from tpk_opt.core.status import PointKind
+from tpk_opt.gate.cells import cell_points
 from tpk_opt.gate.path import path_points
 from tpk_opt.gate.search import bounded_points
 from tpk_opt.gate.steps import claims_target, fire_withheld_between, point_spec
@@ -79,7 +80,8 @@ def _band_centres(grid, a, b, temps, sea):
 def complete_points(sim, rows, sea, speed_tol):
     """The points of the default (complete) check: every row, and every millimetre between rows that the
     bound of the carrier's path needs (:func:`tpk_opt.gate.path.path_points`: the midpoint among them);
-    in a 2-D table the same along the depth in every column, and every cell centre.
+    in a 2-D table the same along the depth in every column, every cell centre, and the lattice points
+    inside the cells that bound the carrier's bilinear steps there (:func:`tpk_opt.gate.cells.cell_points`).
 
     Along the air temperature of a 2-D table the points depend on the re-simulation
     (:func:`temperature_points`).
@@ -91,7 +93,9 @@ def complete_points(sim, rows, sea, speed_tol):
         columns.setdefault(r["air_temperature_k"], []).append(r)
     along = [spec for column in columns.values() for spec in path_points(sim, column, sea, speed_tol)]
     rows_first = sorted(along, key=lambda spec: spec.kind != PointKind.ROW)  # stable: each in its order
-    return rows_first + cell_centres(rows, sea)
+    standard = rows_first + cell_centres(rows, sea)
+    seen = {(spec.depth, spec.temp) for spec in standard}
+    return standard + [spec for spec in cell_points(sim, rows, sea, speed_tol) if (spec.depth, spec.temp) not in seen]
 
 
 def temperature_points(sim, rows, sea, speed_tol):
