@@ -253,7 +253,7 @@ POINT_RUNS = 8
 #: The resimulator of a worker process by ``(launcher, limit, robust)`` (:func:`_judged_alone`): a forked
 #: worker inherits the parent's, with the launches of the path and the rows so far, and keeps it for
 #: every point it judges; a worker started afresh (no fork) makes its own once.
-_WORKER_SIM = {}
+_WORKER_SIM: dict[tuple[Launcher, float, bool], Resimulator] = {}
 
 
 def _judged_alone(job):

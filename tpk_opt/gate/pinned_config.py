@@ -153,7 +153,8 @@ def grid_differences(meta, rows):
     return out
 
 
-_EMBEDDED = []
+#: The temporary folder (made once) of the measured characteristics embedded in tables' metadata.
+_EMBEDDED: list[Path] = []
 
 
 def table_launcher(table) -> Launcher:
