@@ -53,8 +53,8 @@ _LAZY = {
     "__version__": "tpk_opt._version",
 }
 #: The rooms an eager ``import tpk_opt`` used to leave as attributes (``tpk_opt.gate`` keeps working).
-_ROOMS = ("calibration", "config", "gas", "gate", "model", "optimiser", "scheduling", "sizing", "uncertainty",
-          "_version")
+_ROOMS = ("calibration", "compiled", "config", "deliverables", "designpath", "gas", "gate", "model", "optimiser",
+          "scheduling", "sizing", "tables", "uncertainty", "_version")
 #: Former names (kept for existing scripts) -> (owner, name there).
 _ALIASES = {"figure_sensitivities": ("tpk_opt.model.sensitivity", "launch_sensitivities")}
 

@@ -19,6 +19,7 @@ written with an honest status, never dropped, and never aborts the table.
 import math
 import warnings
 from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from tpk_opt.config.carrier import round_depth_m, round_temperature_k
 from tpk_opt.config.digest import configuration_record
 from tpk_opt.config.environment import depth_to_pressure_bar, pressure_to_depth_m
 from tpk_opt.config.params import Launcher
-from tpk_opt.config.tablefile import ALL_COLUMNS, Table, table_meta
+from tpk_opt.config.tablefile import ALL_COLUMNS, Table, TableRow, table_meta
 from tpk_opt.core.errors import ConfigError, InputError, NoSafeSettingWarning
 from tpk_opt.core.status import Status
 from tpk_opt.designpath.discretisation import N_INTERVALS
@@ -158,12 +159,12 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
                                                  robust, progress)
         else:
             inserted = refine_depths(variants, columns, robust, progress) if refine else []
-    rows = []
+    rows: list[TableRow] = []
     for d in sorted(columns):
         for j, (_, row) in enumerate(columns[d]):
             if temps is not None:
                 row["air_temperature_k"] = temps[j]
-            rows.append({c: row[c] for c in ALL_COLUMNS if c in row})
+            rows.append(cast(TableRow, {c: row[c] for c in ALL_COLUMNS if c in row}))
     meta = table_meta(launcher, {**(grid or {}), "requested_depths_m": [float(d) for d in depths],
                                  "inserted_depths_m": inserted, "refined": bool(refine),
                                  **({"temperatures_k": temps, "requested_temperatures_k": requested_temps,
@@ -173,7 +174,7 @@ def build_table(launcher: Launcher, pressures_bar=None, depths_m=None, progress:
     if robust:
         meta["tolerances"] = configuration_record(launcher)["config"]["tolerances"]
     if progress:
-        counts = {}
+        counts: dict[str, int] = {}
         for r in rows:
             counts[r["status"]] = counts.get(r["status"], 0) + 1
         progress(f"table: {len(rows)} rows ({len(inserted)} inserted): "
