@@ -102,6 +102,25 @@ def test_a_no_safe_setting_row_at_another_step_or_with_a_safe_setting_fails(coar
     assert any(v.startswith("status no-safe-setting, but the gate's search finds a safe setting here") for v in lines)
 
 
+@pytest.mark.slow  # about 10 s: the adaptive launches of two deep rows that stall
+def test_a_row_the_design_path_cannot_solve_is_set_from_adaptive_launches(coarse_tube):
+    """At 260 and 270 m the design path's NLP fails (IPOPT ends at a local maximum no constraint
+    explains; the fixed grid follows no stall); the row is not written ``solver-failed`` (which the gate
+    always fails) but set from adaptive launches: every opening that gets the vehicle out is over the
+    limit there (the independent re-simulation of every step count), so ``no-safe-setting``, and the
+    table passes its check."""
+    la = coarse_tube
+    with pytest.warns(NoSafeSettingWarning):
+        table = build_table(la, depths_m=[260.0, 270.0], refine=False)
+    for row in table.rows:
+        every = launches_at_every_step(la, row)
+        exits = [r for r in every.values() if r.success]
+        assert exits and all(r.peak_overload_g > la.max_overload_g for r in exits)
+        assert row["status"] == Status.NO_SAFE_SETTING and row["motor_steps"] == la.max_motor_steps - 1
+    report = check_table(table, la)
+    assert report.passed, [v for _, v in report.violations()][:3]
+
+
 def one_row(table, i):
     """Row ``i`` of a table alone, its grid declared."""
     out = copy.deepcopy(table)

@@ -16,8 +16,10 @@ or over it at a ``closure-limited`` row, which is over it anyway) states the ada
 step count was chosen on the fine grid. Any other row (the two
 disagree on the exit, or the adaptive launch is over the limit) is set again from a bounded number of
 adaptive launches (the fine grid's :data:`VERIFIED` best step counts and :data:`PROBES` spread over
-the range), and states its adaptive figures. A row whose own adaptive launch the integrator cannot
-follow is ``solver-failed``: nothing the gate could re-simulate is stated.
+the range), and states its adaptive figures; so is a row the design path could not solve at all (its
+NLP failed: the 324 mm tube held by a 120 kN latch at 260 m, whose launches stall on the fixed grid).
+A row whose own adaptive launch the integrator cannot follow is ``solver-failed``: nothing the gate
+could re-simulate is stated.
 """
 import math
 
@@ -42,10 +44,9 @@ def needs_confirmation(launcher, setting, row):
     (:func:`is_slow`), a throttled one (:func:`is_throttled`), and one whose status is a claim about
     its neighbouring step counts (:data:`NEIGHBOUR_CLAIMS` and ``closure-limited``: a fuzzed row's
     neighbour was 0.24 m/s faster in the adaptive launch than the design path said, another's next
-    more closed step exits)."""
-    return row["status"] in NEIGHBOUR_CLAIMS + (Status.CLOSURE_LIMITED,) or (row["status"] in CONFIRMED and is_slow(
-        row, setting.target_speed_mps)) or (row["status"] != Status.SOLVER_FAILED and is_throttled(
-            launcher, setting, row))
+    more closed step exits), and one the design path could not solve (``solver-failed``)."""
+    return row["status"] in NEIGHBOUR_CLAIMS + (Status.CLOSURE_LIMITED, Status.SOLVER_FAILED) or (
+        row["status"] in CONFIRMED and is_slow(row, setting.target_speed_mps)) or is_throttled(launcher, setting, row)
 
 
 #: Statuses confirmed (of slow rows): every row that does not meet the target (an ``ok`` row's launch is the fast
@@ -81,7 +82,9 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
             continue
         launches = AdaptiveLaunches(launcher, s, row_of(s))
         launch = launches(row["motor_steps"])
-        if launch is not None and launch.success and launch.stalls and row["status"] != Status.CLOSURE_LIMITED:
+        if row["status"] == Status.SOLVER_FAILED:  # the design path found nothing: the adaptive launches alone
+            out[i] = _rescanned(launcher, s, launches, lambda _: [], row_at)
+        elif launch is not None and launch.success and launch.stalls and row["status"] != Status.CLOSURE_LIMITED:
             out[i] = _rescanned(launcher, s, launches, lambda _: [], row_at)  # the design path follows no stall
         elif agrees(row, launch):
             if row["status"] == Status.NO_EXIT:  # the peaks of the launch that does not exit
