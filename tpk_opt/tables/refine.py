@@ -248,9 +248,16 @@ def _judge(variants, columns, pairs, candidates, robust, tol):
                     bad.add(m)
                 continue
             jobs.append((a, b, m, setting, row, steps))
-        shots = evaluate(la, [s for *_, s, _, _ in jobs], [k for *_, k in jobs],
-                         fine=[is_slow(row, la.target_speed_mps) for *_, row, _ in jobs])
-        for (a, b, m, setting, row, steps), shot in zip(jobs, shots):
+        slow = [is_slow(row, la.target_speed_mps) and not robust for *_, row, _ in jobs]
+        fast = [job for job, adaptive in zip(jobs, slow) if not adaptive]
+        shots = iter(evaluate(la, [s for *_, s, _, _ in fast], [k for *_, k in fast],
+                              fine=[is_slow(row, la.target_speed_mps) for *_, row, _ in fast]))
+        for (a, b, m, setting, row, steps), adaptive in zip(jobs, slow):
+            # a slow row states its adaptive figures (tpk_opt.tables.confirm): the carrier's steps there are
+            # judged by an adaptive launch too, like against like (the fixed grid, which follows no stall,
+            # disagrees with it by more than the tolerance on deep launches, and bisects to its caps)
+            shot = AdaptiveLaunches(la, setting, row_parameters_of(la, setting)).shot(steps) if adaptive else next(
+                shots)
             both_ok = all(columns[d][j][1]["status"] == Status.OK for d in (a, b))
             if interpolated_point_fails(la, setting, row, steps, shot, robust, both_ok, tol):
                 bad.add(m)

@@ -13,6 +13,7 @@ from tpk_opt.core.status import SPEED_TOLERANCE_MPS, Status, safe_limit_g
 from tpk_opt.designpath.discretisation import T_REF_S
 from tpk_opt.designpath.graph import columns
 from tpk_opt.designpath.shooting import shooter_of
+from tpk_opt.model.simulate import natural_launch_time_s
 from tpk_opt.tables.adaptive_launches import AdaptiveLaunches, is_slow, row_parameters_of
 from tpk_opt.tables.confirm import confirm_rows, over_safe_limit
 from tpk_opt.tables.step_scan import FAST_SCAN_STRIDES, SCAN_STRIDES, miss_mps, status_of, stride_scan
@@ -286,10 +287,10 @@ def evaluate(launcher, settings, steps, physics=None, fine=False):
     openings = launcher.opening_at_area(np.atleast_1d(launcher.area_at_steps_mm2(np.array(steps))))
     physics = physics or [{}] * len(steps)
     par = columns([dataclasses.replace(row_parameters_of(launcher, s), **ph) for s, ph in zip(settings, physics)])
-    taus = np.array([s.nlp_exit_time_s / T_REF_S for s in settings])
-    shots = shooter.shots(openings, taus, par)
+    guesses = [launch_time_guess_s(launcher, s) for s in settings]
+    shots = shooter.shots(openings, np.array(guesses) / T_REF_S, par)
     if fine:  # slow launches: a setting's exit time can be far from its solution's; start again from the
-        retry = _retry_times(settings, physics, steps, shots)  # nearest exit of the same setting
+        retry = _retry_times(settings, physics, steps, shots, guesses)  # nearest exit of the same setting
         if retry:
             which = list(retry)
             for j, shot in zip(which, shooter.shots(openings[which], np.array([retry[j] for j in which]),
@@ -298,10 +299,20 @@ def evaluate(launcher, settings, steps, physics=None, fine=False):
     return shots
 
 
-def _retry_times(settings, physics, steps, shots):
+def launch_time_guess_s(launcher, setting):
+    """The launch time a shot of ``setting`` starts from [s]: its NLP's exit time, or where the design
+    path solved nothing there (a ``solver-failed`` setting, its row set from adaptive launches) the
+    launch's natural time (:func:`tpk_opt.model.simulate.natural_launch_time_s`)."""
+    if setting.nlp_exit_time_s is not None:
+        return setting.nlp_exit_time_s
+    mass = row_parameters_of(launcher, setting).vehicle_mass_kg
+    return natural_launch_time_s(launcher, setting.pressure_bar * 1e5, mass)
+
+
+def _retry_times(settings, physics, steps, shots, guesses):
     """``{j: launch time guess [T_REF_S]}`` for the evaluations without an exit: the exit time of
     the nearest step count of the same setting (and physics) that exits, where it differs from the
-    setting's own guess by over 10 %."""
+    evaluation's own guess (``guesses`` [s]) by over 10 %."""
     groups = {}
     for j in range(len(shots)):
         groups.setdefault((id(settings[j]), tuple(sorted(physics[j].items()))), []).append(j)
@@ -314,7 +325,7 @@ def _retry_times(settings, physics, steps, shots):
         for j in (j for j in members if shots[j] is None):
             i = bisect.bisect_left(at, steps[j])
             near = min(exits[max(i - 1, 0):i + 1], key=lambda e: abs(e[0] - steps[j]))
-            if abs(near[1] - settings[j].nlp_exit_time_s) > 0.1 * settings[j].nlp_exit_time_s:
+            if abs(near[1] - guesses[j]) > 0.1 * guesses[j]:
                 out[j] = near[1] / T_REF_S
     return out
 
