@@ -34,6 +34,26 @@ def pytest_collection_modifyitems(config, items):
 SHIPPED_TABLE = Path(__file__).resolve().parent.parent / "tables" / "default.csv"
 
 
+#: A launcher with no safe setting deep down: a 324 mm tube (250 kg, 60 L at 200 bar, 25 L chamber, 3 m
+#: stroke, 900 mm2 open, 12 m/s, 40 g) held by a latch that lets go at 120 kN (its release alone is
+#: 48.9 g), on a motor of 34 whole steps (1.8 deg, no gearing) with ``coarse``.
+LATCHED_TUBE = {"launcher": {"caliber_m": 0.324, "vehicle_mass_kg": 250.0, "cylinder_volume_m3": 0.060,
+                             "cylinder_pressure_bar": 200.0, "chamber_volume_m3": 0.025, "stroke_m": 3.0,
+                             "valve_area_max_mm2": 900.0, "release_force_n": 120000.0},
+                "mission": {"target_speed_mps": 12.0, "max_overload_g": 40.0}}
+COARSE_MOTOR = {"motor": {"step_angle_deg": 1.8, "microsteps": 1, "gear_ratio": 1.0}}
+
+
+def latched_tube(coarse=True):
+    """The :data:`LATCHED_TUBE` launcher (on the :data:`COARSE_MOTOR` with ``coarse``)."""
+    from tpk_opt import Launcher
+
+    d = Launcher.default().to_dict()
+    for section, values in {**LATCHED_TUBE, **(COARSE_MOTOR if coarse else {})}.items():
+        d[section].update(values)
+    return Launcher.from_dict(d, source="test")
+
+
 def edit_csv(src, dst, change):
     """Apply ``change(header, rows)`` to the data rows of a CSV table, keep the comments."""
     lines = src.read_text().splitlines()

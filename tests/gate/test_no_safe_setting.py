@@ -13,10 +13,10 @@ count by step count with :func:`tpk_opt.model.simulate.simulate`.
 import copy
 
 import pytest
-from conftest import SHIPPED_TABLE
+from conftest import SHIPPED_TABLE, latched_tube
 from conftest import run_cli as run
 
-from tpk_opt import Launcher, read_table, simulate
+from tpk_opt import read_table, simulate
 from tpk_opt.config.tablefile import Table, table_meta, validate
 from tpk_opt.core.errors import NoSafeSettingWarning
 from tpk_opt.core.status import OVERLOAD_MARGIN_G, SPEED_TOLERANCE_MPS, Status
@@ -28,18 +28,7 @@ from tpk_opt.tables.table import build_table
 #: The module's checks share their launches (tests/conftest.py's shared_launches), on one worker.
 pytestmark = [pytest.mark.usefixtures("shared_launches"), pytest.mark.xdist_group("no-safe-setting")]
 
-TUBE = {"launcher": {"caliber_m": 0.324, "vehicle_mass_kg": 250.0, "cylinder_volume_m3": 0.060,
-                     "cylinder_pressure_bar": 200.0, "chamber_volume_m3": 0.025, "stroke_m": 3.0,
-                     "valve_area_max_mm2": 900.0, "release_force_n": 120000.0},
-        "mission": {"target_speed_mps": 12.0, "max_overload_g": 40.0}}
-COARSE = {"motor": {"step_angle_deg": 1.8, "microsteps": 1, "gear_ratio": 1.0}}
-
-
-def tube(coarse=True):
-    d = Launcher.default().to_dict()
-    for section, values in {**TUBE, **(COARSE if coarse else {})}.items():
-        d[section].update(values)
-    return Launcher.from_dict(d, source="test")
+tube = latched_tube  # the launcher of this module (tests/conftest.py)
 
 
 def launches_at_every_step(la, row):

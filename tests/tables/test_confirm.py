@@ -261,3 +261,23 @@ def test_a_no_exit_row_whose_open_valve_the_integrator_cannot_follow_is_solver_f
     row = confirm.no_exit_row(launcher, setting, NothingFollows(),
                               lambda s, steps, shot, status: {"motor_steps": steps, "status": status})
     assert row == {"motor_steps": launcher.max_motor_steps - 1, "status": Status.SOLVER_FAILED}
+
+
+def test_a_setting_the_design_path_could_not_solve_is_evaluated_from_the_launchs_natural_time():
+    """A ``solver-failed`` setting has no NLP exit time; its row is set from adaptive launches, and the
+    stairs' judgement then evaluates it on the design path at other steps: from the natural launch time
+    (it raised a TypeError: the 324 mm tube over 10-300 m, at 290 and 300 m). The 324 mm tube held by a
+    120 kN latch at 260 m, whose NLP fails: the shots equal those of the same setting given that time."""
+    from conftest import latched_tube
+
+    from tpk_opt import optimize
+    from tpk_opt.model.simulate import natural_launch_time_s
+    from tpk_opt.tables.rows import evaluate
+
+    la = latched_tube()
+    s = optimize(la, float(depth_to_pressure_bar(260.0, *la.sea)))
+    assert s.status == Status.SOLVER_FAILED and s.nlp_exit_time_s is None
+    shots = evaluate(la, [s, s], [0, 20])
+    timed = dataclasses.replace(s, nlp_exit_time_s=natural_launch_time_s(la, s.pressure_bar * 1e5))
+    assert [None if x is None else x.exit_speed_mps for x in shots] == [
+        None if x is None else x.exit_speed_mps for x in evaluate(la, [timed, timed], [0, 20])]
