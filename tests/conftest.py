@@ -34,24 +34,32 @@ def pytest_collection_modifyitems(config, items):
 SHIPPED_TABLE = Path(__file__).resolve().parent.parent / "tables" / "default.csv"
 
 
-#: A launcher with no safe setting deep down: a 324 mm tube (250 kg, 60 L at 200 bar, 25 L chamber, 3 m
-#: stroke, 900 mm2 open, 12 m/s, 40 g) held by a latch that lets go at 120 kN (its release alone is
-#: 48.9 g), on a motor of 34 whole steps (1.8 deg, no gearing) with ``coarse``.
-LATCHED_TUBE = {"launcher": {"caliber_m": 0.324, "vehicle_mass_kg": 250.0, "cylinder_volume_m3": 0.060,
-                             "cylinder_pressure_bar": 200.0, "chamber_volume_m3": 0.025, "stroke_m": 3.0,
-                             "valve_area_max_mm2": 900.0, "release_force_n": 120000.0},
-                "mission": {"target_speed_mps": 12.0, "max_overload_g": 40.0}}
+#: A 324 mm tube far from the thesis's launcher (250 kg, 60 L at 200 bar, 25 L chamber, 3 m stroke,
+#: 900 mm2 open, 12 m/s, 40 g): deep down its slow launches stall and their speed rises and falls with
+#: the opening.
+TUBE_324 = {"launcher": {"caliber_m": 0.324, "vehicle_mass_kg": 250.0, "cylinder_volume_m3": 0.060,
+                         "cylinder_pressure_bar": 200.0, "chamber_volume_m3": 0.025, "stroke_m": 3.0,
+                         "valve_area_max_mm2": 900.0},
+            "mission": {"target_speed_mps": 12.0, "max_overload_g": 40.0}}
 COARSE_MOTOR = {"motor": {"step_angle_deg": 1.8, "microsteps": 1, "gear_ratio": 1.0}}
 
 
-def latched_tube(coarse=True):
-    """The :data:`LATCHED_TUBE` launcher (on the :data:`COARSE_MOTOR` with ``coarse``)."""
+def tube_324(release_force_n=0.0, coarse=False):
+    """The :data:`TUBE_324` launcher, held by a latch that lets go at ``release_force_n`` [N], on the
+    :data:`COARSE_MOTOR` (34 whole steps: 1.8 deg, no gearing) with ``coarse``."""
     from tpk_opt import Launcher
 
     d = Launcher.default().to_dict()
-    for section, values in {**LATCHED_TUBE, **(COARSE_MOTOR if coarse else {})}.items():
+    for section, values in {**TUBE_324, **(COARSE_MOTOR if coarse else {})}.items():
         d[section].update(values)
+    d["launcher"]["release_force_n"] = release_force_n
     return Launcher.from_dict(d, source="test")
+
+
+def latched_tube(coarse=True):
+    """A launcher with no safe setting deep down: :func:`tube_324` held by a latch that lets go at
+    120 kN (its release alone is 48.9 g), on the coarse motor with ``coarse``."""
+    return tube_324(120000.0, coarse)
 
 
 def edit_csv(src, dst, change):

@@ -281,3 +281,25 @@ def test_a_setting_the_design_path_could_not_solve_is_evaluated_from_the_launchs
     timed = dataclasses.replace(s, nlp_exit_time_s=natural_launch_time_s(la, s.pressure_bar * 1e5))
     assert [None if x is None else x.exit_speed_mps for x in shots] == [
         None if x is None else x.exit_speed_mps for x in evaluate(la, [timed, timed], [0, 20])]
+
+
+@pytest.mark.slow  # about 20 s: two deep rows of a 324 mm tube whose launches stall, and the gate's search at each
+def test_a_slow_rows_setting_is_the_best_past_its_local_best():
+    """Deep down the 324 mm tube's speed rises and falls with the opening (its launches stall): at
+    238.391 m 1833 steps (the most open under 40 g) leave at 2.05 m/s and 2103 steps at 3.88 m/s; at
+    264.222 m (and 285, 290 m) the design path's more closed local best was 0.4 m/s (0.2-0.4) slower
+    than the most open step under the limit. Each row is the best the gate's own search finds (its
+    claims hold: no safe step count comes closer to the target by more than the tolerance), where the
+    builder wrote the local best and the gate failed those rows."""
+    from conftest import tube_324
+
+    from tpk_opt.gate.check import judged_point
+    from tpk_opt.gate.resimulator import Resimulator
+    from tpk_opt.gate.steps import point_spec
+
+    la = tube_324()
+    table = build_table(la, depths_m=[238.391, 264.222], refine=False)
+    sim = Resimulator(la, la.max_overload_g, robust=False)
+    for row in table.rows:
+        point = judged_point(sim, point_spec("row", row["depth_m"], None, row["motor_steps"], [row], la.sea, row), 0.1)
+        assert point.passed, point.violations

@@ -79,7 +79,7 @@ def test_a_midpoint_passes_unsolved_only_within_the_tolerance_and_under_the_limi
     assert midpoint_m(50.0, 52.0) == 51.0
 
 
-@pytest.mark.slow  # about 30 s: two deep rows of a 324 mm tube whose launches stall, set from adaptive launches
+@pytest.mark.extended  # over CI's budget (about 40 s): two deep rows of a 324 mm tube whose launches stall
 def test_a_slow_rows_midpoint_is_judged_by_an_adaptive_launch_like_its_row(recwarn):
     """A slow row states its adaptive figures (tpk_opt.tables.confirm), so the carrier's steps between two
     slow rows are judged by an adaptive launch too. The 324 mm tube (250 kg, 3 m stroke, 12 m/s, 40 g) at
@@ -87,12 +87,11 @@ def test_a_slow_rows_midpoint_is_judged_by_an_adaptive_launch_like_its_row(recwa
     fixed grid (which follows no stall) missed its own row's adaptive speed by more than the refinement's
     tolerance, and the refinement bisected to its budget (22 rows, a RefinementWarning, 240 s under load).
     Judged like against like the interval needs no row, and the table passes its check."""
-    from tpk_opt import Launcher
+    from conftest import tube_324
+
     from tpk_opt.gate.check import check_table
 
-    la = Launcher.default().replace(caliber_m=0.324, vehicle_mass_kg=250.0, cylinder_volume_m3=0.06,
-                                    cylinder_pressure_bar=200.0, chamber_volume_m3=0.025, stroke_m=3.0,
-                                    valve_area_max_mm2=900.0, target_speed_mps=12.0, max_overload_g=40.0)
+    la = tube_324()
     table = build_table(la, depths_m=[240.0, 250.0])
     assert len(table.rows) <= 3 and not [w for w in recwarn if "refinement" in str(w.message)]
     assert {r["status"] for r in table.rows} == {Status.SPEED_LIMITED}

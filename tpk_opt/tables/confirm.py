@@ -108,6 +108,7 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
             out[i] = _rescanned(launcher, s, launches, scan, row_at)
         if not _closure_holds(launcher, launches, out[i]):  # the design path was wrong about the next step
             out[i] = _without_safe_setting(launcher, s, launches, row_at)
+        out[i] = _best_of_slow_row(launcher, s, launches, out[i], row_at)
         if has_no_safe_setting(out[i], s):
             out[i] = no_safe_setting_row(launcher, s, launches, row_at)
     return out
@@ -303,13 +304,22 @@ def most_open_safe_exit(launcher, setting, launches):
     closes, nearly linearly (the builder's heuristic: the gate's search assumes nothing of the kind and
     judges the row); a handful of launches, each of which can take seconds on an extreme launcher."""
     top, limit = launcher.max_motor_steps - 1, safe_limit_g(setting.max_overload_g)
-    lo, hi = 0, top
-    for k in (lo, hi):
+    for k in (0, top):
         if launches(k) is None:
             return None
-    g_lo, g_hi = launches(lo).peak_overload_g - limit, launches(hi).peak_overload_g - limit
-    if g_lo <= 0 or g_hi > 0 or launches(lo).travel_ratio < NEAR_EXIT_TRAVEL:
+    if launches(0).peak_overload_g <= limit or launches(top).peak_overload_g > limit or (
+            launches(0).travel_ratio < NEAR_EXIT_TRAVEL):
         return None  # the open valve is safe (and does not exit), nothing is safe, or the vehicle is far in
+    hi = _overload_edge(launches, 0, top, limit)
+    return hi if hi is not None and launches.shot(hi) is not None else None
+
+
+def _overload_edge(launches, lo, hi, limit):
+    """The most open step count in ``(lo, hi]`` under ``limit`` [g], ``lo`` over it and ``hi`` under it
+    (``None`` where a launch cannot be followed): regula falsi (Illinois) on the adaptive peak over whole
+    steps, which falls as the valve closes, nearly linearly (the builder's heuristic: the gate's search
+    assumes nothing of the kind)."""
+    g_lo, g_hi = launches(lo).peak_overload_g - limit, launches(hi).peak_overload_g - limit
     side = 0
     while hi - lo > 1:
         k = min(max(lo + round(g_lo / (g_lo - g_hi) * (hi - lo)), lo + 1), hi - 1)
@@ -322,7 +332,37 @@ def most_open_safe_exit(launcher, setting, launches):
         else:
             hi, g_hi = k, g
             g_lo, side = (0.5 * g_lo if side == -1 else g_lo), -1
-    return hi if launches.shot(hi) is not None else None
+    return hi
+
+
+def _best_of_slow_row(launcher, setting, launches, row, row_at):
+    """A slow row that misses the target, set again where another step count exits nearer the target
+    under the limit by more than the figures' agreement: the most open step count under the limit (the
+    edge), and where a launch of it stalls (the row's, the edge's, or one on the way there) the best of
+    :func:`_best_of_stalling`'s probes. A slow
+    launch's speed rises and falls with the opening (a stall, a slower fill), and the design path, which
+    follows no stall, can rank a more closed local best above the edge (the 324 mm tube at 264.222 m:
+    2085 steps, 3.08 m/s, where 1768 steps leave at 3.48 m/s under 40 g) or the edge above a more
+    closed local best (at 238.391 m: 1833 steps, 2.05 m/s, where 2103 steps leave at 3.88 m/s)."""
+    if row["status"] not in NEIGHBOUR_CLAIMS or not is_slow(row, setting.target_speed_mps):
+        return row
+    limit, steps = safe_limit_g(setting.max_overload_g), row["motor_steps"]
+    own, open_launch = launches(steps), launches(0)
+    if own is None or open_launch is None or own.peak_overload_g > limit:
+        return row
+    candidates = [0 if open_launch.peak_overload_g <= limit else (
+        _overload_edge(launches, 0, steps, limit) if steps > 0 else None)]
+    if any(launch is not None and launch.stalls for launch in launches.launches.values()):
+        candidates.append(_best_of_stalling(launcher, setting, launches))
+
+    def miss(k):
+        return miss_mps(launches.shot(k), setting.target_speed_mps, setting.max_overload_g)
+
+    judged = sorted((miss(k), k) for k in candidates if k is not None and k != steps and miss(k) is not None)
+    miss_row = miss(steps)
+    if not judged or (miss_row is not None and judged[0][0] >= miss_row - AGREE["exit_speed_mps"]):
+        return row
+    return _settled(launcher, setting, launches, judged[0][1], row_at)
 
 
 def no_exit_row(launcher, setting, launches, row_at):
