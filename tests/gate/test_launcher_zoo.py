@@ -1,4 +1,5 @@
-"""A zoo of thirteen launchers far from the thesis's, each built by ``build_table`` and checked end to end.
+"""A zoo of thirteen launchers far from the thesis's, each built by ``build_table`` and checked end to end (two of
+them also as 2-D tables).
 
 For each: the table passes its own default (complete) check, and an independent spot check agrees:
 at 40 millimetres between rows drawn at random (seeded), the adaptive simulation of the steps the
@@ -91,3 +92,20 @@ def test_the_builders_table_passes_its_own_complete_check(name):
     report = check_table(table, launcher)
     assert report.complete and report.passed, [line for _, line in report.violations()][:5]
     assert spot_check(launcher, validate(table, launcher)) == []
+
+
+#: Launchers of the zoo built as 2-D tables (depth x air temperature): name -> (depths [m], temperatures [K]).
+ZOO_2D = {"short-stroke-12mps": ((10.0, 40.0, 70.0), (278.0, 308.0)),
+          "slow-6mps": ((10.0, 60.0, 110.0), (278.0, 308.0))}
+
+
+@pytest.mark.parametrize("name", list(ZOO_2D))
+def test_the_builders_2d_table_passes_its_own_complete_check_inside_its_cells(name):
+    """A 2-D table of a launcher far from the thesis's passes its default check, whose bound reaches every
+    lattice point of every cell (``cell-point`` points judged beside the rows, columns and centres)."""
+    depths, temps = ZOO_2D[name]
+    launcher = Launcher.default().replace(**ZOO[name][0])
+    table = build_table(launcher, depths_m=list(depths), temperatures_k=list(temps))
+    report = check_table(table, launcher)
+    assert report.complete and report.passed, [line for _, line in report.violations()][:5]
+    assert {"cell-centre", "cell-point", "temperature-point"} <= {p.kind for p in report.points}
