@@ -32,8 +32,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 #: The gate's tests, the fast boundary tests first (``-x`` stops at the first failure).
-TEST_FILES = ("tests/gate/test_path.py", "tests/gate/test_gate_thresholds.py", "tests/gate/test_search_no_exit.py",
-              "tests/gate/test_check.py",
+TEST_FILES = ("tests/gate/test_path.py", "tests/gate/test_cells.py", "tests/gate/test_gate_thresholds.py",
+              "tests/gate/test_search_no_exit.py", "tests/gate/test_check.py",
               "tests/tables/test_robust.py", "tests/config/test_tolerances.py", "tests/gate/test_gate_claims.py",
               "tests/gate/test_no_safe_setting.py")
 
@@ -160,6 +160,22 @@ MUTANTS = (
            "    jump_n, jump_v = 0.0, 0.0"),
     Mutant("path-no-slope", "tpk_opt/gate/path.py", "slope = SLOPE_FACTOR * max(abs(", "slope = 0 * max(abs("),
     Mutant("path-no-splitting", "tpk_opt/gate/path.py", "        if not split:\n", "        if True:\n"),
+    # --- inside the cells of a 2-D table (the default check's bound there)
+    Mutant("cells-no-step-jump", "tpk_opt/gate/cells.py",
+           "else tuple(SLOPE_FACTOR * e for e in cell.step_effects())", "else (0.0, 0.0)"),
+    Mutant("cells-no-slope", "tpk_opt/gate/cells.py", "half = 0.5 * SLOPE_FACTOR * (", "half = 0 * SLOPE_FACTOR * ("),
+    Mutant("cells-no-splitting", "tpk_opt/gate/cells.py", "        if holds:\n            continue\n        if steep",
+           "        if True:\n            continue\n        if steep"),
+    Mutant("cells-no-treads", "tpk_opt/gate/cells.py", "            _bound_treads(cell, d0, d1, t0, t1)\n",
+           "            pass\n"),
+    Mutant("cells-tread-no-splitting", "tpk_opt/gate/cells.py", "        if holds or (i1 - i0 < 2 and not along):",
+           "        if True:"),
+    Mutant("cells-tread-first-slopes-ignored", "tpk_opt/gate/cells.py",
+           "    todo = [(i0, i1, 0, S_UNIT, first) for i0, i1 in zip(ends, ends[1:])]",
+           "    todo = [(i0, i1, 0, S_UNIT, (None, None)) for i0, i1 in zip(ends, ends[1:])]"),
+    Mutant("cells-first-slopes-ignored", "tpk_opt/gate/cells.py",
+           "    todo = [(cell.d_a, cell.d_b, cell.t_a, cell.t_b, first)]",
+           "    todo = [(cell.d_a, cell.d_b, cell.t_a, cell.t_b, (None, None))]"),
     # --- shared with the builder: the carrier's rule, the tolerance box, the margin
     Mutant("carrier-off-by-one", "tpk_opt/config/carrier.py",
            "num, span = (steps_b - steps_a) * (x - x_a), x_b - x_a",

@@ -148,10 +148,27 @@ def test_a_cell_whose_rounding_alone_breaks_the_limit_is_found_tread_by_tread():
 
 def test_a_cell_that_hugs_the_limit_closer_than_a_step_passes_at_a_bounded_cost():
     """The same with rows at 69.985 g: every lattice point is at most 69.995 g. No point over the limit
-    is simulated, and the bound needs the treads' corners, not the lattice: the cell holds 20,000 x 200
-    points and 400 counts; its bound simulates a few per count."""
+    is simulated, and the bound needs the treads' samples, not the lattice: the cell holds 20,000 x 200
+    lattice points and 400 counts; its bound simulates about 21 a count (8,505), far under 0.5 % of the
+    lattice."""
     figure = _rounding_figure(69.985, 0.02)
     sim = FakeSim(figure)
     specs = cell_points(sim, rows(status=Status.OVERLOAD_LIMITED), SEA, 0.1)
     assert max(figure(spec.depth, spec.temp, spec.steps)[0] for spec in specs) <= 70.0
-    assert len(set(sim.calls)) < 20 * 400
+    assert len(set(sim.calls)) < 0.005 * 20_000 * 200
+
+
+def test_a_bump_along_a_tread_between_its_first_samples_is_found():
+    """Rows hugging the limit (69.975 g, a step worth 0.02 g: bounded tread by tread) and a bump of
+    0.02 g as wide as the cell's first samples are apart, centred between them (45 m, 285 K): every first
+    sample of the cell and of every tread is under 70 g, the carrier's points at the bump's top where it
+    rounds to the more open count are over it. A tread is split where its bound needs it."""
+    rounding = _rounding_figure(69.975, 0.02)
+
+    def figure(d, t, k):
+        n, v = rounding(d, t, k)
+        return n + bump(d, t, centre=(45.0, 285.0), width=(8.0, 8.0), height=0.02), v
+
+    sim = FakeSim(figure)
+    specs = cell_points(sim, rows(status=Status.OVERLOAD_LIMITED), SEA, 0.1)
+    assert max(figure(spec.depth, spec.temp, spec.steps)[0] for spec in specs) > 70.0

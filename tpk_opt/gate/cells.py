@@ -115,6 +115,29 @@ class _Cell:
             self._effects = dn, dv
         return self._effects
 
+    def first_slopes(self, grid, gaps_1, gaps_2):
+        """The local slopes ``((overload), (speed))`` of a grid of first samples (``grid[i][j]``, lattice
+        points ``(d, t)``, simulated here; ``gaps_1``, ``gaps_2`` the spacings of its two coordinates): the
+        steepest secant along each coordinate between neighbouring samples (``None`` where a figure is
+        unknown at one of them), the parent's slopes of the rectangles they span. A feature between two
+        samples that the secants of its own rectangle miss (a bump centred between them) shows in its
+        neighbours', as along a column (:func:`tpk_opt.gate.path._secants`)."""
+        for line in grid:
+            for point in line:
+                self.add(*point)
+        out = []
+        for values in (self.n, self.v):
+            f = [[values[point] for point in line] for line in grid]
+            if any(x is None for line in f for x in line):
+                out.append(None)
+                continue
+            s_1 = max((abs(f[i + 1][j] - f[i][j]) / gaps_1[i] for i in range(len(grid) - 1) for j in range(len(grid[0]))
+                       if gaps_1[i] > 0), default=0.0)
+            s_2 = max((abs(f[i][j + 1] - f[i][j]) / gaps_2[j] for i in range(len(grid)) for j in range(len(grid[0]) - 1)
+                       if gaps_2[j] > 0), default=0.0)
+            out.append((s_1, s_2))
+        return tuple(out)
+
     def runs(self):
         """The carrier's staircase in every column of the cell (:func:`tpk_opt.gate.steps_2d.column_runs`)."""
         if self._runs is None:
@@ -215,10 +238,10 @@ def _cell_points(sim, rows, sea, speed_tol):
     if fire_withheld_between(rows) or cell.d_b - cell.d_a < 2 or cell.t_b - cell.t_a < 2:
         return []  # not fired in, or every lattice point on a column or a row depth of the table
     d_m, t_m = midpoint(cell.d_a, cell.d_b), midpoint(cell.t_a, cell.t_b)
-    for d in (cell.d_a, d_m, cell.d_b):  # the first samples: the corners of the cell's quarters
-        for t in (cell.t_a, t_m, cell.t_b):
-            cell.add(d, t)
-    todo = [(cell.d_a, cell.d_b, cell.t_a, cell.t_b, (None, None))]
+    # the first samples, the corners of the cell's quarters, give the whole cell's local slopes
+    first = cell.first_slopes([[(d, t) for t in (cell.t_a, t_m, cell.t_b)] for d in (cell.d_a, d_m, cell.d_b)],
+                              (d_m - cell.d_a, cell.d_b - d_m), (t_m - cell.t_a, cell.t_b - t_m))
+    todo = [(cell.d_a, cell.d_b, cell.t_a, cell.t_b, first)]
     while todo:
         d0, d1, t0, t1, parents = todo.pop()
         if d1 - d0 < 2 and t1 - t0 < 2:
@@ -267,7 +290,8 @@ def _bound_treads(cell, d0, d1, t0, t1):
 
 def _bound_tread(cell, piece):
     """Bound one tread's contiguous columns ``piece`` (``(t, first, last)``: the run in each) on the unit
-    square of column index and position ``s`` along the run (``0 ... S_UNIT``)."""
+    square of column index and position ``s`` along the run (``0 ... S_UNIT``), from first samples no
+    further apart in columns than the cell's own (half its width)."""
     def point(i, s):
         t, first, last = piece[i]
         return first + (s * (last - first)) // S_UNIT, t
@@ -278,7 +302,12 @@ def _bound_tread(cell, piece):
     def extent(i0, i1, s0, s1):  # the most millimetres between the position range's ends in one column
         return max(point(i, s1)[0] - point(i, s0)[0] for i in range(i0, i1 + 1))
 
-    todo = [(0, len(piece) - 1, 0, S_UNIT, (None, None))]
+    # the first samples as far apart as the cell's own (its halves): a feature that wide is seen
+    parts = -(-(len(piece) - 1) // max((cell.t_b - cell.t_a) // 2, 1))
+    ends = sorted({round(j * (len(piece) - 1) / max(parts, 1)) for j in range(parts + 1)})
+    first = cell.first_slopes([[point(i, 0), point(i, S_UNIT)] for i in ends],
+                              [b - a for a, b in zip(ends, ends[1:])], [1.0])
+    todo = [(i0, i1, 0, S_UNIT, first) for i0, i1 in zip(ends, ends[1:])] or [(0, 0, 0, S_UNIT, first)]
     while todo:
         i0, i1, s0, s1, parents = todo.pop()
         spans = (i1 - i0, (s1 - s0) / S_UNIT)
