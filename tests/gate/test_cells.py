@@ -172,3 +172,17 @@ def test_a_bump_along_a_tread_between_its_first_samples_is_found():
     sim = FakeSim(figure)
     specs = cell_points(sim, rows(status=Status.OVERLOAD_LIMITED), SEA, 0.1)
     assert max(figure(spec.depth, spec.temp, spec.steps)[0] for spec in specs) > 70.0
+
+
+def test_a_bump_between_the_cells_first_samples_shows_in_their_secants():
+    """A bump of 25 g centred at 45 m, 290 K: symmetric about the cell's first samples along the
+    temperature and halfway between two of them along the depth, so that the cell's four corners alone
+    bound it at about 55 g; the first samples (at most 67 g) give the slopes that say otherwise, and the
+    point at its top (75 g) is found."""
+    def figure(d, t, k):
+        return 50.0 + bump(d, t, centre=(45.0, 290.0), height=25.0), 18.9
+
+    first = [(d, t) for d in (D_A, 0.5 * (D_A + D_B), D_B) for t in (T_A, 0.5 * (T_A + T_B), T_B)]
+    assert max(figure(d, t, 0)[0] for d, t in first) < 70.0  # the premise: no first sample is over
+    specs = cell_points(FakeSim(figure), rows(), SEA, 0.1)
+    assert max(figure(spec.depth, spec.temp, spec.steps)[0] for spec in specs) > 70.0
