@@ -38,7 +38,8 @@ ZOO = {
     # to them are over the limit 60 mm from a row unless the builder judges the stairs' ends
     "light-8kg-90g-holdback-4kN": (dict(vehicle_mass_kg=8.0, target_speed_mps=25.0, max_overload_g=90.0,
                                         release_force_n=4000.0), range(0, 91, 30)),
-    # no safe setting at 250-270 m (do not fire), a stall fully open at 240 m: about 5 min
+    # past its reach from 98.75 m, deep slow launches that stall and whose speed rises and falls with the
+    # opening, no safe setting at 300 m: 44 rows, about 12 min with its check under load
     "tube-324mm": (dict(caliber_m=0.324, vehicle_mass_kg=250.0, cylinder_volume_m3=0.06, cylinder_pressure_bar=200.0,
                         chamber_volume_m3=0.025, stroke_m=3.0, valve_area_max_mm2=900.0, target_speed_mps=12.0,
                         max_overload_g=40.0), range(10, 301, 10)),
