@@ -168,8 +168,13 @@ def test_a_row_whose_open_valve_cannot_be_integrated_is_failed_not_an_abort(laun
     monkeypatch.setattr(SettingProblem, "solve_nlp", _ipopt_gives_up)
     monkeypatch.setattr(methods_module, "best_safe_opening", lambda *a, **k: (None, None, None))
     monkeypatch.setattr(methods_module, "simulate", stiff)
-    table = build_table(launcher.replace(max_overload_g=45.0), pressures_bar=[2.0, 7.0], refine=False)
-    statuses = [r["status"] for r in table.rows]
+    la = launcher.replace(max_overload_g=45.0)
+    # the design path fails at 7 bar; the builder then sets the row from adaptive launches
+    statuses = [r["status"] for r in build_table(la, pressures_bar=[2.0, 7.0], refine=False).rows]
+    assert statuses[0] == "ok" and statuses[1] not in ("ok", "solver-failed")
+    # and where the integrator cannot follow those either, the row is solver-failed: no abort
+    monkeypatch.setattr(sys.modules["tpk_opt.tables.adaptive_launches"], "simulate", stiff)
+    statuses = [r["status"] for r in build_table(la, pressures_bar=[2.0, 7.0], refine=False).rows]
     assert statuses[0] == "ok" and statuses[1] == "solver-failed"  # 2 bar by Newton, 7 bar failed
 
 
