@@ -26,12 +26,14 @@ row-depth bounds judge too).
 
 **Near a limit, tread by tread.** Where the rows hug a limit closer than one step's effect, every
 rectangle across a change of steps fails its bound by the step allowance alone, and the changes of
-steps run across the cell: rectangles would have to shrink to the staircase's own treads. So such a
-rectangle (one whose bound fails only by the allowance, across at most :data:`TREADS_AT_ONCE`
-counts; or any rectangle still failing once the cell has simulated :data:`CELL_BUDGET` points, or one
-tenth of a kelvin wide) is bounded tread by tread. A *tread* is where the carrier applies one count
-``k``: in each column ``t`` one run of millimetres ``[lo(t), hi(t)]`` (:func:`tpk_opt.gate.steps_2d.column_runs`,
-the rule's own integer arithmetic; a tread whose columns are not contiguous is taken piece by piece).
+steps run across the cell: rectangles would have to shrink to the staircase's own treads. So a
+failing rectangle where the allowance alone takes a corner past a limit, or that holds few counts
+(:data:`TREADS_AT_ONCE`), or is one tenth of a kelvin wide, is bounded tread by tread; any other is
+split across the direction that contributes more to the spread of the bounds that fail (the overload's
+slope along the depth says nothing where only the speed's bound fails). A *tread* is where the carrier
+applies one count ``k``: in each column ``t`` one run of millimetres ``[lo(t), hi(t)]``
+(:func:`tpk_opt.gate.steps_2d.column_runs`, the rule's own integer arithmetic; a tread whose columns
+are not contiguous is taken piece by piece).
 On it the steps do not change, so the figures are those of one valve setting, smooth in the depth and
 the temperature, and need no step allowance: a tread is mapped onto the unit square (the column, and
 the position ``s`` between the run's ends, the lattice point ``lo + floor(s (hi - lo))``) and bounded
@@ -54,10 +56,9 @@ from tpk_opt.gate.steps import claims_target, fire_withheld_between, point_spec
 from tpk_opt.gate.steps_2d import column_runs
 
 INF = float("inf")
-#: The points a cell's rectangles may simulate before those still failing are bounded tread by tread.
-CELL_BUDGET = 48
-#: A rectangle that fails by the step allowance alone is bounded tread by tread when it holds at most
-#: this many step counts (more, and it is split first: its parts hold fewer).
+#: A failing rectangle that holds at most this many step counts is bounded tread by tread (more, and it
+#: is split: its parts hold fewer), as is one whose corners the step allowance alone takes past a limit
+#: (its parts would fail as long as they hold a change of steps).
 TREADS_AT_ONCE = 16
 #: The unit of the position along a tread's runs (``s`` in ``0 ... S_UNIT``): finer than any millimetre.
 S_UNIT = 1 << 40
@@ -150,9 +151,10 @@ class _Cell:
         ``spans`` of its two coordinates, the local slopes of its ``parents`` (overload, speed; ``None``
         at a cell's first rectangles) and the staircase's ``jump`` in it (overload, speed).
 
-        Returns ``(holds, steep_stairs, slopes)``: the bounds hold; the jump alone takes a corner past
-        a limit (the rectangle's parts would fail as long as they hold a change of steps); the local
-        slopes of the overload and the speed (``None`` where unbounded), for the parts of a split.
+        Returns ``(holds, steep_stairs, slopes, failing)``: the bounds hold; the jump alone takes a
+        corner past a limit (the rectangle's parts would fail as long as they hold a change of steps);
+        the local slopes of the overload and the speed (``None`` where unbounded), for the parts of a
+        split; the slopes of the figures whose bound fails (which direction a split should halve).
         """
         for d, t in corners:
             self.add(d, t)
@@ -161,12 +163,14 @@ class _Cell:
         n = None if over else _spread([self.n[c] for c in corners], spans, parents[0])
         v = None if missed else _spread([self.v[c] for c in corners], spans, parents[1])
 
-        holds = (over or (n is not None and n[1] + jump[0] <= n_max)) and (
-            missed or (v is not None and v_t - tol <= v[0] - jump[1] and v[1] + jump[1] <= v_t + tol))
+        n_holds = over or (n is not None and n[1] + jump[0] <= n_max)
+        v_holds = missed or (v is not None and v_t - tol <= v[0] - jump[1] and v[1] + jump[1] <= v_t + tol)
         n_c, v_c = [self.n[c] for c in corners], [self.v[c] for c in corners]
         steep = (not over and None not in n_c and max(n_c) + jump[0] > n_max) or (
             not missed and None not in v_c and not v_t - tol <= min(v_c) - jump[1] <= max(v_c) + jump[1] <= v_t + tol)
-        return holds, steep, (n[2] if n else None, v[2] if v else None)
+        slopes = (n[2] if n else None, v[2] if v else None)
+        failing = tuple(s for s, ok in zip(slopes, (n_holds, v_holds)) if not ok)
+        return n_holds and v_holds, steep, slopes, failing
 
 
 def _spread(corners, spans, parent):
@@ -193,7 +197,7 @@ def _spread(corners, spans, parent):
 
 def _longer(slopes, spans):
     """Whether a failing rectangle is split across its first coordinate: the one that contributes more
-    to its bounds' spread (``slopes`` of the figures bounded, ``None`` where unbounded)."""
+    to the spread of the bounds that fail (``slopes`` of those figures, ``None`` where unbounded)."""
     known = [s for s in slopes if s is not None]
     if not known:
         return spans[0] >= spans[1]
@@ -248,12 +252,13 @@ def _cell_points(sim, rows, sea, speed_tol):
             continue  # every lattice point of it is a corner
         ks = [cell.steps(d, t) for d in (d0, d1) for t in (t0, t1)]
         jump = (0.0, 0.0) if min(ks) == max(ks) else tuple(SLOPE_FACTOR * e for e in cell.step_effects())
-        holds, steep, slopes = cell.judge(_rectangle(d0, d1, t0, t1), (d1 - d0, t1 - t0), parents, jump)
+        holds, steep, slopes, failing = cell.judge(_rectangle(d0, d1, t0, t1), (d1 - d0, t1 - t0), parents, jump)
         if holds:
             continue
-        if steep or max(ks) - min(ks) < TREADS_AT_ONCE or t1 - t0 < 2 or len(cell.n) >= CELL_BUDGET:
+        counts = max(ks) - min(ks) + 1
+        if steep or counts <= TREADS_AT_ONCE or t1 - t0 < 2:
             _bound_treads(cell, d0, d1, t0, t1)
-        elif _longer(slopes, (d1 - d0, t1 - t0)) and d1 - d0 >= 2:
+        elif d1 - d0 >= 2 and _longer(failing, (d1 - d0, t1 - t0)):
             mid = midpoint(d0, d1)  # the cell's first samples are its halves' corners
             todo += [(d0, mid, t0, t1, slopes), (mid, d1, t0, t1, slopes)]
         else:
@@ -311,11 +316,11 @@ def _bound_tread(cell, piece):
     while todo:
         i0, i1, s0, s1, parents = todo.pop()
         spans = (i1 - i0, (s1 - s0) / S_UNIT)
-        holds, _, slopes = cell.judge(corners(i0, i1, s0, s1), spans, parents, (0.0, 0.0))
+        holds, _, slopes, failing = cell.judge(corners(i0, i1, s0, s1), spans, parents, (0.0, 0.0))
         along = extent(i0, i1, s0, s1) >= 2  # a column of it holds a point off its corners' depths
         if holds or (i1 - i0 < 2 and not along):
             continue  # bounded, or every lattice point of it is a corner
-        if i1 - i0 >= 2 and (_longer(slopes, spans) or not along):
+        if i1 - i0 >= 2 and (_longer(failing, spans) or not along):
             mid = (i0 + i1) // 2
             todo += [(i0, mid, s0, s1, slopes), (mid, i1, s0, s1, slopes)]
         else:
