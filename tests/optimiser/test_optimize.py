@@ -129,8 +129,15 @@ def test_ipopt_failure_falls_back_to_the_scan_and_says_so(launcher, monkeypatch)
     assert setting.optimal_area_mm2 == pytest.approx(reference.optimal_area_mm2, rel=2e-3)
 
 
+def _cannot_integrate(*args, **kwargs):
+    from tpk_opt import SolverError
+    raise SolverError("CVODES could not integrate the launch (simulated)")
+
+
 @pytest.mark.slow  # about 8 s
 def test_a_scan_that_fails_too_is_a_solver_failed_row_and_the_table_is_written(launcher, monkeypatch, tmp_path):
+    """IPOPT and the scan fail at the deeper rows, and the adaptive launches the builder would set them
+    from cannot be followed either: those rows are solver-failed, the table is written, exit 3."""
     import sys
 
     from tpk_opt.cli import main
@@ -143,6 +150,7 @@ def test_a_scan_that_fails_too_is_a_solver_failed_row_and_the_table_is_written(l
     cfg = tmp_path / "c.toml"
     cfg.write_text("[mission]\nmax_overload_g = 45\n")  # rows 2-4 bar are fine, deeper ones need IPOPT
     out = tmp_path / "t.csv"
+    monkeypatch.setattr(sys.modules["tpk_opt.tables.adaptive_launches"], "simulate", _cannot_integrate)
     assert main(["table", "--config", str(cfg), "--pressures", "2:7:1", "-o", str(out), "-q"]) == 3
     rows = [ln.split(",") for ln in out.read_text().splitlines() if ln and not ln.startswith("#")]
     statuses = [r[rows[0].index("status")] for r in rows[1:]]
@@ -160,11 +168,9 @@ def test_meta_reproduces_the_table(launcher, table):
 def test_a_row_whose_open_valve_cannot_be_integrated_is_failed_not_an_abort(launcher, monkeypatch):
     import sys
 
-    from tpk_opt import SolverError, build_table
+    from tpk_opt import build_table
     methods_module = sys.modules["tpk_opt.optimiser.methods"]
-
-    def stiff(*args, **kwargs):
-        raise SolverError("CVODES could not integrate the launch (simulated)")
+    stiff = _cannot_integrate
     monkeypatch.setattr(SettingProblem, "solve_nlp", _ipopt_gives_up)
     monkeypatch.setattr(methods_module, "best_safe_opening", lambda *a, **k: (None, None, None))
     monkeypatch.setattr(methods_module, "simulate", stiff)
