@@ -218,8 +218,10 @@ def check_import(copy, env):
 
 
 def pytest_cmd(copy, files, extra=()):
-    return [sys.executable, "-m", "pytest", "-q", "-n", "2", "-p", "no:cacheprovider", "--rootdir", str(copy),
-            *extra, *files]
+    """The gate's tests, the slow ones among them too (``-m "not extended"``: CI runs them in its second
+    step; several of the search's and the no-safe-setting claims' tests are there)."""
+    return [sys.executable, "-m", "pytest", "-q", "-n", "2", "-p", "no:cacheprovider", "-m", "not extended",
+            "--rootdir", str(copy), *extra, *files]
 
 
 def baseline(copy, env, files):
