@@ -82,10 +82,10 @@ def confirm_rows(launcher, settings, rows, row_of, scan, row_at):
             continue
         launches = AdaptiveLaunches(launcher, s, row_of(s))
         launch = launches(row["motor_steps"])
-        if row["status"] == Status.SOLVER_FAILED:  # the design path found nothing: the adaptive launches alone
+        if row["status"] == Status.SOLVER_FAILED or (launch is not None and launch.success and launch.stalls
+                                                     and row["status"] != Status.CLOSURE_LIMITED):
+            # the design path found nothing, or it follows no stall: the adaptive launches alone
             out[i] = _rescanned(launcher, s, launches, lambda _: [], row_at)
-        elif launch is not None and launch.success and launch.stalls and row["status"] != Status.CLOSURE_LIMITED:
-            out[i] = _rescanned(launcher, s, launches, lambda _: [], row_at)  # the design path follows no stall
         elif agrees(row, launch):
             if row["status"] == Status.NO_EXIT:  # the peaks of the launch that does not exit
                 out[i] = no_exit_row(launcher, s, launches, row_at)
